@@ -1,0 +1,126 @@
+"""Reading TOML configuration files into validated values.
+
+A :class:`Table` wraps one TOML table and remembers where it came from, so that
+every error names the file, the dotted key and the bad value.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from .errors import ConfigError
+
+
+def read_toml(path: str | Path) -> "Table":
+    """Parse a TOML file into a :class:`Table`.
+
+    Raises:
+        ConfigError: the file is missing or is not valid TOML.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as stream:
+            data = tomllib.load(stream)
+    except FileNotFoundError:
+        raise ConfigError(str(path), "<file>", "no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(path), "<file>", f"not valid TOML: {exc}") from None
+    return Table(data, str(path), "")
+
+
+class Table:
+    """A TOML table with typed, validated accessors."""
+
+    def __init__(self, data: dict, path: str, prefix: str):
+        self.data, self.path, self.prefix = data, path, prefix
+
+    def key(self, name: str) -> str:
+        """Dotted name of ``name`` inside this table."""
+        return f"{self.prefix}{name}"
+
+    def error(self, name: str, message: str, value: object = None) -> ConfigError:
+        return ConfigError(self.path, self.key(name), message, value)
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.data
+
+    def table(self, name: str, required: bool = True) -> "Table":
+        """The sub-table ``name`` (an empty one if optional and absent)."""
+        if name not in self.data:
+            if required:
+                raise self.error(name, "missing table")
+            return Table({}, self.path, f"{self.key(name)}.")
+        value = self.data[name]
+        if not isinstance(value, dict):
+            raise self.error(name, "must be a table", value)
+        return Table(value, self.path, f"{self.key(name)}.")
+
+    def raw(self, name: str, default: Any = ...) -> Any:
+        if name not in self.data:
+            if default is ...:
+                raise self.error(name, "missing key")
+            return default
+        return self.data[name]
+
+    def number(self, name: str, default: Any = ..., *, low: float | None = None,
+               high: float | None = None, strict_low: bool = False) -> float:
+        """A finite float, optionally bounded: ``low <= x <= high`` (``low < x`` if strict)."""
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(name, "must be a number", value)
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(name, "must be finite", value)
+        if low is not None and (value < low or (strict_low and value == low)):
+            raise self.error(name, f"must be {'>' if strict_low else '>='} {low}", value)
+        if high is not None and value > high:
+            raise self.error(name, f"must be <= {high}", value)
+        return value
+
+    def positive(self, name: str, default: Any = ...) -> float:
+        return self.number(name, default, low=0.0, strict_low=True)
+
+    def nonnegative(self, name: str, default: Any = ...) -> float:
+        return self.number(name, default, low=0.0)
+
+    def integer(self, name: str, default: Any = ..., *, low: int | None = None) -> int:
+        value = self.raw(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, "must be an integer", value)
+        if low is not None and value < low:
+            raise self.error(name, f"must be >= {low}", value)
+        return value
+
+    def string(self, name: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
+        value = self.raw(name, default)
+        if not isinstance(value, str):
+            raise self.error(name, "must be a string", value)
+        if choices is not None and value not in choices:
+            raise self.error(name, f"must be one of {', '.join(choices)}", value)
+        return value
+
+    def boolean(self, name: str, default: Any = ...) -> bool:
+        value = self.raw(name, default)
+        if not isinstance(value, bool):
+            raise self.error(name, "must be true or false", value)
+        return value
+
+    def numbers(self, name: str, length: int | None = None, default: Any = ...) -> list[float]:
+        """A list of finite floats, of the given length if set."""
+        value = self.raw(name, default)
+        if not isinstance(value, list) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
+        ):
+            raise self.error(name, "must be a list of finite numbers", value)
+        if length is not None and len(value) != length:
+            raise self.error(name, f"must have {length} entries", value)
+        return [float(v) for v in value]
+
+    def reject_unknown(self, known: set[str]) -> None:
+        """Raise on any key not in ``known`` (catches typos such as ``wheel_raduis``)."""
+        for name in self.data:
+            if name not in known:
+                raise self.error(name, f"unknown key (expected one of {', '.join(sorted(known))})")

@@ -1,0 +1,183 @@
+"""The vehicle description: geometry, masses, motor limits and drive-train friction.
+
+One file in ``configs/vehicles/`` describes a vehicle once; the controller's model
+(pinocchio, :mod:`allocator.dynamics`) and the plant (DART, ``sim/``) both read the
+URDF that :meth:`Vehicle.urdf` generates from it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import Table, read_toml
+from .kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
+from .validation import as_vector
+
+
+@dataclass(frozen=True)
+class Inertias:
+    """Rigid-body inertias derived from the masses and sizes (solid bodies).
+
+    Moments are about each body's centre of mass, axes of its own frame [kg m^2].
+    """
+
+    chassis_mass: float        # [kg]
+    chassis_moment: tuple      # (Ixx, Iyy, Izz) solid disc of radius R, height H
+    wheel_moment: tuple        # (Ixx, Iyy, Izz) solid disc, spin axis y
+    steer_link_moment: tuple   # (Ixx, Iyy, Izz) solid block under the steering axis
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A 4-powered-caster vehicle. All lengths in m, masses in kg, torques in N m.
+
+    Use :func:`load_vehicle` to read one from a config file.
+    """
+
+    name: str
+    platform_radius: float          # R
+    wheel_radius: float             # r
+    caster_offset: float            # b
+    caster_distance: float          # h
+    caster_angles: tuple            # beta_i [rad], caster order 1..4
+    steer_axis_drop: float          # steering joint above the wheel axle
+    total_mass: float               # m
+    wheel_mass: float
+    steer_link_mass: float
+    chassis_height: float
+    wheel_width: float
+    roll_torque_max: float
+    steer_torque_max: float
+    roll_viscous: float             # [N m s/rad]
+    roll_coulomb: float             # [N m]
+    steer_viscous: float
+    steer_coulomb: float
+    coulomb_smoothing: float        # [rad/s]
+    mu: float                       # nominal tyre-ground friction [-]
+    gravity: float                  # [m/s^2]
+    counts_per_rev: int             # encoder counts per joint revolution
+    source: str = "<dict>"
+
+    def __post_init__(self):
+        beta = np.asarray(self.caster_angles, dtype=float)
+        object.__setattr__(self, "_kinematics", CasterKinematics(
+            self.wheel_radius, self.caster_offset, self.caster_distance, beta))
+
+    # -- kinematics ---------------------------------------------------------------
+    def jacobian(self, steer) -> np.ndarray:
+        """C(phi) of eq. (13), shape (8, 3): ``qdot = C nu`` (rows in joint order).
+
+        Args:
+            steer: (4,) steering angles phi_i [rad] relative to the body frame.
+        """
+        return self._kinematics.jacobian(as_vector("steer", steer, 4))
+
+    @property
+    def kinematics(self) -> CasterKinematics:
+        """The unchecked fast evaluator (hot path; inputs are not validated)."""
+        return self._kinematics
+
+    # -- limits, friction, loads ------------------------------------------------------
+    @property
+    def torque_max(self) -> np.ndarray:
+        """(8,) motor torque limits [N m] in joint order."""
+        limits = np.empty(N_JOINTS)
+        limits[ROLL] = self.roll_torque_max
+        limits[STEER] = self.steer_torque_max
+        return limits
+
+    def friction_torque(self, joint_rate: np.ndarray) -> np.ndarray:
+        """Drive-train friction M_f [N m] opposing the joint rates [rad/s], shape (8,).
+
+        ``M_f = viscous * qdot + coulomb * tanh(qdot / coulomb_smoothing)``.
+        """
+        viscous = np.empty(N_JOINTS)
+        coulomb = np.empty(N_JOINTS)
+        viscous[ROLL], viscous[STEER] = self.roll_viscous, self.steer_viscous
+        coulomb[ROLL], coulomb[STEER] = self.roll_coulomb, self.steer_coulomb
+        return viscous * joint_rate + coulomb * np.tanh(joint_rate / self.coulomb_smoothing)
+
+    @property
+    def normal_load_static(self) -> np.ndarray:
+        """(4,) static normal load per wheel [N]: an equal share of m g."""
+        return np.full(4, self.total_mass * self.gravity / 4.0)
+
+    @property
+    def inertias(self) -> Inertias:
+        m_c = self.total_mass - 4.0 * (self.wheel_mass + self.steer_link_mass)
+        big_r, height = self.platform_radius, self.chassis_height
+        chassis_xy = m_c * (3.0 * big_r**2 + height**2) / 12.0
+        r, w = self.wheel_radius, self.wheel_width
+        wheel_axle = 0.5 * self.wheel_mass * r**2
+        wheel_diam = self.wheel_mass * (3.0 * r**2 + w**2) / 12.0
+        # steering link: a block of b + 2 w (along heading) x 2 w (lateral) x drop (vertical)
+        lx, ly, lz = self.caster_offset + 2 * w, 2 * w, self.steer_axis_drop
+        mass = self.steer_link_mass
+        link = (mass * (ly**2 + lz**2) / 12.0, mass * (lx**2 + lz**2) / 12.0,
+                mass * (lx**2 + ly**2) / 12.0)
+        return Inertias(m_c, (chassis_xy, chassis_xy, 0.5 * m_c * big_r**2),
+                        (wheel_diam, wheel_axle, wheel_diam), link)
+
+    def urdf(self, massless_casters: bool = False) -> str:
+        """URDF text of this vehicle (see :func:`allocator.urdf.vehicle_urdf`)."""
+        from .urdf import vehicle_urdf
+
+        return vehicle_urdf(self, massless_casters=massless_casters)
+
+
+def load_vehicle(path: str | Path) -> Vehicle:
+    """Read and validate a vehicle config file (TOML, see ``configs/vehicles/``).
+
+    Raises:
+        ConfigError: naming the file, the key and the bad value.
+    """
+    root = read_toml(path)
+    return vehicle_from_table(root)
+
+
+def vehicle_from_table(root: Table) -> Vehicle:
+    """Build a :class:`Vehicle` from a parsed config table."""
+    root.reject_unknown({"name", "geometry", "mass", "motors", "drivetrain_friction",
+                         "contact", "encoders"})
+    geo, mass, motors = root.table("geometry"), root.table("mass"), root.table("motors")
+    fric, contact = root.table("drivetrain_friction"), root.table("contact")
+    enc = root.table("encoders")
+    angles = geo.numbers("caster_angles_deg", 4)
+    if len(set(round(a % 360.0, 6) for a in angles)) != 4:
+        raise geo.error("caster_angles_deg", "must be four distinct angles", angles)
+    offset = geo.positive("caster_offset")
+    wheel_radius = geo.positive("wheel_radius")
+    vehicle = Vehicle(
+        name=root.string("name"),
+        platform_radius=geo.positive("platform_radius"),
+        wheel_radius=wheel_radius,
+        caster_offset=offset,
+        caster_distance=geo.positive("caster_distance"),
+        caster_angles=tuple(np.radians(angles)),
+        steer_axis_drop=geo.positive("steer_axis_drop"),
+        total_mass=mass.positive("total"),
+        wheel_mass=mass.positive("wheel"),
+        steer_link_mass=mass.positive("steer_link"),
+        chassis_height=mass.positive("chassis_height"),
+        wheel_width=mass.positive("wheel_width"),
+        roll_torque_max=motors.positive("roll_torque_max"),
+        steer_torque_max=motors.positive("steer_torque_max"),
+        roll_viscous=fric.nonnegative("roll_viscous", 0.0),
+        roll_coulomb=fric.nonnegative("roll_coulomb", 0.0),
+        steer_viscous=fric.nonnegative("steer_viscous", 0.0),
+        steer_coulomb=fric.nonnegative("steer_coulomb", 0.0),
+        coulomb_smoothing=fric.positive("coulomb_smoothing", 0.05),
+        mu=contact.positive("mu"),
+        gravity=contact.positive("gravity", 9.81),
+        counts_per_rev=enc.integer("counts_per_rev", low=1),
+        source=root.path,
+    )
+    if vehicle.inertias.chassis_mass <= 0.0:
+        raise mass.error("total", "must exceed the mass of the four casters", vehicle.total_mass)
+    if vehicle.caster_distance >= vehicle.platform_radius:
+        raise geo.error("caster_distance", "must be inside the platform radius",
+                        vehicle.caster_distance)
+    return vehicle
