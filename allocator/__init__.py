@@ -1,14 +1,38 @@
-"""pcv-allocator: slip-aware torque allocation for 4-powered-caster vehicles."""
+"""pcv-allocator: slip-aware torque allocation for 4-powered-caster vehicles.
 
+Public API (docs/api.md)::
+
+    from allocator import load_vehicle, SlipEstimator, Allocator
+"""
+
+from .allocation import Allocation, Allocator, AllocatorConfig, QpWeights, available_backends
+from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
+from .dynamics import ReducedDynamics
 from .errors import ConfigError, InputError, PcvError, UnknownModeError, UnknownSolverError
+from .estimator import Estimate, EstimatorConfig, SlipEstimator
+from .kinematics import JOINT_NAMES
 from .vehicle import Vehicle, load_vehicle
 
 __all__ = [
+    "JOINT_NAMES",
+    "Allocation",
+    "Allocator",
+    "AllocatorConfig",
+    "ComputedTorqueLaw",
     "ConfigError",
+    "ControlOutput",
+    "Estimate",
+    "EstimatorConfig",
+    "Gains",
     "InputError",
     "PcvError",
+    "QpWeights",
+    "Reference",
+    "ReducedDynamics",
+    "SlipEstimator",
     "UnknownModeError",
     "UnknownSolverError",
     "Vehicle",
+    "available_backends",
     "load_vehicle",
 ]

@@ -27,10 +27,15 @@ JOINT_NAMES = tuple(f"{kind}_{i}" for i in range(1, N_CASTERS + 1) for kind in (
 ROLL = slice(0, N_JOINTS, 2)   # roll joints in the joint vector
 STEER = slice(1, N_JOINTS, 2)  # steering joints in the joint vector
 CASTER_OF_JOINT = np.repeat(np.arange(N_CASTERS), 2)  # (8,) caster index of each joint
+# cos(phi - phase) gives (cos, sin) in row 0 and (-sin, cos) = d/dphi in row 1
+_PHASE = np.array([[0.0, np.pi / 2], [-np.pi / 2, 0.0]])
 
 
 class CasterKinematics:
     """Evaluates C(phi), dC/dphi and Cdot for fixed caster geometry.
+
+    Each caster's two rows are ``K0_i + [cos phi_i, sin phi_i] @ K_i`` with fixed
+    coefficient blocks; all four casters are one batched matmul.
 
     Args:
         wheel_radius: r [m].
@@ -43,33 +48,36 @@ class CasterKinematics:
                  caster_angles: np.ndarray):
         r, b, h = wheel_radius, caster_offset, caster_distance
         beta = np.asarray(caster_angles, dtype=float)
-        self.k0 = np.zeros((N_JOINTS, 3))  # (8, 3) constant part
-        self.kc = np.zeros((N_JOINTS, 3))  # (8, 3) coefficient of cos(phi)
-        self.ks = np.zeros((N_JOINTS, 3))  # (8, 3) coefficient of sin(phi)
+        k0 = np.zeros((N_CASTERS, 2, 3))  # constant part of (roll row, steer row)
+        kc = np.zeros((N_CASTERS, 2, 3))  # coefficient of cos(phi_i)
+        ks = np.zeros((N_CASTERS, 2, 3))  # coefficient of sin(phi_i)
         for i, beta_i in enumerate(beta):
-            roll, steer = 2 * i, 2 * i + 1
-            self.kc[roll] = [1.0 / r, 0.0, -h * np.sin(beta_i) / r]
-            self.ks[roll] = [0.0, 1.0 / r, h * np.cos(beta_i) / r]
-            self.k0[steer] = [0.0, 0.0, -1.0]
-            self.kc[steer] = [0.0, 1.0 / b, h * np.cos(beta_i) / b]
-            self.ks[steer] = [-1.0 / b, 0.0, h * np.sin(beta_i) / b]
+            kc[i, 0] = [1.0 / r, 0.0, -h * np.sin(beta_i) / r]
+            ks[i, 0] = [0.0, 1.0 / r, h * np.cos(beta_i) / r]
+            k0[i, 1] = [0.0, 0.0, -1.0]
+            kc[i, 1] = [0.0, 1.0 / b, h * np.cos(beta_i) / b]
+            ks[i, 1] = [-1.0 / b, 0.0, h * np.sin(beta_i) / b]
+        self.constant = k0.reshape(N_CASTERS, 1, 6)  # (4, 1, 6)
+        # (4, 2, 6): rows multiply (cos phi_i, sin phi_i); columns: (roll row, steer row)
+        self.coefficients = np.stack([kc.reshape(N_CASTERS, 6), ks.reshape(N_CASTERS, 6)], axis=1)
 
     def jacobian(self, steer: np.ndarray) -> np.ndarray:
         """C(phi), shape (8, 3): joint rates [rad/s] per body twist (vx, vy, wz)."""
-        cos = np.cos(steer)[CASTER_OF_JOINT, None]
-        sin = np.sin(steer)[CASTER_OF_JOINT, None]
-        return self.k0 + self.kc * cos + self.ks * sin
+        trig = np.cos(steer[:, None, None] - _PHASE[:1])  # (4, 1, 2): cos, sin
+        return (trig @ self.coefficients + self.constant).reshape(N_JOINTS, 3)
 
-    def jacobian_dsteer(self, steer: np.ndarray) -> np.ndarray:
-        """Row-wise derivative dC/dphi, shape (8, 3): row j by its own caster's phi."""
-        cos = np.cos(steer)[CASTER_OF_JOINT, None]
-        sin = np.sin(steer)[CASTER_OF_JOINT, None]
-        return self.ks * cos - self.kc * sin
+    def jacobian_and_dsteer(self, steer: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """C(phi) and the row-wise derivative dC/dphi, both (8, 3).
+
+        Row j of dC/dphi is differentiated by its own caster's steering angle.
+        """
+        trig = np.cos(steer[:, None, None] - _PHASE)  # (4, 2, 2): (cos, sin), (-sin, cos)
+        both = trig @ self.coefficients  # (4, 2, 6)
+        return ((both[:, :1] + self.constant).reshape(N_JOINTS, 3),
+                both[:, 1].reshape(N_JOINTS, 3))
 
     def jacobian_rate(self, steer: np.ndarray, twist_body: np.ndarray) -> np.ndarray:
         """Cdot, shape (8, 3), along the motion ``phidot = C_steer(phi) nu``."""
-        cos = np.cos(steer)[CASTER_OF_JOINT, None]
-        sin = np.sin(steer)[CASTER_OF_JOINT, None]
-        jac = self.k0 + self.kc * cos + self.ks * sin
+        jac, djac = self.jacobian_and_dsteer(steer)
         steer_rate = jac[STEER] @ twist_body  # (4,) [rad/s]
-        return (self.ks * cos - self.kc * sin) * steer_rate[CASTER_OF_JOINT, None]
+        return djac * np.repeat(steer_rate, 2)[:, None]

@@ -34,3 +34,14 @@ def as_positive(name: str, value) -> float:
     if not np.isfinite(number) or number <= 0.0:
         raise InputError(name, f"must be a positive finite number. Got: {value!r}")
     return number
+
+
+def as_nonnegative(name: str, value) -> float:
+    """Return ``value`` as a finite float >= 0."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InputError(name, f"must be a number >= 0. Got: {value!r}") from None
+    if not np.isfinite(number) or number < 0.0:
+        raise InputError(name, f"must be a finite number >= 0. Got: {value!r}")
+    return number

@@ -1,0 +1,158 @@
+"""The allocator: one interface over the allocation modes, selected by name.
+
+* ``pinv``: the paper's law, ``tau = (C^T)^+ F + N K_1 S`` (eq. 19, 24, 25), scaled
+  down uniformly if it exceeds a motor limit (status "saturated").
+* ``qp``: the slip-weighted QP with friction pyramids and motor limits
+  (:mod:`allocator.allocation.problem`), solved by a named backend. When the QP is
+  infeasible, the solver fails, its answer is not finite or violates the
+  constraints, or the solve overruns the time budget, the saturated pseudo-inverse
+  is returned instead with status ``fallback_<reason>``.
+
+Either way the torques are finite and within the motor limits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError, UnknownModeError
+from ..kinematics import N_JOINTS, ROLL, STEER
+from ..validation import as_nonnegative, as_vector
+from ..vehicle import Vehicle
+from .backends import make_backend
+from .pinv import min_norm_torques, null_space_term, saturate
+from .problem import AllocationQp, QpProblem, QpWeights
+from .result import Allocation
+
+MODES = ("pinv", "qp")
+
+
+@dataclass(frozen=True)
+class AllocatorConfig:
+    """Options of :class:`Allocator` beyond mode and solver.
+
+    Attributes:
+        null_space_gain: (k_roll, k_steer) of ``K_1 = -diag(k)`` in the pinv mode
+            [N m per unit slip]; (0, 0) is the plain pseudo-inverse.
+        weights: QP weights and constraint options.
+        mu: nominal friction coefficient for the cones; None -> the vehicle's.
+        time_budget: QP solve-time budget [s]; None disables the overrun check
+            (deterministic experiments).
+        violation_tolerance: constraint violation accepted from a solver [N, N m].
+        solver_settings: passed to the backend (e.g. ``{"eps_abs": 1e-8}`` for osqp).
+    """
+
+    null_space_gain: tuple = (1.0, 0.1)
+    weights: QpWeights = field(default_factory=QpWeights)
+    mu: float | None = None
+    time_budget: float | None = None
+    violation_tolerance: float = 1e-4
+    solver_settings: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        gains = as_vector("null_space_gain", self.null_space_gain, 2)
+        if np.any(gains < 0):
+            raise InputError("null_space_gain", f"must be >= 0. Got: {gains.tolist()}")
+        if self.time_budget is not None:
+            as_nonnegative("time_budget", self.time_budget)
+        as_nonnegative("violation_tolerance", self.violation_tolerance)
+
+
+class Allocator:
+    """Distributes a body wrench over the 8 motors.
+
+    Args:
+        vehicle: the vehicle description.
+        mode: "pinv" or "qp".
+        solver: QP backend name for the qp mode ("daqp", "osqp", or a qpsolvers name).
+        config: further options (:class:`AllocatorConfig`).
+
+    Raises:
+        UnknownModeError, UnknownSolverError: naming the bad value and the choices.
+    """
+
+    def __init__(self, vehicle: Vehicle, mode: str = "qp", solver: str = "daqp",
+                 config: AllocatorConfig | None = None):
+        if mode not in MODES:
+            raise UnknownModeError(f"mode: unknown allocation mode {mode!r}; choose one of {', '.join(MODES)}")
+        self.vehicle = vehicle
+        self.mode = mode
+        self.config = config or AllocatorConfig()
+        self.limits = vehicle.torque_max
+        self._gain = np.empty(N_JOINTS)
+        self._gain[ROLL], self._gain[STEER] = self.config.null_space_gain
+        self.qp = AllocationQp(vehicle, self.config.weights, self.config.mu) if mode == "qp" else None
+        self.backend = make_backend(solver, **self.config.solver_settings) if mode == "qp" else None
+        self.solver = solver if mode == "qp" else "numpy"
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous torques (smoothing term and warm start)."""
+        self.torque_prev = np.zeros(N_JOINTS)
+
+    def allocate(self, wrench, steer, slip=None, normal_load=None) -> Allocation:
+        """Motor torques for one period.
+
+        Args:
+            wrench: (3,) desired body wrench F [N, N, N m].
+            steer: (4,) steering angles phi_i [rad].
+            slip: (8,) joint slip ratios [-] (zeros if None).
+            normal_load: (4,) wheel normal loads [N] (static share if None).
+        """
+        wrench = as_vector("wrench", wrench, 3)
+        steer = as_vector("steer", steer, 4)
+        slip = np.zeros(N_JOINTS) if slip is None else as_vector("slip", slip, N_JOINTS)
+        if normal_load is None:
+            normal_load = self.vehicle.normal_load_static
+        else:
+            normal_load = as_vector("normal_load", normal_load, 4)
+            if np.any(normal_load < 0):
+                raise InputError("normal_load", f"must be >= 0. Got: {normal_load.tolist()}")
+        return self._allocate(wrench, steer, slip, normal_load)
+
+    def _allocate(self, wrench, steer, slip, normal_load) -> Allocation:
+        start = time.perf_counter()
+        jac = self.vehicle.kinematics.jacobian(steer)
+        if self.mode == "pinv":
+            raw = min_norm_torques(jac, wrench) + null_space_term(jac, slip, self._gain)
+            torques, scaled = saturate(raw, self.limits)
+            result = self._result(torques, jac, wrench, "saturated" if scaled else "ok", 0, start)
+        else:
+            problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev)
+            result = self._solve(problem, jac, wrench, start)
+        self.torque_prev = result.torques
+        return result
+
+    def _solve(self, problem: QpProblem, jac, wrench, start) -> Allocation:
+        solution = self.backend.solve(problem, self.torque_prev)
+        if solution.status != "optimal":
+            reason = "infeasible" if solution.status == "infeasible" else "solver_error"
+            return self._fallback(reason, solution.detail, jac, wrench, solution.iterations, start)
+        x = solution.x
+        if x.shape != (N_JOINTS,) or not np.all(np.isfinite(x)):
+            return self._fallback("solver_error", "non-finite solution", jac, wrench,
+                                  solution.iterations, start)
+        violation = problem.violation(x)
+        if violation > self.config.violation_tolerance:
+            return self._fallback("solver_error", f"constraint violation {violation:.3g}", jac,
+                                  wrench, solution.iterations, start)
+        budget = self.config.time_budget
+        if budget is not None and time.perf_counter() - start > budget:
+            return self._fallback("overrun", f"solve exceeded {budget * 1e6:.0f} us", jac, wrench,
+                                  solution.iterations, start)
+        torques = np.clip(x, -self.limits, self.limits)  # solver tolerance at the bounds
+        return self._result(torques, jac, wrench, "optimal", solution.iterations, start, violation)
+
+    def _fallback(self, reason, detail, jac, wrench, iterations, start) -> Allocation:
+        torques, _ = saturate(min_norm_torques(jac, wrench), self.limits)
+        return self._result(torques, jac, wrench, f"fallback_{reason}", iterations, start,
+                            detail=detail)
+
+    def _result(self, torques, jac, wrench, status, iterations, start, violation=0.0,
+                detail="") -> Allocation:
+        residual = float(np.linalg.norm(jac.T @ torques - wrench))
+        return Allocation(torques, self.mode, self.solver, status, iterations,
+                          time.perf_counter() - start, residual, violation, detail)

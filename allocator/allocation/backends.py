@@ -1,0 +1,189 @@
+"""QP backends, chosen by name: ``daqp`` (default), ``osqp``, or any solver that
+qpsolvers has installed (``quadprog``, ``clarabel``, ...).
+
+A backend's ``solve`` never raises on a numerical failure: it returns a
+:class:`QpSolution` whose ``status`` is "optimal", "infeasible" or "error".
+
+* ``daqp``: dense active-set, exact, ~12 us for this problem (notes/qp-solvers.md).
+* ``osqp``: one persistent workspace (setup once with a fixed sparsity pattern,
+  then ``update`` + warm-started ``solve``), tolerance tightened to 1e-9 since the
+  default leaves several N m of error; no polishing (it prints from C).
+* others: ``qpsolvers.solve_problem`` per call (conversion and setup each time:
+  good for comparisons and tests, not for a 1 kHz loop).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import UnknownSolverError
+from .problem import QpProblem
+
+
+@dataclass(frozen=True)
+class QpSolution:
+    """Outcome of one solve: ``x`` is None unless status is "optimal"."""
+
+    x: np.ndarray | None
+    status: str
+    iterations: int
+    solve_time: float  # [s], the backend call alone
+    detail: str = ""
+
+
+class DaqpBackend:
+    """daqp's native dense interface; torque bounds are passed as simple bounds."""
+
+    name = "daqp"
+
+    def __init__(self, **settings):
+        import daqp
+
+        self._solve = daqp.solve
+        self.settings = settings
+
+    def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
+        n_ineq, n_eq = len(problem.h), len(problem.b)
+        rows = np.ascontiguousarray(np.vstack([problem.G, problem.A]))
+        upper = np.concatenate([problem.ub, problem.h, problem.b])
+        lower = np.concatenate([problem.lb, np.full(n_ineq, -1e30), problem.b])
+        sense = np.zeros(len(upper), dtype=np.int32)
+        sense[len(upper) - n_eq:] = 5  # equality rows
+        start = time.perf_counter()
+        x, _, exitflag, info = self._solve(np.ascontiguousarray(problem.P), problem.q, rows,
+                                           upper, lower, sense, **self.settings)
+        elapsed = time.perf_counter() - start
+        iterations = int(info.get("iterations", -1))
+        if exitflag == 1:
+            return QpSolution(np.asarray(x, dtype=float), "optimal", iterations, elapsed)
+        status = "infeasible" if exitflag == -1 else "error"
+        return QpSolution(None, status, iterations, elapsed, f"daqp exitflag {exitflag}")
+
+
+class OsqpBackend:
+    """OSQP with one persistent workspace, warm-started every call.
+
+    The sparsity pattern (full upper triangle of P; bounds, pyramid and equality
+    rows of A) is fixed at the first call; later calls only update values. A
+    problem of another shape (e.g. a changed option) re-runs the setup.
+    """
+
+    name = "osqp"
+    DEFAULTS = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=False, verbose=False,
+                    warm_starting=True)
+
+    def __init__(self, **settings):
+        import osqp
+        import scipy.sparse as sparse
+
+        self._osqp, self._sparse = osqp, sparse
+        self.settings = {**self.DEFAULTS, **settings}
+        self._solver = None
+        self._shape = None
+
+    def _stack(self, problem: QpProblem):
+        n = len(problem.q)
+        matrix = np.vstack([np.eye(n), problem.G, problem.A])
+        lower = np.concatenate([problem.lb, np.full(len(problem.h), -np.inf), problem.b])
+        upper = np.concatenate([problem.ub, problem.h, problem.b])
+        return matrix, lower, upper
+
+    def _setup(self, problem: QpProblem, matrix, lower, upper):
+        n = len(problem.q)
+        rows, cols = np.triu_indices(n)
+        # store every upper-triangle entry (explicit zeros too) so the pattern never changes
+        order = np.lexsort((rows, cols))
+        self._p_index = (rows[order], cols[order])
+        p_csc = self._sparse.csc_matrix((problem.P[self._p_index], (rows[order], cols[order])), shape=(n, n))
+        pattern = matrix != 0.0
+        if len(problem.b):
+            pattern[-len(problem.b):] = True  # C^T entries change with the steering angles
+        a_rows, a_cols = np.nonzero(pattern)
+        order = np.lexsort((a_rows, a_cols))
+        self._a_index = (a_rows[order], a_cols[order])
+        a_csc = self._sparse.csc_matrix((matrix[self._a_index], self._a_index), shape=matrix.shape)
+        self._solver = self._osqp.OSQP()
+        self._solver.setup(p_csc, problem.q, a_csc, lower, upper, **self.settings)
+        self._shape = (matrix.shape, len(problem.b))
+
+    def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
+        matrix, lower, upper = self._stack(problem)
+        start = time.perf_counter()
+        try:
+            if self._solver is None or self._shape != (matrix.shape, len(problem.b)):
+                self._setup(problem, matrix, lower, upper)
+            else:
+                self._solver.update(q=problem.q, l=lower, u=upper, Px=problem.P[self._p_index],
+                                    Ax=matrix[self._a_index])
+            if warm_start is not None:
+                self._solver.warm_start(x=warm_start)
+            result = self._solver.solve(raise_error=False)
+        except Exception as exc:  # the C library reports errors as exceptions
+            return QpSolution(None, "error", -1, time.perf_counter() - start, f"osqp: {exc}")
+        elapsed = time.perf_counter() - start
+        status = self._osqp.SolverStatus(result.info.status_val)
+        if status == self._osqp.SolverStatus.OSQP_SOLVED:
+            return QpSolution(np.array(result.x), "optimal", int(result.info.iter), elapsed)
+        infeasible = status in (self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+                                self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
+        return QpSolution(None, "infeasible" if infeasible else "error", int(result.info.iter),
+                          elapsed, f"osqp: {status.name}")
+
+
+class QpsolversBackend:
+    """Any qpsolvers backend by name, solved cold each call."""
+
+    def __init__(self, name: str, **settings):
+        import qpsolvers
+
+        self._qpsolvers = qpsolvers
+        self.name = name
+        self.settings = settings
+
+    def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
+        qp = self._qpsolvers.Problem(
+            problem.P, problem.q,
+            problem.G if len(problem.h) else None, problem.h if len(problem.h) else None,
+            problem.A if len(problem.b) else None, problem.b if len(problem.b) else None,
+            problem.lb, problem.ub)
+        start = time.perf_counter()
+        try:
+            solution = self._qpsolvers.solve_problem(qp, solver=self.name, initvals=warm_start,
+                                                     **self.settings)
+        except Exception as exc:  # backends raise their own errors
+            return QpSolution(None, "error", -1, time.perf_counter() - start, f"{self.name}: {exc}")
+        elapsed = time.perf_counter() - start
+        if solution.found and solution.x is not None and np.all(np.isfinite(solution.x)):
+            return QpSolution(np.asarray(solution.x, dtype=float), "optimal", -1, elapsed)
+        return QpSolution(None, "infeasible", -1, elapsed, f"{self.name}: no solution found")
+
+
+_NATIVE = {"daqp": DaqpBackend, "osqp": OsqpBackend}
+
+
+def available_backends() -> list[str]:
+    """Names accepted by :func:`make_backend` on this installation."""
+    import qpsolvers
+
+    return sorted(set(_NATIVE) | set(qpsolvers.available_solvers))
+
+
+def make_backend(name: str, **settings):
+    """A backend instance for ``name``.
+
+    Raises:
+        UnknownSolverError: the name is unknown or its package is not installed.
+    """
+    if name in _NATIVE:
+        return _NATIVE[name](**settings)
+    import qpsolvers
+
+    if name in qpsolvers.available_solvers:
+        return QpsolversBackend(name, **settings)
+    known = {attr[: -len("_solve_qp")] for attr in dir(qpsolvers) if attr.endswith("_solve_qp")}
+    hint = f" (qpsolvers supports it once installed: pip install {name})" if name in known else ""
+    raise UnknownSolverError(
+        f"solver: unknown QP backend {name!r}{hint}; available: {', '.join(available_backends())}")

@@ -1,0 +1,44 @@
+"""Pseudo-inverse allocation with the slip-driven null-space term (eq. 19, 24, 25).
+
+.. math::
+
+    \\tau = (C^T)^+ F + N K_1 S, \\qquad N = I - (C^T)^+ C^T
+
+``(C^T)^+ = C (C^T C)^{-1}`` is the minimum-norm right inverse of ``C^T`` (C has
+full column rank); N projects onto the 5-dimensional null space of ``C^T``, so the
+slip term changes internal forces only and ``C^T tau = F`` is kept.
+
+Sign of K_1: the estimator's slip ratio has the sign of the excess joint rate,
+which is the sign of the torque that spun the joint up. ``K_1 = -diag(k)`` with
+``k >= 0`` therefore lowers a slipping joint's torque magnitude.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def min_norm_torques(jac: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """``(C^T)^+ F``: the least-norm tau with ``C^T tau = F``; ``jac`` is C (8, 3)."""
+    return jac @ np.linalg.solve(jac.T @ jac, wrench)
+
+
+def null_space_term(jac: np.ndarray, slip: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """``N K_1 S`` with ``K_1 = -diag(gain)``: (8,) torques [N m] in the null space of C^T.
+
+    Args:
+        jac: C (8, 3).
+        slip: (8,) slip ratios [-].
+        gain: (8,) k >= 0 [N m per unit slip].
+    """
+    raw = -gain * slip
+    return raw - jac @ np.linalg.solve(jac.T @ jac, jac.T @ raw)
+
+
+def saturate(torques: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Scale ``torques`` uniformly so that ``|tau_j| <= limit_j``; keeps the direction
+    of the delivered wrench. Returns the torques and whether they were scaled."""
+    ratio = np.max(np.abs(torques) / limits)
+    if ratio <= 1.0:
+        return torques, False
+    return torques / ratio, True

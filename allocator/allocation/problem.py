@@ -1,0 +1,164 @@
+"""The allocation QP: decision ``tau`` (8,) [N m].
+
+.. math::
+
+    \\min_\\tau \\; & (C^T\\tau - F)^T W (C^T\\tau - F)
+        + \\sum_j w_j(s)\\, \\tau_j^2 + \\rho \\|\\tau - \\tau_{prev}\\|^2 \\\\
+    \\text{s.t.} \\; & n_k^T f_i \\le \\mu_i(s) N_i \\cos(\\pi / n_f)
+        \\quad k = 1..n_f, \\; i = 1..4 \\quad \\text{(friction pyramid)} \\\\
+    & |\\tau_j| \\le \\tau_{max,j} \\quad \\text{(motor limits)} \\\\
+    & C^T \\tau = F \\quad \\text{(instead of the tracking cost, if hard)}
+
+The contact force of caster i follows eq. (8) quasi-statically:
+``f_i = J_h^{-T} T_i = (tau_roll_i / r, tau_steer_i / b)`` (longitudinal, lateral in
+the caster frame). The pyramid is inscribed in the cone (faces at ``pi/n_f`` offsets),
+so it never allows more than ``mu N``. Slip raises the wheel's effort weight,
+``w_j = w_0 (1 + k_w sigma_i)``, and lowers its friction,
+``mu_i = mu / (1 + k_mu sigma_i)``, with ``sigma_i = hypot(s_roll_i, s_steer_i)``.
+
+``W = w_t diag(1, 1, 1 / L^2)`` compares the yaw moment with forces through L = h.
+The QP is returned as a value (:class:`QpProblem`) in the ``1/2 x'Px + q'x`` form.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
+from ..validation import as_nonnegative, as_positive
+from ..vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class QpProblem:
+    """``min 1/2 x'Px + q'x  s.t.  G x <= h,  A x = b,  lb <= x <= ub``.
+
+    ``G``/``h`` and ``A``/``b`` may have zero rows. Shapes: P (n, n), q (n,),
+    G (m, n), h (m,), A (k, n), b (k,), lb and ub (n,).
+    """
+
+    P: np.ndarray
+    q: np.ndarray
+    G: np.ndarray
+    h: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
+    def violation(self, x: np.ndarray) -> float:
+        """Worst constraint violation of ``x`` (>= 0)."""
+        worst = max(0.0, float(np.max(x - self.ub)), float(np.max(self.lb - x)))
+        if len(self.h):
+            worst = max(worst, float(np.max(self.G @ x - self.h)))
+        if len(self.b):
+            worst = max(worst, float(np.max(np.abs(self.A @ x - self.b))))
+        return worst
+
+    def objective(self, x: np.ndarray) -> float:
+        return float(0.5 * x @ self.P @ x + self.q @ x)
+
+
+@dataclass(frozen=True)
+class QpWeights:
+    """Weights and constraint options of the allocation QP.
+
+    Attributes:
+        tracking: w_t [1/N^2]; None makes ``C^T tau = F`` a hard equality.
+        effort: w_0, base weight of each ``tau_j^2`` [1/(N m)^2].
+        slip: k_w, growth of a wheel's effort weight per unit slip [-].
+        smoothing: rho, weight of ``||tau - tau_prev||^2`` [1/(N m)^2].
+        friction_faces: faces n_f of each friction pyramid (0 disables the cones).
+        mu_slip: k_mu, friction reduction per unit slip [-].
+        torque_limits: bound ``|tau_j| <= tau_max_j``.
+    """
+
+    tracking: float | None = 100.0
+    effort: float = 1.0
+    slip: float = 20.0
+    smoothing: float = 0.01
+    friction_faces: int = 8
+    mu_slip: float = 1.0
+    torque_limits: bool = True
+
+    def __post_init__(self):
+        if self.tracking is not None:
+            as_positive("tracking", self.tracking)
+        as_positive("effort", self.effort)
+        for name in ("slip", "smoothing", "mu_slip"):
+            as_nonnegative(name, getattr(self, name))
+        if self.friction_faces not in (0, 4, 8, 16):
+            raise InputError("friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}")
+
+
+class AllocationQp:
+    """Builds the allocation QP for one vehicle; the fixed parts are computed once.
+
+    Args:
+        vehicle: the vehicle description.
+        weights: cost weights and constraint options.
+        mu: nominal friction coefficient [-]; None -> ``vehicle.mu``.
+    """
+
+    def __init__(self, vehicle: Vehicle, weights: QpWeights, mu: float | None = None):
+        self.vehicle = vehicle
+        self.weights = weights
+        self.mu = vehicle.mu if mu is None else mu
+        length = vehicle.caster_distance
+        self._tracking = (None if weights.tracking is None
+                          else weights.tracking * np.array([1.0, 1.0, 1.0 / length**2]))
+        self.limits = vehicle.torque_max
+        faces = weights.friction_faces
+        if faces:
+            angle = 2.0 * np.pi * np.arange(faces) / faces + np.pi / faces
+            normals = np.stack([np.cos(angle), np.sin(angle)], axis=1)       # (n_f, 2)
+            G = np.zeros((N_CASTERS * faces, N_JOINTS))
+            for i in range(N_CASTERS):
+                G[i * faces:(i + 1) * faces, 2 * i] = normals[:, 0] / vehicle.wheel_radius
+                G[i * faces:(i + 1) * faces, 2 * i + 1] = normals[:, 1] / vehicle.caster_offset
+            self._cone_scale = np.cos(np.pi / faces)
+        else:
+            G = np.zeros((0, N_JOINTS))
+            self._cone_scale = 1.0
+        self.G = G
+        self._faces = faces
+        self._no_rows = np.zeros(0)
+
+    def wheel_slip(self, slip: np.ndarray) -> np.ndarray:
+        """(4,) slip magnitude sigma_i of each wheel from the 8 joint slip ratios."""
+        return np.hypot(slip[ROLL], slip[STEER])
+
+    def build(self, jac: np.ndarray, wrench: np.ndarray, slip: np.ndarray,
+              normal_load: np.ndarray, torque_prev: np.ndarray) -> QpProblem:
+        """The QP for one period.
+
+        Args:
+            jac: C (8, 3) at the current steering angles.
+            wrench: F (3,) desired body wrench [N, N, N m].
+            slip: (8,) joint slip ratios [-].
+            normal_load: (4,) wheel normal loads N_i [N].
+            torque_prev: (8,) previous torques [N m] for the smoothing term.
+        """
+        w = self.weights
+        sigma = self.wheel_slip(slip)
+        effort = w.effort * (1.0 + w.slip * sigma)[CASTER_OF_JOINT] + w.smoothing
+        if self._tracking is None:
+            P = np.diag(2.0 * effort)
+            q = -2.0 * w.smoothing * torque_prev
+            A, b = jac.T.copy(), wrench.copy()
+        else:
+            weighted = jac * self._tracking                 # C W, (8, 3)
+            P = 2.0 * (weighted @ jac.T)
+            P[np.diag_indices(N_JOINTS)] += 2.0 * effort
+            q = -2.0 * (weighted @ wrench + w.smoothing * torque_prev)
+            A, b = np.zeros((0, N_JOINTS)), self._no_rows
+        if self._faces:
+            mu = self.mu / (1.0 + w.mu_slip * sigma)
+            h = np.repeat(mu * normal_load * self._cone_scale, self._faces)
+        else:
+            h = self._no_rows
+        bound = self.limits if w.torque_limits else np.full(N_JOINTS, np.inf)
+        return QpProblem(P, q, self.G, h, A, b, -bound, bound)

@@ -1,0 +1,134 @@
+"""Computed-torque PD law in the task space (paper eq. 21-22).
+
+.. math::
+
+    u &= \\ddot X_d + K_D (\\dot X_d - \\dot{\\hat X}) + K_P (X_d - \\hat X) \\\\
+    F &= A \\dot\\nu_{cmd} + B + C^T M_f
+
+``X = (x, y, psi)`` is the pose in the world frame W, so u is a world-frame
+acceleration. Eq. (12) is written in the body twist ``nu = R(psi)^T Xdot``, so the
+law converts exactly: ``nudot_cmd = R^T u_xy + wz (vy, -vx)`` for the linear part
+(the derivative of R^T), ``alpha = u_psi`` for the yaw. The desired body wrench F
+[N, N, N m] is what the allocator distributes over the 8 motors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .dynamics import ReducedDynamics
+from .validation import as_vector
+from .vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Diagonal PD gains of eq. (21), per task axis (x, y, psi).
+
+    Attributes:
+        kp: (3,) [1/s^2]
+        kd: (3,) [1/s]
+    """
+
+    kp: tuple = (4.0, 4.0, 4.0)
+    kd: tuple = (4.0, 4.0, 4.0)
+
+    def __post_init__(self):
+        for name in ("kp", "kd"):
+            gains = as_vector(name, getattr(self, name), 3)
+            if np.any(gains < 0.0):
+                raise ValueError(f"{name}: gains must be >= 0. Got: {gains.tolist()}")
+            object.__setattr__(self, name, tuple(gains))
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A desired state of the trajectory at one instant, world frame W.
+
+    Attributes:
+        pose: (3,) X_d = (x, y, psi) [m, m, rad]
+        velocity: (3,) Xdot_d [m/s, m/s, rad/s]
+        acceleration: (3,) Xddot_d [m/s^2, m/s^2, rad/s^2]
+    """
+
+    pose: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """Output of one control-law evaluation.
+
+    Attributes:
+        wrench: (3,) desired body wrench F [N, N, N m] (eq. 22, body frame).
+        acceleration_body: (3,) commanded body acceleration nudot_cmd.
+        pose_error: (3,) X_d - X_hat in W, heading wrapped to (-pi, pi].
+    """
+
+    wrench: np.ndarray
+    acceleration_body: np.ndarray
+    pose_error: np.ndarray
+
+
+def wrap_angle(angle):
+    """Wrap an angle [rad] to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+
+
+class ComputedTorqueLaw:
+    """Feedback linearization with a PD outer loop (eq. 21, 22).
+
+    Args:
+        vehicle: the vehicle description.
+        gains: K_P, K_D.
+        friction_compensation: include ``C^T M_f`` (drive-train friction at the
+            measured joint rates) in F.
+        dynamics: a :class:`ReducedDynamics` to share; built from ``vehicle`` if None.
+    """
+
+    def __init__(self, vehicle: Vehicle, gains: Gains | None = None,
+                 friction_compensation: bool = True, dynamics: ReducedDynamics | None = None):
+        self.vehicle = vehicle
+        self.gains = gains or Gains()
+        self._kp = np.array(self.gains.kp)
+        self._kd = np.array(self.gains.kd)
+        self.friction_compensation = friction_compensation
+        self.dynamics = dynamics or ReducedDynamics(vehicle)
+
+    def compute(self, reference: Reference, pose, twist_body, steer, joint_rate=None) -> ControlOutput:
+        """Desired body wrench from the estimated state.
+
+        Args:
+            reference: desired pose, velocity, acceleration in W.
+            pose: (3,) estimated pose X_hat in W.
+            twist_body: (3,) estimated body twist nu_hat.
+            steer: (4,) steering angles [rad].
+            joint_rate: (8,) measured joint rates [rad/s] for the friction term
+                (required if friction compensation is on).
+        """
+        pose = as_vector("pose", pose, 3)
+        twist_body = as_vector("twist_body", twist_body, 3)
+        steer = as_vector("steer", steer, 4)
+        if self.friction_compensation:
+            joint_rate = as_vector("joint_rate", joint_rate, 8)
+        return self._compute(reference, pose, twist_body, steer, joint_rate)
+
+    def _compute(self, reference: Reference, pose, twist_body, steer, joint_rate) -> ControlOutput:
+        cos, sin = np.cos(pose[2]), np.sin(pose[2])
+        vx, vy, wz = twist_body
+        velocity_world = np.array([cos * vx - sin * vy, sin * vx + cos * vy, wz])
+        pose_error = reference.pose - pose
+        pose_error[2] = wrap_angle(pose_error[2])
+        u = reference.acceleration + self._kd * (reference.velocity - velocity_world) + self._kp * pose_error
+        accel_body = np.array([cos * u[0] + sin * u[1] + wz * vy,
+                               -sin * u[0] + cos * u[1] - wz * vx,
+                               u[2]])
+        inertia, bias = self.dynamics.compute(steer, twist_body)
+        wrench = inertia @ accel_body + bias
+        if self.friction_compensation:
+            jac = self.vehicle.kinematics.jacobian(steer)
+            wrench = wrench + jac.T @ self.vehicle.friction_torque(joint_rate)
+        return ControlOutput(wrench, accel_body, pose_error)
