@@ -1,4 +1,55 @@
 """The test bench: a DART multibody plant that emulates the motor drivers.
 
 The allocator never imports this package; it may import the allocator.
+:class:`DartPlant` is imported lazily (it needs dartpy); everything else is numpy.
 """
+
+from .encoder import Encoder
+from .errors import PlantError
+from .motor_driver import DriverFlags, MotorDriver, MotorDriverConfig
+from .plant import EncoderFrame, Plant, PlantConfig, PlantTruth
+from .terrain import (
+    CirclePatch,
+    FrictionEvent,
+    FrictionModel,
+    MinFriction,
+    PatchFriction,
+    RandomWheelFriction,
+    RectanglePatch,
+    ScriptedFriction,
+    UniformFriction,
+    terrain_from_dict,
+)
+
+__all__ = [
+    "CirclePatch",
+    "DartPlant",
+    "DriverFlags",
+    "Encoder",
+    "EncoderFrame",
+    "FrictionEvent",
+    "FrictionModel",
+    "MinFriction",
+    "MotorDriver",
+    "MotorDriverConfig",
+    "PatchFriction",
+    "Plant",
+    "PlantConfig",
+    "PlantError",
+    "PlantTruth",
+    "RandomWheelFriction",
+    "RectanglePatch",
+    "ScriptedFriction",
+    "UniformFriction",
+    "terrain_from_dict",
+]
+
+
+def __getattr__(name: str):
+    if name == "DartPlant":
+        try:
+            from .dart_plant import DartPlant
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ImportError(f"sim.DartPlant needs dartpy ({exc}): pip install dartpy") from exc
+        return DartPlant
+    raise AttributeError(f"module 'sim' has no attribute {name!r}")

@@ -1,0 +1,75 @@
+"""Joint encoders: quantized angles and rates from count differences.
+
+Each joint angle q [rad] is read as the nearest integer count ``n = rint((q + e) / dq)``,
+``dq = 2 pi / counts_per_rev`` [rad], with optional Gaussian noise
+``e ~ N(0, noise_std^2)`` [rad]. The reported angle is ``n dq`` and the rate is
+the count difference over the sampling period,
+``(n_k - n_{k-1}) dq / period`` [rad/s]: every rate is a multiple of
+``dq / period``. Without noise a still joint reads exactly 0; with noise the
+rate's standard deviation is about ``sqrt(2 noise_std^2 + dq^2 / 6) / period``.
+
+Steering encoders are absolute (the caster angle phi is needed by the
+kinematics); rolling encoders are incremental and read 0 at :meth:`Encoder.reset`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from allocator.kinematics import N_JOINTS, STEER
+
+from .checks import as_integer, as_number
+
+
+class Encoder:
+    """The eight joint encoders, sampled once per control period.
+
+    Args:
+        counts_per_rev: counts per joint revolution, >= 1.
+        period: sampling period [s], > 0 (the plant's control period).
+        noise_std: angle noise before quantization [rad], >= 0.
+    """
+
+    def __init__(self, counts_per_rev: int, period: float, noise_std: float = 0.0):
+        self.counts_per_rev = as_integer("counts_per_rev", counts_per_rev, low=1)
+        self.period = as_number("period", period, low=0.0, strict_low=True)
+        self.noise_std = as_number("noise_std", noise_std, low=0.0)
+        self.resolution = 2.0 * math.pi / self.counts_per_rev  # dq [rad / count]
+        self.rate_resolution = self.resolution / self.period   # [rad/s per count]
+        self._absolute = np.zeros(N_JOINTS, dtype=bool)
+        self._absolute[STEER] = True
+        self.reset(np.zeros(N_JOINTS))
+
+    def _counts(self, positions: np.ndarray) -> np.ndarray:
+        if self.noise_std > 0.0:
+            positions = positions + self._rng.normal(0.0, self.noise_std, N_JOINTS)
+        return np.rint(positions / self.resolution)
+
+    def reset(self, positions: np.ndarray, seed: int = 0) -> None:
+        """Take the current true angles (8,) [rad] as the start: rolling counts
+        read 0, rates read 0; restart the noise from ``seed``."""
+        self._rng = np.random.default_rng(as_integer("seed", seed, low=0))
+        counts = self._counts(positions)
+        self._offset = np.where(self._absolute, 0.0, counts)
+        self._last = counts - self._offset
+
+    def sample(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Read the encoders once (call once per period).
+
+        Args:
+            positions: (8,) true joint angles [rad] (unchecked: hot path).
+
+        Returns:
+            (8,) measured angles [rad] and (8,) rates [rad/s].
+        """
+        counts = self._counts(positions) - self._offset
+        rates = (counts - self._last) * self.rate_resolution
+        self._last = counts
+        return counts * self.resolution, rates
+
+    @property
+    def counts(self) -> np.ndarray:
+        """(8,) last counts (rolling relative to reset, steering absolute), as floats."""
+        return self._last.copy()

@@ -1,0 +1,226 @@
+"""Motor-driver emulation: what happens between a torque command and a joint.
+
+The chain, applied to each of the 8 joints (joint order ``[roll_1, steer_1, ...,
+roll_4, steer_4]``, torques in N m, rates in rad/s), in order:
+
+1. **watchdog**: if no command arrived for longer than ``watchdog_timeout`` [s],
+   the torque reference is zero (until the next command);
+2. **saturation**: the command is clipped to the vehicle's ``torque_max``;
+3. **current loop**: the delivered motor torque follows the reference with a
+   first-order lag of time constant ``current_time_constant`` [s]
+   (exact discretization ``tau += (1 - exp(-dt / T)) (ref - tau)``);
+4. **back-EMF**: the torque the motor can deliver in the direction of motion
+   falls linearly with speed, from ``torque_max`` at rest to 0 at the no-load
+   speed w0 (``roll_no_load_speed`` / ``steer_no_load_speed`` [rad/s]); against
+   the motion (braking) the full ``torque_max`` is available:
+
+   .. math::
+
+       -\\tau_{max} \\operatorname{sat}_{[0,1]}(1 + \\dot q / w_0) \\le \\tau
+       \\le \\tau_{max} \\operatorname{sat}_{[0,1]}(1 - \\dot q / w_0)
+
+   so a wheel with no load (slipping on ice) cannot spin faster than w0. The
+   lag state is clamped too (the current cannot exceed what the voltage allows);
+5. **drive-train friction**: the joint receives ``tau - M_f(qdot)`` with
+   ``M_f`` = :meth:`allocator.vehicle.Vehicle.friction_torque`, the same model
+   the controller compensates (``friction = false`` turns it off).
+
+The encoder side (quantization, noise) is :mod:`sim.encoder`; its parameters
+live in the same ``[motor_driver]`` table because the driver board reads the
+encoders. Pure numpy: usable and testable without DART.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from allocator.config import Table
+from allocator.kinematics import N_JOINTS, ROLL, STEER
+from allocator.vehicle import Vehicle
+
+from .checks import as_flag, as_integer, as_number, as_table, build_from_table, fast_vector
+
+
+_ALL_TRUE = np.ones(N_JOINTS, dtype=bool)
+_ALL_FALSE = np.zeros(N_JOINTS, dtype=bool)
+_ALL_TRUE.flags.writeable = _ALL_FALSE.flags.writeable = False
+
+
+@dataclass(frozen=True)
+class MotorDriverConfig:
+    """Parameters of the motor drivers and encoders (TOML table ``[motor_driver]``).
+
+    Attributes:
+        current_time_constant: current-loop lag T [s], >= 0 (0: no lag).
+        roll_no_load_speed: rolling motors' no-load speed w0 [rad/s], > 0
+            (``inf``: no back-EMF limit).
+        steer_no_load_speed: steering motors' no-load speed w0 [rad/s], > 0.
+        friction: apply the vehicle's drive-train friction to the joints.
+        watchdog_timeout: command silence [s] after which torque is zeroed, > 0
+            (``inf``: never).
+        counts_per_rev: encoder counts per joint revolution, >= 1 (None: the
+            vehicle's ``counts_per_rev``).
+        encoder_noise_std: standard deviation of the Gaussian noise added to each
+            joint angle before quantization [rad], >= 0.
+    """
+
+    current_time_constant: float = 1e-3
+    roll_no_load_speed: float = 50.0
+    steer_no_load_speed: float = 50.0
+    friction: bool = True
+    watchdog_timeout: float = 0.05
+    counts_per_rev: int | None = None
+    encoder_noise_std: float = 0.0
+
+    def __post_init__(self) -> None:
+        checked = {
+            "current_time_constant": as_number("current_time_constant",
+                                               self.current_time_constant, low=0.0),
+            "roll_no_load_speed": as_number("roll_no_load_speed", self.roll_no_load_speed,
+                                            low=0.0, strict_low=True, allow_inf=True),
+            "steer_no_load_speed": as_number("steer_no_load_speed", self.steer_no_load_speed,
+                                             low=0.0, strict_low=True, allow_inf=True),
+            "friction": as_flag("friction", self.friction),
+            "watchdog_timeout": as_number("watchdog_timeout", self.watchdog_timeout, low=0.0,
+                                          strict_low=True, allow_inf=True),
+            "counts_per_rev": (None if self.counts_per_rev is None
+                               else as_integer("counts_per_rev", self.counts_per_rev, low=1)),
+            "encoder_noise_std": as_number("encoder_noise_std", self.encoder_noise_std, low=0.0),
+        }
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def from_dict(cls, data: Mapping | Table, prefix: str = "motor_driver.") -> "MotorDriverConfig":
+        """Build from a parsed ``[motor_driver]`` table (missing keys take the defaults).
+
+        Raises:
+            ConfigError: unknown key or bad value, naming the dotted key.
+        """
+        return build_from_table(as_table(data, prefix), cls)
+
+    def as_dict(self) -> dict:
+        """The parameters as a plain dict (the TOML table's keys)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class DriverFlags:
+    """Per-joint driver status over one control period, each (8,) bool in joint order.
+
+    Attributes:
+        saturated: the command exceeded ``torque_max`` and was clipped.
+        back_emf_limited: the speed-dependent limit cut the delivered torque.
+        watchdog_tripped: torque was zeroed because commands stopped arriving.
+    """
+
+    saturated: np.ndarray
+    back_emf_limited: np.ndarray
+    watchdog_tripped: np.ndarray
+
+    @property
+    def any(self) -> bool:
+        """True if any flag of any joint is set."""
+        return bool(self.saturated.any() or self.back_emf_limited.any()
+                    or self.watchdog_tripped.any())
+
+
+class MotorDriver:
+    """The eight motor drivers of a vehicle (torque chain of this module's docstring).
+
+    Usage: :meth:`reset`, then per control period :meth:`command` (when a command
+    arrives) and, per physics step, :meth:`step` to get the joint torques;
+    :meth:`take_flags` once per control period.
+
+    Args:
+        vehicle: gives ``torque_max`` and ``friction_torque``.
+        config: driver parameters.
+    """
+
+    def __init__(self, vehicle: Vehicle, config: MotorDriverConfig | None = None):
+        self.config = config or MotorDriverConfig()
+        self.torque_max = vehicle.torque_max  # (8,) [N m]
+        no_load = np.empty(N_JOINTS)
+        no_load[ROLL] = self.config.roll_no_load_speed
+        no_load[STEER] = self.config.steer_no_load_speed
+        self.no_load_speed = no_load  # (8,) [rad/s]
+        self._slope = self.torque_max / no_load  # (8,) [N m s/rad], 0 where w0 = inf
+        self._neg_torque_max = -self.torque_max
+        self._zero = np.zeros(N_JOINTS)
+        self._friction = vehicle.friction_torque if self.config.friction else None
+        self._dt = math.nan
+        self._alpha = 1.0
+        self.reset()
+
+    def reset(self, stamp: float = 0.0) -> None:
+        """Zero the delivered torques and the command; arm the watchdog at ``stamp`` [s]."""
+        self._command = np.zeros(N_JOINTS)   # saturated reference [N m]
+        self._torque = np.zeros(N_JOINTS)    # delivered motor torque [N m]
+        self._last_command_stamp = float(stamp)
+        self._saturated = _ALL_FALSE
+        self._limited = np.zeros(N_JOINTS, dtype=bool)
+        self._tripped = False
+
+    def command(self, torque, stamp: float) -> None:
+        """Receive a torque command.
+
+        Args:
+            torque: (8,) commanded motor torques [N m], finite.
+            stamp: arrival time [s] (resets the watchdog).
+
+        Raises:
+            InputError: wrong shape or non-finite entries.
+        """
+        torque = fast_vector("torque", torque, N_JOINTS)
+        self._command = np.minimum(np.maximum(torque, self._neg_torque_max), self.torque_max)
+        self._saturated = self._command != torque
+        self._last_command_stamp = float(stamp)
+
+    def step(self, joint_rate: np.ndarray, stamp: float, dt: float) -> np.ndarray:
+        """Advance the drivers by one physics step and return the joint torques.
+
+        Args:
+            joint_rate: (8,) true joint rates [rad/s] at the start of the step
+                (unchecked: hot path).
+            stamp: time at the start of the step [s].
+            dt: step length [s], > 0.
+
+        Returns:
+            (8,) torque applied to each joint [N m]: motor torque minus friction.
+        """
+        if dt != self._dt:
+            tc = self.config.current_time_constant
+            self._dt, self._alpha = dt, 1.0 if tc == 0.0 else -math.expm1(-dt / tc)
+        tripped = stamp - self._last_command_stamp > self.config.watchdog_timeout
+        self._tripped |= tripped
+        reference = self._zero if tripped else self._command
+        torque = self._torque + self._alpha * (reference - self._torque)  # within +-tau_max
+        drop = self._slope * joint_rate  # tau_max qdot / w0 [N m]
+        # the envelope of the module docstring; its +-tau_max caps are implied by |torque|
+        limited = np.minimum(torque, np.maximum(self.torque_max - drop, 0.0))
+        limited = np.maximum(limited, np.minimum(self._neg_torque_max - drop, 0.0))
+        self._limited |= limited != torque
+        self._torque = limited
+        if self._friction is None:
+            return limited
+        return limited - self._friction(joint_rate)
+
+    @property
+    def motor_torque(self) -> np.ndarray:
+        """(8,) torque the motors deliver now, before friction [N m] (a copy)."""
+        return self._torque.copy()
+
+    def take_flags(self) -> DriverFlags:
+        """The flags since the last call, then clear them (call once per control period).
+
+        The returned arrays are not written to afterwards (they may be shared).
+        """
+        flags = DriverFlags(self._saturated, self._limited,
+                            _ALL_TRUE if self._tripped else _ALL_FALSE)
+        self._limited = np.zeros(N_JOINTS, dtype=bool)
+        self._tripped = False
+        return flags
