@@ -57,6 +57,11 @@ class DartPlant(Plant):
         driver_config = self.driver.config
         self.encoder = Encoder(driver_config.counts_per_rev or vehicle.counts_per_rev,
                                self.config.control_period, driver_config.encoder_noise_std)
+        self._substeps = self.config.substeps
+        self._caster_axes = [  # wheel axle below each steering axis, in L [m]
+            (vehicle.caster_distance * math.cos(beta), vehicle.caster_distance * math.sin(beta),
+             -vehicle.steer_axis_drop) for beta in vehicle.caster_angles]
+        self._no_xy = np.full((N_CASTERS, 2), np.nan)  # for models that ignore positions
         self._world: dart.simulation.World | None = None
         self._frame: EncoderFrame | None = None
 
@@ -102,9 +107,9 @@ class DartPlant(Plant):
         # joint order of the project -> DART dof index
         self._dofs = np.array([skel.getJoint(name).getIndexInSkeleton(0) for name in JOINT_NAMES])
         self._steer_dofs = self._dofs[STEER]
+        self._steer_dof_list = self._steer_dofs.tolist()
         self._chassis = skel.getBodyNode("chassis")
         self._wheels = [skel.getBodyNode(f"wheel_{i}") for i in range(1, N_CASTERS + 1)]
-        self._steer_links = [skel.getBodyNode(f"steer_link_{i}") for i in range(1, N_CASTERS + 1)]
         self._wheel_friction = [_collision_dynamics(wheel) for wheel in self._wheels]
         self._world, self._skel = world, skel
         self._forces = np.zeros(skel.getNumDofs())
@@ -118,20 +123,39 @@ class DartPlant(Plant):
         skel.setPositions(positions)
 
     # -- stepping -------------------------------------------------------------------------
-    def _wheel_centers_xy(self, positions: np.ndarray) -> np.ndarray:
-        """(4, 2) wheel centres' (x, y) in W [m]: the contact points of spheres on z = 0."""
-        phi = positions[self._steer_dofs]
-        offsets = self._caster_axes.copy()  # (4, 3) steering axes in the body frame [m]
-        offsets[:, 0] -= self.vehicle.caster_offset * np.cos(phi)
-        offsets[:, 1] -= self.vehicle.caster_offset * np.sin(phi)
-        transform = self._chassis.getWorldTransform()
-        return transform.translation()[:2] + offsets @ transform.rotation()[:2].T
+    def _casters_in_world(self, positions: np.ndarray) -> tuple[list, list, list]:
+        """Chassis rotation and, per caster, the wheel centre and heading, in W.
+
+        Pure Python on the generalized coordinates (cheaper than DART's transforms
+        per step): the FreeJoint's positions are (rotation vector, translation) of
+        the body frame L in W.
+
+        Returns:
+            rotation: 3 x 3 nested lists, L to W;
+            centers: 4 (x, y) wheel centres [m], i.e. the contact points of spheres
+                on z = 0;
+            headings: 4 unit (x, y) caster headings, R (cos phi, sin phi, 0) on the ground.
+        """
+        q = positions.tolist()
+        rotation = _rotation_from_vector(q[0], q[1], q[2])
+        (r00, r01, r02), (r10, r11, r12), _ = rotation
+        b = self.vehicle.caster_offset
+        centers, headings = [], []
+        for (ax, ay, az), dof in zip(self._caster_axes, self._steer_dof_list):
+            cos, sin = math.cos(q[dof]), math.sin(q[dof])
+            ox, oy = ax - b * cos, ay - b * sin  # wheel centre in L [m]
+            centers.append((q[3] + r00 * ox + r01 * oy + r02 * az,
+                            q[4] + r10 * ox + r11 * oy + r12 * az))
+            hx, hy = r00 * cos + r01 * sin, r10 * cos + r11 * sin
+            norm = math.hypot(hx, hy)
+            headings.append((hx / norm, hy / norm))
+        return rotation, centers, headings
 
     def _physics_step(self, with_drivers: bool) -> None:
         skel = self._skel
         time = self._step_index * self.config.physics_dt
-        xy = (self._wheel_centers_xy(skel.getPositions()) if self.terrain.uses_position
-              else self._no_xy)
+        xy = (np.array(self._casters_in_world(skel.getPositions())[1])
+              if self.terrain.uses_position else self._no_xy)
         mu = self.terrain.evaluate(time, xy).tolist()
         if mu != self._terrain_mu:  # setting the same friction again is wasted time
             self._terrain_mu = mu
@@ -166,12 +190,6 @@ class DartPlant(Plant):
         """
         seed = as_integer("seed", seed, low=0)
         self.close()
-        vehicle = self.vehicle
-        self._caster_axes = np.column_stack([
-            vehicle.caster_distance * np.cos(vehicle.caster_angles),
-            vehicle.caster_distance * np.sin(vehicle.caster_angles),
-            np.full(N_CASTERS, -vehicle.steer_axis_drop)])
-        self._no_xy = np.full((N_CASTERS, 2), np.nan)  # for models that ignore positions
         self._terrain_mu: list[float] = []
         self._build_world()
         self.terrain.reset(seed)
@@ -179,9 +197,8 @@ class DartPlant(Plant):
         for _ in range(self.config.settle_steps):
             self._physics_step(with_drivers=False)
         self.driver.reset(stamp=0.0)
-        self.encoder.reset(self._skel.getPositions()[self._dofs], seed=seed)
+        angles = self.encoder.reset(self._skel.getPositions()[self._dofs], seed=seed)
         self._seq = 0
-        angles = self.encoder.counts * self.encoder.resolution
         self._frame = EncoderFrame(0, 0.0, angles, np.zeros(N_JOINTS), self.driver.take_flags())
         return self._frame
 
@@ -199,7 +216,7 @@ class DartPlant(Plant):
         self._require_world()
         if torque_cmd is not None:
             self.driver.command(torque_cmd, self.time)
-        for _ in range(self.config.substeps):
+        for _ in range(self._substeps):
             self._physics_step(with_drivers=True)
         return self._sample_encoders()
 
@@ -209,37 +226,37 @@ class DartPlant(Plant):
         return self._frame
 
     def truth(self) -> PlantTruth:
-        """Pose, body twist, per-wheel contact slip velocity and mu now (evaluation only)."""
+        """Pose, body twist, per-wheel contact slip velocity, mu and contact points now
+        (evaluation only)."""
         self._require_world()
         world = dart.dynamics.Frame.World()
-        transform = self._chassis.getWorldTransform()
-        rotation, translation = transform.rotation(), transform.translation()  # body to W
-        psi = math.atan2(rotation[1, 0], rotation[0, 0])
-        velocity = self._chassis.getSpatialVelocity(world, world)  # [w; v] of L's origin, in W
-        cos, sin = math.cos(psi), math.sin(psi)
-        vx, vy = velocity[3], velocity[4]
-        twist = np.array([cos * vx + sin * vy, -sin * vx + cos * vy, velocity[2]])
-
         positions, rates = self._skel.getPositions(), self._skel.getVelocities()
-        phi = positions[self._steer_dofs]
-        # caster heading = steer link's x axis = R (cos phi, sin phi, 0), projected on the ground
-        heading = rotation[:2, :2] @ np.array([np.cos(phi), np.sin(phi)])  # (2, 4)
-        heading /= np.hypot(heading[0], heading[1])
+        rotation, centers, headings = self._casters_in_world(positions)
+        psi = math.atan2(rotation[1][0], rotation[0][0])
+        # [w; v] of L's origin in W
+        _, _, wz, vx, vy, _ = self._chassis.getSpatialVelocity(world, world).tolist()
+        cos, sin = math.cos(psi), math.sin(psi)
+        twist = [cos * vx + sin * vy, -sin * vx + cos * vy, wz]
         r = self.vehicle.wheel_radius
-        slip = np.empty((N_CASTERS, 2))
-        for i, wheel in enumerate(self._wheels):
-            wx, wy, _, vx, vy, _ = wheel.getSpatialVelocity(world, world)
-            # material point at the contact, centre - r e_z: v + w x (-r e_z)
-            cx, cy = vx - r * wy, vy + r * wx
-            hx, hy = heading[0, i], heading[1, i]
-            slip[i] = (hx * cx + hy * cy, -hy * cx + hx * cy)
-        return PlantTruth(self.time, np.array([translation[0], translation[1], psi]), twist,
-                          slip, np.array(self._mu), positions[self._dofs], rates[self._dofs])
+        slip = []
+        for wheel, (hx, hy) in zip(self._wheels, headings):
+            wx, wy, _, vx, vy, _ = wheel.getSpatialVelocity(world, world).tolist()
+            cx, cy = vx - r * wy, vy + r * wx  # material point at the contact: v + w x (-r e_z)
+            slip.append((hx * cx + hy * cy, -hy * cx + hx * cy))
+        return PlantTruth(self.time, np.array([positions[3], positions[4], psi]), np.array(twist),
+                          np.array(slip), np.array(self._mu), np.array(centers),
+                          positions[self._dofs], rates[self._dofs])
 
     @property
     def time(self) -> float:
         """Simulation time [s] (0 at the end of ``reset``)."""
         return self._step_index * self.config.physics_dt
+
+    @property
+    def skeleton(self) -> dart.dynamics.Skeleton:
+        """The vehicle's DART skeleton (for viewers and diagnostics; do not step it)."""
+        self._require_world()
+        return self._skel
 
     @property
     def wheel_mu(self) -> np.ndarray:
@@ -264,3 +281,16 @@ def _collision_dynamics(body: dart.dynamics.BodyNode) -> dart.dynamics.DynamicsA
         if node.hasCollisionAspect() and node.hasDynamicsAspect():
             return node.getDynamicsAspect()
     raise PlantError(f"body {body.getName()} has no collision shape with dynamics")
+
+
+def _rotation_from_vector(x: float, y: float, z: float) -> list[list[float]]:
+    """Rotation matrix (3 x 3 nested lists) of the rotation vector (x, y, z) [rad] (Rodrigues)."""
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-12:
+        return [[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]]  # first order
+    c, s = math.cos(angle), math.sin(angle)
+    x, y, z = x / angle, y / angle, z / angle
+    t = 1.0 - c
+    return [[c + x * x * t, x * y * t - z * s, x * z * t + y * s],
+            [y * x * t + z * s, c + y * y * t, y * z * t - x * s],
+            [z * x * t - y * s, z * y * t + x * s, c + z * z * t]]

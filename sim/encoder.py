@@ -47,13 +47,15 @@ class Encoder:
             positions = positions + self._rng.normal(0.0, self.noise_std, N_JOINTS)
         return np.rint(positions / self.resolution)
 
-    def reset(self, positions: np.ndarray, seed: int = 0) -> None:
+    def reset(self, positions: np.ndarray, seed: int = 0) -> np.ndarray:
         """Take the current true angles (8,) [rad] as the start: rolling counts
-        read 0, rates read 0; restart the noise from ``seed``."""
+        read 0, the next rates are relative to this reading; restart the noise
+        from ``seed``. Returns the (8,) measured angles [rad]."""
         self._rng = np.random.default_rng(as_integer("seed", seed, low=0))
         counts = self._counts(positions)
         self._offset = np.where(self._absolute, 0.0, counts)
         self._last = counts - self._offset
+        return self._last * self.resolution
 
     def sample(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Read the encoders once (call once per period).
@@ -68,8 +70,3 @@ class Encoder:
         rates = (counts - self._last) * self.rate_resolution
         self._last = counts
         return counts * self.resolution, rates
-
-    @property
-    def counts(self) -> np.ndarray:
-        """(8,) last counts (rolling relative to reset, steering absolute), as floats."""
-        return self._last.copy()

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -102,10 +102,6 @@ class MotorDriverConfig:
             ConfigError: unknown key or bad value, naming the dotted key.
         """
         return build_from_table(as_table(data, prefix), cls)
-
-    def as_dict(self) -> dict:
-        """The parameters as a plain dict (the TOML table's keys)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)

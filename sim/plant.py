@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -53,6 +53,7 @@ class PlantTruth:
             [m/s], (longitudinal, lateral) in the caster's heading frame; zero
             when the wheel rolls without slipping.
         mu: (4,) friction coefficient in effect at each wheel [-].
+        contact_points: (4, 2) contact points (x, y) of the wheels in W [m].
         joint_positions: (8,) true joint angles [rad] (DART's, not quantized).
         joint_rates: (8,) true joint rates [rad/s].
     """
@@ -62,6 +63,7 @@ class PlantTruth:
     twist: np.ndarray
     contact_slip: np.ndarray
     mu: np.ndarray
+    contact_points: np.ndarray
     joint_positions: np.ndarray
     joint_rates: np.ndarray
 
@@ -130,10 +132,6 @@ class PlantConfig:
             ConfigError: unknown key or bad value, naming the dotted key.
         """
         return build_from_table(as_table(data, prefix), cls)
-
-    def as_dict(self) -> dict:
-        """The parameters as a plain dict (the TOML table's keys)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 class Plant(ABC):

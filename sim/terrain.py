@@ -123,10 +123,9 @@ class RectanglePatch(NamedTuple):
             raise InputError("y_max", f"must exceed y_min = {y_lo}. Got: {y_max!r}")
         return cls(x_lo, x_hi, y_lo, y_hi, _as_mu("mu", mu))
 
-    def contains(self, xy: np.ndarray) -> np.ndarray:
-        """(n,) bool: which of the (n, 2) points [m] lie in the rectangle."""
-        x, y = xy[:, 0], xy[:, 1]
-        return (x >= self.x_min) & (x <= self.x_max) & (y >= self.y_min) & (y <= self.y_max)
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point (x, y) [m] lies in the rectangle."""
+        return self.x_min <= x <= self.x_max and self.y_min <= y <= self.y_max
 
 
 class CirclePatch(NamedTuple):
@@ -142,9 +141,9 @@ class CirclePatch(NamedTuple):
         return cls(as_numbers("center", center, 2),
                    as_number("radius", radius, low=0.0, strict_low=True), _as_mu("mu", mu))
 
-    def contains(self, xy: np.ndarray) -> np.ndarray:
-        """(n,) bool: which of the (n, 2) points [m] lie in the disc."""
-        dx, dy = xy[:, 0] - self.center[0], xy[:, 1] - self.center[1]
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point (x, y) [m] lies in the disc."""
+        dx, dy = x - self.center[0], y - self.center[1]
         return dx * dx + dy * dy <= self.radius * self.radius
 
 
@@ -183,10 +182,14 @@ class PatchFriction(FrictionModel):
                                       "RectanglePatch or CirclePatch")
 
     def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
-        mu = np.full(N_WHEELS, self.base_mu)
-        for patch in self.patches:
-            mu[patch.contains(contact_xy)] = patch.mu
-        return mu
+        mu = []
+        for x, y in contact_xy.tolist():  # a few points and patches: plain Python is fastest
+            value = self.base_mu
+            for patch in self.patches:
+                if patch.contains(x, y):
+                    value = patch.mu
+            mu.append(value)
+        return np.array(mu)
 
 
 class RandomWheelFriction(FrictionModel):

@@ -1,6 +1,7 @@
 """Motor drivers and encoders, without DART: saturation, back-EMF, lag, friction,
 watchdog, quantization, noise, config validation."""
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -127,7 +128,7 @@ def test_config_from_dict_defaults_and_errors():
     assert MotorDriverConfig.from_dict({}) == MotorDriverConfig()
     config = MotorDriverConfig.from_dict({"roll_no_load_speed": 30, "counts_per_rev": 4096})
     assert config.roll_no_load_speed == 30.0 and config.counts_per_rev == 4096
-    assert MotorDriverConfig.from_dict(config.as_dict()) == config
+    assert MotorDriverConfig.from_dict(dataclasses.asdict(config)) == config
     for table, key in [({"current_time_constant": -1.0}, "motor_driver.current_time_constant"),
                        ({"roll_no_load_speed": 0.0}, "motor_driver.roll_no_load_speed"),
                        ({"friction": 1}, "motor_driver.friction"),

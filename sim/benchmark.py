@@ -1,0 +1,70 @@
+"""Time the plant: ``python -m sim.benchmark [--steps N] [--terrain NAME]``.
+
+Prints the mean wall time of ``DartPlant.step`` and ``DartPlant.truth`` [us] with
+the paper's vehicle, default drivers and a 1 ms control period, while driving
+with constant torques (best of 3 runs of N steps, after 0.3 s of warm-up).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from allocator.vehicle import load_vehicle
+
+from .dart_plant import DartPlant
+from .terrain import FrictionModel, terrain_from_dict
+
+VEHICLE_FILE = Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml"
+
+TERRAINS = {
+    "uniform": {"model": "uniform", "mu": 0.8},
+    "paper": {"model": "min", "models": [
+        {"model": "uniform", "mu": 0.8},
+        {"model": "random_wheel", "wheel": 1, "mu_low": 0.02, "mu_high": 0.3,
+         "correlation_time": 1.0}]},
+    "patches": {"model": "patches", "base_mu": 0.8, "patches": [
+        {"shape": "circle", "center": [0.5, 0.0], "radius": 0.3, "mu": 0.1},
+        {"shape": "rectangle", "x_min": 1.0, "x_max": 3.0, "y_min": -1.0, "y_max": 1.0,
+         "mu": 0.4}]},
+}
+
+
+def measure(terrain: FrictionModel, steps: int) -> tuple[float, float]:
+    """Mean (step, truth) wall times [us]."""
+    plant = DartPlant(load_vehicle(VEHICLE_FILE), terrain=terrain)
+    plant.reset(seed=0)
+    torque = np.zeros(8)
+    torque[0::2], torque[1::2] = 2.0, 0.05
+    for _ in range(300):
+        plant.step(torque)
+    step_times, truth_times = [], []
+    for _ in range(3):
+        start = time.perf_counter()
+        for _ in range(steps):
+            plant.step(torque)
+        middle = time.perf_counter()
+        for _ in range(steps):
+            plant.truth()
+        end = time.perf_counter()
+        step_times.append((middle - start) / steps * 1e6)
+        truth_times.append((end - middle) / steps * 1e6)
+    plant.close()
+    return min(step_times), min(truth_times)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    parser.add_argument("--terrain", choices=sorted(TERRAINS), nargs="*", default=sorted(TERRAINS))
+    args = parser.parse_args(argv)
+    for name in args.terrain:
+        step_us, truth_us = measure(terrain_from_dict(TERRAINS[name]), args.steps)
+        print(f"terrain {name:8s} step {step_us:6.1f} us   truth {truth_us:6.1f} us")
+
+
+if __name__ == "__main__":
+    main()
