@@ -6,6 +6,7 @@ Public API (docs/api.md)::
 """
 
 from .allocation import Allocation, Allocator, AllocatorConfig, QpWeights, available_backends
+from .controller import CONTROLLER_MODES, Controller, PeriodOutput
 from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
 from .dynamics import ReducedDynamics
 from .errors import ConfigError, InputError, PcvError, UnknownModeError, UnknownSolverError
@@ -14,6 +15,9 @@ from .kinematics import JOINT_NAMES
 from .vehicle import Vehicle, load_vehicle
 
 __all__ = [
+    "CONTROLLER_MODES",
+    "Controller",
+    "PeriodOutput",
     "JOINT_NAMES",
     "Allocation",
     "Allocator",

@@ -15,10 +15,12 @@ law converts exactly: ``nudot_cmd = R^T u_xy + wz (vy, -vx)`` for the linear par
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .dynamics import ReducedDynamics
+from .errors import InputError
 from .validation import as_vector
 from .vehicle import Vehicle
 
@@ -39,12 +41,11 @@ class Gains:
         for name in ("kp", "kd"):
             gains = as_vector(name, getattr(self, name), 3)
             if np.any(gains < 0.0):
-                raise ValueError(f"{name}: gains must be >= 0. Got: {gains.tolist()}")
+                raise InputError(name, f"gains must be >= 0. Got: {gains.tolist()}")
             object.__setattr__(self, name, tuple(gains))
 
 
-@dataclass(frozen=True)
-class Reference:
+class Reference(NamedTuple):
     """A desired state of the trajectory at one instant, world frame W.
 
     Attributes:
@@ -58,8 +59,7 @@ class Reference:
     acceleration: np.ndarray
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """Output of one control-law evaluation.
 
     Attributes:
@@ -117,6 +117,7 @@ class ComputedTorqueLaw:
         return self._compute(reference, pose, twist_body, steer, joint_rate)
 
     def _compute(self, reference: Reference, pose, twist_body, steer, joint_rate) -> ControlOutput:
+        """:meth:`compute` without input checks."""
         cos, sin = np.cos(pose[2]), np.sin(pose[2])
         vx, vy, wz = twist_body
         velocity_world = np.array([cos * vx - sin * vy, sin * vx + cos * vy, wz])
@@ -126,9 +127,8 @@ class ComputedTorqueLaw:
         accel_body = np.array([cos * u[0] + sin * u[1] + wz * vy,
                                -sin * u[0] + cos * u[1] - wz * vx,
                                u[2]])
-        inertia, bias = self.dynamics.compute(steer, twist_body)
+        inertia, bias, jac = self.dynamics.compute_with_jacobian(steer, twist_body)
         wrench = inertia @ accel_body + bias
         if self.friction_compensation:
-            jac = self.vehicle.kinematics.jacobian(steer)
             wrench = wrench + jac.T @ self.vehicle.friction_torque(joint_rate)
         return ControlOutput(wrench, accel_body, pose_error)

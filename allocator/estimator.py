@@ -33,12 +33,15 @@ precomputed once (56 triples, 163 subsets, a 163x56 membership matrix).
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from .errors import InputError
 from .kinematics import N_JOINTS, ROLL, STEER
+from .linalg import solve3
+from .odometry import integrate_pose
 from .validation import as_positive, as_vector
 from .vehicle import Vehicle
 
@@ -69,23 +72,6 @@ _TIER_PASSED = (N_JOINTS - SUBSET_SIZES).astype(float)
 _TIER_FAILED = np.where(SUBSET_SIZES == 4, 10.0, 100.0)
 # _SELECT[p] = [mask of subset p; all joints], to sum least-squares terms in one matmul
 _SELECT = np.stack([SUBSET_MASKS, np.ones_like(SUBSET_MASKS)], axis=1).astype(float)  # (163, 2, 8)
-
-
-def _solve3(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
-    """Solve a 3x3 system (matrix given as 9 row-major entries) by cofactors in
-    Python floats (numpy's solve costs ~10x more on 3x3); None if singular."""
-    a, b, c, d, e, f, g, h, i = matrix.tolist()
-    x, y, z = rhs.tolist()
-    co_a, co_b, co_c = e * i - f * h, f * g - d * i, d * h - e * g
-    det = a * co_a + b * co_b + c * co_c
-    scale = max(abs(a), abs(b), abs(c), abs(d), abs(e), abs(f), abs(g), abs(h), abs(i))
-    if abs(det) <= 1e-12 * scale**3:
-        return None
-    return np.array([
-        co_a * x + (c * h - b * i) * y + (b * f - c * e) * z,
-        co_b * x + (a * i - c * g) * y + (c * d - a * f) * z,
-        co_c * x + (b * g - a * h) * y + (a * e - b * d) * z,
-    ]) / det
 
 
 @dataclass(frozen=True)
@@ -126,8 +112,7 @@ class EstimatorConfig:
             raise InputError("min_volume", f"must be < 1. Got: {self.min_volume}")
 
 
-@dataclass(frozen=True)
-class Estimate:
+class Estimate(NamedTuple):
     """One estimator update. Frames: body L for twists, world W for the pose.
 
     Attributes:
@@ -140,6 +125,7 @@ class Estimate:
         noise_variance: the encoder noise's share of that variance [(m/s)^2].
         consensus: True if the chosen subset passed the consensus test.
         joint_rate_pred: (8,) joint rates predicted from ``twist`` [rad/s].
+        jacobian: C (8, 3) at the frame's steering angles.
     """
 
     twist: np.ndarray
@@ -150,7 +136,8 @@ class Estimate:
     variance: float
     noise_variance: float
     consensus: bool
-    joint_rate_pred: np.ndarray = field(repr=False)
+    joint_rate_pred: np.ndarray
+    jacobian: np.ndarray
 
     @property
     def subset_size(self) -> int:
@@ -211,13 +198,12 @@ class SlipEstimator:
         q = as_vector("q", q, N_JOINTS)
         qdot = as_vector("qdot", qdot, N_JOINTS)
         dt = as_positive("dt", dt)
-        estimate = self.estimate(q[STEER], qdot, dt)
-        self._integrate(estimate.twist, dt)
-        return replace(estimate, pose=self.pose.copy())
+        return self.estimate(q[STEER], qdot, dt, integrate=True)
 
-    def estimate(self, steer: np.ndarray, qdot: np.ndarray, dt: float) -> Estimate:
-        """The twist and slip of one frame, without touching the pose (unchecked inputs;
-        the returned ``pose`` is the current one)."""
+    def estimate(self, steer: np.ndarray, qdot: np.ndarray, dt: float,
+                 integrate: bool = False) -> Estimate:
+        """The twist and slip of one frame (unchecked inputs). The pose advances by
+        ``dt`` only if ``integrate``; the returned ``pose`` is the current one."""
         cfg = self.config
         noise = self.rate_noise(dt)
         jac = self.vehicle.kinematics.jacobian(steer)        # (8, 3)
@@ -248,15 +234,14 @@ class SlipEstimator:
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
         rank = variance / (variance + noise_var.mean() + 1e-300)
-        best = int(np.argmin(np.where(passed, _TIER_PASSED, np.where(usable, _TIER_FAILED, 1e4))
-                             + rank))
+        best = int((np.where(passed, _TIER_PASSED, np.where(usable, _TIER_FAILED, 1e4)) + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive)
         terms = np.empty((N_JOINTS, 12))                       # per joint: r r^T, r y
         terms[:, :9] = (rows[:, :, None] * rows[:, None, :]).reshape(N_JOINTS, 9)
         terms[:, 9:] = rows * rates[:, None]
         normal = _SELECT[best] @ terms                         # (2, 12)
-        twist, twist_naive = (_solve3(normal[k, :9], normal[k, 9:]) for k in (0, 1))
+        twist, twist_naive = (solve3(normal[k, :9], normal[k, 9:]) for k in (0, 1))
         if twist is None or twist_naive is None:  # rank-deficient rows: singular configuration
             fallback = np.linalg.lstsq(rows, rates, rcond=None)[0]
             twist = fallback if twist is None else twist
@@ -266,12 +251,7 @@ class SlipEstimator:
         predicted = jac @ twist
         ratio = (qdot - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
+        if integrate:
+            integrate_pose(self.pose, twist, dt)
         return Estimate(twist, twist_naive, self.pose.copy(), slip, subset, float(variance[best]),
-                        float(noise_var[best]), bool(passed[best]), predicted)
-
-    def _integrate(self, twist: np.ndarray, dt: float) -> None:
-        heading = self.pose[2] + 0.5 * twist[2] * dt
-        cos, sin = np.cos(heading), np.sin(heading)
-        self.pose[0] += (cos * twist[0] - sin * twist[1]) * dt
-        self.pose[1] += (sin * twist[0] + cos * twist[1]) * dt
-        self.pose[2] += twist[2] * dt
+                        float(noise_var[best]), bool(passed[best]), predicted, jac)

@@ -1,7 +1,13 @@
 """Argument checks shared by the public API: shape and finiteness, with errors
-that name the argument ("steer: must have shape (4,). Got: (3,)")."""
+that name the argument ("steer: must have shape (4,). Got: (3,)").
+
+They run on every control period, so the common case (a float64 array of the
+right shape) costs a couple of microseconds.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -14,15 +20,17 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
     Raises:
         InputError: wrong shape, non-numeric or non-finite entries.
     """
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(name, f"must be a numeric array of shape ({size},): {exc}") from None
-    if array.shape != (size,):
-        raise InputError(name, f"must have shape ({size},). Got: {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise InputError(name, f"must be finite. Got: {array.tolist()}")
-    return array
+    if type(value) is not np.ndarray or value.dtype != np.float64:
+        try:
+            value = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InputError(name, f"must be a numeric array of shape ({size},): {exc}") from None
+    if value.shape != (size,):
+        raise InputError(name, f"must have shape ({size},). Got: {value.shape}")
+    # x @ x is finite iff every entry is, unless it overflows: then check exactly
+    if not math.isfinite(value @ value) and not np.isfinite(value).all():
+        raise InputError(name, f"must be finite. Got: {value.tolist()}")
+    return value
 
 
 def as_positive(name: str, value) -> float:
@@ -31,7 +39,7 @@ def as_positive(name: str, value) -> float:
         number = float(value)
     except (TypeError, ValueError):
         raise InputError(name, f"must be a positive number. Got: {value!r}") from None
-    if not np.isfinite(number) or number <= 0.0:
+    if not math.isfinite(number) or number <= 0.0:
         raise InputError(name, f"must be a positive finite number. Got: {value!r}")
     return number
 
@@ -42,6 +50,6 @@ def as_nonnegative(name: str, value) -> float:
         number = float(value)
     except (TypeError, ValueError):
         raise InputError(name, f"must be a number >= 0. Got: {value!r}") from None
-    if not np.isfinite(number) or number < 0.0:
+    if not math.isfinite(number) or number < 0.0:
         raise InputError(name, f"must be a finite number >= 0. Got: {value!r}")
     return number

@@ -145,6 +145,14 @@ def vehicle_from_table(root: Table) -> Vehicle:
     geo, mass, motors = root.table("geometry"), root.table("mass"), root.table("motors")
     fric, contact = root.table("drivetrain_friction"), root.table("contact")
     enc = root.table("encoders")
+    geo.reject_unknown({"platform_radius", "wheel_radius", "caster_offset", "caster_distance",
+                        "caster_angles_deg", "steer_axis_drop"})
+    mass.reject_unknown({"total", "wheel", "steer_link", "chassis_height", "wheel_width"})
+    motors.reject_unknown({"roll_torque_max", "steer_torque_max"})
+    fric.reject_unknown({"roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb",
+                         "coulomb_smoothing"})
+    contact.reject_unknown({"mu", "gravity"})
+    enc.reject_unknown({"counts_per_rev"})
     angles = geo.numbers("caster_angles_deg", 4)
     if len(set(round(a % 360.0, 6) for a in angles)) != 4:
         raise geo.error("caster_angles_deg", "must be four distinct angles", angles)

@@ -1,6 +1,7 @@
 """The allocator: one interface over the allocation modes, selected by name.
 
-* ``pinv``: the paper's law, ``tau = (C^T)^+ F + N K_1 S`` (eq. 19, 24, 25), scaled
+* ``pinv``: the paper's law, ``tau = (C^T)^+ F + N K_1 S`` (eq. 19, 24, 25), with the
+  null-space step limited so it never reverses a slipping joint's torque, scaled
   down uniformly if it exceeds a motor limit (status "saturated").
 * ``qp``: the slip-weighted QP with friction pyramids and motor limits
   (:mod:`allocator.allocation.problem`), solved by a named backend. When the QP is
@@ -13,6 +14,7 @@ Either way the torques are finite and within the motor limits.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -23,7 +25,7 @@ from ..kinematics import N_JOINTS, ROLL, STEER
 from ..validation import as_nonnegative, as_vector
 from ..vehicle import Vehicle
 from .backends import make_backend
-from .pinv import min_norm_torques, null_space_term, saturate
+from .pinv import limit_null_step, min_norm_torques, null_space_term, saturate
 from .problem import AllocationQp, QpProblem, QpWeights
 from .result import Allocation
 
@@ -113,12 +115,15 @@ class Allocator:
                 raise InputError("normal_load", f"must be >= 0. Got: {normal_load.tolist()}")
         return self._allocate(wrench, steer, slip, normal_load)
 
-    def _allocate(self, wrench, steer, slip, normal_load) -> Allocation:
+    def _allocate(self, wrench, steer, slip, normal_load, jac=None) -> Allocation:
+        """:meth:`allocate` without input checks; ``jac`` is C at ``steer`` if known."""
         start = time.perf_counter()
-        jac = self.vehicle.kinematics.jacobian(steer)
+        if jac is None:
+            jac = self.vehicle.kinematics.jacobian(steer)
         if self.mode == "pinv":
-            raw = min_norm_torques(jac, wrench) + null_space_term(jac, slip, self._gain)
-            torques, scaled = saturate(raw, self.limits)
+            base = min_norm_torques(jac, wrench)
+            step = limit_null_step(base, null_space_term(jac, slip, self._gain), slip)
+            torques, scaled = saturate(base + step, self.limits)
             result = self._result(torques, jac, wrench, "saturated" if scaled else "ok", 0, start)
         else:
             problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev)
@@ -132,7 +137,7 @@ class Allocator:
             reason = "infeasible" if solution.status == "infeasible" else "solver_error"
             return self._fallback(reason, solution.detail, jac, wrench, solution.iterations, start)
         x = solution.x
-        if x.shape != (N_JOINTS,) or not np.all(np.isfinite(x)):
+        if x.shape != (N_JOINTS,) or not np.isfinite(x).all():
             return self._fallback("solver_error", "non-finite solution", jac, wrench,
                                   solution.iterations, start)
         violation = problem.violation(x)
@@ -153,6 +158,7 @@ class Allocator:
 
     def _result(self, torques, jac, wrench, status, iterations, start, violation=0.0,
                 detail="") -> Allocation:
-        residual = float(np.linalg.norm(jac.T @ torques - wrench))
+        error = jac.T @ torques - wrench
+        residual = math.sqrt(error @ error)
         return Allocation(torques, self.mode, self.solver, status, iterations,
                           time.perf_counter() - start, residual, violation, detail)

@@ -15,7 +15,7 @@ A backend's ``solve`` never raises on a numerical failure: it returns a
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,8 +23,7 @@ from ..errors import UnknownSolverError
 from .problem import QpProblem
 
 
-@dataclass(frozen=True)
-class QpSolution:
+class QpSolution(NamedTuple):
     """Outcome of one solve: ``x`` is None unless status is "optimal"."""
 
     x: np.ndarray | None
@@ -44,14 +43,23 @@ class DaqpBackend:
 
         self._solve = daqp.solve
         self.settings = settings
+        self._key = None
 
     def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
         n_ineq, n_eq = len(problem.h), len(problem.b)
-        rows = np.ascontiguousarray(np.vstack([problem.G, problem.A]))
+        if n_eq:
+            rows = np.ascontiguousarray(np.vstack([problem.G, problem.A]))
+        else:
+            rows = problem.G if problem.G.flags.c_contiguous else np.ascontiguousarray(problem.G)
         upper = np.concatenate([problem.ub, problem.h, problem.b])
-        lower = np.concatenate([problem.lb, np.full(n_ineq, -1e30), problem.b])
-        sense = np.zeros(len(upper), dtype=np.int32)
-        sense[len(upper) - n_eq:] = 5  # equality rows
+        key = (len(problem.ub), n_ineq, n_eq)
+        if key != self._key:  # the constant parts of the bounds and the row types
+            self._key = key
+            self._sense = np.zeros(len(upper), dtype=np.int32)
+            self._sense[len(upper) - n_eq:] = 5  # equality rows
+            self._no_lower = np.full(n_ineq, -1e30)
+        lower = np.concatenate([problem.lb, self._no_lower, problem.b])
+        sense = self._sense.copy()  # daqp writes the active set into it
         start = time.perf_counter()
         x, _, exitflag, info = self._solve(np.ascontiguousarray(problem.P), problem.q, rows,
                                            upper, lower, sense, **self.settings)

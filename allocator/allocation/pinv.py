@@ -11,16 +11,24 @@ slip term changes internal forces only and ``C^T tau = F`` is kept.
 Sign of K_1: the estimator's slip ratio has the sign of the excess joint rate,
 which is the sign of the torque that spun the joint up. ``K_1 = -diag(k)`` with
 ``k >= 0`` therefore lowers a slipping joint's torque magnitude.
+
+Step limit (our addition): a constant K_1 overshoots where the torque is small
+(``|k s|`` larger than ``|tau|``), reversing the slipping joint's torque instead of
+reducing it. The null-space term is therefore scaled by the largest
+``alpha in [0, 1]`` that reverses no slipping joint's torque; the paper's law is
+unchanged wherever it does what it states ("the desired torque should be reduced").
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..linalg import solve_normal
+
 
 def min_norm_torques(jac: np.ndarray, wrench: np.ndarray) -> np.ndarray:
     """``(C^T)^+ F``: the least-norm tau with ``C^T tau = F``; ``jac`` is C (8, 3)."""
-    return jac @ np.linalg.solve(jac.T @ jac, wrench)
+    return jac @ solve_normal(jac, wrench)
 
 
 def null_space_term(jac: np.ndarray, slip: np.ndarray, gain: np.ndarray) -> np.ndarray:
@@ -32,13 +40,23 @@ def null_space_term(jac: np.ndarray, slip: np.ndarray, gain: np.ndarray) -> np.n
         gain: (8,) k >= 0 [N m per unit slip].
     """
     raw = -gain * slip
-    return raw - jac @ np.linalg.solve(jac.T @ jac, jac.T @ raw)
+    return raw - jac @ solve_normal(jac, jac.T @ raw)
+
+
+def limit_null_step(base: np.ndarray, step: np.ndarray, slip: np.ndarray) -> np.ndarray:
+    """Scale ``step`` (in the null space) so that no slipping joint's torque in
+    ``base + step`` changes sign: the term may reduce a torque to zero, not reverse it."""
+    opposing = (slip != 0.0) & (base * step < 0.0)
+    if not opposing.any():
+        return step
+    alpha = min(1.0, float((np.abs(base[opposing]) / np.abs(step[opposing])).min()))
+    return alpha * step
 
 
 def saturate(torques: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, bool]:
     """Scale ``torques`` uniformly so that ``|tau_j| <= limit_j``; keeps the direction
     of the delivered wrench. Returns the torques and whether they were scaled."""
-    ratio = np.max(np.abs(torques) / limits)
+    ratio = (np.abs(torques) / limits).max()
     if ratio <= 1.0:
         return torques, False
     return torques / ratio, True

@@ -23,6 +23,7 @@ The QP is returned as a value (:class:`QpProblem`) in the ``1/2 x'Px + q'x`` for
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,8 +33,7 @@ from ..validation import as_nonnegative, as_positive
 from ..vehicle import Vehicle
 
 
-@dataclass(frozen=True)
-class QpProblem:
+class QpProblem(NamedTuple):
     """``min 1/2 x'Px + q'x  s.t.  G x <= h,  A x = b,  lb <= x <= ub``.
 
     ``G``/``h`` and ``A``/``b`` may have zero rows. Shapes: P (n, n), q (n,),
@@ -51,12 +51,12 @@ class QpProblem:
 
     def violation(self, x: np.ndarray) -> float:
         """Worst constraint violation of ``x`` (>= 0)."""
-        worst = max(0.0, float(np.max(x - self.ub)), float(np.max(self.lb - x)))
+        worst = max(0.0, (x - self.ub).max(), (self.lb - x).max())
         if len(self.h):
-            worst = max(worst, float(np.max(self.G @ x - self.h)))
+            worst = max(worst, (self.G @ x - self.h).max())
         if len(self.b):
-            worst = max(worst, float(np.max(np.abs(self.A @ x - self.b))))
-        return worst
+            worst = max(worst, np.abs(self.A @ x - self.b).max())
+        return float(worst)
 
     def objective(self, x: np.ndarray) -> float:
         return float(0.5 * x @ self.P @ x + self.q @ x)
@@ -125,7 +125,11 @@ class AllocationQp:
             self._cone_scale = 1.0
         self.G = G
         self._faces = faces
+        self._face_wheel = np.repeat(np.arange(N_CASTERS), faces)  # (4 n_f,) wheel of each face
         self._no_rows = np.zeros(0)
+        self._no_equality = np.zeros((0, N_JOINTS))
+        self._upper = self.limits if weights.torque_limits else np.full(N_JOINTS, np.inf)
+        self._lower = -self._upper
 
     def wheel_slip(self, slip: np.ndarray) -> np.ndarray:
         """(4,) slip magnitude sigma_i of each wheel from the 8 joint slip ratios."""
@@ -144,21 +148,19 @@ class AllocationQp:
         """
         w = self.weights
         sigma = self.wheel_slip(slip)
-        effort = w.effort * (1.0 + w.slip * sigma)[CASTER_OF_JOINT] + w.smoothing
+        effort = 2.0 * (w.effort * (1.0 + w.slip * sigma)[CASTER_OF_JOINT] + w.smoothing)
         if self._tracking is None:
-            P = np.diag(2.0 * effort)
-            q = -2.0 * w.smoothing * torque_prev
+            P = np.diag(effort)
+            q = (-2.0 * w.smoothing) * torque_prev
             A, b = jac.T.copy(), wrench.copy()
         else:
             weighted = jac * self._tracking                 # C W, (8, 3)
             P = 2.0 * (weighted @ jac.T)
-            P[np.diag_indices(N_JOINTS)] += 2.0 * effort
+            P.ravel()[::N_JOINTS + 1] += effort             # the diagonal
             q = -2.0 * (weighted @ wrench + w.smoothing * torque_prev)
-            A, b = np.zeros((0, N_JOINTS)), self._no_rows
+            A, b = self._no_equality, self._no_rows
         if self._faces:
-            mu = self.mu / (1.0 + w.mu_slip * sigma)
-            h = np.repeat(mu * normal_load * self._cone_scale, self._faces)
+            h = ((self.mu * self._cone_scale) * normal_load / (1.0 + w.mu_slip * sigma))[self._face_wheel]
         else:
             h = self._no_rows
-        bound = self.limits if w.torque_limits else np.full(N_JOINTS, np.inf)
-        return QpProblem(P, q, self.G, h, A, b, -bound, bound)
+        return QpProblem(P, q, self.G, h, A, b, self._lower, self._upper)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -12,8 +12,7 @@ STATUSES = ("optimal", "ok", "saturated", "fallback_infeasible", "fallback_solve
             "fallback_overrun")
 
 
-@dataclass(frozen=True)
-class Allocation:
+class Allocation(NamedTuple):
     """Motor torques for one period, with telemetry.
 
     Attributes:

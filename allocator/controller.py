@@ -1,0 +1,114 @@
+"""One control period, encoder frame -> torques: estimator, control law, allocator.
+
+The four modes are an ablation from the classic baseline to ours; everything but
+the mode (gains, vehicle, trajectory) is shared:
+
+===========  =================================  =====================================
+mode         feedback (twist, pose)             allocation
+===========  =================================  =====================================
+``naive``    least squares over all 8 joints    pseudo-inverse, no slip term
+``pd``       minimum-variance subset (eq. 18)   pseudo-inverse, no slip term
+``pinv``     minimum-variance subset            pseudo-inverse + N K_1 S (eq. 25)
+``qp``       minimum-variance subset            slip-weighted QP with friction cones
+===========  =================================  =====================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import NamedTuple
+
+import numpy as np
+
+from .allocation import Allocation, Allocator, AllocatorConfig
+from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
+from .errors import UnknownModeError
+from .estimator import Estimate, EstimatorConfig, SlipEstimator
+from .kinematics import STEER
+from .odometry import integrate_pose
+from .validation import as_positive, as_vector
+from .vehicle import Vehicle
+
+CONTROLLER_MODES = ("naive", "pd", "pinv", "qp")
+
+
+class PeriodOutput(NamedTuple):
+    """What one control period produced.
+
+    Attributes:
+        torques: (8,) motor torque command [N m].
+        pose: (3,) the pose fed back to the law (x, y, psi) in W.
+        twist: (3,) the body twist fed back to the law.
+        estimate: the estimator's full result (subset, slip, ...).
+        control: the law's output (body wrench, errors).
+        allocation: the allocator's result (status, timing, residual).
+    """
+
+    torques: np.ndarray
+    pose: np.ndarray
+    twist: np.ndarray
+    estimate: Estimate
+    control: ControlOutput
+    allocation: Allocation
+
+
+class Controller:
+    """Closes the loop for one vehicle in one mode.
+
+    Args:
+        vehicle: the vehicle description.
+        mode: one of :data:`CONTROLLER_MODES`.
+        gains: PD gains (the same for every mode in a comparison).
+        estimator: estimator settings.
+        allocator: allocator settings; the pseudo-inverse modes without the slip
+            term use it with ``null_space_gain = (0, 0)``.
+        solver: QP backend for the qp mode.
+        pose: initial pose (x, y, psi) in W.
+    """
+
+    def __init__(self, vehicle: Vehicle, mode: str = "qp", gains: Gains | None = None,
+                 estimator: EstimatorConfig | None = None, allocator: AllocatorConfig | None = None,
+                 solver: str = "daqp", pose=(0.0, 0.0, 0.0)):
+        if mode not in CONTROLLER_MODES:
+            raise UnknownModeError(
+                f"mode: unknown controller mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
+        self.vehicle, self.mode = vehicle, mode
+        allocator = allocator or AllocatorConfig()
+        if mode in ("naive", "pd"):
+            allocator = replace(allocator, null_space_gain=(0.0, 0.0))
+        self.estimator = SlipEstimator(vehicle, estimator, pose)
+        self.law = ComputedTorqueLaw(vehicle, gains)
+        self.allocator = Allocator(vehicle, "qp" if mode == "qp" else "pinv", solver, allocator)
+        self._uses_slip = mode in ("pinv", "qp")
+        self.reset(pose)
+
+    def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
+        """Restart from ``pose`` with no memory of earlier periods."""
+        self.estimator.reset(pose)
+        self.allocator.reset()
+        self.naive_pose = self.estimator.pose.copy()
+
+    def step(self, q, qdot, dt, reference: Reference) -> PeriodOutput:
+        """Torques for one encoder frame.
+
+        Args:
+            q: (8,) joint positions [rad]; qdot: (8,) joint rates [rad/s].
+            dt: time since the previous frame [s].
+            reference: desired pose, velocity and acceleration in W.
+        """
+        q = as_vector("q", q, 8)
+        qdot = as_vector("qdot", qdot, 8)
+        dt = as_positive("dt", dt)
+        steer = q[STEER]
+        estimate = self.estimator.estimate(steer, qdot, dt, integrate=True)
+        if self.mode == "naive":
+            twist = estimate.twist_naive
+            integrate_pose(self.naive_pose, twist, dt)
+            pose = self.naive_pose.copy()
+        else:
+            twist, pose = estimate.twist, estimate.pose
+        control = self.law._compute(reference, pose, twist, steer, qdot)
+        slip = estimate.slip if self._uses_slip else np.zeros(8)
+        allocation = self.allocator._allocate(control.wrench, steer, slip,
+                                              self.vehicle.normal_load_static, estimate.jacobian)
+        return PeriodOutput(allocation.torques, pose, twist, estimate, control, allocation)

@@ -1,0 +1,82 @@
+"""Computed-torque PD law (eq. 21-22)."""
+
+import numpy as np
+import pytest
+
+from allocator import ComputedTorqueLaw, Gains, InputError, Reference
+from allocator.control import wrap_angle
+
+
+@pytest.fixture(scope="module")
+def law(vehicle):
+    return ComputedTorqueLaw(vehicle, Gains(kp=(9.0, 9.0, 9.0), kd=(6.0, 6.0, 6.0)),
+                             friction_compensation=False)
+
+
+def test_on_trajectory_the_law_is_pure_feedforward(vehicle, law, rng):
+    """Zero error: F = A nudot_ff + B, with nudot_ff the reference acceleration in L."""
+    for _ in range(20):
+        pose = rng.uniform(-3, 3, 3)
+        twist = rng.normal(size=3)
+        steer = rng.uniform(-np.pi, np.pi, 4)
+        psi = pose[2]
+        rot = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1]])
+        accel_world = rng.normal(size=3)
+        ref = Reference(pose.copy(), rot @ twist, accel_world)
+        out = law.compute(ref, pose, twist, steer)
+        # nudot = R^T (Xddot - Rdot nu): differentiate nu = R^T Xdot
+        spin = np.array([[0, -1, 0], [1, 0, 0], [0, 0, 0]]) * twist[2]
+        expected_accel = rot.T @ (accel_world - rot @ spin @ twist)
+        np.testing.assert_allclose(out.acceleration_body, expected_accel, atol=1e-12)
+        inertia, bias = law.dynamics.compute(steer, twist)
+        np.testing.assert_allclose(out.wrench, inertia @ expected_accel + bias, atol=1e-9)
+
+
+def test_closed_loop_on_reduced_model_converges(vehicle, law):
+    """Applying F to the model it linearizes gives e'' + K_D e' + K_P e = 0: from a
+    0.1 m offset the error is critically damped (kp 9, kd 6): e(t) = e0 (1 + 3t) e^-3t."""
+    dt, steps = 1e-3, 2000
+    pose, twist = np.array([0.1, -0.1, 0.05]), np.zeros(3)
+    steer = np.zeros(4)
+    ref = Reference(np.zeros(3), np.zeros(3), np.zeros(3))
+    for _ in range(steps):
+        out = law.compute(ref, pose, twist, steer)
+        inertia, bias = law.dynamics.compute(steer, twist)
+        accel = np.linalg.solve(inertia, out.wrench - bias)
+        # integrate in the world frame (semi-implicit Euler on the body twist)
+        twist = twist + accel * dt
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        pose = pose + np.array([c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], twist[2]]) * dt
+        steer = np.arctan2(twist[1], twist[0]) * np.ones(4) if np.hypot(*twist[:2]) > 1e-6 else steer
+    t = steps * dt
+    expected = 0.1 * (1 + 3 * t) * np.exp(-3 * t)
+    assert abs(pose[0]) == pytest.approx(expected, rel=0.05)
+    assert abs(pose[2]) == pytest.approx(0.5 * expected, rel=0.05)
+
+
+def test_friction_compensation_adds_ct_mf(vehicle):
+    with_friction = ComputedTorqueLaw(vehicle)
+    without = ComputedTorqueLaw(vehicle, friction_compensation=False, dynamics=with_friction.dynamics)
+    steer, twist = np.zeros(4), np.array([0.2, 0.0, 0.0])
+    rate = vehicle.jacobian(steer) @ twist
+    ref = Reference(np.zeros(3), np.zeros(3), np.zeros(3))
+    diff = (with_friction.compute(ref, np.zeros(3), twist, steer, rate).wrench
+            - without.compute(ref, np.zeros(3), twist, steer).wrench)
+    np.testing.assert_allclose(diff, vehicle.jacobian(steer).T @ vehicle.friction_torque(rate))
+    assert diff[0] > 0  # friction is compensated in the direction of motion
+
+
+def test_heading_error_is_wrapped():
+    assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
+    assert wrap_angle(-np.pi) == pytest.approx(np.pi)
+    assert wrap_angle(0.25) == pytest.approx(0.25)
+
+
+def test_bad_input(vehicle, law):
+    ref = Reference(np.zeros(3), np.zeros(3), np.zeros(3))
+    with pytest.raises(InputError, match="twist_body"):
+        law.compute(ref, np.zeros(3), np.zeros(2), np.zeros(4))
+    with pytest.raises(InputError, match="joint_rate"):
+        ComputedTorqueLaw(vehicle, dynamics=law.dynamics).compute(ref, np.zeros(3), np.zeros(3), np.zeros(4))
+    with pytest.raises(InputError, match="kp"):
+        Gains(kp=(1.0, np.inf, 1.0))

@@ -1,0 +1,127 @@
+"""Encoder-only twist and slip estimation (eq. 14-18, 23) on seeded synthetic frames."""
+
+import numpy as np
+import pytest
+
+from allocator import EstimatorConfig, InputError, SlipEstimator
+
+DT = 1e-3  # [s]
+
+
+def synthetic_frame(vehicle, rng, noise, n_slipping):
+    """A frame of joint rates from a random twist plus noise; n_slipping joints get an
+    extra rate of 0.5-5 rad/s (a wheel spinning up or a caster swinging)."""
+    steer = rng.uniform(-np.pi, np.pi, 4)
+    twist = rng.uniform([-0.5, -0.5, -1.0], [0.5, 0.5, 1.0])
+    qdot = vehicle.jacobian(steer) @ twist + rng.normal(size=8) * noise
+    slipping = rng.choice(8, n_slipping, replace=False)
+    qdot[slipping] += rng.choice([-1.0, 1.0], n_slipping) * rng.uniform(0.5, 5.0, n_slipping)
+    q = np.zeros(8)
+    q[1::2] = steer
+    return q, qdot, twist, slipping
+
+
+@pytest.fixture
+def estimator(vehicle):
+    return SlipEstimator(vehicle)
+
+
+def test_subset_excludes_slipping_joints(vehicle, estimator, rng):
+    """>= 1000 noisy cases with 0-2 slipping joints: the chosen subset excludes every
+    slipping joint in >= 99%, and the twist error is at the noise level (Mahalanobis
+    distance under the least-squares covariance of the chosen subset)."""
+    noise = estimator.rate_noise(DT)
+    excluded, within_noise, cases = 0, 0, 1500
+    for k in range(cases):
+        q, qdot, twist, slipping = synthetic_frame(vehicle, rng, noise, k % 3)
+        estimate = estimator.estimate(q[1::2], qdot, DT)
+        assert estimate.subset.sum() >= 4
+        if not estimate.subset[slipping].any():
+            excluded += 1
+        rows = vehicle.jacobian(q[1::2])[estimate.subset] / noise[estimate.subset, None]
+        error = estimate.twist - twist
+        if error @ (rows.T @ rows) @ error < 16.0:  # chi^2(3) beyond 16: p = 0.001
+            within_noise += 1
+    assert excluded / cases >= 0.99
+    assert within_noise / cases >= 0.99
+
+
+def test_no_slip_equals_naive_estimate(vehicle, estimator, rng):
+    noise = estimator.rate_noise(DT)
+    all_joints = 0
+    for _ in range(1000):
+        q, qdot, twist, _ = synthetic_frame(vehicle, rng, noise, 0)
+        estimate = estimator.estimate(q[1::2], qdot, DT)
+        assert estimate.consensus
+        if estimate.subset.all():
+            all_joints += 1
+            np.testing.assert_allclose(estimate.twist, estimate.twist_naive, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(estimate.twist, twist, atol=0.02)
+    assert all_joints >= 990
+
+
+def test_exact_rates_give_exact_twist_and_zero_slip(vehicle, estimator, rng):
+    for _ in range(100):
+        q, qdot, twist, _ = synthetic_frame(vehicle, rng, 0.0, 0)
+        estimate = estimator.estimate(q[1::2], qdot, DT)
+        np.testing.assert_allclose(estimate.twist, twist, atol=1e-10)
+        np.testing.assert_allclose(estimate.slip, 0.0, atol=1e-8)
+        assert estimate.subset.all()
+
+
+def test_slip_ratio_sign_and_guard(vehicle, estimator):
+    """A roll joint spinning 50 % faster than the motion explains has slip +0.5, in
+    either driving direction sign of the excess; a steering joint with ~0 predicted
+    rate gets a bounded ratio."""
+    steer = np.zeros(4)
+    for direction in (1.0, -1.0):
+        twist = np.array([0.3 * direction, 0.0, 0.0])
+        qdot = vehicle.jacobian(steer) @ twist
+        qdot[0] *= 1.5  # roll_1 spins up in the direction of motion
+        estimate = estimator.estimate(steer, qdot, DT)
+        assert not estimate.subset[0]
+        assert estimate.slip[0] == pytest.approx(0.5 * direction, rel=1e-9)
+        np.testing.assert_allclose(np.delete(estimate.slip, 0), 0.0, atol=1e-9)
+    qdot = vehicle.jacobian(steer) @ np.array([0.3, 0.0, 0.0])
+    qdot[1] += 1.0  # steer_1 swings while its predicted rate is 0
+    estimate = estimator.estimate(steer, qdot, DT)
+    assert not estimate.subset[1]
+    assert estimate.slip[1] == pytest.approx(1.0 / estimator.config.steer_slip_floor)
+    qdot[1] += 1e6
+    assert estimator.estimate(steer, qdot, DT).slip[1] == estimator.config.slip_max
+
+
+def test_pose_integrates_twist(vehicle, estimator):
+    """A constant yaw rate and forward speed trace a circle of radius v / w."""
+    steps = 12000
+    twist = np.array([0.2, 0.0, 2 * np.pi / (steps * DT)])
+    q = np.zeros(8)
+    q[1::2] = 0.3
+    qdot = vehicle.jacobian(q[1::2]) @ twist
+    estimator.reset((1.0, 2.0, 0.0))
+    for _ in range(steps):
+        estimate = estimator.update(q, qdot, DT)
+    np.testing.assert_allclose(estimate.pose[:2], [1.0, 2.0], atol=1e-6)
+    assert estimate.pose[2] == pytest.approx(2 * np.pi, abs=1e-9)
+
+
+def test_triples_near_singular_are_skipped(vehicle):
+    """With every caster at phi_i = beta_i + pi/2 the rolling rows are tangential; the
+    estimator still returns a finite twist and uses at least 4 joints."""
+    estimator = SlipEstimator(vehicle)
+    steer = np.array(vehicle.caster_angles) + np.pi / 2
+    qdot = vehicle.jacobian(steer) @ np.array([0.0, 0.0, 0.5])
+    estimate = estimator.estimate(steer, qdot, DT)
+    assert np.all(np.isfinite(estimate.twist))
+    np.testing.assert_allclose(estimate.twist, [0.0, 0.0, 0.5], atol=1e-9)
+
+
+def test_bad_input_names_the_argument(estimator):
+    with pytest.raises(InputError, match=r"qdot: must have shape \(8,\)"):
+        estimator.update(np.zeros(8), np.zeros(7), DT)
+    with pytest.raises(InputError, match="q: must be finite"):
+        estimator.update(np.full(8, np.nan), np.zeros(8), DT)
+    with pytest.raises(InputError, match="dt: must be a positive"):
+        estimator.update(np.zeros(8), np.zeros(8), -1e-3)
+    with pytest.raises(InputError, match="consensus_factor"):
+        EstimatorConfig(consensus_factor=0.0)
