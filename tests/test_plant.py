@@ -2,6 +2,8 @@
 quantized encoders, watchdog, low-mu patch, kinematic consistency, determinism."""
 
 import math
+import re
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -219,3 +221,21 @@ def test_from_tables_reads_the_three_tables():
         plant.reset()
         np.testing.assert_array_equal(plant.wheel_mu, 0.5)
         assert plant.truth().pose[0] == pytest.approx(0.5, abs=1e-6)
+
+
+def test_the_documented_paper_config_builds_and_slips_wheel_1():
+    text = (Path(__file__).parents[1] / "docs/plant.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", text, re.DOTALL).group(1)
+    plant = DartPlant.from_tables(VEHICLE, tomllib.loads(block))
+    plant.reset(seed=1)
+    slip_speed, mu_1 = [], []
+    for _ in range(40):  # 2 s
+        run(plant, roll_torque(1.5), 0.05)
+        truth = plant.truth()
+        slip_speed.append(np.hypot(truth.contact_slip[:, 0], truth.contact_slip[:, 1]))
+        mu_1.append(truth.mu[0])
+        assert np.all(truth.mu[1:] == 0.8)
+    slip_speed = np.array(slip_speed)
+    assert 0.01 <= min(mu_1) and max(mu_1) <= 0.15
+    assert slip_speed[:, 0].max() > 0.05  # [m/s] wheel 1 slips when mu_1 N r < 1.5 N m
+    assert slip_speed[:, 1:].max() < 1e-3  # the others hold
