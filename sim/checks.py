@@ -81,7 +81,7 @@ def fast_vector(name: str, value: Any, size: int) -> np.ndarray:
     except (TypeError, ValueError):
         array = None
     if array is None or array.shape != (size,) or not math.isfinite(array.dot(array)):
-        array = as_vector(name, value, size)  # raises the descriptive error (or accepts huge values)
+        array = as_vector(name, value, size)  # raises the descriptive error (or accepts huge)
     return array
 
 

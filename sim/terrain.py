@@ -322,18 +322,19 @@ class MinFriction(FrictionModel):
     def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
         mu = self.models[0].evaluate(time, contact_xy)
         for model in self.models[1:]:
-            np.minimum(mu, model.evaluate(time, contact_xy), out=mu)
+            mu = np.minimum(mu, model.evaluate(time, contact_xy))
         return mu
 
 
 # -- configuration ------------------------------------------------------------------
 
-def _tables(table: Table, key: str, required: bool = True) -> list[Table]:
+def _tables(table: Table, key: str) -> list[Table]:
     """The list of tables under ``key`` (TOML ``[[terrain.patches]]``), each with its own prefix."""
-    items = table.raw(key, ... if required else [])
+    items = table.raw(key)
     if not isinstance(items, list) or not all(isinstance(item, Mapping) for item in items):
         raise table.error(key, "must be a list of tables", items)
-    return [Table(dict(item), table.path, f"{table.key(key)}[{i}].") for i, item in enumerate(items)]
+    return [Table(dict(item), table.path, f"{table.key(key)}[{i}].")
+            for i, item in enumerate(items)]
 
 
 _PATCH_SHAPES = {"rectangle": RectanglePatch.checked, "circle": CirclePatch.checked}
@@ -344,36 +345,26 @@ def _patch_from_table(table: Table) -> Patch:
     return build_from_table(table, _PATCH_SHAPES[shape], ignore=("shape",))
 
 
-def _patches_from_table(table: Table) -> PatchFriction:
-    patches = [_patch_from_table(item) for item in _tables(table, "patches", required=False)]
-    return build_from_table(table, PatchFriction, ignore=("model",),
-                            patches=patches)
-
-
-def _events_from_table(table: Table) -> ScriptedFriction:
-    events = [build_from_table(item, FrictionEvent.checked) for item in _tables(table, "events")]
-    return build_from_table(table, ScriptedFriction, ignore=("model",),
-                            events=events)
-
-
-def _min_from_table(table: Table) -> MinFriction:
-    models = [_model_from_table(item) for item in _tables(table, "models")]
-    return build_from_table(table, MinFriction, ignore=("model",),
-                            models=models)
-
-
-_BUILDERS = {
-    "uniform": lambda table: build_from_table(table, UniformFriction, ignore=("model",)),
-    "patches": _patches_from_table,
-    "random_wheel": lambda table: build_from_table(table, RandomWheelFriction, ignore=("model",)),
-    "scripted": _events_from_table,
-    "min": _min_from_table,
-}
-MODEL_NAMES = tuple(_BUILDERS)
+def _event_from_table(table: Table) -> FrictionEvent:
+    return build_from_table(table, FrictionEvent.checked)
 
 
 def _model_from_table(table: Table) -> FrictionModel:
-    return _BUILDERS[table.string("model", choices=MODEL_NAMES)](table)
+    kind, nested = _MODELS[table.string("model", choices=MODEL_NAMES)]
+    converted = {key: [build(item) for item in _tables(table, key)]
+                 for key, build in nested.items() if key in table}
+    return build_from_table(table, kind, ignore=("model",), **converted)
+
+
+# model name -> (class, {key holding a list of sub-tables: builder of one item})
+_MODELS = {
+    "uniform": (UniformFriction, {}),
+    "patches": (PatchFriction, {"patches": _patch_from_table}),
+    "random_wheel": (RandomWheelFriction, {}),
+    "scripted": (ScriptedFriction, {"events": _event_from_table}),
+    "min": (MinFriction, {"models": _model_from_table}),
+}
+MODEL_NAMES = tuple(_MODELS)
 
 
 def terrain_from_dict(data: Mapping | Table, prefix: str = "terrain.") -> FrictionModel:
