@@ -42,6 +42,12 @@ class Encoder:
         self._absolute[STEER] = True
         self.reset(np.zeros(N_JOINTS))
 
+    @property
+    def rate_noise_std(self) -> float:
+        """Standard deviation of a rate reading [rad/s]: ``sqrt(2 noise_std^2 + dq^2 / 6) / period``
+        (noise plus quantization; what the estimator's rate-noise settings should match)."""
+        return math.sqrt(2.0 * self.noise_std**2 + self.resolution**2 / 6.0) / self.period
+
     def _counts(self, positions: np.ndarray) -> np.ndarray:
         if self.noise_std > 0.0:
             positions = positions + self._rng.normal(0.0, self.noise_std, N_JOINTS)

@@ -121,6 +121,7 @@ def test_encoder_noise_is_seeded_and_has_the_documented_spread():
     np.testing.assert_array_equal(samples[0], samples[1])
     quantum = 2 * math.pi / 163840
     expected = math.sqrt(2 * sigma**2 + quantum**2 / 6) / period
+    assert encoder.rate_noise_std == pytest.approx(expected)
     assert samples[0].std() == pytest.approx(expected, rel=0.05)
 
 
