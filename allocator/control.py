@@ -3,13 +3,21 @@
 .. math::
 
     u &= \\ddot X_d + K_D (\\dot X_d - \\dot{\\hat X}) + K_P (X_d - \\hat X) \\\\
-    F &= A \\dot\\nu_{cmd} + B + C^T M_f
+    F &= A \\dot\\nu_{cmd} + B, \\qquad \\tau_{ff} = M_f(\\dot q)
 
 ``X = (x, y, psi)`` is the pose in the world frame W, so u is a world-frame
 acceleration. Eq. (12) is written in the body twist ``nu = R(psi)^T Xdot``, so the
 law converts exactly: ``nudot_cmd = R^T u_xy + wz (vy, -vx)`` for the linear part
 (the derivative of R^T), ``alpha = u_psi`` for the yaw. The desired body wrench F
 [N, N, N m] is what the allocator distributes over the 8 motors.
+
+Friction: eq. (22) adds ``C^T M_f`` to F and lets the pseudo-inverse spread it. We
+compensate the drive-train friction joint by joint instead, ``tau = tau_alloc +
+M_f(qdot)``, which satisfies eq. (12) the same way (``C^T tau = F + C^T M_f``) but
+gives each motor exactly its own friction. The difference matters on a wheel that
+the allocator unloads: with the task-space term it is left braking against its
+own drive train and locks on low friction; with the joint term it rolls freely.
+The same compensation serves every mode.
 """
 
 from __future__ import annotations
@@ -63,12 +71,15 @@ class ControlOutput(NamedTuple):
     """Output of one control-law evaluation.
 
     Attributes:
-        wrench: (3,) desired body wrench F [N, N, N m] (eq. 22, body frame).
+        wrench: (3,) desired body wrench F [N, N, N m] (eq. 22 without the friction
+            term, body frame): what the contacts must deliver.
+        feedforward: (8,) joint friction compensation M_f(qdot) [N m] (zeros if off).
         acceleration_body: (3,) commanded body acceleration nudot_cmd.
         pose_error: (3,) X_d - X_hat in W, heading wrapped to (-pi, pi].
     """
 
     wrench: np.ndarray
+    feedforward: np.ndarray
     acceleration_body: np.ndarray
     pose_error: np.ndarray
 
@@ -84,8 +95,8 @@ class ComputedTorqueLaw:
     Args:
         vehicle: the vehicle description.
         gains: K_P, K_D.
-        friction_compensation: include ``C^T M_f`` (drive-train friction at the
-            measured joint rates) in F.
+        friction_compensation: output the drive-train friction at the measured joint
+            rates as feedforward torques.
         dynamics: a :class:`ReducedDynamics` to share; built from ``vehicle`` if None.
     """
 
@@ -96,6 +107,7 @@ class ComputedTorqueLaw:
         self._kp = np.array(self.gains.kp)
         self._kd = np.array(self.gains.kd)
         self.friction_compensation = friction_compensation
+        self._no_feedforward = np.zeros(8)
         self.dynamics = dynamics or ReducedDynamics(vehicle)
 
     def compute(self, reference: Reference, pose, twist_body, steer, joint_rate=None) -> ControlOutput:
@@ -127,8 +139,7 @@ class ComputedTorqueLaw:
         accel_body = np.array([cos * u[0] + sin * u[1] + wz * vy,
                                -sin * u[0] + cos * u[1] - wz * vx,
                                u[2]])
-        inertia, bias, jac = self.dynamics.compute_with_jacobian(steer, twist_body)
-        wrench = inertia @ accel_body + bias
-        if self.friction_compensation:
-            wrench = wrench + jac.T @ self.vehicle.friction_torque(joint_rate)
-        return ControlOutput(wrench, accel_body, pose_error)
+        inertia, bias = self.dynamics.compute(steer, twist_body)
+        feedforward = (self.vehicle.friction_torque(joint_rate) if self.friction_compensation
+                       else self._no_feedforward)
+        return ControlOutput(inertia @ accel_body + bias, feedforward, accel_body, pose_error)

@@ -64,11 +64,18 @@ class Controller:
             term use it with ``null_space_gain = (0, 0)``.
         solver: QP backend for the qp mode.
         pose: initial pose (x, y, psi) in W.
+        friction_compensation: include ``C^T M_f`` in the law's wrench.
     """
+
+    @classmethod
+    def from_settings(cls, vehicle: Vehicle, mode: str, settings, pose=(0.0, 0.0, 0.0)) -> "Controller":
+        """Build from :class:`~allocator.settings.ControllerSettings`."""
+        return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,
+                   settings.solver, pose, settings.friction_compensation)
 
     def __init__(self, vehicle: Vehicle, mode: str = "qp", gains: Gains | None = None,
                  estimator: EstimatorConfig | None = None, allocator: AllocatorConfig | None = None,
-                 solver: str = "daqp", pose=(0.0, 0.0, 0.0)):
+                 solver: str = "daqp", pose=(0.0, 0.0, 0.0), friction_compensation: bool = True):
         if mode not in CONTROLLER_MODES:
             raise UnknownModeError(
                 f"mode: unknown controller mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
@@ -77,7 +84,7 @@ class Controller:
         if mode in ("naive", "pd"):
             allocator = replace(allocator, null_space_gain=(0.0, 0.0))
         self.estimator = SlipEstimator(vehicle, estimator, pose)
-        self.law = ComputedTorqueLaw(vehicle, gains)
+        self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
         self.allocator = Allocator(vehicle, "qp" if mode == "qp" else "pinv", solver, allocator)
         self._uses_slip = mode in ("pinv", "qp")
         self.reset(pose)
@@ -109,6 +116,6 @@ class Controller:
             twist, pose = estimate.twist, estimate.pose
         control = self.law._compute(reference, pose, twist, steer, qdot)
         slip = estimate.slip if self._uses_slip else np.zeros(8)
-        allocation = self.allocator._allocate(control.wrench, steer, slip,
-                                              self.vehicle.normal_load_static, estimate.jacobian)
+        allocation = self.allocator._allocate(control.wrench, steer, slip, self.vehicle.normal_load_static,
+                                              estimate.jacobian, control.feedforward)
         return PeriodOutput(allocation.torques, pose, twist, estimate, control, allocation)

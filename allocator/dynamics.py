@@ -69,11 +69,6 @@ class ReducedDynamics:
             steer: (4,) steering angles phi_i [rad].
             twist_body: (3,) body twist nu [m/s, m/s, rad/s].
         """
-        inertia, bias, _ = self.compute_with_jacobian(steer, twist_body)
-        return inertia, bias
-
-    def compute_with_jacobian(self, steer: np.ndarray, twist_body: np.ndarray):
-        """A, B and C(phi) (8, 3), which the computation needs anyway."""
         jac, djac = self.vehicle.kinematics.jacobian_and_dsteer(steer)
         steer_rate = jac[STEER] @ twist_body  # (4,) [rad/s]
         q = self.configuration(steer)
@@ -85,7 +80,7 @@ class ReducedDynamics:
         # rnea(q, v, Tdot nu) = M Tdot nu + h(q, v)
         bias = pin.rnea(self.model, self.data, q, velocity, acceleration)
         inertia = projection.T @ self._symmetric(pin.crba(self.model, self.data, q)) @ projection
-        return inertia, projection.T @ bias, jac
+        return inertia, projection.T @ bias
 
     def _symmetric(self, upper: np.ndarray) -> np.ndarray:
         """Fill the lower triangle of crba's upper-triangular M."""

@@ -237,11 +237,10 @@ class SlipEstimator:
         best = int((np.where(passed, _TIER_PASSED, np.where(usable, _TIER_FAILED, 1e4)) + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive)
-        terms = np.empty((N_JOINTS, 12))                       # per joint: r r^T, r y
-        terms[:, :9] = (rows[:, :, None] * rows[:, None, :]).reshape(N_JOINTS, 9)
-        terms[:, 9:] = rows * rates[:, None]
-        normal = _SELECT[best] @ terms                         # (2, 12)
-        twist, twist_naive = (solve3(normal[k, :9], normal[k, 9:]) for k in (0, 1))
+        select = _SELECT[best]                                  # (2, 8)
+        normal = np.einsum("kj,ja,jb->kab", select, rows, rows).reshape(2, 9)
+        rhs = select @ (rows * rates[:, None])                  # (2, 3)
+        twist, twist_naive = solve3(normal[0], rhs[0]), solve3(normal[1], rhs[1])
         if twist is None or twist_naive is None:  # rank-deficient rows: singular configuration
             fallback = np.linalg.lstsq(rows, rates, rcond=None)[0]
             twist = fallback if twist is None else twist

@@ -65,6 +65,15 @@ class Vehicle:
         beta = np.asarray(self.caster_angles, dtype=float)
         object.__setattr__(self, "_kinematics", CasterKinematics(
             self.wheel_radius, self.caster_offset, self.caster_distance, beta))
+        per_joint = {}  # (8,) constants in joint order, computed once
+        for name, roll, steer in (("torque_max", self.roll_torque_max, self.steer_torque_max),
+                                  ("viscous", self.roll_viscous, self.steer_viscous),
+                                  ("coulomb", self.roll_coulomb, self.steer_coulomb)):
+            values = np.empty(N_JOINTS)
+            values[ROLL], values[STEER] = roll, steer
+            values.flags.writeable = False
+            per_joint[name] = values
+        object.__setattr__(self, "_per_joint", per_joint)
 
     # -- kinematics ---------------------------------------------------------------
     def jacobian(self, steer) -> np.ndarray:
@@ -83,22 +92,16 @@ class Vehicle:
     # -- limits, friction, loads ------------------------------------------------------
     @property
     def torque_max(self) -> np.ndarray:
-        """(8,) motor torque limits [N m] in joint order."""
-        limits = np.empty(N_JOINTS)
-        limits[ROLL] = self.roll_torque_max
-        limits[STEER] = self.steer_torque_max
-        return limits
+        """(8,) motor torque limits [N m] in joint order (read-only)."""
+        return self._per_joint["torque_max"]
 
     def friction_torque(self, joint_rate: np.ndarray) -> np.ndarray:
         """Drive-train friction M_f [N m] opposing the joint rates [rad/s], shape (8,).
 
         ``M_f = viscous * qdot + coulomb * tanh(qdot / coulomb_smoothing)``.
         """
-        viscous = np.empty(N_JOINTS)
-        coulomb = np.empty(N_JOINTS)
-        viscous[ROLL], viscous[STEER] = self.roll_viscous, self.steer_viscous
-        coulomb[ROLL], coulomb[STEER] = self.roll_coulomb, self.steer_coulomb
-        return viscous * joint_rate + coulomb * np.tanh(joint_rate / self.coulomb_smoothing)
+        table = self._per_joint
+        return table["viscous"] * joint_rate + table["coulomb"] * np.tanh(joint_rate / self.coulomb_smoothing)
 
     @property
     def normal_load_static(self) -> np.ndarray:

@@ -54,16 +54,18 @@ def test_closed_loop_on_reduced_model_converges(vehicle, law):
     assert abs(pose[2]) == pytest.approx(0.5 * expected, rel=0.05)
 
 
-def test_friction_compensation_adds_ct_mf(vehicle):
+def test_friction_compensation_is_joint_feedforward(vehicle):
     with_friction = ComputedTorqueLaw(vehicle)
     without = ComputedTorqueLaw(vehicle, friction_compensation=False, dynamics=with_friction.dynamics)
     steer, twist = np.zeros(4), np.array([0.2, 0.0, 0.0])
     rate = vehicle.jacobian(steer) @ twist
     ref = Reference(np.zeros(3), np.zeros(3), np.zeros(3))
-    diff = (with_friction.compute(ref, np.zeros(3), twist, steer, rate).wrench
-            - without.compute(ref, np.zeros(3), twist, steer).wrench)
-    np.testing.assert_allclose(diff, vehicle.jacobian(steer).T @ vehicle.friction_torque(rate))
-    assert diff[0] > 0  # friction is compensated in the direction of motion
+    out = with_friction.compute(ref, np.zeros(3), twist, steer, rate)
+    plain = without.compute(ref, np.zeros(3), twist, steer)
+    np.testing.assert_allclose(out.feedforward, vehicle.friction_torque(rate))
+    assert np.all(out.feedforward[0::2] > 0)  # rolling joints: compensated along the motion
+    np.testing.assert_allclose(out.wrench, plain.wrench)  # F itself is eq. 22 without C^T M_f
+    np.testing.assert_allclose(plain.feedforward, 0.0)
 
 
 def test_heading_error_is_wrapped():

@@ -89,20 +89,25 @@ class Allocator:
         self.qp = AllocationQp(vehicle, self.config.weights, self.config.mu) if mode == "qp" else None
         self.backend = make_backend(solver, **self.config.solver_settings) if mode == "qp" else None
         self.solver = solver if mode == "qp" else "numpy"
+        self._no_feedforward = np.zeros(N_JOINTS)
         self.reset()
 
     def reset(self) -> None:
         """Forget the previous torques (smoothing term and warm start)."""
-        self.torque_prev = np.zeros(N_JOINTS)
+        self.torque_prev = np.zeros(N_JOINTS)  # allocated part, without feedforward
 
-    def allocate(self, wrench, steer, slip=None, normal_load=None) -> Allocation:
-        """Motor torques for one period.
+    def allocate(self, wrench, steer, slip=None, normal_load=None, feedforward=None) -> Allocation:
+        """Motor torques for one period: ``tau = tau_alloc + feedforward`` with
+        ``C^T tau_alloc = F`` (as nearly as the mode's constraints allow).
 
         Args:
             wrench: (3,) desired body wrench F [N, N, N m].
             steer: (4,) steering angles phi_i [rad].
             slip: (8,) joint slip ratios [-] (zeros if None).
             normal_load: (4,) wheel normal loads [N] (static share if None).
+            feedforward: (8,) joint torques [N m] added to the allocated ones, e.g.
+                drive-train friction compensation (zeros if None). The motor limits
+                apply to the sum.
         """
         wrench = as_vector("wrench", wrench, 3)
         steer = as_vector("steer", steer, 4)
@@ -113,52 +118,57 @@ class Allocator:
             normal_load = as_vector("normal_load", normal_load, 4)
             if np.any(normal_load < 0):
                 raise InputError("normal_load", f"must be >= 0. Got: {normal_load.tolist()}")
-        return self._allocate(wrench, steer, slip, normal_load)
+        if feedforward is None:
+            feedforward = self._no_feedforward
+        else:
+            feedforward = as_vector("feedforward", feedforward, N_JOINTS)
+        return self._allocate(wrench, steer, slip, normal_load, None, feedforward)
 
-    def _allocate(self, wrench, steer, slip, normal_load, jac=None) -> Allocation:
+    def _allocate(self, wrench, steer, slip, normal_load, jac=None, feedforward=None) -> Allocation:
         """:meth:`allocate` without input checks; ``jac`` is C at ``steer`` if known."""
         start = time.perf_counter()
         if jac is None:
             jac = self.vehicle.kinematics.jacobian(steer)
+        if feedforward is None:
+            feedforward = self._no_feedforward
         if self.mode == "pinv":
             base = min_norm_torques(jac, wrench)
             step = limit_null_step(base, null_space_term(jac, slip, self._gain), slip)
-            torques, scaled = saturate(base + step, self.limits)
-            result = self._result(torques, jac, wrench, "saturated" if scaled else "ok", 0, start)
+            torques, scaled = saturate(base + step, feedforward, self.limits)
+            result = self._result(torques, feedforward, jac, wrench,
+                                  "saturated" if scaled else "ok", 0, start)
         else:
-            problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev)
-            result = self._solve(problem, jac, wrench, start)
-        self.torque_prev = result.torques
+            problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev, feedforward)
+            result = self._solve(problem, jac, wrench, feedforward, start)
+        self.torque_prev = result.torques - feedforward
         return result
 
-    def _solve(self, problem: QpProblem, jac, wrench, start) -> Allocation:
+    def _solve(self, problem: QpProblem, jac, wrench, feedforward, start) -> Allocation:
         solution = self.backend.solve(problem, self.torque_prev)
+        fail = None
         if solution.status != "optimal":
-            reason = "infeasible" if solution.status == "infeasible" else "solver_error"
-            return self._fallback(reason, solution.detail, jac, wrench, solution.iterations, start)
-        x = solution.x
-        if x.shape != (N_JOINTS,) or not np.isfinite(x).all():
-            return self._fallback("solver_error", "non-finite solution", jac, wrench,
-                                  solution.iterations, start)
-        violation = problem.violation(x)
-        if violation > self.config.violation_tolerance:
-            return self._fallback("solver_error", f"constraint violation {violation:.3g}", jac,
-                                  wrench, solution.iterations, start)
-        budget = self.config.time_budget
-        if budget is not None and time.perf_counter() - start > budget:
-            return self._fallback("overrun", f"solve exceeded {budget * 1e6:.0f} us", jac, wrench,
-                                  solution.iterations, start)
-        torques = np.clip(x, -self.limits, self.limits)  # solver tolerance at the bounds
-        return self._result(torques, jac, wrench, "optimal", solution.iterations, start, violation)
+            fail = ("infeasible" if solution.status == "infeasible" else "solver_error", solution.detail)
+        elif solution.x.shape != (N_JOINTS,) or not np.isfinite(solution.x).all():
+            fail = ("solver_error", "non-finite solution")
+        else:
+            violation = problem.violation(solution.x)
+            budget = self.config.time_budget
+            if violation > self.config.violation_tolerance:
+                fail = ("solver_error", f"constraint violation {violation:.3g}")
+            elif budget is not None and time.perf_counter() - start > budget:
+                fail = ("overrun", f"solve exceeded {budget * 1e6:.0f} us")
+        if fail is not None:
+            torques, _ = saturate(min_norm_torques(jac, wrench), feedforward, self.limits)
+            return self._result(torques, feedforward, jac, wrench, f"fallback_{fail[0]}",
+                                solution.iterations, start, detail=fail[1])
+        # clip: solver tolerance at the bounds
+        torques = np.clip(solution.x + feedforward, -self.limits, self.limits)
+        return self._result(torques, feedforward, jac, wrench, "optimal", solution.iterations,
+                            start, violation)
 
-    def _fallback(self, reason, detail, jac, wrench, iterations, start) -> Allocation:
-        torques, _ = saturate(min_norm_torques(jac, wrench), self.limits)
-        return self._result(torques, jac, wrench, f"fallback_{reason}", iterations, start,
-                            detail=detail)
-
-    def _result(self, torques, jac, wrench, status, iterations, start, violation=0.0,
+    def _result(self, torques, feedforward, jac, wrench, status, iterations, start, violation=0.0,
                 detail="") -> Allocation:
-        error = jac.T @ torques - wrench
+        error = jac.T @ (torques - feedforward) - wrench
         residual = math.sqrt(error @ error)
         return Allocation(torques, self.mode, self.solver, status, iterations,
                           time.perf_counter() - start, residual, violation, detail)

@@ -53,10 +53,15 @@ def limit_null_step(base: np.ndarray, step: np.ndarray, slip: np.ndarray) -> np.
     return alpha * step
 
 
-def saturate(torques: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Scale ``torques`` uniformly so that ``|tau_j| <= limit_j``; keeps the direction
-    of the delivered wrench. Returns the torques and whether they were scaled."""
-    ratio = (np.abs(torques) / limits).max()
-    if ratio <= 1.0:
-        return torques, False
-    return torques / ratio, True
+def saturate(torques: np.ndarray, feedforward: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``alpha * torques + feedforward`` within ``|tau_j| <= limit_j``, with the largest
+    ``alpha`` in [0, 1] that fits: the allocated part is scaled uniformly, which keeps
+    the direction of the delivered wrench. Returns the torques and whether alpha < 1.
+    (A feedforward beyond a limit on its own is clipped.)"""
+    total = torques + feedforward
+    if (np.abs(total) <= limits).all():
+        return total, False
+    headroom = np.maximum(limits - np.sign(torques) * feedforward, 0.0)
+    with np.errstate(divide="ignore"):
+        alpha = min(1.0, float(np.min(np.where(torques != 0.0, headroom / np.abs(torques), np.inf))))
+    return np.clip(alpha * torques + feedforward, -limits, limits), True

@@ -6,10 +6,12 @@
         + \\sum_j w_j(s)\\, \\tau_j^2 + \\rho \\|\\tau - \\tau_{prev}\\|^2 \\\\
     \\text{s.t.} \\; & n_k^T f_i \\le \\mu_i(s) N_i \\cos(\\pi / n_f)
         \\quad k = 1..n_f, \\; i = 1..4 \\quad \\text{(friction pyramid)} \\\\
-    & |\\tau_j| \\le \\tau_{max,j} \\quad \\text{(motor limits)} \\\\
+    & |\\tau_j + \\tau_{ff,j}| \\le \\tau_{max,j} \\quad \\text{(motor limits)} \\\\
     & C^T \\tau = F \\quad \\text{(instead of the tracking cost, if hard)}
 
-The contact force of caster i follows eq. (8) quasi-statically:
+``tau`` is the part of the motor torque that reaches the ground; the feedforward
+``tau_ff`` (drive-train friction compensation, ``M_f`` of eq. 8) is added after
+the solve. The contact force of caster i follows eq. (8) quasi-statically:
 ``f_i = J_h^{-T} T_i = (tau_roll_i / r, tau_steer_i / b)`` (longitudinal, lateral in
 the caster frame). The pyramid is inscribed in the cone (faces at ``pi/n_f`` offsets),
 so it never allows more than ``mu N``. Slip raises the wheel's effort weight,
@@ -136,7 +138,8 @@ class AllocationQp:
         return np.hypot(slip[ROLL], slip[STEER])
 
     def build(self, jac: np.ndarray, wrench: np.ndarray, slip: np.ndarray,
-              normal_load: np.ndarray, torque_prev: np.ndarray) -> QpProblem:
+              normal_load: np.ndarray, torque_prev: np.ndarray,
+              feedforward: np.ndarray | None = None) -> QpProblem:
         """The QP for one period.
 
         Args:
@@ -144,7 +147,10 @@ class AllocationQp:
             wrench: F (3,) desired body wrench [N, N, N m].
             slip: (8,) joint slip ratios [-].
             normal_load: (4,) wheel normal loads N_i [N].
-            torque_prev: (8,) previous torques [N m] for the smoothing term.
+            torque_prev: (8,) previous allocated torques [N m] for the smoothing term.
+            feedforward: (8,) torques [N m] added to the allocated ones after the
+                solve (drive-train friction compensation); the motor limits apply
+                to the sum, so the bounds on tau shift by it.
         """
         w = self.weights
         sigma = self.wheel_slip(slip)
@@ -163,4 +169,6 @@ class AllocationQp:
             h = ((self.mu * self._cone_scale) * normal_load / (1.0 + w.mu_slip * sigma))[self._face_wheel]
         else:
             h = self._no_rows
-        return QpProblem(P, q, self.G, h, A, b, self._lower, self._upper)
+        if feedforward is None:
+            return QpProblem(P, q, self.G, h, A, b, self._lower, self._upper)
+        return QpProblem(P, q, self.G, h, A, b, self._lower - feedforward, self._upper - feedforward)

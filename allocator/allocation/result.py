@@ -24,7 +24,8 @@ class Allocation(NamedTuple):
             "fallback_<reason>".
         iterations: solver iterations (0 for pinv, -1 if the backend does not say).
         solve_time: wall time of the allocation [s], building and solving.
-        residual: delivered-force error ``||C^T tau - F||`` [N, N m mixed 2-norm].
+        residual: delivered-force error ``||C^T (tau - tau_ff) - F||`` [N, N m mixed
+            2-norm], tau_ff the feedforward torques.
         violation: worst violation of the friction pyramids and torque limits by the
             solver's answer before the final clip [N or N m]; 0 when all hold.
         detail: a human-readable reason for fallbacks (empty otherwise).

@@ -1,0 +1,84 @@
+"""Controller settings from a config file's ``[controller]`` table.
+
+::
+
+    [controller]
+    kp = [4.0, 4.0, 4.0]          # K_P per axis (x, y, psi) [1/s^2]
+    kd = [4.0, 4.0, 4.0]          # K_D [1/s]
+    solver = "daqp"               # QP backend of the qp mode
+    friction_compensation = true  # C^T M_f in the law
+
+    [controller.estimator]        # EstimatorConfig fields
+    consensus_factor = 3.0
+
+    [controller.allocator]        # AllocatorConfig fields (weights below)
+    null_space_gain = [1.0, 0.1]
+    time_budget = 0.0005          # [s]; omit for none
+
+    [controller.qp]               # QpWeights fields
+    tracking = 100.0
+    friction_faces = 8
+
+The same gains and settings serve every mode of a comparison.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from .allocation import AllocatorConfig, QpWeights, available_backends
+from .config import Table
+from .control import Gains
+from .errors import PcvError
+from .estimator import EstimatorConfig
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Everything a :class:`~allocator.controller.Controller` takes besides the mode."""
+
+    gains: Gains = field(default_factory=Gains)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    allocator: AllocatorConfig = field(default_factory=AllocatorConfig)
+    solver: str = "daqp"
+    friction_compensation: bool = True
+
+
+def _fields_from_table(table: Table, cls, exclude: tuple = ()) -> dict:
+    """Keyword arguments for dataclass ``cls`` from ``table``; errors name the key."""
+    names = {f.name for f in dataclasses.fields(cls)} - set(exclude)
+    table.reject_unknown(names)
+    values = {}
+    for name, value in table.data.items():
+        if isinstance(value, list):
+            value = tuple(value)
+        values[name] = value
+    return values
+
+
+def _build(table: Table, cls, exclude: tuple = (), **extra):
+    values = _fields_from_table(table, cls, exclude)
+    try:
+        return cls(**values, **extra)
+    except (PcvError, ValueError, TypeError) as exc:
+        # the dataclass names the field in its message: map it to the dotted key
+        name = getattr(exc, "argument", None) or next((n for n in values if n in str(exc)), "<table>")
+        raise table.error(name, str(exc), values.get(name)) from None
+
+
+def controller_settings_from_table(table: Table) -> ControllerSettings:
+    """Parse a ``[controller]`` table (every key optional)."""
+    table.reject_unknown({"kp", "kd", "solver", "friction_compensation", "estimator",
+                          "allocator", "qp"})
+    gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
+    solver = table.string("solver", "daqp")
+    if solver not in available_backends():
+        raise table.error("solver", f"unknown QP backend; available: {', '.join(available_backends())}",
+                          solver)
+    weights = _build(table.table("qp", required=False), QpWeights)
+    allocator = _build(table.table("allocator", required=False), AllocatorConfig,
+                       exclude=("weights",), weights=weights)
+    estimator = _build(table.table("estimator", required=False), EstimatorConfig)
+    return ControllerSettings(gains, estimator, allocator, solver,
+                              table.boolean("friction_compensation", True))

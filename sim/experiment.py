@@ -1,0 +1,193 @@
+"""Config-driven closed-loop experiments in one process: plant -> encoder frame ->
+controller -> torques -> plant, with ground truth logged for evaluation.
+
+An experiment file (TOML) names the vehicle, trajectory, controller settings,
+plant, motor drivers, terrain, modes, seed and duration; see ``configs/paper.toml``
+and docs/experiments.md. Every mode of a comparison runs on the same seed and
+terrain with the same gains; only the mode differs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from allocator.config import Table, read_toml
+from allocator.controller import CONTROLLER_MODES, Controller
+from allocator.settings import ControllerSettings, controller_settings_from_table
+from allocator.trajectory import Trajectory, trajectory_from_table
+from allocator.vehicle import Vehicle, load_vehicle
+
+from .motor_driver import MotorDriverConfig
+from .plant import PlantConfig
+from .terrain import terrain_from_dict
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated experiment file.
+
+    Attributes:
+        name: experiment name.
+        path: the file.
+        vehicle: the vehicle it names.
+        trajectory: the desired trajectory (its start pose is the plant's spawn pose).
+        settings: controller settings shared by every mode.
+        modes: modes to compare, in order.
+        seed: terrain and encoder-noise seed.
+        duration: simulated time [s].
+        plant: ``[plant]``, ``[motor_driver]`` and ``[terrain]`` tables for the plant.
+    """
+
+    name: str
+    path: str
+    vehicle: Vehicle
+    trajectory: Trajectory
+    settings: ControllerSettings
+    modes: tuple
+    seed: int
+    duration: float
+    plant: Table
+
+    def build_plant(self):
+        """A fresh DART plant for this experiment (imports dartpy)."""
+        from .dart_plant import DartPlant
+
+        root = self.plant
+        config = PlantConfig.from_dict(root.table("plant", required=False))
+        if "initial_pose" not in root.table("plant", required=False):
+            config = dataclasses.replace(config, initial_pose=tuple(self.trajectory.start_pose))
+        terrain = root.table("terrain", required=False)
+        return DartPlant(self.vehicle, config,
+                         MotorDriverConfig.from_dict(root.table("motor_driver", required=False)),
+                         terrain_from_dict(terrain) if terrain.data else None)
+
+
+def load_experiment(path: str | Path) -> Experiment:
+    """Read and validate an experiment file.
+
+    Raises:
+        ConfigError: naming the file, the dotted key and the bad value.
+    """
+    root = read_toml(path)
+    root.reject_unknown({"name", "vehicle", "duration", "seed", "modes", "controller",
+                         "trajectory", "plant", "motor_driver", "terrain"})
+    vehicle_file = Path(root.string("vehicle"))
+    if not vehicle_file.is_absolute():
+        vehicle_file = Path(path).parent / vehicle_file
+    if not vehicle_file.exists():
+        raise root.error("vehicle", "no such vehicle file", str(vehicle_file))
+    vehicle = load_vehicle(vehicle_file)
+    trajectory = trajectory_from_table(root.table("trajectory"))
+    modes = root.raw("modes", list(CONTROLLER_MODES))
+    if not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes):
+        raise root.error("modes", f"must be a list of {', '.join(CONTROLLER_MODES)}", modes)
+    duration = root.positive("duration", trajectory.duration)
+    experiment = Experiment(
+        name=root.string("name", Path(path).stem), path=str(path), vehicle=vehicle,
+        trajectory=trajectory, settings=controller_settings_from_table(root.table("controller", required=False)),
+        modes=tuple(modes), seed=root.integer("seed", 0, low=0), duration=duration, plant=root)
+    # validate the plant side now, so a bad key fails before any run starts
+    PlantConfig.from_dict(root.table("plant", required=False))
+    MotorDriverConfig.from_dict(root.table("motor_driver", required=False))
+    if root.table("terrain", required=False).data:
+        terrain_from_dict(root.table("terrain"))
+    return experiment
+
+
+@dataclass
+class RunRecord:
+    """Time series of one run, one row per control period (truth after the step).
+
+    Attributes:
+        mode: controller mode.
+        time: (N,) [s]; desired: (N, 3) and actual: (N, 3) poses in W; estimated:
+        (N, 3) the pose fed back; error: (N,) E(t) of eq. (26) [m]; slip: (N, 8)
+        estimated slip ratios; contact_slip: (N, 4) true contact slip speed [m/s];
+        torques: (N, 8) commands [N m]; solve_time: (N,) allocation time [s];
+        subset: (N, 8) joints used by the estimator; statuses: count per status;
+        wall: wall time of the run [s].
+    """
+
+    mode: str
+    time: np.ndarray
+    desired: np.ndarray
+    actual: np.ndarray
+    estimated: np.ndarray
+    error: np.ndarray
+    slip: np.ndarray
+    contact_slip: np.ndarray
+    torques: np.ndarray
+    solve_time: np.ndarray
+    subset: np.ndarray
+    statuses: dict
+    wall: float
+
+    def metrics(self) -> dict:
+        """The per-mode entry of ``--json`` (docs/experiments.md)."""
+        fallbacks = sum(n for s, n in self.statuses.items() if s.startswith("fallback"))
+        return {
+            "mean_error_m": float(self.error.mean()),
+            "rms_error_m": float(math.sqrt((self.error**2).mean())),
+            "max_error_m": float(self.error.max()),
+            "final_error_m": float(self.error[-1]),
+            "mean_abs_slip": np.abs(self.slip).mean(axis=0).tolist(),
+            "torque_rms_nm": np.sqrt((self.torques**2).mean(axis=0)).tolist(),
+            "solve_us_p50": float(np.percentile(self.solve_time, 50) * 1e6),
+            "solve_us_p99": float(np.percentile(self.solve_time, 99) * 1e6),
+            "fallbacks": int(fallbacks),
+            "wall_s": float(self.wall),
+            "mean_contact_slip_mps": self.contact_slip.mean(axis=0).tolist(),
+            "statuses": dict(self.statuses),
+        }
+
+
+def run_mode(experiment: Experiment, mode: str, progress=None) -> RunRecord:
+    """Run ``mode`` on the experiment in one process (lockstep).
+
+    Args:
+        progress: optional callable ``progress(fraction)`` called about 100 times.
+    """
+    start_wall = time.perf_counter()
+    plant = experiment.build_plant()
+    try:
+        frame = plant.reset(experiment.seed)
+        period = plant.config.control_period
+        controller = Controller.from_settings(experiment.vehicle, mode, experiment.settings,
+                                              pose=experiment.trajectory.start_pose)
+        steps = int(round(experiment.duration / period))
+        log = {key: np.empty((steps,) + shape) for key, shape in (
+            ("desired", (3,)), ("actual", (3,)), ("estimated", (3,)), ("slip", (8,)),
+            ("contact_slip", (4,)), ("torques", (8,)), ("solve_time", ()), ("subset", (8,)))}
+        statuses: dict[str, int] = {}
+        report_every = max(1, steps // 100)
+        reference = experiment.trajectory.reference(0.0)
+        for k in range(steps):
+            out = controller.step(frame.positions, frame.rates, period, reference)
+            frame = plant.step(out.torques)
+            truth = plant.truth()
+            reference = experiment.trajectory.reference((k + 1) * period)  # also the next command's
+            log["desired"][k] = reference.pose
+            log["actual"][k] = truth.pose
+            log["estimated"][k] = out.pose
+            log["slip"][k] = out.estimate.slip
+            log["contact_slip"][k] = np.hypot(truth.contact_slip[:, 0], truth.contact_slip[:, 1])
+            log["torques"][k] = out.torques
+            log["solve_time"][k] = out.allocation.solve_time
+            log["subset"][k] = out.estimate.subset
+            status = out.allocation.status
+            statuses[status] = statuses.get(status, 0) + 1
+            if progress is not None and k % report_every == 0:
+                progress(k / steps)
+    finally:
+        plant.close()
+    error = np.hypot(*(log["desired"][:, :2] - log["actual"][:, :2]).T)
+    return RunRecord(mode, (np.arange(steps) + 1) * period, log["desired"], log["actual"],
+                     log["estimated"], error, log["slip"], log["contact_slip"], log["torques"],
+                     log["solve_time"], log["subset"].astype(bool), statuses,
+                     time.perf_counter() - start_wall)

@@ -1,0 +1,76 @@
+"""Paper-style figures from experiment runs (PNG, matplotlib's Agg backend).
+
+* ``path.png``: desired vs actual path per mode (paper figs. 5a, 6a).
+* ``slip.png``: wheel 1's estimated slip ratios over time per mode (figs. 5b, 6b).
+* ``error.png``: tracking error E(t) (eq. 26) per mode.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .experiment import RunRecord  # noqa: E402
+
+
+def _decimate(n: int, target: int = 4000) -> slice:
+    return slice(None, None, max(1, n // target))
+
+
+def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]:
+    """Write the three figures for ``records`` into ``out``; return their paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    n = len(records)
+
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.6 * n), sharex=True, squeeze=False)
+    for ax, rec in zip(axes[:, 0], records):
+        s = _decimate(len(rec.time))
+        ax.plot(rec.desired[s, 0], rec.desired[s, 1], "k--", lw=1, label="desired")
+        ax.plot(rec.actual[s, 0], rec.actual[s, 1], lw=1.2, label="actual (truth)")
+        ax.plot(rec.estimated[s, 0], rec.estimated[s, 1], lw=0.8, alpha=0.7, label="estimated")
+        ax.set_title(f"{rec.mode}: mean E = {100 * rec.error.mean():.2f} cm", fontsize=9)
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("x [m]")
+    fig.suptitle(f"{title}: desired vs actual path")
+    fig.tight_layout()
+    paths.append(out / "path.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
+    for ax, rec in zip(axes[:, 0], records):
+        s = _decimate(len(rec.time))
+        ax.plot(rec.time[s], rec.slip[s, 0], lw=0.8, label="roll_1")
+        ax.plot(rec.time[s], rec.slip[s, 1], lw=0.8, label="steer_1")
+        ax.set_ylabel("slip ratio")
+        ax.set_title(f"{rec.mode}: wheel 1 mean |s| roll {np.abs(rec.slip[:, 0]).mean():.2f}, "
+                     f"steer {np.abs(rec.slip[:, 1]).mean():.2f}", fontsize=9)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(f"{title}: estimated slip ratio of wheel 1")
+    fig.tight_layout()
+    paths.append(out / "slip.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for rec in records:
+        s = _decimate(len(rec.time))
+        ax.plot(rec.time[s], 100 * rec.error[s], lw=1, label=f"{rec.mode} ({100 * rec.error.mean():.2f} cm)")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("E(t) [cm]")
+    ax.set_title(f"{title}: tracking error (eq. 26)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "error.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
