@@ -13,11 +13,8 @@ import math
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
-import numpy as np
-
 from allocator.config import Table
 from allocator.errors import ConfigError, InputError
-from allocator.validation import as_vector
 
 T = TypeVar("T")
 
@@ -71,18 +68,6 @@ def as_numbers(name: str, value: Any, length: int) -> tuple[float, ...]:
     if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != length:
         raise InputError(name, f"must be a sequence of {length} numbers. Got: {value!r}")
     return tuple(as_number(f"{name}[{i}]", v) for i, v in enumerate(value))
-
-
-def fast_vector(name: str, value: Any, size: int) -> np.ndarray:
-    """:func:`allocator.validation.as_vector` with a fast path for the valid case
-    (a few us less per call; used for the per-period torque command)."""
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        array = None
-    if array is None or array.shape != (size,) or not math.isfinite(array.dot(array)):
-        array = as_vector(name, value, size)  # raises the descriptive error (or accepts huge)
-    return array
 
 
 def _message(exc: InputError) -> str:

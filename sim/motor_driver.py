@@ -42,12 +42,24 @@ from allocator.config import Table
 from allocator.kinematics import N_JOINTS, ROLL, STEER
 from allocator.vehicle import Vehicle
 
-from .checks import as_flag, as_integer, as_number, as_table, build_from_table, fast_vector
+from allocator.validation import as_vector
+
+from .checks import as_flag, as_integer, as_number, as_table, build_from_table
 
 
-_ALL_TRUE = np.ones(N_JOINTS, dtype=bool)
-_ALL_FALSE = np.zeros(N_JOINTS, dtype=bool)
-_ALL_TRUE.flags.writeable = _ALL_FALSE.flags.writeable = False
+def _flag_arrays() -> tuple[np.ndarray, ...]:
+    """The 2^8 read-only (8,) bool arrays, indexed by bit mask (bit j: joint j)."""
+    arrays = []
+    for mask in range(1 << N_JOINTS):
+        array = np.array([bool(mask >> j & 1) for j in range(N_JOINTS)])
+        array.flags.writeable = False
+        arrays.append(array)
+    return tuple(arrays)
+
+
+_FLAGS = _flag_arrays()  # flags are kept as bit masks per step, turned into arrays per period
+_ALL_FALSE, _ALL_TRUE = _FLAGS[0], _FLAGS[-1]
+_BITS = tuple(1 << j for j in range(N_JOINTS))
 
 
 @dataclass(frozen=True)
@@ -132,6 +144,10 @@ class MotorDriver:
     arrives) and, per physics step, :meth:`step` to get the joint torques;
     :meth:`take_flags` once per control period.
 
+    The per-step work is done on Python floats (a numpy operation on 8 values
+    costs more than the arithmetic); the vehicle's limits and friction
+    coefficients are read once, here.
+
     Args:
         vehicle: gives ``torque_max`` and ``friction_torque``.
         config: driver parameters.
@@ -139,26 +155,27 @@ class MotorDriver:
 
     def __init__(self, vehicle: Vehicle, config: MotorDriverConfig | None = None):
         self.config = config or MotorDriverConfig()
-        self.torque_max = vehicle.torque_max  # (8,) [N m]
+        self.torque_max = np.array(vehicle.torque_max, dtype=float)  # (8,) [N m]
         no_load = np.empty(N_JOINTS)
         no_load[ROLL] = self.config.roll_no_load_speed
         no_load[STEER] = self.config.steer_no_load_speed
         self.no_load_speed = no_load  # (8,) [rad/s]
-        self._slope = self.torque_max / no_load  # (8,) [N m s/rad], 0 where w0 = inf
-        self._neg_torque_max = -self.torque_max
-        self._zero = np.zeros(N_JOINTS)
-        self._friction = vehicle.friction_torque if self.config.friction else None
+        # per-joint constants as Python floats, in joint order
+        self._torque_max = self.torque_max.tolist()
+        self._neg_torque_max = (-self.torque_max).tolist()
+        self._slope = (self.torque_max / no_load).tolist()  # [N m s/rad], 0 where w0 = inf
+        self._friction = _Friction.of(vehicle) if self.config.friction else None
         self._dt = math.nan
         self._alpha = 1.0
         self.reset()
 
     def reset(self, stamp: float = 0.0) -> None:
         """Zero the delivered torques and the command; arm the watchdog at ``stamp`` [s]."""
-        self._command = np.zeros(N_JOINTS)   # saturated reference [N m]
-        self._torque = np.zeros(N_JOINTS)    # delivered motor torque [N m]
+        self._command = [0.0] * N_JOINTS   # saturated reference [N m]
+        self._torque = [0.0] * N_JOINTS    # delivered motor torque [N m]
         self._last_command_stamp = float(stamp)
-        self._saturated = _ALL_FALSE
-        self._limited = np.zeros(N_JOINTS, dtype=bool)
+        self._saturated = 0                # bit masks, bit j for joint j
+        self._limited = 0
         self._tripped = False
 
     def command(self, torque, stamp: float) -> None:
@@ -171,9 +188,15 @@ class MotorDriver:
         Raises:
             InputError: wrong shape or non-finite entries.
         """
-        torque = fast_vector("torque", torque, N_JOINTS)
-        self._command = np.minimum(np.maximum(torque, self._neg_torque_max), self.torque_max)
-        self._saturated = self._command != torque
+        values = as_vector("torque", torque, N_JOINTS).tolist()
+        command, saturated = [], 0
+        for value, high, low, bit in zip(values, self._torque_max, self._neg_torque_max, _BITS):
+            if value > high:
+                value, saturated = high, saturated | bit
+            elif value < low:
+                value, saturated = low, saturated | bit
+            command.append(value)
+        self._command, self._saturated = command, saturated
         self._last_command_stamp = float(stamp)
 
     def step(self, joint_rate: np.ndarray, stamp: float, dt: float) -> np.ndarray:
@@ -188,35 +211,99 @@ class MotorDriver:
         Returns:
             (8,) torque applied to each joint [N m]: motor torque minus friction.
         """
+        return np.array(self.step_values(np.asarray(joint_rate, dtype=float), stamp, dt))
+
+    def step_values(self, joint_rate: np.ndarray, stamp: float, dt: float) -> list[float]:
+        """:meth:`step` returning a list of 8 floats (the plant's hot path)."""
         if dt != self._dt:
             tc = self.config.current_time_constant
             self._dt, self._alpha = dt, 1.0 if tc == 0.0 else -math.expm1(-dt / tc)
         tripped = stamp - self._last_command_stamp > self.config.watchdog_timeout
         self._tripped |= tripped
-        reference = self._zero if tripped else self._command
-        torque = self._torque + self._alpha * (reference - self._torque)  # within +-tau_max
-        drop = self._slope * joint_rate  # tau_max qdot / w0 [N m]
-        # the envelope of the module docstring; its +-tau_max caps are implied by |torque|
-        limited = np.minimum(torque, np.maximum(self.torque_max - drop, 0.0))
-        limited = np.maximum(limited, np.minimum(self._neg_torque_max - drop, 0.0))
-        self._limited |= limited != torque
-        self._torque = limited
+        reference = _ZERO if tripped else self._command
+        alpha = self._alpha
+        rates = joint_rate.tolist()
+        delivered, limited_mask = [], self._limited
+        for tau, ref, rate, slope, high, low, bit in zip(
+                self._torque, reference, rates, self._slope, self._torque_max,
+                self._neg_torque_max, _BITS):
+            torque = tau + alpha * (ref - tau)  # within +-tau_max
+            drop = slope * rate  # tau_max qdot / w0 [N m]
+            # the envelope of the module docstring; its +-tau_max caps are implied by |torque|
+            # (comparisons written so that NaN propagates as through np.minimum / np.maximum)
+            high -= drop
+            if high < 0.0:
+                high = 0.0
+            low -= drop
+            if low > 0.0:
+                low = 0.0
+            limited = high if torque > high or high != high else torque
+            if limited < low or low != low:
+                limited = low
+            if limited != torque:
+                limited_mask |= bit
+            delivered.append(limited)
+        self._limited = limited_mask
+        self._torque = delivered
         if self._friction is None:
-            return limited
-        return limited - self._friction(joint_rate)
+            return list(delivered)
+        return [tau - friction for tau, friction in
+                zip(delivered, self._friction(joint_rate, rates))]
 
     @property
     def motor_torque(self) -> np.ndarray:
         """(8,) torque the motors deliver now, before friction [N m] (a copy)."""
-        return self._torque.copy()
+        return np.array(self._torque)
 
     def take_flags(self) -> DriverFlags:
         """The flags since the last call, then clear them (call once per control period).
 
-        The returned arrays are not written to afterwards (they may be shared).
+        The returned arrays are read-only and may be shared between frames.
         """
-        flags = DriverFlags(self._saturated, self._limited,
+        flags = DriverFlags(_FLAGS[self._saturated], _FLAGS[self._limited],
                             _ALL_TRUE if self._tripped else _ALL_FALSE)
-        self._limited = np.zeros(N_JOINTS, dtype=bool)
+        self._limited = 0
         self._tripped = False
         return flags
+
+
+_ZERO = [0.0] * N_JOINTS
+
+
+class _Friction:
+    """``vehicle.friction_torque`` with its coefficients read once.
+
+    ``M_f = viscous qdot + coulomb tanh(qdot / coulomb_smoothing)``, evaluated
+    with the same operations (numpy's tanh: ``math.tanh`` differs in the last bit).
+    """
+
+    def __init__(self, vehicle: Vehicle):
+        viscous, coulomb = np.empty(N_JOINTS), np.empty(N_JOINTS)
+        viscous[ROLL], viscous[STEER] = vehicle.roll_viscous, vehicle.steer_viscous
+        coulomb[ROLL], coulomb[STEER] = vehicle.roll_coulomb, vehicle.steer_coulomb
+        self._viscous, self._coulomb = viscous.tolist(), coulomb.tolist()
+        self._smoothing = float(vehicle.coulomb_smoothing)
+
+    @classmethod
+    def of(cls, vehicle: Vehicle):
+        """The cached model if it reproduces ``vehicle.friction_torque`` bit for bit on
+        probe rates, else ``vehicle.friction_torque`` itself (a changed friction model
+        must still be the one the controller compensates)."""
+        try:
+            model = cls(vehicle)
+        except (AttributeError, TypeError, ValueError):
+            model = None
+        rng = np.random.default_rng(0)
+        probes = [np.array([0.0, -0.0, 1e-4, -0.03, 0.05, -1.0, 37.5, -400.0]),
+                  rng.normal(0.0, 0.1, N_JOINTS), rng.normal(0.0, 20.0, N_JOINTS)]
+        for rates in probes:
+            expected = np.asarray(vehicle.friction_torque(rates), dtype=float)
+            if (model is None or expected.shape != (N_JOINTS,) or np.array(
+                    model(rates, rates.tolist())).tobytes() != expected.tobytes()):
+                return lambda joint_rate, rates: vehicle.friction_torque(joint_rate).tolist()
+        return model
+
+    def __call__(self, joint_rate: np.ndarray, rates: list[float]) -> list[float]:
+        """Friction torques [N m] of the (8,) rates, given as an array and as a list."""
+        tanh = np.tanh(joint_rate / self._smoothing).tolist()
+        return [v * rate + c * t for v, rate, c, t in zip(self._viscous, rates, self._coulomb, tanh)]
