@@ -107,7 +107,7 @@ class Controller:
         qdot = as_vector("qdot", qdot, 8)
         dt = as_positive("dt", dt)
         steer = q[STEER]
-        estimate = self.estimator.estimate(steer, qdot, dt, integrate=True)
+        estimate = self.estimator.estimate(q, qdot, dt, integrate=True)
         if self.mode == "naive":
             twist = estimate.twist_naive
             integrate_pose(self.naive_pose, twist, dt)

@@ -25,6 +25,13 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
   sign is that of the excess rate, so a wheel spun up by a positive torque has a
   positive slip whichever way the vehicle moves (see the allocation's K_1 sign).
 * **Pose** is the integral of the estimated twist (midpoint heading).
+* **Window** (our addition). Rates from count differences over one 1 ms period
+  carry a quantization noise (0.016 rad/s here) larger than the slow slips that
+  make dead reckoning drift. The subset test and the slip ratios therefore use
+  rates from position differences over the last ``window`` frames (with C averaged
+  over the same frames), whose noise is ``window`` times smaller; the twist fed
+  back is still the least squares on the current frame's rates over the chosen
+  subset, so it has no lag. ``window = 1`` is the paper's per-frame estimator.
 
 Everything per update is a handful of vectorized numpy calls over index tables
 precomputed once (56 triples, 163 subsets, a 163x56 membership matrix).
@@ -33,6 +40,7 @@ precomputed once (56 triples, 163 subsets, a 163x56 membership matrix).
 from __future__ import annotations
 
 import itertools
+from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -40,6 +48,7 @@ import numpy as np
 
 from .errors import InputError
 from .kinematics import N_JOINTS, ROLL, STEER
+from .control import wrap_angle
 from .linalg import solve3
 from .odometry import integrate_pose
 from .validation import as_positive, as_vector
@@ -82,10 +91,12 @@ class EstimatorConfig:
         length_scale: L [m] weighting yaw rate against speed; None -> caster distance h.
         min_volume: normalized volume below which a triple is skipped [-], in (0, 1).
         consensus_factor: k of the consensus test ``var <= k^2 noise`` [-].
-        roll_rate_noise: encoder rate noise std of rolling joints [rad/s];
-            None -> quantization of ``counts_per_rev`` over the update's dt.
-        steer_rate_noise: same for steering joints [rad/s].
-        rate_noise_floor: added in quadrature to the noise std [rad/s].
+        window: frames over which the subset is chosen and the slip measured [-];
+            1 is the paper's per-frame estimator (see module doc).
+        roll_angle_noise: std of a rolling joint's position reading [rad]; None ->
+            the quantization of ``counts_per_rev`` (one count / sqrt(12)).
+        steer_angle_noise: same for steering joints [rad].
+        rate_noise_floor: added in quadrature to the rate noise std [rad/s].
         roll_slip_floor: slip-ratio denominator floor of rolling joints [rad/s].
         steer_slip_floor: same for steering joints [rad/s].
         slip_max: slip ratios are clipped to +-slip_max [-].
@@ -94,8 +105,9 @@ class EstimatorConfig:
     length_scale: float | None = None
     min_volume: float = 0.05
     consensus_factor: float = 3.0
-    roll_rate_noise: float | None = None
-    steer_rate_noise: float | None = None
+    window: int = 10
+    roll_angle_noise: float | None = None
+    steer_angle_noise: float | None = None
     rate_noise_floor: float = 1e-3
     roll_slip_floor: float = 0.5
     steer_slip_floor: float = 0.5
@@ -105,7 +117,9 @@ class EstimatorConfig:
         for name in ("min_volume", "consensus_factor", "rate_noise_floor", "roll_slip_floor",
                      "steer_slip_floor", "slip_max"):
             as_positive(name, getattr(self, name))
-        for name in ("length_scale", "roll_rate_noise", "steer_rate_noise"):
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
+            raise InputError("window", f"must be an integer >= 1. Got: {self.window!r}")
+        for name in ("length_scale", "roll_angle_noise", "steer_angle_noise"):
             if getattr(self, name) is not None:
                 as_positive(name, getattr(self, name))
         if self.min_volume >= 1.0:
@@ -119,12 +133,12 @@ class Estimate(NamedTuple):
         twist: (3,) body twist (vx, vy, wz) [m/s, m/s, rad/s] from the chosen subset (eq. 18).
         twist_naive: (3,) least squares over all 8 joints (the classic odometry).
         pose: (3,) integrated pose (x, y, psi) [m, m, rad] in W.
-        slip: (8,) slip ratio per joint [-] (see module doc for the guard).
+        slip: (8,) slip ratio per joint [-] over the window (module doc: guard, sign).
         subset: (8,) bool, joints used for ``twist``.
         variance: triple variance of the chosen subset [(m/s)^2] (eq. 17).
         noise_variance: the encoder noise's share of that variance [(m/s)^2].
         consensus: True if the chosen subset passed the consensus test.
-        joint_rate_pred: (8,) joint rates predicted from ``twist`` [rad/s].
+        joint_rate_pred: (8,) joint rates predicted from ``twist`` and the frame's C [rad/s].
         jacobian: C (8, 3) at the frame's steering angles.
     """
 
@@ -162,30 +176,51 @@ class SlipEstimator:
         self._slip_floor = np.empty(N_JOINTS)
         self._slip_floor[ROLL] = self.config.roll_slip_floor
         self._slip_floor[STEER] = self.config.steer_slip_floor
-        self._noise_dt = None
-        self._noise = None
+        quantization = 2.0 * np.pi / vehicle.counts_per_rev / np.sqrt(12.0)  # [rad]
+        self._angle_noise = np.empty(N_JOINTS)
+        self._angle_noise[ROLL] = self.config.roll_angle_noise or quantization
+        self._angle_noise[STEER] = self.config.steer_angle_noise or quantization
+        self._noise_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
         self.reset(pose)
 
     def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
-        """Restart the pose integration at ``pose`` (x, y, psi) [m, m, rad] in W."""
+        """Restart at ``pose`` (x, y, psi) [m, m, rad] in W, forgetting past frames."""
         self.pose = as_vector("pose", pose, 3).copy()
+        self._positions: deque = deque(maxlen=self.config.window + 1)  # (q, dt) per frame
+        self._jacobians: deque = deque(maxlen=self.config.window)
+        self._jacobian_sum = np.zeros((N_JOINTS, 3))
 
-    def rate_noise(self, dt: float) -> np.ndarray:
-        """(8,) encoder rate noise std [rad/s] assumed for an update over ``dt`` [s]."""
-        if dt != self._noise_dt:
-            self._set_noise(dt)
-        return self._noise
+    def rate_noise(self, span: float) -> np.ndarray:
+        """(8,) std [rad/s] of a joint rate from two position readings ``span`` [s] apart."""
+        return self._noise(span)[0]
 
-    def _set_noise(self, dt: float) -> None:
-        cfg = self.config
-        # rate from count differences: two uniform quantization errors over dt
-        quantization = 2.0 * np.pi / self.vehicle.counts_per_rev / (dt * np.sqrt(6.0))
-        noise = np.empty(N_JOINTS)
-        noise[ROLL] = quantization if cfg.roll_rate_noise is None else cfg.roll_rate_noise
-        noise[STEER] = quantization if cfg.steer_rate_noise is None else cfg.steer_rate_noise
-        self._noise = np.sqrt(noise**2 + cfg.rate_noise_floor**2)
-        self._noise_dt = dt
-        self._row_scale = 1.0 / (self._noise[:, None] * self._to_scaled)  # (8, 3)
+    def _noise(self, span: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rate noise std (8,) and the row scale (8, 3) that weights C by it."""
+        cached = self._noise_cache.get(span)
+        if cached is None:
+            noise = np.sqrt(2.0 * self._angle_noise**2 / span**2 + self.config.rate_noise_floor**2)
+            cached = (noise, 1.0 / (noise[:, None] * self._to_scaled))
+            if len(self._noise_cache) > 64:  # irregular dt: do not grow without bound
+                self._noise_cache.clear()
+            self._noise_cache[span] = cached
+        return cached
+
+    def _windowed(self, q: np.ndarray, jac: np.ndarray, qdot: np.ndarray, dt: float):
+        """C averaged over the window, rates from the position difference across it,
+        and its span [s]; the current frame's own values when the window is 1 or empty."""
+        positions, jacobians = self._positions, self._jacobians
+        if self.config.window == 1:
+            return jac, qdot, dt
+        if len(jacobians) == jacobians.maxlen:
+            self._jacobian_sum -= jacobians[0]
+        jacobians.append(jac)
+        self._jacobian_sum += jac
+        positions.append((q, dt))
+        if len(positions) < 2:
+            return jac, qdot, dt
+        span = sum(step for _, step in list(positions)[1:])
+        change = wrap_angle(q - positions[0][0])  # < pi per window: rates < pi / span
+        return self._jacobian_sum / len(jacobians), change / span, span
 
     def update(self, q, qdot, dt) -> Estimate:
         """Estimate from one encoder frame and advance the pose by ``dt``.
@@ -198,17 +233,18 @@ class SlipEstimator:
         q = as_vector("q", q, N_JOINTS)
         qdot = as_vector("qdot", qdot, N_JOINTS)
         dt = as_positive("dt", dt)
-        return self.estimate(q[STEER], qdot, dt, integrate=True)
+        return self.estimate(q, qdot, dt, integrate=True)
 
-    def estimate(self, steer: np.ndarray, qdot: np.ndarray, dt: float,
+    def estimate(self, q: np.ndarray, qdot: np.ndarray, dt: float,
                  integrate: bool = False) -> Estimate:
-        """The twist and slip of one frame (unchecked inputs). The pose advances by
-        ``dt`` only if ``integrate``; the returned ``pose`` is the current one."""
+        """:meth:`update` without input checks; the pose advances by ``dt`` only if
+        ``integrate`` (the returned ``pose`` is the current one)."""
         cfg = self.config
-        noise = self.rate_noise(dt)
-        jac = self.vehicle.kinematics.jacobian(steer)        # (8, 3)
-        rows = jac * self._row_scale                          # noise-weighted rows in z
-        rates = qdot / noise                                  # noise-weighted rates
+        jac = self.vehicle.kinematics.jacobian(q[STEER])     # (8, 3)
+        jac_window, rates_window, span = self._windowed(q, jac, qdot, dt)
+        noise, scale = self._noise(span)
+        rows = jac_window * scale                             # noise-weighted rows in z
+        rates = rates_window / noise                          # noise-weighted rates
         # eq. (15) by cofactors: X_m = cof_m^T y_m / det_m, cof row k = row k+1 x row k+2
         factors = np.take(rows, _COFACTOR_INDEX)              # (4, 504)
         cof = (factors[0] * factors[1] - factors[2] * factors[3]).reshape(-1, 3, 3)
@@ -236,21 +272,32 @@ class SlipEstimator:
         rank = variance / (variance + noise_var.mean() + 1e-300)
         best = int((np.where(passed, _TIER_PASSED, np.where(usable, _TIER_FAILED, 1e4)) + rank).argmin())
         subset = SUBSET_MASKS[best]
-        # eq. (18): weighted least squares on the subset, and on all 8 joints (naive)
+        # eq. (18): weighted least squares on the subset, and on all 8 joints (naive),
+        # from the current frame; and on the subset over the window, for the slip
+        frame_noise, frame_scale = self._noise(dt)
+        frame_rows = jac * frame_scale
         select = _SELECT[best]                                  # (2, 8)
-        normal = np.einsum("kj,ja,jb->kab", select, rows, rows).reshape(2, 9)
-        rhs = select @ (rows * rates[:, None])                  # (2, 3)
-        twist, twist_naive = solve3(normal[0], rhs[0]), solve3(normal[1], rhs[1])
-        if twist is None or twist_naive is None:  # rank-deficient rows: singular configuration
-            fallback = np.linalg.lstsq(rows, rates, rcond=None)[0]
-            twist = fallback if twist is None else twist
-            twist_naive = fallback if twist_naive is None else twist_naive
-        twist = twist / self._to_scaled
-        twist_naive = twist_naive / self._to_scaled
-        predicted = jac @ twist
-        ratio = (qdot - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
+        normal = np.einsum("kj,ja,jb->kab", select, frame_rows, frame_rows).reshape(2, 9)
+        rhs = select @ (frame_rows * (qdot / frame_noise)[:, None])  # (2, 3)
+        twist = self._solve(normal[0], rhs[0], frame_rows, qdot / frame_noise)
+        twist_naive = self._solve(normal[1], rhs[1], frame_rows, qdot / frame_noise)
+        if span == dt:  # no window: the slip is the current frame's
+            jac_window, rates_window, twist_window = jac, qdot, twist
+        else:
+            chosen = rows[subset]
+            twist_window = self._solve((chosen.T @ chosen).ravel(), chosen.T @ rates[subset],
+                                       rows, rates)
+        predicted = jac_window @ twist_window
+        ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
         if integrate:
             integrate_pose(self.pose, twist, dt)
         return Estimate(twist, twist_naive, self.pose.copy(), slip, subset, float(variance[best]),
-                        float(noise_var[best]), bool(passed[best]), predicted, jac)
+                        float(noise_var[best]), bool(passed[best]), jac @ twist, jac)
+
+    def _solve(self, normal: np.ndarray, rhs: np.ndarray, rows: np.ndarray, rates: np.ndarray):
+        """Twist from normal equations in z; lstsq on all rows if they are singular."""
+        twist = solve3(normal, rhs)
+        if twist is None:  # rank-deficient rows: a singular configuration
+            twist = np.linalg.lstsq(rows, rates, rcond=None)[0]
+        return twist / self._to_scaled

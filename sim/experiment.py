@@ -88,16 +88,33 @@ def load_experiment(path: str | Path) -> Experiment:
     if not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes):
         raise root.error("modes", f"must be a list of {', '.join(CONTROLLER_MODES)}", modes)
     duration = root.positive("duration", trajectory.duration)
-    experiment = Experiment(
-        name=root.string("name", Path(path).stem), path=str(path), vehicle=vehicle,
-        trajectory=trajectory, settings=controller_settings_from_table(root.table("controller", required=False)),
-        modes=tuple(modes), seed=root.integer("seed", 0, low=0), duration=duration, plant=root)
     # validate the plant side now, so a bad key fails before any run starts
     PlantConfig.from_dict(root.table("plant", required=False))
-    MotorDriverConfig.from_dict(root.table("motor_driver", required=False))
+    driver = MotorDriverConfig.from_dict(root.table("motor_driver", required=False))
+    settings = _match_encoder_noise(controller_settings_from_table(root.table("controller", required=False)),
+                                    driver, vehicle)
+    experiment = Experiment(
+        name=root.string("name", Path(path).stem), path=str(path), vehicle=vehicle,
+        trajectory=trajectory, settings=settings,
+        modes=tuple(modes), seed=root.integer("seed", 0, low=0), duration=duration, plant=root)
     if root.table("terrain", required=False).data:
         terrain_from_dict(root.table("terrain"))
     return experiment
+
+
+def _match_encoder_noise(settings: ControllerSettings, driver: MotorDriverConfig,
+                         vehicle: Vehicle) -> ControllerSettings:
+    """Give the estimator the plant's encoder model (counts per rev and angle noise)
+    unless the experiment sets the estimator's angle noise itself."""
+    estimator = settings.estimator
+    if estimator.roll_angle_noise is not None or estimator.steer_angle_noise is not None:
+        return settings
+    counts = driver.counts_per_rev or vehicle.counts_per_rev
+    if counts == vehicle.counts_per_rev and driver.encoder_noise_std == 0.0:
+        return settings  # the estimator's default is this quantization already
+    angle = math.sqrt((2 * math.pi / counts) ** 2 / 12 + driver.encoder_noise_std**2)
+    estimator = dataclasses.replace(estimator, roll_angle_noise=angle, steer_angle_noise=angle)
+    return dataclasses.replace(settings, estimator=estimator)
 
 
 @dataclass

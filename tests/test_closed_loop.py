@@ -91,18 +91,19 @@ def icy_wheel(tmp_path_factory):
 
 def test_wheel_on_ice_is_flagged_and_unloaded(icy_wheel):
     naive, qp = run_mode(icy_wheel, "naive"), run_mode(icy_wheel, "qp")
-    # truth: wheel 1 slips, the others do not
-    assert qp.contact_slip[:, 0].mean() > 10 * qp.contact_slip[:, 1:].mean()
-    # the estimator flags wheel 1's joints and leaves them out when they slip
-    flagged = np.abs(qp.slip[:, :2]).max(axis=1) > 0.5
-    assert flagged.mean() > 0.3
-    assert not qp.subset[flagged][:, :2].all(axis=1).any()
-    assert np.abs(qp.slip[:, 2:]).mean() < np.abs(qp.slip[:, :2]).mean() / 5
-    # qp commands less torque to wheel 1 than the naive baseline
+    # truth: under the naive baseline wheel 1 slips, the others do not
+    assert naive.contact_slip[:, 0].mean() > 10 * naive.contact_slip[:, 1:].mean()
+    # the estimator (the same in every mode) flags wheel 1's joints and leaves them out
+    flagged = np.abs(naive.slip[:, :2]).max(axis=1) > 0.5
+    assert flagged.mean() > 0.5
+    assert not naive.subset[flagged][:, :2].all(axis=1).any()
+    assert np.abs(naive.slip[:, 2:]).mean() < 0.01
+    # qp: wheel 1 mostly excluded, less torque on it than naive, less slip, better tracking
+    assert (~qp.subset[:, :2]).any(axis=1).mean() > 0.5
     rms = lambda rec: np.sqrt((rec.torques[:, :2] ** 2).mean())  # noqa: E731
     assert rms(qp) < rms(naive)
-    # and tracks better (the naive odometry is fooled by the spinning wheel)
-    assert qp.error.mean() < naive.error.mean()
+    assert qp.contact_slip[:, 0].mean() < naive.contact_slip[:, 0].mean() / 10
+    assert qp.error.mean() < naive.error.mean() / 10
 
 
 def test_same_seed_same_result(good_ground):

@@ -21,9 +21,16 @@ def synthetic_frame(vehicle, rng, noise, n_slipping):
     return q, qdot, twist, slipping
 
 
+def with_steer(steer):
+    q = np.zeros(8)
+    q[1::2] = steer
+    return q
+
+
 @pytest.fixture
 def estimator(vehicle):
-    return SlipEstimator(vehicle)
+    """The paper's per-frame estimator: the synthetic frames here are independent."""
+    return SlipEstimator(vehicle, EstimatorConfig(window=1))
 
 
 def test_subset_excludes_slipping_joints(vehicle, estimator, rng):
@@ -34,7 +41,7 @@ def test_subset_excludes_slipping_joints(vehicle, estimator, rng):
     excluded, within_noise, cases = 0, 0, 1500
     for k in range(cases):
         q, qdot, twist, slipping = synthetic_frame(vehicle, rng, noise, k % 3)
-        estimate = estimator.estimate(q[1::2], qdot, DT)
+        estimate = estimator.estimate(q, qdot, DT)
         assert estimate.subset.sum() >= 4
         if not estimate.subset[slipping].any():
             excluded += 1
@@ -51,7 +58,7 @@ def test_no_slip_equals_naive_estimate(vehicle, estimator, rng):
     all_joints = 0
     for _ in range(1000):
         q, qdot, twist, _ = synthetic_frame(vehicle, rng, noise, 0)
-        estimate = estimator.estimate(q[1::2], qdot, DT)
+        estimate = estimator.estimate(q, qdot, DT)
         assert estimate.consensus
         if estimate.subset.all():
             all_joints += 1
@@ -63,7 +70,7 @@ def test_no_slip_equals_naive_estimate(vehicle, estimator, rng):
 def test_exact_rates_give_exact_twist_and_zero_slip(vehicle, estimator, rng):
     for _ in range(100):
         q, qdot, twist, _ = synthetic_frame(vehicle, rng, 0.0, 0)
-        estimate = estimator.estimate(q[1::2], qdot, DT)
+        estimate = estimator.estimate(q, qdot, DT)
         np.testing.assert_allclose(estimate.twist, twist, atol=1e-10)
         np.testing.assert_allclose(estimate.slip, 0.0, atol=1e-8)
         assert estimate.subset.all()
@@ -78,17 +85,17 @@ def test_slip_ratio_sign_and_guard(vehicle, estimator):
         twist = np.array([0.3 * direction, 0.0, 0.0])
         qdot = vehicle.jacobian(steer) @ twist
         qdot[0] *= 1.5  # roll_1 spins up in the direction of motion
-        estimate = estimator.estimate(steer, qdot, DT)
+        estimate = estimator.estimate(with_steer(steer), qdot, DT)
         assert not estimate.subset[0]
         assert estimate.slip[0] == pytest.approx(0.5 * direction, rel=1e-9)
         np.testing.assert_allclose(np.delete(estimate.slip, 0), 0.0, atol=1e-9)
     qdot = vehicle.jacobian(steer) @ np.array([0.3, 0.0, 0.0])
     qdot[1] += 1.0  # steer_1 swings while its predicted rate is 0
-    estimate = estimator.estimate(steer, qdot, DT)
+    estimate = estimator.estimate(with_steer(steer), qdot, DT)
     assert not estimate.subset[1]
     assert estimate.slip[1] == pytest.approx(1.0 / estimator.config.steer_slip_floor)
     qdot[1] += 1e6
-    assert estimator.estimate(steer, qdot, DT).slip[1] == estimator.config.slip_max
+    assert estimator.estimate(with_steer(steer), qdot, DT).slip[1] == estimator.config.slip_max
 
 
 def test_pose_integrates_twist(vehicle, estimator):
@@ -105,13 +112,12 @@ def test_pose_integrates_twist(vehicle, estimator):
     assert estimate.pose[2] == pytest.approx(2 * np.pi, abs=1e-9)
 
 
-def test_triples_near_singular_are_skipped(vehicle):
+def test_triples_near_singular_are_skipped(vehicle, estimator):
     """With every caster at phi_i = beta_i + pi/2 the rolling rows are tangential; the
     estimator still returns a finite twist and uses at least 4 joints."""
-    estimator = SlipEstimator(vehicle)
     steer = np.array(vehicle.caster_angles) + np.pi / 2
     qdot = vehicle.jacobian(steer) @ np.array([0.0, 0.0, 0.5])
-    estimate = estimator.estimate(steer, qdot, DT)
+    estimate = estimator.estimate(with_steer(steer), qdot, DT)
     assert np.all(np.isfinite(estimate.twist))
     np.testing.assert_allclose(estimate.twist, [0.0, 0.0, 0.5], atol=1e-9)
 
@@ -125,3 +131,41 @@ def test_bad_input_names_the_argument(estimator):
         estimator.update(np.zeros(8), np.zeros(8), -1e-3)
     with pytest.raises(InputError, match="consensus_factor"):
         EstimatorConfig(consensus_factor=0.0)
+    with pytest.raises(InputError, match="window"):
+        EstimatorConfig(window=0)
+
+
+def encoder_sequence(vehicle, twist, steer, extra_rate, frames, counts_per_rev):
+    """Quantized positions and count-difference rates of a vehicle moving at a
+    constant twist with fixed steering, one joint turning ``extra_rate`` faster."""
+    resolution = 2 * np.pi / counts_per_rev
+    true_rate = vehicle.jacobian(steer) @ twist + extra_rate
+    start = with_steer(steer)
+    counts = np.round((start + np.outer(np.arange(frames + 1) * DT, true_rate)) / resolution)
+    positions = counts * resolution
+    return positions[1:], np.diff(positions, axis=0) / DT
+
+
+def test_window_detects_a_slip_below_one_count_per_frame(vehicle):
+    """roll_1 slips by 0.02 rad/s (1.1 mm/s at the contact; half a count per
+    frame): invisible frame by frame, found over a 10-frame window. Pure translation
+    with the casters aligned, so the steering angles stay constant."""
+    twist = np.array([0.2, 0.05, 0.0])
+    steer = np.full(4, np.arctan2(twist[1], twist[0]))
+    extra = np.zeros(8)
+    extra[0] = 0.02
+    positions, rates = encoder_sequence(vehicle, twist, steer, extra, 200, vehicle.counts_per_rev)
+    per_frame = SlipEstimator(vehicle, EstimatorConfig(window=1))
+    windowed = SlipEstimator(vehicle, EstimatorConfig(window=10))
+    kept = {"per_frame": 0, "windowed": 0}
+    for k, (q, qdot) in enumerate(zip(positions, rates)):
+        frame, window = per_frame.update(q, qdot, DT), windowed.update(q, qdot, DT)
+        if k >= 20:
+            kept["per_frame"] += frame.subset[0]
+            kept["windowed"] += window.subset[0]
+            assert window.slip[0] > 0  # the sign of the excess rate
+    assert kept["per_frame"] > 150  # frame by frame the slip hides in the noise
+    assert kept["windowed"] < 10    # over the window it is excluded
+    # and the windowed estimator's pose drifts less (truth: constant twist)
+    truth = twist[:2] * 200 * DT
+    assert np.linalg.norm(windowed.pose[:2] - truth) < np.linalg.norm(per_frame.pose[:2] - truth)
