@@ -33,23 +33,23 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
     return value
 
 
-def as_positive(name: str, value) -> float:
-    """Return ``value`` as a finite float > 0."""
+def _as_bounded(name: str, value, strict: bool) -> float:
+    """``value`` as a finite float > 0 (``strict``) or >= 0."""
+    wanted = "a positive finite number" if strict else "a finite number >= 0"
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise InputError(name, f"must be a positive number. Got: {value!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise InputError(name, f"must be a positive finite number. Got: {value!r}")
+        raise InputError(name, f"must be {wanted}. Got: {value!r}") from None
+    if not math.isfinite(number) or number < 0.0 or (strict and number == 0.0):
+        raise InputError(name, f"must be {wanted}. Got: {value!r}")
     return number
+
+
+def as_positive(name: str, value) -> float:
+    """Return ``value`` as a finite float > 0."""
+    return _as_bounded(name, value, strict=True)
 
 
 def as_nonnegative(name: str, value) -> float:
     """Return ``value`` as a finite float >= 0."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(name, f"must be a number >= 0. Got: {value!r}") from None
-    if not math.isfinite(number) or number < 0.0:
-        raise InputError(name, f"must be a finite number >= 0. Got: {value!r}")
-    return number
+    return _as_bounded(name, value, strict=False)

@@ -30,18 +30,15 @@ def frames(vehicle, samples: int, seed: int = 1):
     rng = np.random.default_rng(seed)
     dt = 1e-3
     out = []
-    steer = np.zeros(4)
+    q = np.zeros(8)
     for k in range(samples):
         t = k * dt
         twist = np.array([0.2, 0.1 * np.cos(0.5 * t), 0.05 * np.sin(0.3 * t)])
-        jac = vehicle.kinematics.jacobian(steer)
-        qdot = jac @ twist + rng.normal(size=8) * 0.01
+        qdot = vehicle.kinematics.jacobian(q[1::2]) @ twist
         if (k // 500) % 2:
             qdot[0:2] += np.array([1.5, 0.4]) * rng.uniform(0.5, 1.0)
-        steer = steer + qdot[1::2] * dt
-        q = np.zeros(8)
-        q[1::2] = steer
-        out.append((q, qdot, twist))
+        q = q + qdot * dt
+        out.append((q.copy(), qdot + rng.normal(size=8) * 0.01, twist))
     return out
 
 
@@ -78,7 +75,11 @@ def main() -> None:
     def period(q, qdot):
         return controller.step(q, qdot, dt, ref)
 
+    estimator.reset()
+
+    unit = np.ones(3)
     rows = [
+        ("reference: one numpy op (`x + x`, x of shape (3,))", measure(np.add, [(unit, unit)] * len(data))),
         ("C(phi) (`vehicle.kinematics.jacobian`)", measure(vehicle.kinematics.jacobian, [(q[1::2],) for q, _, _ in data])),
         ("estimator update", measure(estimator.update, [(q, qdot, dt) for q, qdot, _ in data])),
         ("control law (A, B from pinocchio)", measure(law.compute, [(ref, e.pose, e.twist, q[1::2], qdot) for e, (q, qdot, _) in zip(estimates, data)])),
@@ -94,10 +95,12 @@ def main() -> None:
     print(f"# core per-period cost: {args.samples} samples back to back, "
           f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
     print(f"# qp statuses on this trajectory: {statuses}")
-    print("| step | median [us] | p99 [us] |")
-    print("|---|---:|---:|")
+    print("| step | median [us] | p99 [us] | median in numpy ops |")
+    print("|---|---:|---:|---:|")
+    unit_us = np.median(rows[0][1])
     for name, times in rows:
-        print(f"| {name} | {np.median(times):.0f} | {np.percentile(times, 99):.0f} |")
+        print(f"| {name} | {np.median(times):.1f} | {np.percentile(times, 99):.1f} | "
+              f"{np.median(times) / unit_us:.0f} |")
 
 
 if __name__ == "__main__":
