@@ -74,8 +74,8 @@ def _cofactor_gathers() -> np.ndarray:
     return np.stack(flat).reshape(4, -1)  # (4, 504)
 
 
-_COFACTOR_INDEX = _cofactor_gathers()
-_FIRST_ROW_INDEX = (3 * TRIPLES[:, :1] + np.arange(3)).ravel()  # (168,) triple's first row
+# rows 0-3: cofactor factors; row 4: each triple's own rows (for det and row norms)
+_TRIPLE_GATHER = np.vstack([_cofactor_gathers(), (3 * TRIPLES[:, :, None] + np.arange(3)).ravel()])
 # subset choice: passing subsets rank by decreasing M, failing ones after them (M = 4 first)
 _TIER_PASSED = (N_JOINTS - SUBSET_SIZES).astype(float)
 _TIER_FAILED = np.where(SUBSET_SIZES == 4, 10.0, 100.0)
@@ -181,6 +181,8 @@ class SlipEstimator:
         self._angle_noise[ROLL] = self.config.roll_angle_noise or quantization
         self._angle_noise[STEER] = self.config.steer_angle_noise or quantization
         self._noise_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._min_volume2 = self.config.min_volume**2
+        self._consensus2 = self.config.consensus_factor**2
         self.reset(pose)
 
     def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
@@ -245,32 +247,34 @@ class SlipEstimator:
         noise, scale = self._noise(span)
         rows = jac_window * scale                             # noise-weighted rows in z
         rates = rates_window / noise                          # noise-weighted rates
-        # eq. (15) by cofactors: X_m = cof_m^T y_m / det_m, cof row k = row k+1 x row k+2
-        factors = np.take(rows, _COFACTOR_INDEX)              # (4, 504)
-        cof = (factors[0] * factors[1] - factors[2] * factors[3]).reshape(-1, 3, 3)
-        first = np.take(rows, _FIRST_ROW_INDEX).reshape(-1, 1, 3)
-        det = (first @ cof[:, 0, :, None]).ravel()            # (56,)
+        # eq. (15) by cofactors: X_m = cof_m^T y_m / det_m, cof row k = row k+1 x row k+2;
+        # one gather gives the cofactors' factors and the triples' own rows
+        factors = np.take(rows, _TRIPLE_GATHER)                # (5, 504)
+        cof = factors[0] * factors[1] - factors[2] * factors[3]  # (504,) = (56, 3, 3)
+        products = (factors[4] * cof).reshape(-1, 9)
+        det = products[:, 0] + products[:, 1] + products[:, 2]  # Laplace along row 0
         # skip near-singular triples: normalized volume |det| / prod ||row|| < min_volume
-        row_norm2 = (rows * rows).sum(axis=1)
-        valid = det * det >= cfg.min_volume**2 * np.take(row_norm2, TRIPLES).prod(axis=1)
-        inv_det = valid / np.where(valid, det, 1.0)
+        row_norm2 = (factors[4] * factors[4]).reshape(-1, 3, 3).sum(axis=2).prod(axis=1)
+        valid = det * det >= self._min_volume2 * row_norm2
+        inv_det = valid / (det + ~valid)                          # 0 for skipped triples
         moments = np.empty((len(TRIPLES), 6))                 # per triple: 1, X, |X|^2, tr(cov)
         moments[:, 0] = valid
-        twists = (np.take(rates, TRIPLES)[:, None, :] @ cof)[:, 0] * inv_det[:, None]
-        moments[:, 1:4] = twists
+        twists = moments[:, 1:4]
+        np.multiply((np.take(rates, TRIPLES)[:, None, :] @ cof.reshape(-1, 3, 3))[:, 0],
+                    inv_det[:, None], out=twists)
         moments[:, 4] = (twists * twists).sum(axis=1)
-        moments[:, 5] = (cof * cof).sum(axis=(1, 2)) * (inv_det * inv_det)
+        moments[:, 5] = (cof * cof).reshape(-1, 9).sum(axis=1) * (inv_det * inv_det)
         sums = MEMBERSHIP @ moments                            # (163, 6): eq. (17) per subset
-        count = np.maximum(sums[:, 0], 1.0)
-        mean = sums[:, 1:4] / count[:, None]
-        variance = np.maximum(sums[:, 4] / count - (mean * mean).sum(axis=1), 0.0)
-        noise_var = sums[:, 5] / count
+        inv_count = 1.0 / np.maximum(sums[:, 0], 1.0)
+        mean = sums[:, 1:4] * inv_count[:, None]
+        variance = (sums[:, 4] - (mean * mean).sum(axis=1) * sums[:, 0]) * inv_count
+        noise_var = sums[:, 5] * inv_count
         usable = sums[:, 0] >= 2.0
-        passed = usable & (variance <= cfg.consensus_factor**2 * noise_var)
+        passed = usable & (variance <= self._consensus2 * noise_var)
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
-        rank = variance / (variance + noise_var.mean() + 1e-300)
-        best = int((np.where(passed, _TIER_PASSED, np.where(usable, _TIER_FAILED, 1e4)) + rank).argmin())
+        rank = variance / (np.abs(variance) + noise_var.mean() + 1e-300)
+        best = int((np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable) + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive),
         # from the current frame; and on the subset over the window, for the slip

@@ -2,7 +2,8 @@
 
 Every segment gives, at local time ``tau`` in ``[0, duration]``, the position offset
 from its own start, the velocity and the acceleration in the world frame W
-(analytically; no numerical differentiation). A :class:`Trajectory` chains them
+(analytically; no numerical differentiation) as six floats
+``(x, y, vx, vy, ax, ay)`` [m, m/s, m/s^2]. A :class:`Trajectory` chains them
 from a start pose: each segment starts where the previous one ended. The heading
 stays at the start pose's heading throughout, as in the paper's scenario.
 
@@ -26,6 +27,7 @@ a velocity step.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -55,10 +57,10 @@ class Line:
     direction: float = 0.0  # [rad] in W
     ramp: float = 0.0
 
-    def evaluate(self, tau: float):
+    def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
-        axis = np.array([math.cos(self.direction), math.sin(self.direction)])
-        return s * axis, v * axis, a * axis
+        c, d = math.cos(self.direction), math.sin(self.direction)
+        return s * c, s * d, v * c, v * d, a * c, a * d
 
 
 @dataclass(frozen=True)
@@ -70,16 +72,16 @@ class Sine:
     direction: float = 0.0
     ramp: float = 0.0
 
-    def evaluate(self, tau: float):
+    def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
         k = 2.0 * math.pi / self.wavelength
-        lateral = self.amplitude * math.sin(k * s)
-        lateral_rate = self.amplitude * k * math.cos(k * s) * v
-        lateral_accel = self.amplitude * k * (math.cos(k * s) * a - k * math.sin(k * s) * v * v)
-        axis = np.array([math.cos(self.direction), math.sin(self.direction)])
-        normal = np.array([-axis[1], axis[0]])
-        return (s * axis + lateral * normal, v * axis + lateral_rate * normal,
-                a * axis + lateral_accel * normal)
+        sin, cos = math.sin(k * s), math.cos(k * s)
+        lateral = self.amplitude * sin                       # offset along the normal
+        lateral_rate = self.amplitude * k * cos * v
+        lateral_accel = self.amplitude * k * (cos * a - k * sin * v * v)
+        c, d = math.cos(self.direction), math.sin(self.direction)  # axis (c, d), normal (-d, c)
+        return (s * c - lateral * d, s * d + lateral * c, v * c - lateral_rate * d,
+                v * d + lateral_rate * c, a * c - lateral_accel * d, a * d + lateral_accel * c)
 
 
 @dataclass(frozen=True)
@@ -91,16 +93,17 @@ class Circle:
     left: bool = True
     ramp: float = 0.0
 
-    def evaluate(self, tau: float):
+    def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
         turn = 1.0 if self.left else -1.0
-        angle = s / self.radius                                   # swept angle [rad]
-        heading = self.direction + turn * angle                   # direction of motion
-        centre = self.radius * np.array([-math.sin(self.direction), math.cos(self.direction)]) * turn
-        radial = np.array([math.sin(heading), -math.cos(heading)]) * turn  # centre -> point
-        tangent = np.array([math.cos(heading), math.sin(heading)])
-        position = centre + self.radius * radial
-        return position, v * tangent, a * tangent - (v * v / self.radius) * radial
+        radius = self.radius
+        heading = self.direction + turn * s / radius              # direction of motion
+        tx, ty = math.cos(heading), math.sin(heading)             # tangent
+        rx, ry = turn * ty, -turn * tx                            # centre -> point
+        cx, cy = -turn * radius * math.sin(self.direction), turn * radius * math.cos(self.direction)
+        centripetal = v * v / radius
+        return (cx + radius * rx, cy + radius * ry, v * tx, v * ty,
+                a * tx - centripetal * rx, a * ty - centripetal * ry)
 
 
 @dataclass(frozen=True)
@@ -112,7 +115,7 @@ class Waypoints:
     def duration(self) -> float:
         return self.times[-1]
 
-    def evaluate(self, tau: float):
+    def evaluate(self, tau: float) -> tuple:
         t, p = np.asarray(self.times), np.asarray(self.points)
         slopes = np.zeros_like(p)
         slopes[1:-1] = (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
@@ -126,15 +129,16 @@ class Waypoints:
         position = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
         velocity = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) / h
         accel = (s00 * p0 + s10 * m0 + s01 * p1 + s11 * m1) / h**2
-        return position - p[0], velocity, accel
+        position = position - p[0]
+        return (*position.tolist(), *velocity.tolist(), *accel.tolist())
 
 
 @dataclass(frozen=True)
 class Hold:
     duration: float
 
-    def evaluate(self, tau: float):
-        return np.zeros(2), np.zeros(2), np.zeros(2)
+    def evaluate(self, tau: float) -> tuple:
+        return (0.0,) * 6
 
 
 class Trajectory:
@@ -148,30 +152,29 @@ class Trajectory:
             raise InputError("segments", "a trajectory needs at least one segment")
         self.segments = list(segments)
         self.start_pose = np.asarray(start_pose, dtype=float)
-        self.starts = np.concatenate([[0.0], np.cumsum([s.duration for s in self.segments])])
-        origins = [self.start_pose[:2].copy()]
+        self.starts = [0.0]
+        self.origins = [tuple(self.start_pose[:2].tolist())]  # (x, y) where each segment starts
         for segment in self.segments:
-            origins.append(origins[-1] + segment.evaluate(segment.duration)[0])
-        self.origins = origins
+            x, y = segment.evaluate(segment.duration)[:2]
+            self.starts.append(self.starts[-1] + segment.duration)
+            self.origins.append((self.origins[-1][0] + x, self.origins[-1][1] + y))
 
     @property
     def duration(self) -> float:
         """Total duration [s]."""
-        return float(self.starts[-1])
+        return self.starts[-1]
 
     def reference(self, t: float) -> Reference:
         """Desired pose, velocity and acceleration in W at time ``t`` [s]."""
+        psi = float(self.start_pose[2])
         if t >= self.duration:
-            return Reference(np.array([*self.origins[-1], self.start_pose[2]]), np.zeros(3), np.zeros(3))
-        if t <= 0.0:
-            k, tau = 0, 0.0
-        else:
-            k = int(np.searchsorted(self.starts, t, side="right") - 1)
-            tau = t - self.starts[k]
-        position, velocity, accel = self.segments[k].evaluate(tau)
-        return Reference(np.array([*(self.origins[k] + position), self.start_pose[2]]),
-                         np.array([velocity[0], velocity[1], 0.0]),
-                         np.array([accel[0], accel[1], 0.0]))
+            x, y = self.origins[-1]
+            return Reference(np.array([x, y, psi]), np.zeros(3), np.zeros(3))
+        k = max(0, bisect.bisect_right(self.starts, t) - 1)
+        x, y, vx, vy, ax, ay = self.segments[k].evaluate(max(0.0, t - self.starts[k]))
+        ox, oy = self.origins[k]
+        return Reference(np.array([ox + x, oy + y, psi]), np.array([vx, vy, 0.0]),
+                         np.array([ax, ay, 0.0]))
 
 
 def trajectory_from_table(table: Table) -> Trajectory:
