@@ -1,8 +1,12 @@
 """Time the plant: ``python -m sim.benchmark [--steps N] [--terrain NAME]``.
 
-Prints the mean wall time of ``DartPlant.step`` and ``DartPlant.truth`` [us] with
-the paper's vehicle, default drivers and a 1 ms control period, while driving
-with constant torques (best of 3 runs of N steps, after 0.3 s of warm-up).
+Prints the mean wall time [us] of ``DartPlant.step``, of ``DartPlant.truth`` and of
+``step`` followed by ``truth`` ("loop": the closed-loop experiment's per-period
+plant work; ``truth`` right after DART's step costs more than ``truth`` repeated),
+with the paper's vehicle, default drivers and a 1 ms control period, while driving
+with constant torques. Best of 3 runs; each run resets the plant, warms up for
+0.3 s, then times N steps, N truths and N loop periods (so that the vehicle stays
+on the ground box for any N up to about 15000).
 """
 
 from __future__ import annotations
@@ -33,16 +37,16 @@ TERRAINS = {
 }
 
 
-def measure(terrain: FrictionModel, steps: int) -> tuple[float, float]:
-    """Mean (step, truth) wall times [us]."""
+def measure(terrain: FrictionModel, steps: int) -> tuple[float, float, float]:
+    """Mean (step, truth, step + truth) wall times [us], best of 3 runs."""
     plant = DartPlant(load_vehicle(VEHICLE_FILE), terrain=terrain)
-    plant.reset(seed=0)
     torque = np.zeros(8)
     torque[0::2], torque[1::2] = 2.0, 0.05
-    for _ in range(300):
-        plant.step(torque)
-    step_times, truth_times = [], []
+    step_times, truth_times, loop_times = [], [], []
     for _ in range(3):
+        plant.reset(seed=0)
+        for _ in range(300):
+            plant.step(torque)
         start = time.perf_counter()
         for _ in range(steps):
             plant.step(torque)
@@ -50,10 +54,15 @@ def measure(terrain: FrictionModel, steps: int) -> tuple[float, float]:
         for _ in range(steps):
             plant.truth()
         end = time.perf_counter()
+        for _ in range(steps):
+            plant.step(torque)
+            plant.truth()
+        loop_end = time.perf_counter()
         step_times.append((middle - start) / steps * 1e6)
         truth_times.append((end - middle) / steps * 1e6)
+        loop_times.append((loop_end - end) / steps * 1e6)
     plant.close()
-    return min(step_times), min(truth_times)
+    return min(step_times), min(truth_times), min(loop_times)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -62,8 +71,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--terrain", choices=sorted(TERRAINS), nargs="*", default=sorted(TERRAINS))
     args = parser.parse_args(argv)
     for name in args.terrain:
-        step_us, truth_us = measure(terrain_from_dict(TERRAINS[name]), args.steps)
-        print(f"terrain {name:8s} step {step_us:6.1f} us   truth {truth_us:6.1f} us")
+        step_us, truth_us, loop_us = measure(terrain_from_dict(TERRAINS[name]), args.steps)
+        print(f"terrain {name:8s} step {step_us:6.1f} us   truth {truth_us:6.1f} us   "
+              f"loop {loop_us:6.1f} us")
 
 
 if __name__ == "__main__":

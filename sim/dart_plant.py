@@ -19,6 +19,7 @@ step. Runs are deterministic: same configuration and seed, bit-identical results
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 
@@ -58,10 +59,13 @@ class DartPlant(Plant):
         self.encoder = Encoder(driver_config.counts_per_rev or vehicle.counts_per_rev,
                                self.config.control_period, driver_config.encoder_noise_std)
         self._substeps = self.config.substeps
+        self._physics_dt = self.config.physics_dt
+        self._ground_mu = self.config.ground_mu
+        self._wheel_radius = vehicle.wheel_radius
+        self._caster_offset = vehicle.caster_offset
         self._caster_axes = [  # wheel axle below each steering axis, in L [m]
             (vehicle.caster_distance * math.cos(beta), vehicle.caster_distance * math.sin(beta),
              -vehicle.steer_axis_drop) for beta in vehicle.caster_angles]
-        self._no_xy = np.full((N_CASTERS, 2), np.nan)  # for models that ignore positions
         self._world: dart.simulation.World | None = None
         self._frame: EncoderFrame | None = None
 
@@ -106,13 +110,25 @@ class DartPlant(Plant):
 
         # joint order of the project -> DART dof index
         self._dofs = np.array([skel.getJoint(name).getIndexInSkeleton(0) for name in JOINT_NAMES])
+        self._dof_list = self._dofs.tolist()
         self._steer_dofs = self._dofs[STEER]
         self._steer_dof_list = self._steer_dofs.tolist()
         self._chassis = skel.getBodyNode("chassis")
         self._wheels = [skel.getBodyNode(f"wheel_{i}") for i in range(1, N_CASTERS + 1)]
+        # [w; v] of each wheel centre in W. With the wheel's COM at its origin (the
+        # URDF's), BodyNode.getCOMSpatialVelocity gives DART's very numbers for it at
+        # a third of the binding's cost of Frame.getSpatialVelocity (Frame methods
+        # pay for casting a BodyNode to its virtual base).
+        world_frame = dart.dynamics.Frame.World()
+        self._wheel_velocity = [
+            functools.partial(wheel.getCOMSpatialVelocity if not np.any(wheel.getLocalCOM())
+                              else wheel.getSpatialVelocity, world_frame, world_frame)
+            for wheel in self._wheels]
+        self._chassis_velocity = functools.partial(self._chassis.getSpatialVelocity,
+                                                   world_frame, world_frame)
         self._wheel_friction = [_collision_dynamics(wheel) for wheel in self._wheels]
         self._world, self._skel = world, skel
-        self._forces = np.zeros(skel.getNumDofs())
+        self._forces = [0.0] * skel.getNumDofs()  # joint torques [N m] in DART's dof order
 
         x, y, psi = config.initial_pose
         positions = np.zeros(skel.getNumDofs())
@@ -123,50 +139,62 @@ class DartPlant(Plant):
         skel.setPositions(positions)
 
     # -- stepping -------------------------------------------------------------------------
-    def _casters_in_world(self, positions: np.ndarray) -> tuple[list, list, list]:
-        """Chassis rotation and, per caster, the wheel centre and heading, in W.
+    def _chassis_rotation(self, q: list[float]) -> tuple[float, ...]:
+        """The first two rows (r00, r01, r02, r10, r11, r12) of the L-to-W rotation,
+        from the FreeJoint's rotation vector ``q[0:3]`` (Rodrigues)."""
+        x, y, z = q[0], q[1], q[2]
+        angle = math.sqrt(x * x + y * y + z * z)
+        if angle < 1e-12:  # first order
+            return 1.0, -z, y, z, 1.0, -x
+        c, s = math.cos(angle), math.sin(angle)
+        x, y, z = x / angle, y / angle, z / angle
+        t = 1.0 - c
+        return (c + x * x * t, x * y * t - z * s, x * z * t + y * s,
+                y * x * t + z * s, c + y * y * t, y * z * t - x * s)
 
-        Pure Python on the generalized coordinates (cheaper than DART's transforms
-        per step): the FreeJoint's positions are (rotation vector, translation) of
-        the body frame L in W.
-
-        Returns:
-            rotation: 3 x 3 nested lists, L to W;
-            centers: 4 (x, y) wheel centres [m], i.e. the contact points of spheres
-                on z = 0;
-            headings: 4 unit (x, y) caster headings, R (cos phi, sin phi, 0) on the ground.
-        """
-        q = positions.tolist()
-        rotation = _rotation_from_vector(q[0], q[1], q[2])
-        (r00, r01, r02), (r10, r11, r12), _ = rotation
-        b = self.vehicle.caster_offset
-        centers, headings = [], []
-        for (ax, ay, az), dof in zip(self._caster_axes, self._steer_dof_list):
-            cos, sin = math.cos(q[dof]), math.sin(q[dof])
+    def _wheel_centers(self, q: list[float], rotation: tuple[float, ...],
+                       steer: list[tuple[float, float]]) -> list[tuple[float, float]]:
+        """The four wheel centres (x, y) in W [m], i.e. the contact points of
+        spheres on z = 0, from the generalized coordinates ``q`` (the FreeJoint's are
+        (rotation vector, translation) of L in W), the chassis rotation and each
+        caster's (cos phi, sin phi). Pure Python: cheaper than DART's transforms."""
+        r00, r01, r02, r10, r11, r12 = rotation
+        x, y, b = q[3], q[4], self._caster_offset
+        centers = []
+        for (ax, ay, az), (cos, sin) in zip(self._caster_axes, steer):
             ox, oy = ax - b * cos, ay - b * sin  # wheel centre in L [m]
-            centers.append((q[3] + r00 * ox + r01 * oy + r02 * az,
-                            q[4] + r10 * ox + r11 * oy + r12 * az))
-            hx, hy = r00 * cos + r01 * sin, r10 * cos + r11 * sin
-            norm = math.hypot(hx, hy)
-            headings.append((hx / norm, hy / norm))
-        return rotation, centers, headings
+            centers.append((x + r00 * ox + r01 * oy + r02 * az,
+                            y + r10 * ox + r11 * oy + r12 * az))
+        return centers
+
+    def _steer_cos_sin(self, q: list[float]) -> list[tuple[float, float]]:
+        return [(math.cos(q[dof]), math.sin(q[dof])) for dof in self._steer_dof_list]
 
     def _physics_step(self, with_drivers: bool) -> None:
-        skel = self._skel
-        time = self._step_index * self.config.physics_dt
-        xy = (np.array(self._casters_in_world(skel.getPositions())[1])
-              if self.terrain.uses_position else self._no_xy)
-        mu = self.terrain.evaluate(time, xy).tolist()
+        skel, terrain = self._skel, self.terrain
+        time = self._step_index * self._physics_dt
+        if terrain.uses_position:
+            q = skel.getPositions().tolist()
+            mu = terrain.values(time, self._wheel_centers(q, self._chassis_rotation(q),
+                                                          self._steer_cos_sin(q)))
+        else:
+            mu = terrain.values(time, None)
         if mu != self._terrain_mu:  # setting the same friction again is wasted time
             self._terrain_mu = mu
-            ground = self.config.ground_mu
-            self._mu = [value if value < ground else ground for value in mu]
-            for aspect, value in zip(self._wheel_friction, self._mu):
-                aspect.setFrictionCoeff(value)
+            ground, current = self._ground_mu, self._mu
+            for i, value in enumerate(mu):
+                value = value if value < ground else ground
+                if value != current[i]:
+                    current[i] = value
+                    self._wheel_friction[i].setFrictionCoeff(value)
         if with_drivers:
-            rates = skel.getVelocities()[self._dofs]
-            self._forces[self._dofs] = self.driver.step(rates, time, self.config.physics_dt)
-            skel.setForces(self._forces)
+            rates = skel.getVelocities().tolist()
+            torques = self.driver.step_values([rates[dof] for dof in self._dof_list], time,
+                                              self._physics_dt)
+            forces = self._forces
+            for dof, torque in zip(self._dof_list, torques):
+                forces[dof] = torque
+            skel.setForces(np.array(forces))
         self._world.step()
         self._step_index += 1
 
@@ -175,9 +203,11 @@ class DartPlant(Plant):
         if not math.isfinite(positions.dot(positions)):
             raise PlantError(f"simulation diverged at t = {self.time:.4f} s: "
                              f"non-finite state {positions.tolist()}")
-        angles, rates = self.encoder.sample(positions[self._dofs])
+        q = positions.tolist()
+        angles, rates = self.encoder.sample([q[dof] for dof in self._dof_list])
         self._seq += 1
-        self._frame = EncoderFrame(self._seq, self.time, angles, rates, self.driver.take_flags())
+        self._frame = EncoderFrame(self._seq, self._step_index * self._physics_dt, angles, rates,
+                                   self.driver.take_flags())
         return self._frame
 
     def reset(self, seed: int = 0) -> EncoderFrame:
@@ -191,6 +221,7 @@ class DartPlant(Plant):
         seed = as_integer("seed", seed, low=0)
         self.close()
         self._terrain_mu: list[float] = []
+        self._mu: list[float] = [math.nan] * N_CASTERS  # in effect (NaN: not set yet)
         self._build_world()
         self.terrain.reset(seed)
         self._step_index = -self.config.settle_steps
@@ -213,11 +244,12 @@ class DartPlant(Plant):
             InputError: the command has the wrong shape or non-finite entries.
             PlantError: not reset, closed, or the simulation diverged.
         """
-        self._require_world()
+        if self._world is None:
+            self._require_world()
         if torque_cmd is not None:
-            self.driver.command(torque_cmd, self.time)
+            self.driver.command(torque_cmd, self._step_index * self._physics_dt)
         for _ in range(self._substeps):
-            self._physics_step(with_drivers=True)
+            self._physics_step(True)
         return self._sample_encoders()
 
     def observe(self) -> EncoderFrame:
@@ -228,24 +260,38 @@ class DartPlant(Plant):
     def truth(self) -> PlantTruth:
         """Pose, body twist, per-wheel contact slip velocity, mu and contact points now
         (evaluation only)."""
-        self._require_world()
-        world = dart.dynamics.Frame.World()
-        positions, rates = self._skel.getPositions(), self._skel.getVelocities()
-        rotation, centers, headings = self._casters_in_world(positions)
-        psi = math.atan2(rotation[1][0], rotation[0][0])
+        if self._world is None:
+            self._require_world()
+        skel = self._skel
+        positions = skel.getPositions()
+        q = positions.tolist()
+        rotation = self._chassis_rotation(q)
+        steer = self._steer_cos_sin(q)
+        centers = self._wheel_centers(q, rotation, steer)
+        r00, r01, _, r10, r11, _ = rotation
+        psi = math.atan2(r10, r00)
         # [w; v] of L's origin in W
-        _, _, wz, vx, vy, _ = self._chassis.getSpatialVelocity(world, world).tolist()
+        _, _, wz, vx, vy, _ = self._chassis_velocity().tolist()
         cos, sin = math.cos(psi), math.sin(psi)
-        twist = [cos * vx + sin * vy, -sin * vx + cos * vy, wz]
-        r = self.vehicle.wheel_radius
-        slip = []
-        for wheel, (hx, hy) in zip(self._wheels, headings):
-            wx, wy, _, vx, vy, _ = wheel.getSpatialVelocity(world, world).tolist()
+        r = self._wheel_radius
+        values = [q[3], q[4], psi, cos * vx + sin * vy, -sin * vx + cos * vy, wz]
+        for wheel_velocity, (cos, sin) in zip(self._wheel_velocity, steer):
+            hx, hy = r00 * cos + r01 * sin, r10 * cos + r11 * sin  # caster heading in W
+            norm = math.hypot(hx, hy)
+            hx, hy = hx / norm, hy / norm
+            wx, wy, _, vx, vy, _ = wheel_velocity().tolist()
             cx, cy = vx - r * wy, vy + r * wx  # material point at the contact: v + w x (-r e_z)
-            slip.append((hx * cx + hy * cy, -hy * cx + hx * cy))
-        return PlantTruth(self.time, np.array([positions[3], positions[4], psi]), np.array(twist),
-                          np.array(slip), np.array(self._mu), np.array(centers),
-                          positions[self._dofs], rates[self._dofs])
+            values += (hx * cx + hy * cy, -hy * cx + hx * cy)
+        values += self._mu
+        for point in centers:
+            values += point
+        values += [q[dof] for dof in self._dof_list]
+        rates = skel.getVelocities().tolist()
+        values += [rates[dof] for dof in self._dof_list]
+        array = np.array(values)  # one array; the fields are views of it
+        return PlantTruth(self._step_index * self._physics_dt, array[0:3], array[3:6],
+                          array[6:14].reshape(N_CASTERS, 2), array[14:18],
+                          array[18:26].reshape(N_CASTERS, 2), array[26:34], array[34:42])
 
     @property
     def time(self) -> float:
@@ -281,16 +327,3 @@ def _collision_dynamics(body: dart.dynamics.BodyNode) -> dart.dynamics.DynamicsA
         if node.hasCollisionAspect() and node.hasDynamicsAspect():
             return node.getDynamicsAspect()
     raise PlantError(f"body {body.getName()} has no collision shape with dynamics")
-
-
-def _rotation_from_vector(x: float, y: float, z: float) -> list[list[float]]:
-    """Rotation matrix (3 x 3 nested lists) of the rotation vector (x, y, z) [rad] (Rodrigues)."""
-    angle = math.sqrt(x * x + y * y + z * z)
-    if angle < 1e-12:
-        return [[1.0, -z, y], [z, 1.0, -x], [-y, x, 1.0]]  # first order
-    c, s = math.cos(angle), math.sin(angle)
-    x, y, z = x / angle, y / angle, z / angle
-    t = 1.0 - c
-    return [[c + x * x * t, x * y * t - z * s, x * z * t + y * s],
-            [y * x * t + z * s, c + y * y * t, y * z * t - x * s],
-            [z * x * t - y * s, z * y * t + x * s, c + z * z * t]]

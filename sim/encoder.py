@@ -59,20 +59,36 @@ class Encoder:
         from ``seed``. Returns the (8,) measured angles [rad]."""
         self._rng = np.random.default_rng(as_integer("seed", seed, low=0))
         counts = self._counts(positions)
-        self._offset = np.where(self._absolute, 0.0, counts)
-        self._last = counts - self._offset
-        return self._last * self.resolution
+        offset = np.where(self._absolute, 0.0, counts)
+        last = counts - offset
+        self._offset, self._last = offset.tolist(), last.tolist()
+        return last * self.resolution
 
-    def sample(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sample(self, positions) -> tuple[np.ndarray, np.ndarray]:
         """Read the encoders once (call once per period).
 
         Args:
-            positions: (8,) true joint angles [rad] (unchecked: hot path).
+            positions: (8,) true joint angles [rad], an array or a list of floats
+                (unchecked: hot path).
 
         Returns:
             (8,) measured angles [rad] and (8,) rates [rad/s].
         """
-        counts = self._counts(positions) - self._offset
-        rates = (counts - self._last) * self.rate_resolution
+        # 8 values: Python floats beat numpy. round() is np.rint (half to even) but for
+        # the sign of a zero count, which np.rint keeps (a steering angle just below 0
+        # reads -0.0)
+        angles = positions.tolist() if isinstance(positions, np.ndarray) else list(positions)
+        if self.noise_std > 0.0:
+            noise = self._rng.normal(0.0, self.noise_std, N_JOINTS).tolist()
+            angles = [angle + e for angle, e in zip(angles, noise)]
+        resolution, copysign = self.resolution, math.copysign
+        try:
+            counts = [(round(angle / resolution) or copysign(0.0, angle)) - offset
+                      for angle, offset in zip(angles, self._offset)]
+        except (OverflowError, ValueError):  # a non-finite angle: numpy's inf / nan counts
+            counts = (np.rint(np.array(angles) / resolution) - self._offset).tolist()
+        rate_resolution = self.rate_resolution
+        rates = [(count - last) * rate_resolution for count, last in zip(counts, self._last)]
         self._last = counts
-        return counts * self.resolution, rates
+        reading = np.array([[count * resolution for count in counts], rates])
+        return reading[0], reading[1]

@@ -211,10 +211,11 @@ class MotorDriver:
         Returns:
             (8,) torque applied to each joint [N m]: motor torque minus friction.
         """
-        return np.array(self.step_values(np.asarray(joint_rate, dtype=float), stamp, dt))
+        return np.array(self.step_values(np.asarray(joint_rate, dtype=float).tolist(), stamp, dt))
 
-    def step_values(self, joint_rate: np.ndarray, stamp: float, dt: float) -> list[float]:
-        """:meth:`step` returning a list of 8 floats (the plant's hot path)."""
+    def step_values(self, joint_rate: list[float], stamp: float, dt: float) -> list[float]:
+        """:meth:`step` on Python floats: ``joint_rate`` and the result are lists of 8
+        (the plant's hot path)."""
         if dt != self._dt:
             tc = self.config.current_time_constant
             self._dt, self._alpha = dt, 1.0 if tc == 0.0 else -math.expm1(-dt / tc)
@@ -222,11 +223,12 @@ class MotorDriver:
         self._tripped |= tripped
         reference = _ZERO if tripped else self._command
         alpha = self._alpha
-        rates = joint_rate.tolist()
-        delivered, limited_mask = [], self._limited
-        for tau, ref, rate, slope, high, low, bit in zip(
-                self._torque, reference, rates, self._slope, self._torque_max,
-                self._neg_torque_max, _BITS):
+        # x - 0.0 is x for every float, so no friction is a list of zeros
+        friction = _ZERO if self._friction is None else self._friction(joint_rate)
+        delivered, applied, limited_mask = [], [], self._limited
+        for tau, ref, rate, slope, high, low, bit, loss in zip(
+                self._torque, reference, joint_rate, self._slope, self._torque_max,
+                self._neg_torque_max, _BITS, friction):
             torque = tau + alpha * (ref - tau)  # within +-tau_max
             drop = slope * rate  # tau_max qdot / w0 [N m]
             # the envelope of the module docstring; its +-tau_max caps are implied by |torque|
@@ -243,12 +245,10 @@ class MotorDriver:
             if limited != torque:
                 limited_mask |= bit
             delivered.append(limited)
+            applied.append(limited - loss)
         self._limited = limited_mask
         self._torque = delivered
-        if self._friction is None:
-            return list(delivered)
-        return [tau - friction for tau, friction in
-                zip(delivered, self._friction(joint_rate, rates))]
+        return applied
 
     @property
     def motor_torque(self) -> np.ndarray:
@@ -260,14 +260,18 @@ class MotorDriver:
 
         The returned arrays are read-only and may be shared between frames.
         """
-        flags = DriverFlags(_FLAGS[self._saturated], _FLAGS[self._limited],
-                            _ALL_TRUE if self._tripped else _ALL_FALSE)
+        key = (self._saturated, self._limited, self._tripped)
+        flags = _FLAG_SETS.get(key)
+        if flags is None:  # immutable, so one instance per combination serves every period
+            flags = _FLAG_SETS[key] = DriverFlags(_FLAGS[key[0]], _FLAGS[key[1]],
+                                                  _ALL_TRUE if key[2] else _ALL_FALSE)
         self._limited = 0
         self._tripped = False
         return flags
 
 
 _ZERO = [0.0] * N_JOINTS
+_FLAG_SETS: dict[tuple[int, int, bool], DriverFlags] = {}
 
 
 class _Friction:
@@ -298,12 +302,14 @@ class _Friction:
                   rng.normal(0.0, 0.1, N_JOINTS), rng.normal(0.0, 20.0, N_JOINTS)]
         for rates in probes:
             expected = np.asarray(vehicle.friction_torque(rates), dtype=float)
-            if (model is None or expected.shape != (N_JOINTS,) or np.array(
-                    model(rates, rates.tolist())).tobytes() != expected.tobytes()):
-                return lambda joint_rate, rates: vehicle.friction_torque(joint_rate).tolist()
+            if (model is None or expected.shape != (N_JOINTS,)
+                    or np.array(model(rates.tolist())).tobytes() != expected.tobytes()):
+                return lambda rates: np.asarray(vehicle.friction_torque(np.array(rates)),
+                                                dtype=float).tolist()
         return model
 
-    def __call__(self, joint_rate: np.ndarray, rates: list[float]) -> list[float]:
-        """Friction torques [N m] of the (8,) rates, given as an array and as a list."""
-        tanh = np.tanh(joint_rate / self._smoothing).tolist()
+    def __call__(self, rates: list[float]) -> list[float]:
+        """Friction torques [N m] of the 8 joint rates [rad/s]."""
+        smoothing = self._smoothing
+        tanh = np.tanh([rate / smoothing for rate in rates]).tolist()
         return [v * rate + c * t for v, rate, c, t in zip(self._viscous, rates, self._coulomb, tanh)]

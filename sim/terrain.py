@@ -40,6 +40,8 @@ from .checks import (as_integer, as_number, as_numbers, as_table, as_wheel, buil
 
 N_WHEELS = 4
 UNCONSTRAINED = math.inf  # mu of a wheel a model says nothing about
+_NO_POSITIONS = np.full((N_WHEELS, 2), np.nan)  # given to models that ignore positions
+_NO_POSITIONS.flags.writeable = False
 
 
 def _as_mu(name: str, value: object, allow_inf: bool = False) -> float:
@@ -67,6 +69,20 @@ class FrictionModel(ABC):
     def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
         """Unchecked hot path of :meth:`mu`: same arguments, no validation."""
 
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        """:meth:`evaluate` on Python values (the plant's per-step call).
+
+        Args:
+            time: simulation time [s].
+            contact_xy: the four contact points as (x, y) pairs [m], or ``None``
+                when :attr:`uses_position` is false.
+
+        Returns:
+            the four mu_i as a list of floats.
+        """
+        points = _NO_POSITIONS if contact_xy is None else np.array(contact_xy, dtype=float)
+        return self.evaluate(time, points).tolist()
+
     def mu(self, time: float, contact_xy) -> np.ndarray:
         """Friction coefficients of the four wheels.
 
@@ -88,7 +104,20 @@ class FrictionModel(ABC):
         return self.evaluate(time, points)
 
 
-class UniformFriction(FrictionModel):
+class _ValuesModel(FrictionModel):
+    """A built-in model: :meth:`values` is the implementation (4-element work is
+    cheaper on Python floats than in numpy), :meth:`evaluate` wraps it."""
+
+    def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
+        return np.array(self.values(time, contact_xy.tolist() if self.uses_position else None),
+                        dtype=float)
+
+    @abstractmethod
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        """See :meth:`FrictionModel.values`."""
+
+
+class UniformFriction(_ValuesModel):
     """The same mu for every wheel, everywhere, always.
 
     Args:
@@ -98,8 +127,8 @@ class UniformFriction(FrictionModel):
     def __init__(self, mu: float):
         self.mu_value = _as_mu("mu", mu)
 
-    def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
-        return np.full(N_WHEELS, self.mu_value)
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        return [self.mu_value] * N_WHEELS
 
 
 class RectanglePatch(NamedTuple):
@@ -163,7 +192,7 @@ def _checked_items(name: str, items: Sequence, kind: type, kind_name: str) -> tu
     return tuple(checked)
 
 
-class PatchFriction(FrictionModel):
+class PatchFriction(_ValuesModel):
     """Regions of given friction over a base friction.
 
     A wheel whose contact point lies in a patch gets that patch's mu; where
@@ -181,18 +210,18 @@ class PatchFriction(FrictionModel):
         self.patches = _checked_items("patches", patches, RectanglePatch | CirclePatch,
                                       "RectanglePatch or CirclePatch")
 
-    def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
         mu = []
-        for x, y in contact_xy.tolist():  # a few points and patches: plain Python is fastest
+        for x, y in contact_xy:  # a few points and patches: plain Python is fastest
             value = self.base_mu
             for patch in self.patches:
                 if patch.contains(x, y):
                     value = patch.mu
             mu.append(value)
-        return np.array(mu)
+        return mu
 
 
-class RandomWheelFriction(FrictionModel):
+class RandomWheelFriction(_ValuesModel):
     """One wheel's mu as a seeded random, piecewise-smooth signal.
 
     Knot values ``u_k ~ U(mu_low, mu_high)`` are drawn at times ``k T`` (T the
@@ -250,8 +279,8 @@ class RandomWheelFriction(FrictionModel):
         u0 = self.knot(k)
         return u0 + (self.knot(k + 1) - u0) * s * s * (3.0 - 2.0 * s)
 
-    def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
-        mu = np.full(N_WHEELS, UNCONSTRAINED)
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        mu = [UNCONSTRAINED] * N_WHEELS
         mu[self.wheel - 1] = self.value(time)
         return mu
 
@@ -270,7 +299,7 @@ class FrictionEvent(NamedTuple):
                    _as_mu("mu", mu, allow_inf=True))
 
 
-class ScriptedFriction(FrictionModel):
+class ScriptedFriction(_ValuesModel):
     """Step changes of single wheels' mu at given times.
 
     Args:
@@ -290,8 +319,8 @@ class ScriptedFriction(FrictionModel):
             self._times[event.wheel - 1].append(event.time)
             self._values[event.wheel - 1].append(event.mu)
 
-    def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
-        mu = np.full(N_WHEELS, self.initial_mu)
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        mu = [self.initial_mu] * N_WHEELS
         for i in range(N_WHEELS):
             k = bisect.bisect_right(self._times[i], time) - 1
             if k >= 0:
@@ -299,7 +328,7 @@ class ScriptedFriction(FrictionModel):
         return mu
 
 
-class MinFriction(FrictionModel):
+class MinFriction(_ValuesModel):
     """The pointwise minimum of several models (e.g. patches, then a slippery wheel).
 
     Args:
@@ -319,10 +348,12 @@ class MinFriction(FrictionModel):
         for model in self.models:
             model.reset(seed)
 
-    def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
-        mu = self.models[0].evaluate(time, contact_xy)
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        mu = self.models[0].values(time, contact_xy)
         for model in self.models[1:]:
-            mu = np.minimum(mu, model.evaluate(time, contact_xy))
+            other = model.values(time, contact_xy)
+            # np.minimum's result, NaN included (a model of the user's may return one)
+            mu = [a if a <= b or a != a else b for a, b in zip(mu, other)]
         return mu
 
 
