@@ -25,6 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import math
+
 import numpy as np
 
 from .dynamics import ReducedDynamics
@@ -104,8 +106,6 @@ class ComputedTorqueLaw:
                  friction_compensation: bool = True, dynamics: ReducedDynamics | None = None):
         self.vehicle = vehicle
         self.gains = gains or Gains()
-        self._kp = np.array(self.gains.kp)
-        self._kd = np.array(self.gains.kd)
         self.friction_compensation = friction_compensation
         self._no_feedforward = np.zeros(8)
         self.dynamics = dynamics or ReducedDynamics(vehicle)
@@ -130,15 +130,20 @@ class ComputedTorqueLaw:
 
     def _compute(self, reference: Reference, pose, twist_body, steer, joint_rate) -> ControlOutput:
         """:meth:`compute` without input checks."""
-        cos, sin = np.cos(pose[2]), np.sin(pose[2])
-        vx, vy, wz = twist_body
-        velocity_world = np.array([cos * vx - sin * vy, sin * vx + cos * vy, wz])
-        pose_error = reference.pose - pose
-        pose_error[2] = wrap_angle(pose_error[2])
-        u = reference.acceleration + self._kd * (reference.velocity - velocity_world) + self._kp * pose_error
-        accel_body = np.array([cos * u[0] + sin * u[1] + wz * vy,
-                               -sin * u[0] + cos * u[1] - wz * vx,
-                               u[2]])
+        # 3-vectors in Python floats: a numpy call per scalar operation costs more here
+        x, y, psi = pose.tolist()
+        vx, vy, wz = twist_body.tolist()
+        xd, yd, psid = reference.pose.tolist()
+        vxd, vyd, wzd = reference.velocity.tolist()
+        axd, ayd, alphad = reference.acceleration.tolist()
+        (kpx, kpy, kpz), (kdx, kdy, kdz) = self.gains.kp, self.gains.kd
+        cos, sin = math.cos(psi), math.sin(psi)
+        error = (xd - x, yd - y, math.remainder(psid - psi, 2.0 * math.pi))
+        ux = axd + kdx * (vxd - (cos * vx - sin * vy)) + kpx * error[0]
+        uy = ayd + kdy * (vyd - (sin * vx + cos * vy)) + kpy * error[1]
+        uz = alphad + kdz * (wzd - wz) + kpz * error[2]
+        accel_body = np.array([cos * ux + sin * uy + wz * vy, -sin * ux + cos * uy - wz * vx, uz])
+        pose_error = np.array(error)
         inertia, bias = self.dynamics.compute(steer, twist_body)
         feedforward = (self.vehicle.friction_torque(joint_rate) if self.friction_compensation
                        else self._no_feedforward)

@@ -191,6 +191,7 @@ class SlipEstimator:
         self._positions: deque = deque(maxlen=self.config.window + 1)  # (q, dt) per frame
         self._jacobians: deque = deque(maxlen=self.config.window)
         self._jacobian_sum = np.zeros((N_JOINTS, 3))
+        self._span = 0.0  # [s] covered by the window
 
     def rate_noise(self, span: float) -> np.ndarray:
         """(8,) std [rad/s] of a joint rate from two position readings ``span`` [s] apart."""
@@ -217,10 +218,13 @@ class SlipEstimator:
             self._jacobian_sum -= jacobians[0]
         jacobians.append(jac)
         self._jacobian_sum += jac
+        if len(positions) == positions.maxlen:
+            self._span -= positions[1][1]  # the interval that leaves the window
         positions.append((q, dt))
         if len(positions) < 2:
             return jac, qdot, dt
-        span = sum(step for _, step in list(positions)[1:])
+        self._span += dt
+        span = round(self._span, 12)  # a stable key for the noise cache despite round-off
         change = wrap_angle(q - positions[0][0])  # < pi per window: rates < pi / span
         return self._jacobian_sum / len(jacobians), change / span, span
 
@@ -273,7 +277,7 @@ class SlipEstimator:
         passed = usable & (variance <= self._consensus2 * noise_var)
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
-        rank = variance / (np.abs(variance) + noise_var.mean() + 1e-300)
+        rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
         best = int((np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable) + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive),

@@ -90,6 +90,7 @@ class Allocator:
         self.backend = make_backend(solver, **self.config.solver_settings) if mode == "qp" else None
         self.solver = solver if mode == "qp" else "numpy"
         self._no_feedforward = np.zeros(N_JOINTS)
+        self._minus_limits = -self.limits
         self.reset()
 
     def reset(self) -> None:
@@ -148,7 +149,7 @@ class Allocator:
         fail = None
         if solution.status != "optimal":
             fail = ("infeasible" if solution.status == "infeasible" else "solver_error", solution.detail)
-        elif solution.x.shape != (N_JOINTS,) or not np.isfinite(solution.x).all():
+        elif solution.x.shape != (N_JOINTS,) or not math.isfinite(solution.x @ solution.x):
             fail = ("solver_error", "non-finite solution")
         else:
             violation = problem.violation(solution.x)
@@ -162,7 +163,7 @@ class Allocator:
             return self._result(torques, feedforward, jac, wrench, f"fallback_{fail[0]}",
                                 solution.iterations, start, detail=fail[1])
         # clip: solver tolerance at the bounds
-        torques = np.clip(solution.x + feedforward, -self.limits, self.limits)
+        torques = np.minimum(np.maximum(solution.x + feedforward, self._minus_limits), self.limits)
         return self._result(torques, feedforward, jac, wrench, "optimal", solution.iterations,
                             start, violation)
 
