@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 from collections.abc import Mapping
 
 import dartpy as dart
@@ -68,6 +69,7 @@ class DartPlant(Plant):
              -vehicle.steer_axis_drop) for beta in vehicle.caster_angles]
         self._world: dart.simulation.World | None = None
         self._frame: EncoderFrame | None = None
+        self._forget_state()
 
     @classmethod
     def from_tables(cls, vehicle: Vehicle, root: Mapping | Table) -> "DartPlant":
@@ -110,7 +112,12 @@ class DartPlant(Plant):
 
         # joint order of the project -> DART dof index
         self._dofs = np.array([skel.getJoint(name).getIndexInSkeleton(0) for name in JOINT_NAMES])
-        self._dof_list = self._dofs.tolist()
+        # gathers on Python lists: DART's dof order -> joint order, and joint torques
+        # (plus a 0 for the FreeJoint's dofs, index N_JOINTS) -> DART's dof order
+        self._joint_values = operator.itemgetter(*self._dofs.tolist())
+        joint_of_dof = dict(zip(self._dofs.tolist(), range(N_JOINTS)))
+        self._dof_forces = operator.itemgetter(
+            *[joint_of_dof.get(dof, N_JOINTS) for dof in range(skel.getNumDofs())])
         self._steer_dofs = self._dofs[STEER]
         self._steer_dof_list = self._steer_dofs.tolist()
         self._chassis = skel.getBodyNode("chassis")
@@ -128,7 +135,6 @@ class DartPlant(Plant):
                                                    world_frame, world_frame)
         self._wheel_friction = [_collision_dynamics(wheel) for wheel in self._wheels]
         self._world, self._skel = world, skel
-        self._forces = [0.0] * skel.getNumDofs()  # joint torques [N m] in DART's dof order
 
         x, y, psi = config.initial_pose
         positions = np.zeros(skel.getNumDofs())
@@ -139,44 +145,70 @@ class DartPlant(Plant):
         skel.setPositions(positions)
 
     # -- stepping -------------------------------------------------------------------------
-    def _chassis_rotation(self, q: list[float]) -> tuple[float, ...]:
-        """The first two rows (r00, r01, r02, r10, r11, r12) of the L-to-W rotation,
-        from the FreeJoint's rotation vector ``q[0:3]`` (Rodrigues)."""
+    def _geometry(self) -> tuple[tuple[float, ...], list, list]:
+        """Chassis rotation, caster angles and wheel centres of the current state.
+
+        Pure Python on the generalized coordinates (cheaper than DART's transforms):
+        the FreeJoint's positions are (rotation vector, translation) of L in W.
+        Computed once per physics step (terrain and truth share it).
+
+        Returns:
+            rotation: the first two rows (r00, r01, r02, r10, r11, r12) of the L-to-W
+                rotation (Rodrigues);
+            steer: per caster, (cos phi, sin phi);
+            centers: per caster, the wheel centre (x, y) in W [m], i.e. the contact
+                point of a sphere on z = 0.
+        """
+        if self._geometry_at == self._step_index:
+            return self._geometry_cache
+        q = self._positions()
         x, y, z = q[0], q[1], q[2]
         angle = math.sqrt(x * x + y * y + z * z)
         if angle < 1e-12:  # first order
-            return 1.0, -z, y, z, 1.0, -x
-        c, s = math.cos(angle), math.sin(angle)
-        x, y, z = x / angle, y / angle, z / angle
-        t = 1.0 - c
-        return (c + x * x * t, x * y * t - z * s, x * z * t + y * s,
-                y * x * t + z * s, c + y * y * t, y * z * t - x * s)
-
-    def _wheel_centers(self, q: list[float], rotation: tuple[float, ...],
-                       steer: list[tuple[float, float]]) -> list[tuple[float, float]]:
-        """The four wheel centres (x, y) in W [m], i.e. the contact points of
-        spheres on z = 0, from the generalized coordinates ``q`` (the FreeJoint's are
-        (rotation vector, translation) of L in W), the chassis rotation and each
-        caster's (cos phi, sin phi). Pure Python: cheaper than DART's transforms."""
+            rotation = 1.0, -z, y, z, 1.0, -x
+        else:
+            c, s = math.cos(angle), math.sin(angle)
+            x, y, z = x / angle, y / angle, z / angle
+            t = 1.0 - c
+            rotation = (c + x * x * t, x * y * t - z * s, x * z * t + y * s,
+                        y * x * t + z * s, c + y * y * t, y * z * t - x * s)
         r00, r01, r02, r10, r11, r12 = rotation
         x, y, b = q[3], q[4], self._caster_offset
-        centers = []
-        for (ax, ay, az), (cos, sin) in zip(self._caster_axes, steer):
+        steer, centers = [], []
+        for (ax, ay, az), dof in zip(self._caster_axes, self._steer_dof_list):
+            cos, sin = math.cos(q[dof]), math.sin(q[dof])
             ox, oy = ax - b * cos, ay - b * sin  # wheel centre in L [m]
+            steer.append((cos, sin))
             centers.append((x + r00 * ox + r01 * oy + r02 * az,
                             y + r10 * ox + r11 * oy + r12 * az))
-        return centers
+        self._geometry_cache = rotation, steer, centers
+        self._geometry_at = self._step_index
+        return self._geometry_cache
 
-    def _steer_cos_sin(self, q: list[float]) -> list[tuple[float, float]]:
-        return [(math.cos(q[dof]), math.sin(q[dof])) for dof in self._steer_dof_list]
+    # The skeleton's positions and velocities change only in world.step: each is read
+    # from DART once per physics step (by whoever needs it first: encoders, truth,
+    # terrain, drivers) and kept, with the step index it belongs to, as a list (the
+    # plant owns the skeleton: nothing else may change its state).
+    def _forget_state(self) -> None:
+        self._positions_at = self._velocities_at = self._geometry_at = None
+
+    def _positions(self) -> list[float]:
+        if self._positions_at != self._step_index:
+            self._q = self._skel.getPositions().tolist()
+            self._positions_at = self._step_index
+        return self._q
+
+    def _velocities(self) -> list[float]:
+        if self._velocities_at != self._step_index:
+            self._qdot = self._skel.getVelocities().tolist()
+            self._velocities_at = self._step_index
+        return self._qdot
 
     def _physics_step(self, with_drivers: bool) -> None:
         skel, terrain = self._skel, self.terrain
         time = self._step_index * self._physics_dt
         if terrain.uses_position:
-            q = skel.getPositions().tolist()
-            mu = terrain.values(time, self._wheel_centers(q, self._chassis_rotation(q),
-                                                          self._steer_cos_sin(q)))
+            mu = terrain.values(time, self._geometry()[2])
         else:
             mu = terrain.values(time, None)
         if mu != self._terrain_mu:  # setting the same friction again is wasted time
@@ -188,13 +220,10 @@ class DartPlant(Plant):
                     current[i] = value
                     self._wheel_friction[i].setFrictionCoeff(value)
         if with_drivers:
-            rates = skel.getVelocities().tolist()
-            torques = self.driver.step_values([rates[dof] for dof in self._dof_list], time,
-                                              self._physics_dt)
-            forces = self._forces
-            for dof, torque in zip(self._dof_list, torques):
-                forces[dof] = torque
-            skel.setForces(np.array(forces))
+            rates = self._velocities()
+            torques = self.driver.step_values(self._joint_values(rates), time, self._physics_dt)
+            torques.append(0.0)
+            skel.setForces(np.array(self._dof_forces(torques)))
         self._world.step()
         self._step_index += 1
 
@@ -203,8 +232,9 @@ class DartPlant(Plant):
         if not math.isfinite(positions.dot(positions)):
             raise PlantError(f"simulation diverged at t = {self.time:.4f} s: "
                              f"non-finite state {positions.tolist()}")
-        q = positions.tolist()
-        angles, rates = self.encoder.sample([q[dof] for dof in self._dof_list])
+        q = self._q = positions.tolist()  # kept for truth() and the next step's terrain
+        self._positions_at = self._step_index
+        angles, rates = self.encoder.sample(self._joint_values(q))
         self._seq += 1
         self._frame = EncoderFrame(self._seq, self._step_index * self._physics_dt, angles, rates,
                                    self.driver.take_flags())
@@ -220,6 +250,7 @@ class DartPlant(Plant):
         """
         seed = as_integer("seed", seed, low=0)
         self.close()
+        self._forget_state()
         self._terrain_mu: list[float] = []
         self._mu: list[float] = [math.nan] * N_CASTERS  # in effect (NaN: not set yet)
         self._build_world()
@@ -262,12 +293,8 @@ class DartPlant(Plant):
         (evaluation only)."""
         if self._world is None:
             self._require_world()
-        skel = self._skel
-        positions = skel.getPositions()
-        q = positions.tolist()
-        rotation = self._chassis_rotation(q)
-        steer = self._steer_cos_sin(q)
-        centers = self._wheel_centers(q, rotation, steer)
+        q = self._positions()
+        rotation, steer, centers = self._geometry()
         r00, r01, _, r10, r11, _ = rotation
         psi = math.atan2(r10, r00)
         # [w; v] of L's origin in W
@@ -285,9 +312,9 @@ class DartPlant(Plant):
         values += self._mu
         for point in centers:
             values += point
-        values += [q[dof] for dof in self._dof_list]
-        rates = skel.getVelocities().tolist()
-        values += [rates[dof] for dof in self._dof_list]
+        values += self._joint_values(q)
+        rates = self._velocities()
+        values += self._joint_values(rates)
         array = np.array(values)  # one array; the fields are views of it
         return PlantTruth(self._step_index * self._physics_dt, array[0:3], array[3:6],
                           array[6:14].reshape(N_CASTERS, 2), array[14:18],
@@ -314,6 +341,7 @@ class DartPlant(Plant):
         """Drop the DART world (``reset`` builds a new one)."""
         self._world = None
         self._skel = None
+        self._forget_state()
 
     def _require_world(self) -> None:
         if self._world is None:

@@ -68,7 +68,7 @@ class Encoder:
         """Read the encoders once (call once per period).
 
         Args:
-            positions: (8,) true joint angles [rad], an array or a list of floats
+            positions: (8,) true joint angles [rad], an array or a sequence of floats
                 (unchecked: hot path).
 
         Returns:
@@ -77,18 +77,23 @@ class Encoder:
         # 8 values: Python floats beat numpy. round() is np.rint (half to even) but for
         # the sign of a zero count, which np.rint keeps (a steering angle just below 0
         # reads -0.0)
-        angles = positions.tolist() if isinstance(positions, np.ndarray) else list(positions)
+        angles = positions.tolist() if isinstance(positions, np.ndarray) else positions
         if self.noise_std > 0.0:
             noise = self._rng.normal(0.0, self.noise_std, N_JOINTS).tolist()
             angles = [angle + e for angle, e in zip(angles, noise)]
-        resolution, copysign = self.resolution, math.copysign
+        resolution, rate_resolution, copysign = self.resolution, self.rate_resolution, math.copysign
+        counts, readings, rates = [], [], []
         try:
-            counts = [(round(angle / resolution) or copysign(0.0, angle)) - offset
-                      for angle, offset in zip(angles, self._offset)]
+            for angle, offset, last in zip(angles, self._offset, self._last):
+                count = (round(angle / resolution) or copysign(0.0, angle)) - offset
+                counts.append(count)
+                readings.append(count * resolution)
+                rates.append((count - last) * rate_resolution)
         except (OverflowError, ValueError):  # a non-finite angle: numpy's inf / nan counts
-            counts = (np.rint(np.array(angles) / resolution) - self._offset).tolist()
-        rate_resolution = self.rate_resolution
-        rates = [(count - last) * rate_resolution for count, last in zip(counts, self._last)]
+            count_array = np.rint(np.array(angles, dtype=float) / resolution) - self._offset
+            counts = count_array.tolist()
+            readings = (count_array * resolution).tolist()
+            rates = ((count_array - self._last) * rate_resolution).tolist()
         self._last = counts
-        reading = np.array([[count * resolution for count in counts], rates])
+        reading = np.array([readings, rates])
         return reading[0], reading[1]

@@ -209,14 +209,23 @@ class PatchFriction(_ValuesModel):
         self.base_mu = _as_mu("base_mu", base_mu, allow_inf=True)
         self.patches = _checked_items("patches", patches, RectanglePatch | CirclePatch,
                                       "RectanglePatch or CirclePatch")
+        self._tests_of = None  # the patches as flat tuples, built on first use
 
     def values(self, time: float, contact_xy: list | None) -> list[float]:
-        mu = []
+        if self._tests_of is not self.patches:
+            self._tests_of, self._tests = self.patches, [
+                (True, p.center[0], p.center[1], p.radius * p.radius, 0.0, p.mu)
+                if isinstance(p, CirclePatch) else (False, *p) for p in self.patches]
+        mu, base = [], self.base_mu
         for x, y in contact_xy:  # a few points and patches: plain Python is fastest
-            value = self.base_mu
-            for patch in self.patches:
-                if patch.contains(x, y):
-                    value = patch.mu
+            value = base
+            for circle, a, b, c, d, patch_mu in self._tests:  # the patches' contains()
+                if circle:
+                    dx, dy = x - a, y - b
+                    if dx * dx + dy * dy <= c:
+                        value = patch_mu
+                elif a <= x <= b and c <= y <= d:
+                    value = patch_mu
             mu.append(value)
         return mu
 
@@ -276,8 +285,11 @@ class RandomWheelFriction(_ValuesModel):
         phase = time / self.correlation_time
         k = int(phase)
         s = phase - k
-        u0 = self.knot(k)
-        return u0 + (self.knot(k + 1) - u0) * s * s * (3.0 - 2.0 * s)
+        knots = self._knots
+        if k + 1 >= len(knots):
+            self.knot(k + 1)  # draws the missing blocks into knots
+        u0 = knots[k]
+        return u0 + (knots[k + 1] - u0) * s * s * (3.0 - 2.0 * s)
 
     def values(self, time: float, contact_xy: list | None) -> list[float]:
         mu = [UNCONSTRAINED] * N_WHEELS
