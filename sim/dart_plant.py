@@ -228,12 +228,11 @@ class DartPlant(Plant):
         self._step_index += 1
 
     def _sample_encoders(self) -> EncoderFrame:
-        positions = self._skel.getPositions()
-        if not math.isfinite(positions.dot(positions)):
-            raise PlantError(f"simulation diverged at t = {self.time:.4f} s: "
-                             f"non-finite state {positions.tolist()}")
-        q = self._q = positions.tolist()  # kept for truth() and the next step's terrain
+        q = self._q = self._skel.getPositions().tolist()  # kept for truth() and the terrain
         self._positions_at = self._step_index
+        if not math.isfinite(sum(map(operator.mul, q, q))):  # a non-finite or huge entry
+            raise PlantError(f"simulation diverged at t = {self.time:.4f} s: "
+                             f"non-finite state {q}")
         angles, rates = self.encoder.sample(self._joint_values(q))
         self._seq += 1
         self._frame = EncoderFrame(self._seq, self._step_index * self._physics_dt, angles, rates,
@@ -316,9 +315,9 @@ class DartPlant(Plant):
         rates = self._velocities()
         values += self._joint_values(rates)
         array = np.array(values)  # one array; the fields are views of it
-        return PlantTruth(self._step_index * self._physics_dt, array[0:3], array[3:6],
-                          array[6:14].reshape(N_CASTERS, 2), array[14:18],
-                          array[18:26].reshape(N_CASTERS, 2), array[26:34], array[34:42])
+        pairs = array.reshape(-1, 2)
+        return PlantTruth(self._step_index * self._physics_dt, array[0:3], array[3:6], pairs[3:7],
+                          array[14:18], pairs[9:13], array[26:34], array[34:42])
 
     @property
     def time(self) -> float:

@@ -312,4 +312,5 @@ class _Friction:
         """Friction torques [N m] of the 8 joint rates [rad/s]."""
         smoothing = self._smoothing
         tanh = np.tanh([rate / smoothing for rate in rates]).tolist()
-        return [v * rate + c * t for v, rate, c, t in zip(self._viscous, rates, self._coulomb, tanh)]
+        return [v * rate + c * t
+                for v, rate, c, t in zip(self._viscous, rates, self._coulomb, tanh)]
