@@ -45,3 +45,6 @@ class UnknownModeError(PcvError, ValueError):
 
 class UnknownSolverError(PcvError, ValueError):
     """A QP backend name that is unknown or whose package is not installed."""
+
+
+class MessageError(PcvError, ValueError):  """A payload that is not a valid wire message."""
