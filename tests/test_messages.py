@@ -48,12 +48,16 @@ GUARD = "could not read the message"  # from_message's reason for a reader bug
 # ---------------------------------------------------------------- generated code
 
 
-def test_generated_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
+def _grpcio_tools_version() -> str:
     try:
-        tools = importlib.metadata.version("grpcio-tools")
+        return importlib.metadata.version("grpcio-tools")
     except importlib.metadata.PackageNotFoundError:
-        pytest.fail("grpcio-tools is not installed; it generates proto/pcv_pb2.py: "
-                    "python3 -m pip install -e '.[test]'")
+        pytest.fail("grpcio-tools is not installed; it generates proto/pcv_pb2.py and is in the "
+                    "'test' extra: python3 -m pip install -e '.[test]'")
+
+
+def test_generated_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
+    tools = _grpcio_tools_version()
     (tmp_path / "proto").mkdir()
     command = [sys.executable, "-m", "grpc_tools.protoc", "-I", ".", f"--python_out={tmp_path}",
                f"--pyi_out={tmp_path}", "proto/pcv.proto"]  # the proto header's command
@@ -82,8 +86,9 @@ def test_pyproject_pins_the_runtime_and_the_generator_to_the_generated_code():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     major, minor, patch = _gencode_version()
     assert f"protobuf>={major}.{minor}.{patch},<{major + 1}" in project["dependencies"]
-    tools = importlib.metadata.version("grpcio-tools")
-    assert f"grpcio-tools=={tools}" in project["optional-dependencies"]["test"]
+    tools = _grpcio_tools_version()
+    assert f"grpcio-tools=={tools}" in project["optional-dependencies"]["test"], (
+        f"the 'test' extra must pin the grpcio-tools that generated proto/pcv_pb2.py ({tools})")
 
 
 def test_every_repeated_number_is_packed_and_every_top_level_message_ends_with_its_version():
