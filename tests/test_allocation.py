@@ -139,6 +139,23 @@ def test_slip_weighting_moves_torque_off_a_slipping_wheel(vehicle, rng):
         assert slipping.residual < 1e-2 * np.linalg.norm(wrench)  # others take over
 
 
+def test_slip_memory_keeps_a_wheel_unloaded_then_decays(vehicle):
+    wrench, steer = np.array([60.0, 20.0, 4.0]), np.array([0.2, -0.1, 0.3, 0.0])
+    slip = np.zeros(8)
+    slip[0:2] = [1.0, 0.5]
+    remembering = Allocator(vehicle, "qp", config=AllocatorConfig(weights=QpWeights(slip_memory=0.99)))
+    forgetting = Allocator(vehicle, "qp", config=AllocatorConfig(weights=QpWeights(slip_memory=0.0)))
+    for alloc in (remembering, forgetting):
+        alloc.allocate(wrench, steer, slip)
+    share = lambda r: np.linalg.norm(r.torques[:2])  # noqa: E731
+    calm = np.zeros(8)
+    # the slip is gone from the estimate: without memory the wheel is loaded again at once
+    assert share(remembering.allocate(wrench, steer, calm)) < 0.8 * share(forgetting.allocate(wrench, steer, calm))
+    for _ in range(2000):  # 0.99 ** 2000: the memory has decayed
+        late = remembering.allocate(wrench, steer, calm)
+    np.testing.assert_allclose(late.torques, forgetting.allocate(wrench, steer, calm).torques, atol=1e-3)
+
+
 def test_infeasible_request_falls_back(vehicle):
     hard = AllocatorConfig(weights=QpWeights(tracking=None))
     alloc = Allocator(vehicle, mode="qp", config=hard)

@@ -98,8 +98,10 @@ def test_wheel_on_ice_is_flagged_and_unloaded(icy_wheel):
     assert flagged.mean() > 0.5
     assert not naive.subset[flagged][:, :2].all(axis=1).any()
     assert np.abs(naive.slip[:, 2:]).mean() < 0.01
-    # qp: wheel 1 mostly excluded, less torque on it than naive, less slip, better tracking
-    assert (~qp.subset[:, :2]).any(axis=1).mean() > 0.5
+    # qp: flagged wheel-1 joints are left out too; less torque on wheel 1 than naive,
+    # less slip, better tracking
+    flagged = np.abs(qp.slip[:, :2]).max(axis=1) > 0.5
+    assert flagged.any() and not qp.subset[flagged][:, :2].all(axis=1).any()
     rms = lambda rec: np.sqrt((rec.torques[:, :2] ** 2).mean())  # noqa: E731
     assert rms(qp) < rms(naive)
     assert qp.contact_slip[:, 0].mean() < naive.contact_slip[:, 0].mean() / 10

@@ -76,6 +76,9 @@ class QpWeights:
         friction_faces: faces n_f of each friction pyramid (0 disables the cones).
         mu_slip: k_mu, friction reduction per unit slip [-].
         torque_limits: bound ``|tau_j| <= tau_max_j``.
+        slip_memory: per-call retention r of each wheel's slip magnitude,
+            ``sigma_i <- max(sigma_now, r sigma_i)`` in [0, 1): a wheel that slipped
+            stays unloaded while its slip decays (0.999 ~ 1 s at 1 kHz); 0: none.
     """
 
     tracking: float | None = 100.0
@@ -85,13 +88,16 @@ class QpWeights:
     friction_faces: int = 8
     mu_slip: float = 1.0
     torque_limits: bool = True
+    slip_memory: float = 0.999
 
     def __post_init__(self):
         if self.tracking is not None:
             as_positive("tracking", self.tracking)
         as_positive("effort", self.effort)
-        for name in ("slip", "smoothing", "mu_slip"):
+        for name in ("slip", "smoothing", "mu_slip", "slip_memory"):
             as_nonnegative(name, getattr(self, name))
+        if self.slip_memory >= 1.0:
+            raise InputError("slip_memory", f"must be < 1. Got: {self.slip_memory!r}")
         if self.friction_faces not in (0, 4, 8, 16):
             raise InputError("friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}")
 
@@ -131,6 +137,7 @@ class AllocationQp:
         self._no_rows = np.zeros(0)
         self._no_equality = np.zeros((0, N_JOINTS))
         self._upper = self.limits if weights.torque_limits else np.full(N_JOINTS, np.inf)
+        self._sigma = np.zeros(N_CASTERS)  # remembered wheel slip (slip_memory)
         self._lower = -self._upper
 
     def wheel_slip(self, slip: np.ndarray) -> np.ndarray:
@@ -154,6 +161,8 @@ class AllocationQp:
         """
         w = self.weights
         sigma = self.wheel_slip(slip)
+        if w.slip_memory:
+            sigma = self._sigma = np.maximum(sigma, w.slip_memory * self._sigma)
         effort = 2.0 * (w.effort * (1.0 + w.slip * sigma)[CASTER_OF_JOINT] + w.smoothing)
         if self._tracking is None:
             P = np.diag(effort)
