@@ -9,7 +9,8 @@ from .allocation import Allocation, Allocator, AllocatorConfig, QpWeights, avail
 from .controller import CONTROLLER_MODES, Controller, PeriodOutput
 from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
 from .dynamics import ReducedDynamics
-from .errors import ConfigError, InputError, PcvError, UnknownModeError, UnknownSolverError
+from .errors import (ConfigError, InputError, MessageError, PcvError, UnknownModeError,
+                     UnknownSolverError)
 from .estimator import Estimate, EstimatorConfig, SlipEstimator
 from .kinematics import JOINT_NAMES
 from .vehicle import Vehicle, load_vehicle
@@ -29,6 +30,7 @@ __all__ = [
     "EstimatorConfig",
     "Gains",
     "InputError",
+    "MessageError",
     "PcvError",
     "QpWeights",
     "Reference",

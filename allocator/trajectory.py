@@ -204,6 +204,9 @@ _KEYS = {
     "hold": {"kind", "duration"},
 }
 MAX_SPEED = 2.0  # [m/s] the vehicle's limit: faster trajectories are rejected
+MAX_DURATION = 1e6  # [s] per segment
+MIN_LENGTH = 0.01   # [m] smallest radius or wavelength
+MAX_EXTENT = 1e4    # [m] largest amplitude, radius or wavelength
 
 
 def _segment(t: Table):
@@ -221,7 +224,7 @@ def _segment(t: Table):
         if speeds.max() > MAX_SPEED:
             raise t.error("points", f"implies {speeds.max():.2f} m/s, above {MAX_SPEED} m/s", points)
         return Waypoints(tuple(array[:, 0]), tuple(map(tuple, array[:, 1:] - array[0, 1:])))
-    duration = t.positive("duration")
+    duration = t.number("duration", low=0.0, strict_low=True, high=MAX_DURATION)
     if kind == "hold":
         return Hold(duration)
     speed = t.number("speed", low=0.0, high=MAX_SPEED)
@@ -230,6 +233,8 @@ def _segment(t: Table):
     if kind == "line":
         return Line(duration, speed, direction, ramp)
     if kind == "sine":
-        return Sine(duration, speed, t.nonnegative("amplitude"), t.positive("wavelength"), direction, ramp)
+        return Sine(duration, speed, t.number("amplitude", low=0.0, high=MAX_EXTENT),
+                    t.number("wavelength", low=MIN_LENGTH, high=MAX_EXTENT), direction, ramp)
     left = t.string("turn", "left", choices=("left", "right")) == "left"
-    return Circle(duration, speed, t.positive("radius"), direction, left, ramp)
+    return Circle(duration, speed, t.number("radius", low=MIN_LENGTH, high=MAX_EXTENT), direction,
+                  left, ramp)

@@ -68,6 +68,8 @@ def test_config_builds_segments():
     ({"kind": "line", "duration": -1.0, "speed": 0.2}, "trajectory.segments[0].duration"),
     ({"kind": "line", "duration": 1.0, "speed": 0.2, "sped": 1}, "trajectory.segments[0].sped"),
     ({"kind": "waypoints", "points": [[0, 0, 0], [1, 10, 0]]}, "trajectory.segments[0].points"),
+    ({"kind": "circle", "duration": 1e308, "speed": 0.2, "radius": 1.0}, "trajectory.segments[0].duration"),
+    ({"kind": "circle", "duration": 1.0, "speed": 0.2, "radius": 1e-300}, "trajectory.segments[0].radius"),
 ])
 def test_bad_segments_name_the_key(segment, key):
     with pytest.raises(ConfigError) as info:
