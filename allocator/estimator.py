@@ -33,8 +33,8 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
   back is still the least squares on the current frame's rates over the chosen
   subset, so it has no lag. ``window = 1`` is the paper's per-frame estimator.
 
-Everything per update is a handful of vectorized numpy calls over index tables
-precomputed once (56 triples, 163 subsets, a 163x56 membership matrix).
+An update is about 90 vectorized numpy calls over index tables precomputed once
+(56 triples, 163 subsets, a 163x56 membership matrix), no Python loop over them.
 """
 
 from __future__ import annotations
@@ -46,9 +46,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .control import wrap_angle
 from .errors import InputError
 from .kinematics import N_JOINTS, ROLL, STEER
-from .control import wrap_angle
 from .linalg import solve3
 from .odometry import integrate_pose
 from .validation import as_positive, as_vector
