@@ -122,17 +122,19 @@ class DartPlant(Plant):
         self._steer_dof_list = self._steer_dofs.tolist()
         self._chassis = skel.getBodyNode("chassis")
         self._wheels = [skel.getBodyNode(f"wheel_{i}") for i in range(1, N_CASTERS + 1)]
-        # [w; v] of each wheel centre in W. With the wheel's COM at its origin (the
-        # URDF's), BodyNode.getCOMSpatialVelocity gives DART's very numbers for it at
-        # a third of the binding's cost of Frame.getSpatialVelocity (Frame methods
-        # pay for casting a BodyNode to its virtual base).
+        # [w; v] in W of L's origin and of each wheel centre, DART's very numbers at a
+        # third of the cost of BodyNode.getSpatialVelocity (the binding of a Frame
+        # method on a BodyNode pays for casting it to its virtual base, ~7 us): for the
+        # chassis, a SimpleFrame fixed at its origin (identity offset, no dynamics);
+        # for a wheel, whose COM is its origin (the URDF's), BodyNode.getCOMSpatialVelocity.
         world_frame = dart.dynamics.Frame.World()
+        self._chassis_origin = dart.dynamics.SimpleFrame(self._chassis, "chassis_origin")
+        self._chassis_velocity = functools.partial(self._chassis_origin.getSpatialVelocity,
+                                                   world_frame, world_frame)
         self._wheel_velocity = [
             functools.partial(wheel.getCOMSpatialVelocity if not np.any(wheel.getLocalCOM())
                               else wheel.getSpatialVelocity, world_frame, world_frame)
             for wheel in self._wheels]
-        self._chassis_velocity = functools.partial(self._chassis.getSpatialVelocity,
-                                                   world_frame, world_frame)
         self._wheel_friction = [_collision_dynamics(wheel) for wheel in self._wheels]
         self._world, self._skel = world, skel
 
@@ -326,7 +328,8 @@ class DartPlant(Plant):
 
     @property
     def skeleton(self) -> dart.dynamics.Skeleton:
-        """The vehicle's DART skeleton (for viewers and diagnostics; do not step it)."""
+        """The vehicle's DART skeleton (for viewers and diagnostics; do not step it or set
+        its state: the plant reads each physics step's state once and keeps it)."""
         self._require_world()
         return self._skel
 
@@ -340,6 +343,7 @@ class DartPlant(Plant):
         """Drop the DART world (``reset`` builds a new one)."""
         self._world = None
         self._skel = None
+        self._chassis_origin = None
         self._forget_state()
 
     def _require_world(self) -> None:

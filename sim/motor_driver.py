@@ -27,7 +27,7 @@ roll_4, steer_4]``, torques in N m, rates in rad/s), in order:
 
 The encoder side (quantization, noise) is :mod:`sim.encoder`; its parameters
 live in the same ``[motor_driver]`` table because the driver board reads the
-encoders. Pure numpy: usable and testable without DART.
+encoders. No DART: usable and testable without it.
 """
 
 from __future__ import annotations
