@@ -149,6 +149,39 @@ def _experiment_command(args) -> int:
     return 0
 
 
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def _session_config(args):
+    """The loopback-only Zenoh config of ``--listen`` / ``--connect``."""
+    from .zenoh_config import loopback_config
+
+    listen, connect = args.listen or [], args.connect or []
+    return loopback_config(listen or ([] if connect else [DEFAULT_ENDPOINT]), connect)
+
+
+def _serve_command(args) -> int:
+    import threading
+
+    from .node import load_node_config, serve, stop_on_signals
+
+    config = load_node_config(args.config, args.vehicle, args.mode)
+    zenoh_config = _session_config(args)
+    stop = threading.Event()
+    stop_on_signals(stop)
+    serve(config, zenoh_config, stop)
+    return 0
+
+
+def _add_zenoh_arguments(p) -> None:
+    p.add_argument("--vehicle", default="pcv-1", help="vehicle id: keys under pcv/<vehicle>/")
+    p.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help=f"listen endpoint, loopback only (default {DEFAULT_ENDPOINT} "
+                   "unless --connect is given)")
+    p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
+                   help="connect endpoint, loopback only")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pcv", description="pcv-allocator: slip-aware torque "
                                      "allocation for 4-powered-caster vehicles")
@@ -168,6 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--duration", type=float, help="override the simulated time [s]")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.set_defaults(handler=_experiment_command)
+    p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
+    p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")
+    p.add_argument("--mode", choices=CONTROLLER_MODES, help="initial mode (default: the file's first)")
+    _add_zenoh_arguments(p)
+    p.set_defaults(handler=_serve_command)
     return parser
 
 
