@@ -1,0 +1,237 @@
+"""The plant node: the DART plant of an experiment served over Zenoh.
+
+::
+
+    pcv plant CONFIG [--vehicle ID] [--clock lockstep] [--duration S]
+                     [--listen tcp/127.0.0.1:PORT] [--connect tcp/127.0.0.1:PORT]
+
+Under ``pcv/<vehicle>/`` (:mod:`allocator.keys`) the node publishes ``encoders``
+(:class:`~allocator.messages.EncoderFrame`) and ``truth``
+(:class:`~allocator.messages.GroundTruth`), subscribes to ``torques`` and declares
+the liveliness token ``alive/plant``.
+
+Clock ``lockstep``: the node waits for the allocator (its token and a subscriber
+on ``encoders``), publishes frame 0, then for each period waits for the command
+answering the last frame (``frame_seq`` equal to its seq), applies it for one
+control period through the motor drivers, and publishes the next frame and its
+truth. Commands that do not decode, name another vehicle or answer another frame
+are rejected (logged with the reason, counted) and never applied. The run is
+deterministic: the same as :func:`sim.experiment.run_mode` in one process.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+
+import numpy as np
+
+from allocator import messages
+from allocator.errors import MessageError
+from allocator.keys import vehicle_keys
+from allocator.node import DEFAULT_VEHICLE
+
+from .errors import PlantError
+from .experiment import Experiment, RunRecord
+
+log = logging.getLogger("pcv.plant")
+
+START_TIMEOUT = 30.0  # [s] wait for the allocator to appear
+COMMAND_TIMEOUT = 10.0  # [s] wait for one command in lockstep
+POLL_INTERVAL = 0.1  # [s]
+
+
+class PlantNode:
+    """The plant node on an open Zenoh session.
+
+    Attributes:
+        rejected: count per rejection reason.
+        frames: frames published.
+    """
+
+    def __init__(self, session, experiment: Experiment, vehicle_id: str = DEFAULT_VEHICLE,
+                 record_state: bool = False):
+        import zenoh
+
+        self.session, self.experiment, self.vehicle_id = session, experiment, vehicle_id
+        self.keys = vehicle_keys(vehicle_id)
+        self.plant = experiment.build_plant()
+        self.period = self.plant.config.control_period
+        self.rejected: dict[str, int] = {}
+        self.frames = 0
+        self._commands: queue.SimpleQueue = queue.SimpleQueue()
+        self._states: queue.SimpleQueue = queue.SimpleQueue()
+        block = zenoh.CongestionControl.BLOCK
+        self._declared = [session.declare_subscriber(
+            self.keys.torques, lambda sample: self._commands.put(sample))]
+        if record_state:
+            self._declared.append(session.declare_subscriber(
+                self.keys.state, lambda sample: self._states.put(sample)))
+        self._encoders = session.declare_publisher(self.keys.encoders, congestion_control=block,
+                                                   express=True)
+        self._truth = session.declare_publisher(self.keys.truth, congestion_control=block)
+        self._declared += [self._encoders, self._truth,
+                           session.liveliness().declare_token(self.keys.alive_plant)]
+
+    def _reject(self, reason: str, detail) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+        log.warning("rejected torques: %s (%s); %d so far", reason, detail, self.rejected[reason])
+
+    def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> None:
+        """Block until the allocator's token is alive and it subscribes to the frames.
+
+        Raises:
+            PlantError: not within ``timeout``, or stopped.
+        """
+        deadline = time.monotonic() + timeout
+        while not stop.is_set() and time.monotonic() < deadline:
+            if self._encoders.matching_status.matching:
+                replies = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
+                if any(reply.ok is not None for reply in replies):
+                    return
+            stop.wait(POLL_INTERVAL)
+        raise PlantError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
+
+    def _publish(self, frame, truth) -> None:
+        self._encoders.put(messages.encode("encoder_frame", messages.EncoderFrame(
+            self.vehicle_id, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
+        self._truth.put(messages.encode("ground_truth", messages.GroundTruth(
+            self.vehicle_id, frame.seq, frame.stamp, truth.pose, truth.twist, truth.contact_slip,
+            truth.mu)))
+        self.frames += 1
+
+    def _command_for(self, seq: int, stop: threading.Event,
+                     timeout: float) -> messages.TorqueCommand:
+        """The command answering frame ``seq``; others are rejected."""
+        deadline = time.monotonic() + timeout
+        while not stop.is_set():
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            try:
+                sample = self._commands.get(timeout=min(left, POLL_INTERVAL))
+            except queue.Empty:
+                continue
+            try:
+                command = messages.decode("torque_command", sample.payload.to_bytes())
+            except MessageError as exc:
+                self._reject("bad message", exc)
+                continue
+            if command.vehicle != self.vehicle_id:
+                self._reject("another vehicle", command.vehicle)
+            elif command.frame_seq != seq:
+                self._reject("answers another frame", f"frame_seq {command.frame_seq}, want {seq}")
+            else:
+                return command
+        raise PlantError(f"no command answering frame {seq} within {timeout:g} s"
+                         + (" (stopped)" if stop.is_set() else ""))
+
+    def run_lockstep(self, steps: int, stop: threading.Event, on_step=None) -> None:
+        """Reset, then ``steps`` lockstep periods; ``on_step(k, command, truth)`` after each.
+
+        Raises:
+            PlantError: the allocator is missing or silent for ``COMMAND_TIMEOUT``.
+        """
+        self.wait_for_allocator(stop)
+        frame = self.plant.reset(self.experiment.seed)
+        self._publish(frame, self.plant.truth())
+        log.info("plant %s: lockstep, %d period(s) of %g s", self.vehicle_id, steps, self.period)
+        for k in range(steps):
+            command = self._command_for(frame.seq, stop, COMMAND_TIMEOUT)
+            frame = self.plant.step(command.torques)
+            truth = self.plant.truth()
+            self._publish(frame, truth)
+            if on_step is not None:
+                on_step(k, command, truth)
+
+    def states(self, count: int, stop: threading.Event, timeout: float = COMMAND_TIMEOUT) -> dict:
+        """The allocator states received (``record_state``), by frame seq, waiting until
+        frames ``0 .. count - 1`` are in."""
+        states: dict[int, messages.AllocatorState] = {}
+        deadline = time.monotonic() + timeout
+        while not stop.is_set() and time.monotonic() < deadline:
+            try:
+                sample = self._states.get(timeout=POLL_INTERVAL)
+            except queue.Empty:
+                continue
+            state = messages.decode("allocator_state", sample.payload.to_bytes())
+            states[state.frame_seq] = state
+            if all(k in states for k in range(count)):
+                break
+        return states
+
+    def close(self) -> None:
+        """Undeclare everything and close the plant (idempotent)."""
+        while self._declared:
+            self._declared.pop().undeclare()
+        self.plant.close()
+        if self.rejected:
+            log.info("plant %s: rejected %s", self.vehicle_id, self.rejected)
+
+
+def run_lockstep(experiment: Experiment, zenoh_config, steps: int | None = None,
+                 vehicle_id: str = DEFAULT_VEHICLE, stop: threading.Event | None = None) -> int:
+    """``pcv plant``: open a session, run ``steps`` lockstep periods (default: the
+    experiment's duration), close. Returns the number of frames published."""
+    import zenoh
+
+    stop = stop or threading.Event()
+    steps = steps if steps is not None else _steps(experiment)
+    with zenoh.open(zenoh_config) as session:
+        node = PlantNode(session, experiment, vehicle_id)
+        try:
+            node.run_lockstep(steps, stop)
+        finally:
+            node.close()
+    return node.frames
+
+
+def _steps(experiment: Experiment) -> int:
+    from .plant import PlantConfig
+
+    period = PlantConfig.from_dict(experiment.plant.table("plant", required=False)).control_period
+    return int(round(experiment.duration / period))
+
+
+def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
+                    vehicle_id: str = DEFAULT_VEHICLE) -> RunRecord:
+    """One lockstep run over Zenoh against an allocator node running ``mode``, logged
+    like :func:`sim.experiment.run_mode` (row k: the command answering frame k, the
+    truth after it, the allocator's state of frame k)."""
+    import zenoh
+
+    start_wall = time.perf_counter()
+    stop = threading.Event()
+    steps = _steps(experiment)
+    rows = {key: np.empty((steps,) + shape) for key, shape in (
+        ("desired", (3,)), ("actual", (3,)), ("contact_slip", (4,)), ("torques", (8,)))}
+
+    def on_step(k: int, command, truth) -> None:
+        rows["desired"][k] = experiment.trajectory.reference((k + 1) * node.period).pose
+        rows["actual"][k] = truth.pose
+        rows["contact_slip"][k] = np.hypot(truth.contact_slip[:, 0], truth.contact_slip[:, 1])
+        rows["torques"][k] = command.torques
+
+    with zenoh.open(zenoh_config) as session:
+        node = PlantNode(session, experiment, vehicle_id, record_state=True)
+        try:
+            node.run_lockstep(steps, stop, on_step)
+            states = node.states(steps, stop)
+        finally:
+            node.close()
+    missing = [k for k in range(steps) if k not in states]
+    if missing:
+        raise PlantError(f"{len(missing)} allocator state(s) missing, first for frame {missing[0]}")
+    ordered = [states[k] for k in range(steps)]
+    statuses: dict[str, int] = {}
+    for state in ordered:
+        statuses[state.status] = statuses.get(state.status, 0) + 1
+    error = np.hypot(*(rows["desired"][:, :2] - rows["actual"][:, :2]).T)
+    return RunRecord(mode, (np.arange(steps) + 1) * node.period, rows["desired"], rows["actual"],
+                     np.array([s.pose for s in ordered]), error,
+                     np.array([s.slip for s in ordered]), rows["contact_slip"], rows["torques"],
+                     np.array([s.solve_time for s in ordered]),
+                     np.array([s.subset for s in ordered], dtype=bool), statuses,
+                     time.perf_counter() - start_wall)
