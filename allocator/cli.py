@@ -4,10 +4,13 @@
 
     pcv compare CONFIG [--modes naive,pd,pinv,qp] [--out DIR] [--json FILE] [--jobs N]
     pcv run CONFIG --mode MODE [--out DIR] [--json FILE]
+    pcv serve CONFIG [--vehicle ID] [--mode MODE] [--listen|--connect tcp/127.0.0.1:PORT]
+    pcv plant CONFIG [--vehicle ID] [--duration S] [--listen|--connect tcp/127.0.0.1:PORT]
 
 ``compare`` runs each mode of an experiment file on the same seed and terrain
 (in parallel processes), prints a table, and writes ``metrics.json`` and the
-figures into the results folder. Exit codes: 0 success, 2 bad config or
+figures into the results folder; ``--transport zenoh`` runs each mode as a plant
+node and an allocator node over loopback Zenoh (docs/service.md). Exit codes: 0 success, 2 bad config or
 arguments, 1 a run failed.
 """
 
@@ -29,6 +32,10 @@ PAPER_MEAN_ERROR_CM = {"common PD (paper)": 19.18, "proposed (paper)": 5.24}
 log = logging.getLogger("pcv")
 
 _progress = None  # shared progress array in workers
+
+
+class ServiceRunError(RuntimeError):
+    """A run over Zenoh failed (a node process failed or timed out); exit code 1."""
 
 
 def _init_worker(progress) -> None:
@@ -102,8 +109,9 @@ def format_table(records) -> str:
     return "\n".join(lines)
 
 
-def _write_outputs(experiment, records, out: Path | None, json_file: Path | None, wall: float) -> None:
-    payload = {"config": experiment.path, "transport": "inproc", "duration_s": experiment.duration,
+def _write_outputs(experiment, records, out: Path | None, json_file: Path | None, wall: float,
+                   transport: str = "inproc") -> None:
+    payload = {"config": experiment.path, "transport": transport, "duration_s": experiment.duration,
                "seed": experiment.seed, "wall_s": wall,
                "modes": {rec.mode: rec.metrics() for rec in records}}
     if out is not None:
@@ -136,28 +144,38 @@ def _experiment_command(args) -> int:
     if args.duration is not None:
         experiment = _with_duration(experiment, args.duration)
     modes = [args.mode] if args.command == "run" else (args.modes or list(experiment.modes))
-    jobs = args.jobs or min(len(modes), os.cpu_count() or 1)
-    print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
-          f"seed {experiment.seed}, {jobs} process(es)")
+    transport = getattr(args, "transport", "inproc")
     start = time.perf_counter()
-    records = run_modes(args.config, modes, jobs, args.duration, args.quiet)
+    if transport == "zenoh":
+        print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
+              f"seed {experiment.seed}, over zenoh (lockstep, one mode at a time)")
+        records = [run_mode_zenoh(args.config, mode, args.duration) for mode in modes]
+    else:
+        jobs = args.jobs or min(len(modes), os.cpu_count() or 1)
+        print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
+              f"seed {experiment.seed}, {jobs} process(es)")
+        records = run_modes(args.config, modes, jobs, args.duration, args.quiet)
     wall = time.perf_counter() - start
     print(format_table(records))
     print(f"wall time {wall:.1f} s")
     out = Path(args.out) if args.out else Path("results") / experiment.name
-    _write_outputs(experiment, records, out, Path(args.json) if args.json else None, wall)
+    _write_outputs(experiment, records, out, Path(args.json) if args.json else None, wall,
+                   transport)
     return 0
 
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
-def _session_config(args):
-    """The loopback-only Zenoh config of ``--listen`` / ``--connect``."""
+def _session_config(args, default: str = "listen"):
+    """The loopback-only Zenoh config of ``--listen`` / ``--connect``; with neither,
+    ``default`` ("listen" or "connect") on :data:`DEFAULT_ENDPOINT`."""
     from .zenoh_config import loopback_config
 
     listen, connect = args.listen or [], args.connect or []
-    return loopback_config(listen or ([] if connect else [DEFAULT_ENDPOINT]), connect)
+    if not listen and not connect:
+        (listen if default == "listen" else connect).append(DEFAULT_ENDPOINT)
+    return loopback_config(listen, connect)
 
 
 def _serve_command(args) -> int:
@@ -171,6 +189,93 @@ def _serve_command(args) -> int:
     stop_on_signals(stop)
     serve(config, zenoh_config, stop)
     return 0
+
+
+def _plant_command(args) -> int:
+    import threading
+
+    from sim.experiment import load_experiment
+    from sim.plant_node import run_lockstep
+
+    from .node import stop_on_signals
+
+    experiment = load_experiment(args.config)
+    if args.duration is not None:
+        experiment = _with_duration(experiment, args.duration)
+    zenoh_config = _session_config(args, default="connect")
+    stop = threading.Event()
+    stop_on_signals(stop)
+    frames = run_lockstep(experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop)
+    log.info("plant %s: %d frame(s) published", args.vehicle, frames)
+    return 0
+
+
+def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, stop,
+                             level: int) -> None:
+    """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    from .node import load_node_config, serve
+    from .zenoh_config import loopback_config
+
+    serve(load_node_config(path, vehicle, mode), loopback_config(listen=[listen]), stop)
+
+
+def _zenoh_plant_process(path: str, mode: str, duration: float | None, vehicle: str,
+                         connect: str, results, level: int) -> None:
+    """Child of ``compare --transport zenoh``: the plant node, lockstep, logging the run."""
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    from sim.experiment import load_experiment
+    from sim.plant_node import record_lockstep
+
+    from .zenoh_config import loopback_config
+
+    try:
+        experiment = load_experiment(path)
+        if duration is not None:
+            experiment = _with_duration(experiment, duration)
+        results.put(("ok", record_lockstep(experiment, mode, loopback_config(connect=[connect]),
+                                           vehicle)))
+    except Exception as exc:  # reported to the parent, which fails the run
+        results.put(("error", f"{type(exc).__name__}: {exc}"))
+
+
+def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = "pcv-1"):
+    """One mode over Zenoh: allocator and plant nodes as spawned processes on a free
+    loopback port, lockstep; returns the plant's :class:`~sim.experiment.RunRecord`."""
+    import queue
+
+    from .zenoh_config import endpoint, free_port
+
+    context = multiprocessing.get_context("spawn")
+    where = endpoint(free_port())
+    stop, results = context.Event(), context.Queue()
+    level = logging.getLogger().getEffectiveLevel()
+    allocator = context.Process(target=_zenoh_allocator_process, name=f"allocator-{mode}",
+                                args=(path, mode, vehicle, where, stop, level))
+    plant = context.Process(target=_zenoh_plant_process, name=f"plant-{mode}",
+                            args=(path, mode, duration, vehicle, where, results, level))
+    allocator.start()
+    plant.start()
+    try:
+        while True:
+            try:
+                status, value = results.get(timeout=1.0)
+                break
+            except queue.Empty:
+                if not plant.is_alive() or not allocator.is_alive():
+                    status, value = "error", "a node process exited without a result"
+                    break
+    finally:
+        stop.set()
+        for process in (plant, allocator):
+            process.join(10.0)
+            if process.is_alive():
+                log.warning("%s did not stop; terminating it", process.name)
+                process.terminate()
+                process.join(5.0)
+    if status != "ok":
+        raise ServiceRunError(f"mode {mode} over zenoh: {value}")
+    return value
 
 
 def _add_zenoh_arguments(p) -> None:
@@ -200,12 +305,23 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)")
         p.add_argument("--duration", type=float, help="override the simulated time [s]")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "compare":
+            p.add_argument("--transport", choices=("inproc", "zenoh"), default="inproc",
+                           help="inproc: one process per mode; zenoh: plant and allocator nodes "
+                           "as separate processes over loopback Zenoh, lockstep")
         p.set_defaults(handler=_experiment_command)
     p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
     p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")
     p.add_argument("--mode", choices=CONTROLLER_MODES, help="initial mode (default: the file's first)")
     _add_zenoh_arguments(p)
     p.set_defaults(handler=_serve_command)
+    p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
+    p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
+    p.add_argument("--clock", choices=("lockstep",), default="lockstep",
+                   help="lockstep: wait for the command answering each frame")
+    p.add_argument("--duration", type=float, help="override the simulated time [s]")
+    _add_zenoh_arguments(p)
+    p.set_defaults(handler=_plant_command)
     return parser
 
 
@@ -219,6 +335,9 @@ def main(argv: list[str] | None = None) -> int:
     except PcvError as exc:
         print(f"pcv: error: {exc}", file=sys.stderr)
         return 2
+    except ServiceRunError as exc:
+        print(f"pcv: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":
