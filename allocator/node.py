@@ -288,8 +288,9 @@ class AllocatorNode:
             self._reject("mode", "request refused", exc)
             self._reply(query, False, str(exc))
             return
+        gains = self.settings.gains
         log.info("mode %s, solver %s, gains kp %s kd %s from the next period", self.mode,
-                 self.settings.solver, list(self.settings.gains.kp), list(self.settings.gains.kd))
+                 self.settings.solver, [float(v) for v in gains.kp], [float(v) for v in gains.kd])
         self._reply(query, True, "")
 
     def _apply(self, request: messages.ModeRequest) -> None:

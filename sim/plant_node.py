@@ -80,10 +80,11 @@ class PlantNode:
         log.warning("rejected torques: %s (%s); %d so far", reason, detail, self.rejected[reason])
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> None:
-        """Block until the allocator's token is alive and it subscribes to the frames.
+        """Block until the allocator's token is alive and it subscribes to the frames
+        (or ``stop`` is set).
 
         Raises:
-            PlantError: not within ``timeout``, or stopped.
+            PlantError: not within ``timeout``.
         """
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
@@ -92,6 +93,8 @@ class PlantNode:
                 if any(reply.ok is not None for reply in replies):
                     return
             stop.wait(POLL_INTERVAL)
+        if stop.is_set():
+            return
         raise PlantError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
 
     def _publish(self, frame, truth) -> None:
@@ -103,8 +106,8 @@ class PlantNode:
         self.frames += 1
 
     def _command_for(self, seq: int, stop: threading.Event,
-                     timeout: float) -> messages.TorqueCommand:
-        """The command answering frame ``seq``; others are rejected."""
+                     timeout: float) -> messages.TorqueCommand | None:
+        """The command answering frame ``seq`` (others are rejected); None if stopped."""
         deadline = time.monotonic() + timeout
         while not stop.is_set():
             left = deadline - time.monotonic()
@@ -125,26 +128,38 @@ class PlantNode:
                 self._reject("answers another frame", f"frame_seq {command.frame_seq}, want {seq}")
             else:
                 return command
-        raise PlantError(f"no command answering frame {seq} within {timeout:g} s"
-                         + (" (stopped)" if stop.is_set() else ""))
+        if stop.is_set():
+            return None
+        raise PlantError(f"no command answering frame {seq} within {timeout:g} s")
 
     def run_lockstep(self, steps: int, stop: threading.Event, on_step=None) -> None:
-        """Reset, then ``steps`` lockstep periods; ``on_step(k, command, truth)`` after each.
+        """Reset, then ``steps`` lockstep periods (fewer if ``stop`` is set);
+        ``on_step(k, command, truth)`` after each.
 
         Raises:
             PlantError: the allocator is missing or silent for ``COMMAND_TIMEOUT``.
         """
         self.wait_for_allocator(stop)
+        if stop.is_set():
+            return
         frame = self.plant.reset(self.experiment.seed)
         self._publish(frame, self.plant.truth())
         log.info("plant %s: lockstep, %d period(s) of %g s", self.vehicle_id, steps, self.period)
+        start = time.perf_counter()
         for k in range(steps):
             command = self._command_for(frame.seq, stop, COMMAND_TIMEOUT)
+            if command is None:
+                log.info("plant %s: stopped after %d period(s)", self.vehicle_id, k)
+                steps = k
+                break
             frame = self.plant.step(command.torques)
             truth = self.plant.truth()
             self._publish(frame, truth)
             if on_step is not None:
                 on_step(k, command, truth)
+        wall = time.perf_counter() - start
+        log.info("plant %s: %d lockstep period(s) in %.2f s (%.0f steps/s)", self.vehicle_id,
+                 steps, wall, steps / wall if wall > 0 else 0.0)
 
     def states(self, count: int, stop: threading.Event, timeout: float = COMMAND_TIMEOUT) -> dict:
         """The allocator states received (``record_state``), by frame seq, waiting until
