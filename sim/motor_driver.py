@@ -263,8 +263,10 @@ class MotorDriver:
         key = (self._saturated, self._limited, self._tripped)
         flags = _FLAG_SETS.get(key)
         if flags is None:  # immutable, so one instance per combination serves every period
-            flags = _FLAG_SETS[key] = DriverFlags(_FLAGS[key[0]], _FLAGS[key[1]],
-                                                  _ALL_TRUE if key[2] else _ALL_FALSE)
+            flags = DriverFlags(_FLAGS[key[0]], _FLAGS[key[1]],
+                                _ALL_TRUE if key[2] else _ALL_FALSE)
+            if len(_FLAG_SETS) < 4096:  # a few combinations occur; bound the rest
+                _FLAG_SETS[key] = flags
         self._limited = 0
         self._tripped = False
         return flags

@@ -109,8 +109,7 @@ class _ValuesModel(FrictionModel):
     cheaper on Python floats than in numpy), :meth:`evaluate` wraps it."""
 
     def evaluate(self, time: float, contact_xy: np.ndarray) -> np.ndarray:
-        return np.array(self.values(time, contact_xy.tolist() if self.uses_position else None),
-                        dtype=float)
+        return np.array(self.values(time, contact_xy.tolist()), dtype=float)
 
     @abstractmethod
     def values(self, time: float, contact_xy: list | None) -> list[float]:
