@@ -195,7 +195,7 @@ def _plant_command(args) -> int:
     import threading
 
     from sim.experiment import load_experiment
-    from sim.plant_node import run_lockstep
+    from sim.plant_node import run_plant
 
     from .node import stop_on_signals
 
@@ -205,7 +205,8 @@ def _plant_command(args) -> int:
     zenoh_config = _session_config(args, default="connect")
     stop = threading.Event()
     stop_on_signals(stop)
-    frames = run_lockstep(experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop)
+    frames = run_plant(experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop,
+                       clock=args.clock)
     log.info("plant %s: %d frame(s) published", args.vehicle, frames)
     return 0
 
@@ -317,8 +318,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
     p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
-    p.add_argument("--clock", choices=("lockstep",), default="lockstep",
-                   help="lockstep: wait for the command answering each frame")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: wait for the command answering each frame; realtime: "
+                   "wall-clock rate, last command held")
     p.add_argument("--duration", type=float, help="override the simulated time [s]")
     _add_zenoh_arguments(p)
     p.set_defaults(handler=_plant_command)

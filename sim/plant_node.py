@@ -2,7 +2,7 @@
 
 ::
 
-    pcv plant CONFIG [--vehicle ID] [--clock lockstep] [--duration S]
+    pcv plant CONFIG [--vehicle ID] [--clock lockstep|realtime] [--duration S]
                      [--listen tcp/127.0.0.1:PORT] [--connect tcp/127.0.0.1:PORT]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.keys`) the node publishes ``encoders``
@@ -17,6 +17,11 @@ control period through the motor drivers, and publishes the next frame and its
 truth. Commands that do not decode, name another vehicle or answer another frame
 are rejected (logged with the reason, counted) and never applied. The run is
 deterministic: the same as :func:`sim.experiment.run_mode` in one process.
+
+Clock ``realtime``: one period per ``control_period`` of wall-clock time, the
+newest command applied, the last one held by the drivers when none arrived
+(their watchdog acts on silence); :meth:`PlantNode.run_realtime` counts on-time
+commands and missed deadlines.
 """
 
 from __future__ import annotations
@@ -117,14 +122,10 @@ class PlantNode:
                 sample = self._commands.get(timeout=min(left, POLL_INTERVAL))
             except queue.Empty:
                 continue
-            try:
-                command = messages.decode("torque_command", sample.payload.to_bytes())
-            except MessageError as exc:
-                self._reject("bad message", exc)
+            command = self._accept(sample)
+            if command is None:
                 continue
-            if command.vehicle != self.vehicle_id:
-                self._reject("another vehicle", command.vehicle)
-            elif command.frame_seq != seq:
+            if command.frame_seq != seq:
                 self._reject("answers another frame", f"frame_seq {command.frame_seq}, want {seq}")
             else:
                 return command
@@ -161,6 +162,66 @@ class PlantNode:
         log.info("plant %s: %d lockstep period(s) in %.2f s (%.0f steps/s)", self.vehicle_id,
                  steps, wall, steps / wall if wall > 0 else 0.0)
 
+    def run_realtime(self, steps: int, stop: threading.Event, on_step=None) -> dict:
+        """Reset, then ``steps`` periods at wall-clock rate (fewer if ``stop`` is set).
+
+        Each period applies the newest command answering a frame not older than the
+        last applied one; with none, the drivers hold the last command and their
+        watchdog acts on silence. Returns ``{"periods", "on_time", "held",
+        "missed_deadlines"}``: commands that answered the current frame before the
+        next step, periods without a new command, and periods that started late by
+        more than one period (the schedule is then re-based).
+        """
+        self.wait_for_allocator(stop)
+        counts = {"periods": 0, "on_time": 0, "held": 0, "missed_deadlines": 0}
+        if stop.is_set():
+            return counts
+        frame = self.plant.reset(self.experiment.seed)
+        self._publish(frame, self.plant.truth())
+        applied = -1
+        deadline = time.monotonic() + self.period
+        for k in range(steps):
+            if stop.is_set():
+                break
+            command = None
+            while (left := deadline - time.monotonic()) > 0:
+                try:
+                    sample = self._commands.get(timeout=left)
+                except queue.Empty:
+                    break
+                candidate = self._accept(sample)
+                if candidate is not None and applied < candidate.frame_seq <= frame.seq:
+                    command = candidate
+            if command is None:
+                counts["held"] += 1
+            else:
+                applied = command.frame_seq
+                counts["on_time"] += command.frame_seq == frame.seq
+            frame = self.plant.step(None if command is None else command.torques)
+            truth = self.plant.truth()
+            self._publish(frame, truth)
+            counts["periods"] += 1
+            if on_step is not None:
+                on_step(k, command, truth)
+            deadline += self.period
+            if time.monotonic() - deadline > self.period:
+                counts["missed_deadlines"] += 1
+                deadline = time.monotonic() + self.period
+        log.info("plant %s: realtime %s", self.vehicle_id, counts)
+        return counts
+
+    def _accept(self, sample) -> messages.TorqueCommand | None:
+        """The decoded command if it is for this vehicle; else rejected (None)."""
+        try:
+            command = messages.decode("torque_command", sample.payload.to_bytes())
+        except MessageError as exc:
+            self._reject("bad message", exc)
+            return None
+        if command.vehicle != self.vehicle_id:
+            self._reject("another vehicle", command.vehicle)
+            return None
+        return command
+
     def states(self, count: int, stop: threading.Event, timeout: float = COMMAND_TIMEOUT) -> dict:
         """The allocator states received (``record_state``), by frame seq, waiting until
         frames ``0 .. count - 1`` are in."""
@@ -186,10 +247,12 @@ class PlantNode:
             log.info("plant %s: rejected %s", self.vehicle_id, self.rejected)
 
 
-def run_lockstep(experiment: Experiment, zenoh_config, steps: int | None = None,
-                 vehicle_id: str = DEFAULT_VEHICLE, stop: threading.Event | None = None) -> int:
-    """``pcv plant``: open a session, run ``steps`` lockstep periods (default: the
-    experiment's duration), close. Returns the number of frames published."""
+def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,
+              vehicle_id: str = DEFAULT_VEHICLE, stop: threading.Event | None = None,
+              clock: str = "lockstep") -> int:
+    """``pcv plant``: open a session, run ``steps`` periods (default: the experiment's
+    duration) on ``clock`` (``lockstep`` or ``realtime``), close. Returns the number
+    of frames published."""
     import zenoh
 
     stop = stop or threading.Event()
@@ -197,7 +260,7 @@ def run_lockstep(experiment: Experiment, zenoh_config, steps: int | None = None,
     with zenoh.open(zenoh_config) as session:
         node = PlantNode(session, experiment, vehicle_id)
         try:
-            node.run_lockstep(steps, stop)
+            (node.run_realtime if clock == "realtime" else node.run_lockstep)(steps, stop)
         finally:
             node.close()
     return node.frames
