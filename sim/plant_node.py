@@ -93,14 +93,24 @@ class PlantNode:
         """
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
-            if self._encoders.matching_status.matching:
-                replies = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
-                if any(reply.ok is not None for reply in replies):
-                    return
+            if self._encoders.matching_status.matching and self._allocator_answers():
+                return
             stop.wait(POLL_INTERVAL)
         if stop.is_set():
             return
         raise PlantError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
+
+    def _allocator_answers(self) -> bool:
+        """The allocator's token is alive and it answers an empty mode query. The
+        query travels after this node's subscriber declarations, so once answered the
+        allocator knows where to send the commands (a liveliness get alone may be
+        answered from this session's own view)."""
+        replies = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
+        if not any(reply.ok is not None for reply in replies):
+            return False
+        replies = self.session.get(self.keys.mode, timeout=1.0, payload=messages.encode(
+            "mode_request", messages.ModeRequest()))
+        return any(reply.ok is not None for reply in replies)
 
     def _publish(self, frame, truth) -> None:
         self._encoders.put(messages.encode("encoder_frame", messages.EncoderFrame(

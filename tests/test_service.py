@@ -99,7 +99,10 @@ class Client:
         while time.monotonic() < deadline:
             alive = [r for r in self.session.liveliness().get(keys.alive_allocator, timeout=1.0)
                      if r.ok is not None]
-            if alive and publisher.matching_status.matching:
+            # the mode query travels after our subscriber declarations: once it is
+            # answered, the node knows where to send its commands and states
+            if alive and publisher.matching_status.matching and self.mode(
+                    vehicle, messages.ModeRequest()).accepted:
                 return
             time.sleep(0.1)
         raise AssertionError(f"no allocator node for {vehicle}")
