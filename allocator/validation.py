@@ -27,8 +27,8 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
             raise InputError(name, f"must be a numeric array of shape ({size},): {exc}") from None
     if value.shape != (size,):
         raise InputError(name, f"must have shape ({size},). Got: {value.shape}")
-    # x @ x is finite iff every entry is, unless it overflows: then check exactly
-    if not math.isfinite(value @ value) and not np.isfinite(value).all():
+    # x . x is finite iff every entry is, unless it overflows: then check exactly
+    if not math.isfinite(value.dot(value)) and not np.isfinite(value).all():
         raise InputError(name, f"must be finite. Got: {value.tolist()}")
     return value
 
