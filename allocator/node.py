@@ -150,7 +150,9 @@ class AllocatorNode:
         self._last_seq: int | None = None
         self._last_stamp = -math.inf
         self._last_receipt: float | None = None
-        self._inbox: queue.SimpleQueue = queue.SimpleQueue()
+        # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
+        # the main loop stuck now and then (tests/test_service.py, ~1 run in 5)
+        self._inbox: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
         self._declared = [
             session.declare_subscriber(self.keys.encoders, self._enqueue("encoders")),

@@ -66,8 +66,8 @@ class PlantNode:
         self.period = self.plant.config.control_period
         self.rejected: dict[str, int] = {}
         self.frames = 0
-        self._commands: queue.SimpleQueue = queue.SimpleQueue()
-        self._states: queue.SimpleQueue = queue.SimpleQueue()
+        self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/node.py
+        self._states: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
         self._declared = [session.declare_subscriber(
             self.keys.torques, lambda sample: self._commands.put(sample))]

@@ -13,6 +13,7 @@ import queue
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -36,25 +37,36 @@ TIMEOUT = 10.0  # [s] for any one expected message
 
 
 class Node:
-    """A ``pcv serve`` process; :meth:`stop` sends SIGINT and keeps its log."""
+    """A ``pcv serve`` process; :meth:`stop` sends SIGINT and keeps its log.
+
+    The log goes to a file, not a pipe: a pipe nobody reads fills up (64 KiB) and
+    blocks the node in its next log write, which looked like a shutdown hang.
+    """
 
     def __init__(self, vehicle: str, *endpoints: str, mode: str = "pinv"):
         self.vehicle = vehicle
+        self._log_file = tempfile.TemporaryFile(mode="w+")
         self.process = subprocess.Popen(
             [sys.executable, "-m", "allocator.cli", "-v", "serve", PAPER, "--vehicle", vehicle,
              "--mode", mode, *endpoints],
-            cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
+            cwd=ROOT, stderr=self._log_file, stdout=subprocess.DEVNULL, text=True)
         self.log = ""
+
+    def _read_log(self) -> str:
+        self._log_file.seek(0)
+        return self._log_file.read()
 
     def stop(self) -> int:
         if self.process.poll() is None:
             self.process.send_signal(signal.SIGINT)
         try:
-            _, self.log = self.process.communicate(timeout=15)
+            self.process.wait(timeout=15)
         except subprocess.TimeoutExpired:
             self.process.kill()
-            _, self.log = self.process.communicate()
-            raise AssertionError("the node did not stop within 15 s of SIGINT") from None
+            self.process.wait()
+            self.log = self._read_log()
+            raise AssertionError(f"the node did not stop within 15 s of SIGINT; log:\n{self.log[-4000:]}") from None
+        self.log = self._read_log()
         return self.process.returncode
 
 
