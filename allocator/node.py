@@ -45,7 +45,7 @@ from .errors import MessageError, PcvError
 from .keys import vehicle_keys
 from .settings import ControllerSettings, controller_settings_from_table
 from .trajectory import Trajectory, trajectory_from_table
-from .vehicle import Vehicle, load_vehicle
+from .vehicle import Vehicle, vehicle_of_experiment
 
 log = logging.getLogger("pcv.node")
 
@@ -92,12 +92,7 @@ def load_node_config(path: str | Path, vehicle_id: str = DEFAULT_VEHICLE,
         ConfigError: naming the file, the key and the value.
     """
     root = read_toml(path)
-    vehicle_file = Path(root.string("vehicle"))
-    if not vehicle_file.is_absolute():
-        vehicle_file = Path(path).parent / vehicle_file
-    if not vehicle_file.exists():
-        raise root.error("vehicle", "no such vehicle file", str(vehicle_file))
-    vehicle = load_vehicle(vehicle_file)
+    vehicle = vehicle_of_experiment(root)
     trajectory = trajectory_from_table(root.table("trajectory")) if "trajectory" in root else None
     settings = controller_settings_from_table(root.table("controller", required=False))
     driver = root.table("motor_driver", required=False)

@@ -192,3 +192,17 @@ def vehicle_from_table(root: Table) -> Vehicle:
         raise geo.error("caster_distance", "must be inside the platform radius",
                         vehicle.caster_distance)
     return vehicle
+
+
+def vehicle_of_experiment(root: Table) -> Vehicle:
+    """The vehicle named by an experiment file's ``vehicle`` key (relative to that file).
+
+    Raises:
+        ConfigError: the key is missing, the file does not exist or is invalid.
+    """
+    vehicle_file = Path(root.string("vehicle"))
+    if not vehicle_file.is_absolute():
+        vehicle_file = Path(root.path).parent / vehicle_file
+    if not vehicle_file.exists():
+        raise root.error("vehicle", "no such vehicle file", str(vehicle_file))
+    return load_vehicle(vehicle_file)

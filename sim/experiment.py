@@ -21,7 +21,7 @@ from allocator.config import Table, read_toml
 from allocator.controller import CONTROLLER_MODES, Controller
 from allocator.settings import ControllerSettings, controller_settings_from_table
 from allocator.trajectory import Trajectory, trajectory_from_table
-from allocator.vehicle import Vehicle, load_vehicle
+from allocator.vehicle import Vehicle, vehicle_of_experiment
 
 from .motor_driver import MotorDriverConfig
 from .plant import PlantConfig
@@ -77,12 +77,7 @@ def load_experiment(path: str | Path) -> Experiment:
     root = read_toml(path)
     root.reject_unknown({"name", "vehicle", "duration", "seed", "modes", "controller",
                          "trajectory", "plant", "motor_driver", "terrain"})
-    vehicle_file = Path(root.string("vehicle"))
-    if not vehicle_file.is_absolute():
-        vehicle_file = Path(path).parent / vehicle_file
-    if not vehicle_file.exists():
-        raise root.error("vehicle", "no such vehicle file", str(vehicle_file))
-    vehicle = load_vehicle(vehicle_file)
+    vehicle = vehicle_of_experiment(root)
     trajectory = trajectory_from_table(root.table("trajectory"))
     modes = root.raw("modes", list(CONTROLLER_MODES))
     if not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes):
