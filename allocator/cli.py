@@ -6,11 +6,14 @@
     pcv run CONFIG --mode MODE [--out DIR] [--json FILE]
     pcv serve CONFIG [--vehicle ID] [--mode MODE] [--listen|--connect tcp/127.0.0.1:PORT]
     pcv plant CONFIG [--vehicle ID] [--duration S] [--listen|--connect tcp/127.0.0.1:PORT]
+    pcv drive CONFIG [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--duration S]
+                     [--trajectory FILE] [--json FILE]
 
 ``compare`` runs each mode of an experiment file on the same seed and terrain
 (in parallel processes), prints a table, and writes ``metrics.json`` and the
 figures into the results folder; ``--transport zenoh`` runs each mode as a plant
-node and an allocator node over loopback Zenoh (docs/service.md). Exit codes: 0 success, 2 bad config or
+node and an allocator node over loopback Zenoh (docs/service.md). ``drive`` sends a
+trajectory to a running ``serve`` and streams its state (:mod:`allocator.client`). Exit codes: 0 success, 2 bad config or
 arguments, 1 a run failed.
 """
 
@@ -25,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from .client import DriveError
 from .controller import CONTROLLER_MODES
 from .errors import PcvError
 
@@ -211,6 +215,22 @@ def _plant_command(args) -> int:
     return 0
 
 
+def _drive_command(args) -> int:
+    import threading
+
+    from .client import drive, load_drive_trajectory
+    from .node import stop_on_signals
+
+    trajectory = load_drive_trajectory(args.config, args.trajectory)
+    zenoh_config = _session_config(args, default="connect")
+    stop = threading.Event()
+    stop_on_signals(stop)
+    summary = drive(zenoh_config, args.vehicle, trajectory, stop, args.duration,
+                    json_file=args.json)
+    print(summary.text())
+    return 0
+
+
 def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, stop,
                              level: int) -> None:
     """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
@@ -324,6 +344,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, help="override the simulated time [s]")
     _add_zenoh_arguments(p)
     p.set_defaults(handler=_plant_command)
+    p = sub.add_parser("drive", help="send a trajectory to a running allocator node and stream "
+                       "its state (docs/service.md)")
+    p.add_argument("config", help="experiment file whose [trajectory] is sent")
+    p.add_argument("--trajectory", metavar="FILE",
+                   help="a TOML file with a [trajectory] table, sent instead of CONFIG's")
+    p.add_argument("--duration", type=float, help="stop after S s of wall time (default: at SIGINT)")
+    p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
+    _add_zenoh_arguments(p)
+    p.set_defaults(handler=_drive_command)
     return parser
 
 
@@ -337,7 +366,7 @@ def main(argv: list[str] | None = None) -> int:
     except PcvError as exc:
         print(f"pcv: error: {exc}", file=sys.stderr)
         return 2
-    except ServiceRunError as exc:
+    except (ServiceRunError, DriveError) as exc:
         print(f"pcv: error: {exc}", file=sys.stderr)
         return 1
 

@@ -86,11 +86,6 @@ class ControlOutput(NamedTuple):
     pose_error: np.ndarray
 
 
-def wrap_angle(angle):
-    """Wrap an angle [rad] to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
-
-
 class ComputedTorqueLaw:
     """Feedback linearization with a PD outer loop (eq. 21, 22).
 
@@ -138,7 +133,7 @@ class ComputedTorqueLaw:
         axd, ayd, alphad = reference.acceleration.tolist()
         (kpx, kpy, kpz), (kdx, kdy, kdz) = self.gains.kp, self.gains.kd
         cos, sin = math.cos(psi), math.sin(psi)
-        error = (xd - x, yd - y, math.remainder(psid - psi, 2.0 * math.pi))
+        error = (xd - x, yd - y, math.pi - (math.pi - (psid - psi)) % (2.0 * math.pi))  # wrap_angle
         ux = axd + kdx * (vxd - (cos * vx - sin * vy)) + kpx * error[0]
         uy = ayd + kdy * (vyd - (sin * vx + cos * vy)) + kpy * error[1]
         uz = alphad + kdz * (wzd - wz) + kpz * error[2]

@@ -64,7 +64,8 @@ class Controller:
             term use it with ``null_space_gain = (0, 0)``.
         solver: QP backend for the qp mode.
         pose: initial pose (x, y, psi) in W.
-        friction_compensation: include ``C^T M_f`` in the law's wrench.
+        friction_compensation: add the drive-train friction ``M_f(qdot)`` to the
+            allocated torques as a joint feedforward.
     """
 
     @classmethod
@@ -87,6 +88,7 @@ class Controller:
         self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
         self.allocator = Allocator(vehicle, "qp" if mode == "qp" else "pinv", solver, allocator)
         self._uses_slip = mode in ("pinv", "qp")
+        self._no_slip = np.zeros(8)
         self.reset(pose)
 
     def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
@@ -108,14 +110,13 @@ class Controller:
         dt = as_positive("dt", dt)
         steer = q[STEER]
         estimate = self.estimator.estimate(q, qdot, dt, integrate=True)
+        integrate_pose(self.naive_pose, estimate.twist_naive, dt)  # every period: modes may switch
         if self.mode == "naive":
-            twist = estimate.twist_naive
-            integrate_pose(self.naive_pose, twist, dt)
-            pose = self.naive_pose.copy()
+            twist, pose = estimate.twist_naive, self.naive_pose.copy()
         else:
             twist, pose = estimate.twist, estimate.pose
         control = self.law._compute(reference, pose, twist, steer, qdot)
-        slip = estimate.slip if self._uses_slip else np.zeros(8)
+        slip = estimate.slip if self._uses_slip else self._no_slip
         allocation = self.allocator._allocate(control.wrench, steer, slip, self.vehicle.normal_load_static,
                                               estimate.jacobian, control.feedforward)
         return PeriodOutput(allocation.torques, pose, twist, estimate, control, allocation)

@@ -46,11 +46,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .control import wrap_angle
 from .errors import InputError
 from .kinematics import N_JOINTS, ROLL, STEER
 from .linalg import solve3
-from .odometry import integrate_pose
+from .odometry import integrate_pose, wrap_angle
 from .validation import as_positive, as_vector
 from .vehicle import Vehicle
 
@@ -220,7 +219,7 @@ class SlipEstimator:
         self._jacobian_sum += jac
         if len(positions) == positions.maxlen:
             self._span -= positions[1][1]  # the interval that leaves the window
-        positions.append((q, dt))
+        positions.append((q.copy(), dt))  # the caller may reuse its buffer
         if len(positions) < 2:
             return jac, qdot, dt
         self._span += dt
@@ -260,7 +259,7 @@ class SlipEstimator:
         # skip near-singular triples: normalized volume |det| / prod ||row|| < min_volume
         row_norm2 = (factors[4] * factors[4]).reshape(-1, 3, 3).sum(axis=2).prod(axis=1)
         valid = det * det >= self._min_volume2 * row_norm2
-        inv_det = valid / (det + ~valid)                          # 0 for skipped triples
+        inv_det = valid / np.where(valid, det, 1.0)              # 0 for skipped triples
         moments = np.empty((len(TRIPLES), 6))                 # per triple: 1, X, |X|^2, tr(cov)
         moments[:, 0] = valid
         twists = moments[:, 1:4]

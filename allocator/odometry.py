@@ -7,6 +7,11 @@ import math
 import numpy as np
 
 
+def wrap_angle(angle):
+    """Wrap an angle [rad] (float or array) to (-pi, pi]."""
+    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+
+
 def integrate_pose(pose: np.ndarray, twist_body: np.ndarray, dt: float) -> None:
     """Advance ``pose`` (x, y, psi) in W [m, m, rad] in place by the body twist
     (vx, vy, wz) held for ``dt`` [s], rotating with the midpoint heading."""

@@ -6,7 +6,7 @@
     kp = [4.0, 4.0, 4.0]          # K_P per axis (x, y, psi) [1/s^2]
     kd = [4.0, 4.0, 4.0]          # K_D [1/s]
     solver = "daqp"               # QP backend of the qp mode
-    friction_compensation = true  # C^T M_f in the law
+    friction_compensation = true  # joint feedforward M_f(qdot) added to the torques
 
     [controller.estimator]        # EstimatorConfig fields
     consensus_factor = 3.0

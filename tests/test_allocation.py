@@ -51,7 +51,7 @@ def test_null_space_term_lowers_a_slipping_wheels_torque(vehicle, rng):
         wrench, steer, _ = random_request(rng, 0.1)
         plain = min_norm_torques(vehicle.jacobian(steer), wrench)
         wheel = rng.integers(4)
-        slip = np.zeros(8)
+        slip = rng.normal(size=8) * 1e-3  # estimated slip is never exactly zero
         slip[2 * wheel] = 0.5 * np.sign(plain[2 * wheel])
         result = alloc.allocate(wrench, steer, slip)
         np.testing.assert_allclose(vehicle.jacobian(steer).T @ result.torques, wrench, atol=1e-9)
@@ -88,9 +88,10 @@ def test_qp_constraints_hold_and_match_an_exact_solver(vehicle, rng):
     """1000 random instances, many with active cones or limits: daqp's answer satisfies
     the pyramids and torque limits to 1e-6 and agrees with quadprog."""
     assert "quadprog" in available_backends()
-    daqp = Allocator(vehicle, mode="qp", solver="daqp")
-    reference = Allocator(vehicle, mode="qp", solver="quadprog")
-    builder = AllocationQp(vehicle, QpWeights())
+    stateless = AllocatorConfig(weights=QpWeights(slip_memory=0.0))  # each build independent
+    daqp = Allocator(vehicle, mode="qp", solver="daqp", config=stateless)
+    reference = Allocator(vehicle, mode="qp", solver="quadprog", config=stateless)
+    builder = AllocationQp(vehicle, stateless.weights)
     active = 0
     for k in range(1000):
         wrench, steer, slip = random_request(rng, scale=rng.choice([0.3, 1.0, 4.0]))
@@ -137,6 +138,15 @@ def test_slip_weighting_moves_torque_off_a_slipping_wheel(vehicle, rng):
         share = np.linalg.norm(slipping.torques[2 * wheel:2 * wheel + 2])
         assert share < np.linalg.norm(calm.torques[2 * wheel:2 * wheel + 2])
         assert slipping.residual < 1e-2 * np.linalg.norm(wrench)  # others take over
+
+
+def test_reset_forgets_torques_and_slip(vehicle, rng):
+    used, fresh = Allocator(vehicle, "qp"), Allocator(vehicle, "qp")
+    for _ in range(20):
+        used.allocate(*random_request(rng))
+    used.reset()
+    wrench, steer, _ = random_request(rng)
+    np.testing.assert_array_equal(used.allocate(wrench, steer).torques, fresh.allocate(wrench, steer).torques)
 
 
 def test_slip_memory_keeps_a_wheel_unloaded_then_decays(vehicle):

@@ -86,6 +86,7 @@ class Allocator:
         self.limits = vehicle.torque_max
         self._gain = np.empty(N_JOINTS)
         self._gain[ROLL], self._gain[STEER] = self.config.null_space_gain
+        self._null_space = bool(self._gain.any())
         self.qp = AllocationQp(vehicle, self.config.weights, self.config.mu) if mode == "qp" else None
         self.backend = make_backend(solver, **self.config.solver_settings) if mode == "qp" else None
         self.solver = solver if mode == "qp" else "numpy"
@@ -94,8 +95,10 @@ class Allocator:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the previous torques (smoothing term and warm start)."""
+        """Forget the previous torques (smoothing term, warm start) and remembered slip."""
         self.torque_prev = np.zeros(N_JOINTS)  # allocated part, without feedforward
+        if self.qp is not None:
+            self.qp.reset()
 
     def allocate(self, wrench, steer, slip=None, normal_load=None, feedforward=None) -> Allocation:
         """Motor torques for one period: ``tau = tau_alloc + feedforward`` with
@@ -134,8 +137,9 @@ class Allocator:
             feedforward = self._no_feedforward
         if self.mode == "pinv":
             base = min_norm_torques(jac, wrench)
-            step = limit_null_step(base, null_space_term(jac, slip, self._gain), slip)
-            torques, scaled = saturate(base + step, feedforward, self.limits)
+            if self._null_space:
+                base = base + limit_null_step(base, null_space_term(jac, slip, self._gain), slip)
+            torques, scaled = saturate(base, feedforward, self.limits)
             result = self._result(torques, feedforward, jac, wrench,
                                   "saturated" if scaled else "ok", 0, start)
         else:

@@ -17,6 +17,7 @@ Step limit (our addition): a constant K_1 overshoots where the torque is small
 reducing it. The null-space term is therefore scaled by the largest
 ``alpha in [0, 1]`` that reverses no slipping joint's torque; the paper's law is
 unchanged wherever it does what it states ("the desired torque should be reduced").
+Only joints whose slip ratio exceeds ``SLIPPING`` = 0.05 count.
 """
 
 from __future__ import annotations
@@ -43,10 +44,15 @@ def null_space_term(jac: np.ndarray, slip: np.ndarray, gain: np.ndarray) -> np.n
     return raw - jac @ solve_normal(jac, jac.T @ raw)
 
 
+SLIPPING = 0.05  # [-] slip ratio above which a joint counts as slipping for the step limit
+
+
 def limit_null_step(base: np.ndarray, step: np.ndarray, slip: np.ndarray) -> np.ndarray:
     """Scale ``step`` (in the null space) so that no slipping joint's torque in
-    ``base + step`` changes sign: the term may reduce a torque to zero, not reverse it."""
-    opposing = (slip != 0.0) & (base * step < 0.0)
+    ``base + step`` changes sign: the term may reduce a torque to zero, not reverse it.
+    A joint slips if ``|s| > SLIPPING``: estimated slip is never exactly zero, and
+    noise-level slips on lightly loaded joints must not switch the term off."""
+    opposing = (np.abs(slip) > SLIPPING) & (base * step < 0.0)
     if not opposing.any():
         return step
     alpha = min(1.0, float((np.abs(base[opposing]) / np.abs(step[opposing])).min()))

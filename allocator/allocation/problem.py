@@ -140,6 +140,10 @@ class AllocationQp:
         self._sigma = np.zeros(N_CASTERS)  # remembered wheel slip (slip_memory)
         self._lower = -self._upper
 
+    def reset(self) -> None:
+        """Forget the remembered wheel slip (``slip_memory``)."""
+        self._sigma = np.zeros(N_CASTERS)
+
     def wheel_slip(self, slip: np.ndarray) -> np.ndarray:
         """(4,) slip magnitude sigma_i of each wheel from the 8 joint slip ratios."""
         return np.hypot(slip[ROLL], slip[STEER])
