@@ -41,9 +41,9 @@ from . import messages
 from .config import read_toml
 from .control import Reference
 from .controller import CONTROLLER_MODES, Controller
-from .errors import MessageError, PcvError
+from .errors import MessageError, PcvError, UnknownModeError
 from .keys import vehicle_keys
-from .settings import ControllerSettings, controller_settings_from_table
+from .settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
 from .trajectory import Trajectory, trajectory_from_table
 from .vehicle import Vehicle, vehicle_of_experiment
 
@@ -96,21 +96,15 @@ def load_node_config(path: str | Path, vehicle_id: str = DEFAULT_VEHICLE,
     trajectory = trajectory_from_table(root.table("trajectory")) if "trajectory" in root else None
     settings = controller_settings_from_table(root.table("controller", required=False))
     driver = root.table("motor_driver", required=False)
-    counts = driver.integer("counts_per_rev", vehicle.counts_per_rev, low=1)
-    noise = driver.nonnegative("encoder_noise_std", 0.0)
-    estimator = settings.estimator
-    matched = estimator.roll_angle_noise is not None or estimator.steer_angle_noise is not None
-    if not matched and (counts != vehicle.counts_per_rev or noise != 0.0):
-        angle = math.sqrt((2 * math.pi / counts) ** 2 / 12 + noise**2)
-        settings = dataclasses.replace(settings, estimator=dataclasses.replace(
-            estimator, roll_angle_noise=angle, steer_angle_noise=angle))
+    settings = match_encoder_noise(settings, driver.integer("counts_per_rev", vehicle.counts_per_rev, low=1),
+                                   driver.nonnegative("encoder_noise_std", 0.0), vehicle)
     modes = root.raw("modes", list(CONTROLLER_MODES))
     if mode is None:
         if not isinstance(modes, list) or not modes or modes[0] not in CONTROLLER_MODES:
             raise root.error("modes", f"must be a list of {', '.join(CONTROLLER_MODES)}", modes)
         mode = modes[0]
     if mode not in CONTROLLER_MODES:
-        raise root.error("modes", f"mode must be one of {', '.join(CONTROLLER_MODES)}", mode)
+        raise UnknownModeError(f"--mode: unknown mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
     period = root.table("plant", required=False).positive("control_period", DEFAULT_CONTROL_PERIOD)
     vehicle_keys(vehicle_id)  # checks the id
     start = tuple(trajectory.start_pose) if trajectory is not None else (0.0, 0.0, 0.0)

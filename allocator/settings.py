@@ -25,6 +25,7 @@ The same gains and settings serve every mode of a comparison.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from .allocation import AllocatorConfig, QpWeights, available_backends
@@ -32,6 +33,7 @@ from .config import Table
 from .control import Gains
 from .errors import PcvError
 from .estimator import EstimatorConfig
+from .vehicle import Vehicle
 
 
 @dataclass(frozen=True)
@@ -82,3 +84,18 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
     estimator = _build(table.table("estimator", required=False), EstimatorConfig)
     return ControllerSettings(gains, estimator, allocator, solver,
                               table.boolean("friction_compensation", True))
+
+
+def match_encoder_noise(settings: ControllerSettings, counts_per_rev: int, angle_noise_std: float,
+                        vehicle: Vehicle) -> ControllerSettings:
+    """Give the estimator the encoder model of the vehicle it runs on (counts per
+    revolution [-] and the std of the noise on each angle reading [rad]), unless the
+    settings set the estimator's angle noise themselves."""
+    estimator = settings.estimator
+    if estimator.roll_angle_noise is not None or estimator.steer_angle_noise is not None:
+        return settings
+    if counts_per_rev == vehicle.counts_per_rev and angle_noise_std == 0.0:
+        return settings  # the estimator's default is this quantization already
+    angle = math.sqrt((2 * math.pi / counts_per_rev) ** 2 / 12 + angle_noise_std**2)
+    estimator = dataclasses.replace(estimator, roll_angle_noise=angle, steer_angle_noise=angle)
+    return dataclasses.replace(settings, estimator=estimator)

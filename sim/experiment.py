@@ -19,7 +19,7 @@ import numpy as np
 
 from allocator.config import Table, read_toml
 from allocator.controller import CONTROLLER_MODES, Controller
-from allocator.settings import ControllerSettings, controller_settings_from_table
+from allocator.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
 from allocator.trajectory import Trajectory, trajectory_from_table
 from allocator.vehicle import Vehicle, vehicle_of_experiment
 
@@ -86,8 +86,9 @@ def load_experiment(path: str | Path) -> Experiment:
     # validate the plant side now, so a bad key fails before any run starts
     PlantConfig.from_dict(root.table("plant", required=False))
     driver = MotorDriverConfig.from_dict(root.table("motor_driver", required=False))
-    settings = _match_encoder_noise(controller_settings_from_table(root.table("controller", required=False)),
-                                    driver, vehicle)
+    settings = match_encoder_noise(controller_settings_from_table(root.table("controller", required=False)),
+                                   driver.counts_per_rev or vehicle.counts_per_rev,
+                                   driver.encoder_noise_std, vehicle)
     experiment = Experiment(
         name=root.string("name", Path(path).stem), path=str(path), vehicle=vehicle,
         trajectory=trajectory, settings=settings,
@@ -95,21 +96,6 @@ def load_experiment(path: str | Path) -> Experiment:
     if root.table("terrain", required=False).data:
         terrain_from_dict(root.table("terrain"))
     return experiment
-
-
-def _match_encoder_noise(settings: ControllerSettings, driver: MotorDriverConfig,
-                         vehicle: Vehicle) -> ControllerSettings:
-    """Give the estimator the plant's encoder model (counts per rev and angle noise)
-    unless the experiment sets the estimator's angle noise itself."""
-    estimator = settings.estimator
-    if estimator.roll_angle_noise is not None or estimator.steer_angle_noise is not None:
-        return settings
-    counts = driver.counts_per_rev or vehicle.counts_per_rev
-    if counts == vehicle.counts_per_rev and driver.encoder_noise_std == 0.0:
-        return settings  # the estimator's default is this quantization already
-    angle = math.sqrt((2 * math.pi / counts) ** 2 / 12 + driver.encoder_noise_std**2)
-    estimator = dataclasses.replace(estimator, roll_angle_noise=angle, steer_angle_noise=angle)
-    return dataclasses.replace(settings, estimator=estimator)
 
 
 @dataclass
