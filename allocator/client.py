@@ -161,14 +161,15 @@ class DriveClient:
                 return messages.decode("mode_reply", reply.ok.payload.to_bytes())
         return None
 
-    def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> bool:
+    def wait_for_allocator(self, stop: threading.Event, timeout: float | None = None) -> bool:
         """Until the allocator's token is alive and it answers a mode query (after our
         subscriber declarations, so it knows where to send its states). False if
         stopped first.
 
         Raises:
-            DriveError: not within ``timeout``.
+            DriveError: not within ``timeout`` (default :data:`START_TIMEOUT`).
         """
+        timeout = START_TIMEOUT if timeout is None else timeout
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
             alive = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)

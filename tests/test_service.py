@@ -10,12 +10,9 @@ import contextlib
 import dataclasses
 import json
 import queue
-import signal
 import subprocess
 import sys
-import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,60 +25,12 @@ from allocator.keys import vehicle_keys
 from allocator.zenoh_config import check_endpoint, endpoint, free_port, loopback_config
 from proto import pcv_pb2
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = str(ROOT / "configs" / "paper.toml")
+from .service_helpers import PAPER, ROOT, nodes
+
 TIMEOUT = 10.0  # [s] for any one expected message
 
 
 # ---------------------------------------------------------------- helpers
-
-
-class Node:
-    """A ``pcv serve`` process; :meth:`stop` sends SIGINT and keeps its log.
-
-    The log goes to a file, not a pipe: a pipe nobody reads fills up (64 KiB) and
-    blocks the node in its next log write, which looked like a shutdown hang.
-    """
-
-    def __init__(self, vehicle: str, *endpoints: str, mode: str = "pinv"):
-        self.vehicle = vehicle
-        self._log_file = tempfile.TemporaryFile(mode="w+")
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "allocator.cli", "-v", "serve", PAPER, "--vehicle", vehicle,
-             "--mode", mode, *endpoints],
-            cwd=ROOT, stderr=self._log_file, stdout=subprocess.DEVNULL, text=True)
-        self.log = ""
-
-    def _read_log(self) -> str:
-        self._log_file.seek(0)
-        return self._log_file.read()
-
-    def stop(self) -> int:
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-        try:
-            self.process.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-            self.log = self._read_log()
-            raise AssertionError(f"the node did not stop within 15 s of SIGINT; log:\n{self.log[-4000:]}") from None
-        self.log = self._read_log()
-        return self.process.returncode
-
-
-@contextlib.contextmanager
-def nodes(*specs):
-    """Start ``Node(*spec)`` for each spec; stop them all on exit."""
-    started = []
-    try:
-        for spec in specs:
-            started.append(Node(*spec))
-        yield started
-    finally:
-        for node in started:
-            with contextlib.suppress(AssertionError):
-                node.stop()
 
 
 class Client:

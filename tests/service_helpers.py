@@ -1,0 +1,108 @@
+"""Processes of the Zenoh service for the tests: ``pcv`` subcommands with their
+output in files, stopped with SIGINT (tests/test_service.py, tests/test_drive.py)."""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = str(ROOT / "configs" / "paper.toml")
+
+
+class PcvProcess:
+    """``python -m allocator.cli ARGS...``; :meth:`stop` sends SIGINT and keeps its log.
+
+    stdout and stderr go to files, not pipes: a pipe nobody reads fills up (64 KiB)
+    and blocks the node in its next log write, which looked like a shutdown hang.
+    """
+
+    def __init__(self, *args: str):
+        self._log_file = tempfile.TemporaryFile(mode="w+")
+        self._out_file = tempfile.TemporaryFile(mode="w+")
+        self.process = subprocess.Popen([sys.executable, "-m", "allocator.cli", *args], cwd=ROOT,
+                                        stderr=self._log_file, stdout=self._out_file, text=True)
+        self.log = ""  # stderr (the log), read at stop
+        self.out = ""  # stdout, read at stop
+
+    def read_log(self) -> str:
+        self._log_file.seek(0)
+        return self._log_file.read()
+
+    def _read_out(self) -> str:
+        self._out_file.seek(0)
+        return self._out_file.read()
+
+    def wait_for_log(self, text: str, timeout: float = 60.0) -> None:
+        """Until ``text`` is in the log; fails if the process exits or after ``timeout``
+        (a bound against hangs, not a timing requirement)."""
+        deadline = time.monotonic() + timeout
+        while text not in self.read_log():
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                raise AssertionError(f"{text!r} not logged (exit code {self.process.poll()}); "
+                                     f"log:\n{self.read_log()[-4000:]}")
+            time.sleep(0.05)
+
+    def wait(self, timeout: float) -> int:
+        """Wait for the process to exit by itself; kill it after ``timeout``."""
+        try:
+            self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            raise AssertionError(f"did not exit within {timeout:g} s; log:\n"
+                                 f"{self.read_log()[-4000:]}") from None
+        finally:
+            self.log, self.out = self.read_log(), self._read_out()
+        return self.process.returncode
+
+    def stop(self) -> int:
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+        try:
+            self.process.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+            self.log, self.out = self.read_log(), self._read_out()
+            raise AssertionError(f"did not stop within 15 s of SIGINT; log:\n{self.log[-4000:]}") from None
+        self.log, self.out = self.read_log(), self._read_out()
+        return self.process.returncode
+
+
+class Node(PcvProcess):
+    """A ``pcv serve`` process of the paper experiment."""
+
+    def __init__(self, vehicle: str, *endpoints: str, mode: str = "pinv"):
+        self.vehicle = vehicle
+        super().__init__("-v", "serve", PAPER, "--vehicle", vehicle, "--mode", mode, *endpoints)
+
+
+@contextlib.contextmanager
+def stopped_at_exit(*processes: PcvProcess):
+    """Yield; then stop every process (SIGINT, killed if it hangs) whatever happened."""
+    try:
+        yield processes
+    finally:
+        for process in processes:
+            with contextlib.suppress(AssertionError):
+                process.stop()
+
+
+@contextlib.contextmanager
+def nodes(*specs):
+    """Start ``Node(*spec)`` for each spec; stop them all on exit."""
+    started = []
+    try:
+        for spec in specs:
+            started.append(Node(*spec))
+        yield started
+    finally:
+        for node in started:
+            with contextlib.suppress(AssertionError):
+                node.stop()
