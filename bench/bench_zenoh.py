@@ -1,0 +1,237 @@
+"""The service's cost over Zenoh, in one run: ping-pong, lockstep step, in-process step.
+
+::
+
+    python bench/bench_zenoh.py [--config configs/paper.toml] [--mode pinv]
+                                [--duration 3] [--samples 2000] [--rate 1000]
+
+(a) a bare Zenoh ping-pong between this process and a spawned echo process on a free
+    loopback port: a payload of an encoder frame's encoded size, paced at ``--rate``,
+    ``--samples`` round trips after a warm-up. Both sides receive the way the nodes do
+    (callback -> ``queue.Queue`` -> main thread) and publish with congestion control
+    BLOCK, express.
+(b) the lockstep step over Zenoh: an allocator node (``pcv serve``'s code) in a spawned
+    process, the plant node (``pcv plant --clock lockstep``'s code) here, ``--duration``
+    simulated seconds of ``--mode``; one sample per period, from one frame published to
+    the next (wait for the command, plant step, truth, publish): steps - 1 samples.
+(c) the same controller + plant loop in this process (as ``sim.experiment.run_mode``):
+    ``Controller.step``, ``plant.step``, ``plant.truth`` per period.
+
+Prints a markdown table; the per-step overhead is (b) - (c), as a ratio to the
+ping-pong median (issue 4's target: <= 1.5x). Every session is loopback-only
+(``allocator.zenoh_config.loopback_config``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import multiprocessing
+import platform
+import queue
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+PING, PONG = "bench/ping", "bench/pong"
+WARMUP = 200
+
+
+def frame_payload_size() -> int:
+    """Bytes of an encoded ``EncoderFrame`` with nonzero values (every field present)."""
+    from allocator import messages
+
+    rng = np.random.default_rng(0)
+    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return len(messages.encode("encoder_frame", messages.EncoderFrame(
+        "pcv-1", 123456, 123.456, rng.normal(size=8), rng.normal(size=8), flags)))
+
+
+def _echo(listen: str, stop) -> None:
+    """The pong process: echo every ping (callback -> queue -> main thread -> put)."""
+    import zenoh
+
+    from allocator.zenoh_config import loopback_config
+
+    inbox: queue.Queue = queue.Queue()
+    with zenoh.open(loopback_config(listen=[listen])) as session:
+        sub = session.declare_subscriber(PING, lambda s: inbox.put(s.payload.to_bytes()))
+        pub = session.declare_publisher(PONG, congestion_control=zenoh.CongestionControl.BLOCK,
+                                        express=True)
+        while not stop.is_set():
+            try:
+                payload = inbox.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            pub.put(payload)
+        pub.undeclare()
+        sub.undeclare()
+
+
+def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
+    """Round-trip times [s] of ``samples`` paced pings to a spawned echo process."""
+    import zenoh
+
+    from allocator.zenoh_config import endpoint, free_port, loopback_config
+
+    context = multiprocessing.get_context("spawn")
+    where = endpoint(free_port())
+    stop = context.Event()
+    echo = context.Process(target=_echo, args=(where, stop), name="pong")
+    echo.start()
+    inbox: queue.Queue = queue.Queue()
+    rtts = np.empty(samples)
+    payload = bytes(size)
+    period = 1.0 / rate
+    try:
+        with zenoh.open(loopback_config(connect=[where])) as session:
+            sub = session.declare_subscriber(PONG, lambda s: inbox.put(s.payload.to_bytes()))
+            pub = session.declare_publisher(PING, congestion_control=zenoh.CongestionControl.BLOCK,
+                                            express=True)
+            deadline = time.monotonic() + 30.0
+            while True:  # until the echo answers (its subscriber and ours are known)
+                if time.monotonic() > deadline:
+                    raise RuntimeError("the echo process did not answer within 30 s")
+                pub.put(payload)
+                try:
+                    inbox.get(timeout=0.2)
+                    break
+                except queue.Empty:
+                    continue
+            while not inbox.empty():
+                inbox.get_nowait()
+            next_send = time.perf_counter()
+            for i in range(-WARMUP, samples):
+                while (left := next_send - time.perf_counter()) > 0:
+                    time.sleep(left)
+                start = time.perf_counter()
+                pub.put(payload)
+                inbox.get(timeout=10.0)
+                if i >= 0:
+                    rtts[i] = time.perf_counter() - start
+                next_send = max(next_send + period, time.perf_counter())
+            pub.undeclare()
+            sub.undeclare()
+    finally:
+        stop.set()
+        echo.join(10.0)
+        if echo.is_alive():
+            echo.terminate()
+            echo.join(5.0)
+    return rtts
+
+
+def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "bench-1") -> np.ndarray:
+    """Per-period wall times [s] of a lockstep run over Zenoh (allocator spawned, plant here)."""
+    import zenoh
+
+    from allocator.cli import _zenoh_allocator_process
+    from allocator.zenoh_config import endpoint, free_port, loopback_config
+    from sim.experiment import load_experiment
+    from sim.plant_node import PlantNode, _steps
+
+    experiment = dataclasses.replace(load_experiment(config), duration=duration)
+    steps = _steps(experiment)
+    context = multiprocessing.get_context("spawn")
+    where = endpoint(free_port())
+    stop_allocator = context.Event()
+    allocator = context.Process(target=_zenoh_allocator_process, name="allocator", args=(
+        config, mode, vehicle, where, stop_allocator, logging.WARNING))
+    allocator.start()
+    marks = np.empty(steps)
+    try:
+        with zenoh.open(loopback_config(connect=[where])) as session:
+            node = PlantNode(session, experiment, vehicle)
+
+            def on_step(k, _command, _truth) -> None:
+                marks[k] = time.perf_counter()  # frame k + 1 and its truth just published
+
+            try:
+                node.run_lockstep(steps, threading.Event(), on_step)
+            finally:
+                node.close()
+    finally:
+        stop_allocator.set()
+        allocator.join(10.0)
+        if allocator.is_alive():
+            allocator.terminate()
+            allocator.join(5.0)
+    return np.diff(marks)
+
+
+def lockstep_inproc(config: str, mode: str, duration: float) -> np.ndarray:
+    """Per-period wall times [s] of the same loop in this process (as run_mode)."""
+    from allocator.controller import Controller
+    from sim.experiment import load_experiment
+
+    experiment = dataclasses.replace(load_experiment(config), duration=duration)
+    plant = experiment.build_plant()
+    try:
+        frame = plant.reset(experiment.seed)
+        period = plant.config.control_period
+        controller = Controller.from_settings(experiment.vehicle, mode, experiment.settings,
+                                              pose=experiment.trajectory.start_pose)
+        steps = round(experiment.duration / period)
+        times = np.empty(steps)
+        reference = experiment.trajectory.reference(0.0)
+        for k in range(steps):
+            start = time.perf_counter()
+            out = controller.step(frame.positions, frame.rates, period, reference)
+            frame = plant.step(out.torques)
+            plant.truth()
+            reference = experiment.trajectory.reference((k + 1) * period)
+            times[k] = time.perf_counter() - start
+    finally:
+        plant.close()
+    return times
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--config", default=str(ROOT / "configs" / "paper.toml"))
+    parser.add_argument("--mode", default="pinv")
+    parser.add_argument("--duration", type=float, default=3.0, help="simulated s for (b), (c)")
+    parser.add_argument("--samples", type=int, default=2000, help="ping-pong round trips")
+    parser.add_argument("--rate", type=float, default=1000.0, help="ping rate [Hz]")
+    args = parser.parse_args(argv)
+
+    size = frame_payload_size()
+    rtt = ping_pong(args.samples, args.rate, size)
+    zen = lockstep_zenoh(args.config, args.mode, args.duration)
+    inproc = lockstep_inproc(args.config, args.mode, args.duration)
+
+    def us(values, q) -> float:
+        return 1e6 * float(np.percentile(values, q))
+
+    ping = us(rtt, 50)
+    overhead_median = us(zen, 50) - us(inproc, 50)
+    overhead_mean = 1e6 * (zen.mean() - inproc.mean())
+    import importlib.metadata
+
+    print(f"# Zenoh {importlib.metadata.version('eclipse-zenoh')}, Python "
+          f"{platform.python_version()}, {platform.machine()}; payload {size} B; "
+          f"ping-pong {args.samples} samples at {args.rate:g} Hz; lockstep {args.mode}, "
+          f"{args.duration:g} s simulated ({len(zen)} periods)")
+    print("| quantity | median [us] | p99 [us] | mean [us] |")
+    print("|---|---:|---:|---:|")
+    print(f"| (a) Zenoh ping-pong round trip | {ping:.0f} | {us(rtt, 99):.0f} | "
+          f"{1e6 * rtt.mean():.0f} |")
+    print(f"| (b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s) | {us(zen, 50):.0f} | "
+          f"{us(zen, 99):.0f} | {1e6 * zen.mean():.0f} |")
+    print(f"| (c) same step in process ({1 / inproc.mean():.0f} steps/s) | {us(inproc, 50):.0f} | "
+          f"{us(inproc, 99):.0f} | {1e6 * inproc.mean():.0f} |")
+    print(f"| overhead per step (b) - (c) | {overhead_median:.0f} | | {overhead_mean:.0f} |")
+    print(f"| overhead / ping-pong median (target <= 1.5) | {overhead_median / ping:.2f} | | "
+          f"{overhead_mean / ping:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
