@@ -36,12 +36,16 @@ class Experiment:
         name: experiment name.
         path: the file.
         vehicle: the vehicle it names.
-        trajectory: the desired trajectory (its start pose is the plant's spawn pose).
+        trajectory: the desired trajectory (its start pose is the plant's spawn pose
+            unless ``[plant] initial_pose`` says otherwise).
         settings: controller settings shared by every mode.
         modes: modes to compare, in order.
         seed: terrain and encoder-noise seed.
         duration: simulated time [s].
-        plant: ``[plant]``, ``[motor_driver]`` and ``[terrain]`` tables for the plant.
+        plant_config: the validated ``[plant]`` table.
+        motor_driver: the validated ``[motor_driver]`` table.
+        terrain: the ``[terrain]`` table (validated; each plant builds its own model
+            from it, since terrain models carry random state), or None for uniform.
     """
 
     name: str
@@ -52,20 +56,16 @@ class Experiment:
     modes: tuple
     seed: int
     duration: float
-    plant: Table
+    plant_config: PlantConfig
+    motor_driver: MotorDriverConfig
+    terrain: Table | None
 
     def build_plant(self):
         """A fresh DART plant for this experiment (imports dartpy)."""
         from .dart_plant import DartPlant
 
-        root = self.plant
-        config = PlantConfig.from_dict(root.table("plant", required=False))
-        if "initial_pose" not in root.table("plant", required=False):
-            config = dataclasses.replace(config, initial_pose=tuple(self.trajectory.start_pose))
-        terrain = root.table("terrain", required=False)
-        return DartPlant(self.vehicle, config,
-                         MotorDriverConfig.from_dict(root.table("motor_driver", required=False)),
-                         terrain_from_dict(terrain) if terrain.data else None)
+        terrain = terrain_from_dict(self.terrain) if self.terrain is not None else None
+        return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain)
 
 
 def load_experiment(path: str | Path) -> Experiment:
@@ -83,19 +83,22 @@ def load_experiment(path: str | Path) -> Experiment:
     if not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes):
         raise root.error("modes", f"must be a list of {', '.join(CONTROLLER_MODES)}", modes)
     duration = root.positive("duration", trajectory.duration)
-    # validate the plant side now, so a bad key fails before any run starts
-    PlantConfig.from_dict(root.table("plant", required=False))
+    plant_table = root.table("plant", required=False)
+    plant_config = PlantConfig.from_dict(plant_table)
+    if "initial_pose" not in plant_table:
+        plant_config = dataclasses.replace(plant_config, initial_pose=tuple(trajectory.start_pose))
     driver = MotorDriverConfig.from_dict(root.table("motor_driver", required=False))
+    terrain = root.table("terrain", required=False)
+    if terrain.data:
+        terrain_from_dict(terrain)  # validate now, so a bad key fails before any run starts
     settings = match_encoder_noise(controller_settings_from_table(root.table("controller", required=False)),
                                    driver.counts_per_rev or vehicle.counts_per_rev,
                                    driver.encoder_noise_std, vehicle)
-    experiment = Experiment(
+    return Experiment(
         name=root.string("name", Path(path).stem), path=str(path), vehicle=vehicle,
-        trajectory=trajectory, settings=settings,
-        modes=tuple(modes), seed=root.integer("seed", 0, low=0), duration=duration, plant=root)
-    if root.table("terrain", required=False).data:
-        terrain_from_dict(root.table("terrain"))
-    return experiment
+        trajectory=trajectory, settings=settings, modes=tuple(modes),
+        seed=root.integer("seed", 0, low=0), duration=duration, plant_config=plant_config,
+        motor_driver=driver, terrain=terrain if terrain.data else None)
 
 
 @dataclass

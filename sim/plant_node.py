@@ -277,10 +277,7 @@ def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,
 
 
 def _steps(experiment: Experiment) -> int:
-    from .plant import PlantConfig
-
-    period = PlantConfig.from_dict(experiment.plant.table("plant", required=False)).control_period
-    return int(round(experiment.duration / period))
+    return int(round(experiment.duration / experiment.plant_config.control_period))
 
 
 def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
