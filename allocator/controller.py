@@ -74,22 +74,40 @@ class Controller:
         return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,
                    settings.solver, pose, settings.friction_compensation)
 
+    def switch_settings(self, mode: str, settings) -> None:
+        """:meth:`switch` from :class:`~allocator.settings.ControllerSettings`."""
+        self.switch(mode, settings.gains, settings.allocator, settings.solver)
+
     def __init__(self, vehicle: Vehicle, mode: str = "qp", gains: Gains | None = None,
                  estimator: EstimatorConfig | None = None, allocator: AllocatorConfig | None = None,
                  solver: str = "daqp", pose=(0.0, 0.0, 0.0), friction_compensation: bool = True):
+        self.vehicle = vehicle
+        self.estimator = SlipEstimator(vehicle, estimator, pose)
+        self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
+        self._no_slip = np.zeros(8)
+        self.switch(mode, gains, allocator, solver)
+        self.reset(pose)
+
+    def switch(self, mode: str, gains: Gains | None = None, allocator: AllocatorConfig | None = None,
+               solver: str = "daqp") -> None:
+        """Change mode, gains and allocator from the next period. The estimator (pose,
+        window), the naive odometry and the dynamics model carry over; the allocator
+        starts without memory.
+
+        Raises:
+            UnknownModeError, UnknownSolverError: naming the bad value; nothing changes.
+        """
         if mode not in CONTROLLER_MODES:
             raise UnknownModeError(
                 f"mode: unknown controller mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
-        self.vehicle, self.mode = vehicle, mode
         allocator = allocator or AllocatorConfig()
         if mode in ("naive", "pd"):
             allocator = replace(allocator, null_space_gain=(0.0, 0.0))
-        self.estimator = SlipEstimator(vehicle, estimator, pose)
-        self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
-        self.allocator = Allocator(vehicle, "qp" if mode == "qp" else "pinv", solver, allocator)
+        new_allocator = Allocator(self.vehicle, "qp" if mode == "qp" else "pinv", solver, allocator)
+        self.law = ComputedTorqueLaw(self.vehicle, gains, self.law.friction_compensation,
+                                     self.law.dynamics)
+        self.allocator, self.mode = new_allocator, mode
         self._uses_slip = mode in ("pinv", "qp")
-        self._no_slip = np.zeros(8)
-        self.reset(pose)
 
     def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
         """Restart from ``pose`` with no memory of earlier periods."""

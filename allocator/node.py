@@ -293,10 +293,8 @@ class AllocatorNode:
             settings = dataclasses.replace(settings, solver=request.solver)
         if request.gains is not None:
             settings = dataclasses.replace(settings, gains=request.gains)
-        old = self.controller
-        new = Controller.from_settings(self.config.vehicle, mode, settings, pose=old.estimator.pose)
-        new.estimator, new.naive_pose = old.estimator, old.naive_pose
-        self.controller, self.mode, self.settings = new, mode, settings
+        self.controller.switch_settings(mode, settings)
+        self.mode, self.settings = mode, settings
 
     def _reply(self, query, accepted: bool, reason: str) -> None:
         reply = messages.ModeReply(accepted, reason, self.mode, self.settings.solver,

@@ -82,3 +82,27 @@ def test_bad_input(vehicle, law):
         ComputedTorqueLaw(vehicle, dynamics=law.dynamics).compute(ref, np.zeros(3), np.zeros(3), np.zeros(4))
     with pytest.raises(InputError, match="kp"):
         Gains(kp=(1.0, np.inf, 1.0))
+
+
+def test_controller_switch_keeps_the_estimate(vehicle):
+    """A mode switch (as the service's mode queryable does) keeps the pose and the naive
+    odometry, so the feedback does not jump."""
+    from allocator import Controller, UnknownSolverError
+
+    controller = Controller(vehicle, mode="qp")
+    ref = Reference(np.zeros(3), np.array([0.2, 0.0, 0.0]), np.zeros(3))
+    steer = np.zeros(4)
+    q = np.zeros(8)
+    qdot = vehicle.jacobian(steer) @ np.array([0.2, 0.0, 0.0])
+    for _ in range(200):
+        q = q + qdot * 1e-3
+        controller.step(q, qdot, 1e-3, ref)
+    dynamics = controller.law.dynamics
+    controller.switch("naive", Gains(kp=(1.0, 1.0, 1.0), kd=(2.0, 2.0, 2.0)))
+    out = controller.step(q + qdot * 1e-3, qdot, 1e-3, ref)
+    assert out.pose[0] == pytest.approx(0.2 * 0.201, rel=1e-6)  # naive odometry kept running
+    assert controller.law.dynamics is dynamics and controller.allocator.mode == "pinv"
+    assert controller.law.gains.kp == (1.0, 1.0, 1.0)
+    with pytest.raises(UnknownSolverError):
+        controller.switch("qp", solver="nosuchsolver")
+    assert controller.mode == "naive"  # nothing changed
