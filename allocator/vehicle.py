@@ -74,6 +74,9 @@ class Vehicle:
             values.flags.writeable = False
             per_joint[name] = values
         object.__setattr__(self, "_per_joint", per_joint)
+        loads = np.full(4, self.total_mass * self.gravity / 4.0)
+        loads.flags.writeable = False
+        object.__setattr__(self, "_normal_load_static", loads)
 
     # -- kinematics ---------------------------------------------------------------
     def jacobian(self, steer) -> np.ndarray:
@@ -105,8 +108,8 @@ class Vehicle:
 
     @property
     def normal_load_static(self) -> np.ndarray:
-        """(4,) static normal load per wheel [N]: an equal share of m g."""
-        return np.full(4, self.total_mass * self.gravity / 4.0)
+        """(4,) static normal load per wheel [N]: an equal share of m g (read-only)."""
+        return self._normal_load_static
 
     @property
     def inertias(self) -> Inertias:

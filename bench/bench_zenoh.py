@@ -167,30 +167,12 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
 
 
 def lockstep_inproc(config: str, mode: str, duration: float) -> np.ndarray:
-    """Per-period wall times [s] of the same loop in this process (as run_mode)."""
-    from allocator.controller import Controller
-    from sim.experiment import load_experiment
+    """Per-period wall times [s] of the same loop in this process (``run_mode``'s
+    loop body: controller step, plant step, truth, next reference; logging excluded)."""
+    from sim.experiment import load_experiment, run_mode
 
     experiment = dataclasses.replace(load_experiment(config), duration=duration)
-    plant = experiment.build_plant()
-    try:
-        frame = plant.reset(experiment.seed)
-        period = plant.config.control_period
-        controller = Controller.from_settings(experiment.vehicle, mode, experiment.settings,
-                                              pose=experiment.trajectory.start_pose)
-        steps = round(experiment.duration / period)
-        times = np.empty(steps)
-        reference = experiment.trajectory.reference(0.0)
-        for k in range(steps):
-            start = time.perf_counter()
-            out = controller.step(frame.positions, frame.rates, period, reference)
-            frame = plant.step(out.torques)
-            plant.truth()
-            reference = experiment.trajectory.reference((k + 1) * period)
-            times[k] = time.perf_counter() - start
-    finally:
-        plant.close()
-    return times
+    return run_mode(experiment, mode).step_time
 
 
 def main(argv: list[str] | None = None) -> int:

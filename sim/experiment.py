@@ -128,6 +128,7 @@ class RunRecord:
     subset: np.ndarray
     statuses: dict
     wall: float
+    step_time: np.ndarray | None = None  # (N,) wall time of each period's loop body [s]
 
     def metrics(self) -> dict:
         """The per-mode entry of ``--json`` (docs/experiments.md)."""
@@ -167,12 +168,15 @@ def run_mode(experiment: Experiment, mode: str, progress=None) -> RunRecord:
             ("contact_slip", (4,)), ("torques", (8,)), ("solve_time", ()), ("subset", (8,)))}
         statuses: dict[str, int] = {}
         report_every = max(1, steps // 100)
+        step_time = np.empty(steps)
         reference = experiment.trajectory.reference(0.0)
         for k in range(steps):
+            begin = time.perf_counter()
             out = controller.step(frame.positions, frame.rates, period, reference)
             frame = plant.step(out.torques)
             truth = plant.truth()
             reference = experiment.trajectory.reference((k + 1) * period)  # also the next command's
+            step_time[k] = time.perf_counter() - begin
             log["desired"][k] = reference.pose
             log["actual"][k] = truth.pose
             log["estimated"][k] = out.pose
@@ -191,4 +195,4 @@ def run_mode(experiment: Experiment, mode: str, progress=None) -> RunRecord:
     return RunRecord(mode, (np.arange(steps) + 1) * period, log["desired"], log["actual"],
                      log["estimated"], error, log["slip"], log["contact_slip"], log["torques"],
                      log["solve_time"], log["subset"].astype(bool), statuses,
-                     time.perf_counter() - start_wall)
+                     time.perf_counter() - start_wall, step_time)
