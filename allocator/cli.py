@@ -151,9 +151,14 @@ def _experiment_command(args) -> int:
     transport = getattr(args, "transport", "inproc")
     start = time.perf_counter()
     if transport == "zenoh":
+        from concurrent.futures import ThreadPoolExecutor
+
+        jobs = args.jobs or 1
         print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
-              f"seed {experiment.seed}, over zenoh (lockstep, one mode at a time)")
-        records = [run_mode_zenoh(args.config, mode, args.duration) for mode in modes]
+              f"seed {experiment.seed}, over zenoh (lockstep, {jobs} mode(s) at a time)")
+        with ThreadPoolExecutor(jobs) as pool:  # each mode: its own vehicle id, nodes, port
+            records = list(pool.map(lambda mode: run_mode_zenoh(
+                args.config, mode, args.duration, f"pcv-{mode}"), modes))
     else:
         jobs = args.jobs or min(len(modes), os.cpu_count() or 1)
         print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "

@@ -20,6 +20,8 @@ class VehicleKeys(NamedTuple):
         mode: queryable, ``ModeRequest`` -> ``ModeReply``.
         truth: ``GroundTruth``, plant -> evaluator.
         alive_allocator, alive_plant: liveliness tokens of the two nodes.
+        health: queryable of the allocator node, its health JSON
+            (:mod:`allocator.health`).
     """
 
     encoders: str
@@ -30,6 +32,7 @@ class VehicleKeys(NamedTuple):
     truth: str
     alive_allocator: str
     alive_plant: str
+    health: str
 
 
 def vehicle_keys(vehicle: str) -> VehicleKeys:
@@ -43,4 +46,4 @@ def vehicle_keys(vehicle: str) -> VehicleKeys:
     prefix = f"pcv/{vehicle}/"
     return VehicleKeys(*(prefix + name for name in (
         "encoders", "torques", "trajectory", "state", "mode", "truth",
-        "alive/allocator", "alive/plant")))
+        "alive/allocator", "alive/plant", "health")))

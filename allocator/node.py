@@ -9,13 +9,21 @@ Under ``pcv/<vehicle>/`` (:mod:`allocator.keys`) the node subscribes to
 ``encoders`` (:class:`~allocator.messages.EncoderFrame`) and ``trajectory``
 (:class:`~allocator.messages.TrajectoryUpdate`), answers each frame with a
 ``torques`` command carrying the frame's seq and stamp, publishes ``state``, serves
-the queryable ``mode`` (mode, solver and gain changes, in effect from the next
-period) and declares the liveliness token ``alive/allocator``.
+the queryables ``mode`` (mode, solver and gain changes, in effect from the next
+period) and ``health`` (:mod:`allocator.health`), and declares the liveliness token
+``alive/allocator``.
 
 A message that does not decode (``MessageError``), names another vehicle, or whose
 seq is not above the last answered one (duplicate, stale, out of order) is
-rejected: logged with its reason, counted in :attr:`AllocatorNode.rejected`,
-never acted on. Zenoh callbacks only put the sample or query into a queue; the
+rejected: logged with its reason, counted in :attr:`AllocatorNode.health`, never
+acted on.
+
+Restarts. The node watches the plant's liveliness token: when it goes away the
+node resets (estimator, trajectory, sequence numbers) and waits for a plant to
+start again from frame 0. A first frame with seq > 0 means this node joined a
+running plant (an allocator restart): it does not know where the vehicle went
+while it was away, so it brings the vehicle to rest at its pose estimate and holds
+it there until a trajectory arrives (logged). Zenoh callbacks only put the sample or query into a queue; the
 main loop decodes, steps the controller and publishes. SIGINT or SIGTERM stops
 the loop; the node then undeclares everything and closes its session.
 
@@ -31,7 +39,6 @@ import queue
 import signal
 import threading
 import time
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +49,7 @@ from .config import read_toml
 from .control import Reference
 from .controller import CONTROLLER_MODES, Controller
 from .errors import MessageError, PcvError, UnknownModeError
+from .health import Health
 from .keys import vehicle_keys
 from .settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
 from .trajectory import Trajectory, trajectory_from_table
@@ -119,7 +127,8 @@ class AllocatorNode:
 
     Attributes:
         answered: frames answered with a command.
-        rejected: count per rejection reason (``"encoders: duplicate seq"``, ...).
+        health: counters: rejections by ``"<what>: <reason>"`` (``"encoders:
+            duplicate seq"``, ...), fallbacks by status, deadlines, restarts.
     """
 
     def __init__(self, session, config: NodeConfig):
@@ -131,14 +140,11 @@ class AllocatorNode:
         self.mode = config.mode
         self.controller = Controller.from_settings(config.vehicle, config.mode, config.settings,
                                                    pose=config.start_pose)
-        self.trajectory = config.trajectory
-        self.trajectory_start: float | None = 0.0 if config.trajectory is not None else None
-        self.hold_pose = np.asarray(config.start_pose, dtype=float)
         self.answered = 0
-        self.rejected: Counter[str] = Counter()
-        self._last_seq: int | None = None
-        self._last_stamp = -math.inf
+        self.health = Health("allocator", config.vehicle_id, log)
         self._last_receipt: float | None = None
+        self._watchdog_seen = False
+        self._restart()
         # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
         # the main loop stuck now and then (tests/test_service.py, ~1 run in 5)
         self._inbox: queue.Queue = queue.Queue()
@@ -147,6 +153,9 @@ class AllocatorNode:
             session.declare_subscriber(self.keys.encoders, self._enqueue("encoders")),
             session.declare_subscriber(self.keys.trajectory, self._enqueue("trajectory")),
             session.declare_queryable(self.keys.mode, self._enqueue("mode")),
+            session.declare_queryable(self.keys.health, self._enqueue("health")),
+            session.liveliness().declare_subscriber(self.keys.alive_plant,
+                                                    self._enqueue("plant")),
         ]
         self._torques = session.declare_publisher(self.keys.torques, congestion_control=block,
                                                   express=True)
@@ -185,7 +194,7 @@ class AllocatorNode:
         answered (the others are counted as superseded)."""
         decoded = []
         for kind, item, received in batch:
-            if kind == "mode":
+            if kind in ("mode", "health", "plant"):
                 decoded.append((kind, item, received))
                 continue
             try:
@@ -204,13 +213,26 @@ class AllocatorNode:
                     self._on_frame(value, received)
             elif kind == "trajectory":
                 self._on_trajectory(value)
-            else:
+            elif kind == "mode":
                 self._on_mode_query(value)
+            elif kind == "health":
+                self._on_health_query(value)
+            else:
+                self._on_plant_liveliness(value)
 
     def _reject(self, kind: str, reason: str, detail) -> None:
-        key = f"{kind}: {reason}"
-        self.rejected[key] += 1
-        log.warning("rejected %s (%s); %d so far", key, detail, self.rejected[key])
+        self.health.count(f"{kind}: {reason}", detail)
+
+    def _restart(self) -> None:
+        """The state of a node that has seen no frame: controller at the start pose,
+        the configured trajectory from plant stamp 0."""
+        config = self.config
+        self.controller.reset(config.start_pose)
+        self.trajectory = config.trajectory
+        self.trajectory_start: float | None = 0.0 if config.trajectory is not None else None
+        self.hold_pose = np.asarray(config.start_pose, dtype=float)
+        self._last_seq: int | None = None
+        self._last_stamp = -math.inf
 
     # ------------------------------------------------------------ handlers
 
@@ -223,6 +245,10 @@ class AllocatorNode:
         if frame.stamp <= self._last_stamp:
             return self._reject("encoders", "stamp not increasing",
                                 f"stamp {frame.stamp}, last {self._last_stamp}")
+        if self._last_seq is None and frame.seq > 0 and self.trajectory is not None:
+            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}; "
+                              "holding the pose estimate until a trajectory arrives")
+            self.trajectory = None  # hold_pose: the estimate, which starts at start_pose
         gap = 1 if self._last_seq is None else frame.seq - self._last_seq
         if self.trajectory is not None and self.trajectory_start is None:
             self.trajectory_start = frame.stamp  # a replace without a start stamp
@@ -234,6 +260,7 @@ class AllocatorNode:
             return self._reject("encoders", "controller refused the frame", exc)
         compute = time.perf_counter() - start
         self._last_seq, self._last_stamp = frame.seq, frame.stamp
+        self._count_events(frame, out, compute)
         vehicle = self.config.vehicle_id
         self._torques.put(messages.encode("torque_command", messages.TorqueCommand.from_period(
             vehicle, frame.seq, frame.stamp, self.mode, out)))
@@ -244,6 +271,40 @@ class AllocatorNode:
             vehicle, frame.seq, frame.stamp, self.mode, self.settings.solver, out,
             messages.PeriodTimings(compute, latency, max(0.0, interval)))))
         self.answered += 1
+
+    def _count_events(self, frame: messages.EncoderFrame, out, compute: float) -> None:
+        """Health counters of one answered frame: fallbacks, compute over the period,
+        the plant's watchdog tripping (counted once per trip)."""
+        allocation = out.allocation
+        if allocation.status.startswith("fallback"):
+            self.health.count(f"fallback: {allocation.status}", allocation.detail)
+        if compute > self.config.period:
+            self.health.count("deadline: compute over the period", f"{1e3 * compute:.3f} ms",
+                              logging.INFO)
+        tripped = bool(np.any(frame.flags.watchdog_tripped))
+        if tripped and not self._watchdog_seen:
+            self.health.count("plant: watchdog tripped", f"frame {frame.seq}")
+        self._watchdog_seen = tripped
+
+    def _on_plant_liveliness(self, sample) -> None:
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.health.count("plant: lost", sample.key_expr, logging.INFO)
+            if self._last_seq is not None:
+                log.info("plant gone after frame %d: resetting; waiting for frame 0",
+                         self._last_seq)
+                self._restart()
+
+    def _on_health_query(self, query) -> None:
+        import json
+
+        report = self.health.report(answered=self.answered, mode=self.mode,
+                                    solver=self.settings.solver, last_seq=self._last_seq)
+        try:
+            query.reply(self.keys.health, json.dumps(report))
+        finally:
+            query.drop()
 
     def _reference(self, stamp: float) -> Reference:
         if self.trajectory is None:
@@ -308,9 +369,8 @@ class AllocatorNode:
         """Undeclare the token, publishers, subscribers and queryable (idempotent)."""
         while self._declared:
             self._declared.pop().undeclare()
-        summary = ", ".join(f"{k}: {n}" for k, n in sorted(self.rejected.items())) or "none"
-        log.info("allocator node %s stopped: %d frame(s) answered; rejected: %s",
-                 self.config.vehicle_id, self.answered, summary)
+        log.info("allocator node %s stopped: %d frame(s) answered; counts: %s",
+                 self.config.vehicle_id, self.answered, self.health.summary())
 
 
 def serve(config: NodeConfig, zenoh_config, stop: threading.Event | None = None,

@@ -35,6 +35,7 @@ import numpy as np
 
 from allocator import messages
 from allocator.errors import MessageError
+from allocator.health import Health
 from allocator.keys import vehicle_keys
 from allocator.node import DEFAULT_VEHICLE
 
@@ -52,7 +53,8 @@ class PlantNode:
     """The plant node on an open Zenoh session.
 
     Attributes:
-        rejected: count per rejection reason.
+        health: counters (:mod:`allocator.health`): rejected commands by reason
+            (``"torques: <reason>"``), watchdog trips, missed deadlines.
         frames: frames published.
     """
 
@@ -64,8 +66,9 @@ class PlantNode:
         self.keys = vehicle_keys(vehicle_id)
         self.plant = experiment.build_plant()
         self.period = self.plant.config.control_period
-        self.rejected: dict[str, int] = {}
+        self.health = Health("plant", vehicle_id, log)
         self.frames = 0
+        self._tripped = False
         self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/node.py
         self._states: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
@@ -81,8 +84,7 @@ class PlantNode:
                            session.liveliness().declare_token(self.keys.alive_plant)]
 
     def _reject(self, reason: str, detail) -> None:
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-        log.warning("rejected torques: %s (%s); %d so far", reason, detail, self.rejected[reason])
+        self.health.count(f"torques: {reason}", detail)
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> None:
         """Block until the allocator's token is alive and it subscribes to the frames
@@ -119,6 +121,10 @@ class PlantNode:
             self.vehicle_id, frame.seq, frame.stamp, truth.pose, truth.twist, truth.contact_slip,
             truth.mu)))
         self.frames += 1
+        tripped = bool(frame.flags.watchdog_tripped.any())
+        if tripped and not self._tripped:
+            self.health.count("watchdog: tripped", f"frame {frame.seq}")
+        self._tripped = tripped
 
     def _command_for(self, seq: int, stop: threading.Event,
                      timeout: float) -> messages.TorqueCommand | None:
@@ -177,13 +183,18 @@ class PlantNode:
 
         Each period applies the newest command answering a frame not older than the
         last applied one; with none, the drivers hold the last command and their
-        watchdog acts on silence. Returns ``{"periods", "on_time", "held",
-        "missed_deadlines"}``: commands that answered the current frame before the
-        next step, periods without a new command, and periods that started late by
-        more than one period (the schedule is then re-based).
+        watchdog acts on silence. ``on_step(k, command, truth)`` after each period
+        (``command`` None when none was applied).
+
+        Returns:
+            ``{"periods", "on_time", "late", "held", "missed_deadlines"}``: periods
+            run; periods whose applied command answered the frame just published
+            (it arrived before the next step); periods that applied a command
+            answering an older frame; periods without a new command; periods that
+            started late by more than one period (the schedule is then re-based).
         """
         self.wait_for_allocator(stop)
-        counts = {"periods": 0, "on_time": 0, "held": 0, "missed_deadlines": 0}
+        counts = {"periods": 0, "on_time": 0, "late": 0, "held": 0, "missed_deadlines": 0}
         if stop.is_set():
             return counts
         frame = self.plant.reset(self.experiment.seed)
@@ -200,13 +211,20 @@ class PlantNode:
                 except queue.Empty:
                     break
                 candidate = self._accept(sample)
-                if candidate is not None and applied < candidate.frame_seq <= frame.seq:
+                if candidate is None:
+                    continue
+                newest = applied if command is None else command.frame_seq
+                if newest < candidate.frame_seq <= frame.seq:
                     command = candidate
+                else:
+                    self._reject("stale or future frame_seq",
+                                 f"frame_seq {candidate.frame_seq}, newest {newest}, "
+                                 f"current {frame.seq}")
             if command is None:
                 counts["held"] += 1
             else:
                 applied = command.frame_seq
-                counts["on_time"] += command.frame_seq == frame.seq
+                counts["on_time" if applied == frame.seq else "late"] += 1
             frame = self.plant.step(None if command is None else command.torques)
             truth = self.plant.truth()
             self._publish(frame, truth)
@@ -216,6 +234,7 @@ class PlantNode:
             deadline += self.period
             if time.monotonic() - deadline > self.period:
                 counts["missed_deadlines"] += 1
+                self.health.count("deadline: missed", f"period {k}", logging.INFO)
                 deadline = time.monotonic() + self.period
         log.info("plant %s: realtime %s", self.vehicle_id, counts)
         return counts
@@ -253,8 +272,8 @@ class PlantNode:
         while self._declared:
             self._declared.pop().undeclare()
         self.plant.close()
-        if self.rejected:
-            log.info("plant %s: rejected %s", self.vehicle_id, self.rejected)
+        log.info("plant %s stopped: %d frame(s) published; counts: %s", self.vehicle_id,
+                 self.frames, self.health.summary())
 
 
 def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,

@@ -138,25 +138,28 @@ def test_non_loopback_endpoints_are_refused(bad):
 # ---------------------------------------------------------------- lockstep
 
 
-def test_lockstep_over_zenoh_equals_in_process(tmp_path):
+def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
     from sim.experiment import load_experiment, run_mode
 
     out = tmp_path / "metrics.json"
     result = subprocess.run(
         [sys.executable, "-m", "allocator.cli", "compare", PAPER, "--transport", "zenoh",
-         "--modes", "pinv", "--duration", "1.0", "--json", str(out), "--out", str(tmp_path / "r"),
-         "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+         "--modes", "pinv,qp", "--jobs", "2", "--duration", "1.0", "--json", str(out),
+         "--out", str(tmp_path / "r"), "--quiet"],
+        cwd=ROOT, capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr
+    assert "2 mode(s) at a time" in result.stdout
     payload = json.loads(out.read_text())
     assert payload["transport"] == "zenoh" and payload["duration_s"] == 1.0
     experiment = dataclasses.replace(load_experiment(PAPER), duration=1.0)
-    inproc = run_mode(experiment, "pinv").metrics()
-    zenoh_run = payload["modes"]["pinv"]
-    assert abs(zenoh_run["mean_error_m"] - inproc["mean_error_m"]) <= 1e-6
-    assert zenoh_run["max_error_m"] == pytest.approx(inproc["max_error_m"], abs=1e-6)
-    assert zenoh_run["mean_abs_slip"] == pytest.approx(inproc["mean_abs_slip"], abs=1e-9)
-    assert zenoh_run["torque_rms_nm"] == pytest.approx(inproc["torque_rms_nm"], abs=1e-9)
-    assert zenoh_run["statuses"] == inproc["statuses"]
+    for mode in ("pinv", "qp"):
+        inproc = run_mode(experiment, mode).metrics()
+        zenoh_run = payload["modes"][mode]
+        assert abs(zenoh_run["mean_error_m"] - inproc["mean_error_m"]) <= 1e-6
+        assert zenoh_run["max_error_m"] == pytest.approx(inproc["max_error_m"], abs=1e-6)
+        assert zenoh_run["mean_abs_slip"] == pytest.approx(inproc["mean_abs_slip"], abs=1e-9)
+        assert zenoh_run["torque_rms_nm"] == pytest.approx(inproc["torque_rms_nm"], abs=1e-9)
+        assert zenoh_run["statuses"] == inproc["statuses"]
 
 
 # ---------------------------------------------------------------- allocator node

@@ -1,0 +1,146 @@
+"""Faults of the running service (issue 4 and 5): the allocator killed and restarted
+under the realtime plant, the plant restarted under a running allocator.
+
+The plant node runs in this process (real DART, realtime clock) so the test can
+read what its motor drivers do each period; the allocator is a ``pcv serve``
+process. Every session is loopback-only on a free port. The assertions are on
+simulated periods (the drivers' watchdog counts simulated time), not on wall-clock
+timings, so a loaded machine makes the test slower, not flaky.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from allocator.zenoh_config import endpoint, free_port, loopback_config
+from sim.experiment import load_experiment
+from sim.plant_node import PlantNode
+
+from .service_helpers import PAPER, Node, stopped_at_exit
+
+WAIT = 60.0  # [s] bound on any one wait (against hangs, not a timing requirement)
+
+
+class RealtimePlant:
+    """A realtime plant node in a thread, logging per period: the frame seq the
+    applied command answered (-1: none applied), the drivers' watchdog flag and
+    their delivered motor torques."""
+
+    def __init__(self, where: str, vehicle: str):
+        experiment = load_experiment(PAPER)
+        self.watchdog = experiment.motor_driver.watchdog_timeout  # [s]
+        self.period = experiment.plant_config.control_period  # [s]
+        self.applied: list[int] = []
+        self.tripped: list[bool] = []
+        self.torque: list[np.ndarray] = []
+        self.speed: list[float] = []  # [m/s] true, of the chassis
+        self.stop = threading.Event()
+        self.session = zenoh.open(loopback_config(connect=[where]))
+        self.node = PlantNode(self.session, experiment, vehicle)
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.error: BaseException | None = None
+
+    def _run(self) -> None:
+        def on_step(_k, command, truth) -> None:
+            driver = self.node.plant.driver
+            self.applied.append(-1 if command is None else command.frame_seq)
+            self.tripped.append(bool(self.node.plant.observe().flags.watchdog_tripped.any()))
+            self.torque.append(driver.motor_torque.copy())
+            self.speed.append(float(np.hypot(truth.twist[0], truth.twist[1])))
+
+        try:
+            self.node.run_realtime(10**7, self.stop, on_step)
+        except BaseException as exc:  # reported by the test
+            self.error = exc
+
+    def wait(self, condition, what: str) -> None:
+        deadline = time.monotonic() + WAIT
+        while not condition():
+            assert self.error is None, self.error
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            time.sleep(0.05)
+
+    def commands_since(self, k: int) -> int:
+        return sum(seq >= 0 for seq in self.applied[k:])
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(WAIT)
+        self.node.close()
+        self.session.close()
+
+
+def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control():
+    where = endpoint(free_port())
+    first = Node("rt-a", "--listen", where)
+    with stopped_at_exit(first):
+        first.wait_for_log("allocator node rt-a")
+        plant = RealtimePlant(where, "rt-a")
+        try:
+            plant.thread.start()
+            # past the 2 s speed ramp: the vehicle moves at ~0.2 m/s
+            plant.wait(lambda: plant.commands_since(0) >= 2500, "2500 commands applied")
+            first.process.kill()  # SIGKILL: no goodbye, the token times out
+            first.process.wait(WAIT)
+            silence = int(round(plant.watchdog / plant.period))  # periods
+            plant.wait(lambda: len(plant.applied) > max(i for i, s in enumerate(plant.applied)
+                                                        if s >= 0) + 3 * silence,
+                       "three watchdog silences without commands")
+            k_kill = len(plant.applied)
+            second = Node("rt-a", "--listen", where)
+            with stopped_at_exit(second):
+                plant.wait(lambda: plant.commands_since(k_kill) >= 2000,
+                           "2000 commands from the restarted allocator")
+                second.wait_for_log("joined a running plant")
+                plant.stop.set()
+                plant.thread.join(WAIT)
+        finally:
+            plant.close()
+    assert plant.error is None, plant.error
+
+    applied = np.array(plant.applied)
+    tripped = np.array(plant.tripped)
+    torque = np.array(plant.torque)
+    killed_at = max(i for i in range(k_kill) if applied[i] >= 0)  # last command of the first
+    resumed_at = k_kill + int(np.argmax(applied[k_kill:] >= 0))  # first of the second
+    assert resumed_at - killed_at > 3 * silence
+
+    # before the kill: commands, no trip
+    assert not tripped[:killed_at + 1].any()
+    # the watchdog trips once the silence exceeds the configured timeout (the driver
+    # compares the period's start with the last command's arrival), not later ...
+    trip = killed_at + int(np.argmax(tripped[killed_at:]))
+    assert tripped[trip] and trip - killed_at <= silence + 2, (trip, killed_at, silence)
+    # ... not before, and from then on the reference is zero until a new command: the
+    # delivered torque decays with the current loop (1 ms) to nothing
+    assert trip - killed_at >= silence
+    assert tripped[trip:resumed_at].all()
+    magnitude = np.abs(torque[trip:resumed_at]).max(axis=1)
+    assert (np.diff(magnitude) <= 1e-12).all()
+    assert magnitude[30:].max() <= 1e-6
+
+    # no stale command is ever applied: each answers a frame newer than the last applied
+    # and not newer than the one current (a command answering frame k applied at period >= k)
+    seqs = applied[applied >= 0]
+    assert (np.diff(seqs) > 0).all()
+    periods = np.flatnonzero(applied >= 0)
+    assert (seqs <= periods).all()
+    assert seqs[seqs > killed_at].min() >= resumed_at - 5 * silence  # the new allocator's
+
+    # the restarted allocator controls: the watchdog clears, torques flow, nearly every
+    # period has a command, and it brings the coasting vehicle to rest where it
+    # estimates to be (it cannot know where the vehicle went while it was away)
+    assert not tripped[resumed_at + 2:].any()
+    after = applied[resumed_at:]
+    assert (after >= 0).mean() >= 0.8, (after >= 0).mean()
+    speed = np.array(plant.speed)
+    assert speed[killed_at] > 0.1, speed[killed_at]  # m/s: it was moving
+    assert speed[resumed_at] > 0.05, speed[resumed_at]  # still coasting at the restart
+    assert np.abs(torque[resumed_at:]).max() > 1.0  # N m: braking
+    assert speed[-200:].max() < 0.2 * speed[resumed_at], (speed[-200:].max(), speed[resumed_at])
+    assert np.isfinite(torque).all()
