@@ -182,9 +182,11 @@ def _session_config(args, default: str = "listen"):
     from .zenoh_config import loopback_config
 
     listen, connect = args.listen or [], args.connect or []
-    if not listen and not connect:
+    config_file = getattr(args, "zenoh_config", None)
+    if not listen and not connect and config_file is None:
         (listen if default == "listen" else connect).append(DEFAULT_ENDPOINT)
-    return loopback_config(listen, connect)
+    return loopback_config(listen, connect, config_file=config_file,
+                           credentials=getattr(args, "zenoh_credentials", None))
 
 
 def _serve_command(args) -> int:
@@ -311,6 +313,11 @@ def _add_zenoh_arguments(p) -> None:
                    "unless --connect is given)")
     p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
                    help="connect endpoint, loopback only")
+    p.add_argument("--zenoh-config", metavar="FILE", help="start from this json5 session config "
+                   "(e.g. configs/zenoh/secure/*.json5, docs/security.md); --listen/--connect "
+                   "replace its endpoints")
+    p.add_argument("--zenoh-credentials", metavar="FILE",
+                   help="user/password authentication: a credentials file (docs/security.md)")
 
 
 def build_parser() -> argparse.ArgumentParser:
