@@ -22,14 +22,33 @@ import numpy as np
 
 from .allocation import Allocation, Allocator, AllocatorConfig
 from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
-from .errors import UnknownModeError
+from .errors import InputError, UnknownModeError
 from .estimator import Estimate, EstimatorConfig, SlipEstimator
 from .kinematics import STEER
 from .odometry import integrate_pose
-from .validation import as_positive, as_vector
+from .validation import as_bounded_vector, as_period, as_vector
 from .vehicle import Vehicle
 
 CONTROLLER_MODES = ("naive", "pd", "pinv", "qp")
+#: [rad/s] largest joint rate :meth:`Controller.step` accepts: far above any wheel or
+#: steering motor (the paper's drivers stop at 50 rad/s); a frame beyond it is garbage.
+MAX_JOINT_RATE = 1e4
+
+
+def checked_reference(reference) -> Reference:
+    """``reference`` as a :class:`Reference` of three finite (3,) float arrays.
+
+    Raises:
+        InputError: naming ``reference`` or the field (``reference.velocity: ...``).
+    """
+    try:
+        pose, velocity, acceleration = reference
+    except (TypeError, ValueError):
+        raise InputError("reference", "must be a Reference(pose, velocity, acceleration). "
+                         f"Got: {type(reference).__name__}") from None
+    return Reference(as_vector("reference.pose", pose, 3),
+                     as_vector("reference.velocity", velocity, 3),
+                     as_vector("reference.acceleration", acceleration, 3))
 
 
 class PeriodOutput(NamedTuple):
@@ -119,13 +138,21 @@ class Controller:
         """Torques for one encoder frame.
 
         Args:
-            q: (8,) joint positions [rad]; qdot: (8,) joint rates [rad/s].
-            dt: time since the previous frame [s].
-            reference: desired pose, velocity and acceleration in W.
+            q: (8,) joint positions [rad], finite.
+            qdot: (8,) joint rates [rad/s], each within +-:data:`MAX_JOINT_RATE`.
+            dt: time since the previous frame [s], in
+                [:data:`~allocator.validation.MIN_PERIOD`, :data:`~allocator.validation.MAX_PERIOD`].
+            reference: desired pose, velocity and acceleration in W (finite (3,) each).
+
+        Raises:
+            InputError: naming the argument; nothing changes (the estimator has not
+                seen the frame). Any accepted input gives finite torques within the
+                motor limits.
         """
         q = as_vector("q", q, 8)
-        qdot = as_vector("qdot", qdot, 8)
-        dt = as_positive("dt", dt)
+        qdot = as_bounded_vector("qdot", qdot, 8, MAX_JOINT_RATE, " rad/s")
+        dt = as_period("dt", dt)
+        reference = checked_reference(reference)
         steer = q[STEER]
         estimate = self.estimator.estimate(q, qdot, dt, integrate=True)
         integrate_pose(self.naive_pose, estimate.twist_naive, dt)  # every period: modes may switch

@@ -50,7 +50,7 @@ from .errors import InputError
 from .kinematics import N_JOINTS, ROLL, STEER
 from .linalg import solve3
 from .odometry import integrate_pose, wrap_angle
-from .validation import as_positive, as_vector
+from .validation import as_period, as_positive, as_vector
 from .vehicle import Vehicle
 
 TRIPLES = np.array(list(itertools.combinations(range(N_JOINTS), 3)))  # (56, 3)
@@ -233,11 +233,11 @@ class SlipEstimator:
         Args:
             q: (8,) joint positions [rad] in joint order (steering angles used).
             qdot: (8,) measured joint rates [rad/s].
-            dt: time since the previous update [s], > 0.
+            dt: time since the previous update [s], in [1e-9, 3600] (``as_period``).
         """
         q = as_vector("q", q, N_JOINTS)
         qdot = as_vector("qdot", qdot, N_JOINTS)
-        dt = as_positive("dt", dt)
+        dt = as_period("dt", dt)
         return self.estimate(q, qdot, dt, integrate=True)
 
     def estimate(self, q: np.ndarray, qdot: np.ndarray, dt: float,

@@ -33,23 +33,62 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
     return value
 
 
-def _as_bounded(name: str, value, strict: bool) -> float:
-    """``value`` as a finite float > 0 (``strict``) or >= 0."""
-    wanted = "a positive finite number" if strict else "a finite number >= 0"
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise InputError(name, f"must be {wanted}. Got: {value!r}") from None
-    if not math.isfinite(number) or number < 0.0 or (strict and number == 0.0):
-        raise InputError(name, f"must be {wanted}. Got: {value!r}")
+def as_number(name: str, value, *, low: float | None = None, high: float | None = None,
+              strict_low: bool = False, wanted: str | None = None) -> float:
+    """Return ``value`` as a finite float with ``low <= value <= high`` (``low < value``
+    if ``strict_low``).
+
+    Raises:
+        InputError: not a real number (bools and strings are not), NaN, infinite or
+            out of bounds; ``wanted`` (e.g. "a positive finite number") words the
+            message as "must be <wanted>" for all of them.
+    """
+    if isinstance(value, bool | np.bool_ | str | bytes):
+        number = math.nan
+    else:
+        try:
+            number = float(value)
+        except (TypeError, ValueError, OverflowError):
+            number = math.nan
+    reason = None
+    if not math.isfinite(number):
+        reason = "a finite number"
+    elif low is not None and (number < low or (strict_low and number == low)):
+        reason = f"{'>' if strict_low else '>='} {low}"
+    elif high is not None and number > high:
+        reason = f"<= {high}"
+    if reason is not None:
+        raise InputError(name, f"must be {wanted or reason}. Got: {value!r}")
     return number
 
 
 def as_positive(name: str, value) -> float:
     """Return ``value`` as a finite float > 0."""
-    return _as_bounded(name, value, strict=True)
+    return as_number(name, value, low=0.0, strict_low=True, wanted="a positive finite number")
 
 
 def as_nonnegative(name: str, value) -> float:
     """Return ``value`` as a finite float >= 0."""
-    return _as_bounded(name, value, strict=False)
+    return as_number(name, value, low=0.0, wanted="a finite number >= 0")
+
+
+#: [s] accepted range of a control period ``dt`` (time since the previous frame):
+#: below 1 ns or above an hour a frame is garbage, and the estimator's noise model
+#: (which divides by dt^2) would leave the floats.
+MIN_PERIOD, MAX_PERIOD = 1e-9, 3600.0
+
+
+def as_period(name: str, value) -> float:
+    """Return ``value`` as a period [s] in [:data:`MIN_PERIOD`, :data:`MAX_PERIOD`]."""
+    number = as_positive(name, value)
+    if not MIN_PERIOD <= number <= MAX_PERIOD:
+        raise InputError(name, f"must be in [{MIN_PERIOD}, {MAX_PERIOD}] s. Got: {value!r}")
+    return number
+
+
+def as_bounded_vector(name: str, value, size: int, bound: float, unit: str = "") -> np.ndarray:
+    """:func:`as_vector` with every ``|entry| <= bound`` (``unit`` for the message)."""
+    value = as_vector(name, value, size)
+    if not value @ value <= bound * bound and not np.abs(value).max() <= bound:
+        raise InputError(name, f"entries must be within +-{bound:g}{unit}. Got: {value.tolist()}")
+    return value

@@ -15,6 +15,7 @@ Either way the torques are finite and within the motor limits.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 
@@ -61,6 +62,34 @@ class AllocatorConfig:
         if self.time_budget is not None:
             as_nonnegative("time_budget", self.time_budget)
         as_nonnegative("violation_tolerance", self.violation_tolerance)
+
+
+#: [N, N m] wrenches beyond this (max-norm) are scaled down to it, direction kept:
+#: far above anything 8 motors can deliver, and every mode saturates them anyway.
+WRENCH_CAP = 1e9
+#: [-] slip ratios beyond this are clipped to it (the estimator's own clip is 10).
+SLIP_CAP = 1e6
+
+
+def _sanitize(wrench, slip, feedforward):
+    """Bound the unchecked inputs of :meth:`Allocator._allocate`: returns the wrench
+    (scaled to :data:`WRENCH_CAP` if larger), the slip (NaN -> 0, clipped to
+    :data:`SLIP_CAP`), the feedforward (NaN -> 0; +-inf are clipped to the limits
+    later) and a reason if the wrench is not finite ("" otherwise). In-range inputs
+    are returned unchanged: one dot product each."""
+    problem = ""
+    if not wrench @ wrench <= WRENCH_CAP * WRENCH_CAP:  # also NaN and overflow
+        peak = float(np.abs(wrench).max())
+        if math.isfinite(peak):
+            wrench = wrench * (WRENCH_CAP / peak)
+        else:
+            problem = f"non-finite wrench {wrench.tolist()}: no torque allocated"
+            wrench = np.zeros(3)
+    if not slip @ slip <= SLIP_CAP * SLIP_CAP:
+        slip = np.clip(np.nan_to_num(slip, nan=0.0), -SLIP_CAP, SLIP_CAP)
+    if not math.isfinite(feedforward @ feedforward) and not np.isfinite(feedforward).all():
+        feedforward = np.nan_to_num(feedforward, nan=0.0)
+    return wrench, slip, feedforward, problem
 
 
 class Allocator:
@@ -129,12 +158,25 @@ class Allocator:
         return self._allocate(wrench, steer, slip, normal_load, None, feedforward)
 
     def _allocate(self, wrench, steer, slip, normal_load, jac=None, feedforward=None) -> Allocation:
-        """:meth:`allocate` without input checks; ``jac`` is C at ``steer`` if known."""
+        """:meth:`allocate` without input checks; ``jac`` is C at ``steer`` if known.
+
+        The arguments come from the control law and the estimator unchecked; values
+        that only absurd inputs produce are made harmless first (:func:`_sanitize`),
+        so the torques are finite and within the limits whatever arrives.
+        """
         start = time.perf_counter()
         if jac is None:
             jac = self.vehicle.kinematics.jacobian(steer)
         if feedforward is None:
             feedforward = self._no_feedforward
+        wrench, slip, feedforward, problem = _sanitize(wrench, slip, feedforward)
+        if problem:  # a non-finite wrench: nothing to allocate, the feedforward alone
+            torques, _ = saturate(np.zeros(N_JOINTS), feedforward, self.limits)
+            status = "saturated" if self.mode == "pinv" else "fallback_solver_error"
+            result = self._result(torques, feedforward, jac, np.zeros(3), status, 0, start,
+                                  detail=problem)
+            self.torque_prev = result.torques - feedforward
+            return result
         if self.mode == "pinv":
             base = min_norm_torques(jac, wrench)
             if self._null_space:
@@ -175,5 +217,7 @@ class Allocator:
                 detail="") -> Allocation:
         error = jac.T @ (torques - feedforward) - wrench
         residual = math.sqrt(error @ error)
+        if not math.isfinite(residual):  # a feedforward near the largest float: no overflow
+            residual = min(math.hypot(*np.nan_to_num(error).tolist()), sys.float_info.max)
         return Allocation(torques, self.mode, self.solver, status, iterations,
                           time.perf_counter() - start, residual, violation, detail)

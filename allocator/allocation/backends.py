@@ -14,12 +14,13 @@ A backend's ``solve`` never raises on a numerical failure: it returns a
 
 from __future__ import annotations
 
+import inspect
 import time
 from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import UnknownSolverError
+from ..errors import InputError, UnknownSolverError
 from .problem import QpProblem
 
 
@@ -33,6 +34,15 @@ class QpSolution(NamedTuple):
     detail: str = ""
 
 
+def _keyword_names(function, exclude: tuple = ()) -> set[str]:
+    """Names of ``function``'s keyword parameters (empty if it has no signature)."""
+    try:
+        parameters = inspect.signature(function).parameters
+    except (TypeError, ValueError):
+        return set()
+    return set(parameters) - set(exclude)
+
+
 class DaqpBackend:
     """daqp's native dense interface; torque bounds are passed as simple bounds."""
 
@@ -42,6 +52,11 @@ class DaqpBackend:
         import daqp
 
         self._solve = daqp.solve
+        known = _keyword_names(daqp.solve, exclude=("H", "f", "A", "bupper", "blower", "sense"))
+        unknown = sorted(set(settings) - known) if known else []
+        if unknown:
+            raise InputError("solver_settings", f"unknown daqp setting {unknown[0]!r}; "
+                             f"known: {', '.join(sorted(known))}")
         self.settings = settings
         self._key = None
 
@@ -61,8 +76,11 @@ class DaqpBackend:
         lower = np.concatenate([problem.lb, self._no_lower, problem.b])
         sense = self._sense.copy()  # daqp writes the active set into it
         start = time.perf_counter()
-        x, _, exitflag, info = self._solve(np.ascontiguousarray(problem.P), problem.q, rows,
-                                           upper, lower, sense, **self.settings)
+        try:
+            x, _, exitflag, info = self._solve(np.ascontiguousarray(problem.P), problem.q, rows,
+                                               upper, lower, sense, **self.settings)
+        except Exception as exc:  # e.g. a setting of the wrong type: a status, not a raise
+            return QpSolution(None, "error", -1, time.perf_counter() - start, f"daqp: {exc}")
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", -1))
         if exitflag == 1:

@@ -63,11 +63,17 @@ def saturate(torques: np.ndarray, feedforward: np.ndarray, limits: np.ndarray) -
     """``alpha * torques + feedforward`` within ``|tau_j| <= limit_j``, with the largest
     ``alpha`` in [0, 1] that fits: the allocated part is scaled uniformly, which keeps
     the direction of the delivered wrench. Returns the torques and whether alpha < 1.
-    (A feedforward beyond a limit on its own is clipped.)"""
+    (A feedforward beyond a limit on its own is clipped.) Torques [N m], limits > 0.
+
+    Never returns a non-finite or out-of-limit torque: if ``torques`` has a non-finite
+    entry, alpha = 0 (the clipped feedforward alone, NaN entries of it zeroed)."""
     total = torques + feedforward
-    if (np.abs(total) <= limits).all():
+    if (np.abs(total) <= limits).all():  # False for any NaN
         return total, False
+    feedforward = np.nan_to_num(feedforward, nan=0.0)  # +-inf: the largest floats, clipped below
+    if not np.isfinite(torques).all():  # nothing to scale: allocate nothing (alpha = 0)
+        return np.clip(feedforward, -limits, limits), True
     headroom = np.maximum(limits - np.sign(torques) * feedforward, 0.0)
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         alpha = min(1.0, float(np.min(np.where(torques != 0.0, headroom / np.abs(torques), np.inf))))
     return np.clip(alpha * torques + feedforward, -limits, limits), True
