@@ -81,7 +81,7 @@ def loopback_settings(listen: Iterable[str] = (), connect: Iterable[str] = ()) -
 
 def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (), *,
                     config_file: str | Path | None = None,
-                    credentials: "str | Path | Credentials | None" = None,
+                    credentials: str | Path | Credentials | None = None,
                     overrides: Mapping[str, object] | None = None):
     """A ``zenoh.Config`` on the given loopback endpoints only, without scouting.
 
@@ -121,7 +121,7 @@ def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (), *,
     for key, value in settings.items():
         try:
             conf.insert_json5(key, json.dumps(value))
-        except Exception as exc:  # zenoh.ZError or a json5/serde error
+        except zenoh.ZError as exc:  # a key zenoh does not know, a value of the wrong type
             raise ConfigError(where, key, f"not accepted by zenoh: {exc}", value) from None
     check_loopback(conf, where)
     return conf
@@ -134,14 +134,16 @@ def _from_file(path: str | Path):
         raise ConfigError(str(path), "<file>", "no such file")
     try:
         return zenoh.Config.from_file(str(path))
-    except Exception as exc:  # zenoh.ZError: not json5, or a key zenoh does not know
+    except zenoh.ZError as exc:  # not json5, or a key zenoh does not know
         raise ConfigError(str(path), "<file>", f"not a valid zenoh json5 config: {exc}") from None
 
 
 def _get(conf, key: str):
+    import zenoh
+
     try:
         return json.loads(conf.get_json(key))
-    except Exception:  # a key this zenoh version does not have
+    except zenoh.ZError:  # a key this zenoh version does not have
         return None
 
 

@@ -40,11 +40,20 @@ import zenoh
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from allocator import messages  # noqa: E402
-from allocator.node import load_node_config, serve  # noqa: E402
-from allocator.zenoh_config import Credentials, endpoint, free_port, loopback_config  # noqa: E402
-from tests.acl_helpers import (GOOD_START, HUB, Party, Plant, attack, credentials,  # noqa: E402
-                               follows, trajectory)
+from allocator import messages
+from allocator.node import load_node_config, serve
+from allocator.zenoh_config import Credentials, endpoint, free_port, loopback_config
+from tests.acl_helpers import (
+    GOOD_START,
+    HUB,
+    Party,
+    Plant,
+    attack,
+    credentials,
+    follows,
+    open_plant,
+    trajectory,
+)
 
 PAPER = str(ROOT / "configs" / "paper.toml")
 SETTLE = 1.0  # [s] fixed wait after an intruder's commands, before counting
@@ -108,16 +117,7 @@ def main() -> int:
     hub.start()
     rows, totals = [], [0] * 6
     try:
-        deadline = time.monotonic() + 30.0
-        while True:
-            try:
-                plant = Plant(where, vehicle)
-                break
-            except zenoh.ZError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.2)
-        plant.wait_for_allocator()
+        plant = open_plant(where, vehicle)
         operator = Party(where, vehicle, credentials("operator"))
         for name, party, kinds in intruders(where, vehicle, plant, operator):
             positive_control(plant, operator)

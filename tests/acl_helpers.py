@@ -160,6 +160,26 @@ class Plant(Party):
             self.forged += command.frame_seq >= FORGED_SEQ
 
 
+def open_plant(where: str, vehicle: str, timeout: float = 30.0) -> Plant:
+    """The plant's session once the hub accepts it (it may still be starting up;
+    a bound, not a timing), waited until the allocator answers."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            plant = Plant(where, vehicle)
+            break
+        except zenoh.ZError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+    try:
+        plant.wait_for_allocator()
+    except BaseException:
+        plant.close()
+        raise
+    return plant
+
+
 def desired(state: messages.AllocatorState) -> np.ndarray:
     """The allocator's desired pose of a state (estimated pose + pose error)."""
     return np.asarray(state.pose) + np.asarray(state.pose_error)

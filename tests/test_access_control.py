@@ -24,8 +24,21 @@ from allocator import messages
 from allocator.errors import ConfigError
 from allocator.zenoh_config import Credentials, check_endpoint, endpoint, free_port, loopback_config
 
-from .acl_helpers import (CLIENT, FORGED_SEQ, FORGED_START, GOOD_START, HUB, TEST_CREDENTIALS, Party, Plant,
-                          attack, credentials, follows, trajectory)
+from .acl_helpers import (
+    CLIENT,
+    FORGED_SEQ,
+    FORGED_START,
+    GOOD_START,
+    HUB,
+    TEST_CREDENTIALS,
+    Party,
+    Plant,
+    attack,
+    credentials,
+    follows,
+    open_plant,
+    trajectory,
+)
 from .service_helpers import PAPER, PcvProcess
 
 SETTLE = 1.0  # [s] fixed wait after the attacks, before counting what took effect
@@ -98,19 +111,8 @@ def test_bad_config_files_and_credentials_are_config_errors(tmp_path):
 @contextlib.contextmanager
 def parties(where: str, vehicle: str):
     """The plant, an operator, a viewer and a guest (in the dictionary, in no role)."""
-    opened = []
-    deadline = time.monotonic() + 30.0  # the hub starting up (a bound, not a timing)
-    while True:
-        try:
-            plant = Plant(where, vehicle)
-            break
-        except zenoh.ZError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.2)
+    opened = [open_plant(where, vehicle)]
     try:
-        opened.append(plant)
-        plant.wait_for_allocator()
         for user in ("operator", "viewer", "guest"):
             opened.append(Party(where, vehicle, credentials(user)))
         yield opened
