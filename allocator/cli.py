@@ -8,6 +8,9 @@
     pcv plant CONFIG [--vehicle ID] [--duration S] [--listen|--connect tcp/127.0.0.1:PORT]
     pcv drive CONFIG [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--duration S]
                      [--trajectory FILE] [--json FILE]
+    pcv record FILE [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--config CONFIG]
+    pcv replay FILE [--mode MODE | --compare pinv,qp] [--out FILE] [--json FILE]
+    pcv plot FILE [--out DIR]
 
 ``compare`` runs each mode of an experiment file on the same seed and terrain
 (in parallel processes), prints a table, and writes ``metrics.json`` and the
@@ -47,7 +50,7 @@ def _init_worker(progress) -> None:
     _progress = progress
 
 
-def _run_one(path: str, mode: str, index: int, duration: float | None):
+def _run_one(path: str, mode: str, index: int, duration: float | None, record: str | None = None):
     from sim.experiment import load_experiment, run_mode
 
     experiment = load_experiment(path)
@@ -58,7 +61,12 @@ def _run_one(path: str, mode: str, index: int, duration: float | None):
         if _progress is not None:
             _progress[index] = fraction
 
-    record = run_mode(experiment, mode, report)
+    if record is not None:  # --record FILE (allocator/recording.py)
+        from .recording import record_run
+
+        record = record_run(experiment, mode, record, report)
+    else:
+        record = run_mode(experiment, mode, report)
     report(1.0)
     return record
 
@@ -74,15 +82,19 @@ def _progress_line(modes, progress, start) -> str:
     return f"\r  {' | '.join(parts)}  [{time.perf_counter() - start:6.1f} s]"
 
 
-def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, quiet: bool = False):
-    """Run ``modes`` of the experiment at ``path`` in ``jobs`` processes; return records."""
+def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, quiet: bool = False,
+              record: str | None = None):
+    """Run ``modes`` of the experiment at ``path`` in ``jobs`` processes; return records.
+    ``record``: an MCAP file per mode (:func:`allocator.recording.mode_path`)."""
+    from .recording import mode_path
     context = multiprocessing.get_context("spawn")
     progress = context.Array("d", len(modes), lock=False)
     start = time.perf_counter()
     live = not quiet and sys.stderr.isatty()  # a redrawn bar on a terminal, else a line per 10 s
     last_line = start
     with context.Pool(jobs, initializer=_init_worker, initargs=(progress,)) as pool:
-        pending = [pool.apply_async(_run_one, (path, mode, i, duration)) for i, mode in enumerate(modes)]
+        pending = [pool.apply_async(_run_one, (path, mode, i, duration, record and str(
+            mode_path(record, mode, modes)))) for i, mode in enumerate(modes)]
         while not all(p.ready() for p in pending):
             time.sleep(0.5)
             if live:
@@ -149,6 +161,11 @@ def _experiment_command(args) -> int:
         experiment = _with_duration(experiment, args.duration)
     modes = [args.mode] if args.command == "run" else (args.modes or list(experiment.modes))
     transport = getattr(args, "transport", "inproc")
+    if args.record and transport == "zenoh":
+        from .recording import RecordingError
+
+        raise RecordingError("--record: in-process runs only; record a Zenoh session with "
+                             "`pcv record` (docs/recording.md)")
     start = time.perf_counter()
     if transport == "zenoh":
         from concurrent.futures import ThreadPoolExecutor
@@ -163,7 +180,7 @@ def _experiment_command(args) -> int:
         jobs = args.jobs or min(len(modes), os.cpu_count() or 1)
         print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
               f"seed {experiment.seed}, {jobs} process(es)")
-        records = run_modes(args.config, modes, jobs, args.duration, args.quiet)
+        records = run_modes(args.config, modes, jobs, args.duration, args.quiet, args.record)
     wall = time.perf_counter() - start
     print(format_table(records))
     print(f"wall time {wall:.1f} s")
@@ -338,6 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)")
         p.add_argument("--duration", type=float, help="override the simulated time [s]")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.add_argument("--record", metavar="FILE", help="record each run to an MCAP file "
+                       "(compare: FILE-<mode>.mcap per mode; docs/recording.md)")
         if name == "compare":
             p.add_argument("--transport", choices=("inproc", "zenoh"), default="inproc",
                            help="inproc: one process per mode; zenoh: plant and allocator nodes "
@@ -365,7 +384,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
     _add_zenoh_arguments(p)
     p.set_defaults(handler=_drive_command)
+    _add_recording_commands(sub)
     return parser
+
+
+def _add_recording_commands(sub) -> None:
+    """``record``, ``replay`` and ``plot`` (docs/recording.md); their code is in
+    :mod:`allocator.recording`, :mod:`allocator.replay` and :mod:`allocator.plotting`."""
+    from .plotting import add_plot_arguments
+    from .recording import add_record_arguments
+    from .replay import add_replay_arguments
+
+    p = sub.add_parser("record", help="record a vehicle's Zenoh messages to an MCAP file")
+    add_record_arguments(p)
+    _add_zenoh_arguments(p)
+    p.set_defaults(handler=_record_command)
+    add_replay_arguments(sub.add_parser("replay", help="replay a recording's encoder frames "
+                                        "through a mode offline"))
+    add_plot_arguments(sub.add_parser("plot", help="paper-style figures of a recording (PNG)"))
+
+
+def _record_command(args) -> int:
+    from .recording import record_command
+
+    return record_command(args, _session_config(args, default="connect"))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -149,11 +149,16 @@ class RunRecord:
         }
 
 
-def run_mode(experiment: Experiment, mode: str, progress=None) -> RunRecord:
+def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> RunRecord:
     """Run ``mode`` on the experiment in one process (lockstep).
 
     Args:
         progress: optional callable ``progress(fraction)`` called about 100 times.
+        on_step: optional callable ``on_step(k, frame, out, next_frame, truth)`` after
+            each period, outside the timed loop body (``step_time``): the encoder frame
+            fed to the controller, its :class:`~allocator.controller.PeriodOutput`, the
+            plant's next frame and the truth at that frame (e.g. a recorder,
+            :class:`allocator.recording.RunRecorder`).
     """
     start_wall = time.perf_counter()
     plant = experiment.build_plant()
@@ -171,6 +176,7 @@ def run_mode(experiment: Experiment, mode: str, progress=None) -> RunRecord:
         step_time = np.empty(steps)
         reference = experiment.trajectory.reference(0.0)
         for k in range(steps):
+            fed = frame
             begin = time.perf_counter()
             out = controller.step(frame.positions, frame.rates, period, reference)
             frame = plant.step(out.torques)
@@ -187,6 +193,8 @@ def run_mode(experiment: Experiment, mode: str, progress=None) -> RunRecord:
             log["subset"][k] = out.estimate.subset
             status = out.allocation.status
             statuses[status] = statuses.get(status, 0) + 1
+            if on_step is not None:
+                on_step(k, fed, out, frame, truth)
             if progress is not None and k % report_every == 0:
                 progress(k / steps)
     finally:

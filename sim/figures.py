@@ -74,3 +74,32 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
     return paths
+
+
+def write_wheel_slip(record, out: Path, title: str) -> Path:
+    """``wheel_slip.png``: where each wheel slipped. One panel per wheel: the true
+    path coloured by that wheel's estimated slip, max(|s_roll|, |s_steer|) [-].
+
+    ``record`` needs ``actual`` (N, 3) poses in W and ``slip`` (N, 8) in joint order
+    (a :class:`~sim.experiment.RunRecord` or a recording's run)."""
+    out.mkdir(parents=True, exist_ok=True)
+    s = _decimate(len(record.actual))
+    slip = np.abs(np.asarray(record.slip)[s]).reshape(-1, 4, 2).max(axis=2)  # (n, wheel)
+    top = max(float(slip.max()), 1e-6)
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), layout="constrained")
+    for wheel, ax in enumerate(axes.flat):
+        points = ax.scatter(record.actual[s, 0], record.actual[s, 1], c=slip[:, wheel], s=2,
+                            cmap="viridis", vmin=0.0, vmax=top)
+        ax.set_title(f"wheel {wheel + 1}: mean {slip[:, wheel].mean():.3f}, "
+                     f"max {slip[:, wheel].max():.3f}", fontsize=9)
+        ax.set_aspect("equal", adjustable="datalim")
+    for ax in axes[-1]:
+        ax.set_xlabel("x [m]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("y [m]")
+    fig.colorbar(points, ax=axes, label="estimated |slip ratio|, max of roll and steer")
+    fig.suptitle(f"{title}: where each wheel slipped (true path)")
+    path = out / "wheel_slip.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,391 @@
+"""Offline replay of a recording: its encoder frames and trajectory through any mode.
+
+::
+
+    pcv replay run.mcap --mode qp [--solver osqp] [--out replay.mcap] [--json FILE]
+    pcv replay run.mcap --compare pinv,qp
+
+The recorded :class:`~allocator.messages.EncoderFrame` and trajectory messages are
+fed, in file order, to a fresh :class:`~allocator.controller.Controller` as the
+allocator node feeds them (:mod:`allocator.node`): trajectory replace and append,
+``dt`` = control period times the seq step, frames whose seq or stamp does not
+increase skipped and counted. No plant runs: the torques change nothing that
+follows, so the replayed torques answer "what would this mode have commanded on
+these encoder readings".
+
+The controller is rebuilt from the recording: the attached experiment and vehicle
+files (:mod:`allocator.recording`) or ``config``, its ``[controller]`` settings, the
+``[trajectory]`` the node starts with and ``[plant] control_period``. The reference
+time is ``seq * period`` for an in-process recording (``reference_clock = "seq"``,
+as :func:`sim.experiment.run_mode` computes it) and the frame stamp for a Zenoh one
+(as the node does). A replay of an in-process recording in its own mode gives its
+torques back to rounding (tests/test_replay.py checks 1e-9 N m).
+
+This module never imports ``sim`` or dartpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import messages
+from .control import Reference
+from .controller import CONTROLLER_MODES, Controller
+from .errors import PcvError, UnknownModeError
+from .node import NodeConfig, load_node_config
+from .recording import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, Recording,
+                        RecordingError, RecordingWriter, read_recording)
+
+REPLAY_METADATA = "pcv.replay"
+
+
+def _materialize(recording: Recording, folder: Path) -> Path:
+    """Write the attached experiment and vehicle files under ``folder``, laid out so
+    that the experiment's ``vehicle`` path finds the vehicle file; return the
+    experiment file's path."""
+    missing = [name for name in (EXPERIMENT_ATTACHMENT, VEHICLE_ATTACHMENT)
+               if name not in recording.attachments]
+    if missing:
+        raise RecordingError(f"{recording.path}: no {', '.join(missing)} attached (record with "
+                             "--config CONFIG, or give the experiment file with --config)")
+    vehicle_file = Path(recording.info.get("vehicle_file", VEHICLE_ATTACHMENT))
+    if vehicle_file.is_absolute():
+        raise RecordingError(f"{recording.path}: the experiment names its vehicle by an absolute "
+                             f"path ({vehicle_file}); give the experiment file with --config")
+    depth = sum(part == ".." for part in vehicle_file.parts)
+    experiment = folder.joinpath(*(["e"] * depth), EXPERIMENT_ATTACHMENT)
+    vehicle = (experiment.parent / vehicle_file).resolve()
+    if not vehicle.is_relative_to(folder.resolve()):
+        raise RecordingError(f"{recording.path}: vehicle_file {vehicle_file}: cannot be laid out; "
+                             "give the experiment file with --config")
+    for path, name in ((experiment, EXPERIMENT_ATTACHMENT), (vehicle, VEHICLE_ATTACHMENT)):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(recording.attachments[name])
+    return experiment
+
+
+def recorded_mode(recording: Recording) -> str | None:
+    """The mode the recording was made in: its metadata, else its first command's."""
+    mode = recording.info.get("mode")
+    if mode:
+        return mode
+    for message in recording.topic("torques"):
+        try:
+            return message.value().mode
+        except PcvError:
+            continue
+    return None
+
+
+def replay_config(recording: Recording, mode: str | None = None,
+                  config: str | Path | None = None) -> NodeConfig:
+    """The allocator settings of a recording (:class:`~allocator.node.NodeConfig`):
+    from ``config`` if given, else from the attached files; ``mode`` defaults to
+    :func:`recorded_mode`, then to the experiment's first mode.
+
+    Raises:
+        RecordingError: nothing attached and no ``config``; ConfigError: a bad file;
+        UnknownModeError: a bad mode.
+    """
+    mode = mode or recorded_mode(recording)
+    vehicle_id = recording.vehicle
+    if config is not None:
+        return load_node_config(config, vehicle_id, mode)
+    with tempfile.TemporaryDirectory(prefix="pcv-replay-") as folder:
+        return load_node_config(_materialize(recording, Path(folder)), vehicle_id, mode)
+
+
+@dataclass
+class ReplayResult:
+    """One mode replayed over a recording; one row per answered frame.
+
+    Attributes:
+        mode, solver: what ran.
+        seq: (N,) frame seqs; stamp: (N,) their stamps [s].
+        torques: (N, 8) replayed commands [N m], joint order.
+        recorded: (N, 8) the recorded command answering the same frame [N m], NaN
+            where the recording has none.
+        slip: (N, 8) estimated slip ratios [-]; recorded_slip: (N, 8) the recorded
+            state's, NaN where none.
+        statuses: allocation status -> count; solve_time: (N,) [s]; iterations: (N,).
+        rejected: reason -> count of frames or trajectories not used.
+        wall: wall time of the replay loop [s].
+        states: the replayed :class:`~allocator.messages.AllocatorState` per frame.
+    """
+
+    mode: str
+    solver: str
+    seq: np.ndarray
+    stamp: np.ndarray
+    torques: np.ndarray
+    recorded: np.ndarray
+    slip: np.ndarray
+    recorded_slip: np.ndarray
+    statuses: dict
+    solve_time: np.ndarray
+    iterations: np.ndarray
+    rejected: dict
+    wall: float
+    states: list
+
+    @property
+    def frames(self) -> int:
+        return len(self.seq)
+
+    @property
+    def fallbacks(self) -> int:
+        return sum(n for status, n in self.statuses.items() if status.startswith("fallback"))
+
+    def torque_difference(self) -> np.ndarray | None:
+        """(8,) RMS of replayed minus recorded torque per joint [N m] over the frames
+        with a recorded command; None if there is none."""
+        known = ~np.isnan(self.recorded).any(axis=1)
+        if not known.any():
+            return None
+        return np.sqrt(((self.torques[known] - self.recorded[known]) ** 2).mean(axis=0))
+
+    def max_torque_difference(self) -> float | None:
+        """Largest |replayed - recorded| torque over joints and frames [N m]."""
+        known = ~np.isnan(self.recorded).any(axis=1)
+        if not known.any():
+            return None
+        return float(np.abs(self.torques[known] - self.recorded[known]).max())
+
+    def summary(self) -> dict:
+        """The JSON entry of ``pcv replay --json`` (docs/recording.md)."""
+        difference = self.torque_difference()
+        solve = self.solve_time * 1e6 if self.frames else np.zeros(1)
+        return {
+            "mode": self.mode, "solver": self.solver, "frames": self.frames,
+            "frames_per_s": self.frames / self.wall if self.wall > 0 else None,
+            "torque_rms_nm": np.sqrt((self.torques ** 2).mean(axis=0)).tolist()
+            if self.frames else None,
+            "torque_difference_rms_nm": None if difference is None else difference.tolist(),
+            "torque_difference_max_nm": self.max_torque_difference(),
+            "fallbacks": self.fallbacks, "statuses": dict(self.statuses),
+            "solve_us_p50": float(np.percentile(solve, 50)),
+            "solve_us_p99": float(np.percentile(solve, 99)),
+            "rejected": dict(self.rejected),
+        }
+
+
+class _Replayer:
+    """The allocator node's frame handling without a network (``allocator/node.py``)."""
+
+    def __init__(self, config: NodeConfig, clock: str):
+        self.config = config
+        self.by_seq = clock == "seq"
+        self.controller = Controller.from_settings(config.vehicle, config.mode, config.settings,
+                                                   pose=config.start_pose)
+        self.trajectory = config.trajectory
+        self.start: float | None = 0.0 if config.trajectory is not None else None
+        self.hold = Reference(np.asarray(config.start_pose, dtype=float), np.zeros(3),
+                              np.zeros(3))
+        self.rejected: Counter[str] = Counter()
+        self.last_seq: int | None = None
+        self.last_stamp = -math.inf
+
+    def trajectory_update(self, update: messages.TrajectoryUpdate) -> None:
+        try:
+            trajectory = update.apply(self.trajectory)
+        except PcvError:
+            self.rejected["trajectory: cannot apply"] += 1
+            return
+        if update.action == "replace":
+            self.start = update.start_stamp
+        self.trajectory = trajectory
+
+    def frame(self, frame: messages.EncoderFrame):
+        """The controller's output for a frame, or None if the node would skip it."""
+        if frame.vehicle != self.config.vehicle_id:
+            self.rejected["encoders: another vehicle"] += 1
+            return None
+        if self.last_seq is not None and frame.seq <= self.last_seq:
+            self.rejected["encoders: seq not increasing"] += 1
+            return None
+        if frame.stamp <= self.last_stamp:
+            self.rejected["encoders: stamp not increasing"] += 1
+            return None
+        gap = 1 if self.last_seq is None else frame.seq - self.last_seq
+        period = self.config.period
+        if self.trajectory is not None and self.start is None:
+            self.start = frame.stamp
+        if self.trajectory is None:
+            reference = self.hold
+        else:
+            now = frame.seq * period if self.by_seq else frame.stamp
+            reference = self.trajectory.reference(max(0.0, now - self.start))
+        try:
+            out = self.controller.step(frame.positions, frame.rates, period * gap, reference)
+        except PcvError:
+            self.rejected["encoders: controller refused the frame"] += 1
+            return None
+        self.last_seq, self.last_stamp = frame.seq, frame.stamp
+        return out
+
+
+def replay(recording: Recording | str | Path, mode: str | None = None, solver: str | None = None,
+           config: str | Path | None = None) -> ReplayResult:
+    """Replay the recording's frames through ``mode`` (default: the recorded mode).
+
+    Args:
+        recording: a :class:`~allocator.recording.Recording` or its file.
+        solver: QP backend (default: the experiment's ``[controller] solver``).
+        config: an experiment file to use instead of the attached one.
+
+    Raises:
+        RecordingError: no frames, or no controller settings; UnknownModeError,
+        UnknownSolverError, ConfigError: bad settings.
+    """
+    if not isinstance(recording, Recording):
+        recording = read_recording(recording)
+    if mode is not None and mode not in CONTROLLER_MODES:
+        raise UnknownModeError(f"--mode: unknown mode {mode!r}; choose one of "
+                               f"{', '.join(CONTROLLER_MODES)}")
+    node = replay_config(recording, mode, config)
+    if solver is not None:
+        node = dataclasses.replace(node, settings=dataclasses.replace(node.settings,
+                                                                      solver=solver))
+    clock = recording.info.get("reference_clock", "stamp")
+    replayer = _Replayer(node, clock)
+    recorded = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
+    recorded_slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
+    rows, states = [], []
+    vehicle, solver_name = node.vehicle_id, node.settings.solver
+    start = time.perf_counter()
+    for message in recording.messages:
+        if message.suffix not in ("encoders", "trajectory"):
+            continue
+        try:
+            value = message.value()
+        except PcvError:
+            replayer.rejected[f"{message.suffix}: bad message"] += 1
+            continue
+        if message.suffix == "trajectory":
+            replayer.trajectory_update(value)
+            continue
+        out = replayer.frame(value)
+        if out is not None:
+            rows.append((value.seq, value.stamp, out))
+            states.append(messages.AllocatorState.from_period(
+                vehicle, value.seq, value.stamp, node.mode, solver_name, out))
+    wall = time.perf_counter() - start
+    if not rows:
+        raise RecordingError(f"{recording.path}: no encoder frame to replay")
+    nan8 = np.full(8, np.nan)
+    seqs = np.array([seq for seq, _, _ in rows], dtype=np.int64)
+    statuses = Counter(out.allocation.status for _, _, out in rows)
+    return ReplayResult(
+        node.mode, solver_name, seqs, np.array([stamp for _, stamp, _ in rows]),
+        np.array([out.torques for _, _, out in rows]),
+        np.array([recorded.get(seq, nan8) for seq in seqs.tolist()]),
+        np.array([out.estimate.slip for _, _, out in rows]),
+        np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
+        dict(statuses), np.array([out.allocation.solve_time for _, _, out in rows]),
+        np.array([out.allocation.iterations for _, _, out in rows]), dict(replayer.rejected),
+        wall, states)
+
+
+def write_replay(recording: Recording, results: list[ReplayResult], path: str | Path) -> Path:
+    """A copy of the recording (metadata, attachments, every message) with each
+    result's commands and states beside the recorded ones, on
+    ``pcv/<vehicle>/replay/<mode>/torques`` and ``.../state``."""
+    path = Path(path)
+    if path.resolve() == recording.path.resolve():
+        raise RecordingError(f"{path}: the output would overwrite the recording")
+    attachments = {name: ("application/toml", data) for name, data in recording.attachments.items()}
+    info = {k: v for k, v in recording.info.items() if k not in ("format_version", "vehicle")}
+    with RecordingWriter(path, recording.vehicle, info, attachments) as writer:
+        for name, data in recording.metadata.items():
+            if name != METADATA_NAME:
+                writer.add_metadata(name, data)
+        for result in results:
+            writer.add_metadata(f"{REPLAY_METADATA}.{result.mode}", {
+                "mode": result.mode, "solver": result.solver, "source": str(recording.path)})
+        for message in recording.messages:
+            writer.write_raw(message.suffix, message.kind, message.data, message.log_time,
+                             message.publish_time, message.sequence)
+        for result in results:
+            for row, state in enumerate(result.states):
+                writer.write_value_as(f"replay/{result.mode}/torques", "torque_command",
+                                      messages.TorqueCommand(
+                                          state.vehicle, state.frame_seq, state.frame_stamp,
+                                          result.torques[row], result.mode, state.status,
+                                          state.fallback_reason),
+                                      state.frame_stamp, state.frame_seq)
+                writer.write_value_as(f"replay/{result.mode}/state", "allocator_state", state,
+                                      state.frame_stamp, state.frame_seq)
+    return path
+
+
+def format_table(results: list[ReplayResult]) -> str:
+    """A markdown table of replayed modes against the recorded torques."""
+    lines = ["| mode | solver | frames | frames/s | RMS Δτ vs recorded per joint [N m] "
+             "| max abs Δτ [N m] | fallbacks | solve p50 / p99 [us] |",
+             "|---|---|---:|---:|---|---:|---:|---:|"]
+    for result in results:
+        s = result.summary()
+        difference = s["torque_difference_rms_nm"]
+        shown = "n/a" if difference is None else " ".join(f"{v:.3g}" for v in difference)
+        largest = s["torque_difference_max_nm"]
+        lines.append(
+            f"| {result.mode} | {result.solver} | {s['frames']} | {s['frames_per_s']:.0f} | "
+            f"{shown} | {'n/a' if largest is None else f'{largest:.3g}'} | {s['fallbacks']} | "
+            f"{s['solve_us_p50']:.0f} / {s['solve_us_p99']:.0f} |")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- pcv replay
+
+
+def _modes(text: str) -> list[str]:
+    modes = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in modes if m not in CONTROLLER_MODES]
+    if bad or not modes:
+        raise UnknownModeError(f"--compare: unknown mode(s) {', '.join(bad) or '(none)'}; "
+                               f"choose from {', '.join(CONTROLLER_MODES)}")
+    return modes
+
+
+def add_replay_arguments(parser) -> None:
+    """The arguments of ``pcv replay``."""
+    parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--mode", choices=CONTROLLER_MODES, help="default: the recorded mode")
+    which.add_argument("--compare", metavar="MODES", help="comma-separated modes, e.g. pinv,qp")
+    parser.add_argument("--solver", help="QP backend (default: the experiment's)")
+    parser.add_argument("--config", metavar="CONFIG",
+                        help="experiment file to use instead of the attached one")
+    parser.add_argument("--out", metavar="FILE", help="write the recording with the replayed "
+                        "commands and states beside the recorded ones (MCAP)")
+    parser.add_argument("--json", metavar="FILE", help="write the per-mode summary here")
+    parser.set_defaults(handler=replay_command)
+
+
+def replay_command(args) -> int:
+    """``pcv replay``: print the table, write ``--out`` and ``--json``."""
+    import json
+
+    recording = read_recording(args.file)
+    modes = _modes(args.compare) if args.compare else [args.mode]
+    results = [replay(recording, mode, args.solver, args.config) for mode in modes]
+    state = "complete" if recording.complete else "cut short" if recording.truncated else "unfinished"
+    print(f"{args.file}: {len(recording.messages)} message(s), {state}; "
+          f"recorded mode {recorded_mode(recording) or 'unknown'}")
+    print(format_table(results))
+    if args.out:
+        print(f"wrote {write_replay(recording, results, args.out)}")
+    if args.json:
+        path = Path(args.json)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"recording": str(args.file),
+                                    "modes": {r.mode: r.summary() for r in results}}, indent=2))
+    return 0

@@ -1,0 +1,217 @@
+"""MCAP recordings (allocator/recording.py): what a short in-process run writes, read
+back with the mcap reader and the embedded schemas; truncated and killed files; the
+generated Foxglove code; ``pcv plot``."""
+
+import dataclasses
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from allocator import messages
+from allocator.cli import main
+from allocator.recording import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT,
+                                 RecordingError, RecordingWriter, read_recording, record_run)
+from sim.experiment import load_experiment
+
+from .conftest import ROOT
+
+PAPER = ROOT / "configs" / "paper.toml"
+DURATION = 0.4  # [s] simulated
+WIRE = {"encoders": "pcv.v1.EncoderFrame", "torques": "pcv.v1.TorqueCommand",
+        "state": "pcv.v1.AllocatorState", "truth": "pcv.v1.GroundTruth",
+        "trajectory": "pcv.v1.Trajectory"}
+POSES = ("estimated_pose", "desired_pose", "truth_pose")
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A 0.4 s qp run recorded in process: (RunRecord, file, experiment)."""
+    experiment = dataclasses.replace(load_experiment(PAPER), duration=DURATION)
+    path = tmp_path_factory.mktemp("recording") / "run.mcap"
+    return record_run(experiment, "qp", path), path, experiment
+
+
+def test_mcap_reader_finds_every_topic_with_schemas_that_decode(recorded):
+    record, path, _ = recorded
+    steps = len(record.time)
+    with path.open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        topics = {channel.topic: summary.schemas[channel.schema_id].name
+                  for channel in summary.channels.values()}
+        assert topics == {**{f"pcv/pcv-1/{k}": v for k, v in WIRE.items()},
+                          **{f"pcv/pcv-1/foxglove/{k}": "foxglove.PoseInFrame" for k in POSES}}
+        counts = {summary.channels[c].topic: n
+                  for c, n in summary.statistics.channel_message_counts.items()}
+        assert counts == {topic: 1 if topic.endswith("trajectory") else steps for topic in topics}
+        last: dict[str, int] = {}
+        decoded: dict[str, list] = {}
+        for _, channel, message, proto in reader.iter_decoded_messages():
+            assert message.log_time >= last.get(channel.topic, -1), channel.topic
+            last[channel.topic] = message.log_time
+            decoded.setdefault(channel.topic, []).append(proto)
+    # the embedded schemas decode to the run's values; log times are the frame stamps
+    torques = decoded["pcv/pcv-1/torques"]
+    assert np.array_equal([list(m.torques) for m in torques], record.torques)
+    assert [m.frame_seq for m in torques] == list(range(steps))
+    states = decoded["pcv/pcv-1/state"]
+    assert np.array_equal([list(m.slip) for m in states], record.slip)
+    truths = decoded["pcv/pcv-1/truth"]
+    assert np.array_equal([[m.pose_in_world.x, m.pose_in_world.y] for m in truths],
+                          record.actual[:, :2])
+    assert last["pcv/pcv-1/torques"] == round(torques[-1].frame_stamp * 1e9)
+    assert math.isclose(torques[-1].frame_stamp, record.time[-2], abs_tol=1e-12)
+
+
+def test_poses_for_the_3d_panel_are_the_estimated_desired_and_true_poses(recorded):
+    record, path, _ = recorded
+    recording = read_recording(path)
+    poses = {name: recording.topic(f"foxglove/{name}") for name in POSES}
+    k = len(record.time) // 2
+    desired = recording.decode_with_schema(poses["desired_pose"][k + 1])  # frame k + 1
+    truth = recording.decode_with_schema(poses["truth_pose"][k])  # truth after step k
+    for pose, expected in ((desired, record.desired[k]), (truth, record.actual[k])):
+        assert pose.frame_id == "world"
+        assert math.isclose(pose.pose.position.x, expected[0], abs_tol=1e-12)
+        assert math.isclose(pose.pose.position.y, expected[1], abs_tol=1e-12)
+        q = pose.pose.orientation
+        assert math.isclose(2 * math.atan2(q.z, q.w), expected[2], abs_tol=1e-9)
+        assert math.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0)
+    estimated = recording.decode_with_schema(poses["estimated_pose"][k])
+    assert math.isclose(estimated.pose.position.x, record.estimated[k, 0], abs_tol=1e-12)
+    assert estimated.timestamp.seconds * 10**9 + estimated.timestamp.nanos == \
+        poses["estimated_pose"][k].log_time
+
+
+def test_recording_carries_what_a_replay_needs(recorded):
+    _, path, experiment = recorded
+    recording = read_recording(path)
+    assert recording.complete and not recording.truncated
+    info = recording.metadata[METADATA_NAME]
+    assert info["mode"] == "qp" and info["source"] == "inproc"
+    assert float(info["control_period"]) == experiment.plant_config.control_period
+    assert recording.attachments[EXPERIMENT_ATTACHMENT] == PAPER.read_bytes()
+    assert recording.attachments[VEHICLE_ATTACHMENT] == \
+        (ROOT / "configs" / "vehicles" / "paper-4pcv.toml").read_bytes()
+    [update] = recording.values("trajectory")
+    assert update.action == "replace" and update.start_stamp == 0.0
+    assert update.apply(None).reference(1.234).pose.tolist() == \
+        experiment.trajectory.reference(1.234).pose.tolist()
+
+
+def _record_ends(data: bytes) -> list[tuple[int, int]]:
+    """(end offset, opcode) of each record of an MCAP file, walked by hand."""
+    ends, offset = [], 8  # after the magic
+    while offset + 9 <= len(data) - 8:
+        opcode, length = data[offset], int.from_bytes(data[offset + 1:offset + 9], "little")
+        offset += 9 + length
+        ends.append((offset, opcode))
+    return ends
+
+
+def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
+    _, path, _ = recorded
+    data = path.read_bytes()
+    full = read_recording(path).messages
+    message_ends = [end for end, opcode in _record_ends(data) if opcode == 0x05]
+    assert len(message_ends) == len(full)
+    cut_file = path.with_name("cut.mcap")
+    rng = np.random.default_rng(6)
+    # cuts inside and at the end of the first records, then anywhere
+    cuts = sorted({*range(8, 600, 7), *rng.integers(600, len(data) - 1, 60).tolist()})
+    for cut in cuts:
+        cut_file.write_bytes(data[:cut])
+        recording = read_recording(cut_file)
+        complete = sum(end <= cut for end in message_ends)
+        assert recording.messages == full[:complete], cut
+        assert not recording.complete
+    # every message read from a cut file decodes
+    cut_file.write_bytes(data[:len(data) // 2])
+    for message in read_recording(cut_file).messages:
+        if message.kind != "pose":
+            message.value()
+
+
+def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
+    path = tmp_path / "killed.mcap"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "allocator.cli", "run", str(PAPER), "--mode", "pinv",
+         "--duration", "60", "--quiet", "--out", str(tmp_path / "out"), "--record", str(path)],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120  # a bound against hangs, not a timing requirement
+        while not (path.exists() and path.stat().st_size > 300_000):
+            assert process.poll() is None and time.monotonic() < deadline, "recorder did not write"
+            time.sleep(0.05)
+    finally:
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+    recording = read_recording(path)
+    assert not recording.complete
+    assert recording.attachments.keys() == {EXPERIMENT_ATTACHMENT, VEHICLE_ATTACHMENT}
+    frames = recording.values("encoders")
+    commands = recording.values("torques")
+    assert len(frames) > 100
+    assert [f.seq for f in frames] == list(range(len(frames)))
+    assert [c.frame_seq for c in commands] == list(range(len(commands)))
+    assert len(frames) - len(commands) in (0, 1)
+
+
+def test_not_an_mcap_file_is_a_recording_error(tmp_path):
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not an mcap file at all")
+    with pytest.raises(RecordingError, match="not an MCAP file"):
+        read_recording(bad)
+    with pytest.raises(RecordingError, match="cannot open"):
+        read_recording(tmp_path / "missing.mcap")
+    assert main(["replay", str(bad)]) == 2
+
+
+def test_compressed_recording_reads_back_the_same_messages(tmp_path):
+    frame = messages.EncoderFrame("pcv-1", 0, 0.0, np.zeros(8), np.zeros(8),
+                                  messages.DriverFlags(*(np.zeros(8, bool),) * 3))
+    paths = []
+    for compress in (False, True):
+        paths.append(tmp_path / f"c{compress}.mcap")
+        with RecordingWriter(paths[-1], "pcv-1", compress=compress) as writer:
+            for seq in range(2000):
+                writer.write_value("encoders", frame._replace(seq=seq, stamp=seq * 1e-3),
+                                   seq * 1e-3, seq)
+    plain, packed = (read_recording(p) for p in paths)
+    assert plain.messages == packed.messages and len(plain.messages) == 2000
+    assert paths[1].stat().st_size < paths[0].stat().st_size / 3
+
+
+def test_pcv_plot_writes_the_figures(recorded, tmp_path, capsys):
+    _, path, _ = recorded
+    out = tmp_path / "figures"
+    assert main(["plot", str(path), "--out", str(out)]) == 0
+    for name in ("path.png", "slip.png", "error.png", "wheel_slip.png"):
+        assert (out / name).stat().st_size > 10_000, name
+    assert "wheel_slip.png" in capsys.readouterr().out
+
+
+def test_plot_of_a_recording_without_truth_names_what_is_missing(tmp_path, capsys):
+    path = tmp_path / "no-truth.mcap"
+    RecordingWriter(path, "pcv-1").close()
+    assert main(["plot", str(path)]) == 2
+    assert "no frame with both a state (0) and a truth (0)" in capsys.readouterr().err
+
+
+def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
+    (tmp_path / "proto").mkdir()
+    command = [sys.executable, "-m", "grpc_tools.protoc", "-I", ".", f"--python_out={tmp_path}",
+               f"--pyi_out={tmp_path}", "proto/foxglove.proto"]  # the proto header's command
+    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
+    assert run.returncode == 0, run.stderr
+    for name in ("foxglove_pb2.py", "foxglove_pb2.pyi"):
+        assert (tmp_path / "proto" / name).read_text() == (ROOT / "proto" / name).read_text(), (
+            f"proto/{name} differs from what grpcio-tools generates from proto/foxglove.proto: "
+            "regenerate it with the proto header's command")
