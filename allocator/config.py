@@ -18,7 +18,8 @@ def read_toml(path: str | Path) -> "Table":
     """Parse a TOML file into a :class:`Table`.
 
     Raises:
-        ConfigError: the file is missing or is not valid TOML.
+        ConfigError: the file is missing, unreadable (a folder, no permission), not
+            UTF-8, not valid TOML, or nested too deeply to parse.
     """
     path = Path(path)
     try:
@@ -26,8 +27,14 @@ def read_toml(path: str | Path) -> "Table":
             data = tomllib.load(stream)
     except FileNotFoundError:
         raise ConfigError(str(path), "<file>", "no such file") from None
+    except OSError as exc:
+        raise ConfigError(str(path), "<file>", f"cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(path), "<file>", f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), "<file>", f"not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ConfigError(str(path), "<file>", "not valid TOML: nested too deeply") from None
     return Table(data, str(path), "")
 
 
