@@ -190,8 +190,8 @@ class AllocatorNode:
             self._handle(batch)
 
     def _handle(self, batch: list) -> None:
-        """Handle a batch in arrival order; of several good frames only the newest is
-        answered (the others are counted as superseded)."""
+        """Handle a batch in arrival order; of several good frames only the newest
+        (highest seq) is answered (the others are counted as superseded)."""
         decoded = []
         for kind, item, received in batch:
             if kind in ("mode", "health", "plant"):
@@ -204,11 +204,14 @@ class AllocatorNode:
                 self._reject(kind, "bad message", exc)
                 continue
             decoded.append((kind, value, received))
-        frames = [i for i, (kind, _, _) in enumerate(decoded) if kind == "encoders"]
+        own = self.config.vehicle_id
+        frames = [i for i, (kind, value, _) in enumerate(decoded)
+                  if kind == "encoders" and value.vehicle == own]
+        newest = max(frames, key=lambda i: decoded[i][1].seq) if frames else -1
         for index, (kind, value, received) in enumerate(decoded):
             if kind == "encoders":
-                if index != frames[-1]:
-                    self._reject(kind, "superseded by a newer frame", f"seq {value.seq}")
+                if index != newest and value.vehicle == own:
+                    self._skip(value, decoded[newest][1].seq)
                 else:
                     self._on_frame(value, received)
             elif kind == "trajectory":
@@ -219,6 +222,18 @@ class AllocatorNode:
                 self._on_health_query(value)
             else:
                 self._on_plant_liveliness(value)
+
+    def _skip(self, frame: messages.EncoderFrame, newest: int) -> None:
+        """Reject a frame of a batch that also holds frame ``newest``, by the same
+        reasons as :meth:`_on_frame` would."""
+        last = self._last_seq
+        if frame.seq == newest or frame.seq == last:
+            self._reject("encoders", "duplicate seq", f"seq {frame.seq}")
+        elif last is not None and frame.seq < last:
+            self._reject("encoders", "stale seq", f"seq {frame.seq}, last {last}")
+        else:
+            self._reject("encoders", "superseded by a newer frame",
+                         f"seq {frame.seq}, newest {newest}")
 
     def _reject(self, kind: str, reason: str, detail) -> None:
         self.health.count(f"{kind}: {reason}", detail)

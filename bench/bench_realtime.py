@@ -23,6 +23,7 @@ import argparse
 import dataclasses
 import logging
 import multiprocessing
+import os
 import platform
 import sys
 import threading
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
 
     print(f"# realtime, mode {args.mode}, {args.duration:g} s per run; Zenoh "
           f"{importlib.metadata.version('eclipse-zenoh')}, Python {platform.python_version()}, "
-          f"{multiprocessing.cpu_count()} cores")
+          f"{multiprocessing.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start")
     print("| rate | periods | on time | late | held | missed deadlines | command age p50 / max "
           "[periods] | mean / max error [cm] |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
@@ -115,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * r['late'] / n:.1f} % | {100 * r['held'] / n:.1f} % | "
               f"{r['missed_deadlines']} | {r['age_p50']:.0f} / {r['age_max']} | "
               f"{r['mean_error_cm']:.2f} / {r['max_error_cm']:.2f} |", flush=True)
+    print(f"# load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 
 

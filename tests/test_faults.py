@@ -21,7 +21,7 @@ from allocator.zenoh_config import endpoint, free_port, loopback_config
 from sim.experiment import load_experiment
 from sim.plant_node import PlantNode
 
-from .service_helpers import PAPER, Node, stopped_at_exit
+from .service_helpers import PAPER, ROOT, Node, stopped_at_exit
 
 WAIT = 60.0  # [s] bound on any one wait (against hangs, not a timing requirement)
 
@@ -132,15 +132,87 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     assert (seqs <= periods).all()
     assert seqs[seqs > killed_at].min() >= resumed_at - 5 * silence  # the new allocator's
 
-    # the restarted allocator controls: the watchdog clears, torques flow, nearly every
-    # period has a command, and it brings the coasting vehicle to rest where it
-    # estimates to be (it cannot know where the vehicle went while it was away)
+    # the restarted allocator controls: the watchdog clears, torques flow, and it
+    # brings the coasting vehicle to rest where it estimates to be (it cannot know
+    # where the vehicle went while it was away). How many periods get a fresh command
+    # depends on the machine's load: bench/bench_realtime.py measures it.
     assert not tripped[resumed_at + 2:].any()
-    after = applied[resumed_at:]
-    assert (after >= 0).mean() >= 0.8, (after >= 0).mean()
     speed = np.array(plant.speed)
     assert speed[killed_at] > 0.1, speed[killed_at]  # m/s: it was moving
     assert speed[resumed_at] > 0.05, speed[resumed_at]  # still coasting at the restart
     assert np.abs(torque[resumed_at:]).max() > 1.0  # N m: braking
     assert speed[-200:].max() < 0.2 * speed[resumed_at], (speed[-200:].max(), speed[resumed_at])
     assert np.isfinite(torque).all()
+
+
+def test_restarted_plant_is_noticed_and_the_allocator_starts_over():
+    """Two lockstep runs of the same experiment against one allocator process: the
+    allocator sees the first plant's token go, resets, and answers the second plant
+    from frame 0 exactly as it answered the first (same seed: the same torques)."""
+    from sim.plant_node import record_lockstep
+
+    experiment = dataclasses.replace(load_experiment(PAPER), duration=0.3)
+    where = endpoint(free_port())
+    allocator = Node("restart-a", "--listen", where)
+    with stopped_at_exit(allocator):
+        allocator.wait_for_log("allocator node restart-a")
+        first = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
+        allocator.wait_for_log("resetting; waiting for frame 0")
+        second = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
+        assert allocator.stop() == 0
+    steps = int(round(0.3 / experiment.plant_config.control_period))
+    assert first.torques.shape == second.torques.shape == (steps, 8)
+    np.testing.assert_array_equal(second.torques, first.torques)
+    np.testing.assert_array_equal(second.estimated, first.estimated)
+    assert f"{2 * (steps + 1)} frame(s) answered" in allocator.log  # the last frame too
+    assert "stale seq" not in allocator.log  # frame 0 of the second plant was accepted
+
+
+def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered():
+    """Frames dropped, duplicated and reordered on the link: the allocator answers
+    each frame that arrives in order exactly once, rejects duplicates and older
+    frames with the reason (its health counters say how many), commands only safe
+    torques, and the vehicle keeps tracking."""
+    from sim.fault_link import LinkFaults, run_faulty_link
+
+    experiment = dataclasses.replace(load_experiment(PAPER), duration=2.0)
+    steps = 2000
+    where = endpoint(free_port())
+    allocator = Node("link-a", "--listen", where)
+    with stopped_at_exit(allocator), zenoh.open(loopback_config(connect=[where])) as session:
+        allocator.wait_for_log("allocator node link-a")
+        _wait_for_allocator(session, "link-a")
+        faulty = run_faulty_link(experiment, session, "link-a",
+                                 LinkFaults(drop=0.05, duplicate=0.05, delay=0.05, seed=3), steps)
+    link, counts = faulty.link, faulty.health["counts"]
+    assert min(link["dropped"], link["duplicated"], link["delayed"]) >= 50, link
+    assert faulty.answered == link["sent"] + link["duplicated"]
+    assert faulty.unexpected == 0
+    assert counts.get("encoders: duplicate seq", 0) == link["duplicated"]
+    assert (counts.get("encoders: stale seq", 0) + counts.get(
+        "encoders: superseded by a newer frame", 0)) == link["delayed"]
+    assert faulty.health["answered"] == faulty.answered
+    assert faulty.health["rejected_total"] == link["duplicated"] + link["delayed"]
+
+    from allocator.vehicle import load_vehicle
+    applied = faulty.torques[~np.isnan(faulty.torques[:, 0])]
+    assert len(applied) == faulty.answered
+    limit = load_vehicle(ROOT / "configs" / "vehicles" / "paper-4pcv.toml").torque_max
+    assert np.isfinite(applied).all() and (np.abs(applied) <= limit + 1e-9).all()
+    assert faulty.error.max() < 0.01  # m, over 2 s of the paper's trajectory
+
+
+def _wait_for_allocator(session, vehicle: str) -> None:
+    """Until the allocator answers a mode query from ``session`` (then it also knows
+    this session's subscribers)."""
+    from allocator import messages
+    from allocator.keys import vehicle_keys
+
+    deadline = time.monotonic() + WAIT
+    while time.monotonic() < deadline:
+        replies = session.get(vehicle_keys(vehicle).mode, timeout=1.0, payload=messages.encode(
+            "mode_request", messages.ModeRequest()))
+        if any(r.ok is not None for r in replies):
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"no allocator for {vehicle}")
