@@ -655,6 +655,7 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
     try:
         with zenoh.open(zenoh_config) as session:
             recorder = ZenohRecorder(session, writer)
+            log.info("recording %s** into %s", recorder.prefix, path)
             if ready is not None:
                 ready.set()
             try:

@@ -215,3 +215,39 @@ def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tm
         assert (tmp_path / "proto" / name).read_text() == (ROOT / "proto" / name).read_text(), (
             f"proto/{name} differs from what grpcio-tools generates from proto/foxglove.proto: "
             "regenerate it with the proto header's command")
+
+
+def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
+    from allocator.replay import replay
+    from allocator.zenoh_config import endpoint, free_port
+
+    from .service_helpers import PcvProcess, stopped_at_exit
+
+    path = tmp_path / "live.mcap"
+    hub, allocator_port = endpoint(free_port()), endpoint(free_port())
+    # peers do not forward: the recorder listens, and both nodes connect to it
+    recorder = PcvProcess("-v", "record", str(path), "--vehicle", "pcv-9", "--listen", hub,
+                          "--config", str(PAPER))
+    with stopped_at_exit(recorder):
+        recorder.wait_for_log("recording pcv/pcv-9/**")
+        serve = PcvProcess("-v", "serve", str(PAPER), "--vehicle", "pcv-9", "--mode", "pinv",
+                           "--listen", allocator_port, "--connect", hub)
+        with stopped_at_exit(serve):
+            plant = PcvProcess("plant", str(PAPER), "--vehicle", "pcv-9", "--duration", "0.3",
+                               "--connect", allocator_port, "--connect", hub)
+            assert plant.wait(timeout=120) == 0, plant.log
+        assert recorder.stop() == 0, recorder.log
+    recording = read_recording(path)
+    assert recording.complete and recording.info["source"] == "zenoh"
+    counts = recording.counts()
+    assert counts["encoders"] == counts["truth"] == 301, counts  # frame 0 and 300 steps
+    assert counts["torques"] == counts["state"] == 301, counts  # the last frame is answered too
+    assert counts["foxglove/estimated_pose"] == counts["foxglove/truth_pose"] == 301
+    frames = recording.values("encoders")
+    assert [f.seq for f in frames] == list(range(301))
+    for suffix in ("encoders", "torques", "truth"):
+        times = [m.log_time for m in recording.topic(suffix)]
+        assert times == sorted(times) and times[-1] == round(frames[-1].stamp * 1e9)
+    result = replay(recording)  # the node's settings, from the attached config
+    assert result.mode == "pinv" and result.frames == 301
+    np.testing.assert_allclose(result.torques, result.recorded, rtol=0, atol=1e-9)
