@@ -8,6 +8,7 @@
     pcv plant CONFIG [--vehicle ID] [--duration S] [--listen|--connect tcp/127.0.0.1:PORT]
     pcv drive CONFIG [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--duration S]
                      [--trajectory FILE] [--json FILE]
+    pcv health [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--json]
     pcv record FILE [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--config CONFIG]
     pcv replay FILE [--mode MODE | --compare pinv,qp] [--out FILE] [--json FILE]
     pcv plot FILE [--out DIR]
@@ -255,6 +256,19 @@ def _drive_command(args) -> int:
     return 0
 
 
+def _health_command(args) -> int:
+    from .health import HealthError, format_health, query_health
+
+    try:
+        report = query_health(_session_config(args, default="connect"), args.vehicle,
+                              args.timeout)
+    except HealthError as exc:
+        log.error("%s", exc)
+        return 1
+    print(json.dumps(report, indent=2) if args.json else format_health(report))
+    return 0
+
+
 def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, stop,
                              level: int) -> None:
     """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
@@ -384,6 +398,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
     _add_zenoh_arguments(p)
     p.set_defaults(handler=_drive_command)
+    p = sub.add_parser("health", help="a running allocator node's counters: rejected inputs by "
+                       "reason, fallbacks, deadlines, watchdog trips, restarts")
+    p.add_argument("--json", action="store_true", help="print the JSON report")
+    p.add_argument("--timeout", type=float, default=5.0, help="wait for an answer [s]")
+    _add_zenoh_arguments(p)
+    p.set_defaults(handler=_health_command)
     _add_recording_commands(sub)
     return parser
 

@@ -99,6 +99,10 @@ class EstimatorConfig:
         roll_slip_floor: slip-ratio denominator floor of rolling joints [rad/s].
         steer_slip_floor: same for steering joints [rad/s].
         slip_max: slip ratios are clipped to +-slip_max [-].
+        spike_gate: when a joint of the chosen subset has a current rate off the
+            subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
+            twist is the window's instead (an encoder glitch: the windowed subset
+            test cannot see a one-frame rate spike) [-]; ``inf`` disables the gate.
     """
 
     length_scale: float | None = None
@@ -111,10 +115,11 @@ class EstimatorConfig:
     roll_slip_floor: float = 0.5
     steer_slip_floor: float = 0.5
     slip_max: float = 10.0
+    spike_gate: float = 8.0
 
     def __post_init__(self):
         for name in ("min_volume", "consensus_factor", "rate_noise_floor", "roll_slip_floor",
-                     "steer_slip_floor", "slip_max"):
+                     "steer_slip_floor", "slip_max", "spike_gate"):
             as_positive(name, getattr(self, name))
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
             raise InputError("window", f"must be an integer >= 1. Got: {self.window!r}")
@@ -294,6 +299,11 @@ class SlipEstimator:
             chosen = rows[subset]
             twist_window = self._solve((chosen.T @ chosen).ravel(), chosen.T @ rates[subset],
                                        rows, rates)
+            # an encoder glitch: this frame's rates of the subset disagree with its
+            # twist (a one-frame spike the windowed test cannot see): use the window's
+            residual = np.abs(qdot - jac @ twist) / frame_noise
+            if np.max(residual[subset]) > cfg.spike_gate:
+                twist = twist_window
         predicted = jac_window @ twist_window
         ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)

@@ -64,3 +64,41 @@ class Health:
 
 #: the ``<what>`` of counters that count rejected input
 REJECTED_KINDS = ("encoders", "trajectory", "mode", "torques")
+
+
+class HealthError(RuntimeError):
+    """No allocator answered the health query (``pcv health`` exit code 1)."""
+
+
+def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
+    """The health report of the allocator node of ``vehicle`` (``pcv health``).
+
+    Raises:
+        HealthError: no answer within ``timeout`` [s].
+    """
+    import json
+
+    import zenoh
+
+    from .keys import vehicle_keys
+
+    key = vehicle_keys(vehicle).health
+    deadline = time.monotonic() + timeout
+    with zenoh.open(zenoh_config) as session:
+        while True:  # the first get may leave before the routes to the node are known
+            replies = [r.ok for r in session.get(key, timeout=min(1.0, timeout)) if r.ok is not None]
+            if replies:
+                return json.loads(replies[0].payload.to_bytes())
+            if time.monotonic() > deadline:
+                raise HealthError(f"no answer on {key} within {timeout:g} s")
+            time.sleep(0.1)
+
+
+def format_health(report: dict) -> str:
+    """``report`` as lines for a terminal."""
+    lines = [f"{report['node']} {report['vehicle']}: up {report['uptime_s']:.1f} s, "
+             f"{report.get('answered', 0)} frame(s) answered, mode {report.get('mode')}, "
+             f"solver {report.get('solver')}, last seq {report.get('last_seq')}",
+             f"rejected inputs: {report['rejected_total']}"]
+    lines += [f"  {name}: {count}" for name, count in report["counts"].items()]
+    return "\n".join(lines)

@@ -54,3 +54,14 @@ def test_console_script_exit_code(tmp_path):
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert "no such file" in result.stderr
+
+
+def test_health_without_an_allocator_fails_with_exit_code_1():
+    from allocator.zenoh_config import endpoint, free_port
+
+    result = subprocess.run(
+        [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "nobody", "--listen",
+         endpoint(free_port()), "--timeout", "1"], cwd=ROOT, capture_output=True, text=True,
+        timeout=60)
+    assert result.returncode == 1
+    assert "no answer on pcv/nobody/health" in result.stderr

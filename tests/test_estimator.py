@@ -169,3 +169,35 @@ def test_window_detects_a_slip_below_one_count_per_frame(vehicle):
     # and the windowed estimator's pose drifts less (truth: constant twist)
     truth = twist[:2] * 200 * DT
     assert np.linalg.norm(windowed.pose[:2] - truth) < np.linalg.norm(per_frame.pose[:2] - truth)
+
+
+@pytest.mark.parametrize("joint, spike", [(0, 50.0), (4, -30.0), (3, 20.0), (7, 5.0)])
+def test_a_one_frame_rate_spike_is_not_integrated_into_the_pose(vehicle, rng, joint, spike):
+    """An encoder glitch: one joint's rate off by ``spike`` [rad/s] in one frame of a
+    steady-twist, noisy, slip-free drive. The windowed estimator leaves that joint out of
+    that frame's twist, so its pose ends where the glitch-free run's does; the naive
+    least squares (the classic odometry) integrates the glitch as motion."""
+    config = EstimatorConfig()  # windowed: the default
+    steer = rng.uniform(-np.pi, np.pi, 4)
+    twist = np.array([0.3, -0.1, 0.2])
+    noise = SlipEstimator(vehicle, config).rate_noise(DT)
+    frames, q = [], with_steer(steer)
+    for _ in range(200):  # the joints move as the twist makes them (casters swivel)
+        rates = vehicle.jacobian(q[1::2]) @ twist
+        q = q + rates * DT
+        frames.append((q.copy(), rates + rng.normal(size=8) * noise * 0.3))
+
+    def run(glitch: bool):
+        estimator, naive = SlipEstimator(vehicle, config), np.zeros(3)
+        for k, (q, qdot) in enumerate(frames):
+            qdot = qdot.copy()
+            if glitch and k == 150:
+                qdot[joint] += spike
+            estimate = estimator.update(q, qdot, DT)
+            naive += estimate.twist_naive * DT  # psi ~ constant over 0.2 s
+        return estimator.pose, naive
+
+    (pose, naive), (clean, clean_naive) = run(True), run(False)
+    moved = np.linalg.norm(naive[:2] - clean_naive[:2])
+    assert moved > 1e-5  # m: the glitch is large enough to show in the naive odometry
+    assert np.linalg.norm(pose[:2] - clean[:2]) < 0.05 * moved

@@ -189,6 +189,14 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
         time.sleep(0.2)
         assert c.torques.empty()  # nothing answered the rejected payloads
         assert node.process.poll() is None  # still running
+        health = subprocess.run(
+            [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "veh-a", "--connect",
+             where, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+        assert health.returncode == 0, health.stderr
+        report = json.loads(health.stdout)
+        assert report["node"] == "allocator" and report["answered"] == 3
+        assert report["rejected_total"] == 7 and report["last_seq"] == 2
+        assert report["counts"]["encoders: bad message"] == 4
         assert node.stop() == 0
     assert "3 frame(s) answered" in node.log
     summary = node.log.splitlines()[-1]
