@@ -28,10 +28,10 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from .allocation import AllocatorConfig, QpWeights, available_backends
+from .allocation import AllocatorConfig, QpWeights, available_backends, make_backend
 from .config import Table
 from .control import Gains
-from .errors import PcvError
+from .errors import InputError, PcvError
 from .estimator import EstimatorConfig
 from .vehicle import Vehicle
 
@@ -73,7 +73,11 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
     """Parse a ``[controller]`` table (every key optional)."""
     table.reject_unknown({"kp", "kd", "solver", "friction_compensation", "estimator",
                           "allocator", "qp"})
-    gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
+    try:
+        gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
+    except InputError as exc:  # e.g. a negative gain: name the key, as for every other value
+        raise table.error(exc.argument, str(exc).removeprefix(f"{exc.argument}: "),
+                          table.data.get(exc.argument)) from None
     solver = table.string("solver", "daqp")
     if solver not in available_backends():
         raise table.error("solver", f"unknown QP backend; available: {', '.join(available_backends())}",
@@ -81,6 +85,12 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
     weights = _build(table.table("qp", required=False), QpWeights)
     allocator = _build(table.table("allocator", required=False), AllocatorConfig,
                        exclude=("weights",), weights=weights)
+    try:  # the backend checks its settings' names now, not at the first solve
+        make_backend(solver, **allocator.solver_settings)
+    except InputError as exc:
+        raise table.table("allocator", required=False).error(
+            "solver_settings", str(exc).removeprefix("solver_settings: "),
+            allocator.solver_settings) from None
     estimator = _build(table.table("estimator", required=False), EstimatorConfig)
     return ControllerSettings(gains, estimator, allocator, solver,
                               table.boolean("friction_compensation", True))

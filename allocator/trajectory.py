@@ -23,6 +23,18 @@ Segment kinds (``kind`` key in a config file):
 ``line``, ``sine`` and ``circle`` take ``ramp`` [s]: the speed rises from 0 with a
 smoothstep over the first ``ramp`` seconds, so a vehicle at rest is not asked for
 a velocity step.
+
+Limits: a trajectory beyond the vehicle's limits is rejected, never clipped and never
+followed blindly. Every segment checks itself when it is built (in code, from a
+config file or from a wire message): its parameters are finite and in range, and its
+peak speed and peak acceleration over the whole segment (computed from the
+analytic profile; for ``sine`` a tight upper bound) are at most :data:`MAX_SPEED`
+= 2 m/s and :data:`MAX_ACCELERATION` = 4 m/s^2. The heading is held constant, so
+the yaw rate and yaw acceleration are 0 throughout. A segment without a ramp starts
+at its full speed (a velocity step of at most ``MAX_SPEED``, e.g. between the
+paper's two sines), which the PD law absorbs. Errors are
+:class:`~allocator.errors.InputError` naming the field (``ConfigError`` naming the
+dotted key from a file).
 """
 
 from __future__ import annotations
@@ -36,6 +48,16 @@ import numpy as np
 from .config import Table
 from .control import Reference
 from .errors import InputError
+from .validation import as_number, as_vector
+
+MAX_SPEED = 2.0         # [m/s] the vehicle's limit: faster trajectories are rejected
+MAX_ACCELERATION = 4.0  # [m/s^2] below what friction (mu g = 7.8) and the motors (6.3) allow
+MAX_DURATION = 1e6      # [s] per segment
+MIN_LENGTH = 0.01       # [m] smallest radius or wavelength
+MAX_EXTENT = 1e4        # [m] largest amplitude, radius or wavelength
+MAX_SEGMENTS = 10_000   # per trajectory (appends included)
+MAX_WAYPOINTS = 10_000  # per waypoints segment
+_SLACK = 1e-9           # relative round-off allowed at a limit
 
 
 def _progress(tau: float, speed: float, ramp: float) -> tuple[float, float, float]:
@@ -50,12 +72,54 @@ def _progress(tau: float, speed: float, ramp: float) -> tuple[float, float, floa
     return speed * tau, speed, 0.0
 
 
+def _ramp_acceleration(speed: float, ramp: float) -> float:
+    """Peak acceleration [m/s^2] of the smoothstep ramp (at u = 1/2): 1.5 speed / ramp."""
+    return 1.5 * speed / ramp if ramp > 0.0 else 0.0
+
+
+def _check_profile(segment, duration: bool = True) -> None:
+    """The common fields of a timed segment: finite, ``0 < duration <= MAX_DURATION``,
+    ``0 <= speed <= MAX_SPEED``, ``0 <= ramp <= duration``, direction finite."""
+    if duration:
+        as_number("duration", segment.duration, low=0.0, strict_low=True, high=MAX_DURATION)
+    if hasattr(segment, "speed"):
+        as_number("speed", segment.speed, low=0.0, high=MAX_SPEED)
+        as_number("direction", segment.direction)
+        as_number("ramp", segment.ramp, low=0.0, high=float(segment.duration))
+
+
+def _check_peak(name: str, what: str, value: float, limit: float, unit: str, detail: str) -> None:
+    if not value <= limit * (1.0 + _SLACK):
+        raise InputError(name, f"implies a peak {what} of {value:.3g} {unit} ({detail}), "
+                         f"above the limit {limit} {unit}")
+
+
+def _check_acceleration(ramp_part: float, other: float, name: str, detail: str) -> None:
+    """Peak acceleration sqrt(ramp_part^2 + other^2); blame the ramp if it alone exceeds."""
+    if ramp_part > MAX_ACCELERATION * (1.0 + _SLACK):
+        _check_peak("ramp", "acceleration", ramp_part, MAX_ACCELERATION, "m/s^2",
+                    "1.5 speed / ramp")
+    _check_peak(name, "acceleration", math.hypot(ramp_part, other), MAX_ACCELERATION, "m/s^2",
+                detail)
+
+
 @dataclass(frozen=True)
 class Line:
+    """Constant speed [m/s] along ``direction`` [rad] for ``duration`` [s], ramped over
+    ``ramp`` [s]."""
+
     duration: float
     speed: float
     direction: float = 0.0  # [rad] in W
     ramp: float = 0.0
+
+    def __post_init__(self):
+        _check_profile(self)
+        _check_acceleration(_ramp_acceleration(self.speed, self.ramp), 0.0, "ramp", "")
+
+    def peaks(self) -> tuple[float, float]:
+        """Peak speed [m/s] and peak acceleration [m/s^2] over the segment."""
+        return self.speed, _ramp_acceleration(self.speed, self.ramp)
 
     def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
@@ -65,12 +129,40 @@ class Line:
 
 @dataclass(frozen=True)
 class Sine:
+    """Progress ``speed`` [m/s] along ``direction`` [rad], lateral offset
+    ``amplitude sin(2 pi s / wavelength)`` [m]."""
+
     duration: float
     speed: float
     amplitude: float
     wavelength: float
     direction: float = 0.0
     ramp: float = 0.0
+
+    def __post_init__(self):
+        _check_profile(self)
+        as_number("amplitude", self.amplitude, low=0.0, high=MAX_EXTENT)
+        as_number("wavelength", self.wavelength, low=MIN_LENGTH, high=MAX_EXTENT)
+        speed, _ = self.peaks()
+        _check_peak("amplitude", "speed", speed, MAX_SPEED, "m/s",
+                    "speed sqrt(1 + (2 pi amplitude / wavelength)^2)")
+        ramp, slope, k = _ramp_acceleration(self.speed, self.ramp), self._slope(), self._k()
+        # |accel|^2 = a^2 + g^2 (cos a - k sin v^2)^2 <= a^2 + g^2 (a^2 + k^2 v^4), g = A k
+        _check_acceleration(ramp * math.sqrt(1.0 + slope * slope), slope * k * self.speed**2,
+                            "amplitude", "lateral: amplitude (2 pi / wavelength)^2 speed^2")
+
+    def _k(self) -> float:
+        return 2.0 * math.pi / self.wavelength
+
+    def _slope(self) -> float:
+        return self.amplitude * self._k()
+
+    def peaks(self) -> tuple[float, float]:
+        """Peak speed [m/s] and an upper bound of the peak acceleration [m/s^2]
+        (exact without a ramp)."""
+        ramp, slope, k = _ramp_acceleration(self.speed, self.ramp), self._slope(), self._k()
+        return (self.speed * math.sqrt(1.0 + slope * slope),
+                math.sqrt(ramp * ramp * (1.0 + slope * slope) + (slope * k * self.speed**2) ** 2))
 
     def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
@@ -86,12 +178,28 @@ class Sine:
 
 @dataclass(frozen=True)
 class Circle:
+    """Constant ``speed`` [m/s] on a circle of ``radius`` [m], turning left or right of
+    the initial ``direction`` [rad]."""
+
     duration: float
     speed: float
     radius: float
     direction: float = 0.0
     left: bool = True
     ramp: float = 0.0
+
+    def __post_init__(self):
+        _check_profile(self)
+        as_number("radius", self.radius, low=MIN_LENGTH, high=MAX_EXTENT)
+        if not isinstance(self.left, bool | np.bool_):
+            raise InputError("left", f"must be true or false. Got: {self.left!r}")
+        _check_acceleration(_ramp_acceleration(self.speed, self.ramp), self.speed**2 / self.radius,
+                            "radius", "centripetal: speed^2 / radius")
+
+    def peaks(self) -> tuple[float, float]:
+        """Peak speed [m/s] and an upper bound of the peak acceleration [m/s^2]."""
+        return self.speed, math.hypot(_ramp_acceleration(self.speed, self.ramp),
+                                      self.speed**2 / self.radius)
 
     def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
@@ -108,17 +216,76 @@ class Circle:
 
 @dataclass(frozen=True)
 class Waypoints:
+    """Cubic Hermite through timed points; ``times`` [s] from 0, increasing,
+    ``points`` [m] relative to the segment start."""
+
     times: tuple      # (n,) [s] from 0, increasing
     points: tuple     # (n, 2) [m] relative to the segment start
+
+    def __post_init__(self):
+        try:
+            t = np.asarray(self.times, dtype=float)
+            p = np.asarray(self.points, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError("points", "times (n,) and points (n, 2) must be numbers") from None
+        if t.ndim != 1 or not 2 <= len(t) <= MAX_WAYPOINTS or p.shape != (len(t), 2):
+            raise InputError("points", f"must be 2 to {MAX_WAYPOINTS} points (n, 2) with n times. "
+                             f"Got: times {t.shape}, points {p.shape}")
+        if (not np.isfinite(t).all() or not np.isfinite(p).all() or t[0] != 0.0
+                or np.any(np.diff(t) <= 0) or t[-1] > MAX_DURATION
+                or np.abs(p).max() > MAX_EXTENT):
+            raise InputError("points", "times must start at 0 and increase (at most "
+                             f"{MAX_DURATION:g} s); values finite, within {MAX_EXTENT:g} m")
+        speed, acceleration = self.peaks()
+        _check_peak("points", "speed", speed, MAX_SPEED, "m/s", "the Hermite curve")
+        _check_peak("points", "acceleration", acceleration, MAX_ACCELERATION, "m/s^2",
+                    "the Hermite curve")
 
     @property
     def duration(self) -> float:
         return self.times[-1]
 
-    def evaluate(self, tau: float) -> tuple:
-        t, p = np.asarray(self.times), np.asarray(self.points)
+    def _slopes(self, t: np.ndarray, p: np.ndarray) -> np.ndarray:
         slopes = np.zeros_like(p)
         slopes[1:-1] = (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
+        return slopes
+
+    def peaks(self) -> tuple[float, float]:
+        """Peak speed [m/s] and peak acceleration [m/s^2] of the curve, exact: on each
+        interval the velocity is ``a u^2 + b u + c`` (u in [0, 1]), whose norm peaks at
+        an end or at a real root in [0, 1] of the cubic ``d|v|^2/du = 0``; the
+        acceleration is linear in u, so it peaks at an end."""
+        t, p = np.asarray(self.times, dtype=float), np.asarray(self.points, dtype=float)
+        h = np.diff(t)[:, None]                                    # (n-1, 1)
+        slopes = self._slopes(t, p)
+        p0, p1, m0, m1 = p[:-1], p[1:], slopes[:-1] * h, slopes[1:] * h
+        a = (6 * p0 + 3 * m0 - 6 * p1 + 3 * m1) / h
+        b = (-6 * p0 - 4 * m0 + 6 * p1 - 2 * m1) / h
+        c = m0 / h
+        dot = lambda x, y: (x * y).sum(axis=1)  # noqa: E731
+        cubic = np.stack([2 * dot(a, a), 3 * dot(a, b), dot(b, b) + 2 * dot(a, c), dot(b, c)], axis=1)
+        u = [np.zeros(len(h)), np.ones(len(h))]
+        curved = cubic[:, 0] > 1e-12 * np.abs(cubic).max(initial=0.0)
+        if curved.any():  # roots as eigenvalues of the companion matrices, all intervals at once
+            lead = cubic[curved]
+            companion = np.zeros((len(lead), 3, 3))
+            companion[:, 0, :] = -lead[:, 1:] / lead[:, :1]
+            companion[:, 1, 0] = companion[:, 2, 1] = 1.0
+            roots = np.linalg.eigvals(companion)                   # (k, 3)
+            real = np.where(np.abs(roots.imag) < 1e-9, np.clip(roots.real, 0.0, 1.0), 0.0)
+            for column in real.T:
+                candidate = np.zeros(len(h))
+                candidate[curved] = column
+                u.append(candidate)
+        speed = max(float(np.linalg.norm(a * x[:, None]**2 + b * x[:, None] + c, axis=1).max())
+                    for x in u)
+        start = (-6 * p0 - 4 * m0 + 6 * p1 - 2 * m1) / h**2
+        end = (6 * p0 + 2 * m0 - 6 * p1 + 4 * m1) / h**2
+        return speed, float(max(np.linalg.norm(start, axis=1).max(), np.linalg.norm(end, axis=1).max()))
+
+    def evaluate(self, tau: float) -> tuple:
+        t, p = np.asarray(self.times), np.asarray(self.points)
+        slopes = self._slopes(t, p)
         i = int(np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 2))
         h = t[i + 1] - t[i]
         u = (tau - t[i]) / h
@@ -135,7 +302,15 @@ class Waypoints:
 
 @dataclass(frozen=True)
 class Hold:
+    """Stand still for ``duration`` [s]."""
+
     duration: float
+
+    def __post_init__(self):
+        _check_profile(self)
+
+    def peaks(self) -> tuple[float, float]:
+        return 0.0, 0.0
 
     def evaluate(self, tau: float) -> tuple:
         return (0.0,) * 6
@@ -148,10 +323,21 @@ class Trajectory:
     """
 
     def __init__(self, segments: list, start_pose=(0.0, 0.0, 0.0)):
-        if not segments:
-            raise InputError("segments", "a trajectory needs at least one segment")
-        self.segments = list(segments)
-        self.start_pose = np.asarray(start_pose, dtype=float)
+        """Args: segments: 1 to :data:`MAX_SEGMENTS` segments (each checked its limits
+        when built); start_pose: (3,) finite (x [m], y [m], psi [rad]).
+
+        Raises:
+            InputError: naming ``segments[i]`` or ``start_pose``."""
+        segments = list(segments) if isinstance(segments, list | tuple) else segments
+        if not isinstance(segments, list) or not 1 <= len(segments) <= MAX_SEGMENTS:
+            raise InputError("segments", f"a trajectory needs 1 to {MAX_SEGMENTS} segments. "
+                             f"Got: {len(segments) if isinstance(segments, list) else segments!r}")
+        for index, segment in enumerate(segments):
+            if type(segment) not in SEGMENT_TYPES:
+                raise InputError(f"segments[{index}]", "must be a Line, Sine, Circle, Waypoints or "
+                                 f"Hold. Got: {type(segment).__name__}")
+        self.segments = segments
+        self.start_pose = as_vector("start_pose", start_pose, 3).copy()
         self.starts = [0.0]
         self.origins = [tuple(self.start_pose[:2].tolist())]  # (x, y) where each segment starts
         for segment in self.segments:
@@ -165,7 +351,14 @@ class Trajectory:
         return self.starts[-1]
 
     def reference(self, t: float) -> Reference:
-        """Desired pose, velocity and acceleration in W at time ``t`` [s]."""
+        """Desired pose, velocity and acceleration in W at time ``t`` [s] (finite).
+
+        Raises:
+            InputError: ``t`` is not a finite number."""
+        if type(t) is not float:
+            t = as_number("t", t)
+        elif not math.isfinite(t):
+            raise InputError("t", f"must be a finite number. Got: {t!r}")
         psi = float(self.start_pose[2])
         if t >= self.duration:
             x, y = self.origins[-1]
@@ -203,13 +396,21 @@ _KEYS = {
     "waypoints": {"kind", "points"},
     "hold": {"kind", "duration"},
 }
-MAX_SPEED = 2.0  # [m/s] the vehicle's limit: faster trajectories are rejected
-MAX_DURATION = 1e6  # [s] per segment
-MIN_LENGTH = 0.01   # [m] smallest radius or wavelength
-MAX_EXTENT = 1e4    # [m] largest amplitude, radius or wavelength
+
+
+SEGMENT_TYPES = (Line, Sine, Circle, Waypoints, Hold)
 
 
 def _segment(t: Table):
+    """A segment from its table; the segment's own checks (limits) name the key."""
+    try:
+        return _segment_of_table(t)
+    except InputError as exc:
+        key = {"direction": "direction_deg", "left": "turn"}.get(exc.argument, exc.argument)
+        raise t.error(key, str(exc).removeprefix(f"{exc.argument}: "), t.data.get(key)) from None
+
+
+def _segment_of_table(t: Table):
     kind = t.string("kind", choices=tuple(_KEYS))
     t.reject_unknown(_KEYS[kind])
     if kind == "waypoints":
@@ -217,12 +418,12 @@ def _segment(t: Table):
         if not isinstance(points, list) or len(points) < 2 or not all(
                 isinstance(p, list) and len(p) == 3 for p in points):
             raise t.error("points", "must be a list of at least two [t, x, y] entries", points)
-        array = np.array(points, dtype=float)
+        try:
+            array = np.array(points, dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            raise t.error("points", "must be a list of [t, x, y] numbers", points) from None
         if not np.all(np.isfinite(array)) or array[0, 0] != 0.0 or np.any(np.diff(array[:, 0]) <= 0):
             raise t.error("points", "times must start at 0 and increase; values finite", points)
-        speeds = np.linalg.norm(np.diff(array[:, 1:], axis=0), axis=1) / np.diff(array[:, 0])
-        if speeds.max() > MAX_SPEED:
-            raise t.error("points", f"implies {speeds.max():.2f} m/s, above {MAX_SPEED} m/s", points)
         return Waypoints(tuple(array[:, 0]), tuple(map(tuple, array[:, 1:] - array[0, 1:])))
     duration = t.number("duration", low=0.0, strict_low=True, high=MAX_DURATION)
     if kind == "hold":

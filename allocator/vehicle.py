@@ -14,7 +14,38 @@ import numpy as np
 
 from .config import Table, read_toml
 from .kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
-from .validation import as_vector
+from .errors import ConfigError, InputError
+from .validation import as_number, as_vector
+
+
+MAX_LENGTH = 100.0       #: [m] largest length of any part
+MAX_MASS = 1e6           #: [kg]
+MAX_TORQUE = 1e6         #: [N m] largest motor limit or drive-train friction term
+MAX_MU = 10.0            #: [-] largest friction coefficient (rubber on dry concrete is ~1)
+MAX_GRAVITY = 100.0      #: [m/s^2]
+MAX_COUNTS_PER_REV = 2**32
+_LENGTHS = ("platform_radius", "wheel_radius", "caster_offset", "caster_distance",
+            "steer_axis_drop", "chassis_height", "wheel_width")
+#: field -> (low, high): > low (>= for _MAY_BE_ZERO), <= high; all finite
+_FIELD_RANGES = {
+    **{name: (0.0, MAX_LENGTH) for name in _LENGTHS},
+    **{name: (0.0, MAX_MASS) for name in ("total_mass", "wheel_mass", "steer_link_mass")},
+    **{name: (0.0, MAX_TORQUE) for name in ("roll_torque_max", "steer_torque_max", "roll_viscous",
+                                              "roll_coulomb", "steer_viscous", "steer_coulomb")},
+    "coulomb_smoothing": (0.0, 1e6), "mu": (0.0, MAX_MU), "gravity": (0.0, MAX_GRAVITY),
+}
+_MAY_BE_ZERO = ("roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb")
+#: Vehicle field -> its dotted key in a vehicle file
+_FIELD_KEYS = {
+    **{name: f"geometry.{name}" for name in _LENGTHS[:5]},
+    "chassis_height": "mass.chassis_height", "wheel_width": "mass.wheel_width",
+    "caster_angles": "geometry.caster_angles_deg", "total_mass": "mass.total",
+    "wheel_mass": "mass.wheel", "steer_link_mass": "mass.steer_link",
+    **{name: f"motors.{name}" for name in ("roll_torque_max", "steer_torque_max")},
+    **{name: f"drivetrain_friction.{name}" for name in (
+        "roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb", "coulomb_smoothing")},
+    "mu": "contact.mu", "gravity": "contact.gravity", "counts_per_rev": "encoders.counts_per_rev",
+}
 
 
 @dataclass(frozen=True)
@@ -34,7 +65,9 @@ class Inertias:
 class Vehicle:
     """A 4-powered-caster vehicle. All lengths in m, masses in kg, torques in N m.
 
-    Use :func:`load_vehicle` to read one from a config file.
+    Use :func:`load_vehicle` to read one from a config file. Every field is checked
+    (finite, positive, within the MAX_* bounds above; friction terms may be 0):
+    :class:`~allocator.errors.InputError` naming the field otherwise.
     """
 
     name: str
@@ -62,7 +95,15 @@ class Vehicle:
     source: str = "<dict>"
 
     def __post_init__(self):
-        beta = np.asarray(self.caster_angles, dtype=float)
+        for name, (low, high) in _FIELD_RANGES.items():
+            strict = name not in _MAY_BE_ZERO
+            as_number(name, getattr(self, name), low=low, high=high, strict_low=strict)
+        counts = self.counts_per_rev
+        if isinstance(counts, bool) or not isinstance(counts, int | np.integer) or not (
+                1 <= counts <= MAX_COUNTS_PER_REV):
+            raise InputError("counts_per_rev", f"must be an integer in [1, {MAX_COUNTS_PER_REV}]. "
+                             f"Got: {counts!r}")
+        beta = as_vector("caster_angles", self.caster_angles, 4)
         object.__setattr__(self, "_kinematics", CasterKinematics(
             self.wheel_radius, self.caster_offset, self.caster_distance, beta))
         per_joint = {}  # (8,) constants in joint order, computed once
@@ -164,7 +205,21 @@ def vehicle_from_table(root: Table) -> Vehicle:
         raise geo.error("caster_angles_deg", "must be four distinct angles", angles)
     offset = geo.positive("caster_offset")
     wheel_radius = geo.positive("wheel_radius")
-    vehicle = Vehicle(
+    try:
+        vehicle = _vehicle_of(root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius)
+    except InputError as exc:  # an upper bound: name the file's key
+        key = _FIELD_KEYS.get(exc.argument, exc.argument)
+        raise ConfigError(root.path, key, str(exc).removeprefix(f"{exc.argument}: ")) from None
+    if vehicle.inertias.chassis_mass <= 0.0:
+        raise mass.error("total", "must exceed the mass of the four casters", vehicle.total_mass)
+    if vehicle.caster_distance >= vehicle.platform_radius:
+        raise geo.error("caster_distance", "must be inside the platform radius",
+                        vehicle.caster_distance)
+    return vehicle
+
+
+def _vehicle_of(root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius) -> Vehicle:
+    return Vehicle(
         name=root.string("name"),
         platform_radius=geo.positive("platform_radius"),
         wheel_radius=wheel_radius,
@@ -189,12 +244,6 @@ def vehicle_from_table(root: Table) -> Vehicle:
         counts_per_rev=enc.integer("counts_per_rev", low=1),
         source=root.path,
     )
-    if vehicle.inertias.chassis_mass <= 0.0:
-        raise mass.error("total", "must exceed the mass of the four casters", vehicle.total_mass)
-    if vehicle.caster_distance >= vehicle.platform_radius:
-        raise geo.error("caster_distance", "must be inside the platform radius",
-                        vehicle.caster_distance)
-    return vehicle
 
 
 def vehicle_of_experiment(root: Table) -> Vehicle:

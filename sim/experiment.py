@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +69,10 @@ class Experiment:
         return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain)
 
 
+MAX_DURATION = 3600.0  #: [s] longest simulated run (the logs hold every period in memory)
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")  #: an experiment's name
+
+
 def load_experiment(path: str | Path) -> Experiment:
     """Read and validate an experiment file.
 
@@ -80,9 +85,16 @@ def load_experiment(path: str | Path) -> Experiment:
     vehicle = vehicle_of_experiment(root)
     trajectory = trajectory_from_table(root.table("trajectory"))
     modes = root.raw("modes", list(CONTROLLER_MODES))
-    if not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes):
-        raise root.error("modes", f"must be a list of {', '.join(CONTROLLER_MODES)}", modes)
-    duration = root.positive("duration", trajectory.duration)
+    if (not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes)
+            or len(set(modes)) != len(modes)):
+        raise root.error("modes", f"must be a list of distinct modes among {', '.join(CONTROLLER_MODES)}",
+                         modes)
+    duration = root.number("duration", trajectory.duration, low=0.0, strict_low=True,
+                           high=MAX_DURATION)
+    name = root.string("name", Path(path).stem)
+    if "name" in root and (not NAME_PATTERN.fullmatch(name) or set(name) == {"."}):
+        raise root.error("name", f"must match {NAME_PATTERN.pattern} (it names the results "
+                         "folder), not . or ..", name)
     plant_table = root.table("plant", required=False)
     plant_config = PlantConfig.from_dict(plant_table)
     if "initial_pose" not in plant_table:
@@ -95,7 +107,7 @@ def load_experiment(path: str | Path) -> Experiment:
                                    driver.counts_per_rev or vehicle.counts_per_rev,
                                    driver.encoder_noise_std, vehicle)
     return Experiment(
-        name=root.string("name", Path(path).stem), path=str(path), vehicle=vehicle,
+        name=name, path=str(path), vehicle=vehicle,
         trajectory=trajectory, settings=settings, modes=tuple(modes),
         seed=root.integer("seed", 0, low=0), duration=duration, plant_config=plant_config,
         motor_driver=driver, terrain=terrain if terrain.data else None)

@@ -384,6 +384,11 @@ class LoaderFiles:
         self._folder.cleanup()
 
 
+def _check_safe(out, vehicle, what: str) -> None:
+    if not (np.isfinite(out.torques).all() and np.all(np.abs(out.torques) <= vehicle.torque_max)):
+        raise Crash(f"accepted {what} gives unsafe torques {out.torques}")
+
+
 def experiment_target(files: LoaderFiles, raw: bytes) -> str:
     from sim.experiment import load_experiment
 
@@ -401,11 +406,9 @@ def experiment_target(files: LoaderFiles, raw: bytes) -> str:
             controller = Controller.from_settings(experiment.vehicle, mode, experiment.settings,
                                                   pose=start)
             for k in range(2):
-                out = controller.step(np.zeros(8), np.full(8, 0.1), 1e-3,
-                                      experiment.trajectory.reference(k * 1e-3))
-                limits = experiment.vehicle.torque_max
-                if not (np.isfinite(out.torques).all() and np.all(np.abs(out.torques) <= limits)):
-                    raise Crash(f"accepted experiment gives unsafe torques {out.torques}")
+                _check_safe(controller.step(np.zeros(8), np.full(8, 0.1), 1e-3,
+                                            experiment.trajectory.reference(k * 1e-3)),
+                            experiment.vehicle, "experiment")
     except Crash:
         raise
     except Exception as exc:
@@ -430,9 +433,8 @@ def vehicle_target(files: LoaderFiles, raw: bytes) -> str:
         if not np.isfinite(values).all():
             raise Crash("accepted vehicle gives non-finite kinematics, limits or loads")
         vehicle.inertias  # noqa: B018
-        out = Controller(vehicle, "qp").step(np.zeros(8), np.full(8, 0.1), 1e-3, REST)
-        if not (np.isfinite(out.torques).all() and np.all(np.abs(out.torques) <= vehicle.torque_max)):
-            raise Crash(f"accepted vehicle gives unsafe torques {out.torques}")
+        _check_safe(Controller(vehicle, "qp").step(np.zeros(8), np.full(8, 0.1), 1e-3, REST),
+                    vehicle, "vehicle")
     except Crash:
         raise
     except Exception as exc:

@@ -101,6 +101,10 @@ def test_every_allocation_is_finite_and_within_the_motor_limits(
     for _ in range(2):  # the second call has a previous torque and remembered slip
         result = allocator.allocate(wrench, steer, slip, normal_load, feedforward)
         assert_safe(result, vehicle)
+    if variant in ("qp_daqp", "qp_osqp"):  # absurd inputs do not spoil the solver for later
+        allocator.reset()  # forget the slip memory and smoothing, not the solver workspace
+        after = allocator.allocate([30.0, -10.0, 2.0], [0.1, 0.2, -0.3, 0.0])
+        assert after.status == "optimal", after
     if variant == "qp_overrun":  # a zero budget: always a fallback, overrun unless it failed first
         assert result.status in ("fallback_overrun", "fallback_infeasible", "fallback_solver_error")
     if result.fallback:
@@ -145,6 +149,25 @@ def test_regression_huge_wrench_and_slip_gave_nan_torques(mode):
     assert (VEHICLE.jacobian(np.zeros(4)).T @ result.torques)[0] > 0
     assert np.max(np.abs(result.torques) / VEHICLE.torque_max) == pytest.approx(1.0)
     assert WRENCH_CAP > 1e6 and SLIP_CAP > 10  # far above any in-range input
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_regression_an_absurd_request_spoiled_the_following_periods(solver):
+    """Before the fix: after one request with a feedforward near the largest float (or
+    loads of 1e300 N) the osqp workspace and the smoothing term kept every later,
+    ordinary request failing (fallback forever)."""
+    allocator, fresh = Allocator(VEHICLE, "qp", solver), Allocator(VEHICLE, "qp", solver)
+    wrench, steer = np.array([30.0, 0.0, 1.0]), np.zeros(4)
+    for absurd in (dict(feedforward=np.full(8, 1.7e308)), dict(normal_load=np.full(4, 1e300)),
+                   dict(slip=np.full(8, 1e308)), dict(wrench=[1e308, 0.0, 0.0]),
+                   dict(feedforward=np.full(8, -1e300))):
+        assert_safe(allocator.allocate(**{"wrench": wrench, "steer": steer, **absurd}), VEHICLE)
+        after = allocator.allocate(wrench, steer)
+        assert after.status == "optimal", (absurd, after)
+        fresh.torque_prev = allocator.torque_prev.copy()
+    np.testing.assert_allclose(after.torques, Allocator(VEHICLE, "qp", solver).allocate(
+        wrench, steer).torques, atol=0.5)  # the same request, up to the smoothing memory
 
 
 def test_in_range_inputs_are_untouched_by_the_guards(rng):

@@ -17,13 +17,14 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import InputError, UnknownModeError
 from ..kinematics import N_JOINTS, ROLL, STEER
-from ..validation import as_nonnegative, as_vector
+from ..validation import as_nonnegative, as_number, as_vector
 from ..vehicle import Vehicle
 from .backends import make_backend
 from .pinv import limit_null_step, min_norm_torques, null_space_term, saturate
@@ -31,6 +32,7 @@ from .problem import AllocationQp, QpProblem, QpWeights
 from .result import Allocation
 
 MODES = ("pinv", "qp")
+MAX_MU = 10.0  #: [-] largest friction coefficient accepted (rubber on dry concrete is ~1)
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,8 @@ class AllocatorConfig:
         null_space_gain: (k_roll, k_steer) of ``K_1 = -diag(k)`` in the pinv mode
             [N m per unit slip]; (0, 0) is the plain pseudo-inverse.
         weights: QP weights and constraint options.
-        mu: nominal friction coefficient for the cones; None -> the vehicle's.
+        mu: nominal friction coefficient for the cones, in (0, :data:`MAX_MU`]; None ->
+            the vehicle's.
         time_budget: QP solve-time budget [s]; None disables the overrun check
             (deterministic experiments).
         violation_tolerance: constraint violation accepted from a solver [N, N m].
@@ -59,9 +62,17 @@ class AllocatorConfig:
         gains = as_vector("null_space_gain", self.null_space_gain, 2)
         if np.any(gains < 0):
             raise InputError("null_space_gain", f"must be >= 0. Got: {gains.tolist()}")
+        if not isinstance(self.weights, QpWeights):
+            raise InputError("weights", f"must be a QpWeights. Got: {self.weights!r}")
+        if self.mu is not None:
+            as_number("mu", self.mu, low=0.0, strict_low=True, high=MAX_MU)
         if self.time_budget is not None:
             as_nonnegative("time_budget", self.time_budget)
         as_nonnegative("violation_tolerance", self.violation_tolerance)
+        if not isinstance(self.solver_settings, Mapping) or not all(
+                isinstance(key, str) for key in self.solver_settings):
+            raise InputError("solver_settings", "must be a table of setting names to values. "
+                             f"Got: {self.solver_settings!r}")
 
 
 #: [N, N m] wrenches beyond this (max-norm) are scaled down to it, direction kept:
@@ -107,7 +118,7 @@ class Allocator:
 
     def __init__(self, vehicle: Vehicle, mode: str = "qp", solver: str = "daqp",
                  config: AllocatorConfig | None = None):
-        if mode not in MODES:
+        if not isinstance(mode, str) or mode not in MODES:
             raise UnknownModeError(f"mode: unknown allocation mode {mode!r}; choose one of {', '.join(MODES)}")
         self.vehicle = vehicle
         self.mode = mode
@@ -121,6 +132,7 @@ class Allocator:
         self.solver = solver if mode == "qp" else "numpy"
         self._no_feedforward = np.zeros(N_JOINTS)
         self._minus_limits = -self.limits
+        self._prev_bound = (2.0 * float(self.limits.min())) ** 2
         self.reset()
 
     def reset(self) -> None:
@@ -175,7 +187,7 @@ class Allocator:
             status = "saturated" if self.mode == "pinv" else "fallback_solver_error"
             result = self._result(torques, feedforward, jac, np.zeros(3), status, 0, start,
                                   detail=problem)
-            self.torque_prev = result.torques - feedforward
+            self._remember(result.torques - feedforward)
             return result
         if self.mode == "pinv":
             base = min_norm_torques(jac, wrench)
@@ -187,8 +199,16 @@ class Allocator:
         else:
             problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev, feedforward)
             result = self._solve(problem, jac, wrench, feedforward, start)
-        self.torque_prev = result.torques - feedforward
+        self._remember(result.torques - feedforward)
         return result
+
+    def _remember(self, allocated: np.ndarray) -> None:
+        """Keep the allocated torques for the smoothing term and the warm start, within
+        +-2 limits (a no-op unless the feedforward alone exceeded a limit: then the
+        difference is not a torque any motor applied)."""
+        if not allocated @ allocated <= self._prev_bound:
+            allocated = np.clip(allocated, -2.0 * self.limits, 2.0 * self.limits)
+        self.torque_prev = allocated
 
     def _solve(self, problem: QpProblem, jac, wrench, feedforward, start) -> Allocation:
         solution = self.backend.solve(problem, self.torque_prev)
@@ -205,6 +225,8 @@ class Allocator:
             elif budget is not None and time.perf_counter() - start > budget:
                 fail = ("overrun", f"solve exceeded {budget * 1e6:.0f} us")
         if fail is not None:
+            if fail[0] != "overrun" and hasattr(self.backend, "discard"):
+                self.backend.discard()  # a solved-but-wrong answer: do not warm-start from it
             torques, _ = saturate(min_norm_torques(jac, wrench), feedforward, self.limits)
             return self._result(torques, feedforward, jac, wrench, f"fallback_{fail[0]}",
                                 solution.iterations, start, detail=fail[1])

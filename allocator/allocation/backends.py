@@ -135,6 +135,12 @@ class OsqpBackend:
         self._solver.setup(p_csc, problem.q, a_csc, lower, upper, **self.settings)
         self._shape = (matrix.shape, len(problem.b))
 
+    def discard(self) -> None:
+        """Drop the workspace: the next solve sets it up afresh. Called after a failed
+        solve, since a workspace that met absurd data (e.g. bounds near the largest
+        float) keeps failing on good problems (its duals and step size are spoiled)."""
+        self._solver = None
+
     def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
         matrix, lower, upper = self._stack(problem)
         start = time.perf_counter()
@@ -148,11 +154,13 @@ class OsqpBackend:
                 self._solver.warm_start(x=warm_start)
             result = self._solver.solve(raise_error=False)
         except Exception as exc:  # the C library reports errors as exceptions
+            self.discard()
             return QpSolution(None, "error", -1, time.perf_counter() - start, f"osqp: {exc}")
         elapsed = time.perf_counter() - start
         status = self._osqp.SolverStatus(result.info.status_val)
         if status == self._osqp.SolverStatus.OSQP_SOLVED:
             return QpSolution(np.array(result.x), "optimal", int(result.info.iter), elapsed)
+        self.discard()
         infeasible = status in (self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                                 self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
         return QpSolution(None, "infeasible" if infeasible else "error", int(result.info.iter),
@@ -203,6 +211,9 @@ def make_backend(name: str, **settings):
     Raises:
         UnknownSolverError: the name is unknown or its package is not installed.
     """
+    if not isinstance(name, str):
+        raise UnknownSolverError(f"solver: must be a backend name; available: "
+                                 f"{', '.join(available_backends())}. Got: {name!r}")
     if name in _NATIVE:
         return _NATIVE[name](**settings)
     import qpsolvers

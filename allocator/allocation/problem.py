@@ -98,8 +98,10 @@ class QpWeights:
             as_nonnegative(name, getattr(self, name))
         if self.slip_memory >= 1.0:
             raise InputError("slip_memory", f"must be < 1. Got: {self.slip_memory!r}")
-        if self.friction_faces not in (0, 4, 8, 16):
+        if type(self.friction_faces) is not int or self.friction_faces not in (0, 4, 8, 16):
             raise InputError("friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}")
+        if not isinstance(self.torque_limits, bool):
+            raise InputError("torque_limits", f"must be true or false. Got: {self.torque_limits!r}")
 
 
 class AllocationQp:
