@@ -86,7 +86,7 @@ def intruders(where: str, vehicle: str, plant: Plant, operator: Party):
     for user in ("viewer", "guest"):
         yield f"{user} (authenticated, not allowed)", Party(where, vehicle, credentials(user)), {}
     yield "operator sending torques", operator, {"trajectories": False, "mode_changes": False}
-    yield "plant sending trajectories", plant, {"torques": False, "mode_changes": False}
+    yield "plant sending trajectories and mode changes", plant, {"torques": False}
 
 
 def positive_control(plant: Plant, operator: Party) -> None:

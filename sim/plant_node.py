@@ -103,15 +103,15 @@ class PlantNode:
         raise PlantError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
 
     def _allocator_answers(self) -> bool:
-        """The allocator's token is alive and it answers an empty mode query. The
-        query travels after this node's subscriber declarations, so once answered the
+        """The allocator's token is alive and it answers a health query. The query
+        travels after this node's subscriber declarations, so once answered the
         allocator knows where to send the commands (a liveliness get alone may be
-        answered from this session's own view)."""
+        answered from this session's own view). Health, not mode: the plant needs
+        no right to change the mode (docs/security.md)."""
         replies = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
         if not any(reply.ok is not None for reply in replies):
             return False
-        replies = self.session.get(self.keys.mode, timeout=1.0, payload=messages.encode(
-            "mode_request", messages.ModeRequest()))
+        replies = self.session.get(self.keys.health, timeout=1.0)
         return any(reply.ok is not None for reply in replies)
 
     def _publish(self, frame, truth) -> None:

@@ -105,15 +105,15 @@ class Party:
                 if r.ok is not None]
 
     def wait_for_allocator(self, timeout: float = 30.0) -> None:
-        """Until the allocator's token is seen, it answers a mode query and subscribes
-        to the frames (a bound against hangs, not a timing requirement)."""
+        """Until the allocator's token is seen, it answers a health query and
+        subscribes to the frames (a bound against hangs, not a timing requirement)."""
         deadline = time.monotonic() + timeout
         publisher = self.publisher(self.keys.encoders)
         while time.monotonic() < deadline:
             alive = [r for r in self.session.liveliness().get(self.keys.alive_allocator,
                                                               timeout=1.0) if r.ok is not None]
-            if alive and publisher.matching_status.matching and self.mode(
-                    messages.ModeRequest(), timeout=1.0):
+            if alive and publisher.matching_status.matching and any(
+                    r.ok is not None for r in self.session.get(self.keys.health, timeout=1.0)):
                 return
             time.sleep(0.1)
         raise AssertionError(f"no allocator at {self.keys.alive_allocator}")

@@ -142,6 +142,11 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
     try:
         with parties(where, vehicle) as (plant, operator, viewer, guest):
             _follow_operator(plant, operator)
+            for _ in range(200):  # frames until the viewer's subscription has reached the hub
+                if not viewer.states.empty():
+                    break
+                plant.step()
+                time.sleep(0.01)
             viewer_states = viewer.states.qsize()
             assert viewer_states > 0 and guest.linked  # authenticated, links up
 
@@ -155,10 +160,10 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
                 assert not any(i.linked for i in intruders)
                 sent = [attack(i, ATTACKS) for i in intruders]
                 # authenticated but not allowed: viewer and guest anything, the
-                # operator torques, the plant trajectories
+                # operator torques, the plant trajectories and mode changes
                 sent += [attack(viewer, ATTACKS), attack(guest, ATTACKS),
                          attack(operator, ATTACKS, trajectories=False, mode_changes=False),
-                         attack(plant, ATTACKS, torques=False, mode_changes=False)]
+                         attack(plant, ATTACKS, torques=False)]
                 time.sleep(SETTLE)
             finally:
                 for intruder in intruders:
