@@ -302,7 +302,7 @@ class SlipEstimator:
             # an encoder glitch: this frame's rates of the subset disagree with its
             # twist (a one-frame spike the windowed test cannot see): use the window's
             residual = np.abs(qdot - jac @ twist) / frame_noise
-            if np.max(residual[subset]) > cfg.spike_gate:
+            if residual[subset].max() > cfg.spike_gate:
                 twist = twist_window
         predicted = jac_window @ twist_window
         ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
