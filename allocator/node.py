@@ -18,9 +18,9 @@ seq is not above the last answered one (duplicate, stale, out of order) is
 rejected: logged with its reason, counted in :attr:`AllocatorNode.health`, never
 acted on.
 
-Restarts. The node watches the plant's liveliness token: when it goes away the
-node resets (estimator, trajectory, sequence numbers) and waits for a plant to
-start again from frame 0. A first frame with seq > 0 means this node joined a
+Restarts. The node watches the plant's liveliness token: once it went away, the
+node resets (estimator, trajectory, sequence numbers) when a plant declares the
+token again or sends a frame whose seq is not above the last answered one. A first frame with seq > 0 means this node joined a
 running plant (an allocator restart): it does not know where the vehicle went
 while it was away, so it brings the vehicle to rest at its pose estimate and holds
 it there until a trajectory arrives (logged). Zenoh callbacks only put the sample or query into a queue; the
@@ -144,6 +144,7 @@ class AllocatorNode:
         self.health = Health("allocator", config.vehicle_id, log)
         self._last_receipt: float | None = None
         self._watchdog_seen = False
+        self._plant_lost = False  # its token went away since the last frame
         self._restart()
         # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
         # the main loop stuck now and then (tests/test_service.py, ~1 run in 5)
@@ -254,6 +255,8 @@ class AllocatorNode:
     def _on_frame(self, frame: messages.EncoderFrame, received: float) -> None:
         if frame.vehicle != self.config.vehicle_id:
             return self._reject("encoders", "another vehicle", frame.vehicle)
+        if self._plant_lost and self._last_seq is not None and frame.seq <= self._last_seq:
+            self._start_over(f"frame {frame.seq} after the plant was lost")
         if self._last_seq is not None and frame.seq <= self._last_seq:
             reason = "duplicate seq" if frame.seq == self._last_seq else "stale seq"
             return self._reject("encoders", reason, f"seq {frame.seq}, last {self._last_seq}")
@@ -302,14 +305,24 @@ class AllocatorNode:
         self._watchdog_seen = tripped
 
     def _on_plant_liveliness(self, sample) -> None:
+        """The plant's token: gone (DELETE) marks the plant lost; the node starts over
+        when a plant declares its token again or sends a frame not above the last
+        answered one (:meth:`_on_frame`). Not reset on the DELETE itself: the last
+        frames of a plant that stops may arrive after it."""
         import zenoh
 
         if sample.kind == zenoh.SampleKind.DELETE:
             self.health.count("plant: lost", sample.key_expr, logging.INFO)
-            if self._last_seq is not None:
-                log.info("plant gone after frame %d: resetting; waiting for frame 0",
-                         self._last_seq)
-                self._restart()
+            self._plant_lost = self._last_seq is not None
+        elif self._plant_lost:
+            self._start_over("a plant declared its token again")
+
+    def _start_over(self, why: str) -> None:
+        log.info("plant restarted (%s) after frame %s: resetting the estimator and the "
+                 "trajectory", why, self._last_seq)
+        self.health.count("restart: plant restarted", why, logging.INFO)
+        self._restart()
+        self._plant_lost = False
 
     def _on_health_query(self, query) -> None:
         import json

@@ -157,9 +157,10 @@ def test_restarted_plant_is_noticed_and_the_allocator_starts_over():
     with stopped_at_exit(allocator):
         allocator.wait_for_log("allocator node restart-a")
         first = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
-        allocator.wait_for_log("resetting; waiting for frame 0")
+        allocator.wait_for_log("plant: lost")
         second = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
         assert allocator.stop() == 0
+    assert "plant restarted" in allocator.log
     steps = int(round(0.3 / experiment.plant_config.control_period))
     assert first.torques.shape == second.torques.shape == (steps, 8)
     np.testing.assert_array_equal(second.torques, first.torques)
