@@ -19,6 +19,7 @@ from .validation import as_number, as_vector
 
 
 MAX_LENGTH = 100.0       #: [m] largest length of any part
+MIN_LENGTH = 1e-4        #: [m] smallest (0.1 mm; below, C's 1/r and 1/b leave the floats)
 MAX_MASS = 1e6           #: [kg]
 MAX_TORQUE = 1e6         #: [N m] largest motor limit or drive-train friction term
 MAX_MU = 10.0            #: [-] largest friction coefficient (rubber on dry concrete is ~1)
@@ -26,15 +27,15 @@ MAX_GRAVITY = 100.0      #: [m/s^2]
 MAX_COUNTS_PER_REV = 2**32
 _LENGTHS = ("platform_radius", "wheel_radius", "caster_offset", "caster_distance",
             "steer_axis_drop", "chassis_height", "wheel_width")
-#: field -> (low, high): > low (>= for _MAY_BE_ZERO), <= high; all finite
+#: field -> (low, high), both inclusive; all finite
 _FIELD_RANGES = {
-    **{name: (0.0, MAX_LENGTH) for name in _LENGTHS},
-    **{name: (0.0, MAX_MASS) for name in ("total_mass", "wheel_mass", "steer_link_mass")},
-    **{name: (0.0, MAX_TORQUE) for name in ("roll_torque_max", "steer_torque_max", "roll_viscous",
-                                              "roll_coulomb", "steer_viscous", "steer_coulomb")},
-    "coulomb_smoothing": (0.0, 1e6), "mu": (0.0, MAX_MU), "gravity": (0.0, MAX_GRAVITY),
+    **{name: (MIN_LENGTH, MAX_LENGTH) for name in _LENGTHS},
+    **{name: (1e-6, MAX_MASS) for name in ("total_mass", "wheel_mass", "steer_link_mass")},
+    **{name: (1e-6, MAX_TORQUE) for name in ("roll_torque_max", "steer_torque_max")},
+    **{name: (0.0, MAX_TORQUE) for name in ("roll_viscous", "roll_coulomb", "steer_viscous",
+                                              "steer_coulomb")},
+    "coulomb_smoothing": (1e-6, 1e6), "mu": (1e-6, MAX_MU), "gravity": (1e-3, MAX_GRAVITY),
 }
-_MAY_BE_ZERO = ("roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb")
 #: Vehicle field -> its dotted key in a vehicle file
 _FIELD_KEYS = {
     **{name: f"geometry.{name}" for name in _LENGTHS[:5]},
@@ -66,7 +67,7 @@ class Vehicle:
     """A 4-powered-caster vehicle. All lengths in m, masses in kg, torques in N m.
 
     Use :func:`load_vehicle` to read one from a config file. Every field is checked
-    (finite, positive, within the MAX_* bounds above; friction terms may be 0):
+    (finite, within the bounds of ``_FIELD_RANGES`` above; friction terms may be 0):
     :class:`~allocator.errors.InputError` naming the field otherwise.
     """
 
@@ -96,8 +97,7 @@ class Vehicle:
 
     def __post_init__(self):
         for name, (low, high) in _FIELD_RANGES.items():
-            strict = name not in _MAY_BE_ZERO
-            as_number(name, getattr(self, name), low=low, high=high, strict_low=strict)
+            as_number(name, getattr(self, name), low=low, high=high)
         counts = self.counts_per_rev
         if isinstance(counts, bool) or not isinstance(counts, int | np.integer) or not (
                 1 <= counts <= MAX_COUNTS_PER_REV):

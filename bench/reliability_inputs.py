@@ -1,6 +1,6 @@
 """Bad-input classes and torque-limit violations, measured through the real API.
 
-    python3 bench/reliability_inputs.py [--allocations 20000] [--periods 4000] [--seed 1]
+    python3 bench/reliability_inputs.py [--allocations 20000] [--periods 4000] [--seed 1] [--cases-only]
 
 1. Runs every case of tests/bad_inputs.py (wrong sizes, NaN/inf, out-of-range
    values, wrong types, unknown modes and backends, trajectories beyond the
@@ -34,11 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from allocator import Allocator, Controller, Reference  # noqa: E402
-from allocator.controller import CONTROLLER_MODES, MAX_JOINT_RATE  # noqa: E402
+from allocator.controller import CONTROLLER_MODES  # noqa: E402
 from allocator.errors import PcvError  # noqa: E402
-from allocator.validation import MAX_PERIOD, MIN_PERIOD  # noqa: E402
 from tests import bad_inputs  # noqa: E402
-from tests.test_safety import VARIANTS  # noqa: E402 - every allocation variant
 
 BIG = np.finfo(float).max
 
@@ -82,6 +80,8 @@ def safe(torques, limits) -> bool:
 
 def run_allocations(count: int, rng) -> tuple[dict, int]:
     """Per variant: Counter of statuses and violations; total violations."""
+    from tests.test_safety import VARIANTS  # every allocation variant and fallback path
+
     table, violations = {}, 0
     per_variant = max(1, count // len(VARIANTS))
     for name, (mode, solver, config) in VARIANTS.items():
@@ -108,16 +108,23 @@ def run_allocations(count: int, rng) -> tuple[dict, int]:
 
 def run_periods(count: int, rng) -> tuple[dict, int]:
     """Controller.step on random accepted frames and references, per mode."""
+    from allocator.controller import MAX_JOINT_RATE
+    from allocator.validation import MAX_PERIOD, MIN_PERIOD
+
     table, violations = {}, 0
     for mode in CONTROLLER_MODES:
         controller, statuses = Controller(bad_inputs.VEHICLE, mode), Counter()
         for k in range(max(1, count // len(CONTROLLER_MODES))):
             if k % 20 == 0:
                 controller.reset(rng.uniform(-1e6, 1e6, 3))
-            q = rng.uniform(-1e6, 1e6, 8) if rng.random() < 0.5 else rng.normal(size=8)
+            q = rng.uniform(-1e6, 1e6, 8) if rng.random() < 0.3 else rng.normal(size=8)
             qdot = rng.uniform(-MAX_JOINT_RATE, MAX_JOINT_RATE, 8) * rng.choice([1e-4, 1e-2, 1.0])
             dt = float(np.clip(10 ** rng.uniform(-9, 3.5), MIN_PERIOD, MAX_PERIOD))
-            reference = Reference(extreme(rng, 3, 1.0), extreme(rng, 3, 1.0), extreme(rng, 3, 1.0))
+            if rng.random() < 0.5:  # an ordinary reference near the pose, or extreme entries
+                reference = Reference(controller.estimator.pose + rng.normal(size=3) * 0.05,
+                                      rng.normal(size=3) * 0.3, rng.normal(size=3))
+            else:
+                reference = Reference(*(extreme(rng, 3, 1.0) for _ in range(3)))
             out = controller.step(q, qdot, dt, reference)
             statuses[out.allocation.status] += 1
             if not safe(out.torques, bad_inputs.VEHICLE.torque_max):
@@ -132,25 +139,27 @@ def main(argv=None) -> int:
     parser.add_argument("--allocations", type=int, default=20000, help="random allocation requests")
     parser.add_argument("--periods", type=int, default=4000, help="random controller periods")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--cases-only", action="store_true",
+                        help="only the bad-input table (also runs on a tree before this script)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)  # overflow warnings from extreme values
     rng = np.random.default_rng(args.seed)
 
     table, problems = run_cases()
-    print("| bad-input class | tried | rejected, typed error naming it | accepted | crashed |")
-    print("|---|---:|---:|---:|---:|")
-    for klass, outcomes in table.items():
-        tried = sum(outcomes.values())
-        print(f"| {klass} | {tried} | {outcomes['rejected']} | {outcomes['accepted']} | "
-              f"{outcomes['crashed']} |")
+    print("| bad-input class | tried | rejected, typed error naming it | other typed error "
+          "| accepted | crashed |")
+    print("|---|---:|---:|---:|---:|---:|")
     total = Counter()
-    for outcomes in table.values():
-        total.update(outcomes)
-    print(f"| **all** | {sum(total.values())} | {total['rejected']} | {total['accepted']} | "
-          f"{total['crashed']} |")
+    for klass, outcomes in [*table.items(), ("**all**", total)]:
+        total.update(outcomes if klass != "**all**" else {})
+        other = outcomes["wrong type"] + outcomes["unnamed"]
+        print(f"| {klass} | {sum(outcomes.values())} | {outcomes['rejected']} | {other} | "
+              f"{outcomes['accepted']} | {outcomes['crashed']} |")
     for case, outcome in problems:
         print(f"  NOT REJECTED AS EXPECTED ({outcome}): {case.klass}: {case.label}")
 
+    if args.cases_only:
+        return 1 if problems else 0
     start = time.perf_counter()
     allocations, violations_a = run_allocations(args.allocations, rng)
     periods, violations_p = run_periods(args.periods, rng)

@@ -21,8 +21,10 @@ from allocator import (Allocator, AllocatorConfig, ComputedTorqueLaw, Controller
 from allocator.config import Table
 from allocator.errors import ConfigError, InputError, UnknownModeError, UnknownSolverError
 from allocator.estimator import EstimatorConfig
-from allocator.trajectory import (MAX_SEGMENTS, Circle, Hold, Line, Sine, Trajectory, Waypoints,
-                                  trajectory_from_table)
+from allocator import trajectory
+from allocator.trajectory import Circle, Hold, Line, Sine, Trajectory, Waypoints, trajectory_from_table
+
+MAX_SEGMENTS = getattr(trajectory, "MAX_SEGMENTS", 10_000)  # (runs on older trees too)
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLE_PATH = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
@@ -202,6 +204,10 @@ case(K, "wheel_radius 0 m", vehicle_with(wheel_radius=0.0))
 case(K, "mu 0 vehicle", vehicle_with(mu=0.0), names="mu")
 case(K, "roll_viscous -1", vehicle_with(roll_viscous=-1.0))
 case(K, "counts_per_rev 0", vehicle_with(counts_per_rev=0))
+case(K, "caster_distance 1e-320 m", vehicle_with(caster_distance=1e-320))
+case(K, "osqp eps_abs -1",
+     lambda: Allocator(VEHICLE, "qp", "osqp", AllocatorConfig(solver_settings={"eps_abs": -1.0})),
+     names="solver_settings")
 case(K, "duration -1 s", lambda: Hold(-1.0))
 case(K, "duration 0 s", lambda: Line(0.0, 0.1))
 case(K, "duration 1e7 s", lambda: Line(1e7, 0.1))
@@ -375,6 +381,12 @@ case(K, "allocator solver_settings list",
      "controller.allocator.solver_settings")
 case(K, "allocator solver_settings unknown",
      experiment_file(append="\n[controller.allocator]\nsolver_settings = { tolerance = 1e-6 }\n"),
+     ConfigError, "controller.allocator.solver_settings")
+case(K, "wheel_radius 1e-320", vehicle_file("wheel_radius = 0.055", "wheel_radius = 1e-320"),
+     ConfigError, "geometry.wheel_radius")
+case(K, "osqp solver_settings eps_abs -1",
+     experiment_file('solver = "daqp"', 'solver = "osqp"',
+                     append="\n[controller.allocator]\nsolver_settings = { eps_abs = -1.0 }\n"),
      ConfigError, "controller.allocator.solver_settings")
 case(K, "estimator window 0", experiment_file(append="\n[controller.estimator]\nwindow = 0\n"),
      ConfigError, "controller.estimator.window")

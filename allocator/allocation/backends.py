@@ -89,6 +89,9 @@ class DaqpBackend:
         return QpSolution(None, status, iterations, elapsed, f"daqp exitflag {exitflag}")
 
 
+OSQP_INFINITY = 1e30  #: osqp's infinity (OSQP_INFTY)
+
+
 class OsqpBackend:
     """OSQP with one persistent workspace, warm-started every call.
 
@@ -109,6 +112,13 @@ class OsqpBackend:
         self.settings = {**self.DEFAULTS, **settings}
         self._solver = None
         self._shape = None
+        if settings:  # check them now on a 1-variable problem, not at every solve
+            one = sparse.csc_matrix(np.ones((1, 1)))
+            try:
+                osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), **self.settings)
+            except Exception as exc:  # unknown names and bad values alike
+                reason = str(exc) if len(str(exc)) > 3 else f"a bad value (osqp setup error {exc})"
+                raise InputError("solver_settings", f"osqp rejects {settings!r}: {reason}") from None
 
     def _stack(self, problem: QpProblem):
         n = len(problem.q)
@@ -144,6 +154,12 @@ class OsqpBackend:
     def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
         matrix, lower, upper = self._stack(problem)
         start = time.perf_counter()
+        # osqp reads |bounds| >= 1e30 as infinite and rejects (printing from C) a row whose
+        # lower bound is then above its upper one: such a row cannot be met anyway
+        if np.any(lower >= OSQP_INFINITY) or np.any(upper <= -OSQP_INFINITY) or np.any(lower > upper):
+            return QpSolution(None, "infeasible", 0, time.perf_counter() - start,
+                              "osqp: bounds out of reach (a lower bound above +1e30 or an "
+                              "upper one below -1e30)")
         try:
             if self._solver is None or self._shape != (matrix.shape, len(problem.b)):
                 self._setup(problem, matrix, lower, upper)
