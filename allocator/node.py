@@ -32,9 +32,7 @@ This module never imports ``sim`` (the plant side) or dartpy.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
-import math
 import queue
 import signal
 import threading
@@ -42,13 +40,11 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from . import messages
 from .config import read_toml
-from .control import Reference
-from .controller import CONTROLLER_MODES, Controller
+from .controller import CONTROLLER_MODES
 from .errors import MessageError, PcvError, UnknownModeError
+from .frame_handler import FrameHandler
 from .health import Health
 from .keys import vehicle_keys
 from .settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
@@ -122,11 +118,13 @@ def load_node_config(path: str | Path, vehicle_id: str = DEFAULT_VEHICLE,
 class AllocatorNode:
     """The allocator node on an open Zenoh session.
 
-    Declares its subscribers, publishers, queryable and liveliness token on
-    construction; :meth:`run` is the main loop; :meth:`close` undeclares all.
+    Declares its subscribers, publishers, queryables and liveliness token on
+    construction; :meth:`run` is the main loop; :meth:`close` undeclares all. What
+    it does with each input is :class:`~allocator.frame_handler.FrameHandler`'s.
 
     Attributes:
         answered: frames answered with a command.
+        handler: the decisions (mode, settings, controller, trajectory, last seq).
         health: counters: rejections by ``"<what>: <reason>"`` (``"encoders:
             duplicate seq"``, ...), fallbacks by status, deadlines, restarts.
     """
@@ -136,16 +134,10 @@ class AllocatorNode:
 
         self.config = config
         self.keys = vehicle_keys(config.vehicle_id)
-        self.settings = config.settings
-        self.mode = config.mode
-        self.controller = Controller.from_settings(config.vehicle, config.mode, config.settings,
-                                                   pose=config.start_pose)
         self.answered = 0
         self.health = Health("allocator", config.vehicle_id, log)
+        self.handler = FrameHandler(config, self.health)
         self._last_receipt: float | None = None
-        self._watchdog_seen = False
-        self._plant_lost = False  # its token went away since the last frame
-        self._restart()
         # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
         # the main loop stuck now and then (tests/test_service.py, ~1 run in 5)
         self._inbox: queue.Queue = queue.Queue()
@@ -164,7 +156,15 @@ class AllocatorNode:
         self._declared += [self._torques, self._state,
                            session.liveliness().declare_token(self.keys.alive_allocator)]
         log.info("allocator node %s: mode %s, solver %s, period %g s", config.vehicle_id,
-                 self.mode, self.settings.solver, config.period)
+                 config.mode, config.settings.solver, config.period)
+
+    @property
+    def mode(self) -> str:
+        return self.handler.mode
+
+    @property
+    def settings(self) -> ControllerSettings:
+        return self.handler.settings
 
     def _enqueue(self, kind: str):
         inbox = self._inbox
@@ -202,7 +202,7 @@ class AllocatorNode:
                 value = messages.decode("encoder_frame" if kind == "encoders" else "trajectory",
                                         item.payload.to_bytes())
             except MessageError as exc:
-                self._reject(kind, "bad message", exc)
+                self.health.count(f"{kind}: bad message", exc)
                 continue
             decoded.append((kind, value, received))
         own = self.config.vehicle_id
@@ -212,11 +212,11 @@ class AllocatorNode:
         for index, (kind, value, received) in enumerate(decoded):
             if kind == "encoders":
                 if index != newest and value.vehicle == own:
-                    self._skip(value, decoded[newest][1].seq)
+                    self.handler.skip(value, decoded[newest][1].seq)
                 else:
                     self._on_frame(value, received)
             elif kind == "trajectory":
-                self._on_trajectory(value)
+                self.handler.trajectory_update(value)
             elif kind == "mode":
                 self._on_mode_query(value)
             elif kind == "health":
@@ -224,131 +224,40 @@ class AllocatorNode:
             else:
                 self._on_plant_liveliness(value)
 
-    def _skip(self, frame: messages.EncoderFrame, newest: int) -> None:
-        """Reject a frame of a batch that also holds frame ``newest``, by the same
-        reasons as :meth:`_on_frame` would."""
-        last = self._last_seq
-        if frame.seq == newest or frame.seq == last:
-            self._reject("encoders", "duplicate seq", f"seq {frame.seq}")
-        elif last is not None and frame.seq < last:
-            self._reject("encoders", "stale seq", f"seq {frame.seq}, last {last}")
-        else:
-            self._reject("encoders", "superseded by a newer frame",
-                         f"seq {frame.seq}, newest {newest}")
-
-    def _reject(self, kind: str, reason: str, detail) -> None:
-        self.health.count(f"{kind}: {reason}", detail)
-
-    def _restart(self) -> None:
-        """The state of a node that has seen no frame: controller at the start pose,
-        the configured trajectory from plant stamp 0."""
-        config = self.config
-        self.controller.reset(config.start_pose)
-        self.trajectory = config.trajectory
-        self.trajectory_start: float | None = 0.0 if config.trajectory is not None else None
-        self.hold_pose = np.asarray(config.start_pose, dtype=float)
-        self._last_seq: int | None = None
-        self._last_stamp = -math.inf
-
     # ------------------------------------------------------------ handlers
 
     def _on_frame(self, frame: messages.EncoderFrame, received: float) -> None:
-        if frame.vehicle != self.config.vehicle_id:
-            return self._reject("encoders", "another vehicle", frame.vehicle)
-        if self._plant_lost and self._last_seq is not None and frame.seq <= self._last_seq:
-            self._start_over(f"frame {frame.seq} after the plant was lost")
-        if self._last_seq is not None and frame.seq <= self._last_seq:
-            reason = "duplicate seq" if frame.seq == self._last_seq else "stale seq"
-            return self._reject("encoders", reason, f"seq {frame.seq}, last {self._last_seq}")
-        if frame.stamp <= self._last_stamp:
-            return self._reject("encoders", "stamp not increasing",
-                                f"stamp {frame.stamp}, last {self._last_stamp}")
-        if self._last_seq is None and frame.seq > 0 and self.trajectory is not None:
-            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}; "
-                              "holding the pose estimate until a trajectory arrives")
-            self.trajectory = None  # hold_pose: the estimate, which starts at start_pose
-        gap = 1 if self._last_seq is None else frame.seq - self._last_seq
-        if self.trajectory is not None and self.trajectory_start is None:
-            self.trajectory_start = frame.stamp  # a replace without a start stamp
-        start = time.perf_counter()
-        try:
-            out = self.controller.step(frame.positions, frame.rates, self.config.period * gap,
-                                       self._reference(frame.stamp))
-        except PcvError as exc:
-            return self._reject("encoders", "controller refused the frame", exc)
-        compute = time.perf_counter() - start
-        self._last_seq, self._last_stamp = frame.seq, frame.stamp
-        self._count_events(frame, out, compute)
-        vehicle = self.config.vehicle_id
+        out = self.handler.frame(frame)
+        if out is None:
+            return
+        vehicle, mode = self.config.vehicle_id, self.handler.mode
         self._torques.put(messages.encode("torque_command", messages.TorqueCommand.from_period(
-            vehicle, frame.seq, frame.stamp, self.mode, out)))
+            vehicle, frame.seq, frame.stamp, mode, out)))
         latency = time.perf_counter() - received
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received
         self._state.put(messages.encode("allocator_state", messages.AllocatorState.from_period(
-            vehicle, frame.seq, frame.stamp, self.mode, self.settings.solver, out,
-            messages.PeriodTimings(compute, latency, max(0.0, interval)))))
+            vehicle, frame.seq, frame.stamp, mode, self.handler.settings.solver, out,
+            messages.PeriodTimings(self.handler.compute, latency, max(0.0, interval)))))
         self.answered += 1
 
-    def _count_events(self, frame: messages.EncoderFrame, out, compute: float) -> None:
-        """Health counters of one answered frame: fallbacks, compute over the period,
-        the plant's watchdog tripping (counted once per trip)."""
-        allocation = out.allocation
-        if allocation.status.startswith("fallback"):
-            self.health.count(f"fallback: {allocation.status}", allocation.detail)
-        if compute > self.config.period:
-            self.health.count("deadline: compute over the period", f"{1e3 * compute:.3f} ms",
-                              logging.INFO)
-        tripped = bool(np.any(frame.flags.watchdog_tripped))
-        if tripped and not self._watchdog_seen:
-            self.health.count("plant: watchdog tripped", f"frame {frame.seq}")
-        self._watchdog_seen = tripped
-
     def _on_plant_liveliness(self, sample) -> None:
-        """The plant's token: gone (DELETE) marks the plant lost; the node starts over
-        when a plant declares its token again or sends a frame not above the last
-        answered one (:meth:`_on_frame`). Not reset on the DELETE itself: the last
-        frames of a plant that stops may arrive after it."""
         import zenoh
 
         if sample.kind == zenoh.SampleKind.DELETE:
-            self.health.count("plant: lost", sample.key_expr, logging.INFO)
-            self._plant_lost = self._last_seq is not None
-        elif self._plant_lost:
-            self._start_over("a plant declared its token again")
-
-    def _start_over(self, why: str) -> None:
-        log.info("plant restarted (%s) after frame %s: resetting the estimator and the "
-                 "trajectory", why, self._last_seq)
-        self.health.count("restart: plant restarted", why, logging.INFO)
-        self._restart()
-        self._plant_lost = False
+            self.handler.plant_lost()
+        else:
+            self.handler.plant_seen()
 
     def _on_health_query(self, query) -> None:
         import json
 
         report = self.health.report(answered=self.answered, mode=self.mode,
-                                    solver=self.settings.solver, last_seq=self._last_seq)
+                                    solver=self.settings.solver, last_seq=self.handler.last_seq)
         try:
             query.reply(self.keys.health, json.dumps(report))
         finally:
             query.drop()
-
-    def _reference(self, stamp: float) -> Reference:
-        if self.trajectory is None:
-            return Reference(self.hold_pose, np.zeros(3), np.zeros(3))
-        return self.trajectory.reference(max(0.0, stamp - self.trajectory_start))
-
-    def _on_trajectory(self, update: messages.TrajectoryUpdate) -> None:
-        try:
-            trajectory = update.apply(self.trajectory)
-        except PcvError as exc:
-            return self._reject("trajectory", "cannot apply", exc)
-        if update.action == "replace":
-            self.trajectory_start = update.start_stamp  # None: the next frame's stamp
-        self.trajectory = trajectory
-        log.info("trajectory %s: %d segment(s), %.3g s", update.action, len(trajectory.segments),
-                 trajectory.duration)
 
     def _on_mode_query(self, query) -> None:
         try:
@@ -356,34 +265,22 @@ class AllocatorNode:
             request = (messages.ModeRequest() if payload is None
                        else messages.decode("mode_request", payload.to_bytes()))
         except MessageError as exc:
-            self._reject("mode", "bad message", exc)
+            self.health.count("mode: bad message", exc)
             self._reply(query, False, str(exc))
             return
         if request == messages.ModeRequest():
             self._reply(query, True, "")
             return
         try:
-            self._apply(request)
+            self.handler.switch(request)
         except PcvError as exc:
-            self._reject("mode", "request refused", exc)
+            self.health.count("mode: request refused", exc)
             self._reply(query, False, str(exc))
             return
         gains = self.settings.gains
         log.info("mode %s, solver %s, gains kp %s kd %s from the next period", self.mode,
                  self.settings.solver, [float(v) for v in gains.kp], [float(v) for v in gains.kd])
         self._reply(query, True, "")
-
-    def _apply(self, request: messages.ModeRequest) -> None:
-        """Switch to the requested settings, all or nothing. The estimator (pose,
-        slip window) carries over; the allocator starts without memory."""
-        mode = request.mode or self.mode
-        settings = self.settings
-        if request.solver is not None:
-            settings = dataclasses.replace(settings, solver=request.solver)
-        if request.gains is not None:
-            settings = dataclasses.replace(settings, gains=request.gains)
-        self.controller.switch_settings(mode, settings)
-        self.mode, self.settings = mode, settings
 
     def _reply(self, query, accepted: bool, reason: str) -> None:
         reply = messages.ModeReply(accepted, reason, self.mode, self.settings.solver,
@@ -394,7 +291,7 @@ class AllocatorNode:
             query.drop()  # the get completes when the query is dropped
 
     def close(self) -> None:
-        """Undeclare the token, publishers, subscribers and queryable (idempotent)."""
+        """Undeclare the token, publishers, subscribers and queryables (idempotent)."""
         while self._declared:
             self._declared.pop().undeclare()
         log.info("allocator node %s stopped: %d frame(s) answered; counts: %s",

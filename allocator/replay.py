@@ -27,7 +27,7 @@ This module never imports ``sim`` or dartpy.
 from __future__ import annotations
 
 import dataclasses
-import math
+import logging
 import tempfile
 import time
 from collections import Counter
@@ -37,12 +37,15 @@ from pathlib import Path
 import numpy as np
 
 from . import messages
-from .control import Reference
-from .controller import CONTROLLER_MODES, Controller
+from .controller import CONTROLLER_MODES
 from .errors import PcvError, UnknownModeError
+from .frame_handler import FrameHandler
+from .health import Health
 from .node import NodeConfig, load_node_config
 from .recording import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, Recording,
                         RecordingError, RecordingWriter, read_recording)
+
+log = logging.getLogger("pcv.replay")
 
 REPLAY_METADATA = "pcv.replay"
 
@@ -177,61 +180,6 @@ class ReplayResult:
         }
 
 
-class _Replayer:
-    """The allocator node's frame handling without a network (``allocator/node.py``)."""
-
-    def __init__(self, config: NodeConfig, clock: str):
-        self.config = config
-        self.by_seq = clock == "seq"
-        self.controller = Controller.from_settings(config.vehicle, config.mode, config.settings,
-                                                   pose=config.start_pose)
-        self.trajectory = config.trajectory
-        self.start: float | None = 0.0 if config.trajectory is not None else None
-        self.hold = Reference(np.asarray(config.start_pose, dtype=float), np.zeros(3),
-                              np.zeros(3))
-        self.rejected: Counter[str] = Counter()
-        self.last_seq: int | None = None
-        self.last_stamp = -math.inf
-
-    def trajectory_update(self, update: messages.TrajectoryUpdate) -> None:
-        try:
-            trajectory = update.apply(self.trajectory)
-        except PcvError:
-            self.rejected["trajectory: cannot apply"] += 1
-            return
-        if update.action == "replace":
-            self.start = update.start_stamp
-        self.trajectory = trajectory
-
-    def frame(self, frame: messages.EncoderFrame):
-        """The controller's output for a frame, or None if the node would skip it."""
-        if frame.vehicle != self.config.vehicle_id:
-            self.rejected["encoders: another vehicle"] += 1
-            return None
-        if self.last_seq is not None and frame.seq <= self.last_seq:
-            self.rejected["encoders: seq not increasing"] += 1
-            return None
-        if frame.stamp <= self.last_stamp:
-            self.rejected["encoders: stamp not increasing"] += 1
-            return None
-        gap = 1 if self.last_seq is None else frame.seq - self.last_seq
-        period = self.config.period
-        if self.trajectory is not None and self.start is None:
-            self.start = frame.stamp
-        if self.trajectory is None:
-            reference = self.hold
-        else:
-            now = frame.seq * period if self.by_seq else frame.stamp
-            reference = self.trajectory.reference(max(0.0, now - self.start))
-        try:
-            out = self.controller.step(frame.positions, frame.rates, period * gap, reference)
-        except PcvError:
-            self.rejected["encoders: controller refused the frame"] += 1
-            return None
-        self.last_seq, self.last_stamp = frame.seq, frame.stamp
-        return out
-
-
 def replay(recording: Recording | str | Path, mode: str | None = None, solver: str | None = None,
            config: str | Path | None = None) -> ReplayResult:
     """Replay the recording's frames through ``mode`` (default: the recorded mode).
@@ -255,7 +203,8 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
         node = dataclasses.replace(node, settings=dataclasses.replace(node.settings,
                                                                       solver=solver))
     clock = recording.info.get("reference_clock", "stamp")
-    replayer = _Replayer(node, clock)
+    health = Health("replay", node.vehicle_id, log)
+    handler = FrameHandler(node, health, reference_clock=clock)
     recorded = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
     recorded_slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
     rows, states = [], []
@@ -266,13 +215,13 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
             continue
         try:
             value = message.value()
-        except PcvError:
-            replayer.rejected[f"{message.suffix}: bad message"] += 1
+        except PcvError as exc:
+            health.count(f"{message.suffix}: bad message", exc)
             continue
         if message.suffix == "trajectory":
-            replayer.trajectory_update(value)
+            handler.trajectory_update(value)
             continue
-        out = replayer.frame(value)
+        out = handler.frame(value)
         if out is not None:
             rows.append((value.seq, value.stamp, out))
             states.append(messages.AllocatorState.from_period(
@@ -290,7 +239,7 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
         np.array([out.estimate.slip for _, _, out in rows]),
         np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
         dict(statuses), np.array([out.allocation.solve_time for _, _, out in rows]),
-        np.array([out.allocation.iterations for _, _, out in rows]), dict(replayer.rejected),
+        np.array([out.allocation.iterations for _, _, out in rows]), health.rejected(),
         wall, states)
 
 
