@@ -337,8 +337,9 @@ def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = 
     return value
 
 
-def _add_zenoh_arguments(p) -> None:
-    p.add_argument("--vehicle", default="pcv-1", help="vehicle id: keys under pcv/<vehicle>/")
+def _add_zenoh_arguments(p, vehicle: str | None = "pcv-1") -> None:
+    p.add_argument("--vehicle", default=vehicle, help="vehicle id: keys under pcv/<vehicle>/"
+                   + ("" if vehicle else " (default: the recorded one)"))
     p.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
                    help=f"listen endpoint, loopback only (default {DEFAULT_ENDPOINT} "
                    "unless --connect is given)")
@@ -419,9 +420,21 @@ def _add_recording_commands(sub) -> None:
     add_record_arguments(p)
     _add_zenoh_arguments(p)
     p.set_defaults(handler=_record_command)
-    add_replay_arguments(sub.add_parser("replay", help="replay a recording's encoder frames "
-                                        "through a mode offline"))
+    p = sub.add_parser("replay", help="replay a recording's encoder frames through a mode "
+                       "offline, or (--to-node) through a running allocator node")
+    add_replay_arguments(p)
+    p.add_argument("--to-node", action="store_true", help="send the frames and trajectories to "
+                   "a running pcv serve (acting as its plant) instead of replaying offline")
+    _add_zenoh_arguments(p, vehicle=None)
+    p.set_defaults(handler=_replay_command)
     add_plot_arguments(sub.add_parser("plot", help="paper-style figures of a recording (PNG)"))
+
+
+def _replay_command(args) -> int:
+    from .replay import replay_command
+
+    zenoh_config = _session_config(args, default="connect") if args.to_node else None
+    return replay_command(args, zenoh_config)
 
 
 def _record_command(args) -> int:

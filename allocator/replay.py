@@ -38,7 +38,7 @@ import numpy as np
 
 from . import messages
 from .controller import CONTROLLER_MODES
-from .errors import PcvError, UnknownModeError
+from .errors import InputError, PcvError, UnknownModeError
 from .frame_handler import FrameHandler
 from .health import Health
 from .node import NodeConfig, load_node_config
@@ -180,6 +180,20 @@ class ReplayResult:
         }
 
 
+def replay_inputs(recording: Recording, health: Health | None = None):
+    """The recording's encoder frames and trajectory updates in file order, as
+    ``(suffix, value)``; a message that does not decode is counted in ``health`` as
+    ``"<suffix>: bad message"`` and skipped."""
+    for message in recording.messages:
+        if message.suffix not in ("encoders", "trajectory"):
+            continue
+        try:
+            yield message.suffix, message.value()
+        except PcvError as exc:
+            if health is not None:
+                health.count(f"{message.suffix}: bad message", exc)
+
+
 def replay(recording: Recording | str | Path, mode: str | None = None, solver: str | None = None,
            config: str | Path | None = None) -> ReplayResult:
     """Replay the recording's frames through ``mode`` (default: the recorded mode).
@@ -210,15 +224,8 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     rows, states = [], []
     vehicle, solver_name = node.vehicle_id, node.settings.solver
     start = time.perf_counter()
-    for message in recording.messages:
-        if message.suffix not in ("encoders", "trajectory"):
-            continue
-        try:
-            value = message.value()
-        except PcvError as exc:
-            health.count(f"{message.suffix}: bad message", exc)
-            continue
-        if message.suffix == "trajectory":
+    for suffix, value in replay_inputs(recording, health):
+        if suffix == "trajectory":
             handler.trajectory_update(value)
             continue
         out = handler.frame(value)
@@ -316,16 +323,26 @@ def add_replay_arguments(parser) -> None:
     parser.add_argument("--out", metavar="FILE", help="write the recording with the replayed "
                         "commands and states beside the recorded ones (MCAP)")
     parser.add_argument("--json", metavar="FILE", help="write the per-mode summary here")
-    parser.set_defaults(handler=replay_command)
 
 
-def replay_command(args) -> int:
-    """``pcv replay``: print the table, write ``--out`` and ``--json``."""
+def replay_command(args, zenoh_config=None) -> int:
+    """``pcv replay``: print the table, write ``--out`` and ``--json``. With
+    ``zenoh_config`` (``--to-node``), the running node answers instead
+    (:mod:`allocator.replay_client`; it runs its own mode: ``--mode``, ``--compare``,
+    ``--solver`` and ``--config`` do not apply)."""
     import json
 
     recording = read_recording(args.file)
-    modes = _modes(args.compare) if args.compare else [args.mode]
-    results = [replay(recording, mode, args.solver, args.config) for mode in modes]
+    if zenoh_config is not None:
+        if args.compare or args.mode or args.solver or args.config:
+            raise InputError("--to-node", "the node runs its own mode and settings; drop "
+                             "--mode, --compare, --solver and --config")
+        from .replay_client import replay_to_node
+
+        results = [replay_to_node(recording, zenoh_config, args.vehicle)]
+    else:
+        modes = _modes(args.compare) if args.compare else [args.mode]
+        results = [replay(recording, mode, args.solver, args.config) for mode in modes]
     state = "complete" if recording.complete else "cut short" if recording.truncated else "unfinished"
     print(f"{args.file}: {len(recording.messages)} message(s), {state}; "
           f"recorded mode {recorded_mode(recording) or 'unknown'}")

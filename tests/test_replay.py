@@ -93,3 +93,43 @@ def test_bad_replay_arguments_exit_2(recorded, capsys):
     assert "no-such-solver" in capsys.readouterr().err
     assert main(["replay", str(path), "--out", str(path)]) == 2
     assert "overwrite" in capsys.readouterr().err
+
+
+def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_path):
+    """``pcv replay FILE --to-node``: the recorded frames sent to a ``pcv serve`` in the
+    recorded mode come back answered with the recorded torques (the node's reference
+    runs on frame stamps, the in-process run on seq x period: round-off apart)."""
+    from allocator.zenoh_config import endpoint, free_port
+
+    from .service_helpers import Node, stopped_at_exit
+
+    record, path = recorded
+    where = endpoint(free_port())
+    node = Node("replayed-1", "--listen", where, mode="pinv")
+    out = tmp_path / "to-node.json"
+    with stopped_at_exit(node):
+        node.wait_for_log("allocator node replayed-1")
+        assert main(["replay", str(path), "--to-node", "--vehicle", "replayed-1",
+                     "--connect", where, "--json", str(out)]) == 0
+        assert node.stop() == 0
+    summary = json.loads(out.read_text())["modes"]["pinv"]
+    assert summary["frames"] == len(record.time)
+    assert summary["torque_difference_max_nm"] <= 1e-6
+    assert summary["rejected"] == {}
+    assert f"{len(record.time)} frame(s) answered" in node.log
+
+
+def test_replay_to_a_node_that_is_not_there_fails_with_exit_code_2(recorded, capsys):
+    from allocator import replay_client
+    from allocator.zenoh_config import endpoint, free_port
+
+    _, path = recorded
+    start = replay_client.START_TIMEOUT
+    replay_client.START_TIMEOUT = 1.0
+    try:
+        code = main(["replay", str(path), "--to-node", "--vehicle", "nobody", "--listen",
+                     endpoint(free_port())])
+    finally:
+        replay_client.START_TIMEOUT = start
+    assert code == 2
+    assert "no allocator node answers on pcv/nobody/health" in capsys.readouterr().err

@@ -1,0 +1,158 @@
+"""Replay a recording onto Zenoh: the recorded encoder frames and trajectory messages
+sent, in file order, to a running allocator node (``pcv serve``), which answers
+them as it would a plant (``pcv replay FILE --to-node``).
+
+The client acts as the plant: it declares the ``alive/plant`` token (a node whose
+earlier plant went away starts over on the first frame), sends each frame under the
+node's vehicle id and waits for the command answering it before the next (lockstep;
+a frame the node rejects is counted as unanswered after ``answer_timeout``), then
+collects the node's states. The result is a :class:`~allocator.replay.ReplayResult`
+like the offline replay's, so the same table compares the node's commands with the
+recorded ones.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import time
+
+import numpy as np
+
+from . import messages
+from .errors import MessageError, PcvError
+from .keys import vehicle_keys
+from .recording import Recording, RecordingError, read_recording
+from .replay import ReplayResult, replay_inputs
+
+log = logging.getLogger("pcv.replay")
+
+START_TIMEOUT = 30.0  # [s] for the node to answer a health query
+ANSWER_TIMEOUT = 2.0  # [s] per frame
+GIVE_UP_AFTER = 3  # consecutive unanswered frames: the node is not answering
+
+
+class ReplayClientError(PcvError):
+    """The node did not answer (no node, or it rejects every frame)."""
+
+
+def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None = None,
+                   answer_timeout: float = ANSWER_TIMEOUT) -> ReplayResult:
+    """Send the recording's frames and trajectories to the node of ``vehicle``
+    (default: the recorded vehicle) and collect its answers.
+
+    Raises:
+        ReplayClientError: no node answers, or ``GIVE_UP_AFTER`` frames in a row go
+            unanswered.
+        RecordingError: the recording has no frame.
+    """
+    import zenoh
+
+    if not isinstance(recording, Recording):
+        recording = read_recording(recording)
+    vehicle = vehicle or recording.vehicle
+    keys = vehicle_keys(vehicle)
+    recorded = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
+    recorded_slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
+    commands: queue.Queue = queue.Queue()
+    states: queue.Queue = queue.Queue()
+    block = zenoh.CongestionControl.BLOCK
+    answers: dict[int, messages.TorqueCommand] = {}
+    unanswered = in_a_row = 0
+    with zenoh.open(zenoh_config) as session:
+        declared = [
+            session.declare_subscriber(keys.torques, lambda s: commands.put(s.payload.to_bytes())),
+            session.declare_subscriber(keys.state, lambda s: states.put(s.payload.to_bytes())),
+        ]
+        encoders = session.declare_publisher(keys.encoders, congestion_control=block)
+        trajectory = session.declare_publisher(keys.trajectory, congestion_control=block)
+        declared += [encoders, trajectory, session.liveliness().declare_token(keys.alive_plant)]
+        try:
+            _wait_for_node(session, keys, encoders)
+            start = time.perf_counter()
+            for suffix, value in replay_inputs(recording):
+                if suffix == "trajectory":
+                    trajectory.put(messages.encode("trajectory", value))
+                    continue
+                encoders.put(messages.encode("encoder_frame", value._replace(vehicle=vehicle)))
+                command = _answer(commands, value.seq, answer_timeout)
+                if command is None:
+                    unanswered += 1
+                    in_a_row += 1
+                    if in_a_row >= GIVE_UP_AFTER:
+                        raise ReplayClientError(
+                            f"{keys.encoders}: {in_a_row} frames in a row unanswered (up to seq "
+                            f"{value.seq}); is another plant running, or the node's vehicle "
+                            "another?")
+                    continue
+                in_a_row = 0
+                answers[value.seq] = command
+            wall = time.perf_counter() - start
+            by_seq = _states(states, set(answers))
+        finally:
+            while declared:
+                declared.pop().undeclare()
+    if not answers:
+        raise RecordingError(f"{recording.path}: no encoder frame was answered")
+    seqs = np.array(sorted(answers), dtype=np.int64)
+    nan8 = np.full(8, np.nan)
+    ordered = [by_seq.get(int(seq)) for seq in seqs]
+    statuses: dict[str, int] = {}
+    for seq in seqs.tolist():
+        status = answers[seq].status
+        statuses[status] = statuses.get(status, 0) + 1
+    first = next((s for s in ordered if s is not None), None)
+    return ReplayResult(
+        answers[int(seqs[0])].mode, first.solver if first is not None else "?", seqs,
+        np.array([answers[seq].frame_stamp for seq in seqs.tolist()]),
+        np.array([answers[seq].torques for seq in seqs.tolist()]),
+        np.array([recorded.get(seq, nan8) for seq in seqs.tolist()]),
+        np.array([nan8 if s is None else s.slip for s in ordered]),
+        np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
+        statuses, np.array([np.nan if s is None else s.solve_time for s in ordered]),
+        np.array([-1 if s is None else s.iterations for s in ordered]),
+        {"encoders: unanswered by the node": unanswered} if unanswered else {}, wall,
+        [s for s in ordered if s is not None])
+
+
+def _wait_for_node(session, keys, encoders) -> None:
+    """Until the node answers a health query and subscribes to the frames."""
+    deadline = time.monotonic() + START_TIMEOUT
+    while time.monotonic() < deadline:
+        if encoders.matching_status.matching and any(
+                r.ok is not None for r in session.get(keys.health, timeout=1.0)):
+            return
+        time.sleep(0.1)
+    raise ReplayClientError(f"no allocator node answers on {keys.health} within "
+                            f"{START_TIMEOUT:g} s")
+
+
+def _answer(commands: queue.Queue, seq: int, timeout: float):
+    """The command answering frame ``seq`` (others dropped), or None after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            command = messages.decode("torque_command", commands.get(timeout=left))
+        except queue.Empty:
+            return None
+        except MessageError as exc:
+            log.warning("bad torque command from the node: %s", exc)
+            continue
+        if command.frame_seq == seq:
+            return command
+    return None
+
+
+def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:
+    """The node's states by frame seq, waiting up to ``timeout`` for those of ``seqs``."""
+    found: dict[int, messages.AllocatorState] = {}
+    deadline = time.monotonic() + timeout
+    while not seqs <= found.keys() and (left := deadline - time.monotonic()) > 0:
+        try:
+            state = messages.decode("allocator_state", states.get(timeout=left))
+        except queue.Empty:
+            break
+        except MessageError:
+            continue
+        found[state.frame_seq] = state
+    return found
