@@ -99,9 +99,13 @@ def segments(*tables, start=None):
     return lambda: trajectory_from_table(Table(data, "exp.toml", "trajectory."))
 
 
+_SCRATCH = tempfile.TemporaryDirectory(prefix="pcv-bad-")  # removed at exit
+_WRITTEN = [0]
+
+
 def _write(text: str | bytes, name: str) -> Path:
-    folder = Path(tempfile.mkdtemp(prefix="pcv-bad-"))
-    path = folder / name
+    _WRITTEN[0] += 1
+    path = Path(_SCRATCH.name) / f"{_WRITTEN[0]}-{name}"
     path.write_bytes(text if isinstance(text, bytes) else text.encode())
     return path
 
