@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("pcv.node")
 
 REFERENCE_CLOCKS = ("stamp", "seq")
+MAX_GAP = 1.0  # [s] of missing frames after which the estimator starts over at its pose
 
 
 class FrameHandler:
@@ -100,6 +101,15 @@ class FrameHandler:
                               "holding the pose estimate until a trajectory arrives")
             self.trajectory = None  # hold_pose: the estimate, which starts at start_pose
         gap = 1 if last is None else frame.seq - last
+        if gap * self.config.period > MAX_GAP:
+            # the window and the slip memory span the silence; integrating the current
+            # twist over it would be a guess: start over from the pose estimate
+            self.health.count("encoders: resumed after a gap",
+                              f"{gap} frames missing after seq {last}", logging.INFO)
+            naive_pose = self.controller.naive_pose.copy()
+            self.controller.reset(self.controller.estimator.pose.copy())
+            self.controller.naive_pose = naive_pose
+            gap = 1
         if self.trajectory is not None and self.trajectory_start is None:
             self.trajectory_start = frame.stamp  # a replace without a start stamp
         start = time.perf_counter()

@@ -128,8 +128,12 @@ def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
     return rtts
 
 
-def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "bench-1") -> np.ndarray:
-    """Per-period wall times [s] of a lockstep run over Zenoh (allocator spawned, plant here)."""
+def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "bench-1"):
+    """A lockstep run over Zenoh (allocator spawned, plant here): per-period wall
+    times [s] from one published frame to the next, the allocator's time from a
+    frame's receipt (its Zenoh callback) to its command published and its controller
+    step [s] (from the states' timings), and the plant's time from a frame published
+    to the command answering it dequeued [s]."""
     import zenoh
 
     from allocator.cli import _zenoh_allocator_process
@@ -146,15 +150,27 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
         config, mode, vehicle, where, stop_allocator, logging.WARNING))
     allocator.start()
     marks = np.empty(steps)
+    sent = np.empty(steps)  # frame k published
+    answered = np.empty(steps)  # command answering frame k dequeued by the plant
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
-            node = PlantNode(session, experiment, vehicle)
+            node = PlantNode(session, experiment, vehicle, record_state=True)
+            wait = node._command_for
+
+            def command_for(seq, stop, timeout):
+                sent[seq] = node.frame_sent
+                command = wait(seq, stop, timeout)
+                answered[seq] = time.perf_counter()
+                return command
+
+            node._command_for = command_for
 
             def on_step(k, _command, _truth) -> None:
                 marks[k] = time.perf_counter()  # frame k + 1 and its truth just published
 
             try:
                 node.run_lockstep(steps, threading.Event(), on_step)
+                states = node.states(steps, threading.Event())
             finally:
                 node.close()
     finally:
@@ -163,7 +179,9 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
         if allocator.is_alive():
             allocator.terminate()
             allocator.join(5.0)
-    return np.diff(marks)
+    timings = [states[k].timings for k in range(1, steps) if k in states]
+    return (np.diff(marks), np.array([t.latency for t in timings]),
+            np.array([t.compute for t in timings]), (answered - sent)[1:])
 
 
 def lockstep_inproc(config: str, mode: str, duration: float) -> np.ndarray:
@@ -186,7 +204,7 @@ def main(argv: list[str] | None = None) -> int:
 
     size = frame_payload_size()
     rtt = ping_pong(args.samples, args.rate, size)
-    zen = lockstep_zenoh(args.config, args.mode, args.duration)
+    zen, latency, compute, round_trip = lockstep_zenoh(args.config, args.mode, args.duration)
     inproc = lockstep_inproc(args.config, args.mode, args.duration)
 
     def us(values, q) -> float:
@@ -209,6 +227,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{us(zen, 99):.0f} | {1e6 * zen.mean():.0f} |")
     print(f"| (c) same step in process ({1 / inproc.mean():.0f} steps/s) | {us(inproc, 50):.0f} | "
           f"{us(inproc, 99):.0f} | {1e6 * inproc.mean():.0f} |")
+    print(f"| (b1) plant: frame published -> the command answering it dequeued | "
+          f"{us(round_trip, 50):.0f} | {us(round_trip, 99):.0f} | {1e6 * round_trip.mean():.0f} |")
+    print(f"| (b2) allocator: frame received -> command published | {us(latency, 50):.0f} | "
+          f"{us(latency, 99):.0f} | {1e6 * latency.mean():.0f} |")
+    print(f"| (b3) of which the controller step | {us(compute, 50):.0f} | {us(compute, 99):.0f} | "
+          f"{1e6 * compute.mean():.0f} |")
     print(f"| overhead per step (b) - (c) | {overhead_median:.0f} | | {overhead_mean:.0f} |")
     print(f"| overhead / ping-pong median (target <= 1.5) | {overhead_median / ping:.2f} | | "
           f"{overhead_mean / ping:.2f} |")

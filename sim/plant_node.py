@@ -56,6 +56,7 @@ class PlantNode:
         health: counters (:mod:`allocator.health`): rejected commands by reason
             (``"torques: <reason>"``), watchdog trips, missed deadlines.
         frames: frames published.
+        frame_sent: ``time.perf_counter()`` [s] just after the last frame went out.
     """
 
     def __init__(self, session, experiment: Experiment, vehicle_id: str = DEFAULT_VEHICLE,
@@ -68,6 +69,7 @@ class PlantNode:
         self.period = self.plant.config.control_period
         self.health = Health("plant", vehicle_id, log)
         self.frames = 0
+        self.frame_sent = 0.0
         self._tripped = False
         self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/node.py
         self._states: queue.Queue = queue.Queue()
@@ -114,9 +116,13 @@ class PlantNode:
         replies = self.session.get(self.keys.health, timeout=1.0)
         return any(reply.ok is not None for reply in replies)
 
-    def _publish(self, frame, truth) -> None:
+    def _publish(self, frame):
+        """Publish ``frame``, then compute and publish its truth (after: the frame
+        is what the allocator waits for); returns the truth."""
         self._encoders.put(messages.encode("encoder_frame", messages.EncoderFrame(
             self.vehicle_id, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
+        self.frame_sent = time.perf_counter()
+        truth = self.plant.truth()
         self._truth.put(messages.encode("ground_truth", messages.GroundTruth(
             self.vehicle_id, frame.seq, frame.stamp, truth.pose, truth.twist, truth.contact_slip,
             truth.mu)))
@@ -125,6 +131,7 @@ class PlantNode:
         if tripped and not self._tripped:
             self.health.count("watchdog: tripped", f"frame {frame.seq}")
         self._tripped = tripped
+        return truth
 
     def _command_for(self, seq: int, stop: threading.Event,
                      timeout: float) -> messages.TorqueCommand | None:
@@ -160,7 +167,7 @@ class PlantNode:
         if stop.is_set():
             return
         frame = self.plant.reset(self.experiment.seed)
-        self._publish(frame, self.plant.truth())
+        self._publish(frame)
         log.info("plant %s: lockstep, %d period(s) of %g s", self.vehicle_id, steps, self.period)
         start = time.perf_counter()
         for k in range(steps):
@@ -170,8 +177,7 @@ class PlantNode:
                 steps = k
                 break
             frame = self.plant.step(command.torques)
-            truth = self.plant.truth()
-            self._publish(frame, truth)
+            truth = self._publish(frame)
             if on_step is not None:
                 on_step(k, command, truth)
         wall = time.perf_counter() - start
@@ -198,7 +204,7 @@ class PlantNode:
         if stop.is_set():
             return counts
         frame = self.plant.reset(self.experiment.seed)
-        self._publish(frame, self.plant.truth())
+        self._publish(frame)
         applied = -1
         deadline = time.monotonic() + self.period
         for k in range(steps):
@@ -226,8 +232,7 @@ class PlantNode:
                 applied = command.frame_seq
                 counts["on_time" if applied == frame.seq else "late"] += 1
             frame = self.plant.step(None if command is None else command.torques)
-            truth = self.plant.truth()
-            self._publish(frame, truth)
+            truth = self._publish(frame)
             counts["periods"] += 1
             if on_step is not None:
                 on_step(k, command, truth)

@@ -1,0 +1,81 @@
+"""The allocator node's input rules without the network (allocator/frame_handler.py):
+which frames are answered, with which reference, and what is counted."""
+
+import logging
+
+import numpy as np
+import pytest
+
+from allocator import messages
+from allocator.frame_handler import MAX_GAP, FrameHandler
+from allocator.health import Health
+from allocator.node import load_node_config
+
+from .conftest import ROOT
+
+PAPER = ROOT / "configs" / "paper.toml"
+
+
+@pytest.fixture
+def handler():
+    config = load_node_config(PAPER, "fh-1", "pinv")
+    return FrameHandler(config, Health("allocator", "fh-1", logging.getLogger("test")))
+
+
+def frame(seq: int, vehicle: str = "fh-1", stamp: float | None = None, rates=None):
+    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return messages.EncoderFrame(vehicle, seq, seq * 1e-3 if stamp is None else stamp,
+                                 np.zeros(8), np.zeros(8) if rates is None else rates, flags)
+
+
+def test_frames_in_order_are_answered_and_bad_ones_counted(handler):
+    assert handler.frame(frame(0)) is not None
+    assert handler.frame(frame(1)) is not None
+    assert handler.frame(frame(1)) is None  # duplicate
+    assert handler.frame(frame(0)) is None  # stale
+    assert handler.frame(frame(2, stamp=0.0005)) is None  # stamp not increasing
+    assert handler.frame(frame(3, vehicle="other")) is None
+    assert handler.frame(frame(3)) is not None
+    assert handler.last_seq == 3
+    assert handler.health.rejected() == {
+        "encoders: duplicate seq": 1, "encoders: stale seq": 1,
+        "encoders: stamp not increasing": 1, "encoders: another vehicle": 1}
+
+
+def test_a_plant_restart_starts_over_only_once_the_plant_was_lost(handler):
+    for seq in range(5):
+        handler.frame(frame(seq))
+    assert handler.frame(frame(0)) is None  # no loss seen: a stale frame
+    handler.plant_lost()
+    # once lost, a frame not above the last is a new plant's: start over and take it
+    # (seq > 0: it joined running, so the vehicle is held, not driven along the path)
+    assert handler.frame(frame(2, stamp=0.0021)) is not None
+    assert handler.last_seq == 2 and handler.trajectory is None
+    handler.plant_lost()
+    handler.plant_seen()  # a plant declared its token: start over at once
+    assert handler.last_seq is None
+    assert handler.frame(frame(0)) is not None
+    assert handler.health.counts["restart: plant restarted"] == 2
+
+
+def test_joining_a_running_plant_holds_the_start_pose(handler):
+    out = handler.frame(frame(700))
+    assert out is not None and handler.trajectory is None
+    assert handler.health.counts["restart: joined a running plant"] == 1
+    np.testing.assert_array_equal(out.control.pose_error, np.zeros(3))  # at rest, at the hold
+
+
+def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler):
+    rates = handler.config.vehicle.jacobian(np.zeros(4)) @ np.array([0.2, 0.0, 0.0])
+    for seq in range(50):
+        handler.frame(frame(seq, rates=rates))
+    pose = handler.controller.estimator.pose.copy()
+    assert pose[0] > 0.005  # m: it moved
+    gap = int(2 * MAX_GAP / handler.config.period)
+    for late in (50 + gap, 50 + gap + 4_000_000):  # beyond the controller's 1 h dt limit too
+        out = handler.frame(frame(late, rates=rates))
+        assert out is not None and handler.last_seq == late
+        # one period integrated, not the silence
+        assert np.linalg.norm(out.pose[:2] - pose[:2]) < 1e-3
+        pose = out.pose
+    assert handler.health.counts["encoders: resumed after a gap"] == 2
