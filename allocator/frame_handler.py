@@ -31,7 +31,10 @@ if TYPE_CHECKING:
 log = logging.getLogger("pcv.node")
 
 REFERENCE_CLOCKS = ("stamp", "seq")
-MAX_GAP = 1.0  # [s] of missing frames after which the estimator starts over at its pose
+#: [s] a seq or stamp step beyond this is a jump: the frame is held until the next
+#: one confirms it (then the estimator starts over from its pose) or shows it was a
+#: glitch (then it is dropped)
+MAX_GAP = 1.0
 
 
 class FrameHandler:
@@ -55,7 +58,7 @@ class FrameHandler:
         if reference_clock not in REFERENCE_CLOCKS:
             raise ValueError(f"reference_clock: one of {REFERENCE_CLOCKS}. Got: {reference_clock!r}")
         self.config, self.health = config, health
-        self.by_seq = reference_clock == "seq"
+        self.reference_by_seq = reference_clock == "seq"
         self.mode, self.settings = config.mode, config.settings
         self.controller = Controller.from_settings(config.vehicle, config.mode, config.settings,
                                                    pose=config.start_pose)
@@ -74,6 +77,7 @@ class FrameHandler:
         self.hold_pose = np.asarray(config.start_pose, dtype=float)
         self.last_seq: int | None = None
         self._last_stamp = -math.inf
+        self._jump: messages.EncoderFrame | None = None  # a frame far past the last
 
     def _reject(self, kind: str, reason: str, detail) -> None:
         self.health.count(f"{kind}: {reason}", detail)
@@ -82,13 +86,16 @@ class FrameHandler:
 
     def frame(self, frame: messages.EncoderFrame) -> PeriodOutput | None:
         """The controller's output for ``frame``, or None when it is rejected
-        (another vehicle, seq not above the last, stamp not increasing, refused by
-        the controller; counted)."""
+        (another vehicle, seq not above the last, stamp not increasing, a jump not yet
+        confirmed, refused by the controller; counted). A rejected frame changes
+        nothing but the counters (and the jump it may start)."""
         if frame.vehicle != self.config.vehicle_id:
             return self._reject("encoders", "another vehicle", frame.vehicle)
         last = self.last_seq
-        if self._plant_lost and last is not None and frame.seq <= last:
-            self._start_over(f"frame {frame.seq} after the plant was lost")
+        if self._plant_lost and last is not None and frame.seq <= last and (
+                frame.seq == 0 or frame.stamp < self._last_stamp - MAX_GAP):
+            self._start_over(f"frame {frame.seq} (stamp {frame.stamp:g} s) after the plant "
+                             "was lost")
             last = None
         if last is not None and frame.seq <= last:
             reason = "duplicate seq" if frame.seq == last else "stale seq"
@@ -96,32 +103,53 @@ class FrameHandler:
         if frame.stamp <= self._last_stamp:
             return self._reject("encoders", "stamp not increasing",
                                 f"stamp {frame.stamp}, last {self._last_stamp}")
-        if last is None and frame.seq > 0 and self.trajectory is not None:
-            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}; "
-                              "holding the pose estimate until a trajectory arrives")
-            self.trajectory = None  # hold_pose: the estimate, which starts at start_pose
         gap = 1 if last is None else frame.seq - last
-        if gap * self.config.period > MAX_GAP:
+        resumed = False
+        if last is not None and (gap * self.config.period > MAX_GAP
+                                 or frame.stamp - self._last_stamp > MAX_GAP):
+            if not self._confirms_jump(frame):
+                self._jump = frame
+                return self._reject("encoders", "jump held for confirmation",
+                                    f"seq {last} -> {frame.seq}, stamp {self._last_stamp:g} -> "
+                                    f"{frame.stamp:g} s")
+            resumed, gap = True, 1
+        elif self._jump is not None:
+            self.health.count("encoders: jump not confirmed (a glitch)", f"seq {self._jump.seq}")
+        self._jump = None
+        joined = last is None and frame.seq > 0 and self.trajectory is not None
+        trajectory = None if joined else self.trajectory
+        trajectory_start = self.trajectory_start
+        if trajectory is not None and trajectory_start is None:
+            trajectory_start = frame.stamp  # a replace without a start stamp
+        if resumed:
             # the window and the slip memory span the silence; integrating the current
             # twist over it would be a guess: start over from the pose estimate
             self.health.count("encoders: resumed after a gap",
-                              f"{gap} frames missing after seq {last}", logging.INFO)
+                              f"{frame.seq - last} frames after seq {last}", logging.INFO)
             naive_pose = self.controller.naive_pose.copy()
             self.controller.reset(self.controller.estimator.pose.copy())
             self.controller.naive_pose = naive_pose
-            gap = 1
-        if self.trajectory is not None and self.trajectory_start is None:
-            self.trajectory_start = frame.stamp  # a replace without a start stamp
         start = time.perf_counter()
         try:
             out = self.controller.step(frame.positions, frame.rates, self.config.period * gap,
-                                       self._reference(frame))
+                                       self._reference(frame, trajectory, trajectory_start))
         except PcvError as exc:
             return self._reject("encoders", "controller refused the frame", exc)
         self.compute = time.perf_counter() - start
+        if joined:
+            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}; "
+                              "holding the pose estimate until a trajectory arrives")
+        self.trajectory, self.trajectory_start = trajectory, trajectory_start
         self.last_seq, self._last_stamp = frame.seq, frame.stamp
         self._count_events(frame, out)
         return out
+
+    def _confirms_jump(self, frame: messages.EncoderFrame) -> bool:
+        """``frame`` follows the frame that jumped (within ``MAX_GAP`` of it): the
+        plant really went on after a silence, it was not one glitched frame."""
+        held = self._jump
+        return (held is not None and 0 < (frame.seq - held.seq) * self.config.period <= MAX_GAP
+                and 0 < frame.stamp - held.stamp <= MAX_GAP)
 
     def skip(self, frame: messages.EncoderFrame, newest: int) -> None:
         """Reject a frame of a batch that also holds frame ``newest`` (the one
@@ -135,11 +163,11 @@ class FrameHandler:
             self._reject("encoders", "superseded by a newer frame",
                          f"seq {frame.seq}, newest {newest}")
 
-    def _reference(self, frame: messages.EncoderFrame) -> Reference:
-        if self.trajectory is None:
+    def _reference(self, frame: messages.EncoderFrame, trajectory, start: float | None) -> Reference:
+        if trajectory is None:
             return Reference(self.hold_pose, np.zeros(3), np.zeros(3))
-        now = frame.seq * self.config.period if self.by_seq else frame.stamp
-        return self.trajectory.reference(max(0.0, now - self.trajectory_start))
+        now = frame.seq * self.config.period if self.reference_by_seq else frame.stamp
+        return trajectory.reference(max(0.0, now - start))
 
     def _count_events(self, frame: messages.EncoderFrame, out: PeriodOutput) -> None:
         """Health counters of one answered frame: fallbacks, compute over the period,

@@ -55,6 +55,8 @@ from .trajectory import Circle, Hold, Line, Sine, Trajectory, Waypoints, traject
 SCHEMA_VERSION = 1  #: version written by :func:`encode`
 SUPPORTED_VERSIONS = (1,)  #: versions :func:`decode` accepts
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")  #: vehicle ids and solver names
+#: [s] largest stamp accepted (about 317 years: Unix time fits, and in ns a uint64)
+MAX_STAMP = 1e10
 TRAJECTORY_ACTIONS = ("replace", "append")
 
 
@@ -273,11 +275,14 @@ def _present(message: Message, field: str):
     return getattr(message, field)
 
 
-def _number(field: str, value: float, low: float | None = None) -> float:
+def _number(field: str, value: float, low: float | None = None,
+            high: float | None = None) -> float:
     if not math.isfinite(value):
         raise _fail(field, f"must be finite. Got: {value!r}")
     if low is not None and value < low:
         raise _fail(field, f"must be >= {low}. Got: {value!r}")
+    if high is not None and value > high:
+        raise _fail(field, f"must be <= {high:g}. Got: {value!r}")
     return value
 
 
@@ -319,7 +324,7 @@ def _twist(message: Message, field: str) -> np.ndarray:
 
 
 def _stamp(message: Message, field: str) -> float:
-    return _number(field, _present(message, field), low=0.0)
+    return _number(field, _present(message, field), low=0.0, high=MAX_STAMP)
 
 
 def _name(field: str, value: str, choices: tuple[str, ...] | None = None) -> str:

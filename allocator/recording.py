@@ -552,8 +552,8 @@ def _stamp_of(kind: str, payload: bytes) -> tuple[float, int] | None:
     except DecodeError:
         return None
     stamp, seq = fields
-    if not message.HasField(stamp) or not math.isfinite(getattr(message, stamp)):
-        return None
+    if not message.HasField(stamp) or not 0.0 <= getattr(message, stamp) <= messages.MAX_STAMP:
+        return None  # also NaN
     return getattr(message, stamp), getattr(message, seq)
 
 
@@ -593,6 +593,16 @@ class ZenohRecorder:
         self._subscriber = session.declare_subscriber(f"{self.prefix}**", callback)
 
     def _write(self, key: str, payload: bytes, received: int) -> None:
+        """Write one sample; one that cannot be written is skipped and counted (the
+        recorder keeps running whatever arrives)."""
+        try:
+            self._write_sample(key, payload, received)
+        except (struct.error, ValueError, OverflowError, DecodeError) as exc:
+            reason = f"{key.removeprefix(self.prefix)}: not writable ({type(exc).__name__})"
+            self.skipped[reason] += 1
+            log.warning("recorder: %s: %s", reason, exc)
+
+    def _write_sample(self, key: str, payload: bytes, received: int) -> None:
         suffix = key.removeprefix(self.prefix)
         kind = WIRE_TOPICS.get(suffix)
         if kind is None:
@@ -603,7 +613,7 @@ class ZenohRecorder:
         else:
             stamped = _stamp_of(kind, payload)
             if stamped is None:
-                self.skipped[f"{suffix}: no stamp (not a {kind})"] += 1
+                self.skipped[f"{suffix}: no stamp in 0 .. MAX_STAMP (or not a {kind})"] += 1
                 return
             stamp, seq = stamped
             self._last_stamp = max(self._last_stamp, stamp)

@@ -47,15 +47,18 @@ def test_a_plant_restart_starts_over_only_once_the_plant_was_lost(handler):
         handler.frame(frame(seq))
     assert handler.frame(frame(0)) is None  # no loss seen: a stale frame
     handler.plant_lost()
-    # once lost, a frame not above the last is a new plant's: start over and take it
-    # (seq > 0: it joined running, so the vehicle is held, not driven along the path)
-    assert handler.frame(frame(2, stamp=0.0021)) is not None
-    assert handler.last_seq == 2 and handler.trajectory is None
+    # a late duplicate or reordered frame of the lost plant: still stale, no reset
+    assert handler.frame(frame(3, stamp=0.0031)) is None and handler.last_seq == 4
+    # the new plant's frame 0: start over and answer it
+    assert handler.frame(frame(0)) is not None and handler.last_seq == 0
+    assert handler.trajectory is handler.config.trajectory  # from stamp 0 again
+    handler.frame(frame(1))
     handler.plant_lost()
     handler.plant_seen()  # a plant declared its token: start over at once
     assert handler.last_seq is None
     assert handler.frame(frame(0)) is not None
     assert handler.health.counts["restart: plant restarted"] == 2
+    assert handler.health.rejected() == {"encoders: stale seq": 2}
 
 
 def test_joining_a_running_plant_holds_the_start_pose(handler):
@@ -66,6 +69,8 @@ def test_joining_a_running_plant_holds_the_start_pose(handler):
 
 
 def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler):
+    """A seq jump of more than MAX_GAP is held until the next frame confirms it; then
+    the estimator starts over from its pose and integrates one period."""
     rates = handler.config.vehicle.jacobian(np.zeros(4)) @ np.array([0.2, 0.0, 0.0])
     for seq in range(50):
         handler.frame(frame(seq, rates=rates))
@@ -73,9 +78,35 @@ def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler
     assert pose[0] > 0.005  # m: it moved
     gap = int(2 * MAX_GAP / handler.config.period)
     for late in (50 + gap, 50 + gap + 4_000_000):  # beyond the controller's 1 h dt limit too
-        out = handler.frame(frame(late, rates=rates))
-        assert out is not None and handler.last_seq == late
-        # one period integrated, not the silence
-        assert np.linalg.norm(out.pose[:2] - pose[:2]) < 1e-3
+        assert handler.frame(frame(late, rates=rates)) is None  # held
+        out = handler.frame(frame(late + 1, rates=rates))  # confirms
+        assert out is not None and handler.last_seq == late + 1
+        assert np.linalg.norm(out.pose[:2] - pose[:2]) < 1e-3  # one period, not the silence
         pose = out.pose
     assert handler.health.counts["encoders: resumed after a gap"] == 2
+    assert handler.health.counts["encoders: jump held for confirmation"] == 2
+
+
+@pytest.mark.parametrize("glitch", [dict(seq=10 + 10**6), dict(seq=11, stamp=1e12)])
+def test_a_single_frame_far_ahead_is_a_glitch_not_a_lockout(handler, glitch):
+    """One decodable frame with a seq or stamp far past the last (a glitch) is held and
+    then dropped when the next frames continue the old sequence."""
+    for seq in range(10):
+        assert handler.frame(frame(seq)) is not None
+    glitched = frame(glitch["seq"], stamp=glitch.get("stamp"))
+    assert handler.frame(glitched) is None
+    for seq in range(10, 20):
+        assert handler.frame(frame(seq)) is not None, seq
+    assert handler.last_seq == 19
+    assert handler.health.counts["encoders: jump not confirmed (a glitch)"] == 1
+
+
+def test_a_refused_frame_changes_nothing(handler):
+    """A frame the controller refuses (non-finite rates pass the message checks only
+    when built in code) leaves the trajectory's time base and the last seq alone."""
+    handler.trajectory_start = None  # a replace without a start stamp is pending
+    bad = frame(3, rates=np.full(8, 1e9))  # beyond the controller's joint-rate limit
+    assert handler.frame(bad) is None
+    assert handler.trajectory_start is None and handler.last_seq is None
+    assert "restart: joined a running plant" not in handler.health.counts
+    assert handler.health.rejected() == {"encoders: controller refused the frame": 1}

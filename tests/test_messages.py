@@ -385,6 +385,7 @@ BAD = [  # sample, edit of its message, the reason that the error must give
     ("encoder_frame", _clear("stamp"), "encoder_frame: stamp: missing"),
     ("encoder_frame", _set("stamp", math.nan), "encoder_frame: stamp: must be finite"),
     ("encoder_frame", _set("stamp", -1e-3), "encoder_frame: stamp: must be >= 0.0"),
+    ("encoder_frame", _set("stamp", 1e12), "encoder_frame: stamp: must be <= 1e+10"),
     ("encoder_frame", _set("vehicle", ""), "encoder_frame: vehicle: missing"),
     ("encoder_frame", _set("vehicle", "pcv/*"), "encoder_frame: vehicle: must match"),
     ("ground_truth", _clear("pose_in_world"), "ground_truth: pose_in_world: missing"),
@@ -490,7 +491,7 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 
 
 @settings(max_examples=200, deadline=None)
-@given(seq=st.integers(0, 2**64 - 1), stamp=st.floats(0.0, 1e300),
+@given(seq=st.integers(0, 2**64 - 1), stamp=st.floats(0.0, messages.MAX_STAMP),
        numbers=st.lists(finite, min_size=16, max_size=16), flags=st.lists(st.booleans(), min_size=24,
                                                                         max_size=24))
 def test_any_finite_frame_survives_the_wire_bit_for_bit(seq, stamp, numbers, flags):

@@ -251,3 +251,29 @@ def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
     result = replay(recording)  # the node's settings, from the attached config
     assert result.mode == "pinv" and result.frames == 301
     np.testing.assert_allclose(result.torques, result.recorded, rtol=0, atol=1e-9)
+
+
+def test_the_live_recorder_skips_what_it_cannot_write_and_keeps_going(tmp_path):
+    """A frame with a stamp beyond MAX_STAMP (valid protobuf, not an MCAP log time) is
+    skipped and counted; the frames around it are written."""
+    import zenoh
+
+    from allocator.recording import RecordingWriter, ZenohRecorder
+    from allocator.zenoh_config import endpoint, free_port, loopback_config
+
+    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    good = [messages.encode("encoder_frame", messages.EncoderFrame(
+        "pcv-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags)) for seq in (0, 2)]
+    huge = messages.to_message("encoder_frame", messages.EncoderFrame(
+        "pcv-1", 1, 1e-3, np.zeros(8), np.zeros(8), flags))
+    huge.stamp = 1e300
+    path = tmp_path / "live.mcap"
+    with zenoh.open(loopback_config(listen=[endpoint(free_port())])) as session, \
+            RecordingWriter(path, "pcv-1", {}) as writer:
+        recorder = ZenohRecorder(session, writer)
+        for payload in (good[0], huge.SerializeToString(), good[1]):
+            recorder._write("pcv/pcv-1/encoders", payload, 0)  # as run() does per sample
+        recorder.close()
+    assert sum(recorder.skipped.values()) == 1, recorder.skipped
+    frames = [m for m in read_recording(path).messages if m.suffix == "encoders"]
+    assert [m.sequence for m in frames] == [0, 2]
