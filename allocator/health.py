@@ -63,7 +63,7 @@ class Health:
 
 
 #: the ``<what>`` of counters that count rejected input
-REJECTED_KINDS = ("encoders", "trajectory", "mode", "torques")
+REJECTED_KINDS = ("encoders", "trajectory", "mode", "torques", "state")
 
 
 class HealthError(RuntimeError):

@@ -40,6 +40,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from . import messages
 from .config import read_toml
 from .controller import CONTROLLER_MODES
@@ -210,19 +212,24 @@ class AllocatorNode:
                   if kind == "encoders" and value.vehicle == own]
         newest = max(frames, key=lambda i: decoded[i][1].seq) if frames else -1
         for index, (kind, value, received) in enumerate(decoded):
-            if kind == "encoders":
-                if index != newest and value.vehicle == own:
-                    self.handler.skip(value, decoded[newest][1].seq)
+            try:
+                if kind == "encoders":
+                    if index != newest and value.vehicle == own:
+                        self.handler.skip(value, decoded[newest][1].seq)
+                    else:
+                        self._on_frame(value, received)
+                elif kind == "trajectory":
+                    self.handler.trajectory_update(value)
+                elif kind == "mode":
+                    self._on_mode_query(value)
+                elif kind == "health":
+                    self._on_health_query(value)
                 else:
-                    self._on_frame(value, received)
-            elif kind == "trajectory":
-                self.handler.trajectory_update(value)
-            elif kind == "mode":
-                self._on_mode_query(value)
-            elif kind == "health":
-                self._on_health_query(value)
-            else:
-                self._on_plant_liveliness(value)
+                    self._on_plant_liveliness(value)
+            except Exception as exc:  # a last line: one item must not stop the node
+                log.exception("internal error on %s", kind)
+                self.health.count(f"internal: {type(exc).__name__} on {kind}", exc,
+                                  logging.ERROR)
 
     # ------------------------------------------------------------ handlers
 
@@ -230,6 +237,11 @@ class AllocatorNode:
         out = self.handler.frame(frame)
         if out is None:
             return
+        torques, limit = out.torques, self.config.vehicle.torque_max
+        if not (np.isfinite(torques).all() and (np.abs(torques) <= limit).all()):
+            # never happens by construction (tests/test_safety.py); a last line anyway
+            self.health.count("internal: unsafe torques, zeros sent", torques, logging.ERROR)
+            out = out._replace(torques=np.zeros_like(torques))
         vehicle, mode = self.config.vehicle_id, self.handler.mode
         self._torques.put(messages.encode("torque_command", messages.TorqueCommand.from_period(
             vehicle, frame.seq, frame.stamp, mode, out)))

@@ -121,7 +121,8 @@ class ReplayResult:
         statuses: allocation status -> count; solve_time: (N,) [s]; iterations: (N,).
         rejected: reason -> count of frames or trajectories not used.
         wall: wall time of the replay loop [s].
-        states: the replayed :class:`~allocator.messages.AllocatorState` per frame.
+        states: the replayed :class:`~allocator.messages.AllocatorState` per frame
+            (row for row with ``seq``; None where a node's state did not arrive).
     """
 
     mode: str
@@ -271,6 +272,8 @@ def write_replay(recording: Recording, results: list[ReplayResult], path: str | 
                              message.publish_time, message.sequence)
         for result in results:
             for row, state in enumerate(result.states):
+                if state is None:  # a node's state that did not arrive (--to-node)
+                    continue
                 writer.write_value_as(f"replay/{result.mode}/torques", "torque_command",
                                       messages.TorqueCommand(
                                           state.vehicle, state.frame_seq, state.frame_stamp,

@@ -111,8 +111,7 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
         np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
         statuses, np.array([np.nan if s is None else s.solve_time for s in ordered]),
         np.array([-1 if s is None else s.iterations for s in ordered]),
-        {"encoders: unanswered by the node": unanswered} if unanswered else {}, wall,
-        [s for s in ordered if s is not None])
+        {"encoders: unanswered by the node": unanswered} if unanswered else {}, wall, ordered)
 
 
 def _wait_for_node(session, keys, encoders) -> None:

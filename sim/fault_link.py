@@ -85,6 +85,12 @@ class FaultyLink:
         self.counts[fate] += 1
         return fate
 
+    def flush(self) -> None:
+        """Send a payload still held (after the last one: out of order)."""
+        if self._held is not None:
+            self._publish(self._held)
+            self._held = None
+
 
 class FaultyRun(NamedTuple):
     """What :func:`run_faulty_link` saw.
@@ -146,6 +152,7 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
             truth = plant.truth()
             desired = experiment.trajectory.reference(truth.stamp).pose
             error[k] = np.hypot(*(desired[:2] - truth.pose[:2]))
+        link.flush()
         time.sleep(0.2)  # late strays, if any, are counted
         unexpected += _drain(commands)
         health = _health(session, keys.health)

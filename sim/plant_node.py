@@ -211,9 +211,11 @@ class PlantNode:
             if stop.is_set():
                 break
             command = None
-            while (left := deadline - time.monotonic()) > 0:
+            while True:  # what is queued (even when late), then wait until the deadline
+                left = deadline - time.monotonic()
                 try:
-                    sample = self._commands.get(timeout=left)
+                    sample = (self._commands.get(timeout=left) if left > 0
+                              else self._commands.get_nowait())
                 except queue.Empty:
                     break
                 candidate = self._accept(sample)
@@ -266,7 +268,14 @@ class PlantNode:
                 sample = self._states.get(timeout=POLL_INTERVAL)
             except queue.Empty:
                 continue
-            state = messages.decode("allocator_state", sample.payload.to_bytes())
+            try:
+                state = messages.decode("allocator_state", sample.payload.to_bytes())
+            except MessageError as exc:
+                self.health.count("state: bad message", exc)
+                continue
+            if state.vehicle != self.vehicle_id:
+                self.health.count("state: another vehicle", state.vehicle)
+                continue
             states[state.frame_seq] = state
             if all(k in states for k in range(count)):
                 break

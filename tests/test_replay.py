@@ -110,8 +110,13 @@ def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_p
     with stopped_at_exit(node):
         node.wait_for_log("allocator node replayed-1")
         assert main(["replay", str(path), "--to-node", "--vehicle", "replayed-1",
-                     "--connect", where, "--json", str(out)]) == 0
+                     "--connect", where, "--json", str(out), "--out",
+                     str(tmp_path / "to-node.mcap")]) == 0
         assert node.stop() == 0
+    written = read_recording(tmp_path / "to-node.mcap").by_seq("replay/pinv/torques")
+    assert sorted(written) == list(range(len(record.time)))
+    np.testing.assert_allclose(np.array([written[k].torques for k in sorted(written)]),
+                               record.torques, rtol=0, atol=1e-6)  # each under its own frame
     summary = json.loads(out.read_text())["modes"]["pinv"]
     assert summary["frames"] == len(record.time)
     assert summary["torque_difference_max_nm"] <= 1e-6

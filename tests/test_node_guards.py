@@ -1,0 +1,73 @@
+"""The allocator node's last lines of defence (allocator/node.py): an internal error
+on one input is logged and counted and the node goes on; a torque command that is not
+finite or not within the motor limits is replaced by zeros. The node runs on a real
+loopback session; only the failure is injected (a handler method replaced)."""
+
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from allocator import messages
+from allocator.node import AllocatorNode, load_node_config
+from allocator.zenoh_config import endpoint, free_port, loopback_config
+
+from .conftest import ROOT
+
+
+class Sample:
+    """What the node reads of a Zenoh sample: its payload's bytes."""
+
+    def __init__(self, payload: bytes):
+        self.payload = zenoh.ZBytes(payload)
+
+
+def frame(seq: int) -> bytes:
+    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return messages.encode("encoder_frame", messages.EncoderFrame(
+        "guard-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))
+
+
+@pytest.fixture
+def node():
+    config = load_node_config(ROOT / "configs" / "paper.toml", "guard-1", "pinv")
+    with zenoh.open(loopback_config(listen=[endpoint(free_port())])) as session:
+        node = AllocatorNode(session, config)
+        node.session = session  # for the tests' own subscribers
+        yield node
+        node.close()
+
+
+def test_an_internal_error_on_one_input_is_counted_and_the_next_is_handled(node):
+    def broken(_update):
+        raise RuntimeError("injected")
+
+    node.handler.trajectory_update = broken
+    now = time.perf_counter()
+    trajectory = messages.encode("trajectory", messages.TrajectoryUpdate.from_trajectory(
+        node.config.trajectory))
+    node._handle([("trajectory", Sample(trajectory), now), ("encoders", Sample(frame(0)), now)])
+    assert node.health.counts["internal: RuntimeError on trajectory"] == 1
+    assert node.answered == 1  # the frame after it was answered
+
+
+def test_unsafe_torques_are_replaced_by_zeros(node):
+    handle = node.handler.frame
+    sent = []
+
+    def nan_torques(value):
+        out = handle(value)
+        return out._replace(torques=np.full(8, np.nan))
+
+    node.handler.frame = nan_torques
+    subscriber = node.session.declare_subscriber(node.keys.torques,
+                                                 lambda s: sent.append(s.payload.to_bytes()))
+    node._handle([("encoders", Sample(frame(0)), time.perf_counter())])
+    deadline = time.monotonic() + 10.0
+    while not sent and time.monotonic() < deadline:
+        time.sleep(0.01)
+    subscriber.undeclare()
+    assert node.health.counts["internal: unsafe torques, zeros sent"] == 1
+    (payload,) = sent
+    np.testing.assert_array_equal(messages.decode("torque_command", payload).torques, np.zeros(8))
