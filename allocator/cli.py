@@ -257,12 +257,13 @@ def _drive_command(args) -> int:
 
 
 def _health_command(args) -> int:
-    from .health import HealthError, format_health, query_health
+    from .health import format_health, query_health
+    from .waits import NodeNotAnswering
 
     try:
         report = query_health(_session_config(args, default="connect"), args.vehicle,
                               args.timeout)
-    except HealthError as exc:
+    except NodeNotAnswering as exc:
         log.error("%s", exc)
         return 1
     print(json.dumps(report, indent=2) if args.json else format_health(report))

@@ -66,32 +66,19 @@ class Health:
 REJECTED_KINDS = ("encoders", "trajectory", "mode", "torques", "state")
 
 
-class HealthError(RuntimeError):
-    """No allocator answered the health query (``pcv health`` exit code 1)."""
-
-
 def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
-    """The health report of the allocator node of ``vehicle`` (``pcv health``).
+    """The health report of the allocator node of ``vehicle`` (``pcv health``): opens a
+    session, waits for an answer.
 
     Raises:
-        HealthError: no answer within ``timeout`` [s].
+        NodeNotAnswering: no answer within ``timeout`` [s].
     """
-    import json
-
     import zenoh
 
-    from .keys import vehicle_keys
+    from .waits import wait_for_node
 
-    key = vehicle_keys(vehicle).health
-    deadline = time.monotonic() + timeout
     with zenoh.open(zenoh_config) as session:
-        while True:  # the first get may leave before the routes to the node are known
-            replies = [r.ok for r in session.get(key, timeout=min(1.0, timeout)) if r.ok is not None]
-            if replies:
-                return json.loads(replies[0].payload.to_bytes())
-            if time.monotonic() > deadline:
-                raise HealthError(f"no answer on {key} within {timeout:g} s")
-            time.sleep(0.1)
+        return wait_for_node(session, vehicle, timeout)
 
 
 def format_health(report: dict) -> str:

@@ -657,9 +657,10 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
     attachments, info = config_attachments(config) if config is not None else ({}, {})
     if config is not None:
         from .config import read_toml
+        from .node import DEFAULT_CONTROL_PERIOD
 
         plant = read_toml(config).table("plant", required=False)
-        info["control_period"] = repr(plant.positive("control_period", 1e-3))
+        info["control_period"] = repr(plant.positive("control_period", DEFAULT_CONTROL_PERIOD))
     info.update(source="zenoh", reference_clock="stamp")
     writer = RecordingWriter(path, vehicle, info, attachments, compress)
     try:

@@ -24,6 +24,7 @@ from .errors import MessageError, PcvError
 from .keys import vehicle_keys
 from .recording import Recording, RecordingError, read_recording
 from .replay import ReplayResult, replay_inputs
+from .waits import command_answering, wait_for_node
 
 log = logging.getLogger("pcv.replay")
 
@@ -42,8 +43,8 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     (default: the recorded vehicle) and collect its answers.
 
     Raises:
-        ReplayClientError: no node answers, or ``GIVE_UP_AFTER`` frames in a row go
-            unanswered.
+        NodeNotAnswering: no node answers within ``START_TIMEOUT``.
+        ReplayClientError: ``GIVE_UP_AFTER`` frames in a row go unanswered.
         RecordingError: the recording has no frame.
     """
     import zenoh
@@ -68,14 +69,14 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
         trajectory = session.declare_publisher(keys.trajectory, congestion_control=block)
         declared += [encoders, trajectory, session.liveliness().declare_token(keys.alive_plant)]
         try:
-            _wait_for_node(session, keys, encoders)
+            wait_for_node(session, vehicle, START_TIMEOUT, encoders)
             start = time.perf_counter()
             for suffix, value in replay_inputs(recording):
                 if suffix == "trajectory":
                     trajectory.put(messages.encode("trajectory", value))
                     continue
                 encoders.put(messages.encode("encoder_frame", value._replace(vehicle=vehicle)))
-                command = _answer(commands, value.seq, answer_timeout)
+                command, _ = command_answering(commands, value.seq, answer_timeout)
                 if command is None:
                     unanswered += 1
                     in_a_row += 1
@@ -112,34 +113,6 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
         statuses, np.array([np.nan if s is None else s.solve_time for s in ordered]),
         np.array([-1 if s is None else s.iterations for s in ordered]),
         {"encoders: unanswered by the node": unanswered} if unanswered else {}, wall, ordered)
-
-
-def _wait_for_node(session, keys, encoders) -> None:
-    """Until the node answers a health query and subscribes to the frames."""
-    deadline = time.monotonic() + START_TIMEOUT
-    while time.monotonic() < deadline:
-        if encoders.matching_status.matching and any(
-                r.ok is not None for r in session.get(keys.health, timeout=1.0)):
-            return
-        time.sleep(0.1)
-    raise ReplayClientError(f"no allocator node answers on {keys.health} within "
-                            f"{START_TIMEOUT:g} s")
-
-
-def _answer(commands: queue.Queue, seq: int, timeout: float):
-    """The command answering frame ``seq`` (others dropped), or None after ``timeout``."""
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0:
-        try:
-            command = messages.decode("torque_command", commands.get(timeout=left))
-        except queue.Empty:
-            return None
-        except MessageError as exc:
-            log.warning("bad torque command from the node: %s", exc)
-            continue
-        if command.frame_seq == seq:
-            return command
-    return None
 
 
 def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:

@@ -29,7 +29,6 @@ import dataclasses
 import logging
 import multiprocessing
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -44,8 +43,7 @@ def link_faults(config: str, duration: float, seed: int) -> dict:
     import zenoh
 
     from allocator.cli import _zenoh_allocator_process
-    from allocator.keys import vehicle_keys
-    from allocator import messages
+    from allocator.waits import wait_for_node
     from allocator.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.fault_link import LinkFaults, run_faulty_link
@@ -61,13 +59,7 @@ def link_faults(config: str, duration: float, seed: int) -> dict:
     process.start()
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
-            deadline = time.monotonic() + 60.0
-            request = messages.encode("mode_request", messages.ModeRequest())
-            while not any(r.ok is not None for r in session.get(
-                    vehicle_keys(vehicle).mode, timeout=1.0, payload=request)):
-                if time.monotonic() > deadline:
-                    raise RuntimeError("the allocator did not start")
-                time.sleep(0.1)
+            wait_for_node(session, vehicle, timeout=60.0)
             run = run_faulty_link(experiment, session, vehicle, LinkFaults(**FAULTS, seed=seed),
                                   steps)
     finally:

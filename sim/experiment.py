@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 
 from allocator.config import Table, read_toml
 from allocator.controller import CONTROLLER_MODES, Controller
+from allocator.messages import NAME_PATTERN  # an experiment's name: like a vehicle id
 from allocator.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
 from allocator.trajectory import Trajectory, trajectory_from_table
 from allocator.vehicle import Vehicle, vehicle_of_experiment
@@ -70,7 +70,6 @@ class Experiment:
 
 
 MAX_DURATION = 3600.0  #: [s] longest simulated run (the logs hold every period in memory)
-NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")  #: an experiment's name
 
 
 def load_experiment(path: str | Path) -> Experiment:

@@ -12,7 +12,6 @@ steps. It then asks the allocator's health queryable for its counters.
 
 from __future__ import annotations
 
-import json
 import queue
 import time
 from typing import NamedTuple
@@ -21,6 +20,7 @@ import numpy as np
 
 from allocator import messages
 from allocator.keys import vehicle_keys
+from allocator.waits import ask_health, command_answering
 
 from .errors import PlantError
 from .experiment import Experiment
@@ -141,7 +141,10 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
                 vehicle, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
             command = None
             if fate in ("sent", "duplicated"):
-                command, extra = _answer(commands, frame.seq)
+                command, extra = command_answering(commands, frame.seq, ANSWER_TIMEOUT)
+                if command is None:
+                    raise PlantError(f"frame {frame.seq} went through but was not answered "
+                                     f"within {ANSWER_TIMEOUT:g} s")
                 answered += 1
                 unexpected += extra
             else:  # nothing to wait for; anything that came is unexpected
@@ -155,28 +158,14 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
         link.flush()
         time.sleep(0.2)  # late strays, if any, are counted
         unexpected += _drain(commands)
-        health = _health(session, keys.health)
+        health = ask_health(session, vehicle, timeout=5.0)
+        if health is None:
+            raise PlantError(f"no answer from {keys.health}")
     finally:
         subscriber.undeclare()
         publisher.undeclare()
         plant.close()
     return FaultyRun(dict(link.counts), answered, unexpected, torques, error, health)
-
-
-def _answer(commands: queue.Queue, seq: int):
-    """The command answering frame ``seq`` and the number of others before it."""
-    deadline = time.monotonic() + ANSWER_TIMEOUT
-    others = 0
-    while (left := deadline - time.monotonic()) > 0:
-        try:
-            command = messages.decode("torque_command", commands.get(timeout=left))
-        except queue.Empty:
-            break
-        if command.frame_seq == seq:
-            return command, others
-        others += 1
-    raise PlantError(f"frame {seq} went through but was not answered within "
-                     f"{ANSWER_TIMEOUT:g} s")
 
 
 def _drain(commands: queue.Queue) -> int:
@@ -187,10 +176,3 @@ def _drain(commands: queue.Queue) -> int:
         except queue.Empty:
             return count
         count += 1
-
-
-def _health(session, key: str) -> dict:
-    replies = [r for r in session.get(key, timeout=5.0) if r.ok is not None]
-    if not replies:
-        raise PlantError(f"no answer from {key}")
-    return json.loads(replies[0].ok.payload.to_bytes())

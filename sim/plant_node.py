@@ -36,6 +36,7 @@ import numpy as np
 from allocator import messages
 from allocator.errors import MessageError
 from allocator.health import Health
+from allocator.waits import ask_health
 from allocator.keys import vehicle_keys
 from allocator.node import DEFAULT_VEHICLE
 
@@ -113,8 +114,7 @@ class PlantNode:
         replies = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
         if not any(reply.ok is not None for reply in replies):
             return False
-        replies = self.session.get(self.keys.health, timeout=1.0)
-        return any(reply.ok is not None for reply in replies)
+        return ask_health(self.session, self.vehicle_id) is not None
 
     def _publish(self, frame):
         """Publish ``frame``, then compute and publish its truth (after: the frame

@@ -64,4 +64,4 @@ def test_health_without_an_allocator_fails_with_exit_code_1():
          endpoint(free_port()), "--timeout", "1"], cwd=ROOT, capture_output=True, text=True,
         timeout=60)
     assert result.returncode == 1
-    assert "no answer on pcv/nobody/health" in result.stderr
+    assert "no allocator node answers on pcv/nobody/health" in result.stderr

@@ -5,7 +5,9 @@ The plant node runs in this process (real DART, realtime clock) so the test can
 read what its motor drivers do each period; the allocator is a ``pcv serve``
 process. Every session is loopback-only on a free port. The assertions are on
 simulated periods (the drivers' watchdog counts simulated time), not on wall-clock
-timings, so a loaded machine makes the test slower, not flaky.
+timings, so a loaded machine makes the test slower, not flaky; the realtime plant's
+watchdog is set to 0.2 s here (50 ms in the paper's file) so that a stall of either
+process on the shared cores does not trip it after the restart.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import time
 import numpy as np
 import zenoh
 
+from allocator.waits import wait_for_node
 from allocator.zenoh_config import endpoint, free_port, loopback_config
 from sim.experiment import load_experiment
 from sim.plant_node import PlantNode
@@ -24,6 +27,7 @@ from sim.plant_node import PlantNode
 from .service_helpers import PAPER, ROOT, Node, stopped_at_exit
 
 WAIT = 60.0  # [s] bound on any one wait (against hangs, not a timing requirement)
+WATCHDOG = 0.2  # [s] the realtime plant's command silence before torque is zeroed
 
 
 class RealtimePlant:
@@ -33,12 +37,15 @@ class RealtimePlant:
 
     def __init__(self, where: str, vehicle: str):
         experiment = load_experiment(PAPER)
+        experiment = dataclasses.replace(experiment, motor_driver=dataclasses.replace(
+            experiment.motor_driver, watchdog_timeout=WATCHDOG))
         self.watchdog = experiment.motor_driver.watchdog_timeout  # [s]
         self.period = experiment.plant_config.control_period  # [s]
         self.applied: list[int] = []
         self.tripped: list[bool] = []
         self.torque: list[np.ndarray] = []
         self.speed: list[float] = []  # [m/s] true, of the chassis
+        self.position: list[np.ndarray] = []  # [m] true (x, y) in W
         self.stop = threading.Event()
         self.session = zenoh.open(loopback_config(connect=[where]))
         self.node = PlantNode(self.session, experiment, vehicle)
@@ -52,6 +59,7 @@ class RealtimePlant:
             self.tripped.append(bool(self.node.plant.observe().flags.watchdog_tripped.any()))
             self.torque.append(driver.motor_torque.copy())
             self.speed.append(float(np.hypot(truth.twist[0], truth.twist[1])))
+            self.position.append(truth.pose[:2].copy())
 
         try:
             self.node.run_realtime(10**7, self.stop, on_step)
@@ -94,8 +102,8 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
             k_kill = len(plant.applied)
             second = Node("rt-a", "--listen", where)
             with stopped_at_exit(second):
-                plant.wait(lambda: plant.commands_since(k_kill) >= 2000,
-                           "2000 commands from the restarted allocator")
+                plant.wait(lambda: plant.commands_since(k_kill) >= 3000,
+                           "3000 commands from the restarted allocator")
                 second.wait_for_log("joined a running plant")
                 plant.stop.set()
                 plant.thread.join(WAIT)
@@ -132,16 +140,16 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     assert (seqs <= periods).all()
     assert seqs[seqs > killed_at].min() >= resumed_at - 5 * silence  # the new allocator's
 
-    # the restarted allocator controls: the watchdog clears, torques flow, and it
-    # brings the coasting vehicle to rest where it estimates to be (it cannot know
-    # where the vehicle went while it was away). How many periods get a fresh command
-    # depends on the machine's load: bench/bench_realtime.py measures it.
+    # the restarted allocator controls: the watchdog clears, and it holds the vehicle
+    # where it was when it took over (it cannot know where the vehicle went while it
+    # was away): at rest after 3 s, near that point, whatever speed it still had (how
+    # long the restart took depends on the machine's load). How many periods get a
+    # fresh command also depends on the load: bench/bench_realtime.py measures it.
     assert not tripped[resumed_at + 2:].any()
-    speed = np.array(plant.speed)
+    speed, position = np.array(plant.speed), np.array(plant.position)
     assert speed[killed_at] > 0.1, speed[killed_at]  # m/s: it was moving
-    assert speed[resumed_at] > 0.05, speed[resumed_at]  # still coasting at the restart
-    assert np.abs(torque[resumed_at:]).max() > 1.0  # N m: braking
-    assert speed[-200:].max() < 0.2 * speed[resumed_at], (speed[-200:].max(), speed[resumed_at])
+    assert speed[-200:].max() < 0.02, speed[-200:].max()  # m/s
+    assert np.linalg.norm(position[-1] - position[resumed_at]) < 0.1  # m
     assert np.isfinite(torque).all()
 
 
@@ -159,9 +167,10 @@ def test_restarted_plant_is_noticed_and_the_allocator_starts_over():
         first = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
         allocator.wait_for_log("plant: lost")
         second = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
+        steps = int(round(0.3 / experiment.plant_config.control_period))
+        _wait_until_answered(where, "restart-a", 2 * (steps + 1))  # the last frame too
         assert allocator.stop() == 0
     assert "plant restarted" in allocator.log
-    steps = int(round(0.3 / experiment.plant_config.control_period))
     assert first.torques.shape == second.torques.shape == (steps, 8)
     np.testing.assert_array_equal(second.torques, first.torques)
     np.testing.assert_array_equal(second.estimated, first.estimated)
@@ -182,7 +191,7 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     allocator = Node("link-a", "--listen", where)
     with stopped_at_exit(allocator), zenoh.open(loopback_config(connect=[where])) as session:
         allocator.wait_for_log("allocator node link-a")
-        _wait_for_allocator(session, "link-a")
+        wait_for_node(session, "link-a")
         faulty = run_faulty_link(experiment, session, "link-a",
                                  LinkFaults(drop=0.05, duplicate=0.05, delay=0.05, seed=3), steps)
     link, counts = faulty.link, faulty.health["counts"]
@@ -203,17 +212,12 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     assert faulty.error.max() < 0.01  # m, over 2 s of the paper's trajectory
 
 
-def _wait_for_allocator(session, vehicle: str) -> None:
-    """Until the allocator answers a mode query from ``session`` (then it also knows
-    this session's subscribers)."""
-    from allocator import messages
-    from allocator.keys import vehicle_keys
+def _wait_until_answered(where: str, vehicle: str, frames: int) -> None:
+    """Until the allocator's health says it answered ``frames`` frames (so a stop
+    cannot race its last frame)."""
+    from allocator.health import query_health
 
     deadline = time.monotonic() + WAIT
-    while time.monotonic() < deadline:
-        replies = session.get(vehicle_keys(vehicle).mode, timeout=1.0, payload=messages.encode(
-            "mode_request", messages.ModeRequest()))
-        if any(r.ok is not None for r in replies):
-            return
+    while query_health(loopback_config(connect=[where]), vehicle)["answered"] < frames:
+        assert time.monotonic() < deadline, f"{vehicle}: fewer than {frames} frames answered"
         time.sleep(0.1)
-    raise AssertionError(f"no allocator for {vehicle}")

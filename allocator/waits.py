@@ -1,0 +1,71 @@
+"""Waiting on a running allocator node over an open Zenoh session: for it to answer
+(its ``health`` queryable, :mod:`allocator.health`) and for the command answering a
+frame. Used by the plant node, the replay client, the fault-injection link and the
+tests, so they all wait the same way.
+
+A node that answers a query has seen the querying session's declarations made
+before it (they travel ahead of the query), so once it answers it also knows where
+to send its commands.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import time
+
+from . import messages
+from .errors import MessageError, PcvError
+from .keys import vehicle_keys
+
+
+class NodeNotAnswering(PcvError):
+    """No allocator node answered within the time allowed."""
+
+
+def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
+    """One health query to the node of ``vehicle``: its report, or None if none
+    answered within ``timeout`` [s]."""
+    for reply in session.get(vehicle_keys(vehicle).health, timeout=timeout):
+        if reply.ok is not None:
+            return json.loads(reply.ok.payload.to_bytes())
+    return None
+
+
+def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None) -> dict:
+    """Until the node of ``vehicle`` answers a health query (and, if given,
+    ``publisher`` has a matching subscriber); returns the report.
+
+    Raises:
+        NodeNotAnswering: not within ``timeout`` [s].
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        if publisher is None or publisher.matching_status.matching:
+            report = ask_health(session, vehicle, timeout=min(1.0, timeout))
+            if report is not None:
+                return report
+        if time.monotonic() > deadline:
+            raise NodeNotAnswering(f"no allocator node answers on {vehicle_keys(vehicle).health} "
+                                   f"within {timeout:g} s")
+        time.sleep(0.1)
+
+
+def command_answering(commands: queue.Queue, seq: int, timeout: float):
+    """The :class:`~allocator.messages.TorqueCommand` answering frame ``seq`` from a
+    queue of command payloads, and how many other commands came before it; ``(None,
+    others)`` after ``timeout`` [s]. Payloads that do not decode count as others."""
+    deadline = time.monotonic() + timeout
+    others = 0
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            command = messages.decode("torque_command", commands.get(timeout=left))
+        except queue.Empty:
+            break
+        except MessageError:
+            others += 1
+            continue
+        if command.frame_seq == seq:
+            return command, others
+        others += 1
+    return None, others
