@@ -207,4 +207,9 @@ def attack(party: Party, count: int, torques: bool = True, trajectories: bool = 
         for _ in range(min(count, 3)):  # a refused query waits for its timeout
             sent["mode changes"] += 1
             sent["mode replies"] += len(party.mode(messages.ModeRequest(mode="naive"), timeout=0.5))
+    # a barrier: a health answer travels after this session's puts, so once it is back
+    # the hub has handled them all (for the parties allowed to ask; for the others the
+    # caller's fixed settle time is all there is)
+    sent["barrier"] = any(reply.ok is not None for reply in party.session.get(
+        party.keys.health, timeout=1.0))
     return sent

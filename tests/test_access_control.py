@@ -169,6 +169,9 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
                 for intruder in intruders:
                     intruder.close()
 
+            # the hub answered the viewer's, the operator's and the plant's health query
+            # after their forged puts: those were handled before the counting below
+            assert [s["barrier"] for s in sent] == [False, False, True, False, True, True]
             assert sum(s["torques"] for s in sent) == 5 * ATTACKS
             assert sum(s["trajectories"] for s in sent) == 5 * ATTACKS
             assert sum(s["mode replies"] for s in sent) == 0  # no refused-but-answered either
