@@ -16,16 +16,12 @@ period) and ``health`` (:mod:`allocator.health`), and declares the liveliness to
 A message that does not decode (``MessageError``), names another vehicle, or whose
 seq is not above the last answered one (duplicate, stale, out of order) is
 rejected: logged with its reason, counted in :attr:`AllocatorNode.health`, never
-acted on.
+acted on. The rules, restarts included, are :class:`~allocator.frame_handler.FrameHandler`'s
+(docs/service.md, "What the allocator node does").
 
-Restarts. The node watches the plant's liveliness token: once it went away, the
-node resets (estimator, trajectory, sequence numbers) when a plant declares the
-token again or sends a frame whose seq is not above the last answered one. A first frame with seq > 0 means this node joined a
-running plant (an allocator restart): it does not know where the vehicle went
-while it was away, so it brings the vehicle to rest at its pose estimate and holds
-it there until a trajectory arrives (logged). Zenoh callbacks only put the sample or query into a queue; the
-main loop decodes, steps the controller and publishes. SIGINT or SIGTERM stops
-the loop; the node then undeclares everything and closes its session.
+Zenoh callbacks only put the sample or query into a queue; the main loop decodes,
+steps the controller and publishes. SIGINT or SIGTERM stops the loop; the node then
+undeclares everything and closes its session.
 
 This module never imports ``sim`` (the plant side) or dartpy.
 """
