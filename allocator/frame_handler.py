@@ -105,8 +105,7 @@ class FrameHandler:
                                 f"stamp {frame.stamp}, last {self._last_stamp}")
         gap = 1 if last is None else frame.seq - last
         resumed = False
-        if last is not None and (gap * self.config.period > MAX_GAP
-                                 or frame.stamp - self._last_stamp > MAX_GAP):
+        if self.jumps(frame):
             if not self._confirms_jump(frame):
                 self._jump = frame
                 return self._reject("encoders", "jump held for confirmation",
@@ -144,6 +143,13 @@ class FrameHandler:
         self._count_events(frame, out)
         return out
 
+    def jumps(self, frame: messages.EncoderFrame) -> bool:
+        """``frame`` is more than ``MAX_GAP`` past the last answered one, in seq or in
+        stamp (it will be held for confirmation, or it confirms a held one)."""
+        last = self.last_seq
+        return last is not None and ((frame.seq - last) * self.config.period > MAX_GAP
+                                     or frame.stamp - self._last_stamp > MAX_GAP)
+
     def _confirms_jump(self, frame: messages.EncoderFrame) -> bool:
         """``frame`` follows the frame that jumped (within ``MAX_GAP`` of it): the
         plant really went on after a silence, it was not one glitched frame."""
@@ -159,6 +165,9 @@ class FrameHandler:
             self._reject("encoders", "duplicate seq", f"seq {frame.seq}")
         elif last is not None and frame.seq < last:
             self._reject("encoders", "stale seq", f"seq {frame.seq}, last {last}")
+        elif frame.seq > newest:
+            self._reject("encoders", "jump dropped beside frames in sequence",
+                         f"seq {frame.seq}, answered {newest}")
         else:
             self._reject("encoders", "superseded by a newer frame",
                          f"seq {frame.seq}, newest {newest}")

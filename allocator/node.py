@@ -206,7 +206,10 @@ class AllocatorNode:
         own = self.config.vehicle_id
         frames = [i for i, (kind, value, _) in enumerate(decoded)
                   if kind == "encoders" and value.vehicle == own]
-        newest = max(frames, key=lambda i: decoded[i][1].seq) if frames else -1
+        # the newest frame is answered; one far ahead (a glitch, or a resumption that
+        # the next frame must confirm) only if no frame of the batch is in sequence
+        in_sequence = [i for i in frames if not self.handler.jumps(decoded[i][1])]
+        newest = max(in_sequence or frames, key=lambda i: decoded[i][1].seq) if frames else -1
         for index, (kind, value, received) in enumerate(decoded):
             try:
                 if kind == "encoders":

@@ -1,6 +1,7 @@
 """The allocator node's last lines of defence (allocator/node.py): an internal error
 on one input is logged and counted and the node goes on; a torque command that is not
-finite or not within the motor limits is replaced by zeros. The node runs on a real
+finite or not within the motor limits is replaced by zeros; a glitched frame queued
+with good ones does not displace them. The node runs on a real
 loopback session; only the failure is injected (a handler method replaced)."""
 
 import time
@@ -26,7 +27,7 @@ class Sample:
 def frame(seq: int) -> bytes:
     flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
     return messages.encode("encoder_frame", messages.EncoderFrame(
-        "guard-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))
+        "guard-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))  # stamps on the seq
 
 
 @pytest.fixture
@@ -71,3 +72,12 @@ def test_unsafe_torques_are_replaced_by_zeros(node):
     assert node.health.counts["internal: unsafe torques, zeros sent"] == 1
     (payload,) = sent
     np.testing.assert_array_equal(messages.decode("torque_command", payload).torques, np.zeros(8))
+
+
+def test_a_glitched_frame_in_a_batch_does_not_displace_the_frames_in_sequence(node):
+    now = time.perf_counter()
+    node._handle([("encoders", Sample(frame(0)), now)])
+    node._handle([("encoders", Sample(frame(1)), now), ("encoders", Sample(frame(10**6)), now)])
+    node._handle([("encoders", Sample(frame(2)), now)])
+    assert node.answered == 3 and node.handler.last_seq == 2
+    assert node.health.rejected() == {"encoders: jump dropped beside frames in sequence": 1}
