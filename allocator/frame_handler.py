@@ -32,8 +32,13 @@ log = logging.getLogger("pcv.node")
 
 REFERENCE_CLOCKS = ("stamp", "seq")
 #: [s] a seq or stamp step beyond this is a jump: the frame is held until the next
-#: one confirms it (then the estimator starts over from its pose) or shows it was a
-#: glitch (then it is dropped)
+#: one follows it (then it is taken) or the frames go on without it (a glitch,
+#: dropped). Also the first frame of a node that joins a running plant, and a frame
+#: that goes back as a restarted plant's would, when the plant's token did not say so.
+JUMP = 0.05
+#: [s] after a silence longer than this the estimator starts over from its pose (its
+#: window and the slip memory span the silence); and a plant whose clock is past this
+#: at the node's first frame was running before it: the node holds the vehicle
 MAX_GAP = 1.0
 
 
@@ -77,7 +82,7 @@ class FrameHandler:
         self.hold_pose = np.asarray(config.start_pose, dtype=float)
         self.last_seq: int | None = None
         self._last_stamp = -math.inf
-        self._jump: messages.EncoderFrame | None = None  # a frame far past the last
+        self._held: messages.EncoderFrame | None = None  # a frame waiting for the next
 
     def _reject(self, kind: str, reason: str, detail) -> None:
         self.health.count(f"{kind}: {reason}", detail)
@@ -85,45 +90,56 @@ class FrameHandler:
     # ------------------------------------------------------------ frames
 
     def frame(self, frame: messages.EncoderFrame) -> PeriodOutput | None:
-        """The controller's output for ``frame``, or None when it is rejected
-        (another vehicle, seq not above the last, stamp not increasing, a jump not yet
-        confirmed, refused by the controller; counted). A rejected frame changes
-        nothing but the counters (and the jump it may start)."""
+        """The controller's output for ``frame``, or None when it is rejected or held
+        (counted; docs/service.md, "What the allocator node does"):
+
+        - another vehicle; a seq not above the last answered one or a stamp not above
+          its stamp (duplicate, stale, out of order);
+        - a frame that jumps (:meth:`jumps`: more than ``JUMP`` ahead, the first frame
+          of a node joining a running plant, or a restarted plant's frame when its
+          token did not go away) is held until the next frame follows it;
+        - refused by the controller.
+        """
         if frame.vehicle != self.config.vehicle_id:
             return self._reject("encoders", "another vehicle", frame.vehicle)
+        held, self._held = self._held, None
+        confirmed = held is not None and self._follows(held, frame)
         last = self.last_seq
-        if self._plant_lost and last is not None and frame.seq <= last and (
-                frame.seq == 0 or frame.stamp < self._last_stamp - MAX_GAP):
-            self._start_over(f"frame {frame.seq} (stamp {frame.stamp:g} s) after the plant "
-                             "was lost")
-            last = None
         if last is not None and frame.seq <= last:
-            reason = "duplicate seq" if frame.seq == last else "stale seq"
-            return self._reject("encoders", reason, f"seq {frame.seq}, last {last}")
-        if frame.stamp <= self._last_stamp:
+            if confirmed and self._restarted(held):
+                self._start_over(f"frame {held.seq} went back, {frame.seq} followed it")
+            elif self._restarted(frame) and self._plant_lost:
+                self._start_over(f"frame {frame.seq} (stamp {frame.stamp:g} s) went back")
+            elif self._restarted(frame):
+                self._held = frame
+                return self._reject("encoders", "restart held for confirmation",
+                                    f"seq {frame.seq}, stamp {frame.stamp:g} s")
+            else:
+                self._held = held  # a stale frame does not decide about a held one
+                reason = "duplicate seq" if frame.seq == last else "stale seq"
+                return self._reject("encoders", reason, f"seq {frame.seq}, last {last}")
+            last = None
+        elif last is not None and frame.stamp <= self._last_stamp:
+            self._held = held
             return self._reject("encoders", "stamp not increasing",
                                 f"stamp {frame.stamp}, last {self._last_stamp}")
-        gap = 1 if last is None else frame.seq - last
-        resumed = False
-        if self.jumps(frame):
-            if not self._confirms_jump(frame):
-                self._jump = frame
-                return self._reject("encoders", "jump held for confirmation",
-                                    f"seq {last} -> {frame.seq}, stamp {self._last_stamp:g} -> "
-                                    f"{frame.stamp:g} s")
-            resumed, gap = True, 1
-        elif self._jump is not None:
-            self.health.count("encoders: jump not confirmed (a glitch)", f"seq {self._jump.seq}")
-        self._jump = None
-        joined = last is None and frame.seq > 0 and self.trajectory is not None
+        if self.jumps(frame) and not confirmed:
+            if held is not None:
+                self.health.count("glitch: a held frame not followed, dropped", f"seq {held.seq}")
+            self._held = frame
+            return self._reject("encoders", "jump held for confirmation",
+                                f"seq {last} -> {frame.seq}, stamp {frame.stamp:g} s")
+        if held is not None and not confirmed:
+            self.health.count("glitch: a held frame not followed, dropped", f"seq {held.seq}")
+        silence = 0.0 if last is None else (frame.seq - last) * self.config.period
+        gap = 1 if last is None or silence > MAX_GAP else frame.seq - last
+        joined = last is None and frame.stamp > MAX_GAP and self.trajectory is not None
         trajectory = None if joined else self.trajectory
         trajectory_start = self.trajectory_start
         if trajectory is not None and trajectory_start is None:
             trajectory_start = frame.stamp  # a replace without a start stamp
-        if resumed:
-            # the window and the slip memory span the silence; integrating the current
-            # twist over it would be a guess: start over from the pose estimate
-            self.health.count("encoders: resumed after a gap",
+        if silence > MAX_GAP:
+            self.health.count("gap: estimator restarted after a silence",
                               f"{frame.seq - last} frames after seq {last}", logging.INFO)
             naive_pose = self.controller.naive_pose.copy()
             self.controller.reset(self.controller.estimator.pose.copy())
@@ -136,38 +152,46 @@ class FrameHandler:
             return self._reject("encoders", "controller refused the frame", exc)
         self.compute = time.perf_counter() - start
         if joined:
-            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}; "
-                              "holding the pose estimate until a trajectory arrives")
+            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}, "
+                              f"stamp {frame.stamp:g} s; holding the pose estimate until a "
+                              "trajectory arrives")
         self.trajectory, self.trajectory_start = trajectory, trajectory_start
         self.last_seq, self._last_stamp = frame.seq, frame.stamp
         self._count_events(frame, out)
         return out
 
     def jumps(self, frame: messages.EncoderFrame) -> bool:
-        """``frame`` is more than ``MAX_GAP`` past the last answered one, in seq or in
-        stamp (it will be held for confirmation, or it confirms a held one)."""
-        last = self.last_seq
-        return last is not None and ((frame.seq - last) * self.config.period > MAX_GAP
-                                     or frame.stamp - self._last_stamp > MAX_GAP)
+        """``frame`` needs the next frame to follow it before it is taken: more than
+        ``JUMP`` past the last answered one (seq or stamp), or, as the first frame,
+        more than ``JUMP`` into a plant's run (a node joining a running plant)."""
+        last, limit = self.last_seq, JUMP / self.config.period
+        if last is None:
+            return frame.seq > limit or frame.stamp > JUMP
+        return frame.seq - last > limit or frame.stamp - self._last_stamp > JUMP
 
-    def _confirms_jump(self, frame: messages.EncoderFrame) -> bool:
-        """``frame`` follows the frame that jumped (within ``MAX_GAP`` of it): the
-        plant really went on after a silence, it was not one glitched frame."""
-        held = self._jump
-        return (held is not None and 0 < (frame.seq - held.seq) * self.config.period <= MAX_GAP
-                and 0 < frame.stamp - held.stamp <= MAX_GAP)
-
-    def skip(self, frame: messages.EncoderFrame, newest: int) -> None:
-        """Reject a frame of a batch that also holds frame ``newest`` (the one
-        answered), by the reasons :meth:`frame` would give."""
+    def in_sequence(self, frame: messages.EncoderFrame) -> bool:
+        """``frame`` would be taken at once (newer than the last, not a jump)."""
         last = self.last_seq
-        if frame.seq == newest or frame.seq == last:
+        return (frame.vehicle == self.config.vehicle_id and not self.jumps(frame)
+                and (last is None or (frame.seq > last and frame.stamp > self._last_stamp)))
+
+    def _restarted(self, frame: messages.EncoderFrame) -> bool:
+        """``frame`` goes back as a restarted plant's first frames do: below the last
+        answered seq, and seq 0 or a stamp more than ``MAX_GAP`` behind the last."""
+        return frame.seq < self.last_seq and (frame.seq == 0
+                                              or frame.stamp < self._last_stamp - MAX_GAP)
+
+    def _follows(self, held: messages.EncoderFrame, frame: messages.EncoderFrame) -> bool:
+        """``frame`` comes right after ``held`` (within ``JUMP``, seq and stamp)."""
+        return (0 < (frame.seq - held.seq) * self.config.period <= JUMP
+                and 0 < frame.stamp - held.stamp <= JUMP)
+
+    def skip(self, frame: messages.EncoderFrame, newest: int, repeated: bool = False) -> None:
+        """Count a frame in sequence left unanswered because frame ``newest`` of the
+        same batch was answered instead (the node fell behind); ``repeated``: its seq
+        came earlier in the batch too."""
+        if frame.seq == newest or repeated:
             self._reject("encoders", "duplicate seq", f"seq {frame.seq}")
-        elif last is not None and frame.seq < last:
-            self._reject("encoders", "stale seq", f"seq {frame.seq}, last {last}")
-        elif frame.seq > newest:
-            self._reject("encoders", "jump dropped beside frames in sequence",
-                         f"seq {frame.seq}, answered {newest}")
         else:
             self._reject("encoders", "superseded by a newer frame",
                          f"seq {frame.seq}, newest {newest}")
@@ -228,7 +252,7 @@ class FrameHandler:
     def plant_lost(self) -> None:
         """The plant's token went away. Not a reset yet: the last frames of a plant
         that stops may arrive after it; the node starts over when a plant comes back
-        (:meth:`plant_seen`, or a frame not above the last answered one)."""
+        (:meth:`plant_seen`, or a frame that goes back as a restarted plant's do)."""
         self.health.count("plant: lost", self.config.vehicle_id, logging.INFO)
         self._plant_lost = self.last_seq is not None
 

@@ -189,8 +189,8 @@ class AllocatorNode:
             self._handle(batch)
 
     def _handle(self, batch: list) -> None:
-        """Handle a batch in arrival order; of several good frames only the newest
-        (highest seq) is answered (the others are counted as superseded)."""
+        """Handle a batch in arrival order; consecutive frames together
+        (:meth:`_on_frames`: of several in sequence only the newest is answered)."""
         decoded = []
         for kind, item, received in batch:
             if kind in ("mode", "health", "plant"):
@@ -203,32 +203,56 @@ class AllocatorNode:
                 self.health.count(f"{kind}: bad message", exc)
                 continue
             decoded.append((kind, value, received))
-        own = self.config.vehicle_id
-        frames = [i for i, (kind, value, _) in enumerate(decoded)
-                  if kind == "encoders" and value.vehicle == own]
-        # the newest frame is answered; one far ahead (a glitch, or a resumption that
-        # the next frame must confirm) only if no frame of the batch is in sequence
-        in_sequence = [i for i in frames if not self.handler.jumps(decoded[i][1])]
-        newest = max(in_sequence or frames, key=lambda i: decoded[i][1].seq) if frames else -1
-        for index, (kind, value, received) in enumerate(decoded):
-            try:
-                if kind == "encoders":
-                    if index != newest and value.vehicle == own:
-                        self.handler.skip(value, decoded[newest][1].seq)
-                    else:
-                        self._on_frame(value, received)
-                elif kind == "trajectory":
-                    self.handler.trajectory_update(value)
-                elif kind == "mode":
-                    self._on_mode_query(value)
-                elif kind == "health":
-                    self._on_health_query(value)
-                else:
-                    self._on_plant_liveliness(value)
-            except Exception as exc:  # a last line: one item must not stop the node
-                log.exception("internal error on %s", kind)
-                self.health.count(f"internal: {type(exc).__name__} on {kind}", exc,
-                                  logging.ERROR)
+        run: list = []  # consecutive frames: answered together (:meth:`_on_frames`)
+        for kind, value, received in decoded:
+            if kind == "encoders":
+                run.append((value, received))
+                continue
+            self._on_frames(run)
+            run = []
+            self._guarded(kind, value)
+        self._on_frames(run)
+
+    def _guarded(self, kind: str, value, received: float = 0.0) -> None:
+        """Dispatch one input; an unexpected error is logged and counted, and the
+        node goes on (a last line: one item must not stop the node)."""
+        try:
+            if kind == "encoders":
+                self._on_frame(value, received)
+            elif kind == "trajectory":
+                self.handler.trajectory_update(value)
+            elif kind == "mode":
+                self._on_mode_query(value)
+            elif kind == "health":
+                self._on_health_query(value)
+            else:
+                self._on_plant_liveliness(value)
+        except Exception as exc:
+            log.exception("internal error on %s", kind)
+            self.health.count(f"internal: {type(exc).__name__} on {kind}", exc, logging.ERROR)
+
+    def _on_frames(self, run: list) -> None:
+        """Frames queued together: of those in sequence, the newest the handler takes
+        is answered and the others are counted as superseded (the node fell behind);
+        the rest (other vehicles, stale, jumps to confirm) go through the handler in
+        seq order."""
+        handler = self.handler
+        in_sequence = sorted((item for item in run if handler.in_sequence(item[0])),
+                             key=lambda item: item[0].seq, reverse=True)
+        answered, seen = None, set()
+        for frame, received in in_sequence:
+            if answered is None:
+                before = self.answered
+                self._guarded("encoders", frame, received)
+                if self.answered > before:
+                    answered = frame.seq
+            else:
+                handler.skip(frame, answered, repeated=frame.seq in seen)
+            seen.add(frame.seq)
+        taken = {id(item) for item in in_sequence}
+        for frame, received in sorted((item for item in run if id(item) not in taken),
+                                      key=lambda item: item[0].seq):
+            self._guarded("encoders", frame, received)
 
     # ------------------------------------------------------------ handlers
 

@@ -59,7 +59,8 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     states: queue.Queue = queue.Queue()
     block = zenoh.CongestionControl.BLOCK
     answers: dict[int, messages.TorqueCommand] = {}
-    unanswered = in_a_row = 0
+    unanswered = in_a_row = not_sent = 0
+    last_seq, last_stamp = -1, -1.0  # of the last answered frame
     with zenoh.open(zenoh_config) as session:
         declared = [
             session.declare_subscriber(keys.torques, lambda s: commands.put(s.payload.to_bytes())),
@@ -75,6 +76,9 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
                 if suffix == "trajectory":
                     trajectory.put(messages.encode("trajectory", value))
                     continue
+                if value.seq <= last_seq or value.stamp <= last_stamp:
+                    not_sent += 1  # the node would reject it: no need to wait for it
+                    continue
                 encoders.put(messages.encode("encoder_frame", value._replace(vehicle=vehicle)))
                 command, _ = command_answering(commands, value.seq, answer_timeout)
                 if command is None:
@@ -88,6 +92,7 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
                     continue
                 in_a_row = 0
                 answers[value.seq] = command
+                last_seq, last_stamp = value.seq, value.stamp
             wall = time.perf_counter() - start
             by_seq = _states(states, set(answers))
         finally:
@@ -112,7 +117,9 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
         np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
         statuses, np.array([np.nan if s is None else s.solve_time for s in ordered]),
         np.array([-1 if s is None else s.iterations for s in ordered]),
-        {"encoders: unanswered by the node": unanswered} if unanswered else {}, wall, ordered)
+        {key: n for key, n in (("encoders: unanswered by the node", unanswered),
+                               ("encoders: not sent, not above the last answered", not_sent))
+         if n}, wall, ordered)
 
 
 def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:

@@ -28,7 +28,10 @@ def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
     answered within ``timeout`` [s]."""
     for reply in session.get(vehicle_keys(vehicle).health, timeout=timeout):
         if reply.ok is not None:
-            return json.loads(reply.ok.payload.to_bytes())
+            try:
+                return json.loads(reply.ok.payload.to_bytes())
+            except ValueError:  # another queryable on the key: not a node's report
+                continue
     return None
 
 

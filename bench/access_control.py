@@ -122,7 +122,7 @@ def main() -> int:
         for name, party, kinds in intruders(where, vehicle, plant, operator):
             positive_control(plant, operator)
             forged, trajectories, modes = plant.forged, records.trajectories, records.modes
-            sent = attack(party, args.count, **kinds)
+            sent = attack(party, args.count, barrier_timeout=1.0, **kinds)
             time.sleep(SETTLE)
             plant.step()
             plant.drain()

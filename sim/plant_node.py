@@ -211,8 +211,12 @@ class PlantNode:
             if stop.is_set():
                 break
             command = None
-            while True:  # what is queued (even when late), then wait until the deadline
+            queued = self._commands.qsize()  # read even when late, but no more than these
+            while True:  # then wait for more until the deadline
                 left = deadline - time.monotonic()
+                if left <= 0 and queued <= 0:
+                    break
+                queued -= 1
                 try:
                     sample = (self._commands.get(timeout=left) if left > 0
                               else self._commands.get_nowait())

@@ -192,7 +192,7 @@ def follows(state: messages.AllocatorState, start: tuple, tol: float = 0.01) -> 
 
 
 def attack(party: Party, count: int, torques: bool = True, trajectories: bool = True,
-           mode_changes: bool = True) -> dict:
+           mode_changes: bool = True, barrier_timeout: float = 10.0) -> dict:
     """Send ``count`` forged torque commands, forged trajectories and mode changes to
     ``naive`` from ``party``; return what was sent and the mode replies it got."""
     sent = {"torques": 0, "trajectories": 0, "mode changes": 0, "mode replies": 0}
@@ -211,5 +211,5 @@ def attack(party: Party, count: int, torques: bool = True, trajectories: bool = 
     # the hub has handled them all (for the parties allowed to ask; for the others the
     # caller's fixed settle time is all there is)
     sent["barrier"] = any(reply.ok is not None for reply in party.session.get(
-        party.keys.health, timeout=1.0))
+        party.keys.health, timeout=barrier_timeout))
     return sent

@@ -158,10 +158,11 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
                          (None, Credentials("operator", "TEST-ONLY-wrong-password"))]
             try:
                 assert not any(i.linked for i in intruders)
-                sent = [attack(i, ATTACKS) for i in intruders]
+                # the barrier query waits long only for those allowed to ask
+                sent = [attack(i, ATTACKS, barrier_timeout=1.0) for i in intruders]
                 # authenticated but not allowed: viewer and guest anything, the
                 # operator torques, the plant trajectories and mode changes
-                sent += [attack(viewer, ATTACKS), attack(guest, ATTACKS),
+                sent += [attack(viewer, ATTACKS), attack(guest, ATTACKS, barrier_timeout=1.0),
                          attack(operator, ATTACKS, trajectories=False, mode_changes=False),
                          attack(plant, ATTACKS, torques=False)]
                 time.sleep(SETTLE)
@@ -205,7 +206,7 @@ def test_without_access_control_the_same_attacks_take_effect():
     try:
         with parties(where, vehicle) as (plant, operator, viewer, _):
             _follow_operator(plant, operator)
-            sent = attack(viewer, ATTACKS)
+            sent = attack(viewer, ATTACKS, barrier_timeout=1.0)
             deadline = time.monotonic() + 10.0
             while plant.forged < ATTACKS and time.monotonic() < deadline:
                 time.sleep(0.05)

@@ -198,9 +198,12 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     assert min(link["dropped"], link["duplicated"], link["delayed"]) >= 50, link
     assert faulty.answered == link["sent"] + link["duplicated"]
     assert faulty.unexpected == 0
-    assert counts.get("encoders: duplicate seq", 0) == link["duplicated"]
-    assert (counts.get("encoders: stale seq", 0) + counts.get(
-        "encoders: superseded by a newer frame", 0)) == link["delayed"]
+    # every duplicate and every late frame is rejected, as one of these (a duplicate's
+    # second copy that arrives after the next frame was answered is stale by then)
+    assert (counts.get("encoders: duplicate seq", 0) + counts.get("encoders: stale seq", 0)
+            + counts.get("encoders: superseded by a newer frame", 0)) \
+        == link["duplicated"] + link["delayed"]
+    assert counts.get("encoders: duplicate seq", 0) <= link["duplicated"]
     assert faulty.health["answered"] == faulty.answered
     assert faulty.health["rejected_total"] == link["duplicated"] + link["delayed"]
 

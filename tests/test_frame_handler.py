@@ -29,11 +29,11 @@ def frame(seq: int, vehicle: str = "fh-1", stamp: float | None = None, rates=Non
 
 
 def test_frames_in_order_are_answered_and_bad_ones_counted(handler):
-    assert handler.frame(frame(0)) is not None
-    assert handler.frame(frame(1)) is not None
-    assert handler.frame(frame(1)) is None  # duplicate
-    assert handler.frame(frame(0)) is None  # stale
-    assert handler.frame(frame(2, stamp=0.0005)) is None  # stamp not increasing
+    for seq in range(3):
+        assert handler.frame(frame(seq)) is not None
+    assert handler.frame(frame(2)) is None  # duplicate
+    assert handler.frame(frame(1)) is None  # stale
+    assert handler.frame(frame(3, stamp=0.0015)) is None  # stamp not increasing
     assert handler.frame(frame(3, vehicle="other")) is None
     assert handler.frame(frame(3)) is not None
     assert handler.last_seq == 3
@@ -42,35 +42,49 @@ def test_frames_in_order_are_answered_and_bad_ones_counted(handler):
         "encoders: stamp not increasing": 1, "encoders: another vehicle": 1}
 
 
-def test_a_plant_restart_starts_over_only_once_the_plant_was_lost(handler):
+def test_a_plant_restart_is_taken_when_its_token_or_its_next_frame_says_so(handler):
     for seq in range(5):
         handler.frame(frame(seq))
-    assert handler.frame(frame(0)) is None  # no loss seen: a stale frame
     handler.plant_lost()
     # a late duplicate or reordered frame of the lost plant: still stale, no reset
     assert handler.frame(frame(3, stamp=0.0031)) is None and handler.last_seq == 4
-    # the new plant's frame 0: start over and answer it
+    # the token went: the new plant's frame 0 starts over at once
     assert handler.frame(frame(0)) is not None and handler.last_seq == 0
     assert handler.trajectory is handler.config.trajectory  # from stamp 0 again
-    handler.frame(frame(1))
+    for seq in range(1, 5):
+        handler.frame(frame(seq))
+    # no word from the token (two plants' tokens overlapped): frame 0 is held ...
+    assert handler.frame(frame(0)) is None and handler.last_seq == 4
+    # ... and taken when frame 1 follows it
+    assert handler.frame(frame(1)) is not None and handler.last_seq == 1
     handler.plant_lost()
     handler.plant_seen()  # a plant declared its token: start over at once
     assert handler.last_seq is None
     assert handler.frame(frame(0)) is not None
-    assert handler.health.counts["restart: plant restarted"] == 2
-    assert handler.health.rejected() == {"encoders: stale seq": 2}
+    assert handler.health.counts["restart: plant restarted"] == 3
+    assert handler.health.rejected() == {"encoders: stale seq": 1,
+                                         "encoders: restart held for confirmation": 1}
 
 
-def test_joining_a_running_plant_holds_the_start_pose(handler):
-    out = handler.frame(frame(700))
+def test_joining_a_running_plant_holds_the_pose_once_the_next_frame_follows(handler):
+    assert handler.frame(frame(2500)) is None  # the plant's clock: 2.5 s into its run
+    out = handler.frame(frame(2501))
     assert out is not None and handler.trajectory is None
     assert handler.health.counts["restart: joined a running plant"] == 1
     np.testing.assert_array_equal(out.control.pose_error, np.zeros(3))  # at rest, at the hold
 
 
+def test_a_batch_started_plant_is_followed_not_held(handler):
+    """A first frame just after the plant's start (its frame 0 superseded in a batch)
+    follows the trajectory: the plant was not running before."""
+    assert handler.frame(frame(1)) is not None
+    assert handler.trajectory is handler.config.trajectory
+    assert "restart: joined a running plant" not in handler.health.counts
+
+
 def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler):
-    """A seq jump of more than MAX_GAP is held until the next frame confirms it; then
-    the estimator starts over from its pose and integrates one period."""
+    """A seq jump is held until the next frame follows it; after more than MAX_GAP the
+    estimator starts over from its pose and integrates one period."""
     rates = handler.config.vehicle.jacobian(np.zeros(4)) @ np.array([0.2, 0.0, 0.0])
     for seq in range(50):
         handler.frame(frame(seq, rates=rates))
@@ -79,26 +93,34 @@ def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler
     gap = int(2 * MAX_GAP / handler.config.period)
     for late in (50 + gap, 50 + gap + 4_000_000):  # beyond the controller's 1 h dt limit too
         assert handler.frame(frame(late, rates=rates)) is None  # held
-        out = handler.frame(frame(late + 1, rates=rates))  # confirms
+        out = handler.frame(frame(late + 1, rates=rates))  # follows
         assert out is not None and handler.last_seq == late + 1
         assert np.linalg.norm(out.pose[:2] - pose[:2]) < 1e-3  # one period, not the silence
         pose = out.pose
-    assert handler.health.counts["encoders: resumed after a gap"] == 2
+    assert handler.health.counts["gap: estimator restarted after a silence"] == 2
     assert handler.health.counts["encoders: jump held for confirmation"] == 2
 
 
-@pytest.mark.parametrize("glitch", [dict(seq=10 + 10**6), dict(seq=11, stamp=1e12)])
+@pytest.mark.parametrize("glitch", [dict(seq=10 + 10**6), dict(seq=910), dict(seq=11, stamp=1e9),
+                                    dict(seq=11, stamp=0.9)])
 def test_a_single_frame_far_ahead_is_a_glitch_not_a_lockout(handler, glitch):
-    """One decodable frame with a seq or stamp far past the last (a glitch) is held and
+    """One decodable frame with a seq or stamp ahead of the last by more than JUMP (a
+    glitch; 0.9 s is less than MAX_GAP but more than the drivers' watchdog) is held,
     then dropped when the next frames continue the old sequence."""
     for seq in range(10):
         assert handler.frame(frame(seq)) is not None
-    glitched = frame(glitch["seq"], stamp=glitch.get("stamp"))
-    assert handler.frame(glitched) is None
+    assert handler.frame(frame(glitch["seq"], stamp=glitch.get("stamp"))) is None
     for seq in range(10, 20):
         assert handler.frame(frame(seq)) is not None, seq
     assert handler.last_seq == 19
-    assert handler.health.counts["encoders: jump not confirmed (a glitch)"] == 1
+    assert handler.health.counts["glitch: a held frame not followed, dropped"] == 1
+
+
+def test_a_first_frame_far_ahead_does_not_lock_the_node_out(handler):
+    assert handler.frame(frame(10**9)) is None
+    for seq in range(5):
+        assert handler.frame(frame(seq)) is not None, seq
+    assert handler.health.counts["glitch: a held frame not followed, dropped"] == 1
 
 
 def test_a_refused_frame_changes_nothing(handler):

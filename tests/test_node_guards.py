@@ -80,4 +80,18 @@ def test_a_glitched_frame_in_a_batch_does_not_displace_the_frames_in_sequence(no
     node._handle([("encoders", Sample(frame(1)), now), ("encoders", Sample(frame(10**6)), now)])
     node._handle([("encoders", Sample(frame(2)), now)])
     assert node.answered == 3 and node.handler.last_seq == 2
-    assert node.health.rejected() == {"encoders: jump dropped beside frames in sequence": 1}
+    assert node.health.rejected() == {"encoders: jump held for confirmation": 1}
+    assert node.health.counts["glitch: a held frame not followed, dropped"] == 1
+
+
+def test_a_batch_answers_its_newest_good_frame(node):
+    now = time.perf_counter()
+    node._handle([("encoders", Sample(frame(0)), now), ("encoders", Sample(frame(1)), now)])
+    assert node.answered == 1 and node.handler.last_seq == 1
+    assert node.handler.trajectory is node.config.trajectory  # followed, not held
+    bad_stamp = messages.encode("encoder_frame", messages.decode(
+        "encoder_frame", frame(3))._replace(stamp=0.0))
+    node._handle([("encoders", Sample(frame(2)), now), ("encoders", Sample(bad_stamp), now)])
+    assert node.answered == 2 and node.handler.last_seq == 2  # not nothing: frame 2
+    assert node.health.rejected() == {"encoders: superseded by a newer frame": 1,
+                                      "encoders: stamp not increasing": 1}

@@ -181,11 +181,13 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
             time.sleep(0.02)
         c.send("veh-a", frame("veh-a", 1))
         assert answered_seq(c, "veh-a") == 1
-        for payload in (frame("veh-a", 1), frame("veh-a", 0)):  # duplicate, stale
-            c.send("veh-a", payload)
-            time.sleep(0.02)
         c.send("veh-a", frame("veh-a", 2))
         assert answered_seq(c, "veh-a") == 2
+        for payload in (frame("veh-a", 2), frame("veh-a", 1)):  # duplicate, stale
+            c.send("veh-a", payload)
+            time.sleep(0.02)
+        c.send("veh-a", frame("veh-a", 3))
+        assert answered_seq(c, "veh-a") == 3
         time.sleep(0.2)
         assert c.torques.empty()  # nothing answered the rejected payloads
         assert node.process.poll() is None  # still running
@@ -194,11 +196,11 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
              where, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert health.returncode == 0, health.stderr
         report = json.loads(health.stdout)
-        assert report["node"] == "allocator" and report["answered"] == 3
-        assert report["rejected_total"] == 7 and report["last_seq"] == 2
+        assert report["node"] == "allocator" and report["answered"] == 4
+        assert report["rejected_total"] == 7 and report["last_seq"] == 3
         assert report["counts"]["encoders: bad message"] == 4
         assert node.stop() == 0
-    assert "3 frame(s) answered" in node.log
+    assert "4 frame(s) answered" in node.log
     summary = node.log.splitlines()[-1]
     for reason, count in (("encoders: bad message", 4), ("encoders: another vehicle", 1),
                           ("encoders: duplicate seq", 1), ("encoders: stale seq", 1)):
