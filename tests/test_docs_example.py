@@ -1,0 +1,38 @@
+"""The Python client example of docs/service.md ("A Python client") runs as written
+against a running allocator and plant node (on a free loopback port and its own
+vehicle id instead of the example's defaults)."""
+
+import re
+import subprocess
+import sys
+
+from allocator.zenoh_config import endpoint, free_port
+
+from .service_helpers import PAPER, ROOT, Node, PcvProcess, stopped_at_exit
+
+
+def example_code() -> str:
+    text = (ROOT / "docs" / "service.md").read_text()
+    section = text[text.index("## A Python client"):]
+    return re.search(r"```python\n(.*?)```", section, re.S).group(1)
+
+
+def test_the_documented_client_switches_the_mode_and_reads_states():
+    code = example_code()
+    assert "tcp/127.0.0.1:7447" in code and '"pcv-1"' in code  # what is replaced below
+    where = endpoint(free_port())
+    code = code.replace("tcp/127.0.0.1:7447", where).replace('"pcv-1"', '"docs-1"')
+    serve = Node("docs-1", "--listen", where)
+    with stopped_at_exit(serve):
+        serve.wait_for_log("allocator node docs-1")
+        plant = PcvProcess("plant", PAPER, "--vehicle", "docs-1", "--connect", where,
+                           "--duration", "20")
+        with stopped_at_exit(plant):
+            result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                                    text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0] == "accepted qp daqp"
+    states = [line for line in lines[1:] if line.startswith("seq ")]
+    assert len(states) == 10 and all("mode qp" in line or "mode pinv" in line for line in states)
+    assert "mode qp" in states[-1]  # in effect from the next period
