@@ -195,6 +195,16 @@ def replay_inputs(recording: Recording, health: Health | None = None):
                 health.count(f"{message.suffix}: bad message", exc)
 
 
+def recorded_rows(recording: Recording, seqs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The recorded command torques [N m] and state slip ratios [-] answering each
+    frame of ``seqs``: two (N, 8) arrays, NaN rows where the recording has none."""
+    nan8 = np.full(8, np.nan)
+    torques = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
+    slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
+    return (np.array([torques.get(seq, nan8) for seq in seqs.tolist()]),
+            np.array([slip.get(seq, nan8) for seq in seqs.tolist()]))
+
+
 def replay(recording: Recording | str | Path, mode: str | None = None, solver: str | None = None,
            config: str | Path | None = None) -> ReplayResult:
     """Replay the recording's frames through ``mode`` (default: the recorded mode).
@@ -220,8 +230,6 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     clock = recording.info.get("reference_clock", "stamp")
     health = Health("replay", node.vehicle_id, log)
     handler = FrameHandler(node, health, reference_clock=clock)
-    recorded = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
-    recorded_slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
     rows, states = [], []
     vehicle, solver_name = node.vehicle_id, node.settings.solver
     start = time.perf_counter()
@@ -237,15 +245,13 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     wall = time.perf_counter() - start
     if not rows:
         raise RecordingError(f"{recording.path}: no encoder frame to replay")
-    nan8 = np.full(8, np.nan)
     seqs = np.array([seq for seq, _, _ in rows], dtype=np.int64)
     statuses = Counter(out.allocation.status for _, _, out in rows)
+    recorded, recorded_slip = recorded_rows(recording, seqs)
     return ReplayResult(
         node.mode, solver_name, seqs, np.array([stamp for _, stamp, _ in rows]),
-        np.array([out.torques for _, _, out in rows]),
-        np.array([recorded.get(seq, nan8) for seq in seqs.tolist()]),
-        np.array([out.estimate.slip for _, _, out in rows]),
-        np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
+        np.array([out.torques for _, _, out in rows]), recorded,
+        np.array([out.estimate.slip for _, _, out in rows]), recorded_slip,
         dict(statuses), np.array([out.allocation.solve_time for _, _, out in rows]),
         np.array([out.allocation.iterations for _, _, out in rows]), health.rejected(),
         wall, states)

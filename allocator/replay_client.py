@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import queue
 import time
+from collections import Counter
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from . import messages
 from .errors import MessageError, PcvError
 from .keys import vehicle_keys
 from .recording import Recording, RecordingError, read_recording
-from .replay import ReplayResult, replay_inputs
+from .replay import ReplayResult, recorded_rows, replay_inputs
 from .waits import command_answering, wait_for_node
 
 log = logging.getLogger("pcv.replay")
@@ -53,8 +54,6 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
         recording = read_recording(recording)
     vehicle = vehicle or recording.vehicle
     keys = vehicle_keys(vehicle)
-    recorded = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
-    recorded_slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
     commands: queue.Queue = queue.Queue()
     states: queue.Queue = queue.Queue()
     block = zenoh.CongestionControl.BLOCK
@@ -103,19 +102,15 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     seqs = np.array(sorted(answers), dtype=np.int64)
     nan8 = np.full(8, np.nan)
     ordered = [by_seq.get(int(seq)) for seq in seqs]
-    statuses: dict[str, int] = {}
-    for seq in seqs.tolist():
-        status = answers[seq].status
-        statuses[status] = statuses.get(status, 0) + 1
+    statuses = Counter(answers[seq].status for seq in seqs.tolist())
     first = next((s for s in ordered if s is not None), None)
+    recorded, recorded_slip = recorded_rows(recording, seqs)
     return ReplayResult(
         answers[int(seqs[0])].mode, first.solver if first is not None else "?", seqs,
         np.array([answers[seq].frame_stamp for seq in seqs.tolist()]),
-        np.array([answers[seq].torques for seq in seqs.tolist()]),
-        np.array([recorded.get(seq, nan8) for seq in seqs.tolist()]),
-        np.array([nan8 if s is None else s.slip for s in ordered]),
-        np.array([recorded_slip.get(seq, nan8) for seq in seqs.tolist()]),
-        statuses, np.array([np.nan if s is None else s.solve_time for s in ordered]),
+        np.array([answers[seq].torques for seq in seqs.tolist()]), recorded,
+        np.array([nan8 if s is None else s.slip for s in ordered]), recorded_slip,
+        dict(statuses), np.array([np.nan if s is None else s.solve_time for s in ordered]),
         np.array([-1 if s is None else s.iterations for s in ordered]),
         {key: n for key, n in (("encoders: unanswered by the node", unanswered),
                                ("encoders: not sent, not above the last answered", not_sent))
