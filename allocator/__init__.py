@@ -5,15 +5,15 @@ Public API (docs/api.md)::
     from allocator import load_vehicle, SlipEstimator, Allocator
 """
 
-from .allocation import Allocation, Allocator, AllocatorConfig, QpWeights, available_backends
-from .controller import CONTROLLER_MODES, Controller, PeriodOutput
-from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
-from .dynamics import ReducedDynamics
-from .errors import (ConfigError, InputError, MessageError, PcvError, UnknownModeError,
+from allocator.allocation import Allocation, Allocator, AllocatorConfig, QpWeights, available_backends
+from allocator.control.controller import CONTROLLER_MODES, Controller, PeriodOutput
+from allocator.control.law import ComputedTorqueLaw, ControlOutput, Gains, Reference
+from allocator.model.dynamics import ReducedDynamics
+from allocator.errors import (ConfigError, InputError, MessageError, PcvError, UnknownModeError,
                      UnknownSolverError)
-from .estimator import Estimate, EstimatorConfig, SlipEstimator
-from .kinematics import JOINT_NAMES
-from .vehicle import Vehicle, load_vehicle
+from allocator.estimation.estimator import Estimate, EstimatorConfig, SlipEstimator
+from allocator.model.kinematics import JOINT_NAMES
+from allocator.model.vehicle import Vehicle, load_vehicle
 
 __all__ = [
     "CONTROLLER_MODES",

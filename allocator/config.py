@@ -11,7 +11,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from .errors import ConfigError
+from allocator.errors import ConfigError
 
 
 def read_toml(path: str | Path) -> "Table":

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from .errors import InputError
+from allocator.errors import InputError
 
 
 def as_vector(name: str, value, size: int) -> np.ndarray:

@@ -40,9 +40,9 @@ import zenoh
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from allocator import messages
-from allocator.node import load_node_config, serve
-from allocator.zenoh_config import Credentials, endpoint, free_port, loopback_config
+from allocator.wire import messages
+from allocator.service.node import load_node_config, serve
+from allocator.service.zenoh_config import Credentials, endpoint, free_port, loopback_config
 from tests.acl_helpers import (
     GOOD_START,
     HUB,

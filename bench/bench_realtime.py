@@ -14,7 +14,7 @@ next step), one that answered an older frame (late), none (held), missed deadlin
 (a period starting more than one period late), the command age (frames between the
 one answered and the one current when applied), and the tracking error from the
 plant's truth against the reference at the plant's time. Every session is
-loopback-only (``allocator.zenoh_config.loopback_config``).
+loopback-only (``allocator.service.zenoh_config.loopback_config``).
 """
 
 from __future__ import annotations
@@ -38,8 +38,8 @@ sys.path.insert(0, str(ROOT))
 def _allocator(path: str, mode: str, vehicle: str, listen: str, period: float, stop) -> None:
     """The allocator node of ``path`` with its control period set to ``period`` [s]."""
     logging.basicConfig(level=logging.WARNING)
-    from allocator.node import load_node_config, serve
-    from allocator.zenoh_config import loopback_config
+    from allocator.service.node import load_node_config, serve
+    from allocator.service.zenoh_config import loopback_config
 
     config = dataclasses.replace(load_node_config(path, vehicle, mode), period=period)
     serve(config, loopback_config(listen=[listen]), stop)
@@ -49,7 +49,7 @@ def run(config: str, mode: str, duration: float, period: float, vehicle: str = "
     """One realtime run; the plant's counts plus command ages and tracking error."""
     import zenoh
 
-    from allocator.zenoh_config import endpoint, free_port, loopback_config
+    from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.plant_node import PlantNode
 

@@ -1,18 +1,18 @@
-"""What recording and replay cost (allocator/recording.py, allocator/replay.py).
+"""What recording and replay cost (allocator/recording/mcap_file.py, allocator/recording/replay.py).
 
 ::
 
     python bench/bench_recording.py [--config configs/paper.toml] [--mode pinv] [--duration 10]
 
 (a) Recording overhead: ``--duration`` simulated seconds of ``--mode`` in process
-    (``sim.experiment.run_mode``) with a :class:`~allocator.recording.RunRecorder` as
+    (``sim.experiment.run_mode``) with a :class:`~allocator.recording.mcap_file.RunRecorder` as
     its ``on_step`` hook, once per file layout (one record per message, the default,
     and zstd chunks, ``--compress``). Per control period, the recorder's own wall time
     (encode and check 5 messages and 3 poses, write, flush) against the unrecorded
     loop body of the same period (``RunRecord.step_time``: controller, plant step,
     truth): p50 and p99 in us and as a ratio.
 (b) File size per simulated minute: the file's size / ``--duration`` * 60.
-(c) Replay speed: :func:`allocator.replay.replay` of the default-layout file in modes
+(c) Replay speed: :func:`allocator.recording.replay.replay` of the default-layout file in modes
     pinv and qp: frames per second of the replay loop (decode the frame, estimator,
     law, allocation), and the largest torque difference from the recorded commands.
 
@@ -33,8 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from allocator.recording import RunRecorder, read_recording  # noqa: E402
-from allocator.replay import replay  # noqa: E402
+from allocator.recording.mcap_file import RunRecorder, read_recording  # noqa: E402
+from allocator.recording.replay import replay  # noqa: E402
 from sim.experiment import load_experiment, run_mode  # noqa: E402
 
 

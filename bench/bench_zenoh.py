@@ -19,7 +19,7 @@
 
 Prints a markdown table; the per-step overhead is (b) - (c), as a ratio to the
 ping-pong median (issue 4's target: <= 1.5x). Every session is loopback-only
-(``allocator.zenoh_config.loopback_config``).
+(``allocator.service.zenoh_config.loopback_config``).
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ WARMUP = 200
 
 def frame_payload_size() -> int:
     """Bytes of an encoded ``EncoderFrame`` with nonzero values (every field present)."""
-    from allocator import messages
+    from allocator.wire import messages
 
     rng = np.random.default_rng(0)
     flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
@@ -58,7 +58,7 @@ def _echo(listen: str, stop) -> None:
     """The pong process: echo every ping (callback -> queue -> main thread -> put)."""
     import zenoh
 
-    from allocator.zenoh_config import loopback_config
+    from allocator.service.zenoh_config import loopback_config
 
     inbox: queue.Queue = queue.Queue()
     with zenoh.open(loopback_config(listen=[listen])) as session:
@@ -79,7 +79,7 @@ def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
     """Round-trip times [s] of ``samples`` paced pings to a spawned echo process."""
     import zenoh
 
-    from allocator.zenoh_config import endpoint, free_port, loopback_config
+    from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
@@ -136,8 +136,8 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
     to the command answering it dequeued [s]."""
     import zenoh
 
-    from allocator.cli import _zenoh_allocator_process
-    from allocator.zenoh_config import endpoint, free_port, loopback_config
+    from allocator.cli.main import _zenoh_allocator_process
+    from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.plant_node import PlantNode, _steps
 

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from allocator import SlipEstimator, load_vehicle
-from allocator.estimator import MEMBERSHIP, TRIPLES
+from allocator.estimation.estimator import MEMBERSHIP, TRIPLES
 
 ROOT = Path(__file__).resolve().parents[1]
 

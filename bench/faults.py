@@ -19,7 +19,7 @@
 
 The allocator killed and restarted under the realtime plant, and the plant restarted
 under a running allocator, are tests (``pytest tests/test_faults.py``).
-Every session is loopback-only (``allocator.zenoh_config.loopback_config``).
+Every session is loopback-only (``allocator.service.zenoh_config.loopback_config``).
 """
 
 from __future__ import annotations
@@ -42,9 +42,9 @@ FAULTS = dict(drop=0.05, duplicate=0.05, delay=0.05)
 def link_faults(config: str, duration: float, seed: int) -> dict:
     import zenoh
 
-    from allocator.cli import _zenoh_allocator_process
-    from allocator.waits import wait_for_node
-    from allocator.zenoh_config import endpoint, free_port, loopback_config
+    from allocator.cli.main import _zenoh_allocator_process
+    from allocator.service.waits import wait_for_node
+    from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.fault_link import LinkFaults, run_faulty_link
 
@@ -78,9 +78,9 @@ def link_faults(config: str, duration: float, seed: int) -> dict:
 
 
 def encoder_glitches(config: str, duration: float, seed: int) -> dict:
-    from allocator.controller import Controller
-    from allocator.node import load_node_config
-    from allocator.odometry import integrate_pose
+    from allocator.control.controller import Controller
+    from allocator.service.node import load_node_config
+    from allocator.estimation.odometry import integrate_pose
     from sim.experiment import load_experiment
 
     experiment = load_experiment(config)

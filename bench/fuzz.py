@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import seed as hypothesis_seed  # noqa: E402
 
-from allocator import messages  # noqa: E402
+from allocator.wire import messages  # noqa: E402
 from tests import fuzz_targets as targets  # noqa: E402
 
 

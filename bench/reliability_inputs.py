@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from allocator import Allocator, Controller, Reference  # noqa: E402
-from allocator.controller import CONTROLLER_MODES  # noqa: E402
+from allocator.control.controller import CONTROLLER_MODES  # noqa: E402
 from allocator.errors import PcvError  # noqa: E402
 from tests import bad_inputs  # noqa: E402
 
@@ -108,7 +108,7 @@ def run_allocations(count: int, rng) -> tuple[dict, int]:
 
 def run_periods(count: int, rng) -> tuple[dict, int]:
     """Controller.step on random accepted frames and references, per mode."""
-    from allocator.controller import MAX_JOINT_RATE
+    from allocator.control.controller import MAX_JOINT_RATE
     from allocator.validation import MAX_PERIOD, MIN_PERIOD
 
     table, violations = {}, 0

@@ -4,11 +4,11 @@ The allocator never imports this package; it may import the allocator.
 :class:`DartPlant` is imported lazily (it needs dartpy); everything else is numpy.
 """
 
-from .encoder import Encoder
-from .errors import PlantError
-from .motor_driver import DriverFlags, MotorDriver, MotorDriverConfig
-from .plant import EncoderFrame, Plant, PlantConfig, PlantTruth
-from .terrain import (
+from sim.encoder import Encoder
+from sim.errors import PlantError
+from sim.motor_driver import DriverFlags, MotorDriver, MotorDriverConfig
+from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
+from sim.terrain import (
     CirclePatch,
     FrictionEvent,
     FrictionModel,
@@ -48,7 +48,7 @@ __all__ = [
 def __getattr__(name: str):
     if name == "DartPlant":
         try:
-            from .dart_plant import DartPlant
+            from sim.dart_plant import DartPlant
         except ImportError as exc:  # pragma: no cover - depends on the environment
             raise ImportError(f"sim.DartPlant needs dartpy ({exc}): pip install dartpy") from exc
         return DartPlant

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.vehicle import load_vehicle
+from allocator.model.vehicle import load_vehicle
 
-from .dart_plant import DartPlant
-from .terrain import FrictionModel, terrain_from_dict
+from sim.dart_plant import DartPlant
+from sim.terrain import FrictionModel, terrain_from_dict
 
 VEHICLE_FILE = Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml"
 

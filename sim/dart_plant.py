@@ -1,6 +1,6 @@
 """The DART plant: the vehicle's URDF on a flat ground, behind emulated motor drivers.
 
-World: the skeleton of :meth:`allocator.vehicle.Vehicle.urdf` (a free-floating
+World: the skeleton of :meth:`allocator.model.vehicle.Vehicle.urdf` (a free-floating
 chassis, 4 x (steering revolute about z, rolling revolute about y), sphere
 collision wheels of radius r) and a fixed box whose top face is the plane z = 0
 with friction ``ground_mu`` (1 by default). DART takes the smaller friction of
@@ -28,15 +28,15 @@ import dartpy as dart
 import numpy as np
 
 from allocator.config import Table
-from allocator.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
-from allocator.vehicle import Vehicle
+from allocator.model.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
+from allocator.model.vehicle import Vehicle
 
-from .checks import as_integer, as_table
-from .encoder import Encoder
-from .errors import PlantError
-from .motor_driver import MotorDriver, MotorDriverConfig
-from .plant import EncoderFrame, Plant, PlantConfig, PlantTruth
-from .terrain import FrictionModel, UniformFriction, terrain_from_dict
+from sim.checks import as_integer, as_table
+from sim.encoder import Encoder
+from sim.errors import PlantError
+from sim.motor_driver import MotorDriver, MotorDriverConfig
+from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
+from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
 
 
 class DartPlant(Plant):

@@ -18,9 +18,9 @@ import math
 
 import numpy as np
 
-from allocator.kinematics import N_JOINTS, STEER
+from allocator.model.kinematics import N_JOINTS, STEER
 
-from .checks import as_integer, as_number
+from sim.checks import as_integer, as_number
 
 
 class Encoder:

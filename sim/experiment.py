@@ -18,15 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from allocator.config import Table, read_toml
-from allocator.controller import CONTROLLER_MODES, Controller
-from allocator.messages import NAME_PATTERN  # an experiment's name: like a vehicle id
-from allocator.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
-from allocator.trajectory import Trajectory, trajectory_from_table
-from allocator.vehicle import Vehicle, vehicle_of_experiment
+from allocator.control.controller import CONTROLLER_MODES, Controller
+from allocator.wire.messages import NAME_PATTERN  # an experiment's name: like a vehicle id
+from allocator.control.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
+from allocator.control.trajectory import Trajectory, trajectory_from_table
+from allocator.model.vehicle import Vehicle, vehicle_of_experiment
 
-from .motor_driver import MotorDriverConfig
-from .plant import PlantConfig
-from .terrain import terrain_from_dict
+from sim.motor_driver import MotorDriverConfig
+from sim.plant import PlantConfig
+from sim.terrain import terrain_from_dict
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class Experiment:
 
     def build_plant(self):
         """A fresh DART plant for this experiment (imports dartpy)."""
-        from .dart_plant import DartPlant
+        from sim.dart_plant import DartPlant
 
         terrain = terrain_from_dict(self.terrain) if self.terrain is not None else None
         return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain)
@@ -167,9 +167,9 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
         progress: optional callable ``progress(fraction)`` called about 100 times.
         on_step: optional callable ``on_step(k, frame, out, next_frame, truth)`` after
             each period, outside the timed loop body (``step_time``): the encoder frame
-            fed to the controller, its :class:`~allocator.controller.PeriodOutput`, the
+            fed to the controller, its :class:`~allocator.control.controller.PeriodOutput`, the
             plant's next frame and the truth at that frame (e.g. a recorder,
-            :class:`allocator.recording.RunRecorder`).
+            :class:`allocator.recording.mcap_file.RunRecorder`).
     """
     start_wall = time.perf_counter()
     plant = experiment.build_plant()

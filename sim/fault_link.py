@@ -18,12 +18,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from allocator import messages
-from allocator.keys import vehicle_keys
-from allocator.waits import ask_health, command_answering
+from allocator.wire import messages
+from allocator.wire.keys import vehicle_keys
+from allocator.service.waits import ask_health, command_answering
 
-from .errors import PlantError
-from .experiment import Experiment
+from sim.errors import PlantError
+from sim.experiment import Experiment
 
 ANSWER_TIMEOUT = 10.0  # [s] for the command answering a frame that went through
 

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .experiment import RunRecord  # noqa: E402
+from sim.experiment import RunRecord  # noqa: E402
 
 
 def _decimate(n: int, target: int = 4000) -> slice:

@@ -22,7 +22,7 @@ roll_4, steer_4]``, torques in N m, rates in rad/s), in order:
    so a wheel with no load (slipping on ice) cannot spin faster than w0. The
    lag state is clamped too (the current cannot exceed what the voltage allows);
 5. **drive-train friction**: the joint receives ``tau - M_f(qdot)`` with
-   ``M_f`` = :meth:`allocator.vehicle.Vehicle.friction_torque`, the same model
+   ``M_f`` = :meth:`allocator.model.vehicle.Vehicle.friction_torque`, the same model
    the controller compensates (``friction = false`` turns it off).
 
 The encoder side (quantization, noise) is :mod:`sim.encoder`; its parameters
@@ -39,12 +39,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from allocator.config import Table
-from allocator.kinematics import N_JOINTS, ROLL, STEER
-from allocator.vehicle import Vehicle
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER
+from allocator.model.vehicle import Vehicle
 
 from allocator.validation import as_vector
 
-from .checks import as_flag, as_integer, as_number, as_table, build_from_table
+from sim.checks import as_flag, as_integer, as_number, as_table, build_from_table
 
 
 def _flag_arrays() -> tuple[np.ndarray, ...]:

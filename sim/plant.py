@@ -17,8 +17,8 @@ import numpy as np
 from allocator.config import Table
 from allocator.errors import InputError
 
-from .checks import as_number, as_numbers, as_table, build_from_table
-from .motor_driver import DriverFlags
+from sim.checks import as_number, as_numbers, as_table, build_from_table
+from sim.motor_driver import DriverFlags
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,9 @@
     pcv plant CONFIG [--vehicle ID] [--clock lockstep|realtime] [--duration S]
                      [--listen tcp/127.0.0.1:PORT] [--connect tcp/127.0.0.1:PORT]
 
-Under ``pcv/<vehicle>/`` (:mod:`allocator.keys`) the node publishes ``encoders``
-(:class:`~allocator.messages.EncoderFrame`) and ``truth``
-(:class:`~allocator.messages.GroundTruth`), subscribes to ``torques`` and declares
+Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node publishes ``encoders``
+(:class:`~allocator.wire.messages.EncoderFrame`) and ``truth``
+(:class:`~allocator.wire.messages.GroundTruth`), subscribes to ``torques`` and declares
 the liveliness token ``alive/plant``.
 
 Clock ``lockstep``: the node waits for the allocator (its token and a subscriber
@@ -33,15 +33,15 @@ import time
 
 import numpy as np
 
-from allocator import messages
+from allocator.wire import messages
 from allocator.errors import MessageError
-from allocator.health import Health
-from allocator.waits import ask_health
-from allocator.keys import vehicle_keys
-from allocator.node import DEFAULT_VEHICLE
+from allocator.service.health import Health
+from allocator.service.waits import ask_health
+from allocator.wire.keys import vehicle_keys
+from allocator.service.node import DEFAULT_VEHICLE
 
-from .errors import PlantError
-from .experiment import Experiment, RunRecord
+from sim.errors import PlantError
+from sim.experiment import Experiment, RunRecord
 
 log = logging.getLogger("pcv.plant")
 
@@ -54,7 +54,7 @@ class PlantNode:
     """The plant node on an open Zenoh session.
 
     Attributes:
-        health: counters (:mod:`allocator.health`): rejected commands by reason
+        health: counters (:mod:`allocator.service.health`): rejected commands by reason
             (``"torques: <reason>"``), watchdog trips, missed deadlines.
         frames: frames published.
         frame_sent: ``time.perf_counter()`` [s] just after the last frame went out.
@@ -72,7 +72,7 @@ class PlantNode:
         self.frames = 0
         self.frame_sent = 0.0
         self._tripped = False
-        self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/node.py
+        self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
         self._states: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
         self._declared = [session.declare_subscriber(

@@ -35,7 +35,7 @@ import numpy as np
 from allocator.config import Table
 from allocator.errors import InputError
 
-from .checks import (as_integer, as_number, as_numbers, as_table, as_wheel, build_from_table,
+from sim.checks import (as_integer, as_number, as_numbers, as_table, as_wheel, build_from_table,
                      renamed)
 
 N_WHEELS = 4

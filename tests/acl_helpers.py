@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from allocator import messages
-from allocator.keys import vehicle_keys
-from allocator.trajectory import Line, Trajectory
-from allocator.zenoh_config import Credentials, loopback_config, read_credentials
+from allocator.wire import messages
+from allocator.wire.keys import vehicle_keys
+from allocator.control.trajectory import Line, Trajectory
+from allocator.service.zenoh_config import Credentials, loopback_config, read_credentials
 
 ROOT = Path(__file__).resolve().parents[1]
 HUB = ROOT / "configs" / "zenoh" / "secure" / "allocator.json5"
@@ -98,7 +98,7 @@ class Party:
         self.publisher(key).put(payload)
 
     def mode(self, request: messages.ModeRequest, timeout: float = TIMEOUT) -> list:
-        """The :class:`~allocator.messages.ModeReply` answers (none if not let through)."""
+        """The :class:`~allocator.wire.messages.ModeReply` answers (none if not let through)."""
         replies = self.session.get(self.keys.mode, timeout=timeout,
                                    payload=messages.encode("mode_request", request))
         return [messages.decode("mode_reply", r.ok.payload.to_bytes()) for r in replies

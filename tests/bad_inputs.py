@@ -20,9 +20,9 @@ from allocator import (Allocator, AllocatorConfig, ComputedTorqueLaw, Controller
                        QpWeights, Reference, SlipEstimator, load_vehicle)
 from allocator.config import Table
 from allocator.errors import ConfigError, InputError, UnknownModeError, UnknownSolverError
-from allocator.estimator import EstimatorConfig
-from allocator import trajectory
-from allocator.trajectory import Circle, Hold, Line, Sine, Trajectory, Waypoints, trajectory_from_table
+from allocator.estimation.estimator import EstimatorConfig
+from allocator.control import trajectory
+from allocator.control.trajectory import Circle, Hold, Line, Sine, Trajectory, Waypoints, trajectory_from_table
 
 MAX_SEGMENTS = getattr(trajectory, "MAX_SEGMENTS", 10_000)  # (runs on older trees too)
 
@@ -294,7 +294,7 @@ case(K, "config sine amplitude", segments({"kind": "sine", "duration": 5.0, "spe
 
 
 def _wire_trajectory(segment):
-    from allocator import messages
+    from allocator.wire import messages
     from proto import pcv_pb2 as pb
 
     def call():

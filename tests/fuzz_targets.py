@@ -30,8 +30,9 @@ import numpy as np
 from google.protobuf.descriptor import FieldDescriptor
 from hypothesis import strategies as st
 
-from allocator import Controller, load_vehicle, messages
-from allocator.control import Reference
+from allocator import Controller, load_vehicle
+from allocator.wire import messages
+from allocator.control.law import Reference
 from allocator.errors import MessageError, PcvError
 
 from .test_messages import SAMPLES, _kind

@@ -20,9 +20,9 @@ import time
 import pytest
 import zenoh
 
-from allocator import messages
+from allocator.wire import messages
 from allocator.errors import ConfigError
-from allocator.zenoh_config import Credentials, check_endpoint, endpoint, free_port, loopback_config
+from allocator.service.zenoh_config import Credentials, check_endpoint, endpoint, free_port, loopback_config
 
 from .acl_helpers import (
     CLIENT,
@@ -195,7 +195,7 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
 def test_without_access_control_the_same_attacks_take_effect():
     """The control of the test above: the hub with ``access_control/enabled: false``
     (authentication still on) lets a viewer's forged commands through."""
-    from allocator.node import load_node_config, serve
+    from allocator.service.node import load_node_config, serve
 
     where, vehicle = endpoint(free_port()), "veh-open"
     conf = loopback_config(listen=[where], config_file=HUB, credentials=credentials("allocator"),

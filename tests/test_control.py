@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from allocator import ComputedTorqueLaw, Gains, InputError, Reference
-from allocator.odometry import wrap_angle
+from allocator.estimation.odometry import wrap_angle
 
 
 @pytest.fixture(scope="module")

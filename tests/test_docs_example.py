@@ -6,7 +6,7 @@ import re
 import subprocess
 import sys
 
-from allocator.zenoh_config import endpoint, free_port
+from allocator.service.zenoh_config import endpoint, free_port
 
 from .service_helpers import PAPER, ROOT, Node, PcvProcess, stopped_at_exit
 

@@ -12,8 +12,8 @@ import math
 
 import numpy as np
 
-from allocator.client import load_drive_trajectory
-from allocator.zenoh_config import endpoint, free_port
+from allocator.service.drive import load_drive_trajectory
+from allocator.service.zenoh_config import endpoint, free_port
 
 from .service_helpers import PAPER, Node, PcvProcess, stopped_at_exit
 
@@ -85,9 +85,9 @@ def test_drive_ends_after_its_duration_without_a_plant(tmp_path):
 
 
 def test_drive_without_an_allocator_fails_with_exit_code_1(monkeypatch, tmp_path):
-    import allocator.client as client
-    import allocator.node as node
-    from allocator.cli import main
+    import allocator.service.drive as client
+    import allocator.service.node as node
+    from allocator.cli.main import main
 
     monkeypatch.setattr(client, "START_TIMEOUT", 0.5)
     monkeypatch.setattr(node, "stop_on_signals", lambda stop: None)  # keep pytest's SIGINT

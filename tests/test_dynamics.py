@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from allocator.dynamics import ReducedDynamics
+from allocator.model.dynamics import ReducedDynamics
 
 
 @pytest.fixture(scope="module")

@@ -19,8 +19,8 @@ import time
 import numpy as np
 import zenoh
 
-from allocator.waits import wait_for_node
-from allocator.zenoh_config import endpoint, free_port, loopback_config
+from allocator.service.waits import wait_for_node
+from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 from sim.experiment import load_experiment
 from sim.plant_node import PlantNode
 
@@ -207,7 +207,7 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     assert faulty.health["answered"] == faulty.answered
     assert faulty.health["rejected_total"] == link["duplicated"] + link["delayed"]
 
-    from allocator.vehicle import load_vehicle
+    from allocator.model.vehicle import load_vehicle
     applied = faulty.torques[~np.isnan(faulty.torques[:, 0])]
     assert len(applied) == faulty.answered
     limit = load_vehicle(ROOT / "configs" / "vehicles" / "paper-4pcv.toml").torque_max
@@ -218,7 +218,7 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
 def _wait_until_answered(where: str, vehicle: str, frames: int) -> None:
     """Until the allocator's health says it answered ``frames`` frames (so a stop
     cannot race its last frame)."""
-    from allocator.health import query_health
+    from allocator.service.health import query_health
 
     deadline = time.monotonic() + WAIT
     while query_health(loopback_config(connect=[where]), vehicle)["answered"] < frames:

@@ -1,4 +1,4 @@
-"""The allocator node's input rules without the network (allocator/frame_handler.py):
+"""The allocator node's input rules without the network (allocator/service/frame_rules.py):
 which frames are answered, with which reference, and what is counted."""
 
 import logging
@@ -6,10 +6,10 @@ import logging
 import numpy as np
 import pytest
 
-from allocator import messages
-from allocator.frame_handler import MAX_GAP, FrameHandler
-from allocator.health import Health
-from allocator.node import load_node_config
+from allocator.wire import messages
+from allocator.service.frame_rules import MAX_GAP, FrameHandler
+from allocator.service.health import Health
+from allocator.service.node import load_node_config
 
 from .conftest import ROOT
 

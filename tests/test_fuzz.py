@@ -7,7 +7,7 @@ is a fixed number of derandomized examples, so CI runs the same inputs every tim
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from allocator import messages
+from allocator.wire import messages
 
 from . import fuzz_targets as targets
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from allocator.kinematics import JOINT_NAMES
-from allocator.kinematics_symbolic import derive_jacobian
+from allocator.model.kinematics import JOINT_NAMES
+from allocator.model.kinematics_symbolic import derive_jacobian
 
 
 def contact_points(vehicle, pose, steer):

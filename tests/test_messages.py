@@ -1,4 +1,4 @@
-"""The wire contract (proto/pcv.proto) and its codec (allocator.messages): generated
+"""The wire contract (proto/pcv.proto) and its codec (allocator.wire.messages): generated
 code in sync and on a matching runtime, round trips of every message, and a decoder
 that answers truncated, garbage, wrong-version, wrong-size and non-finite payloads
 with a MessageError naming the reason."""
@@ -17,11 +17,12 @@ from google.protobuf import __version__ as PROTOBUF_VERSION
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from allocator import Controller, Gains, messages
+from allocator import Controller, Gains
+from allocator.wire import messages
 from allocator.allocation import STATUSES
 from allocator.config import read_toml
 from allocator.errors import InputError, MessageError, PcvError
-from allocator.messages import (
+from allocator.wire.messages import (
     AllocatorState,
     DriverFlags,
     EncoderFrame,
@@ -36,7 +37,7 @@ from allocator.messages import (
     from_message,
     to_message,
 )
-from allocator.trajectory import Circle, Hold, Line, Sine, Waypoints, trajectory_from_table
+from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, trajectory_from_table
 from proto import pcv_pb2 as pb
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,7 +116,7 @@ def test_every_field_has_a_comment_and_a_row_in_the_contract_doc():
 
 
 def test_the_codec_imports_neither_zenoh_nor_sim():
-    code = ("import sys, allocator.messages; "
+    code = ("import sys, allocator.wire.messages; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('zenoh', 'sim')))")
     run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True)

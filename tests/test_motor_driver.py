@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from allocator.errors import ConfigError, InputError
-from allocator.vehicle import load_vehicle
+from allocator.model.vehicle import load_vehicle
 from sim.encoder import Encoder
 from sim.motor_driver import MotorDriver, MotorDriverConfig
 

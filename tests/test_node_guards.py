@@ -1,4 +1,4 @@
-"""The allocator node's last lines of defence (allocator/node.py): an internal error
+"""The allocator node's last lines of defence (allocator/service/node.py): an internal error
 on one input is logged and counted and the node goes on; a torque command that is not
 finite or not within the motor limits is replaced by zeros; a glitched frame queued
 with good ones does not displace them. The node runs on a real
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from allocator import messages
-from allocator.node import AllocatorNode, load_node_config
-from allocator.zenoh_config import endpoint, free_port, loopback_config
+from allocator.wire import messages
+from allocator.service.node import AllocatorNode, load_node_config
+from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
 from .conftest import ROOT
 

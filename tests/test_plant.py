@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from allocator.errors import ConfigError, InputError
-from allocator.vehicle import load_vehicle
+from allocator.model.vehicle import load_vehicle
 from sim.dart_plant import DartPlant
 from sim.errors import PlantError
 from sim.motor_driver import MotorDriverConfig

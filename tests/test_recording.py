@@ -1,4 +1,4 @@
-"""MCAP recordings (allocator/recording.py): what a short in-process run writes, read
+"""MCAP recordings (allocator/recording/mcap_file.py): what a short in-process run writes, read
 back with the mcap reader and the embedded schemas; truncated and killed files; the
 generated Foxglove code; ``pcv plot``."""
 
@@ -14,9 +14,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from allocator import messages
-from allocator.cli import main
-from allocator.recording import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT,
+from allocator.wire import messages
+from allocator.cli.main import main
+from allocator.recording.mcap_file import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT,
                                  RecordingError, RecordingWriter, read_recording, record_run)
 from sim.experiment import load_experiment
 
@@ -142,7 +142,7 @@ def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
 def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
     path = tmp_path / "killed.mcap"
     process = subprocess.Popen(
-        [sys.executable, "-m", "allocator.cli", "run", str(PAPER), "--mode", "pinv",
+        [sys.executable, "-m", "allocator.cli.main", "run", str(PAPER), "--mode", "pinv",
          "--duration", "60", "--quiet", "--out", str(tmp_path / "out"), "--record", str(path)],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -218,8 +218,8 @@ def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tm
 
 
 def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
-    from allocator.replay import replay
-    from allocator.zenoh_config import endpoint, free_port
+    from allocator.recording.replay import replay
+    from allocator.service.zenoh_config import endpoint, free_port
 
     from .service_helpers import PcvProcess, stopped_at_exit
 
@@ -258,8 +258,8 @@ def test_the_live_recorder_skips_what_it_cannot_write_and_keeps_going(tmp_path):
     skipped and counted; the frames around it are written."""
     import zenoh
 
-    from allocator.recording import RecordingWriter, ZenohRecorder
-    from allocator.zenoh_config import endpoint, free_port, loopback_config
+    from allocator.recording.mcap_file import RecordingWriter, ZenohRecorder
+    from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
     flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
     good = [messages.encode("encoder_frame", messages.EncoderFrame(

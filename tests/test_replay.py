@@ -1,4 +1,4 @@
-"""Offline replay of recordings (allocator/replay.py): a replay of an in-process run
+"""Offline replay of recordings (allocator/recording/replay.py): a replay of an in-process run
 in its own mode gives its torques back; another mode differs; the controller is
 rebuilt from the attachments or a given config; ``pcv replay``."""
 
@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from allocator.cli import main
-from allocator.recording import RecordingError, RecordingWriter, read_recording, record_run
-from allocator.replay import replay
+from allocator.cli.main import main
+from allocator.recording.mcap_file import RecordingError, RecordingWriter, read_recording, record_run
+from allocator.recording.replay import replay
 from sim.experiment import load_experiment
 
 from .conftest import ROOT
@@ -99,7 +99,7 @@ def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_p
     """``pcv replay FILE --to-node``: the recorded frames sent to a ``pcv serve`` in the
     recorded mode come back answered with the recorded torques (the node's reference
     runs on frame stamps, the in-process run on seq x period: round-off apart)."""
-    from allocator.zenoh_config import endpoint, free_port
+    from allocator.service.zenoh_config import endpoint, free_port
 
     from .service_helpers import Node, stopped_at_exit
 
@@ -125,8 +125,8 @@ def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_p
 
 
 def test_replay_to_a_node_that_is_not_there_fails_with_exit_code_2(recorded, capsys):
-    from allocator import replay_client
-    from allocator.zenoh_config import endpoint, free_port
+    from allocator.recording import replay_to_node as replay_client
+    from allocator.service.zenoh_config import endpoint, free_port
 
     _, path = recorded
     start = replay_client.START_TIMEOUT

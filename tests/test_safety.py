@@ -18,8 +18,8 @@ from hypothesis import strategies as st
 from allocator import Allocator, AllocatorConfig, Controller, QpWeights, load_vehicle
 from allocator.allocation import STATUSES
 from allocator.allocation.allocator import SLIP_CAP, WRENCH_CAP
-from allocator.control import Reference
-from allocator.controller import CONTROLLER_MODES, MAX_JOINT_RATE
+from allocator.control.law import Reference
+from allocator.control.controller import CONTROLLER_MODES, MAX_JOINT_RATE
 from allocator.validation import MAX_PERIOD, MIN_PERIOD
 
 from .conftest import VEHICLE_PATH

@@ -1,6 +1,6 @@
 """The Zenoh service: loopback config, allocator node, plant node, lockstep over Zenoh.
 
-Every session is loopback-only (allocator.zenoh_config) on free ports; every node
+Every session is loopback-only (allocator.service.zenoh_config) on free ports; every node
 process is stopped with SIGINT and must exit cleanly.
 """
 
@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from allocator import messages
-from allocator.control import Gains
+from allocator.wire import messages
+from allocator.control.law import Gains
 from allocator.errors import ConfigError
-from allocator.keys import vehicle_keys
-from allocator.zenoh_config import check_endpoint, endpoint, free_port, loopback_config
+from allocator.wire.keys import vehicle_keys
+from allocator.service.zenoh_config import check_endpoint, endpoint, free_port, loopback_config
 from proto import pcv_pb2
 
 from .service_helpers import PAPER, ROOT, nodes
@@ -143,7 +143,7 @@ def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
 
     out = tmp_path / "metrics.json"
     result = subprocess.run(
-        [sys.executable, "-m", "allocator.cli", "compare", PAPER, "--transport", "zenoh",
+        [sys.executable, "-m", "allocator.cli.main", "compare", PAPER, "--transport", "zenoh",
          "--modes", "pinv,qp", "--jobs", "2", "--duration", "1.0", "--json", str(out),
          "--out", str(tmp_path / "r"), "--quiet"],
         cwd=ROOT, capture_output=True, text=True, timeout=180)
@@ -192,7 +192,7 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
         assert c.torques.empty()  # nothing answered the rejected payloads
         assert node.process.poll() is None  # still running
         health = subprocess.run(
-            [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "veh-a", "--connect",
+            [sys.executable, "-m", "allocator.cli.main", "health", "--vehicle", "veh-a", "--connect",
              where, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert health.returncode == 0, health.stderr
         report = json.loads(health.stdout)

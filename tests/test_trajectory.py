@@ -7,7 +7,7 @@ import pytest
 
 from allocator import ConfigError
 from allocator.config import Table
-from allocator.trajectory import (Circle, Hold, Line, Sine, Trajectory, Waypoints,
+from allocator.control.trajectory import (Circle, Hold, Line, Sine, Trajectory, Waypoints,
                                   trajectory_from_table)
 
 SEGMENTS = [Sine(50, 0.2, 0.5, 5.0, 0.3, 2.0), Circle(10, 0.3, 1.0, 0.5, True, 1.0),

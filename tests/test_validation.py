@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from allocator.errors import PcvError
-from allocator.trajectory import (MAX_ACCELERATION, MAX_SPEED, Circle, Hold, Line, Sine,
+from allocator.control.trajectory import (MAX_ACCELERATION, MAX_SPEED, Circle, Hold, Line, Sine,
                                   Trajectory, Waypoints)
 
 from . import bad_inputs

@@ -1,9 +1,9 @@
 """The allocation family: pseudo-inverse and QP modes behind one interface."""
 
-from .allocator import MODES, Allocator, AllocatorConfig
-from .backends import QpSolution, available_backends, make_backend
-from .problem import AllocationQp, QpProblem, QpWeights
-from .result import STATUSES, Allocation
+from allocator.allocation.allocator import MODES, Allocator, AllocatorConfig
+from allocator.allocation.backends import QpSolution, available_backends, make_backend
+from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
+from allocator.allocation.result import STATUSES, Allocation
 
 __all__ = [
     "MODES",

@@ -22,14 +22,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError, UnknownModeError
-from ..kinematics import N_JOINTS, ROLL, STEER
-from ..validation import as_nonnegative, as_number, as_vector
-from ..vehicle import Vehicle
-from .backends import make_backend
-from .pinv import limit_null_step, min_norm_torques, null_space_term, saturate
-from .problem import AllocationQp, QpProblem, QpWeights
-from .result import Allocation
+from allocator.errors import InputError, UnknownModeError
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER
+from allocator.validation import as_nonnegative, as_number, as_vector
+from allocator.model.vehicle import Vehicle
+from allocator.allocation.backends import make_backend
+from allocator.allocation.pinv import limit_null_step, min_norm_torques, null_space_term, saturate
+from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
+from allocator.allocation.result import Allocation
 
 MODES = ("pinv", "qp")
 MAX_MU = 10.0  #: [-] largest friction coefficient accepted (rubber on dry concrete is ~1)

@@ -20,8 +20,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import InputError, UnknownSolverError
-from .problem import QpProblem
+from allocator.errors import InputError, UnknownSolverError
+from allocator.allocation.problem import QpProblem
 
 
 class QpSolution(NamedTuple):

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..linalg import solve_normal
+from allocator.linalg import solve_normal
 
 
 def min_norm_torques(jac: np.ndarray, wrench: np.ndarray) -> np.ndarray:

@@ -29,10 +29,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..errors import InputError
-from ..kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
-from ..validation import as_nonnegative, as_positive
-from ..vehicle import Vehicle
+from allocator.errors import InputError
+from allocator.model.kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
+from allocator.validation import as_nonnegative, as_positive
+from allocator.model.vehicle import Vehicle
 
 
 class QpProblem(NamedTuple):

@@ -1,6 +1,6 @@
 """Symbolic derivation of C(phi) and dC/dphi from the contact-point geometry (casadi).
 
-Used to derive and check the numpy template of :mod:`allocator.kinematics`; it is
+Used to derive and check the numpy template of :mod:`allocator.model.kinematics`; it is
 not on the control path (a casadi call costs 5-9x the numpy template).
 
 Derivation: the contact point of caster i in the world frame is

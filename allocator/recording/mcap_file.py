@@ -5,15 +5,15 @@
     pcv run CONFIG --mode qp --record run.mcap       # an in-process run
     pcv record run.mcap --vehicle pcv-1 --connect tcp/127.0.0.1:7447 [--config CONFIG]
 
-A recording holds, each on a topic named after its Zenoh key (:mod:`allocator.keys`),
+A recording holds, each on a topic named after its Zenoh key (:mod:`allocator.wire.keys`),
 the payloads of ``encoders``, ``torques``, ``state``, ``trajectory`` and, in
-simulation, ``truth``, byte for byte as :func:`allocator.messages.encode` writes
+simulation, ``truth``, byte for byte as :func:`allocator.wire.messages.encode` writes
 them (schema ``pcv.v1.*``, encoding ``protobuf``), plus three derived
 ``foxglove.PoseInFrame`` topics ``pcv/<vehicle>/foxglove/{estimated,desired,truth}_pose``
 for Foxglove's 3D panel. Log times are the messages' plant-clock stamps [ns]
 (``stamp`` or ``frame_stamp``; a trajectory takes the newest stamp seen before it);
 the MCAP sequence is the frame seq. Metadata ``pcv.recording`` and attachments
-``experiment.toml`` and ``vehicle.toml`` carry what :mod:`allocator.replay` needs to
+``experiment.toml`` and ``vehicle.toml`` carry what :mod:`allocator.recording.replay` needs to
 rebuild the controller. docs/recording.md has the layout.
 
 **Truncation-safe.** By default messages are not chunked: every message is its own
@@ -55,9 +55,9 @@ from mcap_protobuf.schema import build_file_descriptor_set
 from proto import foxglove_pb2 as fg
 from proto import pcv_pb2 as pb
 
-from . import messages
-from .errors import PcvError
-from .keys import vehicle_keys
+from allocator.wire import messages
+from allocator.errors import PcvError
+from allocator.wire.keys import vehicle_keys
 
 log = logging.getLogger("pcv.record")
 
@@ -69,7 +69,7 @@ PROFILE = ""  # no ROS profile: plain protobuf channels
 CHUNK_SIZE = 256 * 1024  #: [bytes] chunk size of compressed recordings
 WORLD_FRAME = "world"  #: frame_id of the Foxglove poses (W)
 
-#: key suffix -> message kind of :mod:`allocator.messages`, in the order written
+#: key suffix -> message kind of :mod:`allocator.wire.messages`, in the order written
 WIRE_TOPICS = {"encoders": "encoder_frame", "torques": "torque_command",
                "state": "allocator_state", "truth": "ground_truth", "trajectory": "trajectory"}
 POSE_TOPICS = ("estimated_pose", "desired_pose", "truth_pose")  #: under ``foxglove/``
@@ -208,7 +208,7 @@ class RecordingWriter:
         self.counts[suffix] += 1
 
     def write_value(self, suffix: str, value, stamp: float, sequence: int = 0) -> None:
-        """Encode a library value (:func:`allocator.messages.encode`) and write it on a
+        """Encode a library value (:func:`allocator.wire.messages.encode`) and write it on a
         wire topic (:data:`WIRE_TOPICS`)."""
         self.write(suffix, messages.encode(WIRE_TOPICS[suffix], value), stamp, sequence)
 
@@ -374,7 +374,7 @@ class RecordedMessage(NamedTuple):
 
     Attributes:
         topic: the MCAP topic (a Zenoh key); suffix: the part after ``pcv/<vehicle>/``.
-        kind: the :mod:`allocator.messages` kind, or ``"pose"``.
+        kind: the :mod:`allocator.wire.messages` kind, or ``"pose"``.
         log_time: [ns] plant clock; publish_time: [ns]; sequence: frame seq mod 2^32.
         data: the payload.
     """
@@ -388,7 +388,7 @@ class RecordedMessage(NamedTuple):
     data: bytes
 
     def value(self):
-        """The checked library value (:func:`allocator.messages.decode`).
+        """The checked library value (:func:`allocator.wire.messages.decode`).
 
         Raises:
             MessageError: the payload does not decode; RecordingError: a pose topic.
@@ -656,8 +656,8 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
 
     attachments, info = config_attachments(config) if config is not None else ({}, {})
     if config is not None:
-        from .config import read_toml
-        from .node import DEFAULT_CONTROL_PERIOD
+        from allocator.config import read_toml
+        from allocator.service.node import DEFAULT_CONTROL_PERIOD
 
         plant = read_toml(config).table("plant", required=False)
         info["control_period"] = repr(plant.positive("control_period", DEFAULT_CONTROL_PERIOD))
@@ -698,7 +698,7 @@ def add_record_arguments(parser) -> None:
 
 def record_command(args, zenoh_config) -> int:
     """``pcv record``: record until SIGINT/SIGTERM or ``--duration``; print the counts."""
-    from .node import stop_on_signals
+    from allocator.service.node import stop_on_signals
 
     if args.duration is not None and not args.duration > 0:
         raise RecordingError(f"--duration: must be > 0. Got: {args.duration}")

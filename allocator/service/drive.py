@@ -41,11 +41,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import messages
-from .config import read_toml
-from .errors import MessageError
-from .keys import vehicle_keys
-from .trajectory import Trajectory, trajectory_from_table
+from allocator.wire import messages
+from allocator.config import read_toml
+from allocator.errors import MessageError
+from allocator.wire.keys import vehicle_keys
+from allocator.control.trajectory import Trajectory, trajectory_from_table
 
 log = logging.getLogger("pcv.drive")
 
@@ -128,7 +128,7 @@ class DriveClient:
         self.session, self.trajectory = session, trajectory
         self.keys = vehicle_keys(vehicle_id)
         self.summary = DriveSummary(vehicle_id)
-        self._inbox: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/node.py
+        self._inbox: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
         self._desired: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._truth: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._error_sum = 0.0

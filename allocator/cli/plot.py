@@ -12,7 +12,7 @@ From the recorded ``state`` (estimated pose, pose error, slip ratios) and ``trut
 each wheel's estimated slip, which shows where a wheel slipped. The desired pose is
 the estimated pose plus the pose error (both in W) of each state. Frames without
 both a state and a truth are left out; a recording without truth (a real vehicle)
-has no true path and no E(t): :class:`~allocator.recording.RecordingError`.
+has no true path and no E(t): :class:`~allocator.recording.mcap_file.RecordingError`.
 
 Imports ``sim.figures`` (matplotlib) when it plots; nothing of the plant.
 """
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .recording import Recording, RecordingError, read_recording
-from .replay import recorded_mode
+from allocator.recording.mcap_file import Recording, RecordingError, read_recording
+from allocator.recording.replay import recorded_mode
 
 
 @dataclass

@@ -14,7 +14,7 @@ relative to L and the contact trailing the axis by ``b`` along the heading:
 This is ``J = J_h^{-1} J_A`` of eq. (10). Every entry is affine in
 ``cos phi`` and ``sin phi``, so C is evaluated as a fixed template
 ``K0 + Kc cos(phi) + Ks sin(phi)``: the derivation is checked symbolically in
-:mod:`allocator.kinematics_symbolic`.
+:mod:`allocator.model.kinematics_symbolic`.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 """Conversion between the wire messages of ``proto/pcv.proto`` and the library's values.
 
 Each message kind has a value type here, a NamedTuple of numpy arrays, strings
-and numbers (trajectory segments are :mod:`allocator.trajectory` values, gains
-:class:`~allocator.control.Gains`)::
+and numbers (trajectory segments are :mod:`allocator.control.trajectory` values, gains
+:class:`~allocator.control.law.Gains`)::
 
     payload = encode("encoder_frame", frame)     # value -> bytes
     frame = decode("encoder_frame", payload)     # bytes -> value
@@ -45,12 +45,12 @@ from google.protobuf.message import DecodeError, Message
 
 from proto import pcv_pb2 as pb
 
-from .allocation.result import STATUSES
-from .config import Table
-from .control import Gains
-from .controller import CONTROLLER_MODES
-from .errors import ConfigError, InputError, MessageError
-from .trajectory import Circle, Hold, Line, Sine, Trajectory, Waypoints, trajectory_from_table
+from allocator.allocation.result import STATUSES
+from allocator.config import Table
+from allocator.control.law import Gains
+from allocator.control.controller import CONTROLLER_MODES
+from allocator.errors import ConfigError, InputError, MessageError
+from allocator.control.trajectory import Circle, Hold, Line, Sine, Trajectory, Waypoints, trajectory_from_table
 
 SCHEMA_VERSION = 1  #: version written by :func:`encode`
 SUPPORTED_VERSIONS = (1,)  #: versions :func:`decode` accepts
@@ -124,7 +124,7 @@ class TorqueCommand(NamedTuple):
         frame_seq: seq of the answered frame.
         frame_stamp: stamp of the answered frame [s].
         torques: (8,) motor torques [N m], joint order.
-        mode: controller mode (:data:`~allocator.controller.CONTROLLER_MODES`).
+        mode: controller mode (:data:`~allocator.control.controller.CONTROLLER_MODES`).
         status: allocation status (:data:`~allocator.allocation.STATUSES`).
         fallback_reason: ``Allocation.detail``; empty unless the status is a fallback.
     """
@@ -140,7 +140,7 @@ class TorqueCommand(NamedTuple):
     @classmethod
     def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: str,
                     period) -> TorqueCommand:
-        """The command of a :class:`~allocator.controller.PeriodOutput`."""
+        """The command of a :class:`~allocator.control.controller.PeriodOutput`."""
         allocation = period.allocation
         return cls(vehicle, frame_seq, frame_stamp, period.torques, mode, allocation.status,
                    allocation.detail)
@@ -151,7 +151,7 @@ class TrajectoryUpdate(NamedTuple):
 
     Attributes:
         action: ``"replace"`` or ``"append"``.
-        segments: :mod:`allocator.trajectory` segments, at least one.
+        segments: :mod:`allocator.control.trajectory` segments, at least one.
         start_pose: (3,) start pose (x, y, psi) in W [m, m, rad]; required to replace.
         start_stamp: plant clock at which the trajectory's t = 0 [s]; None: the next
             frame's stamp. Both are ignored when appending.
@@ -234,7 +234,7 @@ class AllocatorState(NamedTuple):
     def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: str, solver: str,
                     period, timings: PeriodTimings | None = None,
                     tracking_error: float | None = None) -> AllocatorState:
-        """The state of a :class:`~allocator.controller.PeriodOutput`."""
+        """The state of a :class:`~allocator.control.controller.PeriodOutput`."""
         estimate, allocation = period.estimate, period.allocation
         return cls(vehicle, frame_seq, frame_stamp, mode, solver, period.pose, period.twist,
                    estimate.slip, estimate.subset, estimate.consensus, period.control.pose_error,
@@ -509,7 +509,7 @@ def _segment_table(field: str, message: pb.Segment) -> dict:
 
 
 def _segments(message: pb.Trajectory) -> tuple:
-    """The segments, checked by the config file's rules (allocator.trajectory)."""
+    """The segments, checked by the config file's rules (allocator.control.trajectory)."""
     if not message.segments:
         raise _fail("segments", "missing; at least one segment")
     tables = [_segment_table(f"segments[{index}]", segment)

@@ -1,4 +1,4 @@
-"""URDF generation from a :class:`~allocator.vehicle.Vehicle`.
+"""URDF generation from a :class:`~allocator.model.vehicle.Vehicle`.
 
 Tree: ``chassis`` -> for each caster i: ``steer_i`` (continuous, about z, at the
 steering axis) -> ``steer_link_i`` -> ``roll_i`` (continuous, about y, at the
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from .vehicle import Vehicle
+    from allocator.model.vehicle import Vehicle
 
 
 def _inertial(mass: float, xyz: tuple, moment: tuple) -> str:

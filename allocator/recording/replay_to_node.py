@@ -6,7 +6,7 @@ The client acts as the plant: it declares the ``alive/plant`` token (a node whos
 earlier plant went away starts over on the first frame), sends each frame under the
 node's vehicle id and waits for the command answering it before the next (lockstep;
 a frame the node rejects is counted as unanswered after ``answer_timeout``), then
-collects the node's states. The result is a :class:`~allocator.replay.ReplayResult`
+collects the node's states. The result is a :class:`~allocator.recording.replay.ReplayResult`
 like the offline replay's, so the same table compares the node's commands with the
 recorded ones.
 """
@@ -20,12 +20,12 @@ from collections import Counter
 
 import numpy as np
 
-from . import messages
-from .errors import MessageError, PcvError
-from .keys import vehicle_keys
-from .recording import Recording, RecordingError, read_recording
-from .replay import ReplayResult, recorded_rows, replay_inputs
-from .waits import command_answering, wait_for_node
+from allocator.wire import messages
+from allocator.errors import MessageError, PcvError
+from allocator.wire.keys import vehicle_keys
+from allocator.recording.mcap_file import Recording, RecordingError, read_recording
+from allocator.recording.replay import ReplayResult, recorded_rows, replay_inputs
+from allocator.service.waits import command_answering, wait_for_node
 
 log = logging.getLogger("pcv.replay")
 

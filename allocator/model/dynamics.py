@@ -18,8 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .kinematics import JOINT_NAMES, STEER
-from .vehicle import Vehicle
+from allocator.model.kinematics import JOINT_NAMES, STEER
+from allocator.model.vehicle import Vehicle
 
 _COS_SIN = np.array([0.0, np.pi / 2])  # cos(phi - _COS_SIN) = (cos phi, sin phi)
 

@@ -28,17 +28,17 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from .allocation import AllocatorConfig, QpWeights, available_backends, make_backend
-from .config import Table
-from .control import Gains
-from .errors import InputError, PcvError
-from .estimator import EstimatorConfig
-from .vehicle import Vehicle
+from allocator.allocation import AllocatorConfig, QpWeights, available_backends, make_backend
+from allocator.config import Table
+from allocator.control.law import Gains
+from allocator.errors import InputError, PcvError
+from allocator.estimation.estimator import EstimatorConfig
+from allocator.model.vehicle import Vehicle
 
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    """Everything a :class:`~allocator.controller.Controller` takes besides the mode."""
+    """Everything a :class:`~allocator.control.controller.Controller` takes besides the mode."""
 
     gains: Gains = field(default_factory=Gains)
     estimator: EstimatorConfig = field(default_factory=EstimatorConfig)

@@ -1,7 +1,7 @@
 """The vehicle description: geometry, masses, motor limits and drive-train friction.
 
 One file in ``configs/vehicles/`` describes a vehicle once; the controller's model
-(pinocchio, :mod:`allocator.dynamics`) and the plant (DART, ``sim/``) both read the
+(pinocchio, :mod:`allocator.model.dynamics`) and the plant (DART, ``sim/``) both read the
 URDF that :meth:`Vehicle.urdf` generates from it.
 """
 
@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Table, read_toml
-from .kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
-from .errors import ConfigError, InputError
-from .validation import as_number, as_vector
+from allocator.config import Table, read_toml
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
+from allocator.errors import ConfigError, InputError
+from allocator.validation import as_number, as_vector
 
 
 MAX_LENGTH = 100.0       #: [m] largest length of any part
@@ -169,8 +169,8 @@ class Vehicle:
                         (wheel_diam, wheel_axle, wheel_diam), link)
 
     def urdf(self, massless_casters: bool = False) -> str:
-        """URDF text of this vehicle (see :func:`allocator.urdf.vehicle_urdf`)."""
-        from .urdf import vehicle_urdf
+        """URDF text of this vehicle (see :func:`allocator.model.urdf.vehicle_urdf`)."""
+        from allocator.model.urdf import vehicle_urdf
 
         return vehicle_urdf(self, massless_casters=massless_casters)
 

@@ -45,10 +45,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import Table
-from .control import Reference
-from .errors import InputError
-from .validation import as_number, as_vector
+from allocator.config import Table
+from allocator.control.law import Reference
+from allocator.errors import InputError
+from allocator.validation import as_number, as_vector
 
 MAX_SPEED = 2.0         # [m/s] the vehicle's limit: faster trajectories are rejected
 MAX_ACCELERATION = 4.0  # [m/s^2] below what friction (mu g = 7.8) and the motors (6.3) allow

@@ -17,7 +17,7 @@
 (in parallel processes), prints a table, and writes ``metrics.json`` and the
 figures into the results folder; ``--transport zenoh`` runs each mode as a plant
 node and an allocator node over loopback Zenoh (docs/service.md). ``drive`` sends a
-trajectory to a running ``serve`` and streams its state (:mod:`allocator.client`). Exit codes: 0 success, 2 bad config or
+trajectory to a running ``serve`` and streams its state (:mod:`allocator.service.drive`). Exit codes: 0 success, 2 bad config or
 arguments, 1 a run failed.
 """
 
@@ -32,9 +32,9 @@ import sys
 import time
 from pathlib import Path
 
-from .client import DriveError
-from .controller import CONTROLLER_MODES
-from .errors import PcvError
+from allocator.service.drive import DriveError
+from allocator.control.controller import CONTROLLER_MODES
+from allocator.errors import PcvError
 
 PAPER_MEAN_ERROR_CM = {"common PD (paper)": 19.18, "proposed (paper)": 5.24}
 log = logging.getLogger("pcv")
@@ -62,8 +62,8 @@ def _run_one(path: str, mode: str, index: int, duration: float | None, record: s
         if _progress is not None:
             _progress[index] = fraction
 
-    if record is not None:  # --record FILE (allocator/recording.py)
-        from .recording import record_run
+    if record is not None:  # --record FILE (allocator/recording/mcap_file.py)
+        from allocator.recording.mcap_file import record_run
 
         record = record_run(experiment, mode, record, report)
     else:
@@ -86,8 +86,8 @@ def _progress_line(modes, progress, start) -> str:
 def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, quiet: bool = False,
               record: str | None = None):
     """Run ``modes`` of the experiment at ``path`` in ``jobs`` processes; return records.
-    ``record``: an MCAP file per mode (:func:`allocator.recording.mode_path`)."""
-    from .recording import mode_path
+    ``record``: an MCAP file per mode (:func:`allocator.recording.mcap_file.mode_path`)."""
+    from allocator.recording.mcap_file import mode_path
     context = multiprocessing.get_context("spawn")
     progress = context.Array("d", len(modes), lock=False)
     start = time.perf_counter()
@@ -163,7 +163,7 @@ def _experiment_command(args) -> int:
     modes = [args.mode] if args.command == "run" else (args.modes or list(experiment.modes))
     transport = getattr(args, "transport", "inproc")
     if args.record and transport == "zenoh":
-        from .recording import RecordingError
+        from allocator.recording.mcap_file import RecordingError
 
         raise RecordingError("--record: in-process runs only; record a Zenoh session with "
                              "`pcv record` (docs/recording.md)")
@@ -197,7 +197,7 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 def _session_config(args, default: str = "listen"):
     """The loopback-only Zenoh config of ``--listen`` / ``--connect``; with neither,
     ``default`` ("listen" or "connect") on :data:`DEFAULT_ENDPOINT`."""
-    from .zenoh_config import loopback_config
+    from allocator.service.zenoh_config import loopback_config
 
     listen, connect = args.listen or [], args.connect or []
     config_file = getattr(args, "zenoh_config", None)
@@ -210,7 +210,7 @@ def _session_config(args, default: str = "listen"):
 def _serve_command(args) -> int:
     import threading
 
-    from .node import load_node_config, serve, stop_on_signals
+    from allocator.service.node import load_node_config, serve, stop_on_signals
 
     config = load_node_config(args.config, args.vehicle, args.mode)
     zenoh_config = _session_config(args)
@@ -226,7 +226,7 @@ def _plant_command(args) -> int:
     from sim.experiment import load_experiment
     from sim.plant_node import run_plant
 
-    from .node import stop_on_signals
+    from allocator.service.node import stop_on_signals
 
     experiment = load_experiment(args.config)
     if args.duration is not None:
@@ -243,8 +243,8 @@ def _plant_command(args) -> int:
 def _drive_command(args) -> int:
     import threading
 
-    from .client import drive, load_drive_trajectory
-    from .node import stop_on_signals
+    from allocator.service.drive import drive, load_drive_trajectory
+    from allocator.service.node import stop_on_signals
 
     trajectory = load_drive_trajectory(args.config, args.trajectory)
     zenoh_config = _session_config(args, default="connect")
@@ -257,8 +257,8 @@ def _drive_command(args) -> int:
 
 
 def _health_command(args) -> int:
-    from .health import format_health, query_health
-    from .waits import NodeNotAnswering
+    from allocator.service.health import format_health, query_health
+    from allocator.service.waits import NodeNotAnswering
 
     try:
         report = query_health(_session_config(args, default="connect"), args.vehicle,
@@ -274,8 +274,8 @@ def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, st
                              level: int) -> None:
     """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    from .node import load_node_config, serve
-    from .zenoh_config import loopback_config
+    from allocator.service.node import load_node_config, serve
+    from allocator.service.zenoh_config import loopback_config
 
     serve(load_node_config(path, vehicle, mode), loopback_config(listen=[listen]), stop)
 
@@ -287,7 +287,7 @@ def _zenoh_plant_process(path: str, mode: str, duration: float | None, vehicle: 
     from sim.experiment import load_experiment
     from sim.plant_node import record_lockstep
 
-    from .zenoh_config import loopback_config
+    from allocator.service.zenoh_config import loopback_config
 
     try:
         experiment = load_experiment(path)
@@ -304,7 +304,7 @@ def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = 
     loopback port, lockstep; returns the plant's :class:`~sim.experiment.RunRecord`."""
     import queue
 
-    from .zenoh_config import endpoint, free_port
+    from allocator.service.zenoh_config import endpoint, free_port
 
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
@@ -412,10 +412,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_recording_commands(sub) -> None:
     """``record``, ``replay`` and ``plot`` (docs/recording.md); their code is in
-    :mod:`allocator.recording`, :mod:`allocator.replay` and :mod:`allocator.plotting`."""
-    from .plotting import add_plot_arguments
-    from .recording import add_record_arguments
-    from .replay import add_replay_arguments
+    :mod:`allocator.recording.mcap_file`, :mod:`allocator.recording.replay` and :mod:`allocator.cli.plot`."""
+    from allocator.cli.plot import add_plot_arguments
+    from allocator.recording.mcap_file import add_record_arguments
+    from allocator.recording.replay import add_replay_arguments
 
     p = sub.add_parser("record", help="record a vehicle's Zenoh messages to an MCAP file")
     add_record_arguments(p)
@@ -432,14 +432,14 @@ def _add_recording_commands(sub) -> None:
 
 
 def _replay_command(args) -> int:
-    from .replay import replay_command
+    from allocator.recording.replay import replay_command
 
     zenoh_config = _session_config(args, default="connect") if args.to_node else None
     return replay_command(args, zenoh_config)
 
 
 def _record_command(args) -> int:
-    from .recording import record_command
+    from allocator.recording.mcap_file import record_command
 
     return record_command(args, _session_config(args, default="connect"))
 

@@ -31,7 +31,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import ConfigError
+from allocator.errors import ConfigError
 
 LOOPBACK_NETWORK = ipaddress.ip_network("127.0.0.0/8")
 MODES = ("peer", "client", "router")
@@ -224,7 +224,7 @@ def read_credentials(path: str | Path) -> Credentials:
             without a password (or the reverse), a user or password with ``:`` or
             blanks, neither user nor dictionary, or a bad dictionary file.
     """
-    from .config import read_toml
+    from allocator.config import read_toml
 
     table = read_toml(path)
     table.reject_unknown({"user", "password", "dictionary_file", "test_only"})

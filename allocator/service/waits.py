@@ -1,5 +1,5 @@
 """Waiting on a running allocator node over an open Zenoh session: for it to answer
-(its ``health`` queryable, :mod:`allocator.health`) and for the command answering a
+(its ``health`` queryable, :mod:`allocator.service.health`) and for the command answering a
 frame. Used by the plant node, the replay client, the fault-injection link and the
 tests, so they all wait the same way.
 
@@ -14,9 +14,9 @@ import json
 import queue
 import time
 
-from . import messages
-from .errors import MessageError, PcvError
-from .keys import vehicle_keys
+from allocator.wire import messages
+from allocator.errors import MessageError, PcvError
+from allocator.wire.keys import vehicle_keys
 
 
 class NodeNotAnswering(PcvError):
@@ -55,7 +55,7 @@ def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None) 
 
 
 def command_answering(commands: queue.Queue, seq: int, timeout: float):
-    """The :class:`~allocator.messages.TorqueCommand` answering frame ``seq`` from a
+    """The :class:`~allocator.wire.messages.TorqueCommand` answering frame ``seq`` from a
     queue of command payloads, and how many other commands came before it; ``(None,
     others)`` after ``timeout`` [s]. Payloads that do not decode count as others."""
     deadline = time.monotonic() + timeout

@@ -29,10 +29,10 @@ import math
 
 import numpy as np
 
-from .dynamics import ReducedDynamics
-from .errors import InputError
-from .validation import as_vector
-from .vehicle import Vehicle
+from allocator.model.dynamics import ReducedDynamics
+from allocator.errors import InputError
+from allocator.validation import as_vector
+from allocator.model.vehicle import Vehicle
 
 
 @dataclass(frozen=True)

@@ -46,12 +46,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import InputError
-from .kinematics import N_JOINTS, ROLL, STEER
-from .linalg import solve3
-from .odometry import integrate_pose, wrap_angle
-from .validation import as_period, as_positive, as_vector
-from .vehicle import Vehicle
+from allocator.errors import InputError
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER
+from allocator.linalg import solve3
+from allocator.estimation.odometry import integrate_pose, wrap_angle
+from allocator.validation import as_period, as_positive, as_vector
+from allocator.model.vehicle import Vehicle
 
 TRIPLES = np.array(list(itertools.combinations(range(N_JOINTS), 3)))  # (56, 3)
 SUBSETS = [s for m in range(N_JOINTS, 3, -1) for s in itertools.combinations(range(N_JOINTS), m)]

@@ -5,16 +5,16 @@
     pcv replay run.mcap --mode qp [--solver osqp] [--out replay.mcap] [--json FILE]
     pcv replay run.mcap --compare pinv,qp
 
-The recorded :class:`~allocator.messages.EncoderFrame` and trajectory messages are
-fed, in file order, to a fresh :class:`~allocator.controller.Controller` as the
-allocator node feeds them (:mod:`allocator.node`): trajectory replace and append,
+The recorded :class:`~allocator.wire.messages.EncoderFrame` and trajectory messages are
+fed, in file order, to a fresh :class:`~allocator.control.controller.Controller` as the
+allocator node feeds them (:mod:`allocator.service.node`): trajectory replace and append,
 ``dt`` = control period times the seq step, frames whose seq or stamp does not
 increase skipped and counted. No plant runs: the torques change nothing that
 follows, so the replayed torques answer "what would this mode have commanded on
 these encoder readings".
 
 The controller is rebuilt from the recording: the attached experiment and vehicle
-files (:mod:`allocator.recording`) or ``config``, its ``[controller]`` settings, the
+files (:mod:`allocator.recording.mcap_file`) or ``config``, its ``[controller]`` settings, the
 ``[trajectory]`` the node starts with and ``[plant] control_period``. The reference
 time is ``seq * period`` for an in-process recording (``reference_clock = "seq"``,
 as :func:`sim.experiment.run_mode` computes it) and the frame stamp for a Zenoh one
@@ -36,13 +36,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import messages
-from .controller import CONTROLLER_MODES
-from .errors import InputError, PcvError, UnknownModeError
-from .frame_handler import FrameHandler
-from .health import Health
-from .node import NodeConfig, load_node_config
-from .recording import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, Recording,
+from allocator.wire import messages
+from allocator.control.controller import CONTROLLER_MODES
+from allocator.errors import InputError, PcvError, UnknownModeError
+from allocator.service.frame_rules import FrameHandler
+from allocator.service.health import Health
+from allocator.service.node import NodeConfig, load_node_config
+from allocator.recording.mcap_file import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, Recording,
                         RecordingError, RecordingWriter, read_recording)
 
 log = logging.getLogger("pcv.replay")
@@ -90,7 +90,7 @@ def recorded_mode(recording: Recording) -> str | None:
 
 def replay_config(recording: Recording, mode: str | None = None,
                   config: str | Path | None = None) -> NodeConfig:
-    """The allocator settings of a recording (:class:`~allocator.node.NodeConfig`):
+    """The allocator settings of a recording (:class:`~allocator.service.node.NodeConfig`):
     from ``config`` if given, else from the attached files; ``mode`` defaults to
     :func:`recorded_mode`, then to the experiment's first mode.
 
@@ -121,7 +121,7 @@ class ReplayResult:
         statuses: allocation status -> count; solve_time: (N,) [s]; iterations: (N,).
         rejected: reason -> count of frames or trajectories not used.
         wall: wall time of the replay loop [s].
-        states: the replayed :class:`~allocator.messages.AllocatorState` per frame
+        states: the replayed :class:`~allocator.wire.messages.AllocatorState` per frame
             (row for row with ``seq``; None where a node's state did not arrive).
     """
 
@@ -210,7 +210,7 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     """Replay the recording's frames through ``mode`` (default: the recorded mode).
 
     Args:
-        recording: a :class:`~allocator.recording.Recording` or its file.
+        recording: a :class:`~allocator.recording.mcap_file.Recording` or its file.
         solver: QP backend (default: the experiment's ``[controller] solver``).
         config: an experiment file to use instead of the attached one.
 
@@ -337,7 +337,7 @@ def add_replay_arguments(parser) -> None:
 def replay_command(args, zenoh_config=None) -> int:
     """``pcv replay``: print the table, write ``--out`` and ``--json``. With
     ``zenoh_config`` (``--to-node``), the running node answers instead
-    (:mod:`allocator.replay_client`; it runs its own mode: ``--mode``, ``--compare``,
+    (:mod:`allocator.recording.replay_to_node`; it runs its own mode: ``--mode``, ``--compare``,
     ``--solver`` and ``--config`` do not apply)."""
     import json
 
@@ -346,7 +346,7 @@ def replay_command(args, zenoh_config=None) -> int:
         if args.compare or args.mode or args.solver or args.config:
             raise InputError("--to-node", "the node runs its own mode and settings; drop "
                              "--mode, --compare, --solver and --config")
-        from .replay_client import replay_to_node
+        from allocator.recording.replay_to_node import replay_to_node
 
         results = [replay_to_node(recording, zenoh_config, args.vehicle)]
     else:

@@ -5,18 +5,18 @@
     pcv serve CONFIG [--vehicle ID] [--mode MODE] [--listen tcp/127.0.0.1:PORT]
                      [--connect tcp/127.0.0.1:PORT]
 
-Under ``pcv/<vehicle>/`` (:mod:`allocator.keys`) the node subscribes to
-``encoders`` (:class:`~allocator.messages.EncoderFrame`) and ``trajectory``
-(:class:`~allocator.messages.TrajectoryUpdate`), answers each frame with a
+Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node subscribes to
+``encoders`` (:class:`~allocator.wire.messages.EncoderFrame`) and ``trajectory``
+(:class:`~allocator.wire.messages.TrajectoryUpdate`), answers each frame with a
 ``torques`` command carrying the frame's seq and stamp, publishes ``state``, serves
 the queryables ``mode`` (mode, solver and gain changes, in effect from the next
-period) and ``health`` (:mod:`allocator.health`), and declares the liveliness token
+period) and ``health`` (:mod:`allocator.service.health`), and declares the liveliness token
 ``alive/allocator``.
 
 A message that does not decode (``MessageError``), names another vehicle, or whose
 seq is not above the last answered one (duplicate, stale, out of order) is
 rejected: logged with its reason, counted in :attr:`AllocatorNode.health`, never
-acted on. The rules, restarts included, are :class:`~allocator.frame_handler.FrameHandler`'s
+acted on. The rules, restarts included, are :class:`~allocator.service.frame_rules.FrameHandler`'s
 (docs/service.md, "What the allocator node does").
 
 Zenoh callbacks only put the sample or query into a queue; the main loop decodes,
@@ -38,16 +38,16 @@ from pathlib import Path
 
 import numpy as np
 
-from . import messages
-from .config import read_toml
-from .controller import CONTROLLER_MODES
-from .errors import MessageError, PcvError, UnknownModeError
-from .frame_handler import FrameHandler
-from .health import Health
-from .keys import vehicle_keys
-from .settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
-from .trajectory import Trajectory, trajectory_from_table
-from .vehicle import Vehicle, vehicle_of_experiment
+from allocator.wire import messages
+from allocator.config import read_toml
+from allocator.control.controller import CONTROLLER_MODES
+from allocator.errors import MessageError, PcvError, UnknownModeError
+from allocator.service.frame_rules import FrameHandler
+from allocator.service.health import Health
+from allocator.wire.keys import vehicle_keys
+from allocator.control.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
+from allocator.control.trajectory import Trajectory, trajectory_from_table
+from allocator.model.vehicle import Vehicle, vehicle_of_experiment
 
 log = logging.getLogger("pcv.node")
 
@@ -118,7 +118,7 @@ class AllocatorNode:
 
     Declares its subscribers, publishers, queryables and liveliness token on
     construction; :meth:`run` is the main loop; :meth:`close` undeclares all. What
-    it does with each input is :class:`~allocator.frame_handler.FrameHandler`'s.
+    it does with each input is :class:`~allocator.service.frame_rules.FrameHandler`'s.
 
     Attributes:
         answered: frames answered with a command.

@@ -75,7 +75,7 @@ def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
     """
     import zenoh
 
-    from .waits import wait_for_node
+    from allocator.service.waits import wait_for_node
 
     with zenoh.open(zenoh_config) as session:
         return wait_for_node(session, vehicle, timeout)

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from .errors import InputError
-from .messages import NAME_PATTERN
+from allocator.errors import InputError
+from allocator.wire.messages import NAME_PATTERN
 
 
 class VehicleKeys(NamedTuple):
@@ -21,7 +21,7 @@ class VehicleKeys(NamedTuple):
         truth: ``GroundTruth``, plant -> evaluator.
         alive_allocator, alive_plant: liveliness tokens of the two nodes.
         health: queryable of the allocator node, its health JSON
-            (:mod:`allocator.health`).
+            (:mod:`allocator.service.health`).
     """
 
     encoders: str

@@ -20,14 +20,14 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .allocation import Allocation, Allocator, AllocatorConfig
-from .control import ComputedTorqueLaw, ControlOutput, Gains, Reference
-from .errors import InputError, UnknownModeError
-from .estimator import Estimate, EstimatorConfig, SlipEstimator
-from .kinematics import STEER
-from .odometry import integrate_pose
-from .validation import as_bounded_vector, as_period, as_vector
-from .vehicle import Vehicle
+from allocator.allocation import Allocation, Allocator, AllocatorConfig
+from allocator.control.law import ComputedTorqueLaw, ControlOutput, Gains, Reference
+from allocator.errors import InputError, UnknownModeError
+from allocator.estimation.estimator import Estimate, EstimatorConfig, SlipEstimator
+from allocator.model.kinematics import STEER
+from allocator.estimation.odometry import integrate_pose
+from allocator.validation import as_bounded_vector, as_period, as_vector
+from allocator.model.vehicle import Vehicle
 
 CONTROLLER_MODES = ("naive", "pd", "pinv", "qp")
 #: [rad/s] largest joint rate :meth:`Controller.step` accepts: far above any wheel or
@@ -89,12 +89,12 @@ class Controller:
 
     @classmethod
     def from_settings(cls, vehicle: Vehicle, mode: str, settings, pose=(0.0, 0.0, 0.0)) -> "Controller":
-        """Build from :class:`~allocator.settings.ControllerSettings`."""
+        """Build from :class:`~allocator.control.settings.ControllerSettings`."""
         return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,
                    settings.solver, pose, settings.friction_compensation)
 
     def switch_settings(self, mode: str, settings) -> None:
-        """:meth:`switch` from :class:`~allocator.settings.ControllerSettings`."""
+        """:meth:`switch` from :class:`~allocator.control.settings.ControllerSettings`."""
         self.switch(mode, settings.gains, settings.allocator, settings.solver)
 
     def __init__(self, vehicle: Vehicle, mode: str = "qp", gains: Gains | None = None,

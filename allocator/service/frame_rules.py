@@ -1,11 +1,11 @@
 """What the allocator node does with its inputs, without the network: shared by the
-node (:mod:`allocator.node`) and offline replay (:mod:`allocator.replay`), so a replay
+node (:mod:`allocator.service.node`) and offline replay (:mod:`allocator.recording.replay`), so a replay
 of a recording makes the node's decisions.
 
 :class:`FrameHandler` accepts or rejects encoder frames (vehicle, seq, stamp), keeps
 the trajectory and its time base, steps the controller, switches modes, starts over
 when the plant restarts, holds the vehicle when it joined a running plant, and
-counts all of it in a :class:`~allocator.health.Health`. The rules are those of
+counts all of it in a :class:`~allocator.service.health.Health`. The rules are those of
 docs/service.md ("What the allocator node does").
 """
 
@@ -19,14 +19,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import messages
-from .control import Reference
-from .controller import Controller, PeriodOutput
-from .errors import PcvError
-from .health import Health
+from allocator.wire import messages
+from allocator.control.law import Reference
+from allocator.control.controller import Controller, PeriodOutput
+from allocator.errors import PcvError
+from allocator.service.health import Health
 
 if TYPE_CHECKING:
-    from .node import NodeConfig
+    from allocator.service.node import NodeConfig
 
 log = logging.getLogger("pcv.node")
 
@@ -46,7 +46,7 @@ class FrameHandler:
     """The allocator's decisions for one vehicle.
 
     Args:
-        config: what the node runs (:class:`~allocator.node.NodeConfig`).
+        config: what the node runs (:class:`~allocator.service.node.NodeConfig`).
         health: where rejections and events are counted.
         reference_clock: the trajectory's time: ``"stamp"`` (the frame's stamp, the
             node) or ``"seq"`` (seq times the period: the in-process experiment loop,
@@ -54,7 +54,7 @@ class FrameHandler:
 
     Attributes:
         mode, settings: in effect.
-        controller: the :class:`~allocator.controller.Controller`.
+        controller: the :class:`~allocator.control.controller.Controller`.
         last_seq: the seq of the last answered frame (None: none since the start).
         compute: wall time of the last controller step [s].
     """

@@ -1,0 +1,1 @@
+"""The vehicle model: geometry, kinematics (eq. 3-13), reduced dynamics (eq. 12)."""

@@ -1,0 +1,1 @@
+"""The allocator node over Zenoh: frame rules, health, waits, drive client, Zenoh config."""

@@ -1,0 +1,1 @@
+"""Value types <-> protobuf messages of ``proto/`` (the wire contract), key expressions."""
