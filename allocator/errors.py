@@ -48,3 +48,16 @@ class UnknownSolverError(PcvError, ValueError):
 
 
 class MessageError(PcvError, ValueError):  """A payload that is not a valid wire message."""
+
+
+class RecordingError(PcvError, ValueError):
+    """A recording that cannot be written or read: not MCAP, no pcv messages, a
+    missing attachment, a bad argument."""
+
+
+class ServiceRunError(PcvError, RuntimeError):
+    """A run over Zenoh failed: a node process failed or timed out."""
+
+
+class DriveError(PcvError, RuntimeError):
+    """``pcv drive`` could not complete: the node did not answer or refused the trajectory."""

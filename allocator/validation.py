@@ -8,10 +8,14 @@ right shape) costs a couple of microseconds.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 
 from allocator.errors import InputError
+
+#: vehicle ids, experiment and solver names
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 
 def as_vector(name: str, value, size: int) -> np.ndarray:

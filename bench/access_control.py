@@ -40,7 +40,7 @@ import zenoh
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.service.node import load_node_config, serve
 from allocator.service.zenoh_config import Credentials, endpoint, free_port, loopback_config
 from tests.acl_helpers import (
@@ -90,7 +90,7 @@ def intruders(where: str, vehicle: str, plant: Plant, operator: Party):
 
 
 def positive_control(plant: Plant, operator: Party) -> None:
-    operator.mode(messages.ModeRequest(mode="qp"))
+    operator.mode(wire.ModeRequest(mode="qp"))
     operator.put(operator.keys.trajectory, trajectory(GOOD_START))
     for _ in range(200):
         state = plant.step()

@@ -33,7 +33,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from allocator.recording.mcap_file import RunRecorder, read_recording  # noqa: E402
+from allocator.recording.reader import read_recording  # noqa: E402
+from allocator.recording.run_recorder import RunRecorder
 from allocator.recording.replay import replay  # noqa: E402
 from sim.experiment import load_experiment, run_mode  # noqa: E402
 

@@ -46,11 +46,11 @@ WARMUP = 200
 
 def frame_payload_size() -> int:
     """Bytes of an encoded ``EncoderFrame`` with nonzero values (every field present)."""
-    from allocator.wire import messages
+    from allocator import wire
 
     rng = np.random.default_rng(0)
-    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return len(messages.encode("encoder_frame", messages.EncoderFrame(
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return len(wire.encode("encoder_frame", wire.EncoderFrame(
         "pcv-1", 123456, 123.456, rng.normal(size=8), rng.normal(size=8), flags)))
 
 
@@ -136,7 +136,7 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
     to the command answering it dequeued [s]."""
     import zenoh
 
-    from allocator.cli.main import _zenoh_allocator_process
+    from sim.zenoh_run import _zenoh_allocator_process
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.plant_node import PlantNode, _steps

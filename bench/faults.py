@@ -42,7 +42,7 @@ FAULTS = dict(drop=0.05, duplicate=0.05, delay=0.05)
 def link_faults(config: str, duration: float, seed: int) -> dict:
     import zenoh
 
-    from allocator.cli.main import _zenoh_allocator_process
+    from sim.zenoh_run import _zenoh_allocator_process
     from allocator.service.waits import wait_for_node
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment

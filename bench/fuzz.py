@@ -26,14 +26,14 @@ sys.path.insert(0, str(ROOT))
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import seed as hypothesis_seed  # noqa: E402
 
-from allocator.wire import messages  # noqa: E402
+from allocator import wire  # noqa: E402
 from tests import fuzz_targets as targets  # noqa: E402
 
 
 def target_table(files: targets.LoaderFiles) -> dict:
     """name -> (strategy, target(input) -> "accepted" | "rejected")."""
     table = {f"decode:{kind}": (targets.payloads(kind), lambda raw, k=kind: targets.decode_target(k, raw))
-             for kind in messages.KINDS}
+             for kind in wire.KINDS}
     table["experiment:paper"] = (targets.toml_texts(targets.EXPERIMENT_TEXT),
                                  lambda raw: targets.experiment_target(files, raw))
     table["experiment:full"] = (targets.toml_texts(targets.FULL_EXPERIMENT_TEXT),

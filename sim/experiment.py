@@ -10,7 +10,6 @@ terrain with the same gains; only the mode differs.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,8 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from allocator.config import Table, read_toml
+from allocator.evaluation.run_record import RunRecord
 from allocator.control.controller import CONTROLLER_MODES, Controller
-from allocator.wire.messages import NAME_PATTERN  # an experiment's name: like a vehicle id
+from allocator.validation import NAME_PATTERN  # an experiment's name: like a vehicle id
 from allocator.control.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
 from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.model.vehicle import Vehicle, vehicle_of_experiment
@@ -60,6 +60,10 @@ class Experiment:
     plant_config: PlantConfig
     motor_driver: MotorDriverConfig
     terrain: Table | None
+
+    def with_duration(self, duration: float) -> "Experiment":
+        """This experiment with another simulated time [s]."""
+        return dataclasses.replace(self, duration=duration)
 
     def build_plant(self):
         """A fresh DART plant for this experiment (imports dartpy)."""
@@ -110,54 +114,6 @@ def load_experiment(path: str | Path) -> Experiment:
         trajectory=trajectory, settings=settings, modes=tuple(modes),
         seed=root.integer("seed", 0, low=0), duration=duration, plant_config=plant_config,
         motor_driver=driver, terrain=terrain if terrain.data else None)
-
-
-@dataclass
-class RunRecord:
-    """Time series of one run, one row per control period (truth after the step).
-
-    Attributes:
-        mode: controller mode.
-        time: (N,) [s]; desired: (N, 3) and actual: (N, 3) poses in W; estimated:
-        (N, 3) the pose fed back; error: (N,) E(t) of eq. (26) [m]; slip: (N, 8)
-        estimated slip ratios; contact_slip: (N, 4) true contact slip speed [m/s];
-        torques: (N, 8) commands [N m]; solve_time: (N,) allocation time [s];
-        subset: (N, 8) joints used by the estimator; statuses: count per status;
-        wall: wall time of the run [s].
-    """
-
-    mode: str
-    time: np.ndarray
-    desired: np.ndarray
-    actual: np.ndarray
-    estimated: np.ndarray
-    error: np.ndarray
-    slip: np.ndarray
-    contact_slip: np.ndarray
-    torques: np.ndarray
-    solve_time: np.ndarray
-    subset: np.ndarray
-    statuses: dict
-    wall: float
-    step_time: np.ndarray | None = None  # (N,) wall time of each period's loop body [s]
-
-    def metrics(self) -> dict:
-        """The per-mode entry of ``--json`` (docs/experiments.md)."""
-        fallbacks = sum(n for s, n in self.statuses.items() if s.startswith("fallback"))
-        return {
-            "mean_error_m": float(self.error.mean()),
-            "rms_error_m": float(math.sqrt((self.error**2).mean())),
-            "max_error_m": float(self.error.max()),
-            "final_error_m": float(self.error[-1]),
-            "mean_abs_slip": np.abs(self.slip).mean(axis=0).tolist(),
-            "torque_rms_nm": np.sqrt((self.torques**2).mean(axis=0)).tolist(),
-            "solve_us_p50": float(np.percentile(self.solve_time, 50) * 1e6),
-            "solve_us_p99": float(np.percentile(self.solve_time, 99) * 1e6),
-            "fallbacks": int(fallbacks),
-            "wall_s": float(self.wall),
-            "mean_contact_slip_mps": self.contact_slip.mean(axis=0).tolist(),
-            "statuses": dict(self.statuses),
-        }
 
 
 def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> RunRecord:
@@ -215,3 +171,16 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
                      log["estimated"], error, log["slip"], log["contact_slip"], log["torques"],
                      log["solve_time"], log["subset"].astype(bool), statuses,
                      time.perf_counter() - start_wall, step_time)
+
+
+def record_run(experiment: Experiment, mode: str, path: str | Path, progress=None,
+               compress: bool = False, vehicle: str = "pcv-1") -> RunRecord:
+    """:func:`run_mode`, recorded to the MCAP file ``path``
+    (:class:`allocator.recording.run_recorder.RunRecorder`; needs the ``[record]`` extra)."""
+    from allocator.recording.run_recorder import RunRecorder
+
+    recorder = RunRecorder(experiment, mode, path, vehicle, compress)
+    try:
+        return run_mode(experiment, mode, progress, on_step=recorder)
+    finally:
+        recorder.close()

@@ -6,8 +6,8 @@
                      [--listen tcp/127.0.0.1:PORT] [--connect tcp/127.0.0.1:PORT]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node publishes ``encoders``
-(:class:`~allocator.wire.messages.EncoderFrame`) and ``truth``
-(:class:`~allocator.wire.messages.GroundTruth`), subscribes to ``torques`` and declares
+(:class:`~allocator.wire.codec.EncoderFrame`) and ``truth``
+(:class:`~allocator.wire.codec.GroundTruth`), subscribes to ``torques`` and declares
 the liveliness token ``alive/plant``.
 
 Clock ``lockstep``: the node waits for the allocator (its token and a subscriber
@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.errors import MessageError
 from allocator.service.health import Health
 from allocator.service.waits import ask_health
@@ -41,7 +41,8 @@ from allocator.wire.keys import vehicle_keys
 from allocator.service.node import DEFAULT_VEHICLE
 
 from sim.errors import PlantError
-from sim.experiment import Experiment, RunRecord
+from allocator.evaluation.run_record import RunRecord
+from sim.experiment import Experiment
 
 log = logging.getLogger("pcv.plant")
 
@@ -119,11 +120,11 @@ class PlantNode:
     def _publish(self, frame):
         """Publish ``frame``, then compute and publish its truth (after: the frame
         is what the allocator waits for); returns the truth."""
-        self._encoders.put(messages.encode("encoder_frame", messages.EncoderFrame(
+        self._encoders.put(wire.encode("encoder_frame", wire.EncoderFrame(
             self.vehicle_id, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
         self.frame_sent = time.perf_counter()
         truth = self.plant.truth()
-        self._truth.put(messages.encode("ground_truth", messages.GroundTruth(
+        self._truth.put(wire.encode("ground_truth", wire.GroundTruth(
             self.vehicle_id, frame.seq, frame.stamp, truth.pose, truth.twist, truth.contact_slip,
             truth.mu)))
         self.frames += 1
@@ -134,7 +135,7 @@ class PlantNode:
         return truth
 
     def _command_for(self, seq: int, stop: threading.Event,
-                     timeout: float) -> messages.TorqueCommand | None:
+                     timeout: float) -> wire.TorqueCommand | None:
         """The command answering frame ``seq`` (others are rejected); None if stopped."""
         deadline = time.monotonic() + timeout
         while not stop.is_set():
@@ -250,10 +251,10 @@ class PlantNode:
         log.info("plant %s: realtime %s", self.vehicle_id, counts)
         return counts
 
-    def _accept(self, sample) -> messages.TorqueCommand | None:
+    def _accept(self, sample) -> wire.TorqueCommand | None:
         """The decoded command if it is for this vehicle; else rejected (None)."""
         try:
-            command = messages.decode("torque_command", sample.payload.to_bytes())
+            command = wire.decode("torque_command", sample.payload.to_bytes())
         except MessageError as exc:
             self._reject("bad message", exc)
             return None
@@ -265,7 +266,7 @@ class PlantNode:
     def states(self, count: int, stop: threading.Event, timeout: float = COMMAND_TIMEOUT) -> dict:
         """The allocator states received (``record_state``), by frame seq, waiting until
         frames ``0 .. count - 1`` are in."""
-        states: dict[int, messages.AllocatorState] = {}
+        states: dict[int, wire.AllocatorState] = {}
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
             try:
@@ -273,7 +274,7 @@ class PlantNode:
             except queue.Empty:
                 continue
             try:
-                state = messages.decode("allocator_state", sample.payload.to_bytes())
+                state = wire.decode("allocator_state", sample.payload.to_bytes())
             except MessageError as exc:
                 self.health.count("state: bad message", exc)
                 continue

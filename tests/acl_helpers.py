@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import zenoh
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Line, Trajectory
 from allocator.service.zenoh_config import Credentials, loopback_config, read_credentials
@@ -42,20 +42,20 @@ def credentials(user: str) -> Credentials:
 
 def frame(vehicle: str, seq: int) -> bytes:
     """An encoder frame of a vehicle at rest (zero positions and rates)."""
-    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return messages.encode("encoder_frame", messages.EncoderFrame(
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return wire.encode("encoder_frame", wire.EncoderFrame(
         vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))
 
 
 def trajectory(start: tuple) -> bytes:
     """A replace: a slow line from ``start``, t = 0 at the next frame."""
     line = Trajectory([Line(duration=5.0, speed=0.01, direction=0.0, ramp=1.0)], start)
-    return messages.encode("trajectory", messages.TrajectoryUpdate.from_trajectory(line))
+    return wire.encode("trajectory", wire.TrajectoryUpdate.from_trajectory(line))
 
 
 def forged_torques(vehicle: str, index: int) -> bytes:
     """A well-formed torque command that answers no frame (``FORGED_SEQ + index``)."""
-    return messages.encode("torque_command", messages.TorqueCommand(
+    return wire.encode("torque_command", wire.TorqueCommand(
         vehicle, FORGED_SEQ + index, 0.0, np.full(8, 5.0), "pinv", "optimal"))
 
 
@@ -77,9 +77,9 @@ class Party:
         self.states: queue.SimpleQueue = queue.SimpleQueue()
         self._declared = [
             self.session.declare_subscriber(self.keys.torques, lambda s: self.torques.put(
-                messages.decode("torque_command", s.payload.to_bytes()))),
+                wire.decode("torque_command", s.payload.to_bytes()))),
             self.session.declare_subscriber(self.keys.state, lambda s: self.states.put(
-                messages.decode("allocator_state", s.payload.to_bytes()))),
+                wire.decode("allocator_state", s.payload.to_bytes()))),
         ]
         self._publishers: dict[str, object] = {}
 
@@ -97,11 +97,11 @@ class Party:
     def put(self, key: str, payload: bytes) -> None:
         self.publisher(key).put(payload)
 
-    def mode(self, request: messages.ModeRequest, timeout: float = TIMEOUT) -> list:
-        """The :class:`~allocator.wire.messages.ModeReply` answers (none if not let through)."""
+    def mode(self, request: wire.ModeRequest, timeout: float = TIMEOUT) -> list:
+        """The :class:`~allocator.wire.codec.ModeReply` answers (none if not let through)."""
         replies = self.session.get(self.keys.mode, timeout=timeout,
-                                   payload=messages.encode("mode_request", request))
-        return [messages.decode("mode_reply", r.ok.payload.to_bytes()) for r in replies
+                                   payload=wire.encode("mode_request", request))
+        return [wire.decode("mode_reply", r.ok.payload.to_bytes()) for r in replies
                 if r.ok is not None]
 
     def wait_for_allocator(self, timeout: float = 30.0) -> None:
@@ -133,7 +133,7 @@ class Plant(Party):
         self.answers = 0  # commands answering this session's frames
         self.forged = 0  # commands answering no frame: forged (FORGED_SEQ + i)
 
-    def step(self) -> messages.AllocatorState:
+    def step(self) -> wire.AllocatorState:
         """Send the next frame; return the allocator's state for it (after its command)."""
         self.seq += 1
         self.put(self.keys.encoders, frame(self.vehicle, self.seq))
@@ -180,12 +180,12 @@ def open_plant(where: str, vehicle: str, timeout: float = 30.0) -> Plant:
     return plant
 
 
-def desired(state: messages.AllocatorState) -> np.ndarray:
+def desired(state: wire.AllocatorState) -> np.ndarray:
     """The allocator's desired pose of a state (estimated pose + pose error)."""
     return np.asarray(state.pose) + np.asarray(state.pose_error)
 
 
-def follows(state: messages.AllocatorState, start: tuple, tol: float = 0.01) -> bool:
+def follows(state: wire.AllocatorState, start: tuple, tol: float = 0.01) -> bool:
     """The state's desired pose is within ``tol`` m of ``start`` (a trajectory just begun)."""
     d = desired(state)
     return math.hypot(d[0] - start[0], d[1] - start[1]) <= tol
@@ -206,7 +206,7 @@ def attack(party: Party, count: int, torques: bool = True, trajectories: bool = 
     if mode_changes:
         for _ in range(min(count, 3)):  # a refused query waits for its timeout
             sent["mode changes"] += 1
-            sent["mode replies"] += len(party.mode(messages.ModeRequest(mode="naive"), timeout=0.5))
+            sent["mode replies"] += len(party.mode(wire.ModeRequest(mode="naive"), timeout=0.5))
     # a barrier: a health answer travels after this session's puts, so once it is back
     # the hub has handled them all (for the parties allowed to ask; for the others the
     # caller's fixed settle time is all there is)

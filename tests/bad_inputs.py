@@ -294,14 +294,14 @@ case(K, "config sine amplitude", segments({"kind": "sine", "duration": 5.0, "spe
 
 
 def _wire_trajectory(segment):
-    from allocator.wire import messages
+    from allocator import wire
     from proto import pcv_pb2 as pb
 
     def call():
         message = pb.Trajectory(schema_version=1, action=pb.TRAJECTORY_ACTION_REPLACE,
                                 start_pose_in_world=pb.Pose2D())
         message.segments.add().CopyFrom(segment())
-        return messages.decode("trajectory", message.SerializeToString())
+        return wire.decode("trajectory", message.SerializeToString())
     return call
 
 

@@ -4,7 +4,7 @@ bench/fuzz.py (a larger one that counts inputs and crashes).
 A target takes one generated input and returns "accepted" or "rejected"; it raises
 :class:`Crash` (or lets any other exception out) on a crash. The contract checked:
 
-* ``messages.decode(kind, payload)``: returns a value or raises
+* ``wire.decode(kind, payload)``: returns a value or raises
   :class:`~allocator.errors.MessageError` and nothing else; the reader-bug guard
   ("could not read the message") counts as a crash. An accepted value re-encodes
   (``encode``), and an accepted trajectory gives finite references.
@@ -31,7 +31,7 @@ from google.protobuf.descriptor import FieldDescriptor
 from hypothesis import strategies as st
 
 from allocator import Controller, load_vehicle
-from allocator.wire import messages
+from allocator import wire
 from allocator.control.law import Reference
 from allocator.errors import MessageError, PcvError
 
@@ -157,8 +157,8 @@ class Crash(AssertionError):
 
 # ---------------------------------------------------------------- message decoders
 
-PAYLOADS = {kind: [messages.encode(kind, value) for sample, value in SAMPLES.items()
-                   if _kind(sample) == kind] for kind in messages.KINDS}
+PAYLOADS = {kind: [wire.encode(kind, value) for sample, value in SAMPLES.items()
+                   if _kind(sample) == kind] for kind in wire.KINDS}
 EXTREME_FLOATS = [math.nan, math.inf, -math.inf, 1.7976931348623157e308, -1e308, 5e-324, -0.0,
                   0.0, -1.0, 1e6, 2.5, -1e-9, 1e300]
 EXTREME_INTS = [0, 1, -1, 2**31 - 1, -(2**31), 2**32 - 1, 2**63 - 1, -(2**63), 2**64 - 1]
@@ -191,7 +191,7 @@ def _byte_mutation(payload: bytes, draw) -> bytes:
 
 def _field_mutation(kind: str, payload: bytes, draw) -> bytes:
     """Set a few fields anywhere in the message tree to extreme values."""
-    message = messages._CODECS[kind].type()
+    message = wire.codec._CODECS[kind].type()
     message.ParseFromString(payload)
     for _ in range(draw(st.integers(1, 3))):
         holder, field = _pick_field(message, draw)
@@ -279,7 +279,7 @@ def payloads(draw, kind: str):
 
 def decode_target(kind: str, payload: bytes) -> str:
     try:
-        value = messages.decode(kind, payload)
+        value = wire.decode(kind, payload)
     except MessageError as exc:
         if GUARD in str(exc):
             raise Crash(f"reader bug behind the guard: {exc}") from exc
@@ -287,7 +287,7 @@ def decode_target(kind: str, payload: bytes) -> str:
     except Exception as exc:
         raise Crash(f"decode raised {type(exc).__name__}: {exc}") from exc
     try:
-        messages.encode(kind, value)  # what a reader accepted, a writer can send again
+        wire.encode(kind, value)  # what a reader accepted, a writer can send again
     except Exception as exc:
         raise Crash(f"accepted value does not re-encode: {type(exc).__name__}: {exc}") from exc
     if kind == "trajectory":
@@ -296,7 +296,7 @@ def decode_target(kind: str, payload: bytes) -> str:
 
 
 def _check_trajectory_update(update) -> None:
-    base = messages.decode("trajectory", PAYLOADS["trajectory"][0]).apply(None)
+    base = wire.decode("trajectory", PAYLOADS["trajectory"][0]).apply(None)
     try:
         trajectory = update.apply(base)
     except PcvError:

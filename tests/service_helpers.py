@@ -16,7 +16,7 @@ PAPER = str(ROOT / "configs" / "paper.toml")
 
 
 class PcvProcess:
-    """``python -m allocator.cli.main ARGS...``; :meth:`stop` sends SIGINT and keeps its log.
+    """``python -m allocator.cli ARGS...``; :meth:`stop` sends SIGINT and keeps its log.
 
     stdout and stderr go to files, not pipes: a pipe nobody reads fills up (64 KiB)
     and blocks the node in its next log write, which looked like a shutdown hang.
@@ -25,7 +25,7 @@ class PcvProcess:
     def __init__(self, *args: str):
         self._log_file = tempfile.TemporaryFile(mode="w+")
         self._out_file = tempfile.TemporaryFile(mode="w+")
-        self.process = subprocess.Popen([sys.executable, "-m", "allocator.cli.main", *args], cwd=ROOT,
+        self.process = subprocess.Popen([sys.executable, "-m", "allocator.cli", *args], cwd=ROOT,
                                         stderr=self._log_file, stdout=self._out_file, text=True)
         self.log = ""  # stderr (the log), read at stop
         self.out = ""  # stdout, read at stop

@@ -20,7 +20,7 @@ import time
 import pytest
 import zenoh
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.errors import ConfigError
 from allocator.service.zenoh_config import Credentials, check_endpoint, endpoint, free_port, loopback_config
 
@@ -121,9 +121,9 @@ def parties(where: str, vehicle: str):
             party.close()
 
 
-def _follow_operator(plant: Plant, operator: Party) -> messages.AllocatorState:
+def _follow_operator(plant: Plant, operator: Party) -> wire.AllocatorState:
     """Positive control: the operator's mode change and trajectory take effect."""
-    replies = operator.mode(messages.ModeRequest(mode="qp"))
+    replies = operator.mode(wire.ModeRequest(mode="qp"))
     assert [r.accepted for r in replies] == [True] and replies[0].mode == "qp"
     operator.put(operator.keys.trajectory, trajectory(GOOD_START))
     for _ in range(200):  # frames until the trajectory shows (a bound, not a timing)

@@ -50,7 +50,7 @@ def test_unknown_mode_is_a_usage_error():
 
 def test_console_script_exit_code(tmp_path):
     missing = tmp_path / "missing.toml"
-    result = subprocess.run([sys.executable, "-m", "allocator.cli.main", "run", str(missing), "--mode", "qp"],
+    result = subprocess.run([sys.executable, "-m", "allocator.cli", "run", str(missing), "--mode", "qp"],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert "no such file" in result.stderr
@@ -60,7 +60,7 @@ def test_health_without_an_allocator_fails_with_exit_code_1():
     from allocator.service.zenoh_config import endpoint, free_port
 
     result = subprocess.run(
-        [sys.executable, "-m", "allocator.cli.main", "health", "--vehicle", "nobody", "--listen",
+        [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "nobody", "--listen",
          endpoint(free_port()), "--timeout", "1"], cwd=ROOT, capture_output=True, text=True,
         timeout=60)
     assert result.returncode == 1

@@ -6,7 +6,7 @@ import logging
 import numpy as np
 import pytest
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.service.frame_rules import MAX_GAP, FrameHandler
 from allocator.service.health import Health
 from allocator.service.node import load_node_config
@@ -23,8 +23,8 @@ def handler():
 
 
 def frame(seq: int, vehicle: str = "fh-1", stamp: float | None = None, rates=None):
-    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return messages.EncoderFrame(vehicle, seq, seq * 1e-3 if stamp is None else stamp,
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return wire.EncoderFrame(vehicle, seq, seq * 1e-3 if stamp is None else stamp,
                                  np.zeros(8), np.zeros(8) if rates is None else rates, flags)
 
 

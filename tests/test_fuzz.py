@@ -7,7 +7,7 @@ is a fixed number of derandomized examples, so CI runs the same inputs every tim
 import pytest
 from hypothesis import HealthCheck, given, settings
 
-from allocator.wire import messages
+from allocator import wire
 
 from . import fuzz_targets as targets
 
@@ -16,7 +16,7 @@ BUDGET = settings(max_examples=150, deadline=None, derandomize=True, database=No
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
-@pytest.mark.parametrize("kind", messages.KINDS)
+@pytest.mark.parametrize("kind", wire.KINDS)
 def test_decoders_raise_only_message_errors(kind):
     @BUDGET
     @given(payload=targets.payloads(kind))

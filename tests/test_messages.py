@@ -1,4 +1,4 @@
-"""The wire contract (proto/pcv.proto) and its codec (allocator.wire.messages): generated
+"""The wire contract (proto/pcv.proto) and its codec (allocator.wire.codec): generated
 code in sync and on a matching runtime, round trips of every message, and a decoder
 that answers truncated, garbage, wrong-version, wrong-size and non-finite payloads
 with a MessageError naming the reason."""
@@ -18,11 +18,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from allocator import Controller, Gains
-from allocator.wire import messages
+from allocator import wire
 from allocator.allocation import STATUSES
 from allocator.config import read_toml
 from allocator.errors import InputError, MessageError, PcvError
-from allocator.wire.messages import (
+from allocator.wire.codec import (
     AllocatorState,
     DriverFlags,
     EncoderFrame,
@@ -116,7 +116,7 @@ def test_every_field_has_a_comment_and_a_row_in_the_contract_doc():
 
 
 def test_the_codec_imports_neither_zenoh_nor_sim():
-    code = ("import sys, allocator.wire.messages; "
+    code = ("import sys, allocator.wire.codec; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('zenoh', 'sim')))")
     run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
                          check=True)
@@ -175,7 +175,7 @@ SAMPLES = _sample_values()
 
 
 def _kind(sample: str) -> str:
-    return next(kind for kind in messages.KINDS if sample.startswith(kind))
+    return next(kind for kind in wire.KINDS if sample.startswith(kind))
 
 
 def assert_same(actual, expected, where="value"):
@@ -298,7 +298,7 @@ def test_every_truncation_is_rejected(sample):
         assert_rejected(kind, payload[:size], "truncated", "schema_version: missing")
 
 
-@pytest.mark.parametrize("kind", messages.KINDS)
+@pytest.mark.parametrize("kind", wire.KINDS)
 def test_random_bytes_are_rejected(kind):
     rng = np.random.default_rng(sum(map(ord, kind)))
     for _ in range(300):
@@ -325,7 +325,7 @@ def test_corrupted_bytes_decode_or_are_rejected_never_crash(sample):
 def test_a_payload_of_another_kind_is_rejected():
     for sample, value in SAMPLES.items():
         payload = encode(_kind(sample), value)
-        for kind in messages.KINDS:
+        for kind in wire.KINDS:
             if kind != _kind(sample) and (kind, _kind(sample)) != ("mode_request", "mode_reply"):
                 assert_rejected(kind, payload)
 
@@ -481,8 +481,8 @@ def test_a_reader_bug_still_surfaces_as_a_message_error(monkeypatch):
     def broken(message):
         raise KeyError("oops")
 
-    codec = messages._CODECS["encoder_frame"]
-    monkeypatch.setitem(messages._CODECS, "encoder_frame", codec._replace(from_message=broken))
+    codec = wire.codec._CODECS["encoder_frame"]
+    monkeypatch.setitem(wire.codec._CODECS, "encoder_frame", codec._replace(from_message=broken))
     with pytest.raises(MessageError, match=f"encoder_frame: {GUARD} \\(KeyError") as caught:
         decode("encoder_frame", VERSION_LAST)
     assert isinstance(caught.value.__cause__, KeyError)
@@ -492,7 +492,7 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 
 
 @settings(max_examples=200, deadline=None)
-@given(seq=st.integers(0, 2**64 - 1), stamp=st.floats(0.0, messages.MAX_STAMP),
+@given(seq=st.integers(0, 2**64 - 1), stamp=st.floats(0.0, wire.MAX_STAMP),
        numbers=st.lists(finite, min_size=16, max_size=16), flags=st.lists(st.booleans(), min_size=24,
                                                                         max_size=24))
 def test_any_finite_frame_survives_the_wire_bit_for_bit(seq, stamp, numbers, flags):

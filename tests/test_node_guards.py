@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.service.node import AllocatorNode, load_node_config
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
@@ -25,8 +25,8 @@ class Sample:
 
 
 def frame(seq: int) -> bytes:
-    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return messages.encode("encoder_frame", messages.EncoderFrame(
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return wire.encode("encoder_frame", wire.EncoderFrame(
         "guard-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))  # stamps on the seq
 
 
@@ -46,7 +46,7 @@ def test_an_internal_error_on_one_input_is_counted_and_the_next_is_handled(node)
 
     node.handler.trajectory_update = broken
     now = time.perf_counter()
-    trajectory = messages.encode("trajectory", messages.TrajectoryUpdate.from_trajectory(
+    trajectory = wire.encode("trajectory", wire.TrajectoryUpdate.from_trajectory(
         node.config.trajectory))
     node._handle([("trajectory", Sample(trajectory), now), ("encoders", Sample(frame(0)), now)])
     assert node.health.counts["internal: RuntimeError on trajectory"] == 1
@@ -71,7 +71,7 @@ def test_unsafe_torques_are_replaced_by_zeros(node):
     subscriber.undeclare()
     assert node.health.counts["internal: unsafe torques, zeros sent"] == 1
     (payload,) = sent
-    np.testing.assert_array_equal(messages.decode("torque_command", payload).torques, np.zeros(8))
+    np.testing.assert_array_equal(wire.decode("torque_command", payload).torques, np.zeros(8))
 
 
 def test_a_glitched_frame_in_a_batch_does_not_displace_the_frames_in_sequence(node):
@@ -89,7 +89,7 @@ def test_a_batch_answers_its_newest_good_frame(node):
     node._handle([("encoders", Sample(frame(0)), now), ("encoders", Sample(frame(1)), now)])
     assert node.answered == 1 and node.handler.last_seq == 1
     assert node.handler.trajectory is node.config.trajectory  # followed, not held
-    bad_stamp = messages.encode("encoder_frame", messages.decode(
+    bad_stamp = wire.encode("encoder_frame", wire.decode(
         "encoder_frame", frame(3))._replace(stamp=0.0))
     node._handle([("encoders", Sample(frame(2)), now), ("encoders", Sample(bad_stamp), now)])
     assert node.answered == 2 and node.handler.last_seq == 2  # not nothing: frame 2

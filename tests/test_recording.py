@@ -14,10 +14,11 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.cli.main import main
-from allocator.recording.mcap_file import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT,
-                                 RecordingError, RecordingWriter, read_recording, record_run)
+from sim.experiment import record_run
+from allocator.recording.reader import read_recording
+from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
 from sim.experiment import load_experiment
 
 from .conftest import ROOT
@@ -142,7 +143,7 @@ def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
 def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
     path = tmp_path / "killed.mcap"
     process = subprocess.Popen(
-        [sys.executable, "-m", "allocator.cli.main", "run", str(PAPER), "--mode", "pinv",
+        [sys.executable, "-m", "allocator.cli", "run", str(PAPER), "--mode", "pinv",
          "--duration", "60", "--quiet", "--out", str(tmp_path / "out"), "--record", str(path)],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -175,8 +176,8 @@ def test_not_an_mcap_file_is_a_recording_error(tmp_path):
 
 
 def test_compressed_recording_reads_back_the_same_messages(tmp_path):
-    frame = messages.EncoderFrame("pcv-1", 0, 0.0, np.zeros(8), np.zeros(8),
-                                  messages.DriverFlags(*(np.zeros(8, bool),) * 3))
+    frame = wire.EncoderFrame("pcv-1", 0, 0.0, np.zeros(8), np.zeros(8),
+                                  wire.DriverFlags(*(np.zeros(8, bool),) * 3))
     paths = []
     for compress in (False, True):
         paths.append(tmp_path / f"c{compress}.mcap")
@@ -258,13 +259,14 @@ def test_the_live_recorder_skips_what_it_cannot_write_and_keeps_going(tmp_path):
     skipped and counted; the frames around it are written."""
     import zenoh
 
-    from allocator.recording.mcap_file import RecordingWriter, ZenohRecorder
+    from allocator.recording.live import ZenohRecorder
+    from allocator.recording.writer import RecordingWriter
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
-    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    good = [messages.encode("encoder_frame", messages.EncoderFrame(
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    good = [wire.encode("encoder_frame", wire.EncoderFrame(
         "pcv-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags)) for seq in (0, 2)]
-    huge = messages.to_message("encoder_frame", messages.EncoderFrame(
+    huge = wire.to_message("encoder_frame", wire.EncoderFrame(
         "pcv-1", 1, 1e-3, np.zeros(8), np.zeros(8), flags))
     huge.stamp = 1e300
     path = tmp_path / "live.mcap"

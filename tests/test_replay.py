@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from allocator.cli.main import main
-from allocator.recording.mcap_file import RecordingError, RecordingWriter, read_recording, record_run
+from sim.experiment import record_run
+from allocator.recording.reader import read_recording
+from allocator.recording.writer import RecordingError, RecordingWriter
 from allocator.recording.replay import replay
 from sim.experiment import load_experiment
 

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.control.law import Gains
 from allocator.errors import ConfigError
 from allocator.wire.keys import vehicle_keys
@@ -63,7 +63,7 @@ class Client:
             # the mode query travels after our subscriber declarations: once it is
             # answered, the node knows where to send its commands and states
             if alive and publisher.matching_status.matching and self.mode(
-                    vehicle, messages.ModeRequest()).accepted:
+                    vehicle, wire.ModeRequest()).accepted:
                 return
             time.sleep(0.1)
         raise AssertionError(f"no allocator node for {vehicle}")
@@ -73,13 +73,13 @@ class Client:
 
     def next(self, channel: queue.SimpleQueue, kind: str, timeout: float = TIMEOUT):
         key, payload = channel.get(timeout=timeout)
-        return key, messages.decode(kind, payload)
+        return key, wire.decode(kind, payload)
 
-    def mode(self, vehicle: str, request: messages.ModeRequest) -> messages.ModeReply:
+    def mode(self, vehicle: str, request: wire.ModeRequest) -> wire.ModeReply:
         replies = list(self.session.get(vehicle_keys(vehicle).mode, timeout=TIMEOUT,
-                                        payload=messages.encode("mode_request", request)))
+                                        payload=wire.encode("mode_request", request)))
         assert len(replies) == 1 and replies[0].ok is not None
-        return messages.decode("mode_reply", replies[0].ok.payload.to_bytes())
+        return wire.decode("mode_reply", replies[0].ok.payload.to_bytes())
 
     def close(self) -> None:
         for item in [*self._publishers.values(), *self._declared]:
@@ -97,8 +97,8 @@ def client(*connect: str):
 
 
 def frame(vehicle: str, seq: int) -> bytes:
-    flags = messages.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return messages.encode("encoder_frame", messages.EncoderFrame(
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    return wire.encode("encoder_frame", wire.EncoderFrame(
         vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))
 
 
@@ -143,7 +143,7 @@ def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
 
     out = tmp_path / "metrics.json"
     result = subprocess.run(
-        [sys.executable, "-m", "allocator.cli.main", "compare", PAPER, "--transport", "zenoh",
+        [sys.executable, "-m", "allocator.cli", "compare", PAPER, "--transport", "zenoh",
          "--modes", "pinv,qp", "--jobs", "2", "--duration", "1.0", "--json", str(out),
          "--out", str(tmp_path / "r"), "--quiet"],
         cwd=ROOT, capture_output=True, text=True, timeout=180)
@@ -192,7 +192,7 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
         assert c.torques.empty()  # nothing answered the rejected payloads
         assert node.process.poll() is None  # still running
         health = subprocess.run(
-            [sys.executable, "-m", "allocator.cli.main", "health", "--vehicle", "veh-a", "--connect",
+            [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "veh-a", "--connect",
              where, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
         assert health.returncode == 0, health.stderr
         report = json.loads(health.stdout)
@@ -229,19 +229,19 @@ def test_mode_change_takes_effect_on_the_next_period_and_shows_in_the_state():
     where = endpoint(free_port())
     with nodes(("veh-a", "--listen", where)), client(where) as c:
         c.wait_for("veh-a")
-        current = c.mode("veh-a", messages.ModeRequest())
+        current = c.mode("veh-a", wire.ModeRequest())
         assert current.accepted and current.mode == "pinv" and current.solver == "daqp"
         c.send("veh-a", frame("veh-a", 0))
         _, state = c.next(c.states, "allocator_state")
         assert state.frame_seq == 0 and state.mode == "pinv"
         c.next(c.torques, "torque_command")
 
-        refused = c.mode("veh-a", messages.ModeRequest(mode="qp", solver="no-such-solver"))
+        refused = c.mode("veh-a", wire.ModeRequest(mode="qp", solver="no-such-solver"))
         assert not refused.accepted and "no-such-solver" in refused.reason
         assert refused.mode == "pinv"  # all or nothing
 
         gains = Gains(kp=(9.0, 9.0, 1.0), kd=(3.0, 3.0, 2.0))
-        reply = c.mode("veh-a", messages.ModeRequest(mode="qp", gains=gains))
+        reply = c.mode("veh-a", wire.ModeRequest(mode="qp", gains=gains))
         assert reply.accepted and reply.reason == "" and reply.mode == "qp"
         assert tuple(reply.gains.kp) == (9.0, 9.0, 1.0)
         c.send("veh-a", frame("veh-a", 1))

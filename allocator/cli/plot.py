@@ -6,15 +6,15 @@
 
 From the recorded ``state`` (estimated pose, pose error, slip ratios) and ``truth``
 (true pose, contact slip) of the same frames it writes, with
-:func:`sim.figures.write_figures`, ``path.png`` (desired vs true vs estimated path),
+:func:`allocator.plot.figures.write_figures`, ``path.png`` (desired vs true vs estimated path),
 ``slip.png`` (wheel 1's slip ratios) and ``error.png`` (E(t), eq. 26), and with
-:func:`sim.figures.write_wheel_slip` ``wheel_slip.png``: the true path coloured by
+:func:`allocator.plot.figures.write_wheel_slip` ``wheel_slip.png``: the true path coloured by
 each wheel's estimated slip, which shows where a wheel slipped. The desired pose is
 the estimated pose plus the pose error (both in W) of each state. Frames without
 both a state and a truth are left out; a recording without truth (a real vehicle)
 has no true path and no E(t): :class:`~allocator.recording.mcap_file.RecordingError`.
 
-Imports ``sim.figures`` (matplotlib) when it plots; nothing of the plant.
+Imports ``allocator.plot.figures`` (matplotlib) when it plots; nothing of the plant.
 """
 
 from __future__ import annotations
@@ -24,14 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.recording.mcap_file import Recording, RecordingError, read_recording
+from allocator.recording.reader import Recording, read_recording
+from allocator.recording.writer import RecordingError
 from allocator.recording.replay import recorded_mode
 
 
 @dataclass
 class RecordedRun:
     """The recorded time series of the figures, one row per frame with a state and a
-    truth (the fields :func:`sim.figures.write_figures` reads of a ``RunRecord``).
+    truth (the fields :func:`allocator.plot.figures.write_figures` reads of a ``RunRecord``).
 
     Attributes:
         mode: the recorded mode; time: (N,) frame stamps [s]; desired, actual,
@@ -76,7 +77,7 @@ def run_of_recording(recording: Recording) -> RecordedRun:
 def plot_recording(path: str | Path, out: str | Path | None = None) -> list[Path]:
     """Write the figures of the recording at ``path`` into ``out`` (default: a folder
     named after the file, beside it); return their paths."""
-    from sim.figures import write_figures, write_wheel_slip
+    from allocator.plot.figures import write_figures, write_wheel_slip
 
     path = Path(path)
     out = Path(out) if out is not None else path.with_suffix("")
@@ -84,17 +85,3 @@ def plot_recording(path: str | Path, out: str | Path | None = None) -> list[Path
     run = run_of_recording(recording)
     title = recording.info.get("experiment") or path.stem
     return [*write_figures([run], out, title), write_wheel_slip(run, out, title)]
-
-
-def add_plot_arguments(parser) -> None:
-    """The arguments of ``pcv plot``."""
-    parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
-    parser.add_argument("--out", metavar="DIR", help="folder of the PNGs (default: FILE "
-                        "without its suffix)")
-    parser.set_defaults(handler=plot_command)
-
-
-def plot_command(args) -> int:
-    paths = plot_recording(args.file, args.out)
-    print(f"wrote {', '.join(str(p) for p in paths)}")
-    return 0

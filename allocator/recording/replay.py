@@ -5,7 +5,7 @@
     pcv replay run.mcap --mode qp [--solver osqp] [--out replay.mcap] [--json FILE]
     pcv replay run.mcap --compare pinv,qp
 
-The recorded :class:`~allocator.wire.messages.EncoderFrame` and trajectory messages are
+The recorded :class:`~allocator.wire.codec.EncoderFrame` and trajectory messages are
 fed, in file order, to a fresh :class:`~allocator.control.controller.Controller` as the
 allocator node feeds them (:mod:`allocator.service.node`): trajectory replace and append,
 ``dt`` = control period times the seq step, frames whose seq or stamp does not
@@ -36,14 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.control.controller import CONTROLLER_MODES
-from allocator.errors import InputError, PcvError, UnknownModeError
+from allocator.errors import PcvError, UnknownModeError
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import Health
 from allocator.service.node import NodeConfig, load_node_config
-from allocator.recording.mcap_file import (EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, Recording,
-                        RecordingError, RecordingWriter, read_recording)
+from allocator.recording.reader import Recording, read_recording
+from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
 
 log = logging.getLogger("pcv.replay")
 
@@ -121,7 +121,7 @@ class ReplayResult:
         statuses: allocation status -> count; solve_time: (N,) [s]; iterations: (N,).
         rejected: reason -> count of frames or trajectories not used.
         wall: wall time of the replay loop [s].
-        states: the replayed :class:`~allocator.wire.messages.AllocatorState` per frame
+        states: the replayed :class:`~allocator.wire.codec.AllocatorState` per frame
             (row for row with ``seq``; None where a node's state did not arrive).
     """
 
@@ -240,7 +240,7 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
         out = handler.frame(value)
         if out is not None:
             rows.append((value.seq, value.stamp, out))
-            states.append(messages.AllocatorState.from_period(
+            states.append(wire.AllocatorState.from_period(
                 vehicle, value.seq, value.stamp, node.mode, solver_name, out))
     wall = time.perf_counter() - start
     if not rows:
@@ -281,7 +281,7 @@ def write_replay(recording: Recording, results: list[ReplayResult], path: str | 
                 if state is None:  # a node's state that did not arrive (--to-node)
                     continue
                 writer.write_value_as(f"replay/{result.mode}/torques", "torque_command",
-                                      messages.TorqueCommand(
+                                      wire.TorqueCommand(
                                           state.vehicle, state.frame_seq, state.frame_stamp,
                                           result.torques[row], result.mode, state.status,
                                           state.fallback_reason),
@@ -289,78 +289,3 @@ def write_replay(recording: Recording, results: list[ReplayResult], path: str | 
                 writer.write_value_as(f"replay/{result.mode}/state", "allocator_state", state,
                                       state.frame_stamp, state.frame_seq)
     return path
-
-
-def format_table(results: list[ReplayResult]) -> str:
-    """A markdown table of replayed modes against the recorded torques."""
-    lines = ["| mode | solver | frames | frames/s | RMS Δτ vs recorded per joint [N m] "
-             "| max abs Δτ [N m] | fallbacks | solve p50 / p99 [us] |",
-             "|---|---|---:|---:|---|---:|---:|---:|"]
-    for result in results:
-        s = result.summary()
-        difference = s["torque_difference_rms_nm"]
-        shown = "n/a" if difference is None else " ".join(f"{v:.3g}" for v in difference)
-        largest = s["torque_difference_max_nm"]
-        lines.append(
-            f"| {result.mode} | {result.solver} | {s['frames']} | {s['frames_per_s']:.0f} | "
-            f"{shown} | {'n/a' if largest is None else f'{largest:.3g}'} | {s['fallbacks']} | "
-            f"{s['solve_us_p50']:.0f} / {s['solve_us_p99']:.0f} |")
-    return "\n".join(lines)
-
-
-# ---------------------------------------------------------------- pcv replay
-
-
-def _modes(text: str) -> list[str]:
-    modes = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in modes if m not in CONTROLLER_MODES]
-    if bad or not modes:
-        raise UnknownModeError(f"--compare: unknown mode(s) {', '.join(bad) or '(none)'}; "
-                               f"choose from {', '.join(CONTROLLER_MODES)}")
-    return modes
-
-
-def add_replay_arguments(parser) -> None:
-    """The arguments of ``pcv replay``."""
-    parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
-    which = parser.add_mutually_exclusive_group()
-    which.add_argument("--mode", choices=CONTROLLER_MODES, help="default: the recorded mode")
-    which.add_argument("--compare", metavar="MODES", help="comma-separated modes, e.g. pinv,qp")
-    parser.add_argument("--solver", help="QP backend (default: the experiment's)")
-    parser.add_argument("--config", metavar="CONFIG",
-                        help="experiment file to use instead of the attached one")
-    parser.add_argument("--out", metavar="FILE", help="write the recording with the replayed "
-                        "commands and states beside the recorded ones (MCAP)")
-    parser.add_argument("--json", metavar="FILE", help="write the per-mode summary here")
-
-
-def replay_command(args, zenoh_config=None) -> int:
-    """``pcv replay``: print the table, write ``--out`` and ``--json``. With
-    ``zenoh_config`` (``--to-node``), the running node answers instead
-    (:mod:`allocator.recording.replay_to_node`; it runs its own mode: ``--mode``, ``--compare``,
-    ``--solver`` and ``--config`` do not apply)."""
-    import json
-
-    recording = read_recording(args.file)
-    if zenoh_config is not None:
-        if args.compare or args.mode or args.solver or args.config:
-            raise InputError("--to-node", "the node runs its own mode and settings; drop "
-                             "--mode, --compare, --solver and --config")
-        from allocator.recording.replay_to_node import replay_to_node
-
-        results = [replay_to_node(recording, zenoh_config, args.vehicle)]
-    else:
-        modes = _modes(args.compare) if args.compare else [args.mode]
-        results = [replay(recording, mode, args.solver, args.config) for mode in modes]
-    state = "complete" if recording.complete else "cut short" if recording.truncated else "unfinished"
-    print(f"{args.file}: {len(recording.messages)} message(s), {state}; "
-          f"recorded mode {recorded_mode(recording) or 'unknown'}")
-    print(format_table(results))
-    if args.out:
-        print(f"wrote {write_replay(recording, results, args.out)}")
-    if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"recording": str(args.file),
-                                    "modes": {r.mode: r.summary() for r in results}}, indent=2))
-    return 0

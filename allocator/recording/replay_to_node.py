@@ -20,10 +20,11 @@ from collections import Counter
 
 import numpy as np
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.errors import MessageError, PcvError
 from allocator.wire.keys import vehicle_keys
-from allocator.recording.mcap_file import Recording, RecordingError, read_recording
+from allocator.recording.reader import Recording, read_recording
+from allocator.recording.writer import RecordingError
 from allocator.recording.replay import ReplayResult, recorded_rows, replay_inputs
 from allocator.service.waits import command_answering, wait_for_node
 
@@ -57,7 +58,7 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     commands: queue.Queue = queue.Queue()
     states: queue.Queue = queue.Queue()
     block = zenoh.CongestionControl.BLOCK
-    answers: dict[int, messages.TorqueCommand] = {}
+    answers: dict[int, wire.TorqueCommand] = {}
     unanswered = in_a_row = not_sent = 0
     last_seq, last_stamp = -1, -1.0  # of the last answered frame
     with zenoh.open(zenoh_config) as session:
@@ -73,12 +74,12 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
             start = time.perf_counter()
             for suffix, value in replay_inputs(recording):
                 if suffix == "trajectory":
-                    trajectory.put(messages.encode("trajectory", value))
+                    trajectory.put(wire.encode("trajectory", value))
                     continue
                 if value.seq <= last_seq or value.stamp <= last_stamp:
                     not_sent += 1  # the node would reject it: no need to wait for it
                     continue
-                encoders.put(messages.encode("encoder_frame", value._replace(vehicle=vehicle)))
+                encoders.put(wire.encode("encoder_frame", value._replace(vehicle=vehicle)))
                 command, _ = command_answering(commands, value.seq, answer_timeout)
                 if command is None:
                     unanswered += 1
@@ -119,11 +120,11 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
 
 def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:
     """The node's states by frame seq, waiting up to ``timeout`` for those of ``seqs``."""
-    found: dict[int, messages.AllocatorState] = {}
+    found: dict[int, wire.AllocatorState] = {}
     deadline = time.monotonic() + timeout
     while not seqs <= found.keys() and (left := deadline - time.monotonic()) > 0:
         try:
-            state = messages.decode("allocator_state", states.get(timeout=left))
+            state = wire.decode("allocator_state", states.get(timeout=left))
         except queue.Empty:
             break
         except MessageError:

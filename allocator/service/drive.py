@@ -41,9 +41,9 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.config import read_toml
-from allocator.errors import MessageError
+from allocator.errors import DriveError, MessageError
 from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Trajectory, trajectory_from_table
 
@@ -54,10 +54,6 @@ QUERY_TIMEOUT = 5.0  # [s] one mode query
 POLL_INTERVAL = 0.1  # [s] longest wait before the loop checks for a stop or redraws
 FOLLOW_TOLERANCE = 1e-9  # [m] desired pose equal to the sent trajectory's
 PAIRING_WINDOW = 4096  # states / truths kept while waiting for their partner
-
-
-class DriveError(RuntimeError):
-    """The allocator is not there or does not answer (exit code 1)."""
 
 
 def load_drive_trajectory(config: str | Path, trajectory_file: str | Path | None = None) -> Trajectory:
@@ -132,7 +128,7 @@ class DriveClient:
         self._desired: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._truth: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
         self._error_sum = 0.0
-        self._last: messages.AllocatorState | None = None
+        self._last: wire.AllocatorState | None = None
         self._last_error: float | None = None
         self._last_following = False
         self._newest_stamp: float | None = None
@@ -153,12 +149,12 @@ class DriveClient:
 
     # ------------------------------------------------------------ start
 
-    def _mode_query(self) -> messages.ModeReply | None:
-        replies = self.session.get(self.keys.mode, timeout=QUERY_TIMEOUT, payload=messages.encode(
-            "mode_request", messages.ModeRequest()))
+    def _mode_query(self) -> wire.ModeReply | None:
+        replies = self.session.get(self.keys.mode, timeout=QUERY_TIMEOUT, payload=wire.encode(
+            "mode_request", wire.ModeRequest()))
         for reply in replies:
             if reply.ok is not None:
-                return messages.decode("mode_reply", reply.ok.payload.to_bytes())
+                return wire.decode("mode_reply", reply.ok.payload.to_bytes())
         return None
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float | None = None) -> bool:
@@ -181,7 +177,7 @@ class DriveClient:
             return False
         raise DriveError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
 
-    def send(self) -> messages.ModeReply:
+    def send(self) -> wire.ModeReply:
         """Publish the trajectory (t = 0 at the newest plant stamp seen, else 0) and
         confirm it with an empty mode query; returns the reply (the active settings).
 
@@ -190,7 +186,7 @@ class DriveClient:
         """
         self._drain()  # states seen so far: the plant clock, if a plant runs
         start = self._newest_stamp if self._newest_stamp is not None else 0.0
-        self._publisher.put(messages.encode("trajectory", messages.TrajectoryUpdate.from_trajectory(
+        self._publisher.put(wire.encode("trajectory", wire.TrajectoryUpdate.from_trajectory(
             self.trajectory, start_stamp=start)))
         reply = self._mode_query()
         if reply is None:
@@ -209,7 +205,7 @@ class DriveClient:
                 return
             if kind == "state":
                 try:
-                    self._newest_stamp = messages.decode("allocator_state", payload).frame_stamp
+                    self._newest_stamp = wire.decode("allocator_state", payload).frame_stamp
                 except MessageError:
                     pass
 
@@ -254,7 +250,7 @@ class DriveClient:
 
     def _handle(self, kind: str, payload: bytes) -> None:
         try:
-            value = messages.decode("allocator_state" if kind == "state" else "ground_truth", payload)
+            value = wire.decode("allocator_state" if kind == "state" else "ground_truth", payload)
         except MessageError as exc:
             self.summary.rejected[kind] = self.summary.rejected.get(kind, 0) + 1
             log.warning("rejected %s (%s)", kind, exc)
@@ -264,7 +260,7 @@ class DriveClient:
         else:
             self._on_state(value)
 
-    def _on_state(self, state: messages.AllocatorState) -> None:
+    def _on_state(self, state: wire.AllocatorState) -> None:
         s = self.summary
         s.states += 1
         s.first_seq = state.frame_seq if s.first_seq is None else s.first_seq

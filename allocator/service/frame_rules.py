@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.control.law import Reference
 from allocator.control.controller import Controller, PeriodOutput
 from allocator.errors import PcvError
@@ -82,14 +82,14 @@ class FrameHandler:
         self.hold_pose = np.asarray(config.start_pose, dtype=float)
         self.last_seq: int | None = None
         self._last_stamp = -math.inf
-        self._held: messages.EncoderFrame | None = None  # a frame waiting for the next
+        self._held: wire.EncoderFrame | None = None  # a frame waiting for the next
 
     def _reject(self, kind: str, reason: str, detail) -> None:
         self.health.count(f"{kind}: {reason}", detail)
 
     # ------------------------------------------------------------ frames
 
-    def frame(self, frame: messages.EncoderFrame) -> PeriodOutput | None:
+    def frame(self, frame: wire.EncoderFrame) -> PeriodOutput | None:
         """The controller's output for ``frame``, or None when it is rejected or held
         (counted; docs/service.md, "What the allocator node does"):
 
@@ -160,7 +160,7 @@ class FrameHandler:
         self._count_events(frame, out)
         return out
 
-    def jumps(self, frame: messages.EncoderFrame) -> bool:
+    def jumps(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` needs the next frame to follow it before it is taken: more than
         ``JUMP`` past the last answered one (seq or stamp), or, as the first frame,
         more than ``JUMP`` into a plant's run (a node joining a running plant)."""
@@ -169,24 +169,24 @@ class FrameHandler:
             return frame.seq > limit or frame.stamp > JUMP
         return frame.seq - last > limit or frame.stamp - self._last_stamp > JUMP
 
-    def in_sequence(self, frame: messages.EncoderFrame) -> bool:
+    def in_sequence(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` would be taken at once (newer than the last, not a jump)."""
         last = self.last_seq
         return (frame.vehicle == self.config.vehicle_id and not self.jumps(frame)
                 and (last is None or (frame.seq > last and frame.stamp > self._last_stamp)))
 
-    def _restarted(self, frame: messages.EncoderFrame) -> bool:
+    def _restarted(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` goes back as a restarted plant's first frames do: below the last
         answered seq, and seq 0 or a stamp more than ``MAX_GAP`` behind the last."""
         return frame.seq < self.last_seq and (frame.seq == 0
                                               or frame.stamp < self._last_stamp - MAX_GAP)
 
-    def _follows(self, held: messages.EncoderFrame, frame: messages.EncoderFrame) -> bool:
+    def _follows(self, held: wire.EncoderFrame, frame: wire.EncoderFrame) -> bool:
         """``frame`` comes right after ``held`` (within ``JUMP``, seq and stamp)."""
         return (0 < (frame.seq - held.seq) * self.config.period <= JUMP
                 and 0 < frame.stamp - held.stamp <= JUMP)
 
-    def skip(self, frame: messages.EncoderFrame, newest: int, repeated: bool = False) -> None:
+    def skip(self, frame: wire.EncoderFrame, newest: int, repeated: bool = False) -> None:
         """Count a frame in sequence left unanswered because frame ``newest`` of the
         same batch was answered instead (the node fell behind); ``repeated``: its seq
         came earlier in the batch too."""
@@ -196,13 +196,13 @@ class FrameHandler:
             self._reject("encoders", "superseded by a newer frame",
                          f"seq {frame.seq}, newest {newest}")
 
-    def _reference(self, frame: messages.EncoderFrame, trajectory, start: float | None) -> Reference:
+    def _reference(self, frame: wire.EncoderFrame, trajectory, start: float | None) -> Reference:
         if trajectory is None:
             return Reference(self.hold_pose, np.zeros(3), np.zeros(3))
         now = frame.seq * self.config.period if self.reference_by_seq else frame.stamp
         return trajectory.reference(max(0.0, now - start))
 
-    def _count_events(self, frame: messages.EncoderFrame, out: PeriodOutput) -> None:
+    def _count_events(self, frame: wire.EncoderFrame, out: PeriodOutput) -> None:
         """Health counters of one answered frame: fallbacks, compute over the period,
         the plant's watchdog tripping (counted once per trip)."""
         allocation = out.allocation
@@ -218,7 +218,7 @@ class FrameHandler:
 
     # ------------------------------------------------------------ other inputs
 
-    def trajectory_update(self, update: messages.TrajectoryUpdate) -> bool:
+    def trajectory_update(self, update: wire.TrajectoryUpdate) -> bool:
         """Apply a replace or append; False (counted) if it cannot be applied."""
         try:
             trajectory = update.apply(self.trajectory)
@@ -232,7 +232,7 @@ class FrameHandler:
                  trajectory.duration)
         return True
 
-    def switch(self, request: messages.ModeRequest) -> None:
+    def switch(self, request: wire.ModeRequest) -> None:
         """Switch to the requested mode, solver and gains, all or nothing, from the
         next frame. The estimator (pose, slip window) carries over; the allocator
         starts without memory.

@@ -6,8 +6,8 @@
                      [--connect tcp/127.0.0.1:PORT]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node subscribes to
-``encoders`` (:class:`~allocator.wire.messages.EncoderFrame`) and ``trajectory``
-(:class:`~allocator.wire.messages.TrajectoryUpdate`), answers each frame with a
+``encoders`` (:class:`~allocator.wire.codec.EncoderFrame`) and ``trajectory``
+(:class:`~allocator.wire.codec.TrajectoryUpdate`), answers each frame with a
 ``torques`` command carrying the frame's seq and stamp, publishes ``state``, serves
 the queryables ``mode`` (mode, solver and gain changes, in effect from the next
 period) and ``health`` (:mod:`allocator.service.health`), and declares the liveliness token
@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.config import read_toml
 from allocator.control.controller import CONTROLLER_MODES
 from allocator.errors import MessageError, PcvError, UnknownModeError
@@ -197,7 +197,7 @@ class AllocatorNode:
                 decoded.append((kind, item, received))
                 continue
             try:
-                value = messages.decode("encoder_frame" if kind == "encoders" else "trajectory",
+                value = wire.decode("encoder_frame" if kind == "encoders" else "trajectory",
                                         item.payload.to_bytes())
             except MessageError as exc:
                 self.health.count(f"{kind}: bad message", exc)
@@ -256,7 +256,7 @@ class AllocatorNode:
 
     # ------------------------------------------------------------ handlers
 
-    def _on_frame(self, frame: messages.EncoderFrame, received: float) -> None:
+    def _on_frame(self, frame: wire.EncoderFrame, received: float) -> None:
         out = self.handler.frame(frame)
         if out is None:
             return
@@ -266,14 +266,14 @@ class AllocatorNode:
             self.health.count("internal: unsafe torques, zeros sent", torques, logging.ERROR)
             out = out._replace(torques=np.zeros_like(torques))
         vehicle, mode = self.config.vehicle_id, self.handler.mode
-        self._torques.put(messages.encode("torque_command", messages.TorqueCommand.from_period(
+        self._torques.put(wire.encode("torque_command", wire.TorqueCommand.from_period(
             vehicle, frame.seq, frame.stamp, mode, out)))
         latency = time.perf_counter() - received
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received
-        self._state.put(messages.encode("allocator_state", messages.AllocatorState.from_period(
+        self._state.put(wire.encode("allocator_state", wire.AllocatorState.from_period(
             vehicle, frame.seq, frame.stamp, mode, self.handler.settings.solver, out,
-            messages.PeriodTimings(self.handler.compute, latency, max(0.0, interval)))))
+            wire.PeriodTimings(self.handler.compute, latency, max(0.0, interval)))))
         self.answered += 1
 
     def _on_plant_liveliness(self, sample) -> None:
@@ -297,13 +297,13 @@ class AllocatorNode:
     def _on_mode_query(self, query) -> None:
         try:
             payload = query.payload
-            request = (messages.ModeRequest() if payload is None
-                       else messages.decode("mode_request", payload.to_bytes()))
+            request = (wire.ModeRequest() if payload is None
+                       else wire.decode("mode_request", payload.to_bytes()))
         except MessageError as exc:
             self.health.count("mode: bad message", exc)
             self._reply(query, False, str(exc))
             return
-        if request == messages.ModeRequest():
+        if request == wire.ModeRequest():
             self._reply(query, True, "")
             return
         try:
@@ -318,10 +318,10 @@ class AllocatorNode:
         self._reply(query, True, "")
 
     def _reply(self, query, accepted: bool, reason: str) -> None:
-        reply = messages.ModeReply(accepted, reason, self.mode, self.settings.solver,
+        reply = wire.ModeReply(accepted, reason, self.mode, self.settings.solver,
                                    self.settings.gains)
         try:
-            query.reply(self.keys.mode, messages.encode("mode_reply", reply))
+            query.reply(self.keys.mode, wire.encode("mode_reply", reply))
         finally:
             query.drop()  # the get completes when the query is dropped
 

@@ -14,7 +14,7 @@ import json
 import queue
 import time
 
-from allocator.wire import messages
+from allocator import wire
 from allocator.errors import MessageError, PcvError
 from allocator.wire.keys import vehicle_keys
 
@@ -55,14 +55,14 @@ def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None) 
 
 
 def command_answering(commands: queue.Queue, seq: int, timeout: float):
-    """The :class:`~allocator.wire.messages.TorqueCommand` answering frame ``seq`` from a
+    """The :class:`~allocator.wire.codec.TorqueCommand` answering frame ``seq`` from a
     queue of command payloads, and how many other commands came before it; ``(None,
     others)`` after ``timeout`` [s]. Payloads that do not decode count as others."""
     deadline = time.monotonic() + timeout
     others = 0
     while (left := deadline - time.monotonic()) > 0:
         try:
-            command = messages.decode("torque_command", commands.get(timeout=left))
+            command = wire.decode("torque_command", commands.get(timeout=left))
         except queue.Empty:
             break
         except MessageError:

@@ -1,1 +1,22 @@
-"""Value types <-> protobuf messages of ``proto/`` (the wire contract), key expressions."""
+"""The wire contract in Python: value types (:mod:`.values`) <-> protobuf messages of
+``proto/pcv.proto`` (:mod:`.codec`), and the key expressions (:mod:`.keys`).
+
+    from allocator import wire
+    payload = wire.encode(wire.MessageKind.ENCODER_FRAME, frame)
+
+This package imports protobuf, numpy and the allocator core; never Zenoh.
+"""
+
+from allocator.wire.codec import KINDS, decode, encode, from_message, to_message
+from allocator.wire.keys import VehicleKeys, vehicle_keys
+from allocator.wire.values import (MAX_STAMP, NAME_PATTERN, SCHEMA_VERSION, SUPPORTED_VERSIONS,
+                                   TRAJECTORY_ACTIONS, AllocatorState, DriverFlags, EncoderFrame,
+                                   GroundTruth, ModeReply, ModeRequest, PeriodTimings,
+                                   TorqueCommand, TrajectoryUpdate)
+
+__all__ = [
+    "KINDS", "MAX_STAMP", "NAME_PATTERN", "SCHEMA_VERSION", "SUPPORTED_VERSIONS",
+    "TRAJECTORY_ACTIONS", "AllocatorState", "DriverFlags", "EncoderFrame", "GroundTruth",
+    "ModeReply", "ModeRequest", "PeriodTimings", "TorqueCommand", "TrajectoryUpdate",
+    "VehicleKeys", "decode", "encode", "from_message", "to_message", "vehicle_keys",
+]

@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from allocator.errors import InputError
-from allocator.wire.messages import NAME_PATTERN
+from allocator.validation import NAME_PATTERN
 
 
 class VehicleKeys(NamedTuple):

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sim.experiment import RunRecord  # noqa: E402
+from allocator.evaluation.run_record import RunRecord  # noqa: E402
 
 
 def _decimate(n: int, target: int = 4000) -> slice:
@@ -81,7 +81,7 @@ def write_wheel_slip(record, out: Path, title: str) -> Path:
     path coloured by that wheel's estimated slip, max(|s_roll|, |s_steer|) [-].
 
     ``record`` needs ``actual`` (N, 3) poses in W and ``slip`` (N, 8) in joint order
-    (a :class:`~sim.experiment.RunRecord` or a recording's run)."""
+    (a :class:`~allocator.evaluation.run_record.RunRecord` or a recording's run)."""
     out.mkdir(parents=True, exist_ok=True)
     s = _decimate(len(record.actual))
     slip = np.abs(np.asarray(record.slip)[s]).reshape(-1, 4, 2).max(axis=2)  # (n, wheel)

@@ -1,0 +1,111 @@
+"""``pcv serve``, ``pcv plant``, ``pcv drive`` and ``pcv health`` (docs/service.md)."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+from allocator.cli.common import add_zenoh_arguments, session_config
+from allocator.control.controller import CONTROLLER_MODES
+
+log = logging.getLogger("pcv")
+
+
+def _serve_command(args) -> int:
+    import threading
+
+    from allocator.service.node import load_node_config, serve, stop_on_signals
+
+    config = load_node_config(args.config, args.vehicle, args.mode)
+    zenoh_config = session_config(args)
+    stop = threading.Event()
+    stop_on_signals(stop)
+    serve(config, zenoh_config, stop)
+    return 0
+
+
+
+def _plant_command(args) -> int:
+    import threading
+
+    from sim.experiment import load_experiment
+    from sim.plant_node import run_plant
+
+    from allocator.service.node import stop_on_signals
+
+    experiment = load_experiment(args.config)
+    if args.duration is not None:
+        experiment = experiment.with_duration(args.duration)
+    zenoh_config = session_config(args, default="connect")
+    stop = threading.Event()
+    stop_on_signals(stop)
+    frames = run_plant(experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop,
+                       clock=args.clock)
+    log.info("plant %s: %d frame(s) published", args.vehicle, frames)
+    return 0
+
+
+
+def _drive_command(args) -> int:
+    import threading
+
+    from allocator.service.drive import drive, load_drive_trajectory
+    from allocator.service.node import stop_on_signals
+
+    trajectory = load_drive_trajectory(args.config, args.trajectory)
+    zenoh_config = session_config(args, default="connect")
+    stop = threading.Event()
+    stop_on_signals(stop)
+    summary = drive(zenoh_config, args.vehicle, trajectory, stop, args.duration,
+                    json_file=args.json)
+    print(summary.text())
+    return 0
+
+
+
+def _health_command(args) -> int:
+    from allocator.service.health import format_health, query_health
+    from allocator.service.waits import NodeNotAnswering
+
+    try:
+        report = query_health(session_config(args, default="connect"), args.vehicle,
+                              args.timeout)
+    except NodeNotAnswering as exc:
+        log.error("%s", exc)
+        return 1
+    print(json.dumps(report, indent=2) if args.json else format_health(report))
+    return 0
+
+
+
+def add_commands(sub) -> None:
+    """``serve``, ``plant``, ``drive`` and ``health``."""
+    p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
+    p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")
+    p.add_argument("--mode", choices=CONTROLLER_MODES, help="initial mode (default: the file's first)")
+    add_zenoh_arguments(p)
+    p.set_defaults(handler=_serve_command)
+    p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
+    p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep: wait for the command answering each frame; realtime: "
+                   "wall-clock rate, last command held")
+    p.add_argument("--duration", type=float, help="override the simulated time [s]")
+    add_zenoh_arguments(p)
+    p.set_defaults(handler=_plant_command)
+    p = sub.add_parser("drive", help="send a trajectory to a running allocator node and stream "
+                       "its state (docs/service.md)")
+    p.add_argument("config", help="experiment file whose [trajectory] is sent")
+    p.add_argument("--trajectory", metavar="FILE",
+                   help="a TOML file with a [trajectory] table, sent instead of CONFIG's")
+    p.add_argument("--duration", type=float, help="stop after S s of wall time (default: at SIGINT)")
+    p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
+    add_zenoh_arguments(p)
+    p.set_defaults(handler=_drive_command)
+    p = sub.add_parser("health", help="a running allocator node's counters: rejected inputs by "
+                       "reason, fallbacks, deadlines, watchdog trips, restarts")
+    p.add_argument("--json", action="store_true", help="print the JSON report")
+    p.add_argument("--timeout", type=float, default=5.0, help="wait for an answer [s]")
+    add_zenoh_arguments(p)
+    p.set_defaults(handler=_health_command)
+

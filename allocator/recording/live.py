@@ -1,0 +1,167 @@
+"""The live recorder: ``pcv/<vehicle>/**`` of a running Zenoh network into an MCAP file."""
+
+from __future__ import annotations
+
+import logging
+import queue
+import struct
+import threading
+import time
+from collections import Counter
+from pathlib import Path
+
+from google.protobuf.message import DecodeError
+
+from proto import pcv_pb2 as pb
+
+from allocator import wire
+
+log = logging.getLogger("pcv.record")
+
+from allocator.recording.writer import (_PROTO_CLASSES, _STAMP_FIELD, WIRE_TOPICS, RecordingWriter,
+                                       config_attachments)
+
+
+# ---------------------------------------------------------------- the Zenoh recorder
+
+
+def _stamp_of(kind: str, payload: bytes) -> tuple[float, int] | None:
+    """(stamp [s], seq) of a stamped payload, None if it does not parse or has none."""
+    fields = _STAMP_FIELD.get(kind)
+    if fields is None:
+        return None
+    message = _PROTO_CLASSES[kind]()
+    try:
+        message.ParseFromString(payload)
+    except DecodeError:
+        return None
+    stamp, seq = fields
+    if not message.HasField(stamp) or not 0.0 <= getattr(message, stamp) <= wire.MAX_STAMP:
+        return None  # also NaN
+    return getattr(message, stamp), getattr(message, seq)
+
+
+def _write_derived_poses(writer: RecordingWriter, kind: str, payload: bytes, stamp: float,
+                         seq: int, received: int) -> None:
+    """The Foxglove poses of a state (estimated, desired) or a truth payload."""
+    if kind == "allocator_state":
+        state = pb.AllocatorState.FromString(payload)
+        pose, error = state.estimated_pose_in_world, state.pose_error_in_world
+        writer.write_pose("estimated_pose", stamp, (pose.x, pose.y, pose.psi), seq, received)
+        writer.write_pose("desired_pose", stamp, (pose.x + error.x, pose.y + error.y,
+                                                  pose.psi + error.psi), seq, received)
+    elif kind == "ground_truth":
+        pose = pb.GroundTruth.FromString(payload).pose_in_world
+        writer.write_pose("truth_pose", stamp, (pose.x, pose.y, pose.psi), seq, received)
+
+
+class ZenohRecorder:
+    """Subscribes to ``pcv/<vehicle>/**`` on an open Zenoh session and writes what
+    arrives. The callback only enqueues; :meth:`run` writes, flushing after each batch.
+
+    Attributes:
+        skipped: count per reason of samples not written (another key, no stamp).
+    """
+
+    def __init__(self, session, writer: RecordingWriter):
+        self.writer = writer
+        self.prefix = writer.topics["encoders"].removesuffix("encoders")
+        self.skipped: Counter[str] = Counter()
+        self._inbox: queue.Queue = queue.Queue()
+        self._last_stamp = 0.0
+        inbox = self._inbox
+
+        def callback(sample) -> None:  # on a Zenoh thread: enqueue only
+            inbox.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+
+        self._subscriber = session.declare_subscriber(f"{self.prefix}**", callback)
+
+    def _write(self, key: str, payload: bytes, received: int) -> None:
+        """Write one sample; one that cannot be written is skipped and counted (the
+        recorder keeps running whatever arrives)."""
+        try:
+            self._write_sample(key, payload, received)
+        except (struct.error, ValueError, OverflowError, DecodeError) as exc:
+            reason = f"{key.removeprefix(self.prefix)}: not writable ({type(exc).__name__})"
+            self.skipped[reason] += 1
+            log.warning("recorder: %s: %s", reason, exc)
+
+    def _write_sample(self, key: str, payload: bytes, received: int) -> None:
+        suffix = key.removeprefix(self.prefix)
+        kind = WIRE_TOPICS.get(suffix)
+        if kind is None:
+            self.skipped[f"{suffix}: not a recorded key"] += 1
+            return
+        if kind == "trajectory":
+            stamp, seq = self._last_stamp, 0
+        else:
+            stamped = _stamp_of(kind, payload)
+            if stamped is None:
+                self.skipped[f"{suffix}: no stamp in 0 .. MAX_STAMP (or not a {kind})"] += 1
+                return
+            stamp, seq = stamped
+            self._last_stamp = max(self._last_stamp, stamp)
+        self.writer.write(suffix, payload, stamp, seq, received)
+        _write_derived_poses(self.writer, kind, payload, stamp, seq, received)
+
+    def run(self, stop: threading.Event, duration: float | None = None,
+            poll: float = 0.1) -> None:
+        """Write until ``stop`` is set (or ``duration`` s of wall time passed)."""
+        deadline = None if duration is None else time.monotonic() + duration
+        while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            try:
+                self._write(*self._inbox.get(timeout=poll))
+            except queue.Empty:
+                continue
+            self._write_queued()
+
+    def _write_queued(self) -> None:
+        """Write every queued sample, then flush."""
+        while not self._inbox.empty():
+            self._write(*self._inbox.get_nowait())  # the only consumer: never empty here
+        self.writer.flush()
+
+    def close(self) -> None:
+        """Undeclare the subscriber, write what is still queued (idempotent)."""
+        if self._subscriber is not None:
+            self._subscriber.undeclare()
+            self._subscriber = None
+        self._write_queued()
+
+
+def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.Event,
+                 duration: float | None = None, config: str | Path | None = None,
+                 compress: bool = False, ready: threading.Event | None = None) -> RecordingWriter:
+    """Record ``pcv/<vehicle>/**`` from a live network into ``path`` until ``stop``
+    (or ``duration`` s of wall time). ``config``: the experiment file the nodes run,
+    attached so that the recording can be replayed without it. ``ready`` is set once
+    subscribed. Returns the closed writer (its ``counts``)."""
+    import zenoh
+
+    attachments, info = config_attachments(config) if config is not None else ({}, {})
+    if config is not None:
+        from allocator.config import read_toml
+        from allocator.service.node import DEFAULT_CONTROL_PERIOD
+
+        plant = read_toml(config).table("plant", required=False)
+        info["control_period"] = repr(plant.positive("control_period", DEFAULT_CONTROL_PERIOD))
+    info.update(source="zenoh", reference_clock="stamp")
+    writer = RecordingWriter(path, vehicle, info, attachments, compress)
+    try:
+        with zenoh.open(zenoh_config) as session:
+            recorder = ZenohRecorder(session, writer)
+            log.info("recording %s** into %s", recorder.prefix, path)
+            if ready is not None:
+                ready.set()
+            try:
+                recorder.run(stop, duration)
+            finally:
+                recorder.close()
+    finally:
+        writer.close()
+    summary = ", ".join(f"{k}: {n}" for k, n in sorted(writer.counts.items())) or "nothing"
+    log.info("recorded %s: %s", path, summary)
+    if recorder.skipped:
+        log.warning("not recorded: %s", dict(recorder.skipped))
+    return writer
+

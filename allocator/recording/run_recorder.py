@@ -1,0 +1,92 @@
+"""Records an in-process run, period by period (the ``on_step`` hook of
+:func:`sim.experiment.run_mode`)."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+
+
+from allocator import wire
+
+log = logging.getLogger("pcv.record")
+
+from allocator.recording.writer import RecordingWriter, config_attachments
+
+
+class RunRecorder:
+    """Records an in-process run: the ``on_step`` hook of :func:`sim.experiment.run_mode`.
+
+    Per control period it writes the frame fed to the controller, the command and
+    state answering it, the truth of the next frame and the three poses, then
+    flushes. :attr:`write_time` holds the wall time of each call [s].
+
+    Args:
+        experiment: a :class:`sim.experiment.Experiment` (only its attributes are used).
+        mode: the controller mode of the run.
+        path: the MCAP file.
+        vehicle: vehicle id of the topics.
+        compress: see :class:`RecordingWriter`.
+    """
+
+    def __init__(self, experiment, mode: str, path: str | Path, vehicle: str = "pcv-1",
+                 compress: bool = False):
+        attachments, info = config_attachments(experiment.path)
+        period = experiment.plant_config.control_period
+        info.update(source="inproc", mode=mode, solver=experiment.settings.solver,
+                    control_period=repr(period), reference_clock="seq", seed=experiment.seed,
+                    duration=repr(experiment.duration), experiment=experiment.name,
+                    gains=json.dumps({"kp": list(map(float, experiment.settings.gains.kp)),
+                                      "kd": list(map(float, experiment.settings.gains.kd))}))
+        self.vehicle, self.mode, self.solver = vehicle, mode, experiment.settings.solver
+        self.trajectory = experiment.trajectory
+        self.writer = RecordingWriter(path, vehicle, info, attachments, compress)
+        self.write_time: list[float] = []
+        self._last_truth = None  # (stamp, pose) of the newest truth
+
+    def __call__(self, k: int, frame, out, next_frame, truth) -> None:
+        begin = time.perf_counter()
+        write, vehicle = self.writer.write_value, self.vehicle
+        if k == 0:
+            write("trajectory", wire.TrajectoryUpdate.from_trajectory(self.trajectory, 0.0),
+                  frame.stamp)
+        seq, stamp = frame.seq, frame.stamp
+        write("encoders", wire.EncoderFrame(vehicle, seq, stamp, frame.positions,
+                                                frame.rates, frame.flags), stamp, seq)
+        write("torques", wire.TorqueCommand.from_period(vehicle, seq, stamp, self.mode, out),
+              stamp, seq)
+        desired = out.pose + out.control.pose_error
+        error = None
+        if self._last_truth is not None and self._last_truth[0] == stamp:
+            error = math.hypot(desired[0] - self._last_truth[1][0],
+                               desired[1] - self._last_truth[1][1])
+        write("state", wire.AllocatorState.from_period(
+            vehicle, seq, stamp, self.mode, self.solver, out, tracking_error=error), stamp, seq)
+        self.writer.write_pose("estimated_pose", stamp, out.pose, seq)
+        self.writer.write_pose("desired_pose", stamp, desired, seq)
+        write("truth", wire.GroundTruth(vehicle, next_frame.seq, next_frame.stamp, truth.pose,
+                                            truth.twist, truth.contact_slip, truth.mu),
+              next_frame.stamp, next_frame.seq)
+        self.writer.write_pose("truth_pose", next_frame.stamp, truth.pose, next_frame.seq)
+        self._last_truth = (next_frame.stamp, truth.pose)
+        self.writer.flush()
+        self.write_time.append(time.perf_counter() - begin)
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+
+def mode_path(path: str | Path, mode: str, modes: Iterable[str]) -> Path:
+    """The file of ``mode`` for ``--record FILE``: FILE itself for one mode, else
+    ``<stem>-<mode><suffix>`` beside it."""
+    path = Path(path)
+    if len(list(modes)) == 1:
+        return path
+    return path.with_name(f"{path.stem}-{mode}{path.suffix or '.mcap'}")
+
