@@ -41,7 +41,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from allocator import wire
-from allocator.service.node import load_node_config, serve
+from allocator.service.node import serve
+from allocator.service.node_config import load_node_config
 from allocator.service.zenoh_config import Credentials, endpoint, free_port, loopback_config
 from tests.acl_helpers import (
     GOOD_START,

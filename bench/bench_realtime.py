@@ -38,7 +38,8 @@ sys.path.insert(0, str(ROOT))
 def _allocator(path: str, mode: str, vehicle: str, listen: str, period: float, stop) -> None:
     """The allocator node of ``path`` with its control period set to ``period`` [s]."""
     logging.basicConfig(level=logging.WARNING)
-    from allocator.service.node import load_node_config, serve
+    from allocator.service.node import serve
+    from allocator.service.node_config import load_node_config
     from allocator.service.zenoh_config import loopback_config
 
     config = dataclasses.replace(load_node_config(path, vehicle, mode), period=period)

@@ -79,7 +79,7 @@ def link_faults(config: str, duration: float, seed: int) -> dict:
 
 def encoder_glitches(config: str, duration: float, seed: int) -> dict:
     from allocator.control.controller import Controller
-    from allocator.service.node import load_node_config
+    from allocator.service.node_config import load_node_config
     from allocator.estimation.odometry import integrate_pose
     from sim.experiment import load_experiment
 

@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from allocator import Allocator, Controller, Reference  # noqa: E402
-from allocator.control.controller import CONTROLLER_MODES  # noqa: E402
+from allocator.control.modes import CONTROLLER_MODES  # noqa: E402
 from allocator.errors import PcvError  # noqa: E402
 from tests import bad_inputs  # noqa: E402
 

@@ -1,6 +1,6 @@
 """The DART plant: the vehicle's URDF on a flat ground, behind emulated motor drivers.
 
-World: the skeleton of :meth:`allocator.model.vehicle.Vehicle.urdf` (a free-floating
+World: the skeleton of :meth:`allocator.model.vehicle.allocator.model.urdf.vehicle_urdf` (a free-floating
 chassis, 4 x (steering revolute about z, rolling revolute about y), sphere
 collision wheels of radius r) and a fixed box whose top face is the plane z = 0
 with friction ``ground_mu`` (1 by default). DART takes the smaller friction of
@@ -37,6 +37,7 @@ from sim.errors import PlantError
 from sim.motor_driver import MotorDriver, MotorDriverConfig
 from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
 from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
+from allocator.model.urdf import vehicle_urdf
 
 
 class DartPlant(Plant):
@@ -95,7 +96,7 @@ class DartPlant(Plant):
         options.mEnabled = False
         world.setDeactivationOptions(options)
 
-        skel = dart.utils.DartLoader().parseSkeletonString(vehicle.urdf(), dart.common.Uri())
+        skel = dart.utils.DartLoader().parseSkeletonString(vehicle_urdf(vehicle), dart.common.Uri())
         if skel is None:
             raise PlantError("DART could not parse the vehicle's URDF")
         ground = dart.dynamics.Skeleton("ground")

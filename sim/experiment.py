@@ -18,7 +18,8 @@ import numpy as np
 
 from allocator.config import Table, read_toml
 from allocator.evaluation.run_record import RunRecord
-from allocator.control.controller import CONTROLLER_MODES, Controller
+from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.controller import Controller
 from allocator.validation import NAME_PATTERN  # an experiment's name: like a vehicle id
 from allocator.control.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
 from allocator.control.trajectory import Trajectory, trajectory_from_table

@@ -38,7 +38,7 @@ from allocator.errors import MessageError
 from allocator.service.health import Health
 from allocator.service.waits import ask_health
 from allocator.wire.keys import vehicle_keys
-from allocator.service.node import DEFAULT_VEHICLE
+from allocator.service.node_config import DEFAULT_VEHICLE
 
 from sim.errors import PlantError
 from allocator.evaluation.run_record import RunRecord

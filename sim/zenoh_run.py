@@ -15,7 +15,8 @@ def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, st
                              level: int) -> None:
     """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
-    from allocator.service.node import load_node_config, serve
+    from allocator.service.node import serve
+    from allocator.service.node_config import load_node_config
     from allocator.service.zenoh_config import loopback_config
 
     serve(load_node_config(path, vehicle, mode), loopback_config(listen=[listen]), stop)

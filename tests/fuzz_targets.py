@@ -32,7 +32,7 @@ from hypothesis import strategies as st
 
 from allocator import Controller, load_vehicle
 from allocator import wire
-from allocator.control.law import Reference
+from allocator.control.reference import Reference
 from allocator.errors import MessageError, PcvError
 
 from .test_messages import SAMPLES, _kind

@@ -195,7 +195,8 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
 def test_without_access_control_the_same_attacks_take_effect():
     """The control of the test above: the hub with ``access_control/enabled: false``
     (authentication still on) lets a viewer's forged commands through."""
-    from allocator.service.node import load_node_config, serve
+    from allocator.service.node import serve
+    from allocator.service.node_config import load_node_config
 
     where, vehicle = endpoint(free_port()), "veh-open"
     conf = loopback_config(listen=[where], config_file=HUB, credentials=credentials("allocator"),

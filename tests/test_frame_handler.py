@@ -9,7 +9,7 @@ import pytest
 from allocator import wire
 from allocator.service.frame_rules import MAX_GAP, FrameHandler
 from allocator.service.health import Health
-from allocator.service.node import load_node_config
+from allocator.service.node_config import load_node_config
 
 from .conftest import ROOT
 

@@ -11,7 +11,8 @@ import pytest
 import zenoh
 
 from allocator import wire
-from allocator.service.node import AllocatorNode, load_node_config
+from allocator.service.node import AllocatorNode
+from allocator.service.node_config import load_node_config
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
 from .conftest import ROOT

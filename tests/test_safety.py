@@ -18,8 +18,9 @@ from hypothesis import strategies as st
 from allocator import Allocator, AllocatorConfig, Controller, QpWeights, load_vehicle
 from allocator.allocation import STATUSES
 from allocator.allocation.allocator import SLIP_CAP, WRENCH_CAP
-from allocator.control.law import Reference
-from allocator.control.controller import CONTROLLER_MODES, MAX_JOINT_RATE
+from allocator.control.reference import Reference
+from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.controller import MAX_JOINT_RATE
 from allocator.validation import MAX_PERIOD, MIN_PERIOD
 
 from .conftest import VEHICLE_PATH

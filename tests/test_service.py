@@ -19,7 +19,7 @@ import pytest
 import zenoh
 
 from allocator import wire
-from allocator.control.law import Gains
+from allocator.control.reference import Gains
 from allocator.errors import ConfigError
 from allocator.wire.keys import vehicle_keys
 from allocator.service.zenoh_config import check_endpoint, endpoint, free_port, loopback_config

@@ -7,6 +7,7 @@ import pytest
 from allocator import ConfigError, load_vehicle
 
 from .conftest import VEHICLE_PATH
+from allocator.model.urdf import vehicle_urdf
 
 
 def test_paper_vehicle(vehicle):
@@ -19,7 +20,7 @@ def test_paper_vehicle(vehicle):
 
 
 def test_urdf_model_has_the_vehicles_mass_and_joints(vehicle):
-    model = pin.buildModelFromXML(vehicle.urdf(), pin.JointModelPlanar())
+    model = pin.buildModelFromXML(vehicle_urdf(vehicle), pin.JointModelPlanar())
     assert sum(inertia.mass for inertia in model.inertias) == pytest.approx(230.0)
     names = set(model.names)
     assert {f"{kind}_{i}" for kind in ("roll", "steer") for i in range(1, 5)} <= names

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from allocator.control.controller import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES
 
 log = logging.getLogger("pcv")
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from allocator.cli.common import add_zenoh_arguments, session_config
 from allocator.cli.plot import plot_recording
-from allocator.control.controller import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, RecordingError, UnknownModeError
 from allocator.recording.live import record_zenoh
 from allocator.recording.reader import read_recording

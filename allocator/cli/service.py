@@ -6,7 +6,7 @@ import json
 import logging
 
 from allocator.cli.common import add_zenoh_arguments, session_config
-from allocator.control.controller import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES
 
 log = logging.getLogger("pcv")
 
@@ -14,7 +14,8 @@ log = logging.getLogger("pcv")
 def _serve_command(args) -> int:
     import threading
 
-    from allocator.service.node import load_node_config, serve, stop_on_signals
+    from allocator.service.node import serve, stop_on_signals
+    from allocator.service.node_config import load_node_config
 
     config = load_node_config(args.config, args.vehicle, args.mode)
     zenoh_config = session_config(args)

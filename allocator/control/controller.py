@@ -22,6 +22,7 @@ import numpy as np
 
 from allocator.allocation import Allocation, Allocator, AllocatorConfig
 from allocator.control.law import ComputedTorqueLaw, ControlOutput, Gains, Reference
+from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, UnknownModeError
 from allocator.estimation.estimator import Estimate, EstimatorConfig, SlipEstimator
 from allocator.model.kinematics import STEER
@@ -29,7 +30,6 @@ from allocator.estimation.odometry import integrate_pose
 from allocator.validation import as_bounded_vector, as_period, as_vector
 from allocator.model.vehicle import Vehicle
 
-CONTROLLER_MODES = ("naive", "pd", "pinv", "qp")
 #: [rad/s] largest joint rate :meth:`Controller.step` accepts: far above any wheel or
 #: steering motor (the paper's drivers stop at 50 rad/s); a frame beyond it is garbage.
 MAX_JOINT_RATE = 1e4

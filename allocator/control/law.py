@@ -22,7 +22,6 @@ The same compensation serves every mode.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import math
@@ -30,43 +29,9 @@ import math
 import numpy as np
 
 from allocator.model.dynamics import ReducedDynamics
-from allocator.errors import InputError
 from allocator.validation import as_vector
 from allocator.model.vehicle import Vehicle
-
-
-@dataclass(frozen=True)
-class Gains:
-    """Diagonal PD gains of eq. (21), per task axis (x, y, psi).
-
-    Attributes:
-        kp: (3,) [1/s^2]
-        kd: (3,) [1/s]
-    """
-
-    kp: tuple = (4.0, 4.0, 4.0)
-    kd: tuple = (4.0, 4.0, 4.0)
-
-    def __post_init__(self):
-        for name in ("kp", "kd"):
-            gains = as_vector(name, getattr(self, name), 3)
-            if np.any(gains < 0.0):
-                raise InputError(name, f"gains must be >= 0. Got: {gains.tolist()}")
-            object.__setattr__(self, name, tuple(gains))
-
-
-class Reference(NamedTuple):
-    """A desired state of the trajectory at one instant, world frame W.
-
-    Attributes:
-        pose: (3,) X_d = (x, y, psi) [m, m, rad]
-        velocity: (3,) Xdot_d [m/s, m/s, rad/s]
-        acceleration: (3,) Xddot_d [m/s^2, m/s^2, rad/s^2]
-    """
-
-    pose: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
+from allocator.control.reference import Gains, Reference
 
 
 class ControlOutput(NamedTuple):

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 from allocator.allocation import AllocatorConfig, QpWeights, available_backends, make_backend
 from allocator.config import Table
-from allocator.control.law import Gains
+from allocator.control.reference import Gains
 from allocator.errors import InputError, PcvError
 from allocator.estimation.estimator import EstimatorConfig
 from allocator.model.vehicle import Vehicle

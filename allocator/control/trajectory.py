@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from allocator.config import Table
-from allocator.control.law import Reference
+from allocator.control.reference import Reference
 from allocator.errors import InputError
 from allocator.validation import as_number, as_vector
 

@@ -11,12 +11,9 @@ contact); visuals are cylinders.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-if TYPE_CHECKING:
-    from allocator.model.vehicle import Vehicle
+from allocator.model.vehicle import Vehicle
 
 
 def _inertial(mass: float, xyz: tuple, moment: tuple) -> str:

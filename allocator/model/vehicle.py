@@ -2,7 +2,7 @@
 
 One file in ``configs/vehicles/`` describes a vehicle once; the controller's model
 (pinocchio, :mod:`allocator.model.dynamics`) and the plant (DART, ``sim/``) both read the
-URDF that :meth:`Vehicle.urdf` generates from it.
+URDF that :func:`allocator.model.urdf.vehicle_urdf` generates from it.
 """
 
 from __future__ import annotations
@@ -167,12 +167,6 @@ class Vehicle:
                 mass * (lx**2 + ly**2) / 12.0)
         return Inertias(m_c, (chassis_xy, chassis_xy, 0.5 * m_c * big_r**2),
                         (wheel_diam, wheel_axle, wheel_diam), link)
-
-    def urdf(self, massless_casters: bool = False) -> str:
-        """URDF text of this vehicle (see :func:`allocator.model.urdf.vehicle_urdf`)."""
-        from allocator.model.urdf import vehicle_urdf
-
-        return vehicle_urdf(self, massless_casters=massless_casters)
 
 
 def load_vehicle(path: str | Path) -> Vehicle:

@@ -141,7 +141,7 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
     attachments, info = config_attachments(config) if config is not None else ({}, {})
     if config is not None:
         from allocator.config import read_toml
-        from allocator.service.node import DEFAULT_CONTROL_PERIOD
+        from allocator.service.node_config import DEFAULT_CONTROL_PERIOD
 
         plant = read_toml(config).table("plant", required=False)
         info["control_period"] = repr(plant.positive("control_period", DEFAULT_CONTROL_PERIOD))

@@ -37,11 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from allocator import wire
-from allocator.control.controller import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError, UnknownModeError
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import Health
-from allocator.service.node import NodeConfig, load_node_config
+from allocator.service.node import NodeConfig
+from allocator.service.node_config import load_node_config
 from allocator.recording.reader import Recording, read_recording
 from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
 

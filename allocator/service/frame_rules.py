@@ -15,18 +15,16 @@ import dataclasses
 import logging
 import math
 import time
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from allocator import wire
-from allocator.control.law import Reference
+from allocator.control.reference import Reference
 from allocator.control.controller import Controller, PeriodOutput
 from allocator.errors import PcvError
 from allocator.service.health import Health
+from allocator.service.node_config import NodeConfig
 
-if TYPE_CHECKING:
-    from allocator.service.node import NodeConfig
 
 log = logging.getLogger("pcv.node")
 
@@ -46,7 +44,7 @@ class FrameHandler:
     """The allocator's decisions for one vehicle.
 
     Args:
-        config: what the node runs (:class:`~allocator.service.node.NodeConfig`).
+        config: what the node runs (:class:`~allocator.service.node_config.NodeConfig`).
         health: where rejections and events are counted.
         reference_clock: the trajectory's time: ``"stamp"`` (the frame's stamp, the
             node) or ``"seq"`` (seq times the period: the in-process experiment loop,

@@ -46,8 +46,8 @@ from proto import pcv_pb2 as pb
 
 from allocator.allocation.result import STATUSES
 from allocator.config import Table
-from allocator.control.controller import CONTROLLER_MODES
-from allocator.control.law import Gains
+from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.reference import Gains
 from allocator.control.trajectory import (Circle, Hold, Line, Sine, Waypoints,
                                           trajectory_from_table)
 from allocator.errors import ConfigError, InputError, MessageError

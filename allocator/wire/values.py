@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from allocator.control.law import Gains
+from allocator.control.reference import Gains
 from allocator.control.trajectory import Trajectory
 from allocator.errors import InputError
 from allocator.validation import NAME_PATTERN

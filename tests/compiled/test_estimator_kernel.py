@@ -1,0 +1,134 @@
+"""The compiled estimator update against the numpy SlipEstimator (the oracle).
+
+Same subset every frame, twist and slip within 1e-9, on synthetic closed-loop-like
+frames (tests/compiled/frames.py: slips, stops, glitches, irregular periods) with the
+default settings, the paper's per-frame estimator (window 1) and other settings.
+The subset variance ``s4 - |mean|^2 s0`` cancels terms of order |X|^2: it is
+compared with an absolute tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from allocator import EstimatorConfig, SlipEstimator, _core
+
+from .frames import synthetic_frames
+from .helpers import EstimatorBuffers, EstimatorComparison, paper_vehicle
+
+TOL = 1e-9             # twist, slip, pose, predicted rates
+VARIANCE_TOL = 1e-14   # [(m/s)^2] absolute, variances are ~1e-8..1e-2
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return paper_vehicle()
+
+
+@pytest.fixture(scope="module")
+def frames(vehicle):
+    return synthetic_frames(vehicle, 24_000, seed=11)
+
+
+def _compare(vehicle, config, q, qdot, dt, pose=(0.3, -0.2, 2.5)):
+    cmp = EstimatorComparison(SlipEstimator(vehicle, config, pose),
+                              _core.Estimator(vehicle, config, pose))
+    for k in range(len(dt)):
+        cmp.step(q[k], qdot[k], float(dt[k]))
+    return cmp
+
+
+def _assert_agree(cmp: EstimatorComparison):
+    assert cmp.subset_mismatch == [], f"subset differs at frames {cmp.subset_mismatch[:10]}"
+    assert cmp.index_mismatch == []
+    assert cmp.consensus_mismatch == [], f"consensus differs at {cmp.consensus_mismatch[:10]}"
+    for name in ("twist", "twist_naive", "slip", "pose", "joint_rate_pred"):
+        assert cmp.worst[name] <= TOL, (name, cmp.worst[name])
+    assert cmp.worst["jacobian"] <= 1e-12, cmp.worst["jacobian"]
+    assert cmp.worst["variance"] <= VARIANCE_TOL, cmp.worst["variance"]
+    assert cmp.worst["noise_variance"] <= VARIANCE_TOL, cmp.worst["noise_variance"]
+
+
+def test_default_settings_24000_frames(vehicle, frames):
+    q, qdot, dt = frames
+    cmp = _compare(vehicle, EstimatorConfig(), q, qdot, dt)
+    assert cmp.frames == 24_000
+    _assert_agree(cmp)
+    # the frames exercise every subset size and the failed-consensus fallback
+    assert all(cmp.sizes[m] > 0 for m in range(4, 9)), cmp.sizes
+    assert cmp.failed_consensus > 0
+
+
+def test_per_frame_estimator_window_1(vehicle, frames):
+    q, qdot, dt = frames
+    cmp = _compare(vehicle, EstimatorConfig(window=1), q[:6000], qdot[:6000], dt[:6000])
+    _assert_agree(cmp)
+    assert all(cmp.sizes[m] > 0 for m in range(4, 9)), cmp.sizes
+
+
+@pytest.mark.parametrize("config", [
+    EstimatorConfig(window=3, length_scale=0.5, min_volume=0.2, consensus_factor=2.0,
+                    roll_slip_floor=0.1, steer_slip_floor=1.0, slip_max=3.0, spike_gate=4.0),
+    EstimatorConfig(window=25, roll_angle_noise=1e-4, steer_angle_noise=3e-4,
+                    rate_noise_floor=1e-2, spike_gate=1e6),
+], ids=["window3-tight", "window25-noisy"])
+def test_other_settings(vehicle, frames, config):
+    q, qdot, dt = frames
+    cmp = _compare(vehicle, config, q[6000:12000], qdot[6000:12000], dt[6000:12000])
+    _assert_agree(cmp)
+
+
+def test_integrate_false_keeps_the_pose(vehicle, frames):
+    q, qdot, dt = frames
+    numpy_est, compiled = SlipEstimator(vehicle), _core.Estimator(vehicle)
+    out = EstimatorBuffers()
+    for k in range(50):
+        e = numpy_est.estimate(q[k], qdot[k], float(dt[k]), integrate=False)
+        out.run(compiled, q[k], qdot[k], float(dt[k]), integrate=False)
+        np.testing.assert_allclose(out.twist, e.twist, rtol=0, atol=TOL)
+    np.testing.assert_array_equal(out.pose, np.zeros(3))
+    np.testing.assert_array_equal(compiled.pose, np.zeros(3))
+
+
+def test_state_read_and_reset(vehicle, frames):
+    q, qdot, dt = frames
+    config = EstimatorConfig(window=4)
+    compiled = _core.Estimator(vehicle, config, (1.0, 2.0, 0.5))
+    np.testing.assert_array_equal(compiled.pose, [1.0, 2.0, 0.5])
+    assert compiled.window == 4 and compiled.frames == 0 and compiled.span == 0.0
+    out = EstimatorBuffers()
+    first = []
+    for k in range(20):
+        out.run(compiled, q[k], qdot[k], float(dt[k]))
+        first.append(out.twist.copy())
+        assert compiled.frames == min(k + 1, config.window + 1)
+    assert compiled.span == pytest.approx(float(dt[16:20].sum()), abs=1e-15)
+    np.testing.assert_array_equal(compiled.pose, out.pose)
+    assert not np.array_equal(compiled.pose, [1.0, 2.0, 0.5])
+    # reset: the same frames give the same estimates again (the window was forgotten)
+    compiled.reset((1.0, 2.0, 0.5))
+    assert compiled.frames == 0 and compiled.span == 0.0
+    for k in range(20):
+        out.run(compiled, q[k], qdot[k], float(dt[k]))
+        np.testing.assert_array_equal(out.twist, first[k])
+    compiled.pose = (0.0, 0.0, 0.0)
+    np.testing.assert_array_equal(compiled.pose, np.zeros(3))
+    # the numpy estimator after reset agrees with the compiled one after reset
+    numpy_est = SlipEstimator(vehicle, config)
+    compiled.reset()
+    cmp = EstimatorComparison(numpy_est, compiled)
+    for k in range(200):
+        cmp.step(q[k], qdot[k], float(dt[k]))
+    _assert_agree(cmp)
+
+
+def test_subset_table_order():
+    """Index i of subset_masks() is the numpy estimator's subset i: M = 8 first, then
+    itertools.combinations order within each M."""
+    import itertools
+
+    masks = _core.Estimator.subset_masks()
+    expected = [s for m in range(8, 3, -1) for s in itertools.combinations(range(8), m)]
+    assert masks.shape == (163, 8) and masks.dtype == bool
+    assert [tuple(np.flatnonzero(row)) for row in masks] == expected
