@@ -132,3 +132,18 @@ def test_subset_table_order():
     expected = [s for m in range(8, 3, -1) for s in itertools.combinations(range(8), m)]
     assert masks.shape == (163, 8) and masks.dtype == bool
     assert [tuple(np.flatnonzero(row)) for row in masks] == expected
+
+
+def test_frames_exercise_the_spike_gate(vehicle, frames):
+    """The glitches of the synthetic frames trip the spike gate (so the agreement above
+    covers that branch): without the gate the twist differs on those frames."""
+    q, qdot, dt = frames
+    gated, ungated = _core.Estimator(vehicle), _core.Estimator(vehicle, EstimatorConfig(spike_gate=1e6))
+    a, b = EstimatorBuffers(), EstimatorBuffers()
+    tripped = 0
+    for k in range(len(dt)):
+        a.run(gated, q[k], qdot[k], float(dt[k]))
+        b.run(ungated, q[k], qdot[k], float(dt[k]))
+        np.testing.assert_array_equal(a.subset, b.subset)
+        tripped += not np.array_equal(a.twist, b.twist)
+    assert tripped >= 10, tripped

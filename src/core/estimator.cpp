@@ -1,0 +1,340 @@
+// SlipEstimator.estimate (allocator/estimation/estimator.py) in C++.
+//
+// Same formulas and order of operations as the numpy code; the only differences are
+// the summation order inside numpy's matmul/einsum/BLAS calls (round-off).
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <stdexcept>
+
+#include "core.hpp"
+
+namespace pcv {
+namespace {
+
+constexpr double kPi = 3.141592653589793;
+
+struct Tables {
+  std::array<std::array<int, 3>, kTriples> triples{};
+  std::array<std::array<bool, kJoints>, kSubsets> masks{};
+  std::array<int, kSubsets> sizes{};
+  std::array<std::vector<int>, kSubsets> members;  // triples inside each subset
+  std::array<double, kSubsets> tier_passed{}, tier_failed{};
+
+  Tables() {
+    int m = 0;
+    for (int a = 0; a < kJoints; ++a)
+      for (int b = a + 1; b < kJoints; ++b)
+        for (int c = b + 1; c < kJoints; ++c) triples[m++] = {a, b, c};
+    // itertools.combinations(range(8), size) for size = 8..4, lexicographic
+    int p = 0;
+    for (int size = kJoints; size >= 4; --size) {
+      std::array<int, kJoints> idx{};
+      for (int k = 0; k < size; ++k) idx[k] = k;
+      while (true) {
+        masks[p].fill(false);
+        for (int k = 0; k < size; ++k) masks[p][idx[k]] = true;
+        sizes[p] = size;
+        ++p;
+        int k = size - 1;
+        while (k >= 0 && idx[k] == kJoints - size + k) --k;
+        if (k < 0) break;
+        ++idx[k];
+        for (int j = k + 1; j < size; ++j) idx[j] = idx[j - 1] + 1;
+      }
+    }
+    if (p != kSubsets) throw std::logic_error("subset table");
+    for (int s = 0; s < kSubsets; ++s) {
+      for (int t = 0; t < kTriples; ++t) {
+        const auto& tr = triples[t];
+        if (masks[s][tr[0]] && masks[s][tr[1]] && masks[s][tr[2]]) members[s].push_back(t);
+      }
+      tier_passed[s] = static_cast<double>(kJoints - sizes[s]);
+      tier_failed[s] = sizes[s] == 4 ? 10.0 : 100.0;
+    }
+  }
+};
+
+const Tables& tables() {
+  static const Tables t;
+  return t;
+}
+
+// numpy's wrap_angle: pi - mod(pi - a, 2 pi), mod with the sign of the divisor
+inline double wrap_angle(double angle) {
+  const double b = 2.0 * kPi;
+  double mod = std::fmod(kPi - angle, b);
+  if (mod != 0.0) {
+    if ((b < 0) != (mod < 0)) mod += b;
+  } else {
+    mod = std::copysign(0.0, b);
+  }
+  return kPi - mod;
+}
+
+// Python's round(x, 12): correctly rounded to 12 decimals (shortest-exact printing of
+// the fixed-point decimal, then correctly rounded parsing, as CPython's dtoa does).
+inline double py_round12(double x) {
+  if (!std::isfinite(x)) return x;
+  char buf[512];
+  auto res = std::to_chars(buf, buf + sizeof buf, x, std::chars_format::fixed, 12);
+  if (res.ec != std::errc()) return x;
+  double y = x;
+  std::from_chars(buf, res.ptr, y);
+  return y;
+}
+
+// allocator's integrate_pose (midpoint heading)
+inline void integrate_pose(double* pose, const double* twist, double dt) {
+  const double vx = twist[0], vy = twist[1], wz = twist[2];
+  const double heading = pose[2] + 0.5 * wz * dt;
+  const double c = std::cos(heading), s = std::sin(heading);
+  pose[0] += (c * vx - s * vy) * dt;
+  pose[1] += (s * vx + c * vy) * dt;
+  pose[2] += wz * dt;
+}
+
+}  // namespace
+
+const std::array<std::array<bool, kJoints>, kSubsets>& Estimator::subset_masks() {
+  return tables().masks;
+}
+const std::array<std::array<int, 3>, kTriples>& Estimator::triples() { return tables().triples; }
+
+Estimator::Estimator(const VehicleParams& vehicle, const EstimatorParams& params, const double* pose)
+    : kin_(vehicle), params_(params) {
+  if (params.window < 1) throw std::invalid_argument("window: must be an integer >= 1");
+  to_scaled_[0] = 1.0;
+  to_scaled_[1] = 1.0;
+  to_scaled_[2] = params.length_scale;
+  min_volume2_ = params.min_volume * params.min_volume;
+  consensus2_ = params.consensus_factor * params.consensus_factor;
+  pos_q_.assign(static_cast<size_t>(params.window + 1) * kJoints, 0.0);
+  pos_dt_.assign(static_cast<size_t>(params.window + 1), 0.0);
+  jac_ring_.assign(static_cast<size_t>(params.window) * 24, 0.0);
+  tables();
+  reset(pose);
+}
+
+void Estimator::reset(const double* pose) {
+  set_pose(pose);
+  pos_head_ = n_pos_ = jac_head_ = n_jac_ = 0;
+  std::fill(jac_sum_, jac_sum_ + 24, 0.0);
+  span_ = 0.0;
+}
+
+void Estimator::set_pose(const double* pose) { std::copy(pose, pose + 3, pose_); }
+
+void Estimator::noise(double span, double* noise, double* scale) const {
+  const double floor2 = params_.rate_noise_floor * params_.rate_noise_floor;
+  const double span2 = span * span;
+  for (int j = 0; j < kJoints; ++j) {
+    const double a = params_.angle_noise[j];
+    noise[j] = std::sqrt(2.0 * (a * a) / span2 + floor2);
+    for (int c = 0; c < 3; ++c) scale[3 * j + c] = 1.0 / (noise[j] * to_scaled_[c]);
+  }
+}
+
+// SlipEstimator._solve: normal equations in z by cofactors; if singular, the least
+// squares on all rows (numpy's lstsq; those are C's 8 rows, of full column rank, so
+// their normal equations give the same solution); zeros if that is singular too.
+bool Estimator::solve_twist(const double* normal, const double* rhs, const double* rows,
+                            const double* rates, double* twist) const {
+  bool ok = solve3(normal, rhs, twist);
+  if (!ok) {
+    double n2[9] = {0}, r2[3] = {0};
+    for (int j = 0; j < kJoints; ++j)
+      for (int a = 0; a < 3; ++a) {
+        r2[a] += rows[3 * j + a] * rates[j];
+        for (int b = 0; b < 3; ++b) n2[3 * a + b] += rows[3 * j + a] * rows[3 * j + b];
+      }
+    ok = solve3(n2, r2, twist);
+    if (!ok) twist[0] = twist[1] = twist[2] = 0.0;
+  }
+  for (int c = 0; c < 3; ++c) twist[c] /= to_scaled_[c];
+  return ok;
+}
+
+void Estimator::estimate(const double* q, const double* qdot, double dt, bool integrate,
+                         EstimateOut& out) {
+  const Tables& tab = tables();
+  const EstimatorParams& cfg = params_;
+  double steer[kCasters];
+  for (int i = 0; i < kCasters; ++i) steer[i] = q[2 * i + 1];
+  double* jac = out.jacobian;
+  kin_.jacobian(steer, jac);
+
+  // -- the window (SlipEstimator._windowed) --
+  double jac_window_buf[24], rates_window_buf[kJoints];
+  const double* jac_window = jac;
+  const double* rates_window = qdot;
+  double span = dt;
+  if (cfg.window > 1) {
+    const int wj = cfg.window, wp = cfg.window + 1;
+    if (n_jac_ == wj) {  // the oldest C leaves the sum
+      const double* oldest = &jac_ring_[static_cast<size_t>(jac_head_) * 24];
+      for (int k = 0; k < 24; ++k) jac_sum_[k] -= oldest[k];
+    }
+    {
+      const int slot = n_jac_ == wj ? jac_head_ : (jac_head_ + n_jac_) % wj;
+      std::copy(jac, jac + 24, &jac_ring_[static_cast<size_t>(slot) * 24]);
+      if (n_jac_ == wj) jac_head_ = (jac_head_ + 1) % wj; else ++n_jac_;
+    }
+    for (int k = 0; k < 24; ++k) jac_sum_[k] += jac[k];
+    if (n_pos_ == wp) span_ -= pos_dt_[(pos_head_ + 1) % wp];  // the interval that leaves
+    {
+      const int slot = n_pos_ == wp ? pos_head_ : (pos_head_ + n_pos_) % wp;
+      std::copy(q, q + kJoints, &pos_q_[static_cast<size_t>(slot) * kJoints]);
+      pos_dt_[slot] = dt;
+      if (n_pos_ == wp) pos_head_ = (pos_head_ + 1) % wp; else ++n_pos_;
+    }
+    if (n_pos_ >= 2) {
+      span_ += dt;
+      span = py_round12(span_);
+      const double* first = &pos_q_[static_cast<size_t>(pos_head_) * kJoints];
+      const double count = static_cast<double>(n_jac_);
+      for (int k = 0; k < 24; ++k) jac_window_buf[k] = jac_sum_[k] / count;
+      for (int j = 0; j < kJoints; ++j) rates_window_buf[j] = wrap_angle(q[j] - first[j]) / span;
+      jac_window = jac_window_buf;
+      rates_window = rates_window_buf;
+    }
+  }
+
+  // -- noise-weighted rows and rates over the window --
+  double noise_w[kJoints], scale_w[24], rows[24], rates[kJoints];
+  noise(span, noise_w, scale_w);
+  for (int k = 0; k < 24; ++k) rows[k] = jac_window[k] * scale_w[k];
+  for (int j = 0; j < kJoints; ++j) rates[j] = rates_window[j] / noise_w[j];
+
+  // -- eq. (15) per triple by cofactors: moments (1, X, |X|^2, tr cov) --
+  double moments[kTriples][6];
+  for (int m = 0; m < kTriples; ++m) {
+    const auto& tr = tab.triples[m];
+    const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
+    double cof[3][3];
+    for (int k = 0; k < 3; ++k) {
+      const double* a = r[(k + 1) % 3];
+      const double* b = r[(k + 2) % 3];
+      for (int c = 0; c < 3; ++c) {
+        const int c1 = (c + 1) % 3, c2 = (c + 2) % 3;
+        cof[k][c] = a[c1] * b[c2] - a[c2] * b[c1];
+      }
+    }
+    const double det = (r[0][0] * cof[0][0] + r[0][1] * cof[0][1]) + r[0][2] * cof[0][2];
+    double norm2[3];
+    for (int k = 0; k < 3; ++k)
+      norm2[k] = (r[k][0] * r[k][0] + r[k][1] * r[k][1]) + r[k][2] * r[k][2];
+    const double row_norm2 = (norm2[0] * norm2[1]) * norm2[2];
+    const bool valid = det * det >= min_volume2_ * row_norm2;
+    const double inv_det = valid ? 1.0 / det : 0.0;
+    const double y0 = rates[tr[0]], y1 = rates[tr[1]], y2 = rates[tr[2]];
+    double* mo = moments[m];
+    mo[0] = valid ? 1.0 : 0.0;
+    for (int c = 0; c < 3; ++c)
+      mo[1 + c] = ((y0 * cof[0][c] + y1 * cof[1][c]) + y2 * cof[2][c]) * inv_det;
+    mo[4] = (mo[1] * mo[1] + mo[2] * mo[2]) + mo[3] * mo[3];
+    double cof2 = 0.0;
+    for (int k = 0; k < 3; ++k)
+      for (int c = 0; c < 3; ++c) cof2 += cof[k][c] * cof[k][c];
+    mo[5] = cof2 * (inv_det * inv_det);
+  }
+
+  // -- eq. (16, 17) per subset, consensus choice of M --
+  double variance[kSubsets], noise_var[kSubsets];
+  bool passed[kSubsets], usable[kSubsets];
+  for (int p = 0; p < kSubsets; ++p) {
+    double s[6] = {0, 0, 0, 0, 0, 0};
+    for (int t : tab.members[p])
+      for (int k = 0; k < 6; ++k) s[k] += moments[t][k];
+    const double inv_count = 1.0 / std::max(s[0], 1.0);
+    const double mean0 = s[1] * inv_count, mean1 = s[2] * inv_count, mean2 = s[3] * inv_count;
+    variance[p] = (s[4] - ((mean0 * mean0 + mean1 * mean1) + mean2 * mean2) * s[0]) * inv_count;
+    noise_var[p] = s[5] * inv_count;
+    usable[p] = s[0] >= 2.0;
+    passed[p] = usable[p] && (variance[p] <= consensus2_ * noise_var[p]);
+  }
+  const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
+  int best = 0;
+  double best_score = 0.0;
+  for (int p = 0; p < kSubsets; ++p) {
+    const double rank = variance[p] / (std::abs(variance[p]) + rank_offset);
+    const double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    const double score = tier + rank;
+    if (p == 0 || score < best_score) {  // first minimum, like argmin (NaN never wins)
+      best = p;
+      best_score = score;
+    }
+  }
+  const auto& subset = tab.masks[best];
+
+  // -- eq. (18): least squares on the subset and on all joints, current frame --
+  double frame_noise[kJoints], frame_scale[24], frame_rows[24], frame_rates[kJoints];
+  noise(dt, frame_noise, frame_scale);
+  for (int k = 0; k < 24; ++k) frame_rows[k] = jac[k] * frame_scale[k];
+  for (int j = 0; j < kJoints; ++j) frame_rates[j] = qdot[j] / frame_noise[j];
+  double normal[2][9] = {{0}}, rhs[2][3] = {{0}};
+  for (int j = 0; j < kJoints; ++j) {
+    const double* fr = frame_rows + 3 * j;
+    for (int a = 0; a < 3; ++a) {
+      const double ry = fr[a] * frame_rates[j];
+      rhs[1][a] += ry;
+      if (subset[j]) rhs[0][a] += ry;
+      for (int b = 0; b < 3; ++b) {
+        const double rr = fr[a] * fr[b];
+        normal[1][3 * a + b] += rr;
+        if (subset[j]) normal[0][3 * a + b] += rr;
+      }
+    }
+  }
+  double twist[3], twist_naive[3], twist_window[3];
+  solve_twist(normal[0], rhs[0], frame_rows, frame_rates, twist);
+  solve_twist(normal[1], rhs[1], frame_rows, frame_rates, twist_naive);
+  if (span == dt) {  // no window: the slip is the current frame's
+    jac_window = jac;
+    rates_window = qdot;
+    std::copy(twist, twist + 3, twist_window);
+  } else {
+    double n_w[9] = {0}, r_w[3] = {0};
+    for (int j = 0; j < kJoints; ++j) {
+      if (!subset[j]) continue;
+      const double* rw = rows + 3 * j;
+      for (int a = 0; a < 3; ++a) {
+        r_w[a] += rw[a] * rates[j];
+        for (int b = 0; b < 3; ++b) n_w[3 * a + b] += rw[a] * rw[b];
+      }
+    }
+    solve_twist(n_w, r_w, rows, rates, twist_window);
+    // an encoder glitch: a subset joint's current rate off the frame's twist
+    double worst = -1.0;
+    for (int j = 0; j < kJoints; ++j) {
+      if (!subset[j]) continue;
+      const double* c = jac + 3 * j;
+      const double pred = (c[0] * twist[0] + c[1] * twist[1]) + c[2] * twist[2];
+      worst = std::max(worst, std::abs(qdot[j] - pred) / frame_noise[j]);
+    }
+    if (worst > cfg.spike_gate) std::copy(twist_window, twist_window + 3, twist);
+  }
+  for (int j = 0; j < kJoints; ++j) {
+    const double* c = jac_window + 3 * j;
+    const double predicted = (c[0] * twist_window[0] + c[1] * twist_window[1]) + c[2] * twist_window[2];
+    const double ratio = (rates_window[j] - predicted) / std::max(std::abs(predicted), cfg.slip_floor[j]);
+    out.slip[j] = std::min(std::max(ratio, -cfg.slip_max), cfg.slip_max);
+  }
+  if (integrate) integrate_pose(pose_, twist, dt);
+  for (int c = 0; c < 3; ++c) {
+    out.twist[c] = twist[c];
+    out.twist_naive[c] = twist_naive[c];
+    out.pose[c] = pose_[c];
+  }
+  for (int j = 0; j < kJoints; ++j) {
+    out.subset[j] = subset[j];
+    const double* c = jac + 3 * j;
+    out.joint_rate_pred[j] = (c[0] * twist[0] + c[1] * twist[1]) + c[2] * twist[2];
+  }
+  out.variance = variance[best];
+  out.noise_variance = noise_var[best];
+  out.consensus = passed[best];
+  out.subset_index = best;
+}
+
+}  // namespace pcv
