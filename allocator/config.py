@@ -1,17 +1,18 @@
 """Reading TOML configuration files into validated values.
 
 A :class:`Table` wraps one TOML table and remembers where it came from, so that
-every error names the file, the dotted key and the bad value.
+every error names the file, the dotted key and the bad value. Numbers follow the
+rules of :mod:`allocator.validation`.
 """
 
 from __future__ import annotations
 
-import math
 import tomllib
 from pathlib import Path
 from typing import Any
 
 from allocator.errors import ConfigError
+from allocator.validation import integer_problem, number_problem
 
 
 def read_toml(path: str | Path) -> "Table":
@@ -74,18 +75,13 @@ class Table:
 
     def number(self, name: str, default: Any = ..., *, low: float | None = None,
                high: float | None = None, strict_low: bool = False) -> float:
-        """A finite float, optionally bounded: ``low <= x <= high`` (``low < x`` if strict)."""
+        """A finite float, optionally bounded: ``low <= x <= high`` (``low < x`` if strict)
+        (:func:`allocator.validation.number_problem`)."""
         value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.error(name, "must be a number", value)
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.error(name, "must be finite", value)
-        if low is not None and (value < low or (strict_low and value == low)):
-            raise self.error(name, f"must be {'>' if strict_low else '>='} {low}", value)
-        if high is not None and value > high:
-            raise self.error(name, f"must be <= {high}", value)
-        return value
+        reason = number_problem(value, low=low, high=high, strict_low=strict_low)
+        if reason is not None:
+            raise self.error(name, f"must be {reason}", value)
+        return float(value)
 
     def positive(self, name: str, default: Any = ...) -> float:
         return self.number(name, default, low=0.0, strict_low=True)
@@ -94,11 +90,11 @@ class Table:
         return self.number(name, default, low=0.0)
 
     def integer(self, name: str, default: Any = ..., *, low: int | None = None) -> int:
+        """An int (not a bool) ``>= low`` if set (:func:`allocator.validation.integer_problem`)."""
         value = self.raw(name, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, "must be an integer", value)
-        if low is not None and value < low:
-            raise self.error(name, f"must be >= {low}", value)
+        reason = integer_problem(value, low=low)
+        if reason is not None:
+            raise self.error(name, f"must be {reason}", value)
         return value
 
     def string(self, name: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
@@ -118,9 +114,7 @@ class Table:
     def numbers(self, name: str, length: int | None = None, default: Any = ...) -> list[float]:
         """A list of finite floats, of the given length if set."""
         value = self.raw(name, default)
-        if not isinstance(value, list) or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
-        ):
+        if not isinstance(value, list) or any(number_problem(v) is not None for v in value):
             raise self.error(name, "must be a list of finite numbers", value)
         if length is not None and len(value) != length:
             raise self.error(name, f"must have {length} entries", value)

@@ -1,5 +1,16 @@
-"""Argument checks shared by the public API: shape and finiteness, with errors
-that name the argument ("steer: must have shape (4,). Got: (3,)").
+"""The validation of numbers, vectors and config values: one set of rules for the
+public API, the plant side (``sim/``), the config files (:class:`allocator.config.Table`)
+and the wire codec (:mod:`allocator.wire.codec`).
+
+A number is a real number (not a bool, a string or bytes; anything ``float()``
+takes), finite unless infinity is allowed, within optional bounds. The rules are
+:func:`number_problem` and :func:`integer_problem`; each returns the reason that
+completes "must be ..." (``"a number"``, ``"finite"``, ``">= 0.0"``, ``"<= 2.0"``,
+``"an integer"``, ``"in [1, 4]"``) or None. The ``as_*`` functions raise
+:class:`~allocator.errors.InputError` naming the argument ("steer: must have shape
+(4,). Got: (3,)", "dt: must be finite. Got: nan"); a config table raises a
+:class:`~allocator.errors.ConfigError` with the same reason, the codec a
+:class:`~allocator.errors.MessageError`.
 
 They run on every control period, so the common case (a float64 array of the
 right shape) costs a couple of microseconds.
@@ -9,6 +20,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
 
@@ -37,33 +49,125 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
     return value
 
 
-def as_number(name: str, value, *, low: float | None = None, high: float | None = None,
-              strict_low: bool = False, wanted: str | None = None) -> float:
-    """Return ``value`` as a finite float with ``low <= value <= high`` (``low < value``
-    if ``strict_low``).
+def number_problem(value: Any, *, low: float | None = None, high: float | None = None,
+                   strict_low: bool = False, allow_inf: bool = False) -> str | None:
+    """Why ``value`` is not a number with ``low <= value <= high`` (``low < value`` if
+    ``strict_low``), finite unless ``allow_inf``; None if it is.
 
-    Raises:
-        InputError: not a real number (bools and strings are not), NaN, infinite or
-            out of bounds; ``wanted`` (e.g. "a positive finite number") words the
-            message as "must be <wanted>" for all of them.
+    Returns:
+        the end of "must be ...": ``"a number"`` (not a real number, or NaN when
+        infinity is allowed), ``"finite"``, ``"> low"``, ``">= low"``, ``"<= high"``.
     """
     if isinstance(value, bool | np.bool_ | str | bytes):
-        number = math.nan
-    else:
-        try:
-            number = float(value)
-        except (TypeError, ValueError, OverflowError):
-            number = math.nan
-    reason = None
+        return "a number"
+    try:
+        number = float(value)
+    except (TypeError, ValueError, OverflowError):
+        return "a number"
     if not math.isfinite(number):
-        reason = "a finite number"
-    elif low is not None and (number < low or (strict_low and number == low)):
-        reason = f"{'>' if strict_low else '>='} {low}"
-    elif high is not None and number > high:
-        reason = f"<= {high}"
+        if math.isnan(number):
+            return "a number" if allow_inf else "finite"
+        if not allow_inf:
+            return "finite"
+    if low is not None and (number < low or (strict_low and number == low)):
+        return f"{'>' if strict_low else '>='} {low}"
+    if high is not None and number > high:
+        return f"<= {high}"
+    return None
+
+
+def integer_problem(value: Any, *, low: int | None = None, high: int | None = None) -> str | None:
+    """Why ``value`` is not an int (bools are not) in ``[low, high]``; None if it is.
+
+    Returns:
+        the end of "must be ...": ``"an integer"``, ``">= low"``, ``"<= high"`` or
+        ``"in [low, high]"`` (both bounds set).
+    """
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        return "an integer"
+    if (low is not None and value < low) or (high is not None and value > high):
+        if low is not None and high is not None:
+            return f"in [{low}, {high}]"
+        return f">= {low}" if low is not None else f"<= {high}"
+    return None
+
+
+def as_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,
+              strict_low: bool = False, allow_inf: bool = False,
+              wanted: str | None = None) -> float:
+    """Return ``value`` as a float by :func:`number_problem`'s rules.
+
+    Raises:
+        InputError: "<name>: must be <reason>. Got: <value>"; ``wanted`` (e.g. "a
+            positive finite number") words the reason for every failure.
+    """
+    reason = number_problem(value, low=low, high=high, strict_low=strict_low,
+                            allow_inf=allow_inf)
     if reason is not None:
         raise InputError(name, f"must be {wanted or reason}. Got: {value!r}")
-    return number
+    return float(value)
+
+
+def as_integer(name: str, value: Any, *, low: int | None = None, high: int | None = None) -> int:
+    """Return ``value`` as an int by :func:`integer_problem`'s rules.
+
+    Raises:
+        InputError: not an integer (bools are rejected) or out of bounds.
+    """
+    reason = integer_problem(value, low=low, high=high)
+    if reason is not None:
+        raise InputError(name, f"must be {reason}. Got: {value!r}")
+    return int(value)
+
+
+def as_wheel(name: str, value: Any) -> int:
+    """Return a caster number 1..4 (as in the joint names ``roll_1 .. roll_4``)."""
+    return as_integer(name, value, low=1, high=4)
+
+
+def as_flag(name: str, value: Any) -> bool:
+    """Return ``value`` if it is a bool, else raise :class:`InputError`."""
+    if not isinstance(value, bool):
+        raise InputError(name, f"must be true or false. Got: {value!r}")
+    return value
+
+
+def as_numbers(name: str, value: Any, length: int) -> tuple[float, ...]:
+    """Return ``value`` as a tuple of ``length`` finite floats (``name[i]`` names an entry)."""
+    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != length:
+        raise InputError(name, f"must be a sequence of {length} numbers. Got: {value!r}")
+    return tuple(as_number(f"{name}[{i}]", v) for i, v in enumerate(value))
+
+
+def as_float_list(name: str, values: list[float], size: int,
+                  low: float | None = None) -> list[float]:
+    """Return ``values``, a list of floats (e.g. a protobuf repeated double), checked:
+    ``size`` entries, finite, each ``>= low`` if set.
+
+    On Python floats: for 8 values that is 4x faster than the same checks in numpy.
+
+    Raises:
+        InputError: "must have <size> values. Got: <n>", "must be finite. Got: [...]",
+            "must be >= <low>. Got: [...]".
+    """
+    if len(values) != size:
+        raise InputError(name, f"must have {size} values. Got: {len(values)}")
+    # a finite sum means finite entries; an infinite one may be an overflow: check each
+    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
+        raise InputError(name, f"must be finite. Got: {values}")
+    if low is not None and min(values) < low:
+        raise InputError(name, f"must be >= {low}. Got: {values}")
+    return values
+
+
+def renamed(exc: InputError, argument: str) -> InputError:
+    """The same error reported for another argument name (e.g. ``patches[0].mu``)."""
+    return InputError(argument, reason_of(exc))
+
+
+def reason_of(exc: InputError) -> str:
+    """The message of an :class:`InputError` without its ``"argument: "`` prefix."""
+    return str(exc)[len(exc.argument) + 2:]
 
 
 def as_positive(name: str, value) -> float:

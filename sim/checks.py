@@ -1,83 +1,23 @@
-"""Argument checks for the plant side, and the bridge from them to config errors.
+"""The bridge from the plant side's argument checks to config errors.
 
-Every constructor in ``sim/`` validates its own arguments and raises
-:class:`~allocator.errors.InputError` naming the argument. Config tables use the
-same names as the arguments, so :func:`build_from_table` turns such an error into
-a :class:`~allocator.errors.ConfigError` naming the dotted key and the value.
+Every constructor in ``sim/`` validates its own arguments with
+:mod:`allocator.validation` and raises :class:`~allocator.errors.InputError` naming
+the argument. Config tables use the same names as the arguments, so
+:func:`build_from_table` turns such an error into a
+:class:`~allocator.errors.ConfigError` naming the dotted key and the value.
 """
 
 from __future__ import annotations
 
 import inspect
-import math
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
 from allocator.config import Table
 from allocator.errors import ConfigError, InputError
+from allocator.validation import reason_of
 
 T = TypeVar("T")
-
-
-def as_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,
-              strict_low: bool = False, allow_inf: bool = False) -> float:
-    """Return ``value`` as a float with ``low <= value <= high`` (``low < value`` if strict).
-
-    Raises:
-        InputError: not a real number, NaN, infinite (unless ``allow_inf``) or out of bounds.
-    """
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(name, f"must be a number. Got: {value!r}")
-    number = float(value)
-    if math.isnan(number) or (math.isinf(number) and not allow_inf):
-        raise InputError(name, f"must be {'a number' if allow_inf else 'finite'}. Got: {value!r}")
-    if low is not None and (number < low or (strict_low and number == low)):
-        raise InputError(name, f"must be {'>' if strict_low else '>='} {low}. Got: {value!r}")
-    if high is not None and number > high:
-        raise InputError(name, f"must be <= {high}. Got: {value!r}")
-    return number
-
-
-def as_integer(name: str, value: Any, *, low: int | None = None, high: int | None = None) -> int:
-    """Return ``value`` as an int in ``[low, high]``.
-
-    Raises:
-        InputError: not an integer (bools are rejected) or out of bounds.
-    """
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise InputError(name, f"must be an integer. Got: {value!r}")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise InputError(name, f"must be in [{low}, {high}]. Got: {value!r}")
-    return value
-
-
-def as_wheel(name: str, value: Any) -> int:
-    """Return a caster number 1..4 (as in the joint names ``roll_1 .. roll_4``)."""
-    return as_integer(name, value, low=1, high=4)
-
-
-def as_flag(name: str, value: Any) -> bool:
-    """Return ``value`` if it is a bool, else raise :class:`InputError`."""
-    if not isinstance(value, bool):
-        raise InputError(name, f"must be true or false. Got: {value!r}")
-    return value
-
-
-def as_numbers(name: str, value: Any, length: int) -> tuple[float, ...]:
-    """Return ``value`` as a tuple of ``length`` finite floats."""
-    if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != length:
-        raise InputError(name, f"must be a sequence of {length} numbers. Got: {value!r}")
-    return tuple(as_number(f"{name}[{i}]", v) for i, v in enumerate(value))
-
-
-def _message(exc: InputError) -> str:
-    """The message of an :class:`InputError` without its ``"argument: "`` prefix."""
-    return str(exc)[len(exc.argument) + 2:]
-
-
-def renamed(exc: InputError, argument: str) -> InputError:
-    """The same error reported for another argument name (e.g. ``patches[0].mu``)."""
-    return InputError(argument, _message(exc))
 
 
 def as_table(data: Mapping | Table, prefix: str) -> Table:
@@ -121,6 +61,6 @@ def build_from_table(table: Table, factory: Callable[..., T], *, ignore: tuple[s
         key = exc.argument.split("[", 1)[0].split(".", 1)[0]
         if key not in arguments:
             raise
-        error = ConfigError(table.path, table.key(exc.argument), _message(exc))
+        error = ConfigError(table.path, table.key(exc.argument), reason_of(exc))
         error.value = table.data.get(key, arguments[key])
         raise error from None

@@ -31,7 +31,8 @@ from allocator.config import Table
 from allocator.model.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
 from allocator.model.vehicle import Vehicle
 
-from sim.checks import as_integer, as_table
+from allocator.validation import as_integer
+from sim.checks import as_table
 from sim.encoder import Encoder
 from sim.errors import PlantError
 from sim.motor_driver import MotorDriver, MotorDriverConfig

@@ -20,7 +20,7 @@ import numpy as np
 
 from allocator.model.kinematics import N_JOINTS, STEER
 
-from sim.checks import as_integer, as_number
+from allocator.validation import as_integer, as_number
 
 
 class Encoder:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from allocator.config import Table, read_toml
+from allocator.evaluation.metrics import contact_slip_speed
 from allocator.evaluation.run_record import RunRecord
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.control.controller import Controller
@@ -155,7 +156,7 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
             log["actual"][k] = truth.pose
             log["estimated"][k] = out.pose
             log["slip"][k] = out.estimate.slip
-            log["contact_slip"][k] = np.hypot(truth.contact_slip[:, 0], truth.contact_slip[:, 1])
+            log["contact_slip"][k] = contact_slip_speed(truth.contact_slip)
             log["torques"][k] = out.torques
             log["solve_time"][k] = out.allocation.solve_time
             log["subset"][k] = out.estimate.subset
@@ -167,11 +168,11 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
                 progress(k / steps)
     finally:
         plant.close()
-    error = np.hypot(*(log["desired"][:, :2] - log["actual"][:, :2]).T)
-    return RunRecord(mode, (np.arange(steps) + 1) * period, log["desired"], log["actual"],
-                     log["estimated"], error, log["slip"], log["contact_slip"], log["torques"],
-                     log["solve_time"], log["subset"].astype(bool), statuses,
-                     time.perf_counter() - start_wall, step_time)
+    return RunRecord(
+        mode, (np.arange(steps) + 1) * period, log["desired"], log["estimated"], log["slip"],
+        log["torques"], log["solve_time"], log["subset"].astype(bool), statuses,
+        wall=time.perf_counter() - start_wall, actual=log["actual"],
+        contact_slip=log["contact_slip"], step_time=step_time)
 
 
 def record_run(experiment: Experiment, mode: str, path: str | Path, progress=None,

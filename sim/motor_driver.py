@@ -44,7 +44,8 @@ from allocator.model.vehicle import Vehicle
 
 from allocator.validation import as_vector
 
-from sim.checks import as_flag, as_integer, as_number, as_table, build_from_table
+from allocator.validation import as_flag, as_integer, as_number
+from sim.checks import as_table, build_from_table
 
 
 def _flag_arrays() -> tuple[np.ndarray, ...]:

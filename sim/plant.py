@@ -17,7 +17,8 @@ import numpy as np
 from allocator.config import Table
 from allocator.errors import InputError
 
-from sim.checks import as_number, as_numbers, as_table, build_from_table
+from allocator.validation import as_number, as_numbers
+from sim.checks import as_table, build_from_table
 from sim.motor_driver import DriverFlags
 
 

@@ -41,7 +41,8 @@ from allocator.wire.keys import vehicle_keys
 from allocator.service.node_config import DEFAULT_VEHICLE
 
 from sim.errors import PlantError
-from allocator.evaluation.run_record import RunRecord
+from allocator.evaluation.metrics import contact_slip_speed
+from allocator.evaluation.run_record import RunRecord, record_of_states
 from sim.experiment import Experiment
 
 log = logging.getLogger("pcv.plant")
@@ -334,7 +335,7 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
     def on_step(k: int, command, truth) -> None:
         rows["desired"][k] = experiment.trajectory.reference((k + 1) * node.period).pose
         rows["actual"][k] = truth.pose
-        rows["contact_slip"][k] = np.hypot(truth.contact_slip[:, 0], truth.contact_slip[:, 1])
+        rows["contact_slip"][k] = contact_slip_speed(truth.contact_slip)
         rows["torques"][k] = command.torques
 
     with zenoh.open(zenoh_config) as session:
@@ -347,14 +348,7 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
     missing = [k for k in range(steps) if k not in states]
     if missing:
         raise PlantError(f"{len(missing)} allocator state(s) missing, first for frame {missing[0]}")
-    ordered = [states[k] for k in range(steps)]
-    statuses: dict[str, int] = {}
-    for state in ordered:
-        statuses[state.status] = statuses.get(state.status, 0) + 1
-    error = np.hypot(*(rows["desired"][:, :2] - rows["actual"][:, :2]).T)
-    return RunRecord(mode, (np.arange(steps) + 1) * node.period, rows["desired"], rows["actual"],
-                     np.array([s.pose for s in ordered]), error,
-                     np.array([s.slip for s in ordered]), rows["contact_slip"], rows["torques"],
-                     np.array([s.solve_time for s in ordered]),
-                     np.array([s.subset for s in ordered], dtype=bool), statuses,
-                     time.perf_counter() - start_wall)
+    return record_of_states(
+        mode, (np.arange(steps) + 1) * node.period, [states[k] for k in range(steps)],
+        rows["torques"], desired=rows["desired"], actual=rows["actual"],
+        contact_slip=rows["contact_slip"], wall=time.perf_counter() - start_wall)

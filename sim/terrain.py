@@ -35,8 +35,8 @@ import numpy as np
 from allocator.config import Table
 from allocator.errors import InputError
 
-from sim.checks import (as_integer, as_number, as_numbers, as_table, as_wheel, build_from_table,
-                     renamed)
+from allocator.validation import as_integer, as_number, as_numbers, as_wheel, renamed
+from sim.checks import as_table, build_from_table
 
 N_WHEELS = 4
 UNCONSTRAINED = math.inf  # mu of a wheel a model says nothing about

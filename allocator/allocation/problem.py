@@ -31,7 +31,7 @@ import numpy as np
 
 from allocator.errors import InputError
 from allocator.model.kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
-from allocator.validation import as_nonnegative, as_positive
+from allocator.validation import as_flag, as_nonnegative, as_positive
 from allocator.model.vehicle import Vehicle
 
 
@@ -100,8 +100,7 @@ class QpWeights:
             raise InputError("slip_memory", f"must be < 1. Got: {self.slip_memory!r}")
         if type(self.friction_faces) is not int or self.friction_faces not in (0, 4, 8, 16):
             raise InputError("friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}")
-        if not isinstance(self.torque_limits, bool):
-            raise InputError("torque_limits", f"must be true or false. Got: {self.torque_limits!r}")
+        as_flag("torque_limits", self.torque_limits)
 
 
 class AllocationQp:

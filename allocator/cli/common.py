@@ -37,3 +37,46 @@ def add_zenoh_arguments(p, vehicle: str | None = "pcv-1") -> None:
     p.add_argument("--zenoh-credentials", metavar="FILE",
                    help="user/password authentication: a credentials file (docs/security.md)")
 
+
+
+def parse_modes(text: str, option: str) -> list[str]:
+    """The controller modes of a comma-separated list (``--modes``, ``--compare``).
+
+    Raises:
+        UnknownModeError: an unknown mode, or none; ``"<option>: unknown mode(s) ..."``.
+    """
+    from allocator.control.modes import CONTROLLER_MODES
+    from allocator.errors import UnknownModeError
+
+    modes = [m.strip() for m in text.split(",") if m.strip()]
+    bad = [m for m in modes if m not in CONTROLLER_MODES]
+    if bad or not modes:
+        raise UnknownModeError(f"{option}: unknown mode(s) {', '.join(bad) or '(none)'}; "
+                               f"choose from {', '.join(CONTROLLER_MODES)}")
+    return modes
+
+
+def modes_argument(option: str):
+    """:func:`parse_modes` as an argparse ``type`` (a bad list is a usage error)."""
+    import argparse
+
+    from allocator.errors import UnknownModeError
+
+    def parse(text: str) -> list[str]:
+        try:
+            return parse_modes(text, option)
+        except UnknownModeError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{option}: ")) from None
+
+    return parse
+
+
+def markdown_table(columns: list[tuple[str, str]], rows: list[list[str]]) -> str:
+    """A markdown table: ``columns`` as (title, alignment: "l" or "r"), then the
+    rows of cell texts (a row may be shorter: the rest is left empty)."""
+    lines = ["| " + " | ".join(title for title, _ in columns) + " |",
+             "|" + "|".join("---:" if align == "r" else "---" for _, align in columns) + "|"]
+    for row in rows:
+        cells = list(row) + [""] * (len(columns) - len(row))
+        lines.append("|" + "|".join(f" {cell} " if cell else " " for cell in cells) + "|")
+    return "\n".join(lines)

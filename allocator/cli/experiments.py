@@ -3,7 +3,6 @@ Zenoh), a table, ``metrics.json`` and the figures."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import multiprocessing
@@ -12,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from allocator.cli.common import markdown_table, modes_argument
 from allocator.control.modes import CONTROLLER_MODES
 
 log = logging.getLogger("pcv")
@@ -84,21 +84,28 @@ def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, qu
 
 
 
+_COMPARE_COLUMNS = [
+    ("mode", "l"), ("mean E [cm]", "r"), ("RMS E [cm]", "r"), ("max E [cm]", "r"),
+    ("final E [cm]", "r"), ("wheel 1 mean abs slip (roll, steer)", "r"),
+    ("wheel 1 contact slip [mm/s]", "r"), ("alloc p50 / p99 [us]", "r"), ("fallbacks", "r"),
+    ("wall [s]", "r")]
+
+
 def format_table(records) -> str:
-    lines = ["| mode | mean E [cm] | RMS E [cm] | max E [cm] | final E [cm] | wheel 1 mean abs slip (roll, steer) "
-             "| wheel 1 contact slip [mm/s] | alloc p50 / p99 [us] | fallbacks | wall [s] |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    """The markdown table of ``pcv compare``: the metrics of each run record
+    (:func:`allocator.evaluation.metrics.run_metrics`), then the paper's values."""
+    rows = []
     for rec in records:
         m = rec.metrics()
-        lines.append(
-            f"| {rec.mode} | {100 * m['mean_error_m']:.2f} | {100 * m['rms_error_m']:.2f} | "
-            f"{100 * m['max_error_m']:.2f} | {100 * m['final_error_m']:.2f} | "
-            f"{m['mean_abs_slip'][0]:.3f}, {m['mean_abs_slip'][1]:.3f} | "
-            f"{1000 * m['mean_contact_slip_mps'][0]:.1f} | "
-            f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f} | {m['fallbacks']} | {m['wall_s']:.1f} |")
-    lines += [f"| {name} | {value:.2f} | | | | | | | | |" for name, value in PAPER_MEAN_ERROR_CM.items()]
-    return "\n".join(lines)
-
+        rows.append([
+            rec.mode, f"{100 * m['mean_error_m']:.2f}", f"{100 * m['rms_error_m']:.2f}",
+            f"{100 * m['max_error_m']:.2f}", f"{100 * m['final_error_m']:.2f}",
+            f"{m['mean_abs_slip'][0]:.3f}, {m['mean_abs_slip'][1]:.3f}",
+            f"{1000 * m['mean_contact_slip_mps'][0]:.1f}",
+            f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f}", f"{m['fallbacks']}",
+            f"{m['wall_s']:.1f}"])
+    rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
+    return markdown_table(_COMPARE_COLUMNS, rows)
 
 
 def _write_outputs(experiment, records, out: Path | None, json_file: Path | None, wall: float,
@@ -118,16 +125,6 @@ def _write_outputs(experiment, records, out: Path | None, json_file: Path | None
     if json_file is not None:
         json_file.parent.mkdir(parents=True, exist_ok=True)
         json_file.write_text(json.dumps(payload, indent=2))
-
-
-
-def _parse_modes(text: str) -> list[str]:
-    modes = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in modes if m not in CONTROLLER_MODES]
-    if bad or not modes:
-        raise argparse.ArgumentTypeError(
-            f"unknown mode(s) {', '.join(bad) or '(none)'}; choose from {', '.join(CONTROLLER_MODES)}")
-    return modes
 
 
 
@@ -178,7 +175,7 @@ def add_commands(sub) -> None:
         p = sub.add_parser(name, help=help_text)
         p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
         if name == "compare":
-            p.add_argument("--modes", type=_parse_modes, help="comma-separated, default: the file's modes")
+            p.add_argument("--modes", type=modes_argument("--modes"), help="comma-separated, default: the file's modes")
         else:
             p.add_argument("--mode", required=True, choices=CONTROLLER_MODES)
         p.add_argument("--out", help="results folder (default results/<name>)")

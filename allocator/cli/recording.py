@@ -6,13 +6,13 @@ import json
 import threading
 from pathlib import Path
 
-from allocator.cli.common import add_zenoh_arguments, session_config
+from allocator.cli.common import add_zenoh_arguments, markdown_table, parse_modes, session_config
 from allocator.cli.plot import plot_recording
 from allocator.control.modes import CONTROLLER_MODES
-from allocator.errors import InputError, RecordingError, UnknownModeError
+from allocator.errors import InputError, RecordingError
 from allocator.recording.live import record_zenoh
-from allocator.recording.reader import read_recording
-from allocator.recording.replay import ReplayResult, recorded_mode, replay, write_replay
+from allocator.recording.reader import read_recording, recorded_mode
+from allocator.recording.replay import ReplayResult, replay, write_replay
 
 
 def add_commands(sub) -> None:
@@ -58,30 +58,25 @@ def _record(args, zenoh_config) -> int:
     return 0
 
 
+_REPLAY_COLUMNS = [
+    ("mode", "l"), ("solver", "l"), ("frames", "r"), ("frames/s", "r"),
+    ("RMS Δτ vs recorded per joint [N m]", "l"), ("max abs Δτ [N m]", "r"), ("fallbacks", "r"),
+    ("solve p50 / p99 [us]", "r")]
+
+
 def replay_table(results: list[ReplayResult]) -> str:
     """A markdown table of replayed modes against the recorded torques."""
-    lines = ["| mode | solver | frames | frames/s | RMS Δτ vs recorded per joint [N m] "
-             "| max abs Δτ [N m] | fallbacks | solve p50 / p99 [us] |",
-             "|---|---|---:|---:|---|---:|---:|---:|"]
+    rows = []
     for result in results:
         s = result.summary()
         difference = s["torque_difference_rms_nm"]
-        shown = "n/a" if difference is None else " ".join(f"{v:.3g}" for v in difference)
         largest = s["torque_difference_max_nm"]
-        lines.append(
-            f"| {result.mode} | {result.solver} | {s['frames']} | {s['frames_per_s']:.0f} | "
-            f"{shown} | {'n/a' if largest is None else f'{largest:.3g}'} | {s['fallbacks']} | "
-            f"{s['solve_us_p50']:.0f} / {s['solve_us_p99']:.0f} |")
-    return "\n".join(lines)
-
-
-def _modes(text: str) -> list[str]:
-    modes = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in modes if m not in CONTROLLER_MODES]
-    if bad or not modes:
-        raise UnknownModeError(f"--compare: unknown mode(s) {', '.join(bad) or '(none)'}; "
-                               f"choose from {', '.join(CONTROLLER_MODES)}")
-    return modes
+        rows.append([
+            result.mode, result.solver, f"{s['frames']}", f"{s['frames_per_s']:.0f}",
+            "n/a" if difference is None else " ".join(f"{v:.3g}" for v in difference),
+            "n/a" if largest is None else f"{largest:.3g}", f"{s['fallbacks']}",
+            f"{s['solve_us_p50']:.0f} / {s['solve_us_p99']:.0f}"])
+    return markdown_table(_REPLAY_COLUMNS, rows)
 
 
 def _add_replay_arguments(parser) -> None:
@@ -112,7 +107,7 @@ def _replay(args, zenoh_config=None) -> int:
 
         results = [replay_to_node(recording, zenoh_config, args.vehicle)]
     else:
-        modes = _modes(args.compare) if args.compare else [args.mode]
+        modes = parse_modes(args.compare, "--compare") if args.compare else [args.mode]
         results = [replay(recording, mode, args.solver, args.config) for mode in modes]
     state = "complete" if recording.complete else "cut short" if recording.truncated else "unfinished"
     print(f"{args.file}: {len(recording.messages)} message(s), {state}; "

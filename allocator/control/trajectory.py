@@ -354,11 +354,11 @@ class Trajectory:
         """Desired pose, velocity and acceleration in W at time ``t`` [s] (finite).
 
         Raises:
-            InputError: ``t`` is not a finite number."""
+            InputError: ``t`` is not a finite number (:func:`allocator.validation.as_number`)."""
         if type(t) is not float:
             t = as_number("t", t)
         elif not math.isfinite(t):
-            raise InputError("t", f"must be a finite number. Got: {t!r}")
+            raise InputError("t", f"must be finite. Got: {t!r}")
         psi = float(self.start_pose[2])
         if t >= self.duration:
             x, y = self.origins[-1]

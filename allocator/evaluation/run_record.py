@@ -1,12 +1,20 @@
-"""The record of one closed-loop run and its metrics (the ``--json`` schema of
-docs/experiments.md)."""
+"""The record of one closed-loop run: the one time-series type of every source.
+
+Built by :func:`sim.experiment.run_mode` (in process), :func:`sim.plant_node.record_lockstep`
+(over Zenoh), :func:`allocator.recording.reader.record_of_recording` (a recording) and
+the replays (:mod:`allocator.recording.replay`); read by the metrics
+(:mod:`allocator.evaluation.metrics`) and the figures (:mod:`allocator.plot.figures`).
+"""
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from allocator.evaluation.metrics import run_metrics, tracking_error
 
 
 @dataclass
@@ -15,43 +23,84 @@ class RunRecord:
 
     Attributes:
         mode: controller mode.
-        time: (N,) [s]; desired: (N, 3) and actual: (N, 3) poses in W; estimated:
-        (N, 3) the pose fed back; error: (N,) E(t) of eq. (26) [m]; slip: (N, 8)
-        estimated slip ratios; contact_slip: (N, 4) true contact slip speed [m/s];
-        torques: (N, 8) commands [N m]; solve_time: (N,) allocation time [s];
-        subset: (N, 8) joints used by the estimator; statuses: count per status;
-        wall: wall time of the run [s].
+        time: (N,) [s].
+        desired: (N, 3) desired poses (x, y, psi) in W [m, m, rad].
+        estimated: (N, 3) the pose fed back (the estimator's) in W.
+        slip: (N, 8) estimated slip ratios [-], joint order.
+        torques: (N, 8) commands [N m], joint order (NaN rows: no command known).
+        solve_time: (N,) allocation time [s].
+        subset: (N, 8) joints used by the estimator.
+        statuses: allocation status -> count.
+        wall: wall time of the run [s]; None when unknown (a recording).
+        actual: (N, 3) true poses in W; None without truth (a real vehicle, a replay).
+        contact_slip: (N, 4) true contact slip speed per wheel [m/s]; None without truth.
+        step_time: (N,) wall time of each period's loop body [s] (in-process runs only).
+        error: (N,) E(t) of eq. (26) [m], from ``desired`` and ``actual``
+            (:func:`~allocator.evaluation.metrics.tracking_error`); None without truth.
     """
 
     mode: str
     time: np.ndarray
     desired: np.ndarray
-    actual: np.ndarray
     estimated: np.ndarray
-    error: np.ndarray
     slip: np.ndarray
-    contact_slip: np.ndarray
     torques: np.ndarray
     solve_time: np.ndarray
     subset: np.ndarray
     statuses: dict
-    wall: float
-    step_time: np.ndarray | None = None  # (N,) wall time of each period's loop body [s]
+    wall: float | None = None
+    actual: np.ndarray | None = None
+    contact_slip: np.ndarray | None = None
+    step_time: np.ndarray | None = None
+    error: np.ndarray | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        if self.actual is not None:
+            self.error = tracking_error(self.desired, self.actual)
+
+    @property
+    def frames(self) -> int:
+        """Rows of the record."""
+        return len(self.time)
+
+    @property
+    def has_truth(self) -> bool:
+        """The record carries the true poses (and so E(t))."""
+        return self.actual is not None
 
     def metrics(self) -> dict:
-        """The per-mode entry of ``--json`` (docs/experiments.md)."""
-        fallbacks = sum(n for s, n in self.statuses.items() if s.startswith("fallback"))
-        return {
-            "mean_error_m": float(self.error.mean()),
-            "rms_error_m": float(math.sqrt((self.error**2).mean())),
-            "max_error_m": float(self.error.max()),
-            "final_error_m": float(self.error[-1]),
-            "mean_abs_slip": np.abs(self.slip).mean(axis=0).tolist(),
-            "torque_rms_nm": np.sqrt((self.torques**2).mean(axis=0)).tolist(),
-            "solve_us_p50": float(np.percentile(self.solve_time, 50) * 1e6),
-            "solve_us_p99": float(np.percentile(self.solve_time, 99) * 1e6),
-            "fallbacks": int(fallbacks),
-            "wall_s": float(self.wall),
-            "mean_contact_slip_mps": self.contact_slip.mean(axis=0).tolist(),
-            "statuses": dict(self.statuses),
-        }
+        """The per-mode entry of ``--json`` (:func:`~allocator.evaluation.metrics.run_metrics`)."""
+        return run_metrics(self)
+
+
+def record_of_states(mode: str, time: np.ndarray, states: Sequence, torques: np.ndarray, *,
+                     desired: np.ndarray | None = None, actual: np.ndarray | None = None,
+                     contact_slip: np.ndarray | None = None, statuses: dict | None = None,
+                     wall: float | None = None) -> RunRecord:
+    """A record whose estimator and allocation series come from allocator states.
+
+    Args:
+        states: one per row, with the fields of :class:`allocator.wire.values.AllocatorState`
+            (``pose``, ``pose_error``, ``slip``, ``subset``, ``solve_time``, ``status``), or
+            None where a state is missing (NaN rows, no subset, no status counted).
+        torques: (N, 8) the commands of the rows [N m].
+        desired: (N, 3) desired poses; default: each state's estimated pose plus its
+            pose error (both in W).
+        statuses: status -> count; default: counted over the states.
+    """
+    nan3, nan8 = np.full(3, np.nan), np.full(8, np.nan)
+    estimated = np.array([nan3 if s is None else s.pose for s in states]).reshape(-1, 3)
+    if desired is None:
+        desired = np.array([nan3 if s is None else np.asarray(s.pose) + np.asarray(s.pose_error)
+                            for s in states]).reshape(-1, 3)
+    if statuses is None:
+        statuses = dict(Counter(s.status for s in states if s is not None))
+    return RunRecord(
+        mode, np.asarray(time), desired, estimated,
+        np.array([nan8 if s is None else s.slip for s in states]).reshape(-1, 8),
+        np.asarray(torques),
+        np.array([np.nan if s is None else s.solve_time for s in states], dtype=float),
+        np.array([np.zeros(8, bool) if s is None else s.subset for s in states],
+                 dtype=bool).reshape(-1, 8),
+        statuses, wall, actual, contact_slip)
+

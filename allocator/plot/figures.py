@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from allocator.evaluation.metrics import error_statistics, mean_abs_slip  # noqa: E402
 from allocator.evaluation.run_record import RunRecord  # noqa: E402
 
 
@@ -23,7 +24,9 @@ def _decimate(n: int, target: int = 4000) -> slice:
 
 
 def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]:
-    """Write the three figures for ``records`` into ``out``; return their paths."""
+    """Write the three figures for ``records`` into ``out``; return their paths.
+
+    Every record needs its truth (``actual``, hence ``error``)."""
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     n = len(records)
@@ -34,7 +37,8 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
         ax.plot(rec.desired[s, 0], rec.desired[s, 1], "k--", lw=1, label="desired")
         ax.plot(rec.actual[s, 0], rec.actual[s, 1], lw=1.2, label="actual (truth)")
         ax.plot(rec.estimated[s, 0], rec.estimated[s, 1], lw=0.8, alpha=0.7, label="estimated")
-        ax.set_title(f"{rec.mode}: mean E = {100 * rec.error.mean():.2f} cm", fontsize=9)
+        mean_error = error_statistics(rec.error)["mean_error_m"]
+        ax.set_title(f"{rec.mode}: mean E = {100 * mean_error:.2f} cm", fontsize=9)
         ax.set_ylabel("y [m]")
         ax.set_aspect("equal", adjustable="datalim")
     axes[0, 0].legend(fontsize=8, loc="upper right")
@@ -51,8 +55,9 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
         ax.plot(rec.time[s], rec.slip[s, 0], lw=0.8, label="roll_1")
         ax.plot(rec.time[s], rec.slip[s, 1], lw=0.8, label="steer_1")
         ax.set_ylabel("slip ratio")
-        ax.set_title(f"{rec.mode}: wheel 1 mean |s| roll {np.abs(rec.slip[:, 0]).mean():.2f}, "
-                     f"steer {np.abs(rec.slip[:, 1]).mean():.2f}", fontsize=9)
+        roll, steer = mean_abs_slip(rec.slip)[:2]
+        ax.set_title(f"{rec.mode}: wheel 1 mean |s| roll {roll:.2f}, steer {steer:.2f}",
+                     fontsize=9)
     axes[0, 0].legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"{title}: estimated slip ratio of wheel 1")
@@ -64,7 +69,8 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for rec in records:
         s = _decimate(len(rec.time))
-        ax.plot(rec.time[s], 100 * rec.error[s], lw=1, label=f"{rec.mode} ({100 * rec.error.mean():.2f} cm)")
+        mean_error = error_statistics(rec.error)["mean_error_m"]
+        ax.plot(rec.time[s], 100 * rec.error[s], lw=1, label=f"{rec.mode} ({100 * mean_error:.2f} cm)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("E(t) [cm]")
     ax.set_title(f"{title}: tracking error (eq. 26)")
@@ -81,7 +87,7 @@ def write_wheel_slip(record, out: Path, title: str) -> Path:
     path coloured by that wheel's estimated slip, max(|s_roll|, |s_steer|) [-].
 
     ``record`` needs ``actual`` (N, 3) poses in W and ``slip`` (N, 8) in joint order
-    (a :class:`~allocator.evaluation.run_record.RunRecord` or a recording's run)."""
+    (a :class:`~allocator.evaluation.run_record.RunRecord` with its truth)."""
     out.mkdir(parents=True, exist_ok=True)
     s = _decimate(len(record.actual))
     slip = np.abs(np.asarray(record.slip)[s]).reshape(-1, 4, 2).max(axis=2)  # (n, wheel)

@@ -1,4 +1,5 @@
-"""Reading a recording back: every complete record of a (possibly truncated) MCAP file."""
+"""Reading a recording back: every complete record of a (possibly truncated) MCAP file,
+and the run record of its states and truths (:func:`record_of_recording`)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ from collections import Counter
 from pathlib import Path
 from typing import NamedTuple
 
+import numpy as np
 from mcap.exceptions import McapError
 from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -17,6 +19,8 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from allocator import wire
 from allocator.errors import PcvError, RecordingError
+from allocator.evaluation.metrics import contact_slip_speed
+from allocator.evaluation.run_record import RunRecord, record_of_states
 
 log = logging.getLogger("pcv.record")
 
@@ -194,3 +198,56 @@ def _has_magic(path: Path) -> bool:
     with path.open("rb") as stream:
         return stream.read(len(MCAP_MAGIC)) == MCAP_MAGIC
 
+
+
+# ---------------------------------------------------------------- the run of a recording
+
+
+def recorded_mode(recording: Recording) -> str | None:
+    """The mode the recording was made in: its metadata, else its first command's."""
+    mode = recording.info.get("mode")
+    if mode:
+        return mode
+    for message in recording.topic("torques"):
+        try:
+            return message.value().mode
+        except PcvError:
+            continue
+    return None
+
+
+def record_of_recording(recording: Recording, require_truth: bool = False) -> RunRecord:
+    """The :class:`~allocator.evaluation.run_record.RunRecord` of a recording: one row per
+    frame with an allocator ``state``, and a ``truth`` when the recording has truths.
+
+    The rows are the frames with both a state and a truth of the same seq; if no
+    frame has both (a real vehicle records no truth), every frame with a state, and
+    the record has no truth (``actual``, ``contact_slip`` and ``error`` None). Per
+    row: time = the frame stamp [s]; estimated = the state's pose; desired = the
+    estimated pose plus the state's pose error (both in W); slip, subset, solve time
+    and status from the state; torques from the recorded command answering the frame
+    (NaN where none); actual and contact slip speed from the truth. ``wall`` is None.
+
+    Raises:
+        RecordingError: no state at all, or (``require_truth``) no frame with both.
+    """
+    states = recording.by_seq("state")
+    truths = recording.by_seq("truth", "seq")
+    seqs = sorted(states.keys() & truths.keys())
+    if not seqs and (require_truth or not states):
+        raise RecordingError(f"{recording.path}: no frame with both a state ({len(states)}) and "
+                             f"a truth ({len(truths)}); the figures need both" if require_truth
+                             else f"{recording.path}: no allocator state recorded")
+    with_truth = bool(seqs)
+    seqs = seqs or sorted(states)
+    rows = [states[k] for k in seqs]
+    commands = recording.by_seq("torques")
+    nan8 = np.full(8, np.nan)
+    actual = contact_slip = None
+    if with_truth:
+        actual = np.array([truths[k].pose for k in seqs])
+        contact_slip = np.array([contact_slip_speed(truths[k].contact_slip) for k in seqs])
+    return record_of_states(
+        recorded_mode(recording) or rows[0].mode, np.array([s.frame_stamp for s in rows]), rows,
+        np.array([commands[k].torques if k in commands else nan8 for k in seqs]),
+        actual=actual, contact_slip=contact_slip)

@@ -30,7 +30,6 @@ import dataclasses
 import logging
 import tempfile
 import time
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,11 +38,13 @@ import numpy as np
 from allocator import wire
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError, UnknownModeError
+from allocator.evaluation.metrics import fallback_count, solve_time_percentiles_us, torque_rms
+from allocator.evaluation.run_record import RunRecord, record_of_states
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import Health
 from allocator.service.node import NodeConfig
 from allocator.service.node_config import load_node_config
-from allocator.recording.reader import Recording, read_recording
+from allocator.recording.reader import Recording, read_recording, recorded_mode
 from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
 
 log = logging.getLogger("pcv.replay")
@@ -76,19 +77,6 @@ def _materialize(recording: Recording, folder: Path) -> Path:
     return experiment
 
 
-def recorded_mode(recording: Recording) -> str | None:
-    """The mode the recording was made in: its metadata, else its first command's."""
-    mode = recording.info.get("mode")
-    if mode:
-        return mode
-    for message in recording.topic("torques"):
-        try:
-            return message.value().mode
-        except PcvError:
-            continue
-    return None
-
-
 def replay_config(recording: Recording, mode: str | None = None,
                   config: str | Path | None = None) -> NodeConfig:
     """The allocator settings of a recording (:class:`~allocator.service.node.NodeConfig`):
@@ -109,37 +97,42 @@ def replay_config(recording: Recording, mode: str | None = None,
 
 @dataclass
 class ReplayResult:
-    """One mode replayed over a recording; one row per answered frame.
+    """One mode replayed over a recording: its run record and the comparison with the
+    recorded commands; one row per answered frame.
 
     Attributes:
-        mode, solver: what ran.
-        seq: (N,) frame seqs; stamp: (N,) their stamps [s].
-        torques: (N, 8) replayed commands [N m], joint order.
+        run: the replayed :class:`~allocator.evaluation.run_record.RunRecord` (no truth:
+            a replay runs no plant): time = the frame stamps [s], estimated pose,
+            desired pose (estimated + pose error, in W), slip, torques [N m], solve
+            times [s], subsets, statuses; wall = wall time of the replay loop [s].
+        solver: the QP backend that ran.
+        seq: (N,) frame seqs.
         recorded: (N, 8) the recorded command answering the same frame [N m], NaN
             where the recording has none.
-        slip: (N, 8) estimated slip ratios [-]; recorded_slip: (N, 8) the recorded
-            state's, NaN where none.
-        statuses: allocation status -> count; solve_time: (N,) [s]; iterations: (N,).
+        recorded_slip: (N, 8) the recorded state's slip ratios [-], NaN where none.
+        iterations: (N,) solver iterations (-1 where a node's state did not arrive).
         rejected: reason -> count of frames or trajectories not used.
-        wall: wall time of the replay loop [s].
         states: the replayed :class:`~allocator.wire.codec.AllocatorState` per frame
             (row for row with ``seq``; None where a node's state did not arrive).
     """
 
-    mode: str
+    run: RunRecord
     solver: str
     seq: np.ndarray
-    stamp: np.ndarray
-    torques: np.ndarray
     recorded: np.ndarray
-    slip: np.ndarray
     recorded_slip: np.ndarray
-    statuses: dict
-    solve_time: np.ndarray
     iterations: np.ndarray
     rejected: dict
-    wall: float
     states: list
+
+    # the run's series, by their replay names
+    mode = property(lambda self: self.run.mode)
+    stamp = property(lambda self: self.run.time)  #: (N,) frame stamps [s]
+    torques = property(lambda self: self.run.torques)
+    slip = property(lambda self: self.run.slip)
+    statuses = property(lambda self: self.run.statuses)
+    solve_time = property(lambda self: self.run.solve_time)
+    wall = property(lambda self: self.run.wall)
 
     @property
     def frames(self) -> int:
@@ -147,7 +140,7 @@ class ReplayResult:
 
     @property
     def fallbacks(self) -> int:
-        return sum(n for status, n in self.statuses.items() if status.startswith("fallback"))
+        return fallback_count(self.statuses)
 
     def torque_difference(self) -> np.ndarray | None:
         """(8,) RMS of replayed minus recorded torque per joint [N m] over the frames
@@ -155,7 +148,7 @@ class ReplayResult:
         known = ~np.isnan(self.recorded).any(axis=1)
         if not known.any():
             return None
-        return np.sqrt(((self.torques[known] - self.recorded[known]) ** 2).mean(axis=0))
+        return torque_rms(self.torques[known] - self.recorded[known])
 
     def max_torque_difference(self) -> float | None:
         """Largest |replayed - recorded| torque over joints and frames [N m]."""
@@ -167,17 +160,16 @@ class ReplayResult:
     def summary(self) -> dict:
         """The JSON entry of ``pcv replay --json`` (docs/recording.md)."""
         difference = self.torque_difference()
-        solve = self.solve_time * 1e6 if self.frames else np.zeros(1)
+        p50, p99 = solve_time_percentiles_us(self.solve_time) if self.frames else (0.0, 0.0)
         return {
             "mode": self.mode, "solver": self.solver, "frames": self.frames,
             "frames_per_s": self.frames / self.wall if self.wall > 0 else None,
-            "torque_rms_nm": np.sqrt((self.torques ** 2).mean(axis=0)).tolist()
-            if self.frames else None,
+            "torque_rms_nm": torque_rms(self.torques).tolist() if self.frames else None,
             "torque_difference_rms_nm": None if difference is None else difference.tolist(),
             "torque_difference_max_nm": self.max_torque_difference(),
             "fallbacks": self.fallbacks, "statuses": dict(self.statuses),
-            "solve_us_p50": float(np.percentile(solve, 50)),
-            "solve_us_p99": float(np.percentile(solve, 99)),
+            "solve_us_p50": p50,
+            "solve_us_p99": p99,
             "rejected": dict(self.rejected),
         }
 
@@ -247,15 +239,12 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     if not rows:
         raise RecordingError(f"{recording.path}: no encoder frame to replay")
     seqs = np.array([seq for seq, _, _ in rows], dtype=np.int64)
-    statuses = Counter(out.allocation.status for _, _, out in rows)
     recorded, recorded_slip = recorded_rows(recording, seqs)
+    run = record_of_states(node.mode, np.array([stamp for _, stamp, _ in rows]), states,
+                           np.array([out.torques for _, _, out in rows]), wall=wall)
     return ReplayResult(
-        node.mode, solver_name, seqs, np.array([stamp for _, stamp, _ in rows]),
-        np.array([out.torques for _, _, out in rows]), recorded,
-        np.array([out.estimate.slip for _, _, out in rows]), recorded_slip,
-        dict(statuses), np.array([out.allocation.solve_time for _, _, out in rows]),
-        np.array([out.allocation.iterations for _, _, out in rows]), health.rejected(),
-        wall, states)
+        run, solver_name, seqs, recorded, recorded_slip,
+        np.array([out.allocation.iterations for _, _, out in rows]), health.rejected(), states)
 
 
 def write_replay(recording: Recording, results: list[ReplayResult], path: str | Path) -> Path:

@@ -22,6 +22,7 @@ import numpy as np
 
 from allocator import wire
 from allocator.errors import MessageError, PcvError
+from allocator.evaluation.run_record import record_of_states
 from allocator.wire.keys import vehicle_keys
 from allocator.recording.reader import Recording, read_recording
 from allocator.recording.writer import RecordingError
@@ -101,21 +102,19 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     if not answers:
         raise RecordingError(f"{recording.path}: no encoder frame was answered")
     seqs = np.array(sorted(answers), dtype=np.int64)
-    nan8 = np.full(8, np.nan)
     ordered = [by_seq.get(int(seq)) for seq in seqs]
-    statuses = Counter(answers[seq].status for seq in seqs.tolist())
     first = next((s for s in ordered if s is not None), None)
     recorded, recorded_slip = recorded_rows(recording, seqs)
+    run = record_of_states(
+        answers[int(seqs[0])].mode, np.array([answers[seq].frame_stamp for seq in seqs.tolist()]),
+        ordered, np.array([answers[seq].torques for seq in seqs.tolist()]),
+        statuses=dict(Counter(answers[seq].status for seq in seqs.tolist())), wall=wall)
     return ReplayResult(
-        answers[int(seqs[0])].mode, first.solver if first is not None else "?", seqs,
-        np.array([answers[seq].frame_stamp for seq in seqs.tolist()]),
-        np.array([answers[seq].torques for seq in seqs.tolist()]), recorded,
-        np.array([nan8 if s is None else s.slip for s in ordered]), recorded_slip,
-        dict(statuses), np.array([np.nan if s is None else s.solve_time for s in ordered]),
+        run, first.solver if first is not None else "?", seqs, recorded, recorded_slip,
         np.array([-1 if s is None else s.iterations for s in ordered]),
         {key: n for key, n in (("encoders: unanswered by the node", unanswered),
                                ("encoders: not sent, not above the last answered", not_sent))
-         if n}, wall, ordered)
+         if n}, ordered)
 
 
 def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:

@@ -51,14 +51,15 @@ from allocator.control.reference import Gains
 from allocator.control.trajectory import (Circle, Hold, Line, Sine, Waypoints,
                                           trajectory_from_table)
 from allocator.errors import ConfigError, InputError, MessageError
-from allocator.validation import NAME_PATTERN
+from allocator.validation import NAME_PATTERN, as_float_list, as_number
 from allocator.wire.values import (MAX_STAMP, SCHEMA_VERSION, SUPPORTED_VERSIONS, TRAJECTORY_ACTIONS,
                                    AllocatorState, DriverFlags, EncoderFrame, GroundTruth,
                                    ModeReply, ModeRequest, PeriodTimings, TorqueCommand,
                                    TrajectoryUpdate)
 
 # ---------------------------------------------------------------- reading helpers
-# Each raises MessageError("<field>: <reason>"); from_message prefixes the kind.
+# Each raises MessageError("<field>: <reason>"), or the InputError of a shared
+# validator (allocator.validation), same text; from_message prefixes the kind.
 
 
 def _fail(field: str, reason: str) -> MessageError:
@@ -74,29 +75,15 @@ def _present(message: Message, field: str):
 
 def _number(field: str, value: float, low: float | None = None,
             high: float | None = None) -> float:
-    if not math.isfinite(value):
-        raise _fail(field, f"must be finite. Got: {value!r}")
-    if low is not None and value < low:
-        raise _fail(field, f"must be >= {low}. Got: {value!r}")
-    if high is not None and value > high:
-        raise _fail(field, f"must be <= {high:g}. Got: {value!r}")
-    return value
+    """A finite scalar field (:func:`allocator.validation.as_number`; its InputError
+    becomes a MessageError in :func:`from_message`)."""
+    return as_number(field, value, low=low, high=high)
 
 
 def _floats(field: str, values, size: int, low: float | None = None) -> np.ndarray:
-    """A repeated double as a finite (size,) array, entries >= ``low`` if set.
-
-    On Python floats: for 8 values that is 4x faster than the same checks in numpy.
-    """
-    values = values[:]  # a list
-    if len(values) != size:
-        raise _fail(field, f"must have {size} values. Got: {len(values)}")
-    # a finite sum means finite entries; an infinite one may be an overflow: check each
-    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
-        raise _fail(field, f"must be finite. Got: {values}")
-    if low is not None and min(values) < low:
-        raise _fail(field, f"must be >= {low}. Got: {values}")
-    return np.array(values)
+    """A repeated double as a finite (size,) array, entries >= ``low`` if set
+    (:func:`allocator.validation.as_float_list`)."""
+    return np.array(as_float_list(field, values[:], size, low))
 
 
 def _bools(field: str, values, size: int) -> np.ndarray:
@@ -121,7 +108,10 @@ def _twist(message: Message, field: str) -> np.ndarray:
 
 
 def _stamp(message: Message, field: str) -> float:
-    return _number(field, _present(message, field), low=0.0, high=MAX_STAMP)
+    stamp = _number(field, _present(message, field), low=0.0)
+    if stamp > MAX_STAMP:  # the bound shown as 1e+10
+        raise _fail(field, f"must be <= {MAX_STAMP:g}. Got: {stamp!r}")
+    return stamp
 
 
 def _name(field: str, value: str, choices: tuple[str, ...] | None = None) -> str:

@@ -1,0 +1,101 @@
+"""Metrics of a run: the tracking error E(t) (eq. 26) and its statistics, slip
+statistics, torque RMS, solve-time percentiles and fallback counts.
+
+One implementation for every source of a :class:`~allocator.evaluation.run_record.RunRecord`
+(an in-process run, a Zenoh run, a recording, a replay) and for the figures.
+:func:`run_metrics` is the per-mode entry of ``pcv compare --json``
+(docs/experiments.md); its keys and values are part of that contract.
+
+.. math::
+
+    E(t) = \\sqrt{(x_d(t) - x(t))^2 + (y_d(t) - y(t))^2}
+
+with the desired pose :math:`(x_d, y_d)` and the true pose :math:`(x, y)`, both in W.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import TYPE_CHECKING
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from allocator.evaluation.run_record import RunRecord
+
+
+def tracking_error(desired: NDArray[np.float64], actual: NDArray[np.float64]) -> NDArray[np.float64]:
+    """E(t) of eq. (26): the distance from the desired to the actual position [m].
+
+    Args:
+        desired: (N, 3) or (N, 2) desired poses (x, y, ...) in W [m].
+        actual: (N, 3) or (N, 2) true poses in W [m], row for row.
+
+    Returns:
+        (N,) E per row [m].
+    """
+    return np.hypot(*(desired[:, :2] - actual[:, :2]).T)
+
+
+def contact_slip_speed(contact_slip: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Speed of the true contact slip per wheel [m/s]: ``(..., 4, 2)`` longitudinal
+    and lateral components in each contact frame -> ``(..., 4)``."""
+    contact_slip = np.asarray(contact_slip)
+    return np.hypot(contact_slip[..., 0], contact_slip[..., 1])
+
+
+def error_statistics(error: NDArray[np.float64]) -> dict[str, float]:
+    """Mean, RMS, maximum and final E [m] of an (N,) tracking error, N >= 1."""
+    return {
+        "mean_error_m": float(error.mean()),
+        "rms_error_m": float(math.sqrt((error**2).mean())),
+        "max_error_m": float(error.max()),
+        "final_error_m": float(error[-1]),
+    }
+
+
+def mean_abs_slip(slip: NDArray[np.float64]) -> list[float]:
+    """(8,) mean |slip ratio| per joint [-] of (N, 8) estimated slip ratios."""
+    return np.abs(slip).mean(axis=0).tolist()
+
+
+def torque_rms(torques: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(8,) RMS torque per joint [N m] of (N, 8) commands."""
+    return np.sqrt((torques**2).mean(axis=0))
+
+
+def solve_time_percentiles_us(solve_time: NDArray[np.float64]) -> tuple[float, float]:
+    """The 50th and 99th percentiles [us] of (N,) allocation times [s], N >= 1."""
+    return (float(np.percentile(solve_time, 50) * 1e6),
+            float(np.percentile(solve_time, 99) * 1e6))
+
+
+def fallback_count(statuses: Mapping[str, int]) -> int:
+    """How many periods fell back (status -> count; ``fallback_*`` statuses)."""
+    return int(sum(n for status, n in statuses.items() if status.startswith("fallback")))
+
+
+def run_metrics(record: RunRecord) -> dict:
+    """The per-mode entry of ``pcv compare --json`` (docs/experiments.md).
+
+    A record without truth (a real vehicle's recording) has None for the E and
+    contact-slip entries; one without a wall time has None for ``wall_s``.
+    """
+    error = record.error
+    p50, p99 = solve_time_percentiles_us(record.solve_time)
+    statistics = (error_statistics(error) if error is not None else
+                  dict.fromkeys(("mean_error_m", "rms_error_m", "max_error_m", "final_error_m")))
+    return {
+        **statistics,
+        "mean_abs_slip": mean_abs_slip(record.slip),
+        "torque_rms_nm": torque_rms(record.torques).tolist(),
+        "solve_us_p50": p50,
+        "solve_us_p99": p99,
+        "fallbacks": fallback_count(record.statuses),
+        "wall_s": None if record.wall is None else float(record.wall),
+        "mean_contact_slip_mps": (None if record.contact_slip is None
+                                  else record.contact_slip.mean(axis=0).tolist()),
+        "statuses": dict(record.statuses),
+    }
