@@ -12,6 +12,7 @@ steps. It then asks the allocator's health queryable for its counters.
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import time
 from typing import NamedTuple
@@ -19,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from allocator import wire
+from allocator.evaluation.metrics import tracking_error
 from allocator.wire.keys import vehicle_keys
 from allocator.service.waits import ask_health, command_answering
 
@@ -125,10 +127,11 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
 
     keys = vehicle_keys(vehicle)
     commands: queue.Queue = queue.Queue()
-    subscriber = session.declare_subscriber(keys.torques, lambda s: commands.put(
-        s.payload.to_bytes()))
-    publisher = session.declare_publisher(keys.encoders,
-                                          congestion_control=zenoh.CongestionControl.BLOCK)
+    declarations = contextlib.ExitStack()  # undeclared, then the plant closed, in the finally
+    declarations.enter_context(session.declare_subscriber(keys.torques, lambda s: commands.put(
+        s.payload.to_bytes())))
+    publisher = declarations.enter_context(session.declare_publisher(
+        keys.encoders, congestion_control=zenoh.CongestionControl.BLOCK))
     plant = experiment.build_plant()
     link = FaultyLink(publisher.put, faults)
     torques = np.full((steps, 8), np.nan)
@@ -154,7 +157,7 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
             frame = plant.step(None if command is None else command.torques)
             truth = plant.truth()
             desired = experiment.trajectory.reference(truth.stamp).pose
-            error[k] = np.hypot(*(desired[:2] - truth.pose[:2]))
+            error[k] = tracking_error(desired, truth.pose)
         link.flush()
         time.sleep(0.2)  # late strays, if any, are counted
         unexpected += _drain(commands)
@@ -162,8 +165,7 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
         if health is None:
             raise PlantError(f"no answer from {keys.health}")
     finally:
-        subscriber.undeclare()
-        publisher.undeclare()
+        declarations.close()
         plant.close()
     return FaultyRun(dict(link.counts), answered, unexpected, torques, error, health)
 

@@ -26,6 +26,7 @@ commands and missed deadlines.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import threading
@@ -36,7 +37,7 @@ import numpy as np
 from allocator import wire
 from allocator.errors import MessageError
 from allocator.service.health import Health
-from allocator.service.waits import ask_health
+from allocator.service.waits import NodeNotAnswering, wait_for_node
 from allocator.wire.keys import vehicle_keys
 from allocator.service.node_config import DEFAULT_VEHICLE
 
@@ -77,46 +78,36 @@ class PlantNode:
         self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
         self._states: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
-        self._declared = [session.declare_subscriber(
-            self.keys.torques, lambda sample: self._commands.put(sample))]
+        self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
+        declare = self._declarations.enter_context
+        declare(session.declare_subscriber(self.keys.torques,
+                                           lambda sample: self._commands.put(sample)))
         if record_state:
-            self._declared.append(session.declare_subscriber(
-                self.keys.state, lambda sample: self._states.put(sample)))
-        self._encoders = session.declare_publisher(self.keys.encoders, congestion_control=block,
-                                                   express=True)
-        self._truth = session.declare_publisher(self.keys.truth, congestion_control=block)
-        self._declared += [self._encoders, self._truth,
-                           session.liveliness().declare_token(self.keys.alive_plant)]
+            declare(session.declare_subscriber(self.keys.state,
+                                               lambda sample: self._states.put(sample)))
+        self._encoders = declare(session.declare_publisher(
+            self.keys.encoders, congestion_control=block, express=True))
+        self._truth = declare(session.declare_publisher(self.keys.truth, congestion_control=block))
+        declare(session.liveliness().declare_token(self.keys.alive_plant))
 
     def _reject(self, reason: str, detail) -> None:
         self.health.count(f"torques: {reason}", detail)
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> None:
-        """Block until the allocator's token is alive and it subscribes to the frames
-        (or ``stop`` is set).
+        """Block until the allocator's token is alive, it subscribes to the frames and
+        it answers a health query (or ``stop`` is set):
+        :func:`allocator.service.waits.wait_for_node`. The query travels after this
+        node's subscriber declarations, so once answered the allocator knows where to
+        send the commands.
 
         Raises:
             PlantError: not within ``timeout``.
         """
-        deadline = time.monotonic() + timeout
-        while not stop.is_set() and time.monotonic() < deadline:
-            if self._encoders.matching_status.matching and self._allocator_answers():
-                return
-            stop.wait(POLL_INTERVAL)
-        if stop.is_set():
-            return
-        raise PlantError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
-
-    def _allocator_answers(self) -> bool:
-        """The allocator's token is alive and it answers a health query. The query
-        travels after this node's subscriber declarations, so once answered the
-        allocator knows where to send the commands (a liveliness get alone may be
-        answered from this session's own view). Health, not mode: the plant needs
-        no right to change the mode (docs/security.md)."""
-        replies = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
-        if not any(reply.ok is not None for reply in replies):
-            return False
-        return ask_health(self.session, self.vehicle_id) is not None
+        try:
+            wait_for_node(self.session, self.vehicle_id, timeout, self._encoders, stop, token=True)
+        except NodeNotAnswering:
+            raise PlantError(f"no allocator on {self.keys.alive_allocator} within "
+                             f"{timeout:g} s") from None
 
     def _publish(self, frame):
         """Publish ``frame``, then compute and publish its truth (after: the frame
@@ -289,8 +280,7 @@ class PlantNode:
 
     def close(self) -> None:
         """Undeclare everything and close the plant (idempotent)."""
-        while self._declared:
-            self._declared.pop().undeclare()
+        self._declarations.close()
         self.plant.close()
         log.info("plant %s stopped: %d frame(s) published; counts: %s", self.vehicle_id,
                  self.frames, self.health.summary())

@@ -20,6 +20,7 @@ import numpy as np
 import zenoh
 
 from allocator import wire
+from allocator.service.waits import wait_for_node
 from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Line, Trajectory
 from allocator.service.zenoh_config import Credentials, loopback_config, read_credentials
@@ -70,7 +71,7 @@ class Party:
 
     def __init__(self, where: str, vehicle: str, creds: Credentials | None = None,
                  mode: str = "client"):
-        self.keys = vehicle_keys(vehicle)
+        self.vehicle, self.keys = vehicle, vehicle_keys(vehicle)
         self.session = zenoh.open(loopback_config(
             connect=[where], config_file=CLIENT, credentials=creds, overrides={"mode": mode}))
         self.torques: queue.SimpleQueue = queue.SimpleQueue()
@@ -107,16 +108,8 @@ class Party:
     def wait_for_allocator(self, timeout: float = 30.0) -> None:
         """Until the allocator's token is seen, it answers a health query and
         subscribes to the frames (a bound against hangs, not a timing requirement)."""
-        deadline = time.monotonic() + timeout
-        publisher = self.publisher(self.keys.encoders)
-        while time.monotonic() < deadline:
-            alive = [r for r in self.session.liveliness().get(self.keys.alive_allocator,
-                                                              timeout=1.0) if r.ok is not None]
-            if alive and publisher.matching_status.matching and any(
-                    r.ok is not None for r in self.session.get(self.keys.health, timeout=1.0)):
-                return
-            time.sleep(0.1)
-        raise AssertionError(f"no allocator at {self.keys.alive_allocator}")
+        wait_for_node(self.session, self.vehicle, timeout, self.publisher(self.keys.encoders),
+                      token=True)
 
     def close(self) -> None:
         for item in [*self._publishers.values(), *self._declared]:

@@ -30,13 +30,14 @@ def tracking_error(desired: NDArray[np.float64], actual: NDArray[np.float64]) ->
     """E(t) of eq. (26): the distance from the desired to the actual position [m].
 
     Args:
-        desired: (N, 3) or (N, 2) desired poses (x, y, ...) in W [m].
-        actual: (N, 3) or (N, 2) true poses in W [m], row for row.
+        desired: (N, 3) or (N, 2) desired poses (x, y, ...) in W [m], or one (3,) or (2,).
+        actual: the true poses in W [m], row for row.
 
     Returns:
-        (N,) E per row [m].
+        (N,) E per row [m], or a scalar for one pose.
     """
-    return np.hypot(*(desired[:, :2] - actual[:, :2]).T)
+    desired, actual = np.asarray(desired), np.asarray(actual)
+    return np.hypot(*(desired[..., :2] - actual[..., :2]).T)
 
 
 def contact_slip_speed(contact_slip: NDArray[np.float64]) -> NDArray[np.float64]:

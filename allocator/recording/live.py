@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import struct
@@ -74,7 +75,8 @@ class ZenohRecorder:
         def callback(sample) -> None:  # on a Zenoh thread: enqueue only
             inbox.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
-        self._subscriber = session.declare_subscriber(f"{self.prefix}**", callback)
+        self._declarations = contextlib.ExitStack()  # undeclared by close()
+        self._declarations.enter_context(session.declare_subscriber(f"{self.prefix}**", callback))
 
     def _write(self, key: str, payload: bytes, received: int) -> None:
         """Write one sample; one that cannot be written is skipped and counted (the
@@ -123,9 +125,7 @@ class ZenohRecorder:
 
     def close(self) -> None:
         """Undeclare the subscriber, write what is still queued (idempotent)."""
-        if self._subscriber is not None:
-            self._subscriber.undeclare()
-            self._subscriber = None
+        self._declarations.close()
         self._write_queued()
 
 

@@ -13,6 +13,7 @@ recorded ones.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import time
@@ -62,43 +63,40 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     answers: dict[int, wire.TorqueCommand] = {}
     unanswered = in_a_row = not_sent = 0
     last_seq, last_stamp = -1, -1.0  # of the last answered frame
-    with zenoh.open(zenoh_config) as session:
-        declared = [
-            session.declare_subscriber(keys.torques, lambda s: commands.put(s.payload.to_bytes())),
-            session.declare_subscriber(keys.state, lambda s: states.put(s.payload.to_bytes())),
-        ]
-        encoders = session.declare_publisher(keys.encoders, congestion_control=block)
-        trajectory = session.declare_publisher(keys.trajectory, congestion_control=block)
-        declared += [encoders, trajectory, session.liveliness().declare_token(keys.alive_plant)]
-        try:
-            wait_for_node(session, vehicle, START_TIMEOUT, encoders)
-            start = time.perf_counter()
-            for suffix, value in replay_inputs(recording):
-                if suffix == "trajectory":
-                    trajectory.put(wire.encode("trajectory", value))
-                    continue
-                if value.seq <= last_seq or value.stamp <= last_stamp:
-                    not_sent += 1  # the node would reject it: no need to wait for it
-                    continue
-                encoders.put(wire.encode("encoder_frame", value._replace(vehicle=vehicle)))
-                command, _ = command_answering(commands, value.seq, answer_timeout)
-                if command is None:
-                    unanswered += 1
-                    in_a_row += 1
-                    if in_a_row >= GIVE_UP_AFTER:
-                        raise ReplayClientError(
-                            f"{keys.encoders}: {in_a_row} frames in a row unanswered (up to seq "
-                            f"{value.seq}); is another plant running, or the node's vehicle "
-                            "another?")
-                    continue
-                in_a_row = 0
-                answers[value.seq] = command
-                last_seq, last_stamp = value.seq, value.stamp
-            wall = time.perf_counter() - start
-            by_seq = _states(states, set(answers))
-        finally:
-            while declared:
-                declared.pop().undeclare()
+    with zenoh.open(zenoh_config) as session, contextlib.ExitStack() as declarations:
+        declare = declarations.enter_context  # undeclared in reverse order, before the close
+        declare(session.declare_subscriber(keys.torques,
+                                           lambda s: commands.put(s.payload.to_bytes())))
+        declare(session.declare_subscriber(keys.state,
+                                           lambda s: states.put(s.payload.to_bytes())))
+        encoders = declare(session.declare_publisher(keys.encoders, congestion_control=block))
+        trajectory = declare(session.declare_publisher(keys.trajectory, congestion_control=block))
+        declare(session.liveliness().declare_token(keys.alive_plant))
+        wait_for_node(session, vehicle, START_TIMEOUT, encoders)
+        start = time.perf_counter()
+        for suffix, value in replay_inputs(recording):
+            if suffix == "trajectory":
+                trajectory.put(wire.encode("trajectory", value))
+                continue
+            if value.seq <= last_seq or value.stamp <= last_stamp:
+                not_sent += 1  # the node would reject it: no need to wait for it
+                continue
+            encoders.put(wire.encode("encoder_frame", value._replace(vehicle=vehicle)))
+            command, _ = command_answering(commands, value.seq, answer_timeout)
+            if command is None:
+                unanswered += 1
+                in_a_row += 1
+                if in_a_row >= GIVE_UP_AFTER:
+                    raise ReplayClientError(
+                        f"{keys.encoders}: {in_a_row} frames in a row unanswered (up to seq "
+                        f"{value.seq}); is another plant running, or the node's vehicle "
+                        "another?")
+                continue
+            in_a_row = 0
+            answers[value.seq] = command
+            last_seq, last_stamp = value.seq, value.stamp
+        wall = time.perf_counter() - start
+        by_seq = _states(states, set(answers))
     if not answers:
         raise RecordingError(f"{recording.path}: no encoder frame was answered")
     seqs = np.array(sorted(answers), dtype=np.int64)

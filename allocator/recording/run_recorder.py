@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import time
 from collections.abc import Iterable
 from pathlib import Path
@@ -13,6 +12,7 @@ from pathlib import Path
 
 
 from allocator import wire
+from allocator.evaluation.metrics import tracking_error
 
 log = logging.getLogger("pcv.record")
 
@@ -63,8 +63,7 @@ class RunRecorder:
         desired = out.pose + out.control.pose_error
         error = None
         if self._last_truth is not None and self._last_truth[0] == stamp:
-            error = math.hypot(desired[0] - self._last_truth[1][0],
-                               desired[1] - self._last_truth[1][1])
+            error = float(tracking_error(desired, self._last_truth[1]))
         write("state", wire.AllocatorState.from_period(
             vehicle, seq, stamp, self.mode, self.solver, out, tracking_error=error), stamp, seq)
         self.writer.write_pose("estimated_pose", stamp, out.pose, seq)

@@ -7,8 +7,8 @@
 
 The trajectory is the ``[trajectory]`` table of ``--trajectory FILE`` (any TOML file
 holding one) or else of the experiment file ``CONFIG``. The client waits for the
-allocator of ``pcv/<vehicle>/`` (its liveliness token and an answered empty mode
-query), publishes the trajectory as a replace on ``trajectory`` and confirms it with a
+allocator of ``pcv/<vehicle>/`` (its liveliness token and an answered health query,
+:func:`allocator.service.waits.wait_for_node`), publishes the trajectory as a replace on ``trajectory`` and confirms it with a
 second empty mode query (the node handles its inbox in order, so once answered the
 trajectory is in effect). Its t = 0 is the newest plant stamp seen in the allocator's
 state, or plant stamp 0 when no state arrived yet (the allocator waits for a plant).
@@ -29,6 +29,7 @@ This module never imports ``sim`` (the plant side) or dartpy.
 from __future__ import annotations
 
 import collections
+import contextlib
 import json
 import logging
 import math
@@ -44,6 +45,8 @@ import numpy as np
 from allocator import wire
 from allocator.config import read_toml
 from allocator.errors import DriveError, MessageError
+from allocator.evaluation.metrics import tracking_error
+from allocator.service.waits import NodeNotAnswering, wait_for_node
 from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Trajectory, trajectory_from_table
 
@@ -132,12 +135,11 @@ class DriveClient:
         self._last_error: float | None = None
         self._last_following = False
         self._newest_stamp: float | None = None
-        self._declared = [
-            session.declare_subscriber(self.keys.state, self._enqueue("state")),
-            session.declare_subscriber(self.keys.truth, self._enqueue("truth")),
-        ]
-        self._publisher = session.declare_publisher(self.keys.trajectory)
-        self._declared.append(self._publisher)
+        self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
+        declare = self._declarations.enter_context
+        declare(session.declare_subscriber(self.keys.state, self._enqueue("state")))
+        declare(session.declare_subscriber(self.keys.truth, self._enqueue("truth")))
+        self._publisher = declare(session.declare_publisher(self.keys.trajectory))
 
     def _enqueue(self, kind: str):
         inbox = self._inbox
@@ -158,24 +160,20 @@ class DriveClient:
         return None
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float | None = None) -> bool:
-        """Until the allocator's token is alive and it answers a mode query (after our
-        subscriber declarations, so it knows where to send its states). False if
-        stopped first.
+        """Until the allocator's token is alive and it answers a health query (after our
+        subscriber declarations, so it knows where to send its states):
+        :func:`allocator.service.waits.wait_for_node`. False if stopped first.
 
         Raises:
             DriveError: not within ``timeout`` (default :data:`START_TIMEOUT`).
         """
         timeout = START_TIMEOUT if timeout is None else timeout
-        deadline = time.monotonic() + timeout
-        while not stop.is_set() and time.monotonic() < deadline:
-            alive = self.session.liveliness().get(self.keys.alive_allocator, timeout=1.0)
-            if any(reply.ok is not None for reply in alive) and self._publisher.matching_status.matching \
-                    and self._mode_query() is not None:
-                return True
-            stop.wait(POLL_INTERVAL)
-        if stop.is_set():
-            return False
-        raise DriveError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
+        try:
+            return wait_for_node(self.session, self.summary.vehicle, timeout, self._publisher,
+                                 stop, token=True) is not None
+        except NodeNotAnswering:
+            raise DriveError(f"no allocator on {self.keys.alive_allocator} within "
+                             f"{timeout:g} s") from None
 
     def send(self) -> wire.ModeReply:
         """Publish the trajectory (t = 0 at the newest plant stamp seen, else 0) and
@@ -269,7 +267,7 @@ class DriveClient:
         self._last = state
         desired = np.asarray(state.pose[:2], dtype=float) + np.asarray(state.pose_error[:2], dtype=float)
         t = max(0.0, state.frame_stamp - (s.start_stamp or 0.0))
-        deviation = float(np.hypot(*(desired - self.trajectory.reference(t).pose[:2])))
+        deviation = float(tracking_error(desired, self.trajectory.reference(t).pose))
         self._last_following = deviation <= FOLLOW_TOLERANCE
         if self._last_following:
             s.following += 1
@@ -292,7 +290,7 @@ class DriveClient:
             while len(mine) > PAIRING_WINDOW:
                 mine.popitem(last=False)
             return
-        self._record_error(float(np.hypot(*(partner - (desired if desired is not None else truth)))))
+        self._record_error(float(tracking_error(partner, desired if desired is not None else truth)))
 
     def _record_error(self, error: float) -> None:
         s = self.summary
@@ -317,8 +315,7 @@ class DriveClient:
 
     def close(self) -> None:
         """Undeclare the subscribers and the publisher (idempotent)."""
-        while self._declared:
-            self._declared.pop().undeclare()
+        self._declarations.close()
 
 
 def drive(zenoh_config, vehicle_id: str, trajectory: Trajectory, stop: threading.Event | None = None,

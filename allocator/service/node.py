@@ -28,6 +28,7 @@ This module never imports ``sim`` (the plant side) or dartpy.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import signal
@@ -76,19 +77,18 @@ class AllocatorNode:
         # the main loop stuck now and then (tests/test_service.py, ~1 run in 5)
         self._inbox: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
-        self._declared = [
-            session.declare_subscriber(self.keys.encoders, self._enqueue("encoders")),
-            session.declare_subscriber(self.keys.trajectory, self._enqueue("trajectory")),
-            session.declare_queryable(self.keys.mode, self._enqueue("mode")),
-            session.declare_queryable(self.keys.health, self._enqueue("health")),
-            session.liveliness().declare_subscriber(self.keys.alive_plant,
-                                                    self._enqueue("plant")),
-        ]
-        self._torques = session.declare_publisher(self.keys.torques, congestion_control=block,
-                                                  express=True)
-        self._state = session.declare_publisher(self.keys.state, congestion_control=block)
-        self._declared += [self._torques, self._state,
-                           session.liveliness().declare_token(self.keys.alive_allocator)]
+        self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
+        declare = self._declarations.enter_context
+        declare(session.declare_subscriber(self.keys.encoders, self._enqueue("encoders")))
+        declare(session.declare_subscriber(self.keys.trajectory, self._enqueue("trajectory")))
+        declare(session.declare_queryable(self.keys.mode, self._enqueue("mode")))
+        declare(session.declare_queryable(self.keys.health, self._enqueue("health")))
+        declare(session.liveliness().declare_subscriber(self.keys.alive_plant,
+                                                        self._enqueue("plant")))
+        self._torques = declare(session.declare_publisher(
+            self.keys.torques, congestion_control=block, express=True))
+        self._state = declare(session.declare_publisher(self.keys.state, congestion_control=block))
+        declare(session.liveliness().declare_token(self.keys.alive_allocator))
         log.info("allocator node %s: mode %s, solver %s, period %g s", config.vehicle_id,
                  config.mode, config.settings.solver, config.period)
 
@@ -225,10 +225,8 @@ class AllocatorNode:
 
         report = self.health.report(answered=self.answered, mode=self.mode,
                                     solver=self.settings.solver, last_seq=self.handler.last_seq)
-        try:
+        with query:  # the get completes when the query is finalized
             query.reply(self.keys.health, json.dumps(report))
-        finally:
-            query.drop()
 
     def _on_mode_query(self, query) -> None:
         try:
@@ -256,15 +254,12 @@ class AllocatorNode:
     def _reply(self, query, accepted: bool, reason: str) -> None:
         reply = wire.ModeReply(accepted, reason, self.mode, self.settings.solver,
                                    self.settings.gains)
-        try:
+        with query:  # the get completes when the query is finalized
             query.reply(self.keys.mode, wire.encode("mode_reply", reply))
-        finally:
-            query.drop()  # the get completes when the query is dropped
 
     def close(self) -> None:
         """Undeclare the token, publishers, subscribers and queryables (idempotent)."""
-        while self._declared:
-            self._declared.pop().undeclare()
+        self._declarations.close()
         log.info("allocator node %s stopped: %d frame(s) answered; counts: %s",
                  self.config.vehicle_id, self.answered, self.health.summary())
 

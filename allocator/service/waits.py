@@ -1,7 +1,7 @@
 """Waiting on a running allocator node over an open Zenoh session: for it to answer
 (its ``health`` queryable, :mod:`allocator.service.health`) and for the command answering a
-frame. Used by the plant node, the replay client, the fault-injection link and the
-tests, so they all wait the same way.
+frame. Used by the plant node, ``pcv drive``, the replay client, the fault-injection
+link and the tests, so they all wait the same way.
 
 A node that answers a query has seen the querying session's declarations made
 before it (they travel ahead of the query), so once it answers it also knows where
@@ -12,11 +12,14 @@ from __future__ import annotations
 
 import json
 import queue
+import threading
 import time
 
 from allocator import wire
 from allocator.errors import MessageError, PcvError
 from allocator.wire.keys import vehicle_keys
+
+POLL_INTERVAL = 0.1  # [s] between two attempts
 
 
 class NodeNotAnswering(PcvError):
@@ -35,23 +38,39 @@ def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
     return None
 
 
-def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None) -> dict:
+def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None,
+                  stop: threading.Event | None = None, token: bool = False) -> dict | None:
     """Until the node of ``vehicle`` answers a health query (and, if given,
-    ``publisher`` has a matching subscriber); returns the report.
+    ``publisher`` has a matching subscriber; with ``token``, its ``alive/allocator``
+    liveliness token is seen); returns the report, or None if ``stop`` is set first.
+
+    The one wait for an allocator node: the plant node, ``pcv drive``, the replay
+    client and the tests use it. Health, not mode: a plant needs no right to change
+    the mode (docs/security.md).
 
     Raises:
         NodeNotAnswering: not within ``timeout`` [s].
     """
+    keys = vehicle_keys(vehicle)
     deadline = time.monotonic() + timeout
-    while True:
-        if publisher is None or publisher.matching_status.matching:
+    while stop is None or not stop.is_set():
+        if ((publisher is None or publisher.matching_status.matching)
+                and (not token or _token_alive(session, keys.alive_allocator))):
             report = ask_health(session, vehicle, timeout=min(1.0, timeout))
             if report is not None:
                 return report
         if time.monotonic() > deadline:
-            raise NodeNotAnswering(f"no allocator node answers on {vehicle_keys(vehicle).health} "
+            raise NodeNotAnswering(f"no allocator node answers on {keys.health} "
                                    f"within {timeout:g} s")
-        time.sleep(0.1)
+        if stop is None:
+            time.sleep(POLL_INTERVAL)
+        else:
+            stop.wait(POLL_INTERVAL)
+    return None
+
+
+def _token_alive(session, key: str) -> bool:
+    return any(reply.ok is not None for reply in session.liveliness().get(key, timeout=1.0))
 
 
 def command_answering(commands: queue.Queue, seq: int, timeout: float):
