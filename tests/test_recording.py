@@ -279,3 +279,41 @@ def test_the_live_recorder_skips_what_it_cannot_write_and_keeps_going(tmp_path):
     assert sum(recorder.skipped.values()) == 1, recorder.skipped
     frames = [m for m in read_recording(path).messages if m.suffix == "encoders"]
     assert [m.sequence for m in frames] == [0, 2]
+
+
+def test_the_run_record_of_a_recording_is_the_run_it_recorded(recorded):
+    """State k (the frame fed at step k) pairs with truth k (the truth after step k - 1)."""
+    from allocator.evaluation.metrics import tracking_error
+    from allocator.recording.reader import record_of_recording
+
+    record, path, _ = recorded
+    run = record_of_recording(read_recording(path))
+    n = len(record.time)
+    assert run.mode == "qp" and run.frames == n - 1 and run.has_truth and run.wall is None
+    np.testing.assert_array_equal(run.estimated, record.estimated[1:])
+    np.testing.assert_array_equal(run.slip, record.slip[1:])
+    np.testing.assert_array_equal(run.torques, record.torques[1:])
+    np.testing.assert_array_equal(run.solve_time, record.solve_time[1:])
+    np.testing.assert_array_equal(run.actual, record.actual[:-1])
+    np.testing.assert_array_equal(run.contact_slip, record.contact_slip[:-1])
+    np.testing.assert_array_equal(run.error, tracking_error(run.desired, run.actual))
+    assert sum(run.statuses.values()) == n - 1
+
+
+def test_the_run_record_of_a_recording_without_truth(recorded, tmp_path):
+    from allocator.recording.reader import record_of_recording
+
+    record, path, _ = recorded
+    source = read_recording(path)
+    bare = tmp_path / "no-truth.mcap"
+    with RecordingWriter(bare, "pcv-1", {"mode": "qp"}) as writer:
+        for message in source.messages:
+            if message.suffix != "truth":
+                writer.write_raw(message.suffix, message.kind, message.data, message.log_time,
+                                 message.publish_time, message.sequence)
+    run = record_of_recording(read_recording(bare))
+    assert not run.has_truth and run.error is None and run.frames == len(record.time)
+    np.testing.assert_array_equal(run.torques, record.torques)
+    assert run.metrics()["mean_error_m"] is None
+    with pytest.raises(RecordingError, match=r"a state \(\d+\) and a truth \(0\)"):
+        record_of_recording(read_recording(bare), require_truth=True)
