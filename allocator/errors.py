@@ -1,15 +1,64 @@
-"""Exception tree of pcv-allocator.
+"""Exception tree of pcv-allocator (and of its test bench, ``sim``).
 
-Every error raised by the library derives from :class:`PcvError`, and also from
-the builtin it specializes (``ValueError``, ``KeyError``) so callers may catch
-either. Numeric layers (the solvers) do not raise: they return a status.
+Every error raised by the project derives from :class:`PcvError`, and also from
+the builtin it specializes (``ValueError``, ``RuntimeError``, ``TimeoutError``,
+``ConnectionError``) so callers may catch either. Numeric layers (the solvers) do
+not raise: they return a status.
+
+Each class carries the exit code of the ``pcv`` command that ends with it
+(:attr:`PcvError.exit_code`, docs/api.md "Errors and exit codes")::
+
+    class                   builtin         exit  when
+    PcvError                Exception       1     a runtime failure (the default)
+    +-- InputError          ValueError      2     a bad argument or value
+    +-- ConfigError         ValueError      2     a bad configuration file
+    +-- UnknownModeError    ValueError      2     an unknown allocation mode
+    +-- UnknownSolverError  ValueError      2     an unknown or missing QP backend
+    +-- MessageError        ValueError      2     a payload that is not a valid message
+    +-- RecordingError      ValueError      2     a recording that cannot be read or written
+    +-- PlantError          RuntimeError    1     e.g. the simulation diverged
+    +-- ServiceRunError     RuntimeError    1     a run over Zenoh failed
+    +-- WorkerError         RuntimeError    1     a worker process ended without a result
+    +-- NodeNotAnswering    TimeoutError    3     no node answered in time
+    |   +-- DriveError                            ``pcv drive``: no answer, no confirmation
+    |   `-- ReplayClientError                     ``pcv replay --to-node``: frames unanswered
+    `-- SessionOpenError    ConnectionError 3     a Zenoh session cannot connect or listen
+
+Every error pickles (a ``pcv compare`` worker's error reaches the parent intact):
+it is restored from its message and attributes, without calling ``__init__``
+again, whose signature may differ from ``args``.
 """
 
 from __future__ import annotations
 
+#: exit codes of the ``pcv`` command
+EXIT_RUNTIME = 1
+EXIT_USAGE = 2
+EXIT_UNREACHABLE = 3
+EXIT_INTERRUPTED = 130
+
+
+def _restore(cls: type, args: tuple) -> PcvError:
+    """An instance of ``cls`` with ``args``, without calling its ``__init__`` (the
+    attributes follow through ``__setstate__``)."""
+    error = cls.__new__(cls, *args)
+    error.args = args
+    return error
+
 
 class PcvError(Exception):
-    """Base of every error raised by pcv-allocator."""
+    """Base of every error raised by pcv-allocator.
+
+    Attributes:
+        exit_code: the ``pcv`` command's exit code when it ends with this error
+            (class attribute): 2 a user mistake, 1 a runtime failure, 3 a node or
+            hub that cannot be reached.
+    """
+
+    exit_code: int = EXIT_RUNTIME
+
+    def __reduce__(self):
+        return _restore, (type(self), self.args), self.__dict__ or None
 
 
 class InputError(PcvError, ValueError):
@@ -18,6 +67,8 @@ class InputError(PcvError, ValueError):
     Attributes:
         argument: Name of the offending argument, as the caller spelled it.
     """
+
+    exit_code = EXIT_USAGE
 
     def __init__(self, argument: str, message: str):
         self.argument = argument
@@ -33,6 +84,8 @@ class ConfigError(PcvError, ValueError):
         value: The offending value (None when the key is missing).
     """
 
+    exit_code = EXIT_USAGE
+
     def __init__(self, path: str, key: str, message: str, value: object = None):
         self.path, self.key, self.value = path, key, value
         shown = "" if value is None else f" (got {value!r})"
@@ -42,22 +95,68 @@ class ConfigError(PcvError, ValueError):
 class UnknownModeError(PcvError, ValueError):
     """An allocation mode name that is not registered."""
 
+    exit_code = EXIT_USAGE
+
 
 class UnknownSolverError(PcvError, ValueError):
     """A QP backend name that is unknown or whose package is not installed."""
 
+    exit_code = EXIT_USAGE
 
-class MessageError(PcvError, ValueError):  """A payload that is not a valid wire message."""
+
+class MessageError(PcvError, ValueError):
+    """A payload that is not a valid wire message."""
+
+    exit_code = EXIT_USAGE
 
 
 class RecordingError(PcvError, ValueError):
     """A recording that cannot be written or read: not MCAP, no pcv messages, a
     missing attachment, a bad argument."""
 
+    exit_code = EXIT_USAGE
+
+
+class PlantError(PcvError, RuntimeError):
+    """The plant cannot do what was asked: not reset yet, already closed, or the
+    simulated state became non-finite (raised by ``sim``)."""
+
 
 class ServiceRunError(PcvError, RuntimeError):
     """A run over Zenoh failed: a node process failed or timed out."""
 
 
-class DriveError(PcvError, RuntimeError):
-    """``pcv drive`` could not complete: the node did not answer or refused the trajectory."""
+class WorkerError(PcvError, RuntimeError):
+    """A worker process of ``pcv compare`` ended without a result (killed, crashed),
+    or failed with an error that could not be sent back to the parent."""
+
+
+class NodeNotAnswering(PcvError, TimeoutError):
+    """No allocator node answered within the time allowed."""
+
+    exit_code = EXIT_UNREACHABLE
+
+
+class DriveError(NodeNotAnswering):
+    """``pcv drive`` could not complete: the node did not answer, or did not confirm
+    the trajectory."""
+
+
+class ReplayClientError(NodeNotAnswering):
+    """The node did not answer (no node, or it rejects every frame)."""
+
+
+class SessionOpenError(PcvError, ConnectionError):
+    """A Zenoh session could not be opened: nothing listens on its connect
+    endpoints, the hub refused its credentials, or its listen endpoint is taken.
+
+    Attributes:
+        endpoints: the session's connect endpoints (its listen endpoints when it
+            only listens).
+    """
+
+    exit_code = EXIT_UNREACHABLE
+
+    def __init__(self, message: str, endpoints: tuple[str, ...] = ()):
+        self.endpoints = tuple(endpoints)
+        super().__init__(message)

@@ -4,8 +4,8 @@ The allocator never imports this package; it may import the allocator.
 :class:`DartPlant` is imported lazily (it needs dartpy); everything else is numpy.
 """
 
+from allocator.errors import PlantError
 from sim.encoder import Encoder
-from sim.errors import PlantError
 from sim.motor_driver import DriverFlags, MotorDriver, MotorDriverConfig
 from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
 from sim.terrain import (

@@ -28,12 +28,12 @@ import dartpy as dart
 import numpy as np
 
 from allocator.config import Table
+from allocator.errors import PlantError
 from allocator.model.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
 from allocator.model.vehicle import Vehicle
 
 from sim.checks import as_integer, as_table
 from sim.encoder import Encoder
-from sim.errors import PlantError
 from sim.motor_driver import MotorDriver, MotorDriverConfig
 from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
 from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict

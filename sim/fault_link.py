@@ -19,10 +19,10 @@ from typing import NamedTuple
 import numpy as np
 
 from allocator import wire
+from allocator.errors import PlantError
 from allocator.wire.keys import vehicle_keys
 from allocator.service.waits import ask_health, command_answering
 
-from sim.errors import PlantError
 from sim.experiment import Experiment
 
 ANSWER_TIMEOUT = 10.0  # [s] for the command answering a frame that went through

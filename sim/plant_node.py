@@ -34,13 +34,13 @@ import time
 import numpy as np
 
 from allocator import wire
-from allocator.errors import MessageError
+from allocator.errors import MessageError, NodeNotAnswering, PlantError
 from allocator.service.health import Health
 from allocator.service.waits import ask_health
+from allocator.service.zenoh_config import open_session
 from allocator.wire.keys import vehicle_keys
 from allocator.service.node_config import DEFAULT_VEHICLE
 
-from sim.errors import PlantError
 from allocator.evaluation.run_record import RunRecord
 from sim.experiment import Experiment
 
@@ -95,7 +95,7 @@ class PlantNode:
         (or ``stop`` is set).
 
         Raises:
-            PlantError: not within ``timeout``.
+            NodeNotAnswering: not within ``timeout``.
         """
         deadline = time.monotonic() + timeout
         while not stop.is_set() and time.monotonic() < deadline:
@@ -104,7 +104,7 @@ class PlantNode:
             stop.wait(POLL_INTERVAL)
         if stop.is_set():
             return
-        raise PlantError(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
+        raise NodeNotAnswering(f"no allocator on {self.keys.alive_allocator} within {timeout:g} s")
 
     def _allocator_answers(self) -> bool:
         """The allocator's token is alive and it answers a health query. The query
@@ -155,14 +155,14 @@ class PlantNode:
                 return command
         if stop.is_set():
             return None
-        raise PlantError(f"no command answering frame {seq} within {timeout:g} s")
+        raise NodeNotAnswering(f"no command answering frame {seq} within {timeout:g} s")
 
     def run_lockstep(self, steps: int, stop: threading.Event, on_step=None) -> None:
         """Reset, then ``steps`` lockstep periods (fewer if ``stop`` is set);
         ``on_step(k, command, truth)`` after each.
 
         Raises:
-            PlantError: the allocator is missing or silent for ``COMMAND_TIMEOUT``.
+            NodeNotAnswering: the allocator is missing or silent for ``COMMAND_TIMEOUT``.
         """
         self.wait_for_allocator(stop)
         if stop.is_set():
@@ -301,11 +301,9 @@ def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,
     """``pcv plant``: open a session, run ``steps`` periods (default: the experiment's
     duration) on ``clock`` (``lockstep`` or ``realtime``), close. Returns the number
     of frames published."""
-    import zenoh
-
     stop = stop or threading.Event()
     steps = steps if steps is not None else _steps(experiment)
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         node = PlantNode(session, experiment, vehicle_id)
         try:
             (node.run_realtime if clock == "realtime" else node.run_lockstep)(steps, stop)
@@ -323,8 +321,6 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
     """One lockstep run over Zenoh against an allocator node running ``mode``, logged
     like :func:`sim.experiment.run_mode` (row k: the command answering frame k, the
     truth after it, the allocator's state of frame k)."""
-    import zenoh
-
     start_wall = time.perf_counter()
     stop = threading.Event()
     steps = _steps(experiment)
@@ -337,7 +333,7 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
         rows["contact_slip"][k] = np.hypot(truth.contact_slip[:, 0], truth.contact_slip[:, 1])
         rows["torques"][k] = command.torques
 
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         node = PlantNode(session, experiment, vehicle_id, record_state=True)
         try:
             node.run_lockstep(steps, stop, on_step)

@@ -56,12 +56,12 @@ def test_console_script_exit_code(tmp_path):
     assert "no such file" in result.stderr
 
 
-def test_health_without_an_allocator_fails_with_exit_code_1():
+def test_health_without_an_allocator_fails_with_exit_code_3():
     from allocator.service.zenoh_config import endpoint, free_port
 
     result = subprocess.run(
         [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "nobody", "--listen",
          endpoint(free_port()), "--timeout", "1"], cwd=ROOT, capture_output=True, text=True,
         timeout=60)
-    assert result.returncode == 1
+    assert result.returncode == 3
     assert "no allocator node answers on pcv/nobody/health" in result.stderr

@@ -84,11 +84,11 @@ def test_drive_ends_after_its_duration_without_a_plant(tmp_path):
     assert "trajectory replace" in serve.log
 
 
-def test_drive_without_an_allocator_fails_with_exit_code_1(monkeypatch, tmp_path):
+def test_drive_without_an_allocator_fails_with_exit_code_3(monkeypatch, tmp_path):
     import allocator.service.drive as client
     import allocator.service.node as node
     from allocator.cli.main import main
 
     monkeypatch.setattr(client, "START_TIMEOUT", 0.5)
     monkeypatch.setattr(node, "stop_on_signals", lambda stop: None)  # keep pytest's SIGINT
-    assert main(["drive", PAPER, "--connect", endpoint(free_port()), "--duration", "5"]) == 1
+    assert main(["drive", PAPER, "--connect", endpoint(free_port()), "--duration", "5"]) == 3

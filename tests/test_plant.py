@@ -12,7 +12,7 @@ import pytest
 from allocator.errors import ConfigError, InputError
 from allocator.model.vehicle import load_vehicle
 from sim.dart_plant import DartPlant
-from sim.errors import PlantError
+from allocator.errors import PlantError
 from sim.motor_driver import MotorDriverConfig
 from sim.plant import PlantConfig
 from sim.terrain import (

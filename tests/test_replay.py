@@ -126,7 +126,7 @@ def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_p
     assert f"{len(record.time)} frame(s) answered" in node.log
 
 
-def test_replay_to_a_node_that_is_not_there_fails_with_exit_code_2(recorded, capsys):
+def test_replay_to_a_node_that_is_not_there_fails_with_exit_code_3(recorded, capsys):
     from allocator.recording import replay_to_node as replay_client
     from allocator.service.zenoh_config import endpoint, free_port
 
@@ -138,5 +138,5 @@ def test_replay_to_a_node_that_is_not_there_fails_with_exit_code_2(recorded, cap
                      endpoint(free_port())])
     finally:
         replay_client.START_TIMEOUT = start
-    assert code == 2
+    assert code == 3
     assert "no allocator node answers on pcv/nobody/health" in capsys.readouterr().err

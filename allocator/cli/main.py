@@ -14,6 +14,12 @@ of this package (:mod:`.experiments`, :mod:`.service`, :mod:`.recording`).
     pcv replay FILE [--mode MODE | --compare pinv,qp] [--out FILE] [--json FILE]
     pcv plot FILE [--out DIR]
 
+Exit codes: 0 success; a :class:`~allocator.errors.PcvError` ends the command with one
+line ``pcv: error: <message>`` on stderr and its class's ``exit_code`` (2 a bad argument
+or config, 1 a runtime failure, 3 a node or hub that cannot be reached); 130 when
+interrupted (Ctrl-C); argparse's usage errors exit 2 (docs/api.md, "Errors and exit
+codes").
+
 This is the only package of ``allocator`` that may import ``sim`` (lazily, in a command).
 """
 
@@ -24,7 +30,7 @@ import logging
 import sys
 
 from allocator.cli import experiments, recording, service
-from allocator.errors import DriveError, PcvError, ServiceRunError
+from allocator.errors import EXIT_INTERRUPTED, PcvError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,13 +51,12 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return args.handler(args)
-    except (ServiceRunError, DriveError) as exc:
-        print(f"pcv: error: {exc}", file=sys.stderr)
-        return 1
     except PcvError as exc:
         print(f"pcv: error: {exc}", file=sys.stderr)
-        return 2
-
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("pcv: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -66,14 +66,8 @@ def _drive_command(args) -> int:
 
 def _health_command(args) -> int:
     from allocator.service.health import format_health, query_health
-    from allocator.service.waits import NodeNotAnswering
 
-    try:
-        report = query_health(session_config(args, default="connect"), args.vehicle,
-                              args.timeout)
-    except NodeNotAnswering as exc:
-        log.error("%s", exc)
-        return 1
+    report = query_health(session_config(args, default="connect"), args.vehicle, args.timeout)
     print(json.dumps(report, indent=2) if args.json else format_health(report))
     return 0
 

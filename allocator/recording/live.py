@@ -15,6 +15,7 @@ from google.protobuf.message import DecodeError
 from proto import pcv_pb2 as pb
 
 from allocator import wire
+from allocator.service.zenoh_config import open_session
 
 log = logging.getLogger("pcv.record")
 
@@ -136,8 +137,6 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
     (or ``duration`` s of wall time). ``config``: the experiment file the nodes run,
     attached so that the recording can be replayed without it. ``ready`` is set once
     subscribed. Returns the closed writer (its ``counts``)."""
-    import zenoh
-
     attachments, info = config_attachments(config) if config is not None else ({}, {})
     if config is not None:
         from allocator.config import read_toml
@@ -148,7 +147,7 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
     info.update(source="zenoh", reference_clock="stamp")
     writer = RecordingWriter(path, vehicle, info, attachments, compress)
     try:
-        with zenoh.open(zenoh_config) as session:
+        with open_session(zenoh_config) as session:
             recorder = ZenohRecorder(session, writer)
             log.info("recording %s** into %s", recorder.prefix, path)
             if ready is not None:

@@ -21,22 +21,19 @@ from collections import Counter
 import numpy as np
 
 from allocator import wire
-from allocator.errors import MessageError, PcvError
+from allocator.errors import MessageError, ReplayClientError
 from allocator.wire.keys import vehicle_keys
 from allocator.recording.reader import Recording, read_recording
 from allocator.recording.writer import RecordingError
 from allocator.recording.replay import ReplayResult, recorded_rows, replay_inputs
 from allocator.service.waits import command_answering, wait_for_node
+from allocator.service.zenoh_config import open_session
 
 log = logging.getLogger("pcv.replay")
 
 START_TIMEOUT = 30.0  # [s] for the node to answer a health query
 ANSWER_TIMEOUT = 2.0  # [s] per frame
 GIVE_UP_AFTER = 3  # consecutive unanswered frames: the node is not answering
-
-
-class ReplayClientError(PcvError):
-    """The node did not answer (no node, or it rejects every frame)."""
 
 
 def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None = None,
@@ -61,7 +58,7 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     answers: dict[int, wire.TorqueCommand] = {}
     unanswered = in_a_row = not_sent = 0
     last_seq, last_stamp = -1, -1.0  # of the last answered frame
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         declared = [
             session.declare_subscriber(keys.torques, lambda s: commands.put(s.payload.to_bytes())),
             session.declare_subscriber(keys.state, lambda s: states.put(s.payload.to_bytes())),

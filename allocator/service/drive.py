@@ -44,6 +44,7 @@ import numpy as np
 from allocator import wire
 from allocator.config import read_toml
 from allocator.errors import DriveError, MessageError
+from allocator.service.zenoh_config import open_session
 from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Trajectory, trajectory_from_table
 
@@ -330,11 +331,9 @@ def drive(zenoh_config, vehicle_id: str, trajectory: Trajectory, stop: threading
     Raises:
         DriveError: no allocator, or it did not confirm the trajectory.
     """
-    import zenoh
-
     stop = stop or threading.Event()
     started = time.monotonic()
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         client = DriveClient(session, vehicle_id, trajectory)
         try:
             if client.wait_for_allocator(stop) and not stop.is_set():

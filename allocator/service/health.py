@@ -73,11 +73,10 @@ def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
     Raises:
         NodeNotAnswering: no answer within ``timeout`` [s].
     """
-    import zenoh
-
     from allocator.service.waits import wait_for_node
+    from allocator.service.zenoh_config import open_session
 
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         return wait_for_node(session, vehicle, timeout)
 
 

@@ -41,6 +41,7 @@ from allocator.errors import MessageError, PcvError
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.node_config import NodeConfig
 from allocator.service.health import Health
+from allocator.service.zenoh_config import open_session
 from allocator.wire.keys import vehicle_keys
 from allocator.control.settings import ControllerSettings
 
@@ -275,10 +276,8 @@ def serve(config: NodeConfig, zenoh_config, stop: threading.Event | None = None,
 
     Returns the (closed) node, for its counters.
     """
-    import zenoh
-
     stop = stop or threading.Event()
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         node = AllocatorNode(session, config)
         try:
             node.run(stop, max_frames)

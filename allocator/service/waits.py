@@ -15,12 +15,8 @@ import queue
 import time
 
 from allocator import wire
-from allocator.errors import MessageError, PcvError
+from allocator.errors import MessageError, NodeNotAnswering
 from allocator.wire.keys import vehicle_keys
-
-
-class NodeNotAnswering(PcvError):
-    """No allocator node answered within the time allowed."""
 
 
 def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:

@@ -1,4 +1,5 @@
-"""The one way to build a Zenoh session configuration: loopback only.
+"""The one way to build a Zenoh session configuration (loopback only), and to open a
+session on it (:func:`open_session`).
 
 Every session of the service (nodes, tests, examples) listens and/or connects on
 ``tcp/127.0.0.1:<port>`` with multicast scouting and gossip off, so nothing
@@ -18,6 +19,10 @@ file. Whatever the source (defaults, file, arguments, overrides), the final
 configuration is checked: an endpoint not on 127.0.0.0/8 over TCP, multicast
 scouting or gossip on, another mode than peer/client/router, or plugins raise
 :class:`ConfigError`.
+
+Every session of the project is opened by :func:`open_session`, which turns Zenoh's
+failure to connect or to listen into a :class:`~allocator.errors.SessionOpenError`
+(one line naming the endpoints and the likely cause; exit code 3).
 """
 
 from __future__ import annotations
@@ -26,12 +31,13 @@ import ipaddress
 import json
 import logging
 import os
+import re
 import socket
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from allocator.errors import ConfigError
+from allocator.errors import ConfigError, SessionOpenError
 
 LOOPBACK_NETWORK = ipaddress.ip_network("127.0.0.0/8")
 MODES = ("peer", "client", "router")
@@ -125,6 +131,54 @@ def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (), *,
             raise ConfigError(where, key, f"not accepted by zenoh: {exc}", value) from None
     check_loopback(conf, where)
     return conf
+
+
+def open_session(conf):
+    """``zenoh.open(conf)``: the open session (a context manager, as zenoh's).
+
+    Raises:
+        SessionOpenError: Zenoh could not connect (nothing listens on the connect
+            endpoints, or the hub refused the credentials: Zenoh does not say which)
+            or could not listen (the port is taken); the message names the
+            endpoints and the likely cause, without Zenoh's source locations.
+    """
+    import zenoh
+
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise _open_error(conf, str(exc)) from None
+
+
+_SOURCE_LOCATION = re.compile(r"\s*\bat /\S+\.rs:\d+\.?")  # " at /root/.cargo/.../x.rs:447."
+
+
+def _open_error(conf, reason: str) -> SessionOpenError:
+    """The :class:`SessionOpenError` for Zenoh's ``reason`` of not opening ``conf``."""
+    reason = _SOURCE_LOCATION.sub("", reason).strip()
+    listen, connect = (_endpoint_list(conf, f"{key}/endpoints") for key in ("listen", "connect"))
+    if "Unable to connect" in reason and connect:
+        if _get(conf, "transport/auth/usrpwd/user"):
+            cause = ("nothing listens there (is the allocator hub running?), or it refused "
+                     "the user/password of --zenoh-credentials (docs/security.md)")
+        else:
+            cause = ("nothing listens there (is `pcv serve` running?), or it is a secured hub "
+                     "that needs --zenoh-credentials (docs/security.md)")
+        return SessionOpenError(f"cannot connect to {', '.join(connect)}: {cause}", tuple(connect))
+    if "listener" in reason and listen:
+        cause = ("the port is in use (another node on it?)" if "in use" in reason
+                 else reason)
+        return SessionOpenError(f"cannot listen on {', '.join(listen)}: {cause}", tuple(listen))
+    endpoints = connect or listen
+    return SessionOpenError(f"cannot open a Zenoh session on {', '.join(endpoints) or '-'}: "
+                            f"{reason}", tuple(endpoints))
+
+
+def _endpoint_list(conf, key: str) -> list[str]:
+    endpoints = _get(conf, key)
+    if isinstance(endpoints, dict):  # per-mode lists: {router: [...], peer: [...]}
+        endpoints = [e for v in endpoints.values() for e in (v or [])]
+    return [e for e in endpoints or [] if isinstance(e, str)]
 
 
 def _from_file(path: str | Path):
