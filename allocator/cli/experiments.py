@@ -7,24 +7,23 @@ import argparse
 import json
 import logging
 import multiprocessing
+import multiprocessing.connection
 import os
+import pickle
+import signal
 import sys
 import time
+import traceback
 from pathlib import Path
 
 from allocator.control.modes import CONTROLLER_MODES
+from allocator.errors import InputError, WorkerError
 
 log = logging.getLogger("pcv")
 
 PAPER_MEAN_ERROR_CM = {"common PD (paper)": 19.18, "proposed (paper)": 5.24}
 
 _progress = None  # shared progress array in workers
-
-
-
-def _init_worker(progress) -> None:
-    global _progress
-    _progress = progress
 
 
 
@@ -56,28 +55,133 @@ def _progress_line(modes, progress, start) -> str:
 
 
 
+def _worker(sender, progress, run_one, task: tuple) -> None:
+    """A spawned worker of :func:`run_modes`: ``run_one(*task)``, its result or its error
+    sent to the parent as ``("ok", record)`` or ``("error", exception)``."""
+    global _progress
+    _progress = progress
+    try:
+        result = ("ok", run_one(*task))
+    except BaseException as exc:  # noqa: BLE001 - raised again in the parent
+        exc.add_note("in the worker:\n" + "".join(traceback.format_exception(exc)).rstrip())
+        result = ("error", _portable(exc))
+    try:
+        sender.send(result)
+    except Exception as exc:  # noqa: BLE001 - a result that does not pickle
+        sender.send(("error", WorkerError(f"the result does not pickle: "
+                                          f"{type(exc).__name__}: {exc}")))
+    sender.close()
+
+
+
+def _portable(exc: BaseException) -> BaseException:
+    """``exc`` if it survives pickling, else a :class:`WorkerError` naming it: an error
+    that fails to unpickle in the parent must not take the run down with it."""
+    try:
+        pickle.loads(pickle.dumps(exc))
+    except Exception:  # noqa: BLE001 - any failure to round-trip
+        return WorkerError(f"{type(exc).__name__}: {exc}")
+    return exc
+
+
+
+def _received(mode: str, process, receiver):
+    """The record of the worker running ``mode``, once ``receiver`` is readable; its
+    error raised here.
+
+    Raises:
+        WorkerError: the worker ended without a result (killed, crashed) or sent one
+            that cannot be read.
+    """
+    try:
+        status, value = receiver.recv()
+    except EOFError:
+        process.join()
+        raise WorkerError(f"mode {mode}: the worker process ended without a result "
+                          f"({_how_it_ended(process.exitcode)})") from None
+    except Exception as exc:  # noqa: BLE001 - e.g. an error class that does not unpickle
+        raise WorkerError(f"mode {mode}: the worker's result cannot be read: "
+                          f"{type(exc).__name__}: {exc}") from None
+    finally:
+        receiver.close()
+    process.join()
+    if status == "error":
+        raise value
+    return value
+
+
+
+def _how_it_ended(exitcode: int | None) -> str:
+    """``killed by SIGKILL`` for a negative exit code of a signal, else ``exit code N``."""
+    if exitcode is not None and exitcode < 0:
+        try:
+            return f"killed by {signal.Signals(-exitcode).name}"
+        except ValueError:
+            pass
+    return f"exit code {exitcode}"
+
+
+
 def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, quiet: bool = False,
-              record: str | None = None):
-    """Run ``modes`` of the experiment at ``path`` in ``jobs`` processes; return records.
-    ``record``: an MCAP file per mode (:func:`allocator.recording.mcap_file.mode_path`)."""
+              record: str | None = None, run_one=_run_one):
+    """Run ``modes`` of the experiment at ``path`` in up to ``jobs`` spawned processes (one
+    per mode); return their records, in the order of ``modes``.
+
+    A worker's error is raised here as it was raised in the worker (a
+    :class:`~allocator.errors.PcvError` keeps its exit code); the other workers are then
+    stopped. Nothing waits on a worker that died: its end is seen at once.
+
+    Args:
+        record: an MCAP file per mode (:func:`allocator.recording.run_recorder.mode_path`).
+        run_one: what a worker runs, ``run_one(path, mode, index, duration, record)``
+            returning the mode's record (default: the experiment); a module-level
+            function, as the workers import it by name.
+
+    Raises:
+        InputError: ``jobs`` < 1.
+        WorkerError: a worker ended without a result (killed, crashed).
+    """
     from allocator.recording.run_recorder import mode_path
+
+    if jobs < 1:
+        raise InputError("jobs", f"must be at least 1, got {jobs}")
     context = multiprocessing.get_context("spawn")
     progress = context.Array("d", len(modes), lock=False)
     start = time.perf_counter()
     live = not quiet and sys.stderr.isatty()  # a redrawn bar on a terminal, else a line per 10 s
     last_line = start
-    with context.Pool(jobs, initializer=_init_worker, initargs=(progress,)) as pool:
-        pending = [pool.apply_async(_run_one, (path, mode, i, duration, record and str(
-            mode_path(record, mode, modes)))) for i, mode in enumerate(modes)]
-        while not all(p.ready() for p in pending):
-            time.sleep(0.5)
+    waiting = [(i, (path, mode, i, duration, record and str(mode_path(record, mode, modes))))
+               for i, mode in enumerate(modes)]
+    running: dict[int, tuple] = {}  # mode index -> (process, receiving end of its pipe)
+    records: list = [None] * len(modes)
+    try:
+        while waiting or running:
+            while waiting and len(running) < jobs:
+                index, task = waiting.pop(0)
+                receiver, sender = context.Pipe(duplex=False)
+                process = context.Process(target=_worker, args=(sender, progress, run_one, task),
+                                          name=f"pcv-{modes[index]}", daemon=True)
+                process.start()
+                sender.close()  # the worker's end: its exit reads as EOF here
+                running[index] = (process, receiver)
+            ready = multiprocessing.connection.wait([r for _, r in running.values()], timeout=0.5)
+            for index in [i for i, (_, r) in running.items() if r in ready]:
+                records[index] = _received(modes[index], *running.pop(index))
             if live:
                 sys.stderr.write(_progress_line(modes, progress, start))
                 sys.stderr.flush()
             elif not quiet and time.perf_counter() - last_line >= 10.0:
                 last_line = time.perf_counter()
                 sys.stderr.write(_progress_line(modes, progress, start).lstrip("\r") + "\n")
-        records = [p.get() for p in pending]
+    except BaseException:
+        if live:
+            sys.stderr.write("\n")  # the error's line below the bar, not over it
+        raise
+    finally:
+        for process, receiver in running.values():  # after an error: stop the others
+            process.terminate()
+            process.join()
+            receiver.close()
     if live:
         sys.stderr.write(_progress_line(modes, [1.0] * len(modes), start) + "\n")
     return records
