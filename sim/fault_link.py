@@ -21,10 +21,10 @@ import numpy as np
 
 from allocator import wire
 from allocator.evaluation.metrics import tracking_error
+from allocator.errors import PlantError
 from allocator.wire.keys import vehicle_keys
 from allocator.service.waits import ask_health, command_answering
 
-from sim.errors import PlantError
 from sim.experiment import Experiment
 
 ANSWER_TIMEOUT = 10.0  # [s] for the command answering a frame that went through

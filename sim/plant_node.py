@@ -35,13 +35,13 @@ import time
 import numpy as np
 
 from allocator import wire
-from allocator.errors import MessageError
+from allocator.errors import MessageError, NodeNotAnswering, PlantError
 from allocator.service.health import Health
-from allocator.service.waits import NodeNotAnswering, wait_for_node
+from allocator.service.waits import wait_for_node
+from allocator.service.zenoh_config import open_session
 from allocator.wire.keys import vehicle_keys
 from allocator.service.node_config import DEFAULT_VEHICLE
 
-from sim.errors import PlantError
 from allocator.evaluation.metrics import contact_slip_speed
 from allocator.evaluation.run_record import RunRecord, record_of_states
 from sim.experiment import Experiment
@@ -101,13 +101,13 @@ class PlantNode:
         send the commands.
 
         Raises:
-            PlantError: not within ``timeout``.
+            NodeNotAnswering: not within ``timeout``.
         """
         try:
             wait_for_node(self.session, self.vehicle_id, timeout, self._encoders, stop, token=True)
         except NodeNotAnswering:
-            raise PlantError(f"no allocator on {self.keys.alive_allocator} within "
-                             f"{timeout:g} s") from None
+            raise NodeNotAnswering(f"no allocator on {self.keys.alive_allocator} within "
+                                   f"{timeout:g} s") from None
 
     def _publish(self, frame):
         """Publish ``frame``, then compute and publish its truth (after: the frame
@@ -147,14 +147,14 @@ class PlantNode:
                 return command
         if stop.is_set():
             return None
-        raise PlantError(f"no command answering frame {seq} within {timeout:g} s")
+        raise NodeNotAnswering(f"no command answering frame {seq} within {timeout:g} s")
 
     def run_lockstep(self, steps: int, stop: threading.Event, on_step=None) -> None:
         """Reset, then ``steps`` lockstep periods (fewer if ``stop`` is set);
         ``on_step(k, command, truth)`` after each.
 
         Raises:
-            PlantError: the allocator is missing or silent for ``COMMAND_TIMEOUT``.
+            NodeNotAnswering: the allocator is missing or silent for ``COMMAND_TIMEOUT``.
         """
         self.wait_for_allocator(stop)
         if stop.is_set():
@@ -292,11 +292,9 @@ def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,
     """``pcv plant``: open a session, run ``steps`` periods (default: the experiment's
     duration) on ``clock`` (``lockstep`` or ``realtime``), close. Returns the number
     of frames published."""
-    import zenoh
-
     stop = stop or threading.Event()
     steps = steps if steps is not None else _steps(experiment)
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         node = PlantNode(session, experiment, vehicle_id)
         try:
             (node.run_realtime if clock == "realtime" else node.run_lockstep)(steps, stop)
@@ -314,8 +312,6 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
     """One lockstep run over Zenoh against an allocator node running ``mode``, logged
     like :func:`sim.experiment.run_mode` (row k: the command answering frame k, the
     truth after it, the allocator's state of frame k)."""
-    import zenoh
-
     start_wall = time.perf_counter()
     stop = threading.Event()
     steps = _steps(experiment)
@@ -328,7 +324,7 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
         rows["contact_slip"][k] = contact_slip_speed(truth.contact_slip)
         rows["torques"][k] = command.torques
 
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         node = PlantNode(session, experiment, vehicle_id, record_state=True)
         try:
             node.run_lockstep(steps, stop, on_step)

@@ -47,6 +47,7 @@ from allocator.config import read_toml
 from allocator.errors import DriveError, MessageError
 from allocator.evaluation.metrics import tracking_error
 from allocator.service.waits import NodeNotAnswering, wait_for_node
+from allocator.service.zenoh_config import open_session
 from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Trajectory, trajectory_from_table
 
@@ -327,11 +328,9 @@ def drive(zenoh_config, vehicle_id: str, trajectory: Trajectory, stop: threading
     Raises:
         DriveError: no allocator, or it did not confirm the trajectory.
     """
-    import zenoh
-
     stop = stop or threading.Event()
     started = time.monotonic()
-    with zenoh.open(zenoh_config) as session:
+    with open_session(zenoh_config) as session:
         client = DriveClient(session, vehicle_id, trajectory)
         try:
             if client.wait_for_allocator(stop) and not stop.is_set():

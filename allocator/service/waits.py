@@ -16,14 +16,10 @@ import threading
 import time
 
 from allocator import wire
-from allocator.errors import MessageError, PcvError
+from allocator.errors import MessageError, NodeNotAnswering
 from allocator.wire.keys import vehicle_keys
 
 POLL_INTERVAL = 0.1  # [s] between two attempts
-
-
-class NodeNotAnswering(PcvError):
-    """No allocator node answered within the time allowed."""
 
 
 def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
