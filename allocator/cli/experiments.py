@@ -197,7 +197,7 @@ _COMPARE_COLUMNS = [
 
 def format_table(records) -> str:
     """The markdown table of ``pcv compare``: the metrics of each run record
-    (:func:`allocator.evaluation.metrics.run_metrics`), then the paper's values."""
+    (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), then the paper's values."""
     rows = []
     for rec in records:
         m = rec.metrics()

@@ -3,7 +3,7 @@ statistics, torque RMS, solve-time percentiles and fallback counts.
 
 One implementation for every source of a :class:`~allocator.evaluation.run_record.RunRecord`
 (an in-process run, a Zenoh run, a recording, a replay) and for the figures.
-:func:`run_metrics` is the per-mode entry of ``pcv compare --json``
+:meth:`~allocator.evaluation.run_record.RunRecord.metrics` is the per-mode entry of ``pcv compare --json``
 (docs/experiments.md); its keys and values are part of that contract.
 
 .. math::
@@ -17,13 +17,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-
-if TYPE_CHECKING:
-    from allocator.evaluation.run_record import RunRecord
 
 
 def tracking_error(desired: NDArray[np.float64], actual: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -76,27 +72,3 @@ def solve_time_percentiles_us(solve_time: NDArray[np.float64]) -> tuple[float, f
 def fallback_count(statuses: Mapping[str, int]) -> int:
     """How many periods fell back (status -> count; ``fallback_*`` statuses)."""
     return int(sum(n for status, n in statuses.items() if status.startswith("fallback")))
-
-
-def run_metrics(record: RunRecord) -> dict:
-    """The per-mode entry of ``pcv compare --json`` (docs/experiments.md).
-
-    A record without truth (a real vehicle's recording) has None for the E and
-    contact-slip entries; one without a wall time has None for ``wall_s``.
-    """
-    error = record.error
-    p50, p99 = solve_time_percentiles_us(record.solve_time)
-    statistics = (error_statistics(error) if error is not None else
-                  dict.fromkeys(("mean_error_m", "rms_error_m", "max_error_m", "final_error_m")))
-    return {
-        **statistics,
-        "mean_abs_slip": mean_abs_slip(record.slip),
-        "torque_rms_nm": torque_rms(record.torques).tolist(),
-        "solve_us_p50": p50,
-        "solve_us_p99": p99,
-        "fallbacks": fallback_count(record.statuses),
-        "wall_s": None if record.wall is None else float(record.wall),
-        "mean_contact_slip_mps": (None if record.contact_slip is None
-                                  else record.contact_slip.mean(axis=0).tolist()),
-        "statuses": dict(record.statuses),
-    }

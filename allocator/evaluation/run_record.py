@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from allocator.evaluation.metrics import run_metrics, tracking_error
+from allocator.evaluation.metrics import (error_statistics, fallback_count, mean_abs_slip,
+                                          solve_time_percentiles_us, torque_rms, tracking_error)
 
 
 @dataclass
@@ -69,8 +70,27 @@ class RunRecord:
         return self.actual is not None
 
     def metrics(self) -> dict:
-        """The per-mode entry of ``--json`` (:func:`~allocator.evaluation.metrics.run_metrics`)."""
-        return run_metrics(self)
+        """The per-mode entry of ``pcv compare --json`` (docs/experiments.md).
+
+        A record without truth (a real vehicle's recording) has None for the E and
+        contact-slip entries; one without a wall time has None for ``wall_s``.
+        """
+        error = self.error
+        p50, p99 = solve_time_percentiles_us(self.solve_time)
+        statistics = (error_statistics(error) if error is not None else
+                      dict.fromkeys(("mean_error_m", "rms_error_m", "max_error_m", "final_error_m")))
+        return {
+            **statistics,
+            "mean_abs_slip": mean_abs_slip(self.slip),
+            "torque_rms_nm": torque_rms(self.torques).tolist(),
+            "solve_us_p50": p50,
+            "solve_us_p99": p99,
+            "fallbacks": fallback_count(self.statuses),
+            "wall_s": None if self.wall is None else float(self.wall),
+            "mean_contact_slip_mps": (None if self.contact_slip is None
+                                      else self.contact_slip.mean(axis=0).tolist()),
+            "statuses": dict(self.statuses),
+        }
 
 
 def record_of_states(mode: str, time: np.ndarray, states: Sequence, torques: np.ndarray, *,
