@@ -61,3 +61,17 @@ class ServiceRunError(PcvError, RuntimeError):
 
 class DriveError(PcvError, RuntimeError):
     """``pcv drive`` could not complete: the node did not answer or refused the trajectory."""
+
+
+class MissingExtraError(PcvError, ImportError):
+    """A feature needs an optional dependency that is not installed; the message names
+    the extra of pyproject.toml that brings it (:mod:`allocator.extras`).
+
+    Attributes:
+        extra: the extra, e.g. ``"sim"``; needed_by: the feature, e.g. ``"pcv compare"``.
+    """
+
+    def __init__(self, needed_by: str, extra: str):
+        self.needed_by, self.extra = needed_by, extra
+        super().__init__(f"{needed_by} needs the [{extra}] extra: "
+                         f"pip install 'pcv-allocator[{extra}]'")

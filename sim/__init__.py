@@ -1,7 +1,8 @@
 """The test bench: a DART multibody plant that emulates the motor drivers.
 
 The allocator never imports this package; it may import the allocator.
-:class:`DartPlant` is imported lazily (it needs dartpy); everything else is numpy.
+:class:`DartPlant` is imported lazily (it needs dartpy, the ``[sim]`` extra); everything
+else is numpy.
 """
 
 from sim.encoder import Encoder
@@ -47,9 +48,7 @@ __all__ = [
 
 def __getattr__(name: str):
     if name == "DartPlant":
-        try:
-            from sim.dart_plant import DartPlant
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            raise ImportError(f"sim.DartPlant needs dartpy ({exc}): pip install dartpy") from exc
+        from sim.dart_plant import DartPlant  # without dartpy: MissingExtraError, [sim]
+
         return DartPlant
     raise AttributeError(f"module 'sim' has no attribute {name!r}")

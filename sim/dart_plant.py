@@ -24,10 +24,10 @@ import math
 import operator
 from collections.abc import Mapping
 
-import dartpy as dart
 import numpy as np
 
 from allocator.config import Table
+from allocator.extras import needs_extra
 from allocator.model.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
 from allocator.model.vehicle import Vehicle
 
@@ -38,6 +38,9 @@ from sim.motor_driver import MotorDriver, MotorDriverConfig
 from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
 from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
 from allocator.model.urdf import vehicle_urdf
+
+with needs_extra("sim", "sim.dart_plant (the DART plant)"):
+    import dartpy as dart
 
 
 class DartPlant(Plant):

@@ -22,6 +22,7 @@ import numpy as np
 
 from allocator.errors import InputError, UnknownSolverError
 from allocator.allocation.problem import QpProblem
+from allocator.extras import extra_of
 
 
 class QpSolution(NamedTuple):
@@ -238,5 +239,8 @@ def make_backend(name: str, **settings):
         return QpsolversBackend(name, **settings)
     known = {attr[: -len("_solve_qp")] for attr in dir(qpsolvers) if attr.endswith("_solve_qp")}
     hint = f" (qpsolvers supports it once installed: pip install {name})" if name in known else ""
+    extra = extra_of(name)
+    if extra is not None:  # e.g. quadprog, the tests' reference solver
+        hint = f" (in the [{extra}] extra: pip install 'pcv-allocator[{extra}]')"
     raise UnknownSolverError(
         f"solver: unknown QP backend {name!r}{hint}; available: {', '.join(available_backends())}")

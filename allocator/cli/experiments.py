@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from allocator.control.modes import CONTROLLER_MODES
+from allocator.extras import require_extra
 
 log = logging.getLogger("pcv")
 
@@ -60,7 +61,8 @@ def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, qu
               record: str | None = None):
     """Run ``modes`` of the experiment at ``path`` in ``jobs`` processes; return records.
     ``record``: an MCAP file per mode (:func:`allocator.recording.mcap_file.mode_path`)."""
-    from allocator.recording.run_recorder import mode_path
+    if record is not None:  # the recordings need the [record] extra, a plain run does not
+        from allocator.recording.run_recorder import mode_path
     context = multiprocessing.get_context("spawn")
     progress = context.Array("d", len(modes), lock=False)
     start = time.perf_counter()
@@ -132,6 +134,10 @@ def _parse_modes(text: str) -> list[str]:
 
 
 def _experiment_command(args) -> int:
+    require_extra("sim", f"pcv {args.command}")
+    if args.record:
+        require_extra("record", f"pcv {args.command} --record")
+    require_extra("plot", f"pcv {args.command}")  # the figures in --out (default results/NAME)
     from sim.experiment import load_experiment
 
     experiment = load_experiment(args.config)  # validate before forking workers

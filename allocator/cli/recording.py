@@ -1,18 +1,23 @@
-"""``pcv record``, ``pcv replay`` and ``pcv plot`` (docs/recording.md)."""
+"""``pcv record``, ``pcv replay`` and ``pcv plot`` (docs/recording.md).
+
+The recordings (mcap, the ``[record]`` extra) and the figures (matplotlib, ``[plot]``)
+are imported by the commands that use them, so that ``pcv`` runs without them.
+"""
 
 from __future__ import annotations
 
 import json
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from allocator.cli.common import add_zenoh_arguments, session_config
-from allocator.cli.plot import plot_recording
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, RecordingError, UnknownModeError
-from allocator.recording.live import record_zenoh
-from allocator.recording.reader import read_recording
-from allocator.recording.replay import ReplayResult, recorded_mode, replay, write_replay
+from allocator.extras import require_extra
+
+if TYPE_CHECKING:
+    from allocator.recording.replay import ReplayResult
 
 
 def add_commands(sub) -> None:
@@ -45,6 +50,8 @@ def _add_record_arguments(parser) -> None:
 
 def _record(args, zenoh_config) -> int:
     """``pcv record``: record until SIGINT/SIGTERM or ``--duration``; print the counts."""
+    require_extra("record", "pcv record")
+    from allocator.recording.live import record_zenoh
     from allocator.service.node import stop_on_signals
 
     if args.duration is not None and not args.duration > 0:
@@ -103,6 +110,10 @@ def _replay(args, zenoh_config=None) -> int:
     ``zenoh_config`` (``--to-node``), the running node answers instead
     (:mod:`allocator.recording.replay_to_node`; it runs its own mode: ``--mode``, ``--compare``,
     ``--solver`` and ``--config`` do not apply)."""
+    require_extra("record", "pcv replay")
+    from allocator.recording.reader import read_recording
+    from allocator.recording.replay import recorded_mode, replay, write_replay
+
     recording = read_recording(args.file)
     if zenoh_config is not None:
         if args.compare or args.mode or args.solver or args.config:
@@ -137,6 +148,10 @@ def _add_plot_arguments(parser) -> None:
 
 
 def _plot_command(args) -> int:
+    require_extra("record", "pcv plot")
+    require_extra("plot", "pcv plot")
+    from allocator.cli.plot import plot_recording
+
     paths = plot_recording(args.file, args.out)
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0

@@ -7,6 +7,7 @@ import logging
 
 from allocator.cli.common import add_zenoh_arguments, session_config
 from allocator.control.modes import CONTROLLER_MODES
+from allocator.extras import require_extra
 
 log = logging.getLogger("pcv")
 
@@ -29,6 +30,7 @@ def _serve_command(args) -> int:
 def _plant_command(args) -> int:
     import threading
 
+    require_extra("sim", "pcv plant")
     from sim.experiment import load_experiment
     from sim.plant_node import run_plant
 

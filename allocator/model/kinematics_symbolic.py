@@ -19,8 +19,12 @@ the rows of C; casadi's Jacobian of C with respect to phi gives dC/dphi.
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
+
+from allocator.extras import needs_extra
+
+with needs_extra("test", "allocator.model.kinematics_symbolic (casadi)"):
+    import casadi as ca
 
 
 def derive_jacobian(wheel_radius: float, caster_offset: float, caster_distance: float,

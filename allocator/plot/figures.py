@@ -9,13 +9,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from allocator.evaluation.run_record import RunRecord
+from allocator.extras import needs_extra
 
-from allocator.evaluation.run_record import RunRecord  # noqa: E402
+with needs_extra("plot", "allocator.plot (the figures)"):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
 
 
 def _decimate(n: int, target: int = 4000) -> slice:

@@ -8,15 +8,16 @@ from collections import Counter
 from pathlib import Path
 from typing import NamedTuple
 
-from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
-from mcap_protobuf.decoder import DecoderFactory
-
-
 from allocator import wire
 from allocator.errors import PcvError, RecordingError
+from allocator.extras import needs_extra
+
+with needs_extra("record", "allocator.recording (MCAP recordings)"):
+    from mcap.exceptions import McapError
+    from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+    from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
+    from mcap_protobuf.decoder import DecoderFactory
 
 log = logging.getLogger("pcv.record")
 

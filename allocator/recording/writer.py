@@ -35,16 +35,18 @@ from collections import Counter
 from pathlib import Path
 from typing import IO
 
-from mcap.writer import CompressionType
-from mcap.writer import Writer as McapWriter
-from mcap_protobuf.schema import build_file_descriptor_set
-
 from proto import foxglove_pb2 as fg
 from proto import pcv_pb2 as pb
 
 from allocator import wire
 from allocator.errors import RecordingError
+from allocator.extras import needs_extra
 from allocator.wire.keys import vehicle_keys
+
+with needs_extra("record", "allocator.recording (MCAP recordings)"):
+    from mcap.writer import CompressionType
+    from mcap.writer import Writer as McapWriter
+    from mcap_protobuf.schema import build_file_descriptor_set
 
 log = logging.getLogger("pcv.record")
 
