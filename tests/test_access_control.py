@@ -134,6 +134,7 @@ def _follow_operator(plant: Plant, operator: Party) -> wire.AllocatorState:
     raise AssertionError("the operator's trajectory never showed in the states")
 
 
+@pytest.mark.zenoh
 def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
     where, vehicle = endpoint(free_port()), "veh-acl"
     hub = PcvProcess("-v", "serve", PAPER, "--vehicle", vehicle, "--mode", "pinv",
@@ -192,6 +193,7 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
     assert "mode naive" not in hub.log
 
 
+@pytest.mark.zenoh
 def test_without_access_control_the_same_attacks_take_effect():
     """The control of the test above: the hub with ``access_control/enabled: false``
     (authentication still on) lets a viewer's forged commands through."""

@@ -15,6 +15,8 @@ JSON_KEYS = {"mean_error_m", "rms_error_m", "max_error_m", "final_error_m", "mea
              "torque_rms_nm", "solve_us_p50", "solve_us_p99", "fallbacks", "wall_s"}
 
 
+@pytest.mark.dart
+@pytest.mark.slow
 def test_compare_writes_json_table_and_figures(tmp_path, capsys):
     out, report = tmp_path / "out", tmp_path / "report.json"
     code = main(["compare", str(PAPER), "--modes", "naive,qp", "--duration", "0.3", "--quiet",
@@ -56,6 +58,7 @@ def test_console_script_exit_code(tmp_path):
     assert "no such file" in result.stderr
 
 
+@pytest.mark.zenoh
 def test_health_without_an_allocator_fails_with_exit_code_1():
     from allocator.service.zenoh_config import endpoint, free_port
 

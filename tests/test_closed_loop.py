@@ -10,6 +10,8 @@ from sim.experiment import load_experiment, run_mode
 
 from .conftest import ROOT
 
+pytestmark = [pytest.mark.dart, pytest.mark.slow]
+
 VEHICLE = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
 
 

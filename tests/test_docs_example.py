@@ -6,9 +6,13 @@ import re
 import subprocess
 import sys
 
+import pytest
+
 from allocator.service.zenoh_config import endpoint, free_port
 
 from .service_helpers import PAPER, ROOT, Node, PcvProcess, stopped_at_exit
+
+pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
 
 
 def example_code() -> str:

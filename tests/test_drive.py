@@ -11,11 +11,14 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from allocator.service.drive import load_drive_trajectory
 from allocator.service.zenoh_config import endpoint, free_port
 
 from .service_helpers import PAPER, Node, PcvProcess, stopped_at_exit
+
+pytestmark = [pytest.mark.zenoh]
 
 # along +y, unlike the paper's sine along +x
 TRAJECTORY = """
@@ -31,6 +34,8 @@ ramp = 0.5
 """
 
 
+@pytest.mark.dart
+@pytest.mark.slow
 def test_drive_sends_the_trajectory_the_allocator_then_follows(tmp_path):
     path = tmp_path / "line.toml"
     path.write_text(TRAJECTORY)

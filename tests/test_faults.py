@@ -17,6 +17,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 import zenoh
 
 from allocator.service.waits import wait_for_node
@@ -25,6 +26,8 @@ from sim.experiment import load_experiment
 from sim.plant_node import PlantNode
 
 from .service_helpers import PAPER, ROOT, Node, stopped_at_exit
+
+pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
 
 WAIT = 60.0  # [s] bound on any one wait (against hangs, not a timing requirement)
 WATCHDOG = 0.2  # [s] the realtime plant's command silence before torque is zeroed

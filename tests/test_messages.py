@@ -255,6 +255,7 @@ def test_values_of_a_controller_period_survive_the_wire(vehicle):
     assert command.status == state.status == period.allocation.status
 
 
+@pytest.mark.dart
 def test_frames_and_truth_of_the_dart_plant_survive_the_wire(vehicle):
     from sim.dart_plant import DartPlant
     from sim.plant import PlantConfig

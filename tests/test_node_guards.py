@@ -17,6 +17,8 @@ from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
 from .conftest import ROOT
 
+pytestmark = [pytest.mark.zenoh]
+
 
 class Sample:
     """What the node reads of a Zenoh sample: its payload's bytes."""

@@ -23,6 +23,8 @@ from sim.terrain import (
     UniformFriction,
 )
 
+pytestmark = [pytest.mark.dart]
+
 VEHICLE = load_vehicle(Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml")
 ROLL = slice(0, 8, 2)
 STEER = slice(1, 8, 2)

@@ -39,6 +39,7 @@ def recorded(tmp_path_factory):
     return record_run(experiment, "qp", path), path, experiment
 
 
+@pytest.mark.dart
 def test_mcap_reader_finds_every_topic_with_schemas_that_decode(recorded):
     record, path, _ = recorded
     steps = len(record.time)
@@ -71,6 +72,7 @@ def test_mcap_reader_finds_every_topic_with_schemas_that_decode(recorded):
     assert math.isclose(torques[-1].frame_stamp, record.time[-2], abs_tol=1e-12)
 
 
+@pytest.mark.dart
 def test_poses_for_the_3d_panel_are_the_estimated_desired_and_true_poses(recorded):
     record, path, _ = recorded
     recording = read_recording(path)
@@ -91,6 +93,7 @@ def test_poses_for_the_3d_panel_are_the_estimated_desired_and_true_poses(recorde
         poses["estimated_pose"][k].log_time
 
 
+@pytest.mark.dart
 def test_recording_carries_what_a_replay_needs(recorded):
     _, path, experiment = recorded
     recording = read_recording(path)
@@ -117,6 +120,7 @@ def _record_ends(data: bytes) -> list[tuple[int, int]]:
     return ends
 
 
+@pytest.mark.dart
 def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
     _, path, _ = recorded
     data = path.read_bytes()
@@ -140,6 +144,7 @@ def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
             message.value()
 
 
+@pytest.mark.dart
 def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
     path = tmp_path / "killed.mcap"
     process = subprocess.Popen(
@@ -190,6 +195,8 @@ def test_compressed_recording_reads_back_the_same_messages(tmp_path):
     assert paths[1].stat().st_size < paths[0].stat().st_size / 3
 
 
+@pytest.mark.dart
+@pytest.mark.slow
 def test_pcv_plot_writes_the_figures(recorded, tmp_path, capsys):
     _, path, _ = recorded
     out = tmp_path / "figures"
@@ -218,6 +225,9 @@ def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tm
             "regenerate it with the proto header's command")
 
 
+@pytest.mark.dart
+@pytest.mark.zenoh
+@pytest.mark.slow
 def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
     from allocator.recording.replay import replay
     from allocator.service.zenoh_config import endpoint, free_port
@@ -254,6 +264,7 @@ def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
     np.testing.assert_allclose(result.torques, result.recorded, rtol=0, atol=1e-9)
 
 
+@pytest.mark.zenoh
 def test_the_live_recorder_skips_what_it_cannot_write_and_keeps_going(tmp_path):
     """A frame with a stamp beyond MAX_STAMP (valid protobuf, not an MCAP log time) is
     skipped and counted; the frames around it are written."""

@@ -17,6 +17,8 @@ from sim.experiment import load_experiment
 
 from .conftest import ROOT
 
+pytestmark = [pytest.mark.dart]
+
 PAPER = ROOT / "configs" / "paper.toml"
 
 
@@ -97,6 +99,8 @@ def test_bad_replay_arguments_exit_2(recorded, capsys):
     assert "overwrite" in capsys.readouterr().err
 
 
+@pytest.mark.zenoh
+@pytest.mark.slow
 def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_path):
     """``pcv replay FILE --to-node``: the recorded frames sent to a ``pcv serve`` in the
     recorded mode come back answered with the recorded torques (the node's reference
@@ -126,6 +130,7 @@ def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_p
     assert f"{len(record.time)} frame(s) answered" in node.log
 
 
+@pytest.mark.zenoh
 def test_replay_to_a_node_that_is_not_there_fails_with_exit_code_2(recorded, capsys):
     from allocator.recording import replay_to_node as replay_client
     from allocator.service.zenoh_config import endpoint, free_port

@@ -138,6 +138,9 @@ def test_non_loopback_endpoints_are_refused(bad):
 # ---------------------------------------------------------------- lockstep
 
 
+@pytest.mark.dart
+@pytest.mark.zenoh
+@pytest.mark.slow
 def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
     from sim.experiment import load_experiment, run_mode
 
@@ -165,6 +168,8 @@ def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
 # ---------------------------------------------------------------- allocator node
 
 
+@pytest.mark.zenoh
+@pytest.mark.slow
 def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
     where = endpoint(free_port())
     with nodes(("veh-a", "--listen", where)) as (node,), client(where) as c:
@@ -208,6 +213,8 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
     assert "schema_version: unsupported version 2" in node.log
 
 
+@pytest.mark.zenoh
+@pytest.mark.slow
 def test_two_vehicles_on_one_network_do_not_see_each_others_commands():
     a, b = endpoint(free_port()), endpoint(free_port())
     with nodes(("veh-a", "--listen", a), ("veh-b", "--listen", b, "--connect", a)), \
@@ -225,6 +232,8 @@ def test_two_vehicles_on_one_network_do_not_see_each_others_commands():
         assert c.torques.empty()
 
 
+@pytest.mark.zenoh
+@pytest.mark.slow
 def test_mode_change_takes_effect_on_the_next_period_and_shows_in_the_state():
     where = endpoint(free_port())
     with nodes(("veh-a", "--listen", where)), client(where) as c:
