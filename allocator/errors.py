@@ -160,3 +160,19 @@ class SessionOpenError(PcvError, ConnectionError):
     def __init__(self, message: str, endpoints: tuple[str, ...] = ()):
         self.endpoints = tuple(endpoints)
         super().__init__(message)
+
+
+class MissingExtraError(PcvError, ImportError):
+    """A feature needs an optional dependency that is not installed; the message names
+    the extra of pyproject.toml that brings it (:mod:`allocator.extras`).
+
+    Attributes:
+        extra: the extra, e.g. ``"sim"``; needed_by: the feature, e.g. ``"pcv compare"``.
+    """
+
+    exit_code = EXIT_USAGE
+
+    def __init__(self, needed_by: str, extra: str):
+        self.needed_by, self.extra = needed_by, extra
+        super().__init__(f"{needed_by} needs the [{extra}] extra: "
+                         f"pip install 'pcv-allocator[{extra}]'")

@@ -1,11 +1,11 @@
-"""What recording and replay cost (allocator/recording/mcap_file.py, allocator/recording/replay.py).
+"""What recording and replay cost (allocator/recording/, allocator/recording/replay.py).
 
 ::
 
     python bench/bench_recording.py [--config configs/paper.toml] [--mode pinv] [--duration 10]
 
 (a) Recording overhead: ``--duration`` simulated seconds of ``--mode`` in process
-    (``sim.experiment.run_mode``) with a :class:`~allocator.recording.mcap_file.RunRecorder` as
+    (``sim.experiment.run_mode``) with a :class:`~allocator.recording.run_recorder.RunRecorder` as
     its ``on_step`` hook, once per file layout (one record per message, the default,
     and zstd chunks, ``--compress``). Per control period, the recorder's own wall time
     (encode and check 5 messages and 3 poses, write, flush) against the unrecorded

@@ -127,7 +127,7 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
             each period, outside the timed loop body (``step_time``): the encoder frame
             fed to the controller, its :class:`~allocator.control.controller.PeriodOutput`, the
             plant's next frame and the truth at that frame (e.g. a recorder,
-            :class:`allocator.recording.mcap_file.RunRecorder`).
+            :class:`allocator.recording.run_recorder.RunRecorder`).
     """
     start_wall = time.perf_counter()
     plant = experiment.build_plant()

@@ -18,6 +18,7 @@ from pathlib import Path
 from allocator.cli.common import markdown_table, modes_argument
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, WorkerError
+from allocator.extras import require_extra
 
 log = logging.getLogger("pcv")
 
@@ -38,7 +39,7 @@ def _run_one(path: str, mode: str, index: int, duration: float | None, record: s
         if _progress is not None:
             _progress[index] = fraction
 
-    if record is not None:  # --record FILE (allocator/recording/mcap_file.py)
+    if record is not None:  # --record FILE (allocator/recording/run_recorder.py)
         from sim.experiment import record_run
 
         record = record_run(experiment, mode, record, report)
@@ -141,7 +142,8 @@ def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, qu
         InputError: ``jobs`` < 1.
         WorkerError: a worker ended without a result (killed, crashed).
     """
-    from allocator.recording.run_recorder import mode_path
+    if record is not None:  # the recordings need the [record] extra, a plain run does not
+        from allocator.recording.run_recorder import mode_path
 
     if jobs < 1:
         raise InputError("jobs", f"must be at least 1, got {jobs}")
@@ -233,6 +235,10 @@ def _write_outputs(experiment, records, out: Path | None, json_file: Path | None
 
 
 def _experiment_command(args) -> int:
+    require_extra("sim", f"pcv {args.command}")
+    if args.record:
+        require_extra("record", f"pcv {args.command} --record")
+    require_extra("plot", f"pcv {args.command}")  # the figures in --out (default results/NAME)
     from sim.experiment import load_experiment
 
     experiment = load_experiment(args.config)  # validate before forking workers

@@ -14,7 +14,7 @@ follows, so the replayed torques answer "what would this mode have commanded on
 these encoder readings".
 
 The controller is rebuilt from the recording: the attached experiment and vehicle
-files (:mod:`allocator.recording.mcap_file`) or ``config``, its ``[controller]`` settings, the
+files (:mod:`allocator.recording.writer`) or ``config``, its ``[controller]`` settings, the
 ``[trajectory]`` the node starts with and ``[plant] control_period``. The reference
 time is ``seq * period`` for an in-process recording (``reference_clock = "seq"``,
 as :func:`sim.experiment.run_mode` computes it) and the frame stamp for a Zenoh one
@@ -203,7 +203,7 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     """Replay the recording's frames through ``mode`` (default: the recorded mode).
 
     Args:
-        recording: a :class:`~allocator.recording.mcap_file.Recording` or its file.
+        recording: a :class:`~allocator.recording.reader.Recording` or its file.
         solver: QP backend (default: the experiment's ``[controller] solver``).
         config: an experiment file to use instead of the attached one.
 
