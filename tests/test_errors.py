@@ -46,6 +46,7 @@ ARGUMENTS = {
     errors.ReplayClientError: ("3 frames in a row unanswered",),
     errors.SessionOpenError: ("cannot connect to tcp/127.0.0.1:9: nothing listens there",
                               ("tcp/127.0.0.1:9",)),
+    errors.MissingExtraError: ("pcv compare", "sim"),
 }
 #: the documented exit codes (docs/api.md, "Errors and exit codes")
 EXIT_CODES = {
@@ -53,7 +54,7 @@ EXIT_CODES = {
     errors.UnknownModeError: 2, errors.UnknownSolverError: 2, errors.MessageError: 2,
     errors.RecordingError: 2, errors.PlantError: 1, errors.ServiceRunError: 1,
     errors.WorkerError: 1, errors.NodeNotAnswering: 3, errors.DriveError: 3,
-    errors.ReplayClientError: 3, errors.SessionOpenError: 3,
+    errors.ReplayClientError: 3, errors.SessionOpenError: 3, errors.MissingExtraError: 2,
 }
 #: the builtin each class also is
 BUILTINS = {
@@ -63,10 +64,11 @@ BUILTINS = {
     errors.PlantError: RuntimeError, errors.ServiceRunError: RuntimeError,
     errors.WorkerError: RuntimeError, errors.NodeNotAnswering: TimeoutError,
     errors.DriveError: TimeoutError, errors.ReplayClientError: TimeoutError,
-    errors.SessionOpenError: ConnectionError,
+    errors.SessionOpenError: ConnectionError, errors.MissingExtraError: ImportError,
 }
 ATTRIBUTES = {errors.InputError: ("argument",), errors.ConfigError: ("path", "key", "value"),
-              errors.SessionOpenError: ("endpoints",)}
+              errors.SessionOpenError: ("endpoints",),
+              errors.MissingExtraError: ("needed_by", "extra")}
 CLASSES = list(ARGUMENTS)
 RAISE = "PCV_TEST_WORKER_RAISES"  # what raise_in_worker does, for the spawned workers
 
