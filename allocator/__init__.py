@@ -18,11 +18,13 @@ from typing import TYPE_CHECKING, Any
 
 _EXPORTS = {
     "Allocation": "allocator.allocation",
+    "AllocationStatus": "allocator.allocation",
     "Allocator": "allocator.allocation",
     "AllocatorConfig": "allocator.allocation",
     "QpWeights": "allocator.allocation",
     "available_backends": "allocator.allocation",
     "CONTROLLER_MODES": "allocator.control.modes",
+    "ControllerMode": "allocator.control.modes",
     "Controller": "allocator.control.controller",
     "PeriodOutput": "allocator.control.controller",
     "ComputedTorqueLaw": "allocator.control.law",
@@ -46,6 +48,7 @@ _EXPORTS = {
 
 __all__ = [
     "Allocation",
+    "AllocationStatus",
     "Allocator",
     "AllocatorConfig",
     "CONTROLLER_MODES",
@@ -53,6 +56,7 @@ __all__ = [
     "ConfigError",
     "ControlOutput",
     "Controller",
+    "ControllerMode",
     "Estimate",
     "EstimatorConfig",
     "Gains",
@@ -87,9 +91,9 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
-    from allocator.allocation import (Allocation, Allocator, AllocatorConfig, QpWeights,
-                                      available_backends)
-    from allocator.control.modes import CONTROLLER_MODES
+    from allocator.allocation import (Allocation, AllocationStatus, Allocator, AllocatorConfig,
+                                      QpWeights, available_backends)
+    from allocator.control.modes import CONTROLLER_MODES, ControllerMode
     from allocator.control.controller import Controller, PeriodOutput
     from allocator.control.law import ComputedTorqueLaw, ControlOutput
     from allocator.control.reference import Gains, Reference

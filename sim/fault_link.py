@@ -19,6 +19,7 @@ from typing import NamedTuple
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 from allocator.service.waits import ask_health, command_answering
 
@@ -137,7 +138,7 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
     try:
         frame = plant.reset(experiment.seed)
         for k in range(steps):
-            fate = link.send(wire.encode("encoder_frame", wire.EncoderFrame(
+            fate = link.send(wire.encode(MessageKind.ENCODER_FRAME, wire.EncoderFrame(
                 vehicle, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
             command = None
             if fate in ("sent", "duplicated"):

@@ -34,8 +34,9 @@ import time
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.errors import MessageError
-from allocator.service.health import Health
+from allocator.service.health import CounterKind, Health
 from allocator.service.waits import ask_health
 from allocator.wire.keys import vehicle_keys
 from allocator.service.node_config import DEFAULT_VEHICLE
@@ -88,7 +89,7 @@ class PlantNode:
                            session.liveliness().declare_token(self.keys.alive_plant)]
 
     def _reject(self, reason: str, detail) -> None:
-        self.health.count(f"torques: {reason}", detail)
+        self.health.count(CounterKind.TORQUES, reason, detail)
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> None:
         """Block until the allocator's token is alive and it subscribes to the frames
@@ -120,17 +121,17 @@ class PlantNode:
     def _publish(self, frame):
         """Publish ``frame``, then compute and publish its truth (after: the frame
         is what the allocator waits for); returns the truth."""
-        self._encoders.put(wire.encode("encoder_frame", wire.EncoderFrame(
+        self._encoders.put(wire.encode(MessageKind.ENCODER_FRAME, wire.EncoderFrame(
             self.vehicle_id, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
         self.frame_sent = time.perf_counter()
         truth = self.plant.truth()
-        self._truth.put(wire.encode("ground_truth", wire.GroundTruth(
+        self._truth.put(wire.encode(MessageKind.GROUND_TRUTH, wire.GroundTruth(
             self.vehicle_id, frame.seq, frame.stamp, truth.pose, truth.twist, truth.contact_slip,
             truth.mu)))
         self.frames += 1
         tripped = bool(frame.flags.watchdog_tripped.any())
         if tripped and not self._tripped:
-            self.health.count("watchdog: tripped", f"frame {frame.seq}")
+            self.health.count(CounterKind.WATCHDOG, "tripped", f"frame {frame.seq}")
         self._tripped = tripped
         return truth
 
@@ -246,7 +247,7 @@ class PlantNode:
             deadline += self.period
             if time.monotonic() - deadline > self.period:
                 counts["missed_deadlines"] += 1
-                self.health.count("deadline: missed", f"period {k}", logging.INFO)
+                self.health.count(CounterKind.DEADLINE, "missed", f"period {k}", logging.INFO)
                 deadline = time.monotonic() + self.period
         log.info("plant %s: realtime %s", self.vehicle_id, counts)
         return counts
@@ -254,7 +255,7 @@ class PlantNode:
     def _accept(self, sample) -> wire.TorqueCommand | None:
         """The decoded command if it is for this vehicle; else rejected (None)."""
         try:
-            command = wire.decode("torque_command", sample.payload.to_bytes())
+            command = wire.decode(MessageKind.TORQUE_COMMAND, sample.payload.to_bytes())
         except MessageError as exc:
             self._reject("bad message", exc)
             return None
@@ -274,12 +275,12 @@ class PlantNode:
             except queue.Empty:
                 continue
             try:
-                state = wire.decode("allocator_state", sample.payload.to_bytes())
+                state = wire.decode(MessageKind.ALLOCATOR_STATE, sample.payload.to_bytes())
             except MessageError as exc:
-                self.health.count("state: bad message", exc)
+                self.health.count(CounterKind.STATE, "bad message", exc)
                 continue
             if state.vehicle != self.vehicle_id:
-                self.health.count("state: another vehicle", state.vehicle)
+                self.health.count(CounterKind.STATE, "another vehicle", state.vehicle)
                 continue
             states[state.frame_seq] = state
             if all(k in states for k in range(count)):

@@ -61,7 +61,7 @@ def test_a_plant_restart_is_taken_when_its_token_or_its_next_frame_says_so(handl
     handler.plant_seen()  # a plant declared its token: start over at once
     assert handler.last_seq is None
     assert handler.frame(frame(0)) is not None
-    assert handler.health.counts["restart: plant restarted"] == 3
+    assert handler.health.named_counts()["restart: plant restarted"] == 3
     assert handler.health.rejected() == {"encoders: stale seq": 1,
                                          "encoders: restart held for confirmation": 1}
 
@@ -70,7 +70,7 @@ def test_joining_a_running_plant_holds_the_pose_once_the_next_frame_follows(hand
     assert handler.frame(frame(2500)) is None  # the plant's clock: 2.5 s into its run
     out = handler.frame(frame(2501))
     assert out is not None and handler.trajectory is None
-    assert handler.health.counts["restart: joined a running plant"] == 1
+    assert handler.health.named_counts()["restart: joined a running plant"] == 1
     np.testing.assert_array_equal(out.control.pose_error, np.zeros(3))  # at rest, at the hold
 
 
@@ -79,7 +79,7 @@ def test_a_batch_started_plant_is_followed_not_held(handler):
     follows the trajectory: the plant was not running before."""
     assert handler.frame(frame(1)) is not None
     assert handler.trajectory is handler.config.trajectory
-    assert "restart: joined a running plant" not in handler.health.counts
+    assert "restart: joined a running plant" not in handler.health.named_counts()
 
 
 def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler):
@@ -97,8 +97,8 @@ def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler
         assert out is not None and handler.last_seq == late + 1
         assert np.linalg.norm(out.pose[:2] - pose[:2]) < 1e-3  # one period, not the silence
         pose = out.pose
-    assert handler.health.counts["gap: estimator restarted after a silence"] == 2
-    assert handler.health.counts["encoders: jump held for confirmation"] == 2
+    assert handler.health.named_counts()["gap: estimator restarted after a silence"] == 2
+    assert handler.health.named_counts()["encoders: jump held for confirmation"] == 2
 
 
 @pytest.mark.parametrize("glitch", [dict(seq=10 + 10**6), dict(seq=910), dict(seq=11, stamp=1e9),
@@ -113,14 +113,14 @@ def test_a_single_frame_far_ahead_is_a_glitch_not_a_lockout(handler, glitch):
     for seq in range(10, 20):
         assert handler.frame(frame(seq)) is not None, seq
     assert handler.last_seq == 19
-    assert handler.health.counts["glitch: a held frame not followed, dropped"] == 1
+    assert handler.health.named_counts()["glitch: a held frame not followed, dropped"] == 1
 
 
 def test_a_first_frame_far_ahead_does_not_lock_the_node_out(handler):
     assert handler.frame(frame(10**9)) is None
     for seq in range(5):
         assert handler.frame(frame(seq)) is not None, seq
-    assert handler.health.counts["glitch: a held frame not followed, dropped"] == 1
+    assert handler.health.named_counts()["glitch: a held frame not followed, dropped"] == 1
 
 
 def test_a_refused_frame_changes_nothing(handler):
@@ -130,5 +130,5 @@ def test_a_refused_frame_changes_nothing(handler):
     bad = frame(3, rates=np.full(8, 1e9))  # beyond the controller's joint-rate limit
     assert handler.frame(bad) is None
     assert handler.trajectory_start is None and handler.last_seq is None
-    assert "restart: joined a running plant" not in handler.health.counts
+    assert "restart: joined a running plant" not in handler.health.named_counts()
     assert handler.health.rejected() == {"encoders: controller refused the frame": 1}

@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 from allocator import Controller, Gains
 from allocator import wire
-from allocator.allocation import STATUSES
+from allocator.allocation import STATUSES, AllocationStatus
+from allocator.control.modes import ControllerMode
 from allocator.config import read_toml
 from allocator.errors import InputError, MessageError, PcvError
 from allocator.wire.codec import (
@@ -38,6 +39,7 @@ from allocator.wire.codec import (
     to_message,
 )
 from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, trajectory_from_table
+from allocator.wire.values import TrajectoryAction
 from proto import pcv_pb2 as pb
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -148,8 +150,9 @@ def _sample_values() -> dict[str, object]:
     )
     timings = PeriodTimings(85e-6, 140e-6, 1.02e-3)
     state = AllocatorState(
-        "pcv-1", 4321, 4.321, "qp", "daqp", rng.normal(size=3), rng.normal(size=3),
-        rng.normal(size=8), bools(), True, rng.normal(size=3) * 0.01, 0.0123, "optimal", "", 7,
+        "pcv-1", 4321, 4.321, ControllerMode.QP, "daqp", rng.normal(size=3), rng.normal(size=3),
+        rng.normal(size=8), bools(), True, rng.normal(size=3) * 0.01, 0.0123,
+        AllocationStatus.OPTIMAL, "", 7,
         42e-6, 1.5e-9, timings)
     return {
         "encoder_frame": EncoderFrame("pcv-1", 17, 0.017, rng.normal(size=8), rng.normal(size=8),
@@ -158,16 +161,20 @@ def _sample_values() -> dict[str, object]:
                                                DriverFlags(*[np.zeros(8, bool)] * 3)),
         "ground_truth": GroundTruth("pcv-1", 17, 0.017, rng.normal(size=3), rng.normal(size=3),
                                     rng.normal(size=(4, 2)) * 1e-3, np.array([0.01, 0.8, 0.8, 0.4])),
-        "torque_command": TorqueCommand("pcv-1", 17, 0.017, rng.normal(size=8), "qp",
-                                        "fallback_overrun", "solve exceeded 300 us"),
-        "trajectory": TrajectoryUpdate("replace", segments, np.array([1.0, -2.0, 0.3]), 0.0),
-        "trajectory_append": TrajectoryUpdate("append", segments[:2]),
+        "torque_command": TorqueCommand("pcv-1", 17, 0.017, rng.normal(size=8), ControllerMode.QP,
+                                        AllocationStatus.FALLBACK_OVERRUN, "solve exceeded 300 us"),
+        "trajectory": TrajectoryUpdate(TrajectoryAction.REPLACE, segments,
+                                       np.array([1.0, -2.0, 0.3]), 0.0),
+        "trajectory_append": TrajectoryUpdate(TrajectoryAction.APPEND, segments[:2]),
         "allocator_state": state,
         "allocator_state_without_truth": state._replace(
-            tracking_error=None, mode="pinv", status="saturated", iterations=0),
-        "mode_request": ModeRequest("pinv", "osqp", Gains((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))),
+            tracking_error=None, mode=ControllerMode.PINV, status=AllocationStatus.SATURATED,
+            iterations=0),
+        "mode_request": ModeRequest(ControllerMode.PINV, "osqp",
+                                    Gains((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))),
         "mode_request_query": ModeRequest(),
-        "mode_reply": ModeReply(False, "solver: not installed: 'gurobi'", "qp", "daqp", Gains()),
+        "mode_reply": ModeReply(False, "solver: not installed: 'gurobi'", ControllerMode.QP, "daqp",
+                                Gains()),
     }
 
 

@@ -50,7 +50,7 @@ def test_an_internal_error_on_one_input_is_counted_and_the_next_is_handled(node)
     trajectory = wire.encode("trajectory", wire.TrajectoryUpdate.from_trajectory(
         node.config.trajectory))
     node._handle([("trajectory", Sample(trajectory), now), ("encoders", Sample(frame(0)), now)])
-    assert node.health.counts["internal: RuntimeError on trajectory"] == 1
+    assert node.health.named_counts()["internal: RuntimeError on trajectory"] == 1
     assert node.answered == 1  # the frame after it was answered
 
 
@@ -70,7 +70,7 @@ def test_unsafe_torques_are_replaced_by_zeros(node):
     while not sent and time.monotonic() < deadline:
         time.sleep(0.01)
     subscriber.undeclare()
-    assert node.health.counts["internal: unsafe torques, zeros sent"] == 1
+    assert node.health.named_counts()["internal: unsafe torques, zeros sent"] == 1
     (payload,) = sent
     np.testing.assert_array_equal(wire.decode("torque_command", payload).torques, np.zeros(8))
 
@@ -82,7 +82,7 @@ def test_a_glitched_frame_in_a_batch_does_not_displace_the_frames_in_sequence(no
     node._handle([("encoders", Sample(frame(2)), now)])
     assert node.answered == 3 and node.handler.last_seq == 2
     assert node.health.rejected() == {"encoders: jump held for confirmation": 1}
-    assert node.health.counts["glitch: a held frame not followed, dropped"] == 1
+    assert node.health.named_counts()["glitch: a held frame not followed, dropped"] == 1
 
 
 def test_a_batch_answers_its_newest_good_frame(node):

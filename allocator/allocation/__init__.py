@@ -1,20 +1,24 @@
 """The allocation family: pseudo-inverse and QP modes behind one interface."""
 
-from allocator.allocation.allocator import MODES, Allocator, AllocatorConfig
-from allocator.allocation.backends import QpSolution, available_backends, make_backend
+from allocator.allocation.allocator import MODES, AllocationMode, Allocator, AllocatorConfig
+from allocator.allocation.backends import (QpSolution, SolveStatus, available_backends,
+                                          make_backend)
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
-from allocator.allocation.result import STATUSES, Allocation
+from allocator.allocation.result import STATUSES, Allocation, AllocationStatus
 
 __all__ = [
     "MODES",
     "STATUSES",
     "Allocation",
+    "AllocationMode",
     "AllocationQp",
+    "AllocationStatus",
     "Allocator",
     "AllocatorConfig",
     "QpProblem",
     "QpSolution",
     "QpWeights",
+    "SolveStatus",
     "available_backends",
     "make_backend",
 ]

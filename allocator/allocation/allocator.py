@@ -7,7 +7,7 @@
   (:mod:`allocator.allocation.problem`), solved by a named backend. When the QP is
   infeasible, the solver fails, its answer is not finite or violates the
   constraints, or the solve overruns the time budget, the saturated pseudo-inverse
-  is returned instead with status ``fallback_<reason>``.
+  is returned instead with status ``fallback_<reason>`` (:class:`AllocationStatus`).
 
 Either way the torques are finite and within the motor limits.
 """
@@ -19,6 +19,7 @@ import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
@@ -26,12 +27,21 @@ from allocator.errors import InputError, UnknownModeError
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.validation import as_nonnegative, as_number, as_vector
 from allocator.model.vehicle import Vehicle
-from allocator.allocation.backends import make_backend
+from allocator.allocation.backends import SolveStatus, make_backend
 from allocator.allocation.pinv import limit_null_step, min_norm_torques, null_space_term, saturate
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
-from allocator.allocation.result import Allocation
+from allocator.allocation.result import Allocation, AllocationStatus
 
-MODES = ("pinv", "qp")
+
+
+class AllocationMode(StrEnum):
+    """How the :class:`Allocator` distributes the wrench (module docstring)."""
+
+    PINV = "pinv"  #: pseudo-inverse with the slip-driven null-space term
+    QP = "qp"      #: the slip-weighted QP, the saturated pseudo-inverse as its fallback
+
+
+MODES = tuple(AllocationMode)  #: the allocation modes (:class:`AllocationMode` members)
 MAX_MU = 10.0  #: [-] largest friction coefficient accepted (rubber on dry concrete is ~1)
 
 
@@ -108,7 +118,7 @@ class Allocator:
 
     Args:
         vehicle: the vehicle description.
-        mode: "pinv" or "qp".
+        mode: an :class:`AllocationMode` or its name, "pinv" or "qp".
         solver: QP backend name for the qp mode ("daqp", "osqp", or a qpsolvers name).
         config: further options (:class:`AllocatorConfig`).
 
@@ -116,20 +126,22 @@ class Allocator:
         UnknownModeError, UnknownSolverError: naming the bad value and the choices.
     """
 
-    def __init__(self, vehicle: Vehicle, mode: str = "qp", solver: str = "daqp",
+    def __init__(self, vehicle: Vehicle, mode: AllocationMode | str = AllocationMode.QP,
+                 solver: str = "daqp",
                  config: AllocatorConfig | None = None):
         if not isinstance(mode, str) or mode not in MODES:
             raise UnknownModeError(f"mode: unknown allocation mode {mode!r}; choose one of {', '.join(MODES)}")
         self.vehicle = vehicle
-        self.mode = mode
+        self.mode = mode = AllocationMode(mode)
         self.config = config or AllocatorConfig()
         self.limits = vehicle.torque_max
         self._gain = np.empty(N_JOINTS)
         self._gain[ROLL], self._gain[STEER] = self.config.null_space_gain
         self._null_space = bool(self._gain.any())
-        self.qp = AllocationQp(vehicle, self.config.weights, self.config.mu) if mode == "qp" else None
-        self.backend = make_backend(solver, **self.config.solver_settings) if mode == "qp" else None
-        self.solver = solver if mode == "qp" else "numpy"
+        uses_qp = mode is AllocationMode.QP
+        self.qp = AllocationQp(vehicle, self.config.weights, self.config.mu) if uses_qp else None
+        self.backend = make_backend(solver, **self.config.solver_settings) if uses_qp else None
+        self.solver = solver if uses_qp else "numpy"
         self._no_feedforward = np.zeros(N_JOINTS)
         self._minus_limits = -self.limits
         self._prev_bound = (2.0 * float(self.limits.min())) ** 2
@@ -184,18 +196,19 @@ class Allocator:
         wrench, slip, feedforward, problem = _sanitize(wrench, slip, feedforward)
         if problem:  # a non-finite wrench: nothing to allocate, the feedforward alone
             torques, _ = saturate(np.zeros(N_JOINTS), feedforward, self.limits)
-            status = "saturated" if self.mode == "pinv" else "fallback_solver_error"
+            status = (AllocationStatus.SATURATED if self.mode is AllocationMode.PINV
+                      else AllocationStatus.FALLBACK_SOLVER_ERROR)
             result = self._result(torques, feedforward, jac, np.zeros(3), status, 0, start,
                                   detail=problem)
             self._remember(result.torques - feedforward)
             return result
-        if self.mode == "pinv":
+        if self.mode is AllocationMode.PINV:
             base = min_norm_torques(jac, wrench)
             if self._null_space:
                 base = base + limit_null_step(base, null_space_term(jac, slip, self._gain), slip)
             torques, scaled = saturate(base, feedforward, self.limits)
-            result = self._result(torques, feedforward, jac, wrench,
-                                  "saturated" if scaled else "ok", 0, start)
+            status = AllocationStatus.SATURATED if scaled else AllocationStatus.OK
+            result = self._result(torques, feedforward, jac, wrench, status, 0, start)
         else:
             problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev, feedforward)
             result = self._solve(problem, jac, wrench, feedforward, start)
@@ -213,27 +226,31 @@ class Allocator:
     def _solve(self, problem: QpProblem, jac, wrench, feedforward, start) -> Allocation:
         solution = self.backend.solve(problem, self.torque_prev)
         fail = None
-        if solution.status != "optimal":
-            fail = ("infeasible" if solution.status == "infeasible" else "solver_error", solution.detail)
+        if solution.status != SolveStatus.OPTIMAL:
+            infeasible = solution.status == SolveStatus.INFEASIBLE
+            fail = (AllocationStatus.FALLBACK_INFEASIBLE if infeasible
+                    else AllocationStatus.FALLBACK_SOLVER_ERROR, solution.detail)
         elif solution.x.shape != (N_JOINTS,) or not math.isfinite(solution.x @ solution.x):
-            fail = ("solver_error", "non-finite solution")
+            fail = (AllocationStatus.FALLBACK_SOLVER_ERROR, "non-finite solution")
         else:
             violation = problem.violation(solution.x)
             budget = self.config.time_budget
             if violation > self.config.violation_tolerance:
-                fail = ("solver_error", f"constraint violation {violation:.3g}")
+                fail = (AllocationStatus.FALLBACK_SOLVER_ERROR,
+                        f"constraint violation {violation:.3g}")
             elif budget is not None and time.perf_counter() - start > budget:
-                fail = ("overrun", f"solve exceeded {budget * 1e6:.0f} us")
+                fail = (AllocationStatus.FALLBACK_OVERRUN, f"solve exceeded {budget * 1e6:.0f} us")
         if fail is not None:
-            if fail[0] != "overrun" and hasattr(self.backend, "discard"):
+            status, detail = fail
+            if status is not AllocationStatus.FALLBACK_OVERRUN and hasattr(self.backend, "discard"):
                 self.backend.discard()  # a solved-but-wrong answer: do not warm-start from it
             torques, _ = saturate(min_norm_torques(jac, wrench), feedforward, self.limits)
-            return self._result(torques, feedforward, jac, wrench, f"fallback_{fail[0]}",
-                                solution.iterations, start, detail=fail[1])
+            return self._result(torques, feedforward, jac, wrench, status, solution.iterations,
+                                start, detail=detail)
         # clip: solver tolerance at the bounds
         torques = np.minimum(np.maximum(solution.x + feedforward, self._minus_limits), self.limits)
-        return self._result(torques, feedforward, jac, wrench, "optimal", solution.iterations,
-                            start, violation)
+        return self._result(torques, feedforward, jac, wrench, AllocationStatus.OPTIMAL,
+                            solution.iterations, start, violation)
 
     def _result(self, torques, feedforward, jac, wrench, status, iterations, start, violation=0.0,
                 detail="") -> Allocation:

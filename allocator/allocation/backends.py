@@ -2,7 +2,7 @@
 qpsolvers has installed (``quadprog``, ``clarabel``, ...).
 
 A backend's ``solve`` never raises on a numerical failure: it returns a
-:class:`QpSolution` whose ``status`` is "optimal", "infeasible" or "error".
+:class:`QpSolution` whose ``status`` is a :class:`SolveStatus`: optimal, infeasible or error.
 
 * ``daqp``: dense active-set, exact, ~12 us for this problem (notes/qp-solvers.md).
 * ``osqp``: one persistent workspace (setup once with a fixed sparsity pattern,
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import inspect
 import time
+from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -24,11 +25,19 @@ from allocator.errors import InputError, UnknownSolverError
 from allocator.allocation.problem import QpProblem
 
 
+class SolveStatus(StrEnum):
+    """How a backend's solve ended."""
+
+    OPTIMAL = "optimal"        #: solved; ``x`` is the solution
+    INFEASIBLE = "infeasible"  #: the constraints admit no solution
+    ERROR = "error"            #: the solver failed (numerics, settings, iteration limit)
+
+
 class QpSolution(NamedTuple):
-    """Outcome of one solve: ``x`` is None unless status is "optimal"."""
+    """Outcome of one solve: ``x`` is None unless status is optimal."""
 
     x: np.ndarray | None
-    status: str
+    status: SolveStatus
     iterations: int
     solve_time: float  # [s], the backend call alone
     detail: str = ""
@@ -80,12 +89,13 @@ class DaqpBackend:
             x, _, exitflag, info = self._solve(np.ascontiguousarray(problem.P), problem.q, rows,
                                                upper, lower, sense, **self.settings)
         except Exception as exc:  # e.g. a setting of the wrong type: a status, not a raise
-            return QpSolution(None, "error", -1, time.perf_counter() - start, f"daqp: {exc}")
+            return QpSolution(None, SolveStatus.ERROR, -1, time.perf_counter() - start,
+                              f"daqp: {exc}")
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", -1))
         if exitflag == 1:
-            return QpSolution(np.asarray(x, dtype=float), "optimal", iterations, elapsed)
-        status = "infeasible" if exitflag == -1 else "error"
+            return QpSolution(np.asarray(x, dtype=float), SolveStatus.OPTIMAL, iterations, elapsed)
+        status = SolveStatus.INFEASIBLE if exitflag == -1 else SolveStatus.ERROR
         return QpSolution(None, status, iterations, elapsed, f"daqp exitflag {exitflag}")
 
 
@@ -157,7 +167,7 @@ class OsqpBackend:
         # osqp reads |bounds| >= 1e30 as infinite and rejects (printing from C) a row whose
         # lower bound is then above its upper one: such a row cannot be met anyway
         if np.any(lower >= OSQP_INFINITY) or np.any(upper <= -OSQP_INFINITY) or np.any(lower > upper):
-            return QpSolution(None, "infeasible", 0, time.perf_counter() - start,
+            return QpSolution(None, SolveStatus.INFEASIBLE, 0, time.perf_counter() - start,
                               "osqp: bounds out of reach (a lower bound above +1e30 or an "
                               "upper one below -1e30)")
         try:
@@ -171,15 +181,18 @@ class OsqpBackend:
             result = self._solver.solve(raise_error=False)
         except Exception as exc:  # the C library reports errors as exceptions
             self.discard()
-            return QpSolution(None, "error", -1, time.perf_counter() - start, f"osqp: {exc}")
+            return QpSolution(None, SolveStatus.ERROR, -1, time.perf_counter() - start,
+                              f"osqp: {exc}")
         elapsed = time.perf_counter() - start
         status = self._osqp.SolverStatus(result.info.status_val)
         if status == self._osqp.SolverStatus.OSQP_SOLVED:
-            return QpSolution(np.array(result.x), "optimal", int(result.info.iter), elapsed)
+            return QpSolution(np.array(result.x), SolveStatus.OPTIMAL, int(result.info.iter),
+                              elapsed)
         self.discard()
         infeasible = status in (self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
                                 self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
-        return QpSolution(None, "infeasible" if infeasible else "error", int(result.info.iter),
+        status = SolveStatus.INFEASIBLE if infeasible else SolveStatus.ERROR
+        return QpSolution(None, status, int(result.info.iter),
                           elapsed, f"osqp: {status.name}")
 
 
@@ -204,11 +217,13 @@ class QpsolversBackend:
             solution = self._qpsolvers.solve_problem(qp, solver=self.name, initvals=warm_start,
                                                      **self.settings)
         except Exception as exc:  # backends raise their own errors
-            return QpSolution(None, "error", -1, time.perf_counter() - start, f"{self.name}: {exc}")
+            return QpSolution(None, SolveStatus.ERROR, -1, time.perf_counter() - start,
+                              f"{self.name}: {exc}")
         elapsed = time.perf_counter() - start
         if solution.found and solution.x is not None and np.all(np.isfinite(solution.x)):
-            return QpSolution(np.asarray(solution.x, dtype=float), "optimal", -1, elapsed)
-        return QpSolution(None, "infeasible", -1, elapsed, f"{self.name}: no solution found")
+            return QpSolution(np.asarray(solution.x, dtype=float), SolveStatus.OPTIMAL, -1, elapsed)
+        return QpSolution(None, SolveStatus.INFEASIBLE, -1, elapsed,
+                          f"{self.name}: no solution found")
 
 
 _NATIVE = {"daqp": DaqpBackend, "osqp": OsqpBackend}

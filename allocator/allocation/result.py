@@ -2,14 +2,38 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from enum import StrEnum
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-#: Statuses of an :class:`Allocation`. ``fallback_*`` mean the QP was not used and
-#: the saturated pseudo-inverse was returned instead.
-STATUSES = ("optimal", "ok", "saturated", "fallback_infeasible", "fallback_solver_error",
-            "fallback_overrun")
+if TYPE_CHECKING:
+    from allocator.allocation.allocator import AllocationMode
+
+
+class AllocationStatus(StrEnum):
+    """How the torques of an :class:`Allocation` were obtained (``pcv.v1.AllocationStatus``
+    on the wire; the value is the string of recordings and JSON). ``FALLBACK_*``: the QP
+    was not used and the saturated pseudo-inverse was returned instead."""
+
+    OPTIMAL = "optimal"                              #: QP solved
+    OK = "ok"                                        #: pseudo-inverse within the motor limits
+    SATURATED = "saturated"                          #: pseudo-inverse scaled down to the limits
+    FALLBACK_INFEASIBLE = "fallback_infeasible"      #: QP infeasible
+    FALLBACK_SOLVER_ERROR = "fallback_solver_error"  #: QP solver failed or answered wrong
+    FALLBACK_OVERRUN = "fallback_overrun"            #: QP over its time budget
+
+    @property
+    def is_fallback(self) -> bool:
+        """True if the saturated pseudo-inverse replaced the QP's answer."""
+        return self in _FALLBACKS
+
+
+_FALLBACKS = frozenset({AllocationStatus.FALLBACK_INFEASIBLE,
+                        AllocationStatus.FALLBACK_SOLVER_ERROR, AllocationStatus.FALLBACK_OVERRUN})
+
+#: Statuses of an :class:`Allocation`, as a tuple (:class:`AllocationStatus` members).
+STATUSES = tuple(AllocationStatus)
 
 
 class Allocation(NamedTuple):
@@ -17,11 +41,11 @@ class Allocation(NamedTuple):
 
     Attributes:
         torques: (8,) motor torques [N m], joint order, always finite and within limits.
-        mode: "pinv" or "qp".
+        mode: the :class:`~allocator.allocation.allocator.AllocationMode`.
         backend: QP backend name, or "numpy" for the pseudo-inverse.
-        status: one of :data:`STATUSES`: "optimal" (QP solved), "ok" (pinv within
-            limits), "saturated" (pinv scaled down to the motor limits), or
-            "fallback_<reason>".
+        status: an :class:`AllocationStatus`: optimal (QP solved), ok (pinv within
+            limits), saturated (pinv scaled down to the motor limits), or
+            fallback_<reason>.
         iterations: solver iterations (0 for pinv, -1 if the backend does not say).
         solve_time: wall time of the allocation [s], building and solving.
         residual: delivered-force error ``||C^T (tau - tau_ff) - F||`` [N, N m mixed
@@ -32,9 +56,9 @@ class Allocation(NamedTuple):
     """
 
     torques: np.ndarray
-    mode: str
+    mode: AllocationMode
     backend: str
-    status: str
+    status: AllocationStatus
     iterations: int
     solve_time: float
     residual: float
@@ -44,4 +68,4 @@ class Allocation(NamedTuple):
     @property
     def fallback(self) -> bool:
         """True if the saturated pseudo-inverse replaced the QP's answer."""
-        return self.status.startswith("fallback")
+        return AllocationStatus(self.status).is_fallback

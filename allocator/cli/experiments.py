@@ -180,7 +180,8 @@ def add_commands(sub) -> None:
         if name == "compare":
             p.add_argument("--modes", type=_parse_modes, help="comma-separated, default: the file's modes")
         else:
-            p.add_argument("--mode", required=True, choices=CONTROLLER_MODES)
+            p.add_argument("--mode", required=True,
+                           choices=[str(mode) for mode in CONTROLLER_MODES])
         p.add_argument("--out", help="results folder (default results/<name>)")
         p.add_argument("--json", help="also write the metrics JSON here")
         p.add_argument("--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)")

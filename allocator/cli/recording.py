@@ -88,7 +88,8 @@ def _add_replay_arguments(parser) -> None:
     """The arguments of ``pcv replay``."""
     parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
     which = parser.add_mutually_exclusive_group()
-    which.add_argument("--mode", choices=CONTROLLER_MODES, help="default: the recorded mode")
+    which.add_argument("--mode", choices=[str(mode) for mode in CONTROLLER_MODES],
+                       help="default: the recorded mode")
     which.add_argument("--compare", metavar="MODES", help="comma-separated modes, e.g. pinv,qp")
     parser.add_argument("--solver", help="QP backend (default: the experiment's)")
     parser.add_argument("--config", metavar="CONFIG",

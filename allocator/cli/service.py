@@ -83,7 +83,8 @@ def add_commands(sub) -> None:
     """``serve``, ``plant``, ``drive`` and ``health``."""
     p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
     p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")
-    p.add_argument("--mode", choices=CONTROLLER_MODES, help="initial mode (default: the file's first)")
+    p.add_argument("--mode", choices=[str(mode) for mode in CONTROLLER_MODES],
+                   help="initial mode (default: the file's first)")
     add_zenoh_arguments(p)
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")

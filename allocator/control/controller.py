@@ -20,9 +20,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from allocator.allocation import Allocation, Allocator, AllocatorConfig
+from allocator.allocation import Allocation, AllocationMode, Allocator, AllocatorConfig
 from allocator.control.law import ComputedTorqueLaw, ControlOutput, Gains, Reference
-from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES, ControllerMode
 from allocator.errors import InputError, UnknownModeError
 from allocator.estimation.estimator import Estimate, EstimatorConfig, SlipEstimator
 from allocator.model.kinematics import STEER
@@ -76,7 +76,7 @@ class Controller:
 
     Args:
         vehicle: the vehicle description.
-        mode: one of :data:`CONTROLLER_MODES`.
+        mode: a :class:`ControllerMode` or its name.
         gains: PD gains (the same for every mode in a comparison).
         estimator: estimator settings.
         allocator: allocator settings; the pseudo-inverse modes without the slip
@@ -88,17 +88,19 @@ class Controller:
     """
 
     @classmethod
-    def from_settings(cls, vehicle: Vehicle, mode: str, settings, pose=(0.0, 0.0, 0.0)) -> "Controller":
+    def from_settings(cls, vehicle: Vehicle, mode: ControllerMode | str, settings,
+                      pose=(0.0, 0.0, 0.0)) -> "Controller":
         """Build from :class:`~allocator.control.settings.ControllerSettings`."""
         return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,
                    settings.solver, pose, settings.friction_compensation)
 
-    def switch_settings(self, mode: str, settings) -> None:
+    def switch_settings(self, mode: ControllerMode | str, settings) -> None:
         """:meth:`switch` from :class:`~allocator.control.settings.ControllerSettings`."""
         self.switch(mode, settings.gains, settings.allocator, settings.solver)
 
-    def __init__(self, vehicle: Vehicle, mode: str = "qp", gains: Gains | None = None,
-                 estimator: EstimatorConfig | None = None, allocator: AllocatorConfig | None = None,
+    def __init__(self, vehicle: Vehicle, mode: ControllerMode | str = ControllerMode.QP,
+                 gains: Gains | None = None, estimator: EstimatorConfig | None = None,
+                 allocator: AllocatorConfig | None = None,
                  solver: str = "daqp", pose=(0.0, 0.0, 0.0), friction_compensation: bool = True):
         self.vehicle = vehicle
         self.estimator = SlipEstimator(vehicle, estimator, pose)
@@ -107,8 +109,8 @@ class Controller:
         self.switch(mode, gains, allocator, solver)
         self.reset(pose)
 
-    def switch(self, mode: str, gains: Gains | None = None, allocator: AllocatorConfig | None = None,
-               solver: str = "daqp") -> None:
+    def switch(self, mode: ControllerMode | str, gains: Gains | None = None,
+               allocator: AllocatorConfig | None = None, solver: str = "daqp") -> None:
         """Change mode, gains and allocator from the next period. The estimator (pose,
         window), the naive odometry and the dynamics model carry over; the allocator
         starts without memory.
@@ -119,14 +121,16 @@ class Controller:
         if mode not in CONTROLLER_MODES:
             raise UnknownModeError(
                 f"mode: unknown controller mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
+        mode = ControllerMode(mode)
         allocator = allocator or AllocatorConfig()
-        if mode in ("naive", "pd"):
+        if mode in (ControllerMode.NAIVE, ControllerMode.PD):
             allocator = replace(allocator, null_space_gain=(0.0, 0.0))
-        new_allocator = Allocator(self.vehicle, "qp" if mode == "qp" else "pinv", solver, allocator)
+        allocation = AllocationMode.QP if mode is ControllerMode.QP else AllocationMode.PINV
+        new_allocator = Allocator(self.vehicle, allocation, solver, allocator)
         self.law = ComputedTorqueLaw(self.vehicle, gains, self.law.friction_compensation,
                                      self.law.dynamics)
         self.allocator, self.mode = new_allocator, mode
-        self._uses_slip = mode in ("pinv", "qp")
+        self._uses_slip = mode in (ControllerMode.PINV, ControllerMode.QP)
 
     def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
         """Restart from ``pose`` with no memory of earlier periods."""
@@ -156,7 +160,7 @@ class Controller:
         steer = q[STEER]
         estimate = self.estimator.estimate(q, qdot, dt, integrate=True)
         integrate_pose(self.naive_pose, estimate.twist_naive, dt)  # every period: modes may switch
-        if self.mode == "naive":
+        if self.mode is ControllerMode.NAIVE:
             twist, pose = estimate.twist_naive, self.naive_pose.copy()
         else:
             twist, pose = estimate.twist, estimate.pose

@@ -42,6 +42,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -176,6 +177,14 @@ class Sine:
                 v * d + lateral_rate * c, a * c - lateral_accel * d, a * d + lateral_accel * c)
 
 
+class Turn(StrEnum):
+    """Side a :class:`Circle` turns to, relative to its initial direction (``turn`` of a
+    circle segment in a config file; ``pcv.v1.Turn`` on the wire)."""
+
+    LEFT = "left"    #: counter-clockwise seen from above
+    RIGHT = "right"  #: clockwise
+
+
 @dataclass(frozen=True)
 class Circle:
     """Constant ``speed`` [m/s] on a circle of ``radius`` [m], turning left or right of
@@ -195,6 +204,11 @@ class Circle:
             raise InputError("left", f"must be true or false. Got: {self.left!r}")
         _check_acceleration(_ramp_acceleration(self.speed, self.ramp), self.speed**2 / self.radius,
                             "radius", "centripetal: speed^2 / radius")
+
+    @property
+    def turn(self) -> Turn:
+        """The side it turns to (``left`` as a :class:`Turn`)."""
+        return Turn.LEFT if self.left else Turn.RIGHT
 
     def peaks(self) -> tuple[float, float]:
         """Peak speed [m/s] and an upper bound of the peak acceleration [m/s^2]."""
@@ -436,6 +450,6 @@ def _segment_of_table(t: Table):
     if kind == "sine":
         return Sine(duration, speed, t.number("amplitude", low=0.0, high=MAX_EXTENT),
                     t.number("wavelength", low=MIN_LENGTH, high=MAX_EXTENT), direction, ramp)
-    left = t.string("turn", "left", choices=("left", "right")) == "left"
+    left = t.string("turn", Turn.LEFT, choices=tuple(Turn)) == Turn.LEFT
     return Circle(duration, speed, t.number("radius", low=MIN_LENGTH, high=MAX_EXTENT), direction,
                   left, ramp)

@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from allocator.allocation.result import AllocationStatus
+
 
 @dataclass
 class RunRecord:
@@ -40,7 +42,7 @@ class RunRecord:
 
     def metrics(self) -> dict:
         """The per-mode entry of ``--json`` (docs/experiments.md)."""
-        fallbacks = sum(n for s, n in self.statuses.items() if s.startswith("fallback"))
+        fallbacks = sum(n for s, n in self.statuses.items() if AllocationStatus(s).is_fallback)
         return {
             "mean_error_m": float(self.error.mean()),
             "rms_error_m": float(math.sqrt((self.error**2).mean())),

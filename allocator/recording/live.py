@@ -15,6 +15,7 @@ from google.protobuf.message import DecodeError
 from proto import pcv_pb2 as pb
 
 from allocator import wire
+from allocator.wire import MessageKind
 
 log = logging.getLogger("pcv.record")
 
@@ -44,13 +45,13 @@ def _stamp_of(kind: str, payload: bytes) -> tuple[float, int] | None:
 def _write_derived_poses(writer: RecordingWriter, kind: str, payload: bytes, stamp: float,
                          seq: int, received: int) -> None:
     """The Foxglove poses of a state (estimated, desired) or a truth payload."""
-    if kind == "allocator_state":
+    if kind == MessageKind.ALLOCATOR_STATE:
         state = pb.AllocatorState.FromString(payload)
         pose, error = state.estimated_pose_in_world, state.pose_error_in_world
         writer.write_pose("estimated_pose", stamp, (pose.x, pose.y, pose.psi), seq, received)
         writer.write_pose("desired_pose", stamp, (pose.x + error.x, pose.y + error.y,
                                                   pose.psi + error.psi), seq, received)
-    elif kind == "ground_truth":
+    elif kind == MessageKind.GROUND_TRUTH:
         pose = pb.GroundTruth.FromString(payload).pose_in_world
         writer.write_pose("truth_pose", stamp, (pose.x, pose.y, pose.psi), seq, received)
 
@@ -92,7 +93,7 @@ class ZenohRecorder:
         if kind is None:
             self.skipped[f"{suffix}: not a recorded key"] += 1
             return
-        if kind == "trajectory":
+        if kind == MessageKind.TRAJECTORY:
             stamp, seq = self._last_stamp, 0
         else:
             stamped = _stamp_of(kind, payload)

@@ -37,10 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
+from allocator.allocation.result import AllocationStatus
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError, UnknownModeError
 from allocator.service.frame_rules import FrameHandler
-from allocator.service.health import Health
+from allocator.service.health import CounterKind, Health
 from allocator.service.node import NodeConfig
 from allocator.service.node_config import load_node_config
 from allocator.recording.reader import Recording, read_recording
@@ -147,7 +149,7 @@ class ReplayResult:
 
     @property
     def fallbacks(self) -> int:
-        return sum(n for status, n in self.statuses.items() if status.startswith("fallback"))
+        return sum(n for status, n in self.statuses.items() if AllocationStatus(status).is_fallback)
 
     def torque_difference(self) -> np.ndarray | None:
         """(8,) RMS of replayed minus recorded torque per joint [N m] over the frames
@@ -193,7 +195,7 @@ def replay_inputs(recording: Recording, health: Health | None = None):
             yield message.suffix, message.value()
         except PcvError as exc:
             if health is not None:
-                health.count(f"{message.suffix}: bad message", exc)
+                health.count(CounterKind(message.suffix), "bad message", exc)
 
 
 def recorded_rows(recording: Recording, seqs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -281,12 +283,12 @@ def write_replay(recording: Recording, results: list[ReplayResult], path: str | 
             for row, state in enumerate(result.states):
                 if state is None:  # a node's state that did not arrive (--to-node)
                     continue
-                writer.write_value_as(f"replay/{result.mode}/torques", "torque_command",
+                writer.write_value_as(f"replay/{result.mode}/torques", MessageKind.TORQUE_COMMAND,
                                       wire.TorqueCommand(
                                           state.vehicle, state.frame_seq, state.frame_stamp,
                                           result.torques[row], result.mode, state.status,
                                           state.fallback_reason),
                                       state.frame_stamp, state.frame_seq)
-                writer.write_value_as(f"replay/{result.mode}/state", "allocator_state", state,
-                                      state.frame_stamp, state.frame_seq)
+                writer.write_value_as(f"replay/{result.mode}/state", MessageKind.ALLOCATOR_STATE,
+                                      state, state.frame_stamp, state.frame_seq)
     return path

@@ -21,6 +21,7 @@ from collections import Counter
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.errors import MessageError, PcvError
 from allocator.wire.keys import vehicle_keys
 from allocator.recording.reader import Recording, read_recording
@@ -74,12 +75,13 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
             start = time.perf_counter()
             for suffix, value in replay_inputs(recording):
                 if suffix == "trajectory":
-                    trajectory.put(wire.encode("trajectory", value))
+                    trajectory.put(wire.encode(MessageKind.TRAJECTORY, value))
                     continue
                 if value.seq <= last_seq or value.stamp <= last_stamp:
                     not_sent += 1  # the node would reject it: no need to wait for it
                     continue
-                encoders.put(wire.encode("encoder_frame", value._replace(vehicle=vehicle)))
+                encoders.put(wire.encode(MessageKind.ENCODER_FRAME,
+                                         value._replace(vehicle=vehicle)))
                 command, _ = command_answering(commands, value.seq, answer_timeout)
                 if command is None:
                     unanswered += 1
@@ -124,7 +126,7 @@ def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:
     deadline = time.monotonic() + timeout
     while not seqs <= found.keys() and (left := deadline - time.monotonic()) > 0:
         try:
-            state = wire.decode("allocator_state", states.get(timeout=left))
+            state = wire.decode(MessageKind.ALLOCATOR_STATE, states.get(timeout=left))
         except queue.Empty:
             break
         except MessageError:

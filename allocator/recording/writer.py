@@ -43,6 +43,7 @@ from proto import foxglove_pb2 as fg
 from proto import pcv_pb2 as pb
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.errors import RecordingError
 from allocator.wire.keys import vehicle_keys
 
@@ -57,15 +58,19 @@ CHUNK_SIZE = 256 * 1024  #: [bytes] chunk size of compressed recordings
 WORLD_FRAME = "world"  #: frame_id of the Foxglove poses (W)
 
 #: key suffix -> message kind of :mod:`allocator.wire.codec`, in the order written
-WIRE_TOPICS = {"encoders": "encoder_frame", "torques": "torque_command",
-               "state": "allocator_state", "truth": "ground_truth", "trajectory": "trajectory"}
+WIRE_TOPICS = {"encoders": MessageKind.ENCODER_FRAME, "torques": MessageKind.TORQUE_COMMAND,
+               "state": MessageKind.ALLOCATOR_STATE, "truth": MessageKind.GROUND_TRUTH,
+               "trajectory": MessageKind.TRAJECTORY}
 POSE_TOPICS = ("estimated_pose", "desired_pose", "truth_pose")  #: under ``foxglove/``
-_PROTO_CLASSES = {"encoder_frame": pb.EncoderFrame, "torque_command": pb.TorqueCommand,
-                  "allocator_state": pb.AllocatorState, "ground_truth": pb.GroundTruth,
-                  "trajectory": pb.Trajectory, "pose": fg.PoseInFrame}
-_STAMP_FIELD = {"encoder_frame": ("stamp", "seq"), "ground_truth": ("stamp", "seq"),
-                "torque_command": ("frame_stamp", "frame_seq"),
-                "allocator_state": ("frame_stamp", "frame_seq")}
+_PROTO_CLASSES = {MessageKind.ENCODER_FRAME: pb.EncoderFrame,
+                  MessageKind.TORQUE_COMMAND: pb.TorqueCommand,
+                  MessageKind.ALLOCATOR_STATE: pb.AllocatorState,
+                  MessageKind.GROUND_TRUTH: pb.GroundTruth, MessageKind.TRAJECTORY: pb.Trajectory,
+                  "pose": fg.PoseInFrame}
+_STAMP_FIELD = {MessageKind.ENCODER_FRAME: ("stamp", "seq"),
+                MessageKind.GROUND_TRUTH: ("stamp", "seq"),
+                MessageKind.TORQUE_COMMAND: ("frame_stamp", "frame_seq"),
+                MessageKind.ALLOCATOR_STATE: ("frame_stamp", "frame_seq")}
 
 
 

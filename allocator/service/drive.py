@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.config import read_toml
 from allocator.errors import DriveError, MessageError
 from allocator.wire.keys import vehicle_keys
@@ -151,10 +152,10 @@ class DriveClient:
 
     def _mode_query(self) -> wire.ModeReply | None:
         replies = self.session.get(self.keys.mode, timeout=QUERY_TIMEOUT, payload=wire.encode(
-            "mode_request", wire.ModeRequest()))
+            MessageKind.MODE_REQUEST, wire.ModeRequest()))
         for reply in replies:
             if reply.ok is not None:
-                return wire.decode("mode_reply", reply.ok.payload.to_bytes())
+                return wire.decode(MessageKind.MODE_REPLY, reply.ok.payload.to_bytes())
         return None
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float | None = None) -> bool:
@@ -186,8 +187,9 @@ class DriveClient:
         """
         self._drain()  # states seen so far: the plant clock, if a plant runs
         start = self._newest_stamp if self._newest_stamp is not None else 0.0
-        self._publisher.put(wire.encode("trajectory", wire.TrajectoryUpdate.from_trajectory(
-            self.trajectory, start_stamp=start)))
+        self._publisher.put(wire.encode(MessageKind.TRAJECTORY,
+                                        wire.TrajectoryUpdate.from_trajectory(
+                                            self.trajectory, start_stamp=start)))
         reply = self._mode_query()
         if reply is None:
             raise DriveError(f"the allocator on {self.keys.mode} did not confirm the trajectory")
@@ -205,7 +207,8 @@ class DriveClient:
                 return
             if kind == "state":
                 try:
-                    self._newest_stamp = wire.decode("allocator_state", payload).frame_stamp
+                    state = wire.decode(MessageKind.ALLOCATOR_STATE, payload)
+                    self._newest_stamp = state.frame_stamp
                 except MessageError:
                     pass
 
@@ -250,7 +253,8 @@ class DriveClient:
 
     def _handle(self, kind: str, payload: bytes) -> None:
         try:
-            value = wire.decode("allocator_state" if kind == "state" else "ground_truth", payload)
+            message = MessageKind.ALLOCATOR_STATE if kind == "state" else MessageKind.GROUND_TRUTH
+            value = wire.decode(message, payload)
         except MessageError as exc:
             self.summary.rejected[kind] = self.summary.rejected.get(kind, 0) + 1
             log.warning("rejected %s (%s)", kind, exc)

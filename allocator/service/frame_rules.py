@@ -22,7 +22,7 @@ from allocator import wire
 from allocator.control.reference import Reference
 from allocator.control.controller import Controller, PeriodOutput
 from allocator.errors import PcvError
-from allocator.service.health import Health
+from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
 
 
@@ -82,8 +82,8 @@ class FrameHandler:
         self._last_stamp = -math.inf
         self._held: wire.EncoderFrame | None = None  # a frame waiting for the next
 
-    def _reject(self, kind: str, reason: str, detail) -> None:
-        self.health.count(f"{kind}: {reason}", detail)
+    def _reject(self, kind: CounterKind, reason: str, detail) -> None:
+        self.health.count(kind, reason, detail)
 
     # ------------------------------------------------------------ frames
 
@@ -99,7 +99,7 @@ class FrameHandler:
         - refused by the controller.
         """
         if frame.vehicle != self.config.vehicle_id:
-            return self._reject("encoders", "another vehicle", frame.vehicle)
+            return self._reject(CounterKind.ENCODERS, "another vehicle", frame.vehicle)
         held, self._held = self._held, None
         confirmed = held is not None and self._follows(held, frame)
         last = self.last_seq
@@ -110,25 +110,27 @@ class FrameHandler:
                 self._start_over(f"frame {frame.seq} (stamp {frame.stamp:g} s) went back")
             elif self._restarted(frame):
                 self._held = frame
-                return self._reject("encoders", "restart held for confirmation",
+                return self._reject(CounterKind.ENCODERS, "restart held for confirmation",
                                     f"seq {frame.seq}, stamp {frame.stamp:g} s")
             else:
                 self._held = held  # a stale frame does not decide about a held one
                 reason = "duplicate seq" if frame.seq == last else "stale seq"
-                return self._reject("encoders", reason, f"seq {frame.seq}, last {last}")
+                return self._reject(CounterKind.ENCODERS, reason, f"seq {frame.seq}, last {last}")
             last = None
         elif last is not None and frame.stamp <= self._last_stamp:
             self._held = held
-            return self._reject("encoders", "stamp not increasing",
+            return self._reject(CounterKind.ENCODERS, "stamp not increasing",
                                 f"stamp {frame.stamp}, last {self._last_stamp}")
         if self.jumps(frame) and not confirmed:
             if held is not None:
-                self.health.count("glitch: a held frame not followed, dropped", f"seq {held.seq}")
+                self.health.count(CounterKind.GLITCH, "a held frame not followed, dropped",
+                                  f"seq {held.seq}")
             self._held = frame
-            return self._reject("encoders", "jump held for confirmation",
+            return self._reject(CounterKind.ENCODERS, "jump held for confirmation",
                                 f"seq {last} -> {frame.seq}, stamp {frame.stamp:g} s")
         if held is not None and not confirmed:
-            self.health.count("glitch: a held frame not followed, dropped", f"seq {held.seq}")
+            self.health.count(CounterKind.GLITCH, "a held frame not followed, dropped",
+                              f"seq {held.seq}")
         silence = 0.0 if last is None else (frame.seq - last) * self.config.period
         gap = 1 if last is None or silence > MAX_GAP else frame.seq - last
         joined = last is None and frame.stamp > MAX_GAP and self.trajectory is not None
@@ -137,7 +139,7 @@ class FrameHandler:
         if trajectory is not None and trajectory_start is None:
             trajectory_start = frame.stamp  # a replace without a start stamp
         if silence > MAX_GAP:
-            self.health.count("gap: estimator restarted after a silence",
+            self.health.count(CounterKind.GAP, "estimator restarted after a silence",
                               f"{frame.seq - last} frames after seq {last}", logging.INFO)
             naive_pose = self.controller.naive_pose.copy()
             self.controller.reset(self.controller.estimator.pose.copy())
@@ -147,12 +149,12 @@ class FrameHandler:
             out = self.controller.step(frame.positions, frame.rates, self.config.period * gap,
                                        self._reference(frame, trajectory, trajectory_start))
         except PcvError as exc:
-            return self._reject("encoders", "controller refused the frame", exc)
+            return self._reject(CounterKind.ENCODERS, "controller refused the frame", exc)
         self.compute = time.perf_counter() - start
         if joined:
-            self.health.count("restart: joined a running plant", f"first frame seq {frame.seq}, "
-                              f"stamp {frame.stamp:g} s; holding the pose estimate until a "
-                              "trajectory arrives")
+            self.health.count(CounterKind.RESTART, "joined a running plant",
+                              f"first frame seq {frame.seq}, stamp {frame.stamp:g} s; holding "
+                              "the pose estimate until a trajectory arrives")
         self.trajectory, self.trajectory_start = trajectory, trajectory_start
         self.last_seq, self._last_stamp = frame.seq, frame.stamp
         self._count_events(frame, out)
@@ -189,9 +191,9 @@ class FrameHandler:
         same batch was answered instead (the node fell behind); ``repeated``: its seq
         came earlier in the batch too."""
         if frame.seq == newest or repeated:
-            self._reject("encoders", "duplicate seq", f"seq {frame.seq}")
+            self._reject(CounterKind.ENCODERS, "duplicate seq", f"seq {frame.seq}")
         else:
-            self._reject("encoders", "superseded by a newer frame",
+            self._reject(CounterKind.ENCODERS, "superseded by a newer frame",
                          f"seq {frame.seq}, newest {newest}")
 
     def _reference(self, frame: wire.EncoderFrame, trajectory, start: float | None) -> Reference:
@@ -204,14 +206,14 @@ class FrameHandler:
         """Health counters of one answered frame: fallbacks, compute over the period,
         the plant's watchdog tripping (counted once per trip)."""
         allocation = out.allocation
-        if allocation.status.startswith("fallback"):
-            self.health.count(f"fallback: {allocation.status}", allocation.detail)
+        if allocation.fallback:
+            self.health.count(CounterKind.FALLBACK, allocation.status, allocation.detail)
         if self.compute > self.config.period:
-            self.health.count("deadline: compute over the period",
+            self.health.count(CounterKind.DEADLINE, "compute over the period",
                               f"{1e3 * self.compute:.3f} ms", logging.INFO)
         tripped = bool(np.any(frame.flags.watchdog_tripped))
         if tripped and not self._watchdog_seen:
-            self.health.count("plant: watchdog tripped", f"frame {frame.seq}")
+            self.health.count(CounterKind.PLANT, "watchdog tripped", f"frame {frame.seq}")
         self._watchdog_seen = tripped
 
     # ------------------------------------------------------------ other inputs
@@ -221,9 +223,9 @@ class FrameHandler:
         try:
             trajectory = update.apply(self.trajectory)
         except PcvError as exc:
-            self._reject("trajectory", "cannot apply", exc)
+            self._reject(CounterKind.TRAJECTORY, "cannot apply", exc)
             return False
-        if update.action == "replace":
+        if update.action == wire.TrajectoryAction.REPLACE:
             self.trajectory_start = update.start_stamp  # None: the next frame's stamp
         self.trajectory = trajectory
         log.info("trajectory %s: %d segment(s), %.3g s", update.action, len(trajectory.segments),
@@ -251,7 +253,7 @@ class FrameHandler:
         """The plant's token went away. Not a reset yet: the last frames of a plant
         that stops may arrive after it; the node starts over when a plant comes back
         (:meth:`plant_seen`, or a frame that goes back as a restarted plant's do)."""
-        self.health.count("plant: lost", self.config.vehicle_id, logging.INFO)
+        self.health.count(CounterKind.PLANT, "lost", self.config.vehicle_id, logging.INFO)
         self._plant_lost = self.last_seq is not None
 
     def plant_seen(self) -> None:
@@ -262,6 +264,6 @@ class FrameHandler:
     def _start_over(self, why: str) -> None:
         log.info("plant restarted (%s) after frame %s: resetting the estimator and the "
                  "trajectory", why, self.last_seq)
-        self.health.count("restart: plant restarted", why, logging.INFO)
+        self.health.count(CounterKind.RESTART, "plant restarted", why, logging.INFO)
         self.restart()
         self._plant_lost = False

@@ -1,9 +1,10 @@
 """Health counters of a node: what it rejected and why, and the events an operator
 watches (fallbacks, missed deadlines, watchdog trips, restarts).
 
-A counter is a name, ``"<what>: <reason>"`` by convention (``"encoders: stale seq"``,
-``"fallback: fallback_infeasible"``). :meth:`Health.count` logs the first ten
-occurrences of a name and then each tenfold (100th, 1000th, ...), so a flood of bad
+A counter is a :class:`CounterKey`: a :class:`CounterKind` (what it counts) and a
+reason, named ``"<kind>: <reason>"`` in the report and the log (``"encoders: stale
+seq"``, ``"fallback: fallback_infeasible"``). :meth:`Health.count` logs the first ten
+occurrences of a counter and then each tenfold (100th, 1000th, ...), so a flood of bad
 input cannot flood the log; the counts themselves are exact.
 :meth:`Health.report` is the JSON object served on ``pcv/<vehicle>/health``
 (docs/service.md) and printed by ``pcv health``.
@@ -15,8 +16,51 @@ import logging
 import math
 import time
 from collections import Counter
+from enum import StrEnum
+from typing import NamedTuple
 
 HEALTH_VERSION = 1  #: the ``version`` of :meth:`Health.report`
+
+
+class CounterKind(StrEnum):
+    """What a health counter counts: input rejected on a key (the value is the key's
+    suffix, ``pcv/<vehicle>/<key>``), or an event the node saw."""
+
+    ENCODERS = "encoders"      #: rejected encoder frames
+    TRAJECTORY = "trajectory"  #: rejected trajectory updates
+    MODE = "mode"              #: rejected mode requests
+    TORQUES = "torques"        #: rejected torque commands (the plant node)
+    STATE = "state"            #: rejected allocator states (the plant node)
+    FALLBACK = "fallback"      #: allocations that fell back to the pseudo-inverse, by status
+    DEADLINE = "deadline"      #: compute over the period, missed plant deadlines
+    PLANT = "plant"            #: the plant's watchdog tripped, its token went away
+    WATCHDOG = "watchdog"      #: the plant's own watchdog tripped (the plant node)
+    RESTART = "restart"        #: the node started over (plant restarted, joined a running one)
+    GLITCH = "glitch"          #: a held frame not followed, dropped
+    GAP = "gap"                #: the estimator restarted after a silence
+    INTERNAL = "internal"      #: an unexpected error, or unsafe torques replaced by zeros
+
+    @property
+    def is_rejected_input(self) -> bool:
+        """True for the kinds that count rejected input (:data:`REJECTED_KINDS`)."""
+        return self in REJECTED_KINDS
+
+
+#: the kinds of counters that count rejected input
+REJECTED_KINDS = frozenset({CounterKind.ENCODERS, CounterKind.TRAJECTORY, CounterKind.MODE,
+                            CounterKind.TORQUES, CounterKind.STATE})
+
+
+class CounterKey(NamedTuple):
+    """One health counter: its kind and the reason (free text, e.g. ``"stale seq"``)."""
+
+    kind: CounterKind
+    reason: str
+
+    @property
+    def name(self) -> str:
+        """``"<kind>: <reason>"``, the counter's name in the report and the log."""
+        return f"{self.kind}: {self.reason}"
 
 
 def _worth_logging(count: int) -> bool:
@@ -34,36 +78,39 @@ class Health:
 
     def __init__(self, node: str, vehicle: str, logger: logging.Logger):
         self.node, self.vehicle, self._log = node, vehicle, logger
-        self.counts: Counter[str] = Counter()
+        self.counts: Counter[CounterKey] = Counter()
         self.started = time.time()
 
-    def count(self, name: str, detail: object = "", level: int = logging.WARNING) -> int:
-        """Add one to ``name``; log it (throttled, see the module docstring)."""
-        self.counts[name] += 1
-        n = self.counts[name]
+    def count(self, kind: CounterKind, reason: str, detail: object = "",
+              level: int = logging.WARNING) -> int:
+        """Add one to the counter ``(kind, reason)``; log it (throttled, see the module
+        docstring). Returns the count so far."""
+        key = CounterKey(CounterKind(kind), reason)
+        self.counts[key] += 1
+        n = self.counts[key]
         if _worth_logging(n):
-            verb = "rejected " if name.split(":")[0] in REJECTED_KINDS else ""
-            self._log.log(level, "%s%s (%s); %d so far", verb, name, detail, n)
+            verb = "rejected " if key.kind.is_rejected_input else ""
+            self._log.log(level, "%s%s (%s); %d so far", verb, key.name, detail, n)
         return n
 
+    def named_counts(self) -> dict[str, int]:
+        """The counts by name (``"<kind>: <reason>"``), sorted by name."""
+        return dict(sorted((key.name, n) for key, n in self.counts.items()))
+
     def rejected(self) -> dict[str, int]:
-        """The counts of rejected input, by ``"<what>: <reason>"``."""
-        return {k: n for k, n in self.counts.items() if k.split(":")[0] in REJECTED_KINDS}
+        """The counts of rejected input, by name (``"<kind>: <reason>"``)."""
+        return {key.name: n for key, n in self.counts.items() if key.kind.is_rejected_input}
 
     def report(self, **extra) -> dict:
         """The health JSON object: ``{"version", "node", "vehicle", "uptime_s",
-        "counts", "rejected_total", ...extra}`` (``counts`` sorted by name)."""
+        "counts", "rejected_total", ...extra}`` (``counts`` by name, sorted)."""
         return {"version": HEALTH_VERSION, "node": self.node, "vehicle": self.vehicle,
                 "uptime_s": round(time.time() - self.started, 3),
-                "counts": dict(sorted(self.counts.items())),
+                "counts": self.named_counts(),
                 "rejected_total": sum(self.rejected().values()), **extra}
 
     def summary(self) -> str:
-        return ", ".join(f"{k}: {n}" for k, n in sorted(self.counts.items())) or "none"
-
-
-#: the ``<what>`` of counters that count rejected input
-REJECTED_KINDS = ("encoders", "trajectory", "mode", "torques", "state")
+        return ", ".join(f"{k}: {n}" for k, n in self.named_counts().items()) or "none"
 
 
 def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:

@@ -37,10 +37,11 @@ import time
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.errors import MessageError, PcvError
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.node_config import NodeConfig
-from allocator.service.health import Health
+from allocator.service.health import CounterKind, Health
 from allocator.wire.keys import vehicle_keys
 from allocator.control.settings import ControllerSettings
 
@@ -133,10 +134,11 @@ class AllocatorNode:
                 decoded.append((kind, item, received))
                 continue
             try:
-                value = wire.decode("encoder_frame" if kind == "encoders" else "trajectory",
-                                        item.payload.to_bytes())
+                message = (MessageKind.ENCODER_FRAME if kind == "encoders"
+                           else MessageKind.TRAJECTORY)
+                value = wire.decode(message, item.payload.to_bytes())
             except MessageError as exc:
-                self.health.count(f"{kind}: bad message", exc)
+                self.health.count(CounterKind(kind), "bad message", exc)
                 continue
             decoded.append((kind, value, received))
         run: list = []  # consecutive frames: answered together (:meth:`_on_frames`)
@@ -165,7 +167,8 @@ class AllocatorNode:
                 self._on_plant_liveliness(value)
         except Exception as exc:
             log.exception("internal error on %s", kind)
-            self.health.count(f"internal: {type(exc).__name__} on {kind}", exc, logging.ERROR)
+            self.health.count(CounterKind.INTERNAL, f"{type(exc).__name__} on {kind}", exc,
+                              logging.ERROR)
 
     def _on_frames(self, run: list) -> None:
         """Frames queued together: of those in sequence, the newest the handler takes
@@ -199,15 +202,16 @@ class AllocatorNode:
         torques, limit = out.torques, self.config.vehicle.torque_max
         if not (np.isfinite(torques).all() and (np.abs(torques) <= limit).all()):
             # never happens by construction (tests/test_safety.py); a last line anyway
-            self.health.count("internal: unsafe torques, zeros sent", torques, logging.ERROR)
+            self.health.count(CounterKind.INTERNAL, "unsafe torques, zeros sent", torques,
+                              logging.ERROR)
             out = out._replace(torques=np.zeros_like(torques))
         vehicle, mode = self.config.vehicle_id, self.handler.mode
-        self._torques.put(wire.encode("torque_command", wire.TorqueCommand.from_period(
+        self._torques.put(wire.encode(MessageKind.TORQUE_COMMAND, wire.TorqueCommand.from_period(
             vehicle, frame.seq, frame.stamp, mode, out)))
         latency = time.perf_counter() - received
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received
-        self._state.put(wire.encode("allocator_state", wire.AllocatorState.from_period(
+        self._state.put(wire.encode(MessageKind.ALLOCATOR_STATE, wire.AllocatorState.from_period(
             vehicle, frame.seq, frame.stamp, mode, self.handler.settings.solver, out,
             wire.PeriodTimings(self.handler.compute, latency, max(0.0, interval)))))
         self.answered += 1
@@ -234,9 +238,9 @@ class AllocatorNode:
         try:
             payload = query.payload
             request = (wire.ModeRequest() if payload is None
-                       else wire.decode("mode_request", payload.to_bytes()))
+                       else wire.decode(MessageKind.MODE_REQUEST, payload.to_bytes()))
         except MessageError as exc:
-            self.health.count("mode: bad message", exc)
+            self.health.count(CounterKind.MODE, "bad message", exc)
             self._reply(query, False, str(exc))
             return
         if request == wire.ModeRequest():
@@ -245,7 +249,7 @@ class AllocatorNode:
         try:
             self.handler.switch(request)
         except PcvError as exc:
-            self.health.count("mode: request refused", exc)
+            self.health.count(CounterKind.MODE, "request refused", exc)
             self._reply(query, False, str(exc))
             return
         gains = self.settings.gains
@@ -257,7 +261,7 @@ class AllocatorNode:
         reply = wire.ModeReply(accepted, reason, self.mode, self.settings.solver,
                                    self.settings.gains)
         try:
-            query.reply(self.keys.mode, wire.encode("mode_reply", reply))
+            query.reply(self.keys.mode, wire.encode(MessageKind.MODE_REPLY, reply))
         finally:
             query.drop()  # the get completes when the query is dropped
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from allocator.config import read_toml
-from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES, ControllerMode
 from allocator.control.settings import (ControllerSettings, controller_settings_from_table,
                                         match_encoder_noise)
 from allocator.control.trajectory import Trajectory, trajectory_from_table
@@ -37,7 +37,7 @@ class NodeConfig:
     vehicle_id: str
     vehicle: Vehicle
     settings: ControllerSettings
-    mode: str = "qp"
+    mode: ControllerMode = ControllerMode.QP
     period: float = DEFAULT_CONTROL_PERIOD
     trajectory: Trajectory | None = None
     start_pose: tuple = (0.0, 0.0, 0.0)
@@ -69,6 +69,7 @@ def load_node_config(path: str | Path, vehicle_id: str = DEFAULT_VEHICLE,
         mode = modes[0]
     if mode not in CONTROLLER_MODES:
         raise UnknownModeError(f"--mode: unknown mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
+    mode = ControllerMode(mode)
     period = root.table("plant", required=False).positive("control_period", DEFAULT_CONTROL_PERIOD)
     vehicle_keys(vehicle_id)  # checks the id
     start = tuple(trajectory.start_pose) if trajectory is not None else (0.0, 0.0, 0.0)

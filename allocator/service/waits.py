@@ -15,6 +15,7 @@ import queue
 import time
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.errors import MessageError, PcvError
 from allocator.wire.keys import vehicle_keys
 
@@ -62,7 +63,7 @@ def command_answering(commands: queue.Queue, seq: int, timeout: float):
     others = 0
     while (left := deadline - time.monotonic()) > 0:
         try:
-            command = wire.decode("torque_command", commands.get(timeout=left))
+            command = wire.decode(MessageKind.TORQUE_COMMAND, commands.get(timeout=left))
         except queue.Empty:
             break
         except MessageError:

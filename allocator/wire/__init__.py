@@ -9,14 +9,16 @@ This package imports protobuf, numpy and the allocator core; never Zenoh.
 
 from allocator.wire.codec import KINDS, decode, encode, from_message, to_message
 from allocator.wire.keys import VehicleKeys, vehicle_keys
+from allocator.wire.kinds import MessageKind
 from allocator.wire.values import (MAX_STAMP, NAME_PATTERN, SCHEMA_VERSION, SUPPORTED_VERSIONS,
                                    TRAJECTORY_ACTIONS, AllocatorState, DriverFlags, EncoderFrame,
                                    GroundTruth, ModeReply, ModeRequest, PeriodTimings,
-                                   TorqueCommand, TrajectoryUpdate)
+                                   TorqueCommand, TrajectoryAction, TrajectoryUpdate)
 
 __all__ = [
     "KINDS", "MAX_STAMP", "NAME_PATTERN", "SCHEMA_VERSION", "SUPPORTED_VERSIONS",
     "TRAJECTORY_ACTIONS", "AllocatorState", "DriverFlags", "EncoderFrame", "GroundTruth",
-    "ModeReply", "ModeRequest", "PeriodTimings", "TorqueCommand", "TrajectoryUpdate",
+    "MessageKind", "ModeReply", "ModeRequest", "PeriodTimings", "TorqueCommand",
+    "TrajectoryAction", "TrajectoryUpdate",
     "VehicleKeys", "decode", "encode", "from_message", "to_message", "vehicle_keys",
 ]

@@ -4,8 +4,8 @@ Each message kind has a value type here, a NamedTuple of numpy arrays, strings
 and numbers (trajectory segments are :mod:`allocator.control.trajectory` values, gains
 :class:`~allocator.control.law.Gains`)::
 
-    payload = encode("encoder_frame", frame)     # value -> bytes
-    frame = decode("encoder_frame", payload)     # bytes -> value
+    payload = encode(MessageKind.ENCODER_FRAME, frame)  # value -> bytes
+    frame = decode("encoder_frame", payload)             # bytes -> value (a kind's name works)
 
 :func:`to_message` and :func:`from_message` do the same with the protobuf objects.
 
@@ -20,6 +20,11 @@ kind                value                  message
 ``mode_request``    :class:`ModeRequest`   ``pcv.v1.ModeRequest`` (client -> allocator)
 ``mode_reply``      :class:`ModeReply`     ``pcv.v1.ModeReply`` (allocator -> client)
 =================== ====================== ==========================================
+
+The proto's enums map 1:1 (but for ``*_UNSPECIFIED``), by name, to the library's
+StrEnums ``AllocationStatus``, ``TrajectoryAction`` and ``Turn`` (:data:`ENUMS`); the
+reader returns their members (and :class:`ControllerMode` members for a ``mode``), the
+writer takes members or their values.
 
 The reader checks everything it returns: the schema version, that required fields
 are present, array sizes, finiteness, ranges, names, and trajectory segments by the
@@ -37,6 +42,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import replace
+from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
@@ -44,18 +50,19 @@ from google.protobuf.message import DecodeError, Message
 
 from proto import pcv_pb2 as pb
 
-from allocator.allocation.result import STATUSES
+from allocator.allocation.result import AllocationStatus
 from allocator.config import Table
-from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.modes import CONTROLLER_MODES, ControllerMode
 from allocator.control.reference import Gains
-from allocator.control.trajectory import (Circle, Hold, Line, Sine, Waypoints,
+from allocator.control.trajectory import (Circle, Hold, Line, Sine, Turn, Waypoints,
                                           trajectory_from_table)
 from allocator.errors import ConfigError, InputError, MessageError
 from allocator.validation import NAME_PATTERN
-from allocator.wire.values import (MAX_STAMP, SCHEMA_VERSION, SUPPORTED_VERSIONS, TRAJECTORY_ACTIONS,
+from allocator.wire.kinds import MessageKind
+from allocator.wire.values import (MAX_STAMP, SCHEMA_VERSION, SUPPORTED_VERSIONS,
                                    AllocatorState, DriverFlags, EncoderFrame, GroundTruth,
                                    ModeReply, ModeRequest, PeriodTimings, TorqueCommand,
-                                   TrajectoryUpdate)
+                                   TrajectoryAction, TrajectoryUpdate)
 
 # ---------------------------------------------------------------- reading helpers
 # Each raises MessageError("<field>: <reason>"); from_message prefixes the kind.
@@ -139,33 +146,61 @@ def _optional_name(field: str, value: str, choices: tuple[str, ...] | None = Non
     return _name(field, value, choices) if value else None
 
 
+def _mode(field: str, value: str) -> ControllerMode:
+    return ControllerMode(_name(field, value, CONTROLLER_MODES))
+
+
+def _optional_mode(field: str, value: str) -> ControllerMode | None:
+    return _mode(field, value) if value else None
+
+
 def _gains(message: Message, field: str) -> Gains:
     value = _present(message, field)
     return Gains(_floats(f"{field}.kp", value.kp, 3), _floats(f"{field}.kd", value.kd, 3))
 
 
-class _Enum:
-    """A protobuf enum whose values other than *_UNSPECIFIED are library strings."""
+class EnumMapping:
+    """A library :class:`~enum.StrEnum` and the protobuf enum it maps to 1:1: member
+    ``NAME`` is proto value ``<prefix>NAME``; ``<prefix>UNSPECIFIED`` (0) has no member.
 
-    def __init__(self, enum, prefix: str, names: tuple[str, ...]):
-        self.values = {name: enum.Value(f"{prefix}{name.upper()}") for name in names}
-        self.names = {number: name for name, number in self.values.items()}
+    Attributes:
+        library: the StrEnum; proto: the protobuf enum's wrapper (``pcv_pb2.<Enum>``).
+        to_proto: member -> proto number; from_proto: proto number -> member.
 
-    def read(self, field: str, number: int) -> str:
-        if number not in self.names:
+    Raises:
+        ValueError: the two are not 1:1 (checked when the mapping is built).
+    """
+
+    def __init__(self, library: type[StrEnum], proto, prefix: str):
+        self.library, self.proto, self.prefix = library, proto, prefix
+        names = {f"{prefix}{member.name}" for member in library}
+        mapped = set(proto.keys()) - {f"{prefix}UNSPECIFIED"}
+        if names != mapped:
+            raise ValueError(f"{library.__name__} and {proto.DESCRIPTOR.full_name} differ: "
+                             f"{sorted(names ^ mapped)}")
+        self.to_proto = {member: proto.Value(f"{prefix}{member.name}") for member in library}
+        self.from_proto = {number: member for member, number in self.to_proto.items()}
+
+    def read(self, field: str, number: int) -> StrEnum:
+        if number not in self.from_proto:
             shown = "missing" if number == 0 else f"unknown value {number}"
-            raise _fail(field, f"{shown}; must be one of {', '.join(self.values)}")
-        return self.names[number]
+            raise _fail(field, f"{shown}; must be one of {', '.join(self.to_proto)}")
+        return self.from_proto[number]
 
-    def write(self, field: str, name: str) -> int:
-        if name not in self.values:
-            raise ValueError(f"{field}: must be one of {', '.join(self.values)}. Got: {name!r}")
-        return self.values[name]
+    def write(self, field: str, member: StrEnum | str) -> int:
+        """The proto number of ``member`` (a member or its value)."""
+        number = self.to_proto.get(member) if isinstance(member, str) else None
+        if number is None:
+            raise ValueError(f"{field}: must be one of {', '.join(self.to_proto)}. Got: {member!r}")
+        return number
 
 
-_STATUS = _Enum(pb.AllocationStatus, "ALLOCATION_STATUS_", STATUSES)
-_ACTION = _Enum(pb.TrajectoryAction, "TRAJECTORY_ACTION_", TRAJECTORY_ACTIONS)
-_TURN = _Enum(pb.Turn, "TURN_", ("left", "right"))
+_STATUS = EnumMapping(AllocationStatus, pb.AllocationStatus, "ALLOCATION_STATUS_")
+_ACTION = EnumMapping(TrajectoryAction, pb.TrajectoryAction, "TRAJECTORY_ACTION_")
+_TURN = EnumMapping(Turn, pb.Turn, "TURN_")
+#: the library enums of the proto's enums (:class:`EnumMapping`); the controller mode is a
+#: string on the wire (:class:`ControllerMode` checks it)
+ENUMS = (_STATUS, _ACTION, _TURN)
 
 
 # ---------------------------------------------------------------- writing helpers
@@ -248,7 +283,7 @@ def _torque_command_value(message: pb.TorqueCommand) -> TorqueCommand:
     return TorqueCommand(
         _name("vehicle", message.vehicle), _present(message, "frame_seq"),
         _stamp(message, "frame_stamp"), _floats("torques", message.torques, 8),
-        _name("mode", message.mode, CONTROLLER_MODES), _STATUS.read("status", message.status),
+        _mode("mode", message.mode), _STATUS.read("status", message.status),
         message.fallback_reason)
 
 
@@ -275,7 +310,7 @@ def _segment_message(segment) -> pb.Segment:
         return message
     for field in body.DESCRIPTOR.fields:  # the segment's attributes, by name
         if field.name == "turn":
-            body.turn = _TURN.write("turn", "left" if segment.left else "right")
+            body.turn = _TURN.write("turn", segment.turn)
         else:
             setattr(body, field.name, getattr(segment, field.name))
     return message
@@ -337,7 +372,7 @@ def _trajectory_value(message: pb.Trajectory) -> TrajectoryUpdate:
     action = _ACTION.read("action", message.action)
     segments = _segments(message)
     has_pose = message.HasField("start_pose_in_world")
-    if action == "replace" and not has_pose:
+    if action is TrajectoryAction.REPLACE and not has_pose:
         raise _fail("start_pose_in_world", "missing; required to replace")
     return TrajectoryUpdate(
         action, segments, _pose(message, "start_pose_in_world") if has_pose else None,
@@ -366,7 +401,7 @@ def _allocator_state_value(message: pb.AllocatorState) -> AllocatorState:
     timings = _present(message, "timings")
     return AllocatorState(
         _name("vehicle", message.vehicle), _present(message, "frame_seq"),
-        _stamp(message, "frame_stamp"), _name("mode", message.mode, CONTROLLER_MODES),
+        _stamp(message, "frame_stamp"), _mode("mode", message.mode),
         _name("solver", message.solver), _pose(message, "estimated_pose_in_world"),
         _twist(message, "estimated_twist_in_body"), _floats("slip", message.slip, 8),
         _bools("subset", message.subset, 8), message.consensus,
@@ -391,7 +426,7 @@ def _mode_request_message(value: ModeRequest) -> pb.ModeRequest:
 
 
 def _mode_request_value(message: pb.ModeRequest) -> ModeRequest:
-    return ModeRequest(_optional_name("mode", message.mode, CONTROLLER_MODES),
+    return ModeRequest(_optional_mode("mode", message.mode),
                        _optional_name("solver", message.solver),
                        _gains(message, "gains") if message.HasField("gains") else None)
 
@@ -403,7 +438,7 @@ def _mode_reply_message(value: ModeReply) -> pb.ModeReply:
 
 def _mode_reply_value(message: pb.ModeReply) -> ModeReply:
     return ModeReply(message.accepted, message.reason,
-                     _name("mode", message.mode, CONTROLLER_MODES),
+                     _mode("mode", message.mode),
                      _name("solver", message.solver), _gains(message, "gains"))
 
 
@@ -417,25 +452,29 @@ class _Codec(NamedTuple):
 
 
 _CODECS = {
-    "encoder_frame": _Codec(pb.EncoderFrame, _encoder_frame_message, _encoder_frame_value),
-    "ground_truth": _Codec(pb.GroundTruth, _ground_truth_message, _ground_truth_value),
-    "torque_command": _Codec(pb.TorqueCommand, _torque_command_message, _torque_command_value),
-    "trajectory": _Codec(pb.Trajectory, _trajectory_message, _trajectory_value),
-    "allocator_state": _Codec(pb.AllocatorState, _allocator_state_message, _allocator_state_value),
-    "mode_request": _Codec(pb.ModeRequest, _mode_request_message, _mode_request_value),
-    "mode_reply": _Codec(pb.ModeReply, _mode_reply_message, _mode_reply_value),
+    MessageKind.ENCODER_FRAME: _Codec(pb.EncoderFrame, _encoder_frame_message,
+                                      _encoder_frame_value),
+    MessageKind.GROUND_TRUTH: _Codec(pb.GroundTruth, _ground_truth_message, _ground_truth_value),
+    MessageKind.TORQUE_COMMAND: _Codec(pb.TorqueCommand, _torque_command_message,
+                                       _torque_command_value),
+    MessageKind.TRAJECTORY: _Codec(pb.Trajectory, _trajectory_message, _trajectory_value),
+    MessageKind.ALLOCATOR_STATE: _Codec(pb.AllocatorState, _allocator_state_message,
+                                        _allocator_state_value),
+    MessageKind.MODE_REQUEST: _Codec(pb.ModeRequest, _mode_request_message, _mode_request_value),
+    MessageKind.MODE_REPLY: _Codec(pb.ModeReply, _mode_reply_message, _mode_reply_value),
 }
-KINDS = tuple(_CODECS)  #: the message kinds, in the order of the module docstring's table
+#: the message kinds (:class:`MessageKind` members), in the order of the module docstring's table
+KINDS = tuple(_CODECS)
 
 
-def _codec(kind: str) -> _Codec:
+def _codec(kind: MessageKind | str) -> _Codec:
     codec = _CODECS.get(kind) if isinstance(kind, str) else None
     if codec is None:
         raise MessageError(f"unknown message kind {kind!r}; one of {', '.join(KINDS)}")
     return codec
 
 
-def from_message(kind: str, message: Message):
+def from_message(kind: MessageKind | str, message: Message):
     """The library value of a parsed message, checked (module docstring).
 
     Raises:
@@ -461,7 +500,7 @@ def from_message(kind: str, message: Message):
         raise MessageError(f"{kind}: could not read the message ({type(exc).__name__}: {exc})") from exc
 
 
-def to_message(kind: str, value) -> Message:
+def to_message(kind: MessageKind | str, value) -> Message:
     """The message of a library value, checked by the reader's rules.
 
     Raises:
@@ -477,12 +516,12 @@ def to_message(kind: str, value) -> Message:
     return message
 
 
-def encode(kind: str, value) -> bytes:
+def encode(kind: MessageKind | str, value) -> bytes:
     """Serialize a library value (:func:`to_message`) to a payload."""
     return to_message(kind, value).SerializeToString()
 
 
-def decode(kind: str, payload: bytes):
+def decode(kind: MessageKind | str, payload: bytes):
     """The checked library value of a payload.
 
     Raises:

@@ -7,27 +7,38 @@ Numpy arrays, strings and numbers; trajectory segments are
 
 from __future__ import annotations
 
+from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
 
+from allocator.allocation.result import AllocationStatus
+from allocator.control.modes import ControllerMode
 from allocator.control.reference import Gains
 from allocator.control.trajectory import Trajectory
 from allocator.errors import InputError
 from allocator.validation import NAME_PATTERN
 
 __all__ = ["NAME_PATTERN", "SCHEMA_VERSION", "SUPPORTED_VERSIONS", "MAX_STAMP",
-           "TRAJECTORY_ACTIONS", "DriverFlags", "EncoderFrame", "GroundTruth", "TorqueCommand",
-           "TrajectoryUpdate", "PeriodTimings", "AllocatorState", "ModeRequest", "ModeReply"]
+           "TRAJECTORY_ACTIONS", "TrajectoryAction", "DriverFlags", "EncoderFrame", "GroundTruth",
+           "TorqueCommand", "TrajectoryUpdate", "PeriodTimings", "AllocatorState", "ModeRequest",
+           "ModeReply"]
 
 SCHEMA_VERSION = 1  #: version written by :func:`encode`
 SUPPORTED_VERSIONS = (1,)  #: versions :func:`decode` accepts
 #: [s] largest stamp accepted (about 317 years: Unix time fits, and in ns a uint64)
 MAX_STAMP = 1e10
-TRAJECTORY_ACTIONS = ("replace", "append")
 
 
+class TrajectoryAction(StrEnum):
+    """What a :class:`TrajectoryUpdate` does to the current trajectory
+    (``pcv.v1.TrajectoryAction`` on the wire)."""
 
+    REPLACE = "replace"  #: drop the current trajectory, follow this one
+    APPEND = "append"    #: chain the segments after the current trajectory's end
+
+
+TRAJECTORY_ACTIONS = tuple(TrajectoryAction)  #: the actions (:class:`TrajectoryAction` members)
 
 
 class DriverFlags(NamedTuple):
@@ -91,8 +102,8 @@ class TorqueCommand(NamedTuple):
         frame_seq: seq of the answered frame.
         frame_stamp: stamp of the answered frame [s].
         torques: (8,) motor torques [N m], joint order.
-        mode: controller mode (:data:`~allocator.control.controller.CONTROLLER_MODES`).
-        status: allocation status (:data:`~allocator.allocation.STATUSES`).
+        mode: controller mode (:class:`~allocator.control.modes.ControllerMode`).
+        status: allocation status (:class:`~allocator.allocation.result.AllocationStatus`).
         fallback_reason: ``Allocation.detail``; empty unless the status is a fallback.
     """
 
@@ -100,31 +111,31 @@ class TorqueCommand(NamedTuple):
     frame_seq: int
     frame_stamp: float
     torques: np.ndarray
-    mode: str
-    status: str
+    mode: ControllerMode
+    status: AllocationStatus
     fallback_reason: str = ""
 
     @classmethod
-    def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: str,
+    def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: ControllerMode,
                     period) -> TorqueCommand:
         """The command of a :class:`~allocator.control.controller.PeriodOutput`."""
         allocation = period.allocation
-        return cls(vehicle, frame_seq, frame_stamp, period.torques, mode, allocation.status,
-                   allocation.detail)
+        return cls(vehicle, frame_seq, frame_stamp, period.torques, ControllerMode(mode),
+                   allocation.status, allocation.detail)
 
 
 class TrajectoryUpdate(NamedTuple):
     """A new trajectory, or segments to chain after the current one.
 
     Attributes:
-        action: ``"replace"`` or ``"append"``.
+        action: a :class:`TrajectoryAction` (or its name, ``"replace"`` or ``"append"``).
         segments: :mod:`allocator.control.trajectory` segments, at least one.
         start_pose: (3,) start pose (x, y, psi) in W [m, m, rad]; required to replace.
         start_stamp: plant clock at which the trajectory's t = 0 [s]; None: the next
             frame's stamp. Both are ignored when appending.
     """
 
-    action: str
+    action: TrajectoryAction
     segments: tuple
     start_pose: np.ndarray | None = None
     start_stamp: float | None = None
@@ -133,7 +144,8 @@ class TrajectoryUpdate(NamedTuple):
     def from_trajectory(cls, trajectory: Trajectory,
                         start_stamp: float | None = None) -> TrajectoryUpdate:
         """An update that replaces the current trajectory with ``trajectory``."""
-        return cls("replace", tuple(trajectory.segments), trajectory.start_pose, start_stamp)
+        return cls(TrajectoryAction.REPLACE, tuple(trajectory.segments), trajectory.start_pose,
+                   start_stamp)
 
     def apply(self, current: Trajectory | None) -> Trajectory:
         """The trajectory to follow after this update.
@@ -141,7 +153,7 @@ class TrajectoryUpdate(NamedTuple):
         Raises:
             InputError: an append with no current trajectory.
         """
-        if self.action == "replace":
+        if self.action == TrajectoryAction.REPLACE:
             if self.start_pose is None:
                 raise InputError("start_pose", "required to replace the trajectory")
             return Trajectory(list(self.segments), self.start_pose)
@@ -181,7 +193,7 @@ class AllocatorState(NamedTuple):
     vehicle: str
     frame_seq: int
     frame_stamp: float
-    mode: str
+    mode: ControllerMode
     solver: str
     pose: np.ndarray
     twist: np.ndarray
@@ -190,7 +202,7 @@ class AllocatorState(NamedTuple):
     consensus: bool
     pose_error: np.ndarray
     tracking_error: float | None
-    status: str
+    status: AllocationStatus
     fallback_reason: str
     iterations: int
     solve_time: float
@@ -198,13 +210,14 @@ class AllocatorState(NamedTuple):
     timings: PeriodTimings
 
     @classmethod
-    def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: str, solver: str,
-                    period, timings: PeriodTimings | None = None,
+    def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: ControllerMode,
+                    solver: str, period, timings: PeriodTimings | None = None,
                     tracking_error: float | None = None) -> AllocatorState:
         """The state of a :class:`~allocator.control.controller.PeriodOutput`."""
         estimate, allocation = period.estimate, period.allocation
-        return cls(vehicle, frame_seq, frame_stamp, mode, solver, period.pose, period.twist,
-                   estimate.slip, estimate.subset, estimate.consensus, period.control.pose_error,
+        return cls(vehicle, frame_seq, frame_stamp, ControllerMode(mode), solver, period.pose,
+                   period.twist, estimate.slip, estimate.subset, estimate.consensus,
+                   period.control.pose_error,
                    tracking_error, allocation.status, allocation.detail, allocation.iterations,
                    allocation.solve_time, allocation.residual, timings or PeriodTimings())
 
@@ -212,7 +225,7 @@ class AllocatorState(NamedTuple):
 class ModeRequest(NamedTuple):
     """A run-time change of settings; None keeps the current one (all None: a query)."""
 
-    mode: str | None = None
+    mode: ControllerMode | None = None
     solver: str | None = None
     gains: Gains | None = None
 
@@ -222,7 +235,7 @@ class ModeReply(NamedTuple):
 
     accepted: bool
     reason: str
-    mode: str
+    mode: ControllerMode
     solver: str
     gains: Gains
 
