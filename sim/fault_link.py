@@ -22,6 +22,7 @@ import numpy as np
 from allocator import wire
 from allocator.evaluation.metrics import tracking_error
 from allocator.errors import PlantError
+from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 from allocator.service.waits import ask_health, command_answering
 
@@ -140,7 +141,7 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
     try:
         frame = plant.reset(experiment.seed)
         for k in range(steps):
-            fate = link.send(wire.encode("encoder_frame", wire.EncoderFrame(
+            fate = link.send(wire.encode(MessageKind.ENCODER_FRAME, wire.EncoderFrame(
                 vehicle, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
             command = None
             if fate in ("sent", "duplicated"):

@@ -21,6 +21,8 @@ from collections.abc import Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from allocator.allocation.result import AllocationStatus
+
 
 def tracking_error(desired: NDArray[np.float64], actual: NDArray[np.float64]) -> NDArray[np.float64]:
     """E(t) of eq. (26): the distance from the desired to the actual position [m].
@@ -71,4 +73,4 @@ def solve_time_percentiles_us(solve_time: NDArray[np.float64]) -> tuple[float, f
 
 def fallback_count(statuses: Mapping[str, int]) -> int:
     """How many periods fell back (status -> count; ``fallback_*`` statuses)."""
-    return int(sum(n for status, n in statuses.items() if status.startswith("fallback")))
+    return int(sum(n for status, n in statuses.items() if AllocationStatus(status).is_fallback))

@@ -36,12 +36,13 @@ from pathlib import Path
 import numpy as np
 
 from allocator import wire
+from allocator.wire import MessageKind
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError, UnknownModeError
 from allocator.evaluation.metrics import fallback_count, solve_time_percentiles_us, torque_rms
 from allocator.evaluation.run_record import RunRecord, record_of_states
 from allocator.service.frame_rules import FrameHandler
-from allocator.service.health import Health
+from allocator.service.health import CounterKind, Health
 from allocator.service.node import NodeConfig
 from allocator.service.node_config import load_node_config
 from allocator.recording.reader import Recording, read_recording, recorded_mode
@@ -185,7 +186,7 @@ def replay_inputs(recording: Recording, health: Health | None = None):
             yield message.suffix, message.value()
         except PcvError as exc:
             if health is not None:
-                health.count(f"{message.suffix}: bad message", exc)
+                health.count(CounterKind(message.suffix), "bad message", exc)
 
 
 def recorded_rows(recording: Recording, seqs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -270,12 +271,12 @@ def write_replay(recording: Recording, results: list[ReplayResult], path: str | 
             for row, state in enumerate(result.states):
                 if state is None:  # a node's state that did not arrive (--to-node)
                     continue
-                writer.write_value_as(f"replay/{result.mode}/torques", "torque_command",
+                writer.write_value_as(f"replay/{result.mode}/torques", MessageKind.TORQUE_COMMAND,
                                       wire.TorqueCommand(
                                           state.vehicle, state.frame_seq, state.frame_stamp,
                                           result.torques[row], result.mode, state.status,
                                           state.fallback_reason),
                                       state.frame_stamp, state.frame_seq)
-                writer.write_value_as(f"replay/{result.mode}/state", "allocator_state", state,
-                                      state.frame_stamp, state.frame_seq)
+                writer.write_value_as(f"replay/{result.mode}/state", MessageKind.ALLOCATOR_STATE,
+                                      state, state.frame_stamp, state.frame_seq)
     return path

@@ -134,7 +134,7 @@ def test_compiled_chain_reproduces_the_numpy_period(experiment, mode):
                                   ("wrench", chain.wrench, out.control.wrench),
                                   ("feedforward", chain.ff, out.control.feedforward)):
             worst[key] = max(worst[key], float(np.abs(mine - theirs).max()))
-        if status != "fallback" and not out.allocation.status.startswith("fallback"):
+        if status != "fallback" and not out.allocation.status.is_fallback:
             worst["torques"] = max(worst["torques"], float(np.abs(chain.torques - out.torques).max()))
             assert (status == "saturated") == (out.allocation.status == "saturated"), k
 
