@@ -19,7 +19,6 @@ import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 
@@ -30,15 +29,8 @@ from allocator.model.vehicle import Vehicle
 from allocator.allocation.backends import SolveStatus, make_backend
 from allocator.allocation.pinv import limit_null_step, min_norm_torques, null_space_term, saturate
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
-from allocator.allocation.result import Allocation, AllocationStatus
+from allocator.allocation.result import Allocation, AllocationMode, AllocationStatus
 
-
-
-class AllocationMode(StrEnum):
-    """How the :class:`Allocator` distributes the wrench (module docstring)."""
-
-    PINV = "pinv"  #: pseudo-inverse with the slip-driven null-space term
-    QP = "qp"      #: the slip-weighted QP, the saturated pseudo-inverse as its fallback
 
 
 MODES = tuple(AllocationMode)  #: the allocation modes (:class:`AllocationMode` members)

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from allocator.allocation.allocator import AllocationMode
+
+class AllocationMode(StrEnum):
+    """How the :class:`~allocator.allocation.allocator.Allocator` distributes the wrench."""
+
+    PINV = "pinv"  #: pseudo-inverse with the slip-driven null-space term
+    QP = "qp"      #: the slip-weighted QP, the saturated pseudo-inverse as its fallback
 
 
 class AllocationStatus(StrEnum):
@@ -41,7 +45,7 @@ class Allocation(NamedTuple):
 
     Attributes:
         torques: (8,) motor torques [N m], joint order, always finite and within limits.
-        mode: the :class:`~allocator.allocation.allocator.AllocationMode`.
+        mode: the :class:`AllocationMode`.
         backend: QP backend name, or "numpy" for the pseudo-inverse.
         status: an :class:`AllocationStatus`: optimal (QP solved), ok (pinv within
             limits), saturated (pinv scaled down to the motor limits), or
