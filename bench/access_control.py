@@ -2,7 +2,7 @@
 
 ::
 
-    python bench/access_control.py [--count 200] [--no-acl]
+    python -m bench.access_control [--count 200] [--no-acl]
 
 An allocator node runs here as the hub of ``configs/zenoh/secure/allocator.json5``
 (TEST ONLY credentials, a free loopback port), with the plant's and an operator's
@@ -38,13 +38,12 @@ from pathlib import Path
 import zenoh
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from allocator import wire
 from allocator.service.node import serve
 from allocator.service.node_config import load_node_config
 from allocator.service.zenoh_config import Credentials, endpoint, free_port, loopback_config
-from tests.acl_helpers import (
+from tests.helpers.acl import (
     GOOD_START,
     HUB,
     Party,

@@ -17,7 +17,7 @@ replaces, on the same inputs back to back, and the ratios compiled / numpy:
   Python (estimator, law, QP build, daqp, clip), for orientation only: the Controller
   does not use the kernels yet.
 
-    python bench/bench_compiled_kernels.py [--samples 5000]
+    python -m bench.bench_compiled_kernels [--samples 5000]
 
 Frames: a smooth path with the casters following it, positions quantized to encoder
 counts, rates from count differences, wheel 1 slipping every other half second.

@@ -4,7 +4,7 @@ Prints a markdown table of median and p99 times [us] for: C(phi), the estimator
 update, the control law (incl. pinocchio A, B), pinv allocation, QP allocation
 (daqp and osqp) and the whole control period (estimator + law + QP daqp).
 
-    python bench/bench_core.py [--samples 5000]
+    python -m bench.bench_core [--samples 5000]
 
 Timings on shared 2-core machines are noisy: compare rows of the same run.
 """

@@ -2,7 +2,7 @@
 
 ::
 
-    python bench/bench_realtime.py [--config configs/paper.toml] [--mode qp]
+    python -m bench.bench_realtime [--config configs/paper.toml] [--mode qp]
                                    [--duration 60] [--periods 0.001,0.002]
 
 For each control period in ``--periods`` [s] (the plant's ``control_period`` and the
@@ -32,7 +32,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 
 def _allocator(path: str, mode: str, vehicle: str, listen: str, period: float, stop) -> None:

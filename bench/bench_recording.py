@@ -2,7 +2,7 @@
 
 ::
 
-    python bench/bench_recording.py [--config configs/paper.toml] [--mode pinv] [--duration 10]
+    python -m bench.bench_recording [--config configs/paper.toml] [--mode pinv] [--duration 10]
 
 (a) Recording overhead: ``--duration`` simulated seconds of ``--mode`` in process
     (``sim.experiment.run_mode``) with a :class:`~allocator.recording.run_recorder.RunRecorder` as
@@ -31,12 +31,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from allocator.recording.reader import read_recording  # noqa: E402
+from allocator.recording.reader import read_recording
 from allocator.recording.run_recorder import RunRecorder
-from allocator.recording.replay import replay  # noqa: E402
-from sim.experiment import load_experiment, run_mode  # noqa: E402
+from allocator.recording.replay import replay
+from sim.experiment import load_experiment, run_mode
 
 
 def _us(values) -> tuple[float, float]:

@@ -2,7 +2,7 @@
 
 ::
 
-    python bench/bench_zenoh.py [--config configs/paper.toml] [--mode pinv]
+    python -m bench.bench_zenoh [--config configs/paper.toml] [--mode pinv]
                                 [--duration 3] [--samples 2000] [--rate 1000]
 
 (a) a bare Zenoh ping-pong between this process and a spawned echo process on a free
@@ -38,7 +38,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 PING, PONG = "bench/ping", "bench/pong"
 WARMUP = 200

@@ -5,7 +5,7 @@ between the estimated and the true pose at the end (dead-reckoning drift), the
 gap between the estimated and the desired pose (what the law sees), how often each
 of wheel 1's joints is left out of the estimate, and wheel 1's true contact slip.
 
-    python bench/estimator_drift.py configs/paper.toml --duration 30 --modes pd,pinv,qp
+    python -m bench.estimator_drift configs/paper.toml --duration 30 --modes pd,pinv,qp
 """
 
 from __future__ import annotations

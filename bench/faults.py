@@ -2,7 +2,7 @@
 
 ::
 
-    python bench/faults.py [--config configs/paper.toml] [--duration 10] [--seeds 3]
+    python -m bench.faults [--config configs/paper.toml] [--duration 10] [--seeds 3]
 
 (a) Link faults: for each seed, a ``pcv serve`` node (mode qp) in a spawned process and
     the experiment's DART plant here, ``--duration`` simulated seconds through
@@ -18,7 +18,7 @@
     from the same frames.
 
 The allocator killed and restarted under the realtime plant, and the plant restarted
-under a running allocator, are tests (``pytest tests/test_faults.py``).
+under a running allocator, are tests (``pytest tests/service/test_faults.py``).
 Every session is loopback-only (``allocator.service.zenoh_config.loopback_config``).
 """
 
@@ -34,7 +34,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 FAULTS = dict(drop=0.05, duplicate=0.05, delay=0.05)
 

@@ -1,8 +1,8 @@
 """Fuzz the protobuf decoders and the config loaders with a larger budget than the
 tests, and count: inputs tried, distinct inputs, accepted, rejected (a typed
-error), crashes (anything else, or a broken contract: tests/fuzz_targets.py).
+error), crashes (anything else, or a broken contract: tests/helpers/fuzz_targets.py).
 
-    python3 bench/fuzz.py [--examples 2000] [--seed N] [--targets decode:trajectory,experiment:full]
+    python3 -m bench.fuzz [--examples 2000] [--seed N] [--targets decode:trajectory,experiment:full]
 
 Targets: ``decode:<kind>`` for every message kind, ``experiment:paper``,
 ``experiment:full`` (a file setting every key) and ``vehicle``. Without ``--seed``
@@ -21,13 +21,12 @@ import warnings
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
-from hypothesis import seed as hypothesis_seed  # noqa: E402
+from hypothesis import HealthCheck, given, settings
+from hypothesis import seed as hypothesis_seed
 
-from allocator import wire  # noqa: E402
-from tests import fuzz_targets as targets  # noqa: E402
+from allocator import wire
+from tests import fuzz_targets as targets
 
 
 def target_table(files: targets.LoaderFiles) -> dict:

@@ -1,8 +1,8 @@
 """Bad-input classes and torque-limit violations, measured through the real API.
 
-    python3 bench/reliability_inputs.py [--allocations 20000] [--periods 4000] [--seed 1] [--cases-only]
+    python3 -m bench.reliability_inputs [--allocations 20000] [--periods 4000] [--seed 1] [--cases-only]
 
-1. Runs every case of tests/bad_inputs.py (wrong sizes, NaN/inf, out-of-range
+1. Runs every case of tests/helpers/bad_inputs.py (wrong sizes, NaN/inf, out-of-range
    values, wrong types, unknown modes and backends, trajectories beyond the
    vehicle's limits, bad config files) and counts per class: tried, rejected with
    the expected typed error naming the argument or key, accepted (a gap), crashed
@@ -31,12 +31,11 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from allocator import Allocator, Controller, Reference  # noqa: E402
-from allocator.control.modes import CONTROLLER_MODES  # noqa: E402
-from allocator.errors import PcvError  # noqa: E402
-from tests import bad_inputs  # noqa: E402
+from allocator import Allocator, Controller, Reference
+from allocator.control.modes import CONTROLLER_MODES
+from allocator.errors import PcvError
+from tests import bad_inputs
 
 BIG = np.finfo(float).max
 
@@ -80,7 +79,7 @@ def safe(torques, limits) -> bool:
 
 def run_allocations(count: int, rng) -> tuple[dict, int]:
     """Per variant: Counter of statuses and violations; total violations."""
-    from tests.test_safety import VARIANTS  # every allocation variant and fallback path
+    from tests.allocation.test_safety import VARIANTS  # every allocation variant and fallback path
 
     table, violations = {}, 0
     per_variant = max(1, count // len(VARIANTS))

@@ -1,12 +1,10 @@
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from allocator import load_vehicle
 
-ROOT = Path(__file__).resolve().parents[1]
-VEHICLE_PATH = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
+from tests.helpers import VEHICLE_PATH
 
 
 @pytest.fixture(scope="session")

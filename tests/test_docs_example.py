@@ -10,7 +10,7 @@ import pytest
 
 from allocator.service.zenoh_config import endpoint, free_port
 
-from .service_helpers import PAPER, ROOT, Node, PcvProcess, stopped_at_exit
+from tests.helpers.service import PAPER, ROOT, Node, PcvProcess, stopped_at_exit
 
 pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
 

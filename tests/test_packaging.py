@@ -29,7 +29,7 @@ from allocator.errors import MissingExtraError, PcvError, UnknownSolverError
 from allocator.extras import EXTRA_MODULES, needs_extra, require_extra
 from allocator.service.zenoh_config import endpoint, free_port
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 PAPER = str(ROOT / "configs" / "paper.toml")
 VEHICLE = str(ROOT / "configs" / "vehicles" / "paper-4pcv.toml")

@@ -1,5 +1,5 @@
 """Input validation at the library API, the config files and the trajectories:
-every case of tests/bad_inputs.py (wrong sizes, NaN/inf, out-of-range values,
+every case of tests/helpers/bad_inputs.py (wrong sizes, NaN/inf, out-of-range values,
 wrong types, unknown modes and backends, trajectories beyond the vehicle's limits,
 bad config files) is rejected with its typed error naming the argument or key."""
 
@@ -12,8 +12,8 @@ from allocator.errors import PcvError
 from allocator.control.trajectory import (MAX_ACCELERATION, MAX_SPEED, Circle, Hold, Line, Sine,
                                   Trajectory, Waypoints)
 
-from . import bad_inputs
-from .bad_inputs import CASES
+from tests.helpers import bad_inputs
+from tests.helpers.bad_inputs import CASES
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")

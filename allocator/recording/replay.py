@@ -19,7 +19,7 @@ files (:mod:`allocator.recording.writer`) or ``config``, its ``[controller]`` se
 time is ``seq * period`` for an in-process recording (``reference_clock = "seq"``,
 as :func:`sim.experiment.run_mode` computes it) and the frame stamp for a Zenoh one
 (as the node does). A replay of an in-process recording in its own mode gives its
-torques back to rounding (tests/test_replay.py checks 1e-9 N m).
+torques back to rounding (tests/recording/test_replay.py checks 1e-9 N m).
 
 This module never imports ``sim`` or dartpy.
 """

@@ -76,7 +76,7 @@ class AllocatorNode:
         self.handler = FrameHandler(config, self.health)
         self._last_receipt: float | None = None
         # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
-        # the main loop stuck now and then (tests/test_service.py, ~1 run in 5)
+        # the main loop stuck now and then (tests/service/test_node.py, ~1 run in 5)
         self._inbox: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
@@ -202,7 +202,7 @@ class AllocatorNode:
             return
         torques, limit = out.torques, self.config.vehicle.torque_max
         if not (np.isfinite(torques).all() and (np.abs(torques) <= limit).all()):
-            # never happens by construction (tests/test_safety.py); a last line anyway
+            # never happens by construction (tests/allocation/test_safety.py); a last line anyway
             self.health.count(CounterKind.INTERNAL, "unsafe torques, zeros sent", torques,
                               logging.ERROR)
             out = out._replace(torques=np.zeros_like(torques))

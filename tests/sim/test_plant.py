@@ -25,7 +25,7 @@ from sim.terrain import (
 
 pytestmark = [pytest.mark.dart]
 
-VEHICLE = load_vehicle(Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml")
+VEHICLE = load_vehicle(Path(__file__).parents[2] / "configs/vehicles/paper-4pcv.toml")
 ROLL = slice(0, 8, 2)
 STEER = slice(1, 8, 2)
 IDEAL_DRIVER = MotorDriverConfig(current_time_constant=0.0, roll_no_load_speed=math.inf,
@@ -226,7 +226,7 @@ def test_from_tables_reads_the_three_tables():
 
 
 def test_the_documented_paper_config_builds_and_slips_wheel_1():
-    text = (Path(__file__).parents[1] / "docs/plant.md").read_text()
+    text = (Path(__file__).parents[2] / "docs/plant.md").read_text()
     block = re.search(r"```toml\n(.*?)```", text, re.DOTALL).group(1)
     plant = DartPlant.from_tables(VEHICLE, tomllib.loads(block))
     plant.reset(seed=1)

@@ -6,7 +6,7 @@ import pytest
 
 from allocator import ConfigError, load_vehicle
 
-from .conftest import VEHICLE_PATH
+from tests.helpers import VEHICLE_PATH
 from allocator.model.urdf import vehicle_urdf
 
 

@@ -42,7 +42,7 @@ from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, tr
 from allocator.wire.values import TrajectoryAction
 from proto import pcv_pb2 as pb
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 GENERATED = ("pcv_pb2.py", "pcv_pb2.pyi")
 VERSION_LAST = b"\xa0\x06\x01"  # field 100, varint, value 1: every payload's last bytes
 GUARD = "could not read the message"  # from_message's reason for a reader bug

@@ -8,7 +8,7 @@ import pytest
 
 from sim.experiment import load_experiment, run_mode
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.dart, pytest.mark.slow]
 

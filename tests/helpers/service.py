@@ -1,5 +1,5 @@
 """Processes of the Zenoh service for the tests: ``pcv`` subcommands with their
-output in files, stopped with SIGINT (tests/test_service.py, tests/test_drive.py)."""
+output in files, stopped with SIGINT (tests/service/test_node.py, tests/service/test_drive.py)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = str(ROOT / "configs" / "paper.toml")
 
 

@@ -1,15 +1,15 @@
 """Fuzzing for a bounded time: the protobuf decoders (every message kind) and the
 config loaders (experiment and vehicle files) on mutated and random inputs; only
-typed errors may come out (tests/fuzz_targets.py states the contract). The budget
+typed errors may come out (tests/helpers/fuzz_targets.py states the contract). The budget
 is a fixed number of derandomized examples, so CI runs the same inputs every time;
-``python3 bench/fuzz.py`` runs a larger budget and counts inputs and crashes."""
+``python3 -m bench.fuzz`` runs a larger budget and counts inputs and crashes."""
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 
 from allocator import wire
 
-from . import fuzz_targets as targets
+from tests.helpers import fuzz_targets as targets
 
 BUDGET = settings(max_examples=150, deadline=None, derandomize=True, database=None,
                   suppress_health_check=list(HealthCheck))

@@ -24,7 +24,7 @@ from allocator import wire
 from allocator.errors import ConfigError
 from allocator.service.zenoh_config import Credentials, check_endpoint, endpoint, free_port, loopback_config
 
-from .acl_helpers import (
+from tests.helpers.acl import (
     CLIENT,
     FORGED_SEQ,
     FORGED_START,
@@ -39,7 +39,7 @@ from .acl_helpers import (
     open_plant,
     trajectory,
 )
-from .service_helpers import PAPER, PcvProcess
+from tests.helpers.service import PAPER, PcvProcess
 
 SETTLE = 1.0  # [s] fixed wait after the attacks, before counting what took effect
 ATTACKS = 20  # forged torque commands and trajectories per intruder

@@ -1,5 +1,5 @@
 """Sessions of a secured vehicle network and the attacks tried on it, for
-tests/test_access_control.py and bench/access_control.py (docs/security.md).
+tests/service/test_access_control.py and bench/access_control.py (docs/security.md).
 
 The hub is an allocator node on ``configs/zenoh/secure/allocator.json5``; every
 other session is a :class:`Party` connecting to it with
@@ -25,7 +25,7 @@ from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Line, Trajectory
 from allocator.service.zenoh_config import Credentials, loopback_config, read_credentials
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HUB = ROOT / "configs" / "zenoh" / "secure" / "allocator.json5"
 CLIENT = ROOT / "configs" / "zenoh" / "secure" / "client.json5"
 TEST_CREDENTIALS = ROOT / "configs" / "zenoh" / "test-credentials"

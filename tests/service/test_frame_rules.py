@@ -11,7 +11,7 @@ from allocator.service.frame_rules import MAX_GAP, FrameHandler
 from allocator.service.health import Health
 from allocator.service.node_config import load_node_config
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 PAPER = ROOT / "configs" / "paper.toml"
 

@@ -15,7 +15,7 @@ from allocator.service.node import AllocatorNode
 from allocator.service.node_config import load_node_config
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.zenoh]
 

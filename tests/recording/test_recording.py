@@ -21,7 +21,7 @@ from allocator.recording.reader import read_recording
 from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
 from sim.experiment import load_experiment
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 PAPER = ROOT / "configs" / "paper.toml"
 DURATION = 0.4  # [s] simulated
@@ -232,7 +232,7 @@ def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
     from allocator.recording.replay import replay
     from allocator.service.zenoh_config import endpoint, free_port
 
-    from .service_helpers import PcvProcess, stopped_at_exit
+    from tests.helpers.service import PcvProcess, stopped_at_exit
 
     path = tmp_path / "live.mcap"
     hub, allocator_port = endpoint(free_port()), endpoint(free_port())

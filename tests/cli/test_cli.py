@@ -8,7 +8,7 @@ import pytest
 
 from allocator.cli.main import main
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 PAPER = ROOT / "configs" / "paper.toml"
 JSON_KEYS = {"mean_error_m", "rms_error_m", "max_error_m", "final_error_m", "mean_abs_slip",

@@ -1,4 +1,4 @@
-"""Fuzz targets shared by tests/test_fuzz.py (a bounded, derandomized budget) and
+"""Fuzz targets shared by tests/wire/test_fuzz.py (a bounded, derandomized budget) and
 bench/fuzz.py (a larger one that counts inputs and crashes).
 
 A target takes one generated input and returns "accepted" or "rejected"; it raises
@@ -35,9 +35,9 @@ from allocator import wire
 from allocator.control.reference import Reference
 from allocator.errors import MessageError, PcvError
 
-from .test_messages import SAMPLES, _kind
+from tests.wire.test_messages import SAMPLES, _kind
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 EXPERIMENT_TEXT = (ROOT / "configs" / "paper.toml").read_text()
 VEHICLE_TEXT = (ROOT / "configs" / "vehicles" / "paper-4pcv.toml").read_text()
 GUARD = "could not read the message"

@@ -25,7 +25,7 @@ from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 from sim.experiment import load_experiment
 from sim.plant_node import PlantNode
 
-from .service_helpers import PAPER, ROOT, Node, stopped_at_exit
+from tests.helpers.service import PAPER, ROOT, Node, stopped_at_exit
 
 pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
 
@@ -201,11 +201,15 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     assert min(link["dropped"], link["duplicated"], link["delayed"]) >= 50, link
     assert faulty.answered == link["sent"] + link["duplicated"]
     assert faulty.unexpected == 0
-    # every duplicate and every late frame is rejected, as one of these (a duplicate's
-    # second copy that arrives after the next frame was answered is stale by then)
-    assert (counts.get("encoders: duplicate seq", 0) + counts.get("encoders: stale seq", 0)
-            + counts.get("encoders: superseded by a newer frame", 0)) \
-        == link["duplicated"] + link["delayed"]
+    # every duplicate and every late frame is rejected, whatever the reason: a duplicate
+    # seq, stale (a copy that arrives after the next frame was answered), superseded, or
+    # a late copy of frame 0, which looks like a restart and is held for confirmation
+    # (issue 14: the sum once missed that category when frame 0 was the duplicated one)
+    rejected = {reason: n for reason, n in counts.items() if reason.startswith("encoders: ")}
+    assert sum(rejected.values()) == link["duplicated"] + link["delayed"], rejected
+    assert set(rejected) <= {"encoders: duplicate seq", "encoders: stale seq",
+                             "encoders: superseded by a newer frame",
+                             "encoders: restart held for confirmation"}, rejected
     assert counts.get("encoders: duplicate seq", 0) <= link["duplicated"]
     assert faulty.health["answered"] == faulty.answered
     assert faulty.health["rejected_total"] == link["duplicated"] + link["delayed"]

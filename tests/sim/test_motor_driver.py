@@ -13,7 +13,7 @@ from allocator.model.vehicle import load_vehicle
 from sim.encoder import Encoder
 from sim.motor_driver import MotorDriver, MotorDriverConfig
 
-VEHICLE = load_vehicle(Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml")
+VEHICLE = load_vehicle(Path(__file__).parents[2] / "configs/vehicles/paper-4pcv.toml")
 DT = 1e-3  # [s]
 STILL = np.zeros(8)
 

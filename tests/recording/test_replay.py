@@ -15,7 +15,7 @@ from allocator.recording.writer import RecordingError, RecordingWriter
 from allocator.recording.replay import replay
 from sim.experiment import load_experiment
 
-from .conftest import ROOT
+from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.dart]
 
@@ -107,7 +107,7 @@ def test_replay_to_a_running_node_gets_the_recorded_torques_back(recorded, tmp_p
     runs on frame stamps, the in-process run on seq x period: round-off apart)."""
     from allocator.service.zenoh_config import endpoint, free_port
 
-    from .service_helpers import Node, stopped_at_exit
+    from tests.helpers.service import Node, stopped_at_exit
 
     record, path = recorded
     where = endpoint(free_port())

@@ -25,7 +25,7 @@ from allocator.wire.keys import vehicle_keys
 from allocator.service.zenoh_config import check_endpoint, endpoint, free_port, loopback_config
 from proto import pcv_pb2
 
-from .service_helpers import PAPER, ROOT, nodes
+from tests.helpers.service import PAPER, ROOT, nodes
 
 TIMEOUT = 10.0  # [s] for any one expected message
 

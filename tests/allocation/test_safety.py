@@ -23,7 +23,7 @@ from allocator.control.modes import CONTROLLER_MODES
 from allocator.control.controller import MAX_JOINT_RATE
 from allocator.validation import MAX_PERIOD, MIN_PERIOD
 
-from .conftest import VEHICLE_PATH
+from tests.helpers import VEHICLE_PATH
 
 VEHICLE = load_vehicle(VEHICLE_PATH)
 PROFILE = settings(max_examples=60, deadline=None, derandomize=True, database=None,

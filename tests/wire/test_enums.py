@@ -29,7 +29,7 @@ from allocator.wire.kinds import MessageKind
 from allocator.wire.values import TRAJECTORY_ACTIONS, TrajectoryAction, TrajectoryUpdate
 from proto import pcv_pb2 as pb
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 # the strings in configs, CLI arguments, recordings and JSON: they must never change
 SERIALIZED = {

@@ -26,7 +26,7 @@ from allocator.control.trajectory import Circle, Hold, Line, Sine, Trajectory, W
 
 MAX_SEGMENTS = getattr(trajectory, "MAX_SEGMENTS", 10_000)  # (runs on older trees too)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 VEHICLE_PATH = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
 VEHICLE = load_vehicle(VEHICLE_PATH)
 EXPERIMENT_TEXT = (ROOT / "configs" / "paper.toml").read_text().replace(

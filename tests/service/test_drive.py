@@ -16,7 +16,7 @@ import pytest
 from allocator.service.drive import load_drive_trajectory
 from allocator.service.zenoh_config import endpoint, free_port
 
-from .service_helpers import PAPER, Node, PcvProcess, stopped_at_exit
+from tests.helpers.service import PAPER, Node, PcvProcess, stopped_at_exit
 
 pytestmark = [pytest.mark.zenoh]
 
