@@ -66,16 +66,19 @@ def allocate(mode="qp", solver="daqp", **arguments):
     return lambda: _ALLOCATORS[mode, solver].allocate(**{**good, **arguments})
 
 
-_CONTROLLER = []
+_CONTROLLER = {}
 
 
 def step(**arguments):
-    """Controller.step with a good frame and ``arguments`` replaced."""
-    def call():
-        if not _CONTROLLER:
-            _CONTROLLER.append(Controller(VEHICLE, "qp"))
+    """Controller.step with a good frame and ``arguments`` replaced; ``call(backend)``
+    steps a controller of that backend (None: the default one)."""
+    def call(backend=None):
+        if backend not in _CONTROLLER:
+            extra = {} if backend is None else {"backend": backend}
+            _CONTROLLER[backend] = Controller(VEHICLE, "qp", **extra)
         good = dict(q=np.zeros(8), qdot=np.full(8, 0.1), dt=1e-3, reference=REST)
-        return _CONTROLLER[0].step(**{**good, **arguments})
+        return _CONTROLLER[backend].step(**{**good, **arguments})
+    call.steps_a_controller = True
     return call
 
 
@@ -263,6 +266,8 @@ case(K, "solver ['daqp']", lambda: Allocator(VEHICLE, "qp", ["daqp"]), UnknownSo
      "['daqp']")
 case(K, "controller solver 'cplex'", lambda: Controller(VEHICLE, "qp", solver="cplex"),
      UnknownSolverError, "'cplex'")
+case(K, "controller backend 'cuda'", lambda: Controller(VEHICLE, "qp", backend="cuda"), InputError,
+     "'cuda'")
 case(K, "daqp setting 'tolerance'",
      lambda: Allocator(VEHICLE, "qp", "daqp", AllocatorConfig(solver_settings={"tolerance": 1})),
      InputError, "'tolerance'")
@@ -368,6 +373,8 @@ case(K, "vehicle missing file", experiment_file(f'vehicle = "{VEHICLE_PATH}"', '
      ConfigError, "vehicle")
 case(K, "solver 'cplex'", experiment_file('solver = "daqp"', 'solver = "cplex"'), ConfigError,
      "controller.solver")
+case(K, "backend 'cuda'", experiment_file('solver = "daqp"', 'solver = "daqp"\nbackend = "cuda"'),
+     ConfigError, "controller.backend")
 case(K, "kp 2 entries", experiment_file("kp = [4.0, 4.0, 4.0]", "kp = [4.0, 4.0]"), ConfigError,
      "controller.kp")
 case(K, "kp negative", experiment_file("kp = [4.0, 4.0, 4.0]", "kp = [-4.0, 4.0, 4.0]"),

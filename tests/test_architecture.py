@@ -84,6 +84,8 @@ def test_public_names_load_on_first_use():
     code = ("import sys, allocator\n"
             "assert 'pinocchio' not in sys.modules\n"
             "from allocator import Controller, load_vehicle\n"
+            "assert 'pinocchio' not in sys.modules\n"  # only the numpy backend's law needs it
+            "from allocator import ReducedDynamics\n"
             "assert 'pinocchio' in sys.modules\n"
             "assert sorted(allocator.__all__) == allocator.__all__\n"
             "missing = [n for n in allocator.__all__ if not hasattr(allocator, n)]\n"

@@ -16,59 +16,20 @@ mode         feedback (twist, pose)             allocation
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import NamedTuple
 
 import numpy as np
 
-from allocator.allocation import Allocation, Allocator, AllocatorConfig
-from allocator.control.law import ComputedTorqueLaw, ControlOutput, Gains, Reference
+from allocator.allocation import Allocator, AllocatorConfig
+from allocator.control.backend import COMPILED, DEFAULT_BACKEND, checked_backend
+from allocator.control.law import ComputedTorqueLaw, Gains, Reference
 from allocator.control.modes import CONTROLLER_MODES
-from allocator.errors import InputError, UnknownModeError
-from allocator.estimation.estimator import Estimate, EstimatorConfig, SlipEstimator
+from allocator.control.period import (MAX_JOINT_RATE, PeriodOutput, checked_frame,  # noqa: F401 (API)
+                                      checked_reference)
+from allocator.errors import UnknownModeError
+from allocator.estimation.estimator import EstimatorConfig, SlipEstimator
 from allocator.model.kinematics import STEER
 from allocator.estimation.odometry import integrate_pose
-from allocator.validation import as_bounded_vector, as_period, as_vector
 from allocator.model.vehicle import Vehicle
-
-#: [rad/s] largest joint rate :meth:`Controller.step` accepts: far above any wheel or
-#: steering motor (the paper's drivers stop at 50 rad/s); a frame beyond it is garbage.
-MAX_JOINT_RATE = 1e4
-
-
-def checked_reference(reference) -> Reference:
-    """``reference`` as a :class:`Reference` of three finite (3,) float arrays.
-
-    Raises:
-        InputError: naming ``reference`` or the field (``reference.velocity: ...``).
-    """
-    try:
-        pose, velocity, acceleration = reference
-    except (TypeError, ValueError):
-        raise InputError("reference", "must be a Reference(pose, velocity, acceleration). "
-                         f"Got: {type(reference).__name__}") from None
-    return Reference(as_vector("reference.pose", pose, 3),
-                     as_vector("reference.velocity", velocity, 3),
-                     as_vector("reference.acceleration", acceleration, 3))
-
-
-class PeriodOutput(NamedTuple):
-    """What one control period produced.
-
-    Attributes:
-        torques: (8,) motor torque command [N m].
-        pose: (3,) the pose fed back to the law (x, y, psi) in W.
-        twist: (3,) the body twist fed back to the law.
-        estimate: the estimator's full result (subset, slip, ...).
-        control: the law's output (body wrench, errors).
-        allocation: the allocator's result (status, timing, residual).
-    """
-
-    torques: np.ndarray
-    pose: np.ndarray
-    twist: np.ndarray
-    estimate: Estimate
-    control: ControlOutput
-    allocation: Allocation
 
 
 class Controller:
@@ -85,13 +46,23 @@ class Controller:
         pose: initial pose (x, y, psi) in W.
         friction_compensation: add the drive-train friction ``M_f(qdot)`` to the
             allocated torques as a joint feedforward.
+        backend: ``"numpy"`` (the reference) or ``"compiled"`` (the C++ kernels of
+            ``allocator._core``, :mod:`allocator.control.compiled`): the same periods
+            up to round-off (:mod:`allocator.control.backend`).
+
+    Raises:
+        InputError: an unknown backend; UnknownModeError, UnknownSolverError: as
+            :meth:`switch`.
     """
 
     @classmethod
-    def from_settings(cls, vehicle: Vehicle, mode: str, settings, pose=(0.0, 0.0, 0.0)) -> "Controller":
-        """Build from :class:`~allocator.control.settings.ControllerSettings`."""
+    def from_settings(cls, vehicle: Vehicle, mode: str, settings, pose=(0.0, 0.0, 0.0),
+                      backend: str | None = None) -> "Controller":
+        """Build from :class:`~allocator.control.settings.ControllerSettings`; ``backend``
+        overrides the settings' one."""
         return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,
-                   settings.solver, pose, settings.friction_compensation)
+                   settings.solver, pose, settings.friction_compensation,
+                   backend=settings.backend if backend is None else backend)
 
     def switch_settings(self, mode: str, settings) -> None:
         """:meth:`switch` from :class:`~allocator.control.settings.ControllerSettings`."""
@@ -99,11 +70,20 @@ class Controller:
 
     def __init__(self, vehicle: Vehicle, mode: str = "qp", gains: Gains | None = None,
                  estimator: EstimatorConfig | None = None, allocator: AllocatorConfig | None = None,
-                 solver: str = "daqp", pose=(0.0, 0.0, 0.0), friction_compensation: bool = True):
+                 solver: str = "daqp", pose=(0.0, 0.0, 0.0), friction_compensation: bool = True,
+                 *, backend: str = DEFAULT_BACKEND):
         self.vehicle = vehicle
-        self.estimator = SlipEstimator(vehicle, estimator, pose)
-        self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
-        self._no_slip = np.zeros(8)
+        self.backend = checked_backend(backend)
+        self._compiled = None
+        if self.backend == COMPILED:  # estimator, law and allocator on allocator._core
+            from allocator.control.compiled import CompiledPeriod
+
+            self._compiled = CompiledPeriod(vehicle, estimator, friction_compensation, pose)
+            self.estimator = self._compiled.estimator
+        else:
+            self.estimator = SlipEstimator(vehicle, estimator, pose)
+            self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
+            self._no_slip = np.zeros(8)
         self.switch(mode, gains, allocator, solver)
         self.reset(pose)
 
@@ -119,6 +99,9 @@ class Controller:
         if mode not in CONTROLLER_MODES:
             raise UnknownModeError(
                 f"mode: unknown controller mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
+        if self._compiled is not None:
+            self.allocator, self.mode = self._compiled.switch(mode, gains, allocator, solver), mode
+            return
         allocator = allocator or AllocatorConfig()
         if mode in ("naive", "pd"):
             allocator = replace(allocator, null_space_gain=(0.0, 0.0))
@@ -149,10 +132,9 @@ class Controller:
                 seen the frame). Any accepted input gives finite torques within the
                 motor limits.
         """
-        q = as_vector("q", q, 8)
-        qdot = as_bounded_vector("qdot", qdot, 8, MAX_JOINT_RATE, " rad/s")
-        dt = as_period("dt", dt)
-        reference = checked_reference(reference)
+        if self._compiled is not None:
+            return self._compiled.step(q, qdot, dt, reference, self.naive_pose)
+        q, qdot, dt, reference = checked_frame(q, qdot, dt, reference)
         steer = q[STEER]
         estimate = self.estimator.estimate(q, qdot, dt, integrate=True)
         integrate_pose(self.naive_pose, estimate.twist_naive, dt)  # every period: modes may switch

@@ -22,16 +22,18 @@ The same compensation serves every mode.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import math
 
 import numpy as np
 
-from allocator.model.dynamics import ReducedDynamics
 from allocator.validation import as_vector
 from allocator.model.vehicle import Vehicle
 from allocator.control.reference import Gains, Reference
+
+if TYPE_CHECKING:
+    from allocator.model.dynamics import ReducedDynamics
 
 
 class ControlOutput(NamedTuple):
@@ -68,7 +70,11 @@ class ComputedTorqueLaw:
         self.gains = gains or Gains()
         self.friction_compensation = friction_compensation
         self._no_feedforward = np.zeros(8)
-        self.dynamics = dynamics or ReducedDynamics(vehicle)
+        if dynamics is None:  # pinocchio is loaded here, not by importing ControlOutput
+            from allocator.model.dynamics import ReducedDynamics
+
+            dynamics = ReducedDynamics(vehicle)
+        self.dynamics = dynamics
 
     def compute(self, reference: Reference, pose, twist_body, steer, joint_rate=None) -> ControlOutput:
         """Desired body wrench from the estimated state.

@@ -6,6 +6,7 @@
     kp = [4.0, 4.0, 4.0]          # K_P per axis (x, y, psi) [1/s^2]
     kd = [4.0, 4.0, 4.0]          # K_D [1/s]
     solver = "daqp"               # QP backend of the qp mode
+    backend = "numpy"             # controller backend: "numpy" (reference) or "compiled" (C++)
     friction_compensation = true  # joint feedforward M_f(qdot) added to the torques
 
     [controller.estimator]        # EstimatorConfig fields
@@ -30,6 +31,7 @@ from dataclasses import dataclass, field
 
 from allocator.allocation import AllocatorConfig, QpWeights, available_backends, make_backend
 from allocator.config import Table
+from allocator.control.backend import CONTROLLER_BACKENDS, DEFAULT_BACKEND
 from allocator.control.reference import Gains
 from allocator.errors import InputError, PcvError
 from allocator.estimation.estimator import EstimatorConfig
@@ -45,6 +47,7 @@ class ControllerSettings:
     allocator: AllocatorConfig = field(default_factory=AllocatorConfig)
     solver: str = "daqp"
     friction_compensation: bool = True
+    backend: str = DEFAULT_BACKEND
 
 
 def _fields_from_table(table: Table, cls, exclude: tuple = ()) -> dict:
@@ -72,7 +75,7 @@ def _build(table: Table, cls, exclude: tuple = (), **extra):
 def controller_settings_from_table(table: Table) -> ControllerSettings:
     """Parse a ``[controller]`` table (every key optional)."""
     table.reject_unknown({"kp", "kd", "solver", "friction_compensation", "estimator",
-                          "allocator", "qp"})
+                          "allocator", "qp", "backend"})
     try:
         gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
     except InputError as exc:  # e.g. a negative gain: name the key, as for every other value
@@ -93,7 +96,8 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
             allocator.solver_settings) from None
     estimator = _build(table.table("estimator", required=False), EstimatorConfig)
     return ControllerSettings(gains, estimator, allocator, solver,
-                              table.boolean("friction_compensation", True))
+                              table.boolean("friction_compensation", True),
+                              table.string("backend", DEFAULT_BACKEND, choices=CONTROLLER_BACKENDS))
 
 
 def match_encoder_noise(settings: ControllerSettings, counts_per_rev: int, angle_noise_std: float,

@@ -82,6 +82,61 @@ bool saturate(const double* torques, const double* feedforward, const double* li
 
 }  // namespace
 
+bool sanitize(const double* wrench_in, const double* slip_in, const double* feedforward_in,
+              double* wrench, double* slip, double* ff) {
+  std::copy(wrench_in, wrench_in + 3, wrench);
+  std::copy(slip_in, slip_in + kJoints, slip);
+  std::copy(feedforward_in, feedforward_in + kJoints, ff);
+  bool finite = true;
+  if (!(dot(wrench, wrench, 3) <= kWrenchCap * kWrenchCap)) {
+    double peak = 0.0;
+    for (int a = 0; a < 3; ++a) peak = np_max(peak, std::abs(wrench[a]));
+    if (std::isfinite(peak)) {
+      const double factor = kWrenchCap / peak;
+      for (int a = 0; a < 3; ++a) wrench[a] *= factor;
+    } else {
+      finite = false;
+      wrench[0] = wrench[1] = wrench[2] = 0.0;
+    }
+  }
+  if (!(dot(slip, slip, kJoints) <= kSlipCap * kSlipCap))
+    for (int j = 0; j < kJoints; ++j) slip[j] = clip(nan_to_num(slip[j]), -kSlipCap, kSlipCap);
+  if (!std::isfinite(dot(ff, ff, kJoints))) {
+    bool all_finite = true;
+    for (int j = 0; j < kJoints; ++j) all_finite = all_finite && std::isfinite(ff[j]);
+    if (!all_finite)
+      for (int j = 0; j < kJoints; ++j) ff[j] = nan_to_num(ff[j]);  // NaN -> 0, +-inf -> +-largest
+  }
+  return finite;
+}
+
+double residual(const double* jac, const double* torques, const double* feedforward,
+                const double* wrench) {
+  double allocated[kJoints];
+  for (int j = 0; j < kJoints; ++j) allocated[j] = torques[j] - feedforward[j];
+  double sum = 0.0;
+  for (int a = 0; a < 3; ++a) {
+    double delivered = 0.0;
+    for (int j = 0; j < kJoints; ++j) delivered += jac[3 * j + a] * allocated[j];
+    const double error = delivered - wrench[a];
+    sum += error * error;
+  }
+  return std::sqrt(sum);
+}
+
+void remember(const double* torques, const double* feedforward, const double* limits, double* prev) {
+  double smallest = limits[0];
+  for (int j = 1; j < kJoints; ++j) smallest = std::min(smallest, limits[j]);
+  const double bound = (2.0 * smallest) * (2.0 * smallest);
+  for (int j = 0; j < kJoints; ++j) prev[j] = torques[j] - feedforward[j];
+  if (!(dot(prev, prev, kJoints) <= bound))
+    for (int j = 0; j < kJoints; ++j) prev[j] = clip(prev[j], -2.0 * limits[j], 2.0 * limits[j]);
+}
+
+void clip_torques(const double* x, const double* feedforward, const double* limits, double* torques) {
+  for (int j = 0; j < kJoints; ++j) torques[j] = np_min(np_max(x[j] + feedforward[j], -limits[j]), limits[j]);
+}
+
 Pinv::Pinv(const VehicleParams& v, double k_roll, double k_steer) {
   if (!(k_roll >= 0.0) || !(k_steer >= 0.0)) throw std::invalid_argument("null_space_gain: must be >= 0");
   for (int j = 0; j < kJoints; ++j) {
@@ -93,31 +148,8 @@ Pinv::Pinv(const VehicleParams& v, double k_roll, double k_steer) {
 
 int Pinv::allocate(const double* jac, const double* wrench_in, const double* slip_in,
                    const double* feedforward_in, double* torques) const {
-  // allocator._sanitize
-  double wrench[3] = {wrench_in[0], wrench_in[1], wrench_in[2]};
-  double slip[kJoints], ff[kJoints];
-  std::copy(slip_in, slip_in + kJoints, slip);
-  std::copy(feedforward_in, feedforward_in + kJoints, ff);
-  bool problem = false;
-  if (!(dot(wrench, wrench, 3) <= kWrenchCap * kWrenchCap)) {
-    double peak = 0.0;
-    for (double w : wrench) peak = np_max(peak, std::abs(w));
-    if (std::isfinite(peak)) {
-      const double factor = kWrenchCap / peak;
-      for (double& w : wrench) w *= factor;
-    } else {
-      problem = true;
-      wrench[0] = wrench[1] = wrench[2] = 0.0;
-    }
-  }
-  if (!(dot(slip, slip, kJoints) <= kSlipCap * kSlipCap))
-    for (double& s : slip) s = clip(nan_to_num(s), -kSlipCap, kSlipCap);
-  if (!std::isfinite(dot(ff, ff, kJoints))) {
-    bool all_finite = true;
-    for (double f : ff) all_finite = all_finite && std::isfinite(f);
-    if (!all_finite)
-      for (double& f : ff) f = nan_to_num(f);  // NaN -> 0, +-inf -> +-largest float
-  }
+  double wrench[3], slip[kJoints], ff[kJoints];
+  const bool problem = !sanitize(wrench_in, slip_in, feedforward_in, wrench, slip, ff);
   if (problem) {  // a non-finite wrench: the feedforward alone
     const double zeros[kJoints] = {0};
     saturate(zeros, ff, limits_.data(), torques);
@@ -183,6 +215,33 @@ QpBuilder::QpBuilder(const VehicleParams& v, const QpWeightsParams& w) : w_(w) {
 }
 
 void QpBuilder::reset() { std::fill(sigma_, sigma_ + kCasters, 0.0); }
+
+double QpBuilder::violation(const double* x, const double* A, const double* bupper,
+                            const double* blower) const {
+  // max(0, (x - ub).max(), (lb - x).max(), (G x - h).max(), |A x - b|.max()), numpy's max
+  // within each group (NaN propagates), Python's max across them (a NaN group is skipped)
+  if (!std::isfinite(dot(x, x, kJoints))) return std::numeric_limits<double>::quiet_NaN();
+  double upper = -kInf, lower = -kInf;
+  for (int j = 0; j < kJoints; ++j) {
+    upper = np_max(upper, x[j] - bupper[j]);
+    lower = np_max(lower, blower[j] - x[j]);
+  }
+  double worst = 0.0;
+  if (upper > worst) worst = upper;
+  if (lower > worst) worst = lower;
+  if (n_ineq_) {
+    double rows = -kInf;
+    for (int r = 0; r < n_ineq_; ++r) rows = np_max(rows, dot(A + r * kJoints, x, kJoints) - bupper[kJoints + r]);
+    if (rows > worst) worst = rows;
+  }
+  if (n_eq_) {
+    double rows = -kInf;
+    for (int r = n_ineq_; r < n_ineq_ + n_eq_; ++r)
+      rows = np_max(rows, std::abs(dot(A + r * kJoints, x, kJoints) - bupper[kJoints + r]));
+    if (rows > worst) worst = rows;
+  }
+  return worst;
+}
 
 void QpBuilder::build(const double* jac, const double* wrench, const double* slip,
                       const double* normal_load, const double* torque_prev,

@@ -53,6 +53,10 @@ class Kinematics {
 // 3x3 system m (9, row-major) x = rhs; false if singular to working precision.
 bool solve3(const double* m, const double* rhs, double* x);
 
+// odometry.integrate_pose: advances pose (x, y, psi) in W by the body twist held for dt
+// [s], rotating with the midpoint heading.
+void integrate_pose(double* pose, const double* twist, double dt);
+
 // -- estimator ---------------------------------------------------------------------------
 
 struct EstimatorParams {
@@ -183,6 +187,27 @@ class Pinv {
   bool null_space_;
 };
 
+// Allocator's _sanitize: copies wrench (3), slip (8) and feedforward (8) into the outputs,
+// bounded: a wrench beyond WRENCH_CAP scaled to it (zeros if not finite), slips NaN -> 0 and
+// clipped to +-SLIP_CAP, feedforward NaN -> 0 and +-inf -> +-largest float. In-range inputs
+// are copied unchanged. Returns false if the wrench was not finite.
+bool sanitize(const double* wrench_in, const double* slip_in, const double* feedforward_in,
+              double* wrench, double* slip, double* feedforward);
+
+// Allocator._result's residual ||C^T (tau - tau_ff) - F|| (2-norm; may be inf or NaN for
+// absurd feedforwards: the caller handles those as numpy does).
+double residual(const double* jac, const double* torques, const double* feedforward,
+                const double* wrench);
+
+// Allocator._remember: prev = tau - tau_ff, clipped to +-2 limits if its norm exceeds
+// 2 min(limits) (only when the feedforward alone exceeded a limit).
+void remember(const double* torques, const double* feedforward, const double* limits,
+              double* prev);
+
+// The QP's answer as motor torques: clip(x + tau_ff, -limits, limits) (solver tolerance).
+void clip_torques(const double* x, const double* feedforward, const double* limits,
+                  double* torques);
+
 struct QpWeightsParams {
   bool hard_equality = false;  // tracking None
   double tracking = 100.0, effort = 1.0, slip = 20.0, smoothing = 0.01;
@@ -204,6 +229,10 @@ class QpBuilder {
   int equalities() const { return n_eq_; }
   void reset();
   const double* sigma() const { return sigma_; }
+  // QpProblem.violation of x (8) on the arrays build() filled: the worst excess over the
+  // bounds, the pyramid rows and (if hard) the equality rows, >= 0; NaN if x . x is not
+  // finite (Allocator's "non-finite solution").
+  double violation(const double* x, const double* A, const double* bupper, const double* blower) const;
   void build(const double* jac, const double* wrench, const double* slip, const double* normal_load,
              const double* torque_prev, const double* feedforward, double* H, double* f, double* A,
              double* bupper, double* blower, int32_t* sense);

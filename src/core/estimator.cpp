@@ -84,8 +84,9 @@ inline double py_round12(double x) {
   return y;
 }
 
-// allocator's integrate_pose (midpoint heading)
-inline void integrate_pose(double* pose, const double* twist, double dt) {
+}  // namespace
+
+void integrate_pose(double* pose, const double* twist, double dt) {
   const double vx = twist[0], vy = twist[1], wz = twist[2];
   const double heading = pose[2] + 0.5 * wz * dt;
   const double c = std::cos(heading), s = std::sin(heading);
@@ -93,8 +94,6 @@ inline void integrate_pose(double* pose, const double* twist, double dt) {
   pose[1] += (s * vx + c * vy) * dt;
   pose[2] += wz * dt;
 }
-
-}  // namespace
 
 const std::array<std::array<bool, kJoints>, kSubsets>& Estimator::subset_masks() {
   return tables().masks;

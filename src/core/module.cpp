@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <string>
 
 #include "core.hpp"
@@ -124,6 +125,42 @@ nb::object new_array(std::initializer_list<size_t> shape, const double* values) 
                   nb::rv_policy::move);
 }
 
+// The fast path of Controller.step's input checks: true only for inputs that the Python
+// checks (allocator.validation) accept unchanged: numpy float64 arrays (exactly
+// numpy.ndarray) of the right shape, C-contiguous, every entry finite (and within +-max_rate for qdot), dt a float
+// within [min_period, max_period], reference a tuple of three (3,) such arrays that
+// unpacks as a tuple. Anything else returns false: the caller then runs the Python checks,
+// which raise the typed errors (or convert, e.g. a list).
+struct FrameCheck {
+  double max_rate, min_period, max_period;
+  nb::object ndarray = nb::module_::import_("numpy").attr("ndarray");
+
+  FrameCheck(double rate, double low, double high) : max_rate(rate), min_period(low), max_period(high) {}
+
+  bool vector_ok(nb::handle h, size_t n, double bound) const {
+    In a;
+    if (Py_TYPE(h.ptr()) != reinterpret_cast<PyTypeObject*>(ndarray.ptr())) return false;  // type(x) is ndarray
+    if (!nb::try_cast(h, a, false) || a.ndim() != 1 || a.shape(0) != n) return false;
+    const double* d = a.data();
+    for (size_t k = 0; k < n; ++k)
+      if (!(std::abs(d[k]) <= bound)) return false;  // also NaN and +-inf
+    return true;
+  }
+
+  bool ok(nb::handle q, nb::handle qdot, nb::handle dt, nb::handle reference) const {
+    if (!PyFloat_Check(dt.ptr())) return false;
+    const double period = PyFloat_AS_DOUBLE(dt.ptr());
+    if (!(min_period <= period && period <= max_period)) return false;
+    PyObject* ref = reference.ptr();
+    if (!PyTuple_Check(ref) || PyTuple_GET_SIZE(ref) != 3 || Py_TYPE(ref)->tp_iter != PyTuple_Type.tp_iter)
+      return false;
+    constexpr double finite = std::numeric_limits<double>::max();
+    return vector_ok(q, 8, finite) && vector_ok(qdot, 8, max_rate) &&
+           vector_ok(PyTuple_GET_ITEM(ref, 0), 3, finite) && vector_ok(PyTuple_GET_ITEM(ref, 1), 3, finite) &&
+           vector_ok(PyTuple_GET_ITEM(ref, 2), 3, finite);
+  }
+};
+
 struct PyEstimator : pcv::Estimator {
   PyEstimator(const pcv::VehicleParams& v, const pcv::EstimatorParams& e, const double* pose)
       : pcv::Estimator(v, e, pose) {}
@@ -195,6 +232,53 @@ NB_MODULE(_core, m) {
       "reduced dynamics in closed form, the computed-torque law, the pinv allocation and the "
       "QP build. The numpy implementation is the reference (tests/compiled/). Kernels write "
       "into preallocated float64 arrays.";
+
+  nb::class_<FrameCheck>(m, "FrameCheck",
+                         "The fast path of Controller.step's input checks (no conversion, no error).")
+      .def(nb::init<double, double, double>(), "max_rate"_a, "min_period"_a, "max_period"_a)
+      .def("ok", &FrameCheck::ok, "q"_a, "qdot"_a, "dt"_a, "reference"_a,
+           "True if q (8,), qdot (8,) within +-max_rate, dt a float in [min_period, max_period] "
+           "and reference (three (3,)) are finite float64 arrays the Python checks accept "
+           "unchanged; False means: run the Python checks.");
+
+  m.def("integrate_pose",
+        [](Out pose, In twist, double dt) {
+          pcv::integrate_pose(data<double>(pose, "pose", {3}), data<const double>(twist, "twist", {3}), dt);
+        },
+        "pose"_a.noconvert(), "twist"_a, "dt"_a,
+        "odometry.integrate_pose: advances pose (3,) in place by the body twist (3,) held for dt [s].");
+  m.def("sanitize",
+        [](In wrench, In slip, In feedforward, Out wrench_out, Out slip_out, Out feedforward_out) {
+          return pcv::sanitize(data<const double>(wrench, "wrench", {3}), data<const double>(slip, "slip", {8}),
+                               data<const double>(feedforward, "feedforward", {8}),
+                               data<double>(wrench_out, "wrench_out", {3}), data<double>(slip_out, "slip_out", {8}),
+                               data<double>(feedforward_out, "feedforward_out", {8}));
+        },
+        "wrench"_a, "slip"_a, "feedforward"_a, "wrench_out"_a.noconvert(), "slip_out"_a.noconvert(),
+        "feedforward_out"_a.noconvert(),
+        "Allocator's _sanitize into the outputs; returns False if the wrench is not finite (then "
+        "wrench_out is zero).");
+  m.def("settle",
+        [](In jac, In torques, In feedforward, In wrench, In limits, Out torque_prev) {
+          const double* j = data<const double>(jac, "jac", {8, 3});
+          const double* t = data<const double>(torques, "torques", {8});
+          const double* ff = data<const double>(feedforward, "feedforward", {8});
+          const double* w = data<const double>(wrench, "wrench", {3});
+          pcv::remember(t, ff, data<const double>(limits, "limits", {8}),
+                        data<double>(torque_prev, "torque_prev", {8}));
+          return pcv::residual(j, t, ff, w);
+        },
+        "jac"_a, "torques"_a, "feedforward"_a, "wrench"_a, "limits"_a, "torque_prev"_a.noconvert(),
+        "The end of an allocation: writes torque_prev = torques - feedforward (Allocator._remember) "
+        "and returns the residual ||C^T (torques - feedforward) - wrench|| (inf or NaN only for "
+        "absurd feedforwards).");
+  m.def("clip_torques",
+        [](In x, In feedforward, In limits, Out torques) {
+          pcv::clip_torques(data<const double>(x, "x", {8}), data<const double>(feedforward, "feedforward", {8}),
+                            data<const double>(limits, "limits", {8}), data<double>(torques, "torques", {8}));
+        },
+        "x"_a, "feedforward"_a, "limits"_a, "torques"_a.noconvert(),
+        "torques = clip(x + feedforward, -limits, limits): the QP's answer as motor torques.");
 
   nb::class_<PyEstimator>(m, "Estimator",
                           "SlipEstimator.estimate in C++; holds the window and the pose.")
@@ -302,7 +386,29 @@ NB_MODULE(_core, m) {
            "joint_rate"_a, "wrench"_a.noconvert(), "feedforward"_a.noconvert(),
            "acceleration"_a.noconvert(), "pose_error"_a.noconvert(),
            "F = A nudot_cmd + B (3,), feedforward M_f(qdot) (8,), the commanded body "
-           "acceleration (3,) and the pose error (3,).");
+           "acceleration (3,) and the pose error (3,).")
+      .def("compute_at",
+           [](const PyLaw& self, In ref_pose, In ref_velocity, In ref_acceleration, In pose, In twist,
+              In q, In joint_rate, Out wrench, Out feedforward, Out acceleration, Out pose_error) {
+             pcv::LawOut out;
+             const double* rp = data<const double>(ref_pose, "ref_pose", {3});
+             const double* rv = data<const double>(ref_velocity, "ref_velocity", {3});
+             const double* ra = data<const double>(ref_acceleration, "ref_acceleration", {3});
+             const double* p = data<const double>(pose, "pose", {3});
+             const double* t = data<const double>(twist, "twist", {3});
+             const double* qp = data<const double>(q, "q", {8});
+             const double steer[pcv::kCasters] = {qp[1], qp[3], qp[5], qp[7]};
+             const double* jr = data<const double>(joint_rate, "joint_rate", {8});
+             out.wrench = data<double>(wrench, "wrench", {3});
+             out.feedforward = data<double>(feedforward, "feedforward", {8});
+             out.acceleration = data<double>(acceleration, "acceleration", {3});
+             out.pose_error = data<double>(pose_error, "pose_error", {3});
+             self.compute(rp, rv, ra, p, t, steer, jr, out);
+           },
+           "ref_pose"_a, "ref_velocity"_a, "ref_acceleration"_a, "pose"_a, "twist"_a, "q"_a,
+           "joint_rate"_a, "wrench"_a.noconvert(), "feedforward"_a.noconvert(),
+           "acceleration"_a.noconvert(), "pose_error"_a.noconvert(),
+           "compute() with the steering angles taken from the joint positions q (8,).");
 
   nb::class_<pcv::Pinv>(m, "Pinv", "The pinv allocation: (C^T)^+ F + limited N K_1 S, saturated.")
       .def("__init__",
@@ -340,6 +446,16 @@ NB_MODULE(_core, m) {
       .def_prop_ro("sigma", [](const pcv::QpBuilder& self) { return new_array({4}, self.sigma()); },
                    "Remembered wheel slip magnitudes (4,) (a copy).")
       .def("reset", &pcv::QpBuilder::reset, "Forget the remembered wheel slip.")
+      .def("violation",
+           [](const pcv::QpBuilder& self, In x, In A, In bupper, In blower) {
+             const size_t rows = static_cast<size_t>(self.rows()), bounds = static_cast<size_t>(self.bounds());
+             return self.violation(data<const double>(x, "x", {8}), data<const double>(A, "A", {rows, 8}),
+                                   data<const double>(bupper, "bupper", {bounds}),
+                                   data<const double>(blower, "blower", {bounds}));
+           },
+           "x"_a, "A"_a, "bupper"_a, "blower"_a,
+           "QpProblem.violation of x (8,) on the arrays build() filled: the worst excess over "
+           "the bounds, pyramids and equalities [N or N m], >= 0; NaN if x . x is not finite.")
       .def("build",
            [](pcv::QpBuilder& self, In jac, In wrench, In slip, In normal_load, In torque_prev,
               In feedforward, Out H, Out f, Out A, Out bupper, Out blower, Arr<int32_t> sense) {
