@@ -182,7 +182,7 @@ class CompiledAllocator:
         try:
             x, _, exitflag, info = self._daqp(self._H, self._f, self._A, self._upper, self._lower,
                                               self._sense, **self.config.solver_settings)
-        except Exception as exc:  # e.g. a setting of the wrong type: a status, not a raise
+        except Exception as exc:  # noqa: BLE001 (as DaqpBackend: a status, not a raise)
             return None, (FALLBACK_SOLVER_ERROR, f"daqp: {exc}"), -1
         iterations = int(info.get("iterations", -1))
         if exitflag == 1:

@@ -57,7 +57,7 @@ class Controller:
 
     @classmethod
     def from_settings(cls, vehicle: Vehicle, mode: str, settings, pose=(0.0, 0.0, 0.0),
-                      backend: str | None = None) -> "Controller":
+                      backend: str | None = None) -> Controller:
         """Build from :class:`~allocator.control.settings.ControllerSettings`; ``backend``
         overrides the settings' one."""
         return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,

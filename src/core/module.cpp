@@ -236,7 +236,7 @@ NB_MODULE(_core, m) {
   nb::class_<FrameCheck>(m, "FrameCheck",
                          "The fast path of Controller.step's input checks (no conversion, no error).")
       .def(nb::init<double, double, double>(), "max_rate"_a, "min_period"_a, "max_period"_a)
-      .def("ok", &FrameCheck::ok, "q"_a, "qdot"_a, "dt"_a, "reference"_a,
+      .def("ok", &FrameCheck::ok, "q"_a.none(), "qdot"_a.none(), "dt"_a.none(), "reference"_a.none(),
            "True if q (8,), qdot (8,) within +-max_rate, dt a float in [min_period, max_period] "
            "and reference (three (3,)) are finite float64 arrays the Python checks accept "
            "unchanged; False means: run the Python checks.");

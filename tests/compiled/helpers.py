@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -112,7 +113,7 @@ class PeriodComparison:
     """Worst absolute differences between the PeriodOutputs of two controllers over a
     run, and the periods where what must be equal is not (subset, status, ...)."""
 
-    ARRAYS = {
+    ARRAYS: ClassVar[dict] = {
         "torques": lambda o: o.torques, "pose": lambda o: o.pose, "twist": lambda o: o.twist,
         "estimate.twist": lambda o: o.estimate.twist,
         "estimate.twist_naive": lambda o: o.estimate.twist_naive,
@@ -123,12 +124,12 @@ class PeriodComparison:
         "acceleration_body": lambda o: o.control.acceleration_body,
         "pose_error": lambda o: o.control.pose_error,
     }
-    SCALARS = {
+    SCALARS: ClassVar[dict] = {
         "variance": lambda o: o.estimate.variance,
         "noise_variance": lambda o: o.estimate.noise_variance,
         "residual": lambda o: o.allocation.residual, "violation": lambda o: o.allocation.violation,
     }
-    EQUAL = {
+    EQUAL: ClassVar[dict] = {
         "subset": lambda o: o.estimate.subset.tolist(), "consensus": lambda o: o.estimate.consensus,
         "status": lambda o: o.allocation.status, "mode": lambda o: o.allocation.mode,
         "backend": lambda o: o.allocation.backend, "iterations": lambda o: o.allocation.iterations,

@@ -49,7 +49,8 @@ def closed_loop(experiment):
         compiled = _controller(experiment, mode, "compiled")
         comparison, frames = PeriodComparison(), []
 
-        def on_step(k, frame, out, next_frame, truth):
+        def on_step(k, frame, out, next_frame, truth, compiled=compiled, comparison=comparison,
+                    frames=frames, mode=mode):
             reference = experiment.trajectory.reference(k * period)
             mine = compiled.step(frame.positions, frame.rates, period, reference)
             comparison.add(out, mine)
