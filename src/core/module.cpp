@@ -227,6 +227,10 @@ void make_qp(pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights_in, nb
 }  // namespace
 
 NB_MODULE(_core, m) {
+  // Kernels hold no Python references (FrameCheck holds numpy.ndarray, a type); instances
+  // still referenced from module globals when the interpreter exits (a test module's cached
+  // controller) are not leaks of ours: do not report them.
+  nb::set_leak_warnings(false);
   m.doc() =
       "Compiled control core of pcv-allocator (C++17, nanobind): the estimator update, the "
       "reduced dynamics in closed form, the computed-torque law, the pinv allocation and the "
