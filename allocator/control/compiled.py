@@ -32,11 +32,11 @@ from dataclasses import replace
 import numpy as np
 
 from allocator import _core
-from allocator.allocation import MODES as ALLOCATION_MODES
-from allocator.allocation import STATUSES, Allocation, AllocatorConfig, QpProblem, make_backend
+from allocator.allocation import (Allocation, AllocationMode, AllocationStatus, AllocatorConfig,
+                                  QpProblem, make_backend)
 from allocator.allocation.pinv import min_norm_torques, saturate
 from allocator.control.law import ControlOutput
-from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.modes import ControllerMode
 from allocator.control.period import MAX_JOINT_RATE, PeriodOutput, checked_frame
 from allocator.control.reference import Gains, Reference
 from allocator.estimation.estimator import Estimate, EstimatorConfig
@@ -44,9 +44,13 @@ from allocator.model.kinematics import N_JOINTS
 from allocator.model.vehicle import Vehicle
 from allocator.validation import MAX_PERIOD, MIN_PERIOD, as_vector
 
-NAIVE, PD, PINV, QP = CONTROLLER_MODES
-OPTIMAL, OK, SATURATED, FALLBACK_INFEASIBLE, FALLBACK_SOLVER_ERROR, FALLBACK_OVERRUN = STATUSES
-PINV_ALLOCATION, QP_ALLOCATION = ALLOCATION_MODES
+NAIVE, PD, PINV, QP = (ControllerMode.NAIVE, ControllerMode.PD, ControllerMode.PINV,
+                       ControllerMode.QP)
+OPTIMAL, OK, SATURATED = AllocationStatus.OPTIMAL, AllocationStatus.OK, AllocationStatus.SATURATED
+FALLBACK_INFEASIBLE = AllocationStatus.FALLBACK_INFEASIBLE
+FALLBACK_SOLVER_ERROR = AllocationStatus.FALLBACK_SOLVER_ERROR
+FALLBACK_OVERRUN = AllocationStatus.FALLBACK_OVERRUN
+PINV_ALLOCATION, QP_ALLOCATION = AllocationMode.PINV, AllocationMode.QP
 
 
 class CompiledEstimator:
@@ -93,7 +97,7 @@ class CompiledAllocator:
 
     def __init__(self, vehicle: Vehicle, mode: str, solver: str = "daqp",
                  config: AllocatorConfig | None = None):
-        self.vehicle, self.mode = vehicle, mode
+        self.vehicle, self.mode = vehicle, AllocationMode(mode)
         self.config = config or AllocatorConfig()
         self.limits = vehicle.torque_max
         self._load = vehicle.normal_load_static

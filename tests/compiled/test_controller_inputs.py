@@ -16,7 +16,7 @@ from allocator.control.backend import CONTROLLER_BACKENDS, DEFAULT_BACKEND
 from allocator.control.settings import ControllerSettings, controller_settings_from_table
 from allocator.errors import ConfigError, InputError, PcvError, UnknownModeError, UnknownSolverError
 
-from .. import bad_inputs
+from tests.helpers import bad_inputs
 from .helpers import paper_vehicle
 
 STEP_CASES = [c for c in bad_inputs.CASES if getattr(c.call, "steps_a_controller", False)]
