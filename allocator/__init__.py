@@ -47,11 +47,12 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "CONTROLLER_MODES",
+    "JOINT_NAMES",
     "Allocation",
     "AllocationStatus",
     "Allocator",
     "AllocatorConfig",
-    "CONTROLLER_MODES",
     "ComputedTorqueLaw",
     "ConfigError",
     "ControlOutput",
@@ -61,7 +62,6 @@ __all__ = [
     "EstimatorConfig",
     "Gains",
     "InputError",
-    "JOINT_NAMES",
     "MessageError",
     "PcvError",
     "PeriodOutput",
@@ -91,14 +91,26 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:
-    from allocator.allocation import (Allocation, AllocationStatus, Allocator, AllocatorConfig,
-                                      QpWeights, available_backends)
-    from allocator.control.modes import CONTROLLER_MODES, ControllerMode
+    from allocator.allocation import (
+        Allocation,
+        AllocationStatus,
+        Allocator,
+        AllocatorConfig,
+        QpWeights,
+        available_backends,
+    )
     from allocator.control.controller import Controller, PeriodOutput
     from allocator.control.law import ComputedTorqueLaw, ControlOutput
+    from allocator.control.modes import CONTROLLER_MODES, ControllerMode
     from allocator.control.reference import Gains, Reference
-    from allocator.errors import (ConfigError, InputError, MessageError, PcvError,
-                                  UnknownModeError, UnknownSolverError)
+    from allocator.errors import (
+        ConfigError,
+        InputError,
+        MessageError,
+        PcvError,
+        UnknownModeError,
+        UnknownSolverError,
+    )
     from allocator.estimation.estimator import Estimate, EstimatorConfig, SlipEstimator
     from allocator.model.dynamics import ReducedDynamics
     from allocator.model.kinematics import JOINT_NAMES

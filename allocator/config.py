@@ -15,7 +15,7 @@ from allocator.errors import ConfigError
 from allocator.validation import integer_problem, number_problem
 
 
-def read_toml(path: str | Path) -> "Table":
+def read_toml(path: str | Path) -> Table:
     """Parse a TOML file into a :class:`Table`.
 
     Raises:
@@ -31,7 +31,9 @@ def read_toml(path: str | Path) -> "Table":
     except OSError as exc:
         raise ConfigError(str(path), "<file>", f"cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError as exc:
-        raise ConfigError(str(path), "<file>", f"not UTF-8 text: {exc.reason} at byte {exc.start}") from None
+        raise ConfigError(
+            str(path), "<file>", f"not UTF-8 text: {exc.reason} at byte {exc.start}"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(path), "<file>", f"not valid TOML: {exc}") from None
     except RecursionError:
@@ -55,7 +57,7 @@ class Table:
     def __contains__(self, name: str) -> bool:
         return name in self.data
 
-    def table(self, name: str, required: bool = True) -> "Table":
+    def table(self, name: str, required: bool = True) -> Table:
         """The sub-table ``name`` (an empty one if optional and absent)."""
         if name not in self.data:
             if required:
@@ -73,8 +75,15 @@ class Table:
             return default
         return self.data[name]
 
-    def number(self, name: str, default: Any = ..., *, low: float | None = None,
-               high: float | None = None, strict_low: bool = False) -> float:
+    def number(
+        self,
+        name: str,
+        default: Any = ...,
+        *,
+        low: float | None = None,
+        high: float | None = None,
+        strict_low: bool = False,
+    ) -> float:
         """A finite float, optionally bounded: ``low <= x <= high`` (``low < x`` if strict)
         (:func:`allocator.validation.number_problem`)."""
         value = self.raw(name, default)
@@ -97,7 +106,9 @@ class Table:
             raise self.error(name, f"must be {reason}", value)
         return value
 
-    def string(self, name: str, default: Any = ..., *, choices: tuple[str, ...] | None = None) -> str:
+    def string(
+        self, name: str, default: Any = ..., *, choices: tuple[str, ...] | None = None
+    ) -> str:
         value = self.raw(name, default)
         if not isinstance(value, str):
             raise self.error(name, "must be a string", value)

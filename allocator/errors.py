@@ -174,5 +174,6 @@ class MissingExtraError(PcvError, ImportError):
 
     def __init__(self, needed_by: str, extra: str):
         self.needed_by, self.extra = needed_by, extra
-        super().__init__(f"{needed_by} needs the [{extra}] extra: "
-                         f"pip install 'pcv-allocator[{extra}]'")
+        super().__init__(
+            f"{needed_by} needs the [{extra}] extra: pip install 'pcv-allocator[{extra}]'"
+        )

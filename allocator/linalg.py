@@ -22,11 +22,13 @@ def solve3(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
     if not abs(det) > 1e-12 * scale**3:  # also catches NaN
         return None
     inv = 1.0 / det
-    return np.array([
-        (co_a * x + (c * h - b * i) * y + (b * f - c * e) * z) * inv,
-        (co_b * x + (a * i - c * g) * y + (c * d - a * f) * z) * inv,
-        (co_c * x + (b * g - a * h) * y + (a * e - b * d) * z) * inv,
-    ])
+    return np.array(
+        [
+            (co_a * x + (c * h - b * i) * y + (b * f - c * e) * z) * inv,
+            (co_b * x + (a * i - c * g) * y + (c * d - a * f) * z) * inv,
+            (co_c * x + (b * g - a * h) * y + (a * e - b * d) * z) * inv,
+        ]
+    )
 
 
 def solve_normal(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -49,8 +49,14 @@ def as_vector(name: str, value, size: int) -> np.ndarray:
     return value
 
 
-def number_problem(value: Any, *, low: float | None = None, high: float | None = None,
-                   strict_low: bool = False, allow_inf: bool = False) -> str | None:
+def number_problem(
+    value: Any,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    strict_low: bool = False,
+    allow_inf: bool = False,
+) -> str | None:
     """Why ``value`` is not a number with ``low <= value <= high`` (``low < value`` if
     ``strict_low``), finite unless ``allow_inf``; None if it is.
 
@@ -92,17 +98,23 @@ def integer_problem(value: Any, *, low: int | None = None, high: int | None = No
     return None
 
 
-def as_number(name: str, value: Any, *, low: float | None = None, high: float | None = None,
-              strict_low: bool = False, allow_inf: bool = False,
-              wanted: str | None = None) -> float:
+def as_number(
+    name: str,
+    value: Any,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    strict_low: bool = False,
+    allow_inf: bool = False,
+    wanted: str | None = None,
+) -> float:
     """Return ``value`` as a float by :func:`number_problem`'s rules.
 
     Raises:
         InputError: "<name>: must be <reason>. Got: <value>"; ``wanted`` (e.g. "a
             positive finite number") words the reason for every failure.
     """
-    reason = number_problem(value, low=low, high=high, strict_low=strict_low,
-                            allow_inf=allow_inf)
+    reason = number_problem(value, low=low, high=high, strict_low=strict_low, allow_inf=allow_inf)
     if reason is not None:
         raise InputError(name, f"must be {wanted or reason}. Got: {value!r}")
     return float(value)
@@ -139,8 +151,9 @@ def as_numbers(name: str, value: Any, length: int) -> tuple[float, ...]:
     return tuple(as_number(f"{name}[{i}]", v) for i, v in enumerate(value))
 
 
-def as_float_list(name: str, values: list[float], size: int,
-                  low: float | None = None) -> list[float]:
+def as_float_list(
+    name: str, values: list[float], size: int, low: float | None = None
+) -> list[float]:
     """Return ``values``, a list of floats (e.g. a protobuf repeated double), checked:
     ``size`` entries, finite, each ``>= low`` if set.
 
@@ -167,7 +180,7 @@ def renamed(exc: InputError, argument: str) -> InputError:
 
 def reason_of(exc: InputError) -> str:
     """The message of an :class:`InputError` without its ``"argument: "`` prefix."""
-    return str(exc)[len(exc.argument) + 2:]
+    return str(exc)[len(exc.argument) + 2 :]
 
 
 def as_positive(name: str, value) -> float:

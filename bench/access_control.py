@@ -37,8 +37,6 @@ from pathlib import Path
 
 import zenoh
 
-ROOT = Path(__file__).resolve().parents[1]
-
 from allocator import wire
 from allocator.service.node import serve
 from allocator.service.node_config import load_node_config
@@ -54,6 +52,8 @@ from tests.helpers.acl import (
     open_plant,
     trajectory,
 )
+
+ROOT = Path(__file__).resolve().parents[1]
 
 PAPER = str(ROOT / "configs" / "paper.toml")
 SETTLE = 1.0  # [s] fixed wait after an intruder's commands, before counting
@@ -75,8 +75,11 @@ class NodeRecords(logging.Handler):
 
 def intruders(where: str, vehicle: str, plant: Plant, operator: Party):
     """(name, session or None if refused at open, what it sends) per intruder."""
-    for name, creds in (("unauthenticated", None), ("wrong password", Credentials("operator", WRONG)),
-                        ("unknown user", Credentials("nobody", WRONG))):
+    for name, creds in (
+        ("unauthenticated", None),
+        ("wrong password", Credentials("operator", WRONG)),
+        ("unknown user", Credentials("nobody", WRONG)),
+    ):
         try:
             Party(where, vehicle, creds).close()
             refused = "opened"
@@ -101,7 +104,9 @@ def positive_control(plant: Plant, operator: Party) -> None:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--count", type=int, default=200, help="forged commands per kind and intruder")
+    parser.add_argument(
+        "--count", type=int, default=200, help="forged commands per kind and intruder"
+    )
     parser.add_argument("--no-acl", action="store_true", help="control: access control off")
     args = parser.parse_args()
 
@@ -110,10 +115,13 @@ def main() -> int:
     logging.getLogger("pcv.node").setLevel(logging.INFO)
     where, vehicle = endpoint(free_port()), "pcv-bench"
     overrides = {"access_control/enabled": False} if args.no_acl else None
-    conf = loopback_config(listen=[where], config_file=HUB, credentials=credentials("allocator"),
-                           overrides=overrides)
+    conf = loopback_config(
+        listen=[where], config_file=HUB, credentials=credentials("allocator"), overrides=overrides
+    )
     stop = threading.Event()
-    hub = threading.Thread(target=serve, args=(load_node_config(PAPER, vehicle, "pinv"), conf, stop))
+    hub = threading.Thread(
+        target=serve, args=(load_node_config(PAPER, vehicle, "pinv"), conf, stop)
+    )
     hub.start()
     rows, totals = [], [0] * 6
     try:
@@ -126,10 +134,15 @@ def main() -> int:
             time.sleep(SETTLE)
             plant.step()
             plant.drain()
-            row = [sent["torques"], plant.forged - forged, sent["trajectories"],
-                   records.trajectories - trajectories, sent["mode changes"],
-                   records.modes - modes]
-            totals = [t + r for t, r in zip(totals, row)]
+            row = [
+                sent["torques"],
+                plant.forged - forged,
+                sent["trajectories"],
+                records.trajectories - trajectories,
+                sent["mode changes"],
+                records.modes - modes,
+            ]
+            totals = [t + r for t, r in zip(totals, row, strict=False)]
             rows.append((name, row))
             if party not in (plant, operator):
                 party.close()
@@ -138,15 +151,21 @@ def main() -> int:
     finally:
         stop.set()
         hub.join(15.0)
-    print(f"access control {'OFF (control run)' if args.no_acl else 'on'}: "
-          f"{args.count} forged torque commands and trajectories per intruder, 3 mode changes\n")
-    print("| intruder | torques sent | took effect | trajectories sent | took effect "
-          "| mode changes sent | took effect |")
+    print(
+        f"access control {'OFF (control run)' if args.no_acl else 'on'}: "
+        f"{args.count} forged torque commands and trajectories per intruder, 3 mode changes\n"
+    )
+    print(
+        "| intruder | torques sent | took effect | trajectories sent | took effect "
+        "| mode changes sent | took effect |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|")
-    for name, row in rows + [("**total**", totals)]:
+    for name, row in [*rows, ("**total**", totals)]:
         print(f"| {name} | " + " | ".join(str(v) for v in row) + " |")
     took = totals[1] + totals[3] + totals[5]
-    print(f"\nunauthorized commands that took effect: {took} of {totals[0] + totals[2] + totals[4]}")
+    print(
+        f"\nunauthorized commands that took effect: {took} of {totals[0] + totals[2] + totals[4]}"
+    )
     return 0
 
 

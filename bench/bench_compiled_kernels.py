@@ -34,8 +34,17 @@ from pathlib import Path
 import daqp
 import numpy as np
 
-from allocator import (Allocator, ComputedTorqueLaw, Controller, Gains, ReducedDynamics,
-                       Reference, SlipEstimator, _core, load_vehicle)
+from allocator import (
+    Allocator,
+    ComputedTorqueLaw,
+    Controller,
+    Gains,
+    ReducedDynamics,
+    Reference,
+    SlipEstimator,
+    _core,
+    load_vehicle,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 DT = 1e-3
@@ -85,7 +94,12 @@ class CompiledPeriod:
         self.twist, self.naive, self.pose = np.empty(3), np.empty(3), np.empty(3)
         self.slip, self.pred, self.subset = np.empty(8), np.empty(8), np.empty(8, dtype=bool)
         self.jac, self.info = np.empty((8, 3)), np.empty(3)
-        self.wrench, self.ff, self.accel, self.error = np.empty(3), np.empty(8), np.empty(3), np.empty(3)
+        self.wrench, self.ff, self.accel, self.error = (
+            np.empty(3),
+            np.empty(8),
+            np.empty(3),
+            np.empty(3),
+        )
         self.H, self.f, self.A = np.empty((8, 8)), np.empty(8), np.empty((self.qp.rows, 8))
         self.bupper, self.blower = np.empty(self.qp.bounds), np.empty(self.qp.bounds)
         self.sense = np.empty(self.qp.bounds, dtype=np.int32)
@@ -94,13 +108,48 @@ class CompiledPeriod:
         self.load = vehicle.normal_load_static
 
     def step(self, q, qdot):
-        self.estimator.estimate(q, qdot, DT, True, self.twist, self.naive, self.pose, self.slip,
-                                self.subset, self.pred, self.jac, self.info)
+        self.estimator.estimate(
+            q,
+            qdot,
+            DT,
+            True,
+            self.twist,
+            self.naive,
+            self.pose,
+            self.slip,
+            self.subset,
+            self.pred,
+            self.jac,
+            self.info,
+        )
         ref = self.reference
-        self.law.compute(ref.pose, ref.velocity, ref.acceleration, self.pose, self.twist,
-                         q[1::2].copy(), qdot, self.wrench, self.ff, self.accel, self.error)
-        self.qp.build(self.jac, self.wrench, self.slip, self.load, self.prev, self.ff, self.H,
-                      self.f, self.A, self.bupper, self.blower, self.sense)
+        self.law.compute(
+            ref.pose,
+            ref.velocity,
+            ref.acceleration,
+            self.pose,
+            self.twist,
+            q[1::2].copy(),
+            qdot,
+            self.wrench,
+            self.ff,
+            self.accel,
+            self.error,
+        )
+        self.qp.build(
+            self.jac,
+            self.wrench,
+            self.slip,
+            self.load,
+            self.prev,
+            self.ff,
+            self.H,
+            self.f,
+            self.A,
+            self.bupper,
+            self.blower,
+            self.sense,
+        )
         x = daqp.solve(self.H, self.f, self.A, self.bupper, self.blower, self.sense)[0]
         np.add(x, self.ff, out=self.torques)
         np.clip(self.torques, self.minus_limits, self.limits, out=self.torques)
@@ -109,8 +158,9 @@ class CompiledPeriod:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--samples", type=int, default=5000)
     args = parser.parse_args()
     vehicle = load_vehicle(ROOT / "configs" / "vehicles" / "paper-4pcv.toml")
@@ -122,16 +172,23 @@ def main() -> None:
     estimates = [estimator.estimate(q, qdot, DT, integrate=True) for q, qdot in data]
     law = ComputedTorqueLaw(vehicle, Gains())
     law_call = getattr(law, "_compute", law.compute)
-    law_inputs = [(ref, e.pose, e.twist, q[1::2].copy(), qdot) for e, (q, qdot) in zip(estimates, data)]
+    law_inputs = [
+        (ref, e.pose, e.twist, q[1::2].copy(), qdot)
+        for e, (q, qdot) in zip(estimates, data, strict=False)
+    ]
     controls = [law_call(*a) for a in law_inputs]
     load = vehicle.normal_load_static
     pinv = Allocator(vehicle, mode="pinv")
     pinv_call = getattr(pinv, "_allocate", None)
     if pinv_call is None:
+
         def pinv_call(wrench, steer, slip, normal_load, jac, feedforward):
             return pinv.allocate(wrench, steer, slip, normal_load, feedforward)
-    alloc_inputs = [(c.wrench, q[1::2].copy(), e.slip, load, e.jacobian, c.feedforward)
-                    for c, e, (q, _) in zip(controls, estimates, data)]
+
+    alloc_inputs = [
+        (c.wrench, q[1::2].copy(), e.slip, load, e.jacobian, c.feedforward)
+        for c, e, (q, _) in zip(controls, estimates, data, strict=False)
+    ]
     qp = Allocator(vehicle, mode="qp", solver="daqp")
     prev = np.zeros(8)
     qp_inputs = [(jac, wrench, slip, nl, prev, ff) for wrench, _, slip, nl, jac, ff in alloc_inputs]
@@ -146,13 +203,19 @@ def main() -> None:
     c_pinv, otau = _core.Pinv(vehicle), np.empty(8)
     c_qp = _core.QpBuilder(vehicle)
     H, f, Aq = np.empty((8, 8)), np.empty(8), np.empty((c_qp.rows, 8))
-    bu, bl, sense = np.empty(c_qp.bounds), np.empty(c_qp.bounds), np.empty(c_qp.bounds, dtype=np.int32)
+    bu, bl, sense = (
+        np.empty(c_qp.bounds),
+        np.empty(c_qp.bounds),
+        np.empty(c_qp.bounds, dtype=np.int32),
+    )
 
     def c_estimate(q, qdot):
         c_est.estimate(q, qdot, DT, True, o3a, o3b, o3c, o8a, osub, o8b, ojac, oinfo)
 
     def c_law_call(r, pose, twist, steer, qdot):
-        c_law.compute(r.pose, r.velocity, r.acceleration, pose, twist, steer, qdot, ow, off, oacc, oerr)
+        c_law.compute(
+            r.pose, r.velocity, r.acceleration, pose, twist, steer, qdot, ow, off, oacc, oerr
+        )
 
     def c_pinv_call(wrench, steer, slip, nl, jac, ff):
         c_pinv.allocate(jac, wrench, slip, ff, otau)
@@ -173,32 +236,59 @@ def main() -> None:
     unit = np.ones(3)
     frame_args = [(q, qdot) for q, qdot in data]
     dyn = ReducedDynamics(vehicle)
-    dyn_inputs = [(q[1::2].copy(), e.twist) for e, (q, _) in zip(estimates, data)]
+    dyn_inputs = [(q[1::2].copy(), e.twist) for e, (q, _) in zip(estimates, data, strict=False)]
 
     rows = [
-        ("estimator update", measure(lambda q, qd: estimator.estimate(q, qd, DT, integrate=True), frame_args),
-         measure(c_estimate, frame_args)),
-        ("reduced dynamics A, B", measure(dyn.compute, dyn_inputs),
-         measure(lambda s, t: c_dyn.compute(s, t, A, B), dyn_inputs)),
-        ("control law (F, feedforward)", measure(law_call, law_inputs), measure(c_law_call, law_inputs)),
+        (
+            "estimator update",
+            measure(lambda q, qd: estimator.estimate(q, qd, DT, integrate=True), frame_args),
+            measure(c_estimate, frame_args),
+        ),
+        (
+            "reduced dynamics A, B",
+            measure(dyn.compute, dyn_inputs),
+            measure(lambda s, t: c_dyn.compute(s, t, A, B), dyn_inputs),
+        ),
+        (
+            "control law (F, feedforward)",
+            measure(law_call, law_inputs),
+            measure(c_law_call, law_inputs),
+        ),
         ("pinv allocation", measure(pinv_call, alloc_inputs), measure(c_pinv_call, alloc_inputs)),
-        ("QP build (compiled: + daqp's arrays)", measure(qp.qp.build, qp_inputs), measure(c_build, qp_inputs)),
-        ("QP build + daqp.solve", measure(np_build_solve, qp_inputs), measure(c_build_solve, qp_inputs)),
-        ("control period qp/daqp (`Controller.step` vs kernels chained in Python)",
-         measure(lambda q, qd: controller.step(q, qd, DT, ref), frame_args), measure(period.step, frame_args)),
+        (
+            "QP build (compiled: + daqp's arrays)",
+            measure(qp.qp.build, qp_inputs),
+            measure(c_build, qp_inputs),
+        ),
+        (
+            "QP build + daqp.solve",
+            measure(np_build_solve, qp_inputs),
+            measure(c_build_solve, qp_inputs),
+        ),
+        (
+            "control period qp/daqp (`Controller.step` vs kernels chained in Python)",
+            measure(lambda q, qd: controller.step(q, qd, DT, ref), frame_args),
+            measure(period.step, frame_args),
+        ),
     ]
     unit_us = float(np.median(measure(np.add, [(unit, unit)] * len(data))))
-    print(f"# compiled kernels vs numpy: {args.samples} samples back to back, Python "
-          f"{platform.python_version()}, numpy {np.__version__}, {platform.machine()}; "
-          f"one numpy op (`x + x`, x (3,)) = {unit_us:.2f} us")
-    print("| kernel | numpy p50 [us] | numpy p99 [us] | compiled p50 [us] | compiled p99 [us] "
-          "| ratio p50 | ratio p99 |")
+    print(
+        f"# compiled kernels vs numpy: {args.samples} samples back to back, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, {platform.machine()}; "
+        f"one numpy op (`x + x`, x (3,)) = {unit_us:.2f} us"
+    )
+    print(
+        "| kernel | numpy p50 [us] | numpy p99 [us] | compiled p50 [us] | compiled p99 [us] "
+        "| ratio p50 | ratio p99 |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|")
     for name, ref_times, times in rows:
         p50n, p99n = np.median(ref_times), np.percentile(ref_times, 99)
         p50c, p99c = np.median(times), np.percentile(times, 99)
-        print(f"| {name} | {p50n:.1f} | {p99n:.1f} | {p50c:.2f} | {p99c:.2f} | {p50c / p50n:.3f} "
-              f"| {p99c / p99n:.3f} |")
+        print(
+            f"| {name} | {p50n:.1f} | {p99n:.1f} | {p50c:.2f} | {p99c:.2f} | {p50c / p50n:.3f} "
+            f"| {p99c / p99n:.3f} |"
+        )
 
 
 if __name__ == "__main__":

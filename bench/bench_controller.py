@@ -37,7 +37,7 @@ from allocator.control.backend import CONTROLLER_BACKENDS
 from allocator.control.modes import CONTROLLER_MODES
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_compiled_kernels import DT, WARMUP, frames  # noqa: E402
+from bench_compiled_kernels import DT, WARMUP, frames
 
 ROOT = Path(__file__).resolve().parents[1]
 VEHICLE = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
@@ -51,7 +51,8 @@ import allocator
 from allocator import Controller, Reference, load_vehicle
 vehicle = load_vehicle({vehicle!r})
 controller = Controller(vehicle, "qp", backend={backend!r})
-controller.step(np.zeros(8), np.full(8, 0.1), 1e-3, Reference(np.zeros(3), np.zeros(3), np.zeros(3)))
+zero = np.zeros(3)
+controller.step(np.zeros(8), np.full(8, 0.1), 1e-3, Reference(zero, zero, zero))
 print(time.perf_counter() - start)
 """
 
@@ -59,7 +60,9 @@ print(time.perf_counter() - start)
 def step_times(mode: str, data, reference) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Per-call times [us] of Controller.step per backend and of the unit, the first
     WARMUP frames dropped; blocks of BLOCK frames alternate between them."""
-    controllers = {b: Controller(load_vehicle(VEHICLE), mode, backend=b) for b in CONTROLLER_BACKENDS}
+    controllers = {
+        b: Controller(load_vehicle(VEHICLE), mode, backend=b) for b in CONTROLLER_BACKENDS
+    }
     times = {b: np.empty(len(data)) for b in CONTROLLER_BACKENDS}
     unit_times = np.empty(len(data))
     unit = np.ones(3)
@@ -86,16 +89,18 @@ def cold_start(backend: str, starts: int) -> tuple[float, float]:
     inside, whole = [], []
     for _ in range(starts):
         begin = time.perf_counter()
-        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
-                             cwd=ROOT)
+        out = subprocess.run(
+            [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+        )
         whole.append(time.perf_counter() - begin)
         inside.append(float(out.stdout.split()[-1]))
     return float(np.median(inside)), float(np.median(whole))
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--samples", type=int, default=5000)
     parser.add_argument("--starts", type=int, default=5, help="fresh processes per backend")
     args = parser.parse_args()
@@ -108,22 +113,31 @@ def main() -> None:
         unit = float(np.median(unit_times))
         units.append(unit)
         rows.append((mode, times, unit))
-    print(f"# Controller.step, numpy vs compiled backend: {args.samples} frames back to back, "
-          f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}; "
-          f"one numpy op (`np.add(x, x)`, x (3,)) = {min(units):.2f}-{max(units):.2f} us")
-    print("| mode | numpy p50 [us] | numpy p99 [us] | compiled p50 [us] | compiled p99 [us] "
-          "| ratio p50 | ratio p99 | numpy p50 [ops] | compiled p50 [ops] | compiled p99 [ops] |")
+    print(
+        f"# Controller.step, numpy vs compiled backend: {args.samples} frames back to back, "
+        f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}; "
+        f"one numpy op (`np.add(x, x)`, x (3,)) = {min(units):.2f}-{max(units):.2f} us"
+    )
+    print(
+        "| mode | numpy p50 [us] | numpy p99 [us] | compiled p50 [us] | compiled p99 [us] "
+        "| ratio p50 | ratio p99 | numpy p50 [ops] | compiled p50 [ops] | compiled p99 [ops] |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for mode, times, unit in rows:
         ref, mine = times["numpy"], times["compiled"]
-        p50n, p99n, p50c, p99c = (float(np.percentile(t, p)) for t, p in
-                                  ((ref, 50), (ref, 99), (mine, 50), (mine, 99)))
+        p50n, p99n, p50c, p99c = (
+            float(np.percentile(t, p)) for t, p in ((ref, 50), (ref, 99), (mine, 50), (mine, 99))
+        )
         name = "**qp/daqp**" if mode == "qp" else mode
-        print(f"| {name} | {p50n:.1f} | {p99n:.1f} | {p50c:.1f} | {p99c:.1f} | {p50c / p50n:.3f} "
-              f"| {p99c / p99n:.3f} | {p50n / unit:.0f} | {p50c / unit:.0f} | {p99c / unit:.0f} |")
+        print(
+            f"| {name} | {p50n:.1f} | {p99n:.1f} | {p50c:.1f} | {p99c:.1f} | {p50c / p50n:.3f} "
+            f"| {p99c / p99n:.3f} | {p50n / unit:.0f} | {p50c / unit:.0f} | {p99c / unit:.0f} |"
+        )
     print()
-    print(f"# cold start: a fresh process, `import allocator` + vehicle + Controller(qp) + the first "
-          f"step; median of {args.starts}")
+    print(
+        f"# cold start: a fresh process, `import allocator` + vehicle + Controller(qp) + the first "
+        f"step; median of {args.starts}"
+    )
     print("| backend | in process [s] | whole process [s] |")
     print("|---|---:|---:|")
     for backend in CONTROLLER_BACKENDS:

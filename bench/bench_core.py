@@ -18,8 +18,15 @@ from pathlib import Path
 
 import numpy as np
 
-from allocator import (Allocator, ComputedTorqueLaw, Controller, Gains, Reference,
-                       SlipEstimator, load_vehicle)
+from allocator import (
+    Allocator,
+    ComputedTorqueLaw,
+    Controller,
+    Gains,
+    Reference,
+    SlipEstimator,
+    load_vehicle,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -52,7 +59,9 @@ def measure(fn, inputs) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--samples", type=int, default=5000)
     args = parser.parse_args()
     vehicle = load_vehicle(ROOT / "configs" / "vehicles" / "paper-4pcv.toml")
@@ -66,8 +75,14 @@ def main() -> None:
     dt = 1e-3
 
     estimates = [estimator.update(q, qdot, dt) for q, qdot, _ in data]
-    controls = [law.compute(ref, e.pose, e.twist, q[1::2], qdot) for e, (q, qdot, _) in zip(estimates, data)]
-    requests = [(c.wrench, q[1::2], e.slip) for c, e, (q, _, _) in zip(controls, estimates, data)]
+    controls = [
+        law.compute(ref, e.pose, e.twist, q[1::2], qdot)
+        for e, (q, qdot, _) in zip(estimates, data, strict=False)
+    ]
+    requests = [
+        (c.wrench, q[1::2], e.slip)
+        for c, e, (q, _, _) in zip(controls, estimates, data, strict=False)
+    ]
     qp_osqp.allocate(*requests[0])  # workspace setup happens once, outside the loop
 
     controller = Controller(vehicle, mode="qp", solver="daqp")
@@ -79,28 +94,50 @@ def main() -> None:
 
     unit = np.ones(3)
     rows = [
-        ("reference: one numpy op (`x + x`, x of shape (3,))", measure(np.add, [(unit, unit)] * len(data))),
-        ("C(phi) (`vehicle.kinematics.jacobian`)", measure(vehicle.kinematics.jacobian, [(q[1::2],) for q, _, _ in data])),
+        (
+            "reference: one numpy op (`x + x`, x of shape (3,))",
+            measure(np.add, [(unit, unit)] * len(data)),
+        ),
+        (
+            "C(phi) (`vehicle.kinematics.jacobian`)",
+            measure(vehicle.kinematics.jacobian, [(q[1::2],) for q, _, _ in data]),
+        ),
         ("estimator update", measure(estimator.update, [(q, qdot, dt) for q, qdot, _ in data])),
-        ("control law (A, B from pinocchio)", measure(law.compute, [(ref, e.pose, e.twist, q[1::2], qdot) for e, (q, qdot, _) in zip(estimates, data)])),
+        (
+            "control law (A, B from pinocchio)",
+            measure(
+                law.compute,
+                [
+                    (ref, e.pose, e.twist, q[1::2], qdot)
+                    for e, (q, qdot, _) in zip(estimates, data, strict=False)
+                ],
+            ),
+        ),
         ("pinv allocate", measure(pinv.allocate, requests)),
         ("qp allocate, daqp", measure(qp_daqp.allocate, requests)),
         ("qp allocate, osqp", measure(qp_osqp.allocate, requests)),
-        ("**control period: `Controller.step`, qp/daqp**", measure(period, [(q, qdot) for q, qdot, _ in data])),
+        (
+            "**control period: `Controller.step`, qp/daqp**",
+            measure(period, [(q, qdot) for q, qdot, _ in data]),
+        ),
     ]
     statuses = {}
     for request in requests:
         status = qp_daqp.allocate(*request).status
         statuses[status] = statuses.get(status, 0) + 1
-    print(f"# core per-period cost: {args.samples} samples back to back, "
-          f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}")
+    print(
+        f"# core per-period cost: {args.samples} samples back to back, "
+        f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}"
+    )
     print(f"# qp statuses on this trajectory: {statuses}")
     print("| step | median [us] | p99 [us] | median in numpy ops |")
     print("|---|---:|---:|---:|")
     unit_us = np.median(rows[0][1])
     for name, times in rows:
-        print(f"| {name} | {np.median(times):.1f} | {np.percentile(times, 99):.1f} | "
-              f"{np.median(times) / unit_us:.0f} |")
+        print(
+            f"| {name} | {np.median(times):.1f} | {np.percentile(times, 99):.1f} | "
+            f"{np.median(times) / unit_us:.0f} |"
+        )
 
 
 if __name__ == "__main__":

@@ -54,15 +54,18 @@ def run(config: str, mode: str, duration: float, period: float, vehicle: str = "
     from sim.plant_node import PlantNode
 
     experiment = load_experiment(config)
-    steps = int(round(duration / period))
+    steps = round(duration / period)
     experiment = dataclasses.replace(
-        experiment, duration=duration,
-        plant_config=dataclasses.replace(experiment.plant_config, control_period=period))
+        experiment,
+        duration=duration,
+        plant_config=dataclasses.replace(experiment.plant_config, control_period=period),
+    )
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
     stop = context.Event()
-    process = context.Process(target=_allocator, name="allocator",
-                              args=(config, mode, vehicle, where, period, stop))
+    process = context.Process(
+        target=_allocator, name="allocator", args=(config, mode, vehicle, where, period, stop)
+    )
     process.start()
     ages = np.full(steps, -1)
     error = np.full(steps, np.nan)
@@ -88,10 +91,13 @@ def run(config: str, mode: str, duration: float, period: float, vehicle: str = "
             process.join(5.0)
     n = counts["periods"]
     applied = ages[:n][ages[:n] >= 0]
-    return {**counts, "age_p50": float(np.median(applied)) if applied.size else np.nan,
-            "age_max": int(applied.max()) if applied.size else -1,
-            "mean_error_cm": 100 * float(np.nanmean(error[:n])),
-            "max_error_cm": 100 * float(np.nanmax(error[:n]))}
+    return {
+        **counts,
+        "age_p50": float(np.median(applied)) if applied.size else np.nan,
+        "age_max": int(applied.max()) if applied.size else -1,
+        "mean_error_cm": 100 * float(np.nanmean(error[:n])),
+        "max_error_cm": 100 * float(np.nanmax(error[:n])),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -103,19 +109,26 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import importlib.metadata
 
-    print(f"# realtime, mode {args.mode}, {args.duration:g} s per run; Zenoh "
-          f"{importlib.metadata.version('eclipse-zenoh')}, Python {platform.python_version()}, "
-          f"{multiprocessing.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start")
-    print("| rate | periods | on time | late | held | missed deadlines | command age p50 / max "
-          "[periods] | mean / max error [cm] |")
+    print(
+        f"# realtime, mode {args.mode}, {args.duration:g} s per run; Zenoh "
+        f"{importlib.metadata.version('eclipse-zenoh')}, Python {platform.python_version()}, "
+        f"{multiprocessing.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at start"
+    )
+    print(
+        "| rate | periods | on time | late | held | missed deadlines | command age p50 / max "
+        "[periods] | mean / max error [cm] |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---:|")
     for period in (float(p) for p in args.periods.split(",")):
         r = run(args.config, args.mode, args.duration, period)
         n = max(r["periods"], 1)
-        print(f"| {1 / period:.0f} Hz | {r['periods']} | {100 * r['on_time'] / n:.1f} % | "
-              f"{100 * r['late'] / n:.1f} % | {100 * r['held'] / n:.1f} % | "
-              f"{r['missed_deadlines']} | {r['age_p50']:.0f} / {r['age_max']} | "
-              f"{r['mean_error_cm']:.2f} / {r['max_error_cm']:.2f} |", flush=True)
+        print(
+            f"| {1 / period:.0f} Hz | {r['periods']} | {100 * r['on_time'] / n:.1f} % | "
+            f"{100 * r['late'] / n:.1f} % | {100 * r['held'] / n:.1f} % | "
+            f"{r['missed_deadlines']} | {r['age_p50']:.0f} / {r['age_max']} | "
+            f"{r['mean_error_cm']:.2f} / {r['max_error_cm']:.2f} |",
+            flush=True,
+        )
     print(f"# load average {os.getloadavg()[0]:.2f} at the end")
     return 0
 

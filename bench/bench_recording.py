@@ -24,18 +24,17 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import platform
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
 from allocator.recording.reader import read_recording
-from allocator.recording.run_recorder import RunRecorder
 from allocator.recording.replay import replay
+from allocator.recording.run_recorder import RunRecorder
 from sim.experiment import load_experiment, run_mode
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _us(values) -> tuple[float, float]:
@@ -50,13 +49,17 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
     args = parser.parse_args()
     experiment = dataclasses.replace(load_experiment(args.config), duration=args.duration)
-    print(f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
-          f"{args.config}, mode {args.mode}, {args.duration:g} s simulated "
-          f"({int(round(args.duration / experiment.plant_config.control_period))} periods)\n")
+    print(
+        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}; "
+        f"{args.config}, mode {args.mode}, {args.duration:g} s simulated "
+        f"({round(args.duration / experiment.plant_config.control_period)} periods)\n"
+    )
     with tempfile.TemporaryDirectory() as folder:
         files = {}
-        print("| layout | recorder p50 / p99 [us] | unrecorded period p50 / p99 [us] "
-              "| ratio p50 / p99 | file [MB per simulated minute] |")
+        print(
+            "| layout | recorder p50 / p99 [us] | unrecorded period p50 / p99 [us] "
+            "| ratio p50 / p99 | file [MB per simulated minute] |"
+        )
         print("|---|---:|---:|---:|---:|")
         for layout, compress in (("one record per message", False), ("zstd chunks", True)):
             path = Path(folder) / f"{'chunks' if compress else 'plain'}.mcap"
@@ -70,17 +73,23 @@ def main() -> None:
             ratio = write / step
             (w50, w99), (s50, s99) = _us(write), _us(step)
             megabytes = path.stat().st_size / 1e6 / args.duration * 60
-            print(f"| {layout} | {w50:.0f} / {w99:.0f} | {s50:.0f} / {s99:.0f} | "
-                  f"{np.percentile(ratio, 50):.2f} / {np.percentile(ratio, 99):.2f} | "
-                  f"{megabytes:.1f} |")
+            print(
+                f"| {layout} | {w50:.0f} / {w99:.0f} | {s50:.0f} / {s99:.0f} | "
+                f"{np.percentile(ratio, 50):.2f} / {np.percentile(ratio, 99):.2f} | "
+                f"{megabytes:.1f} |"
+            )
         recording = read_recording(files["one record per message"])
-        print("\n| replay mode | frames | frames/s | max abs torque difference from the "
-              "recorded [N m] |")
+        print(
+            "\n| replay mode | frames | frames/s | max abs torque difference from the "
+            "recorded [N m] |"
+        )
         print("|---|---:|---:|---:|")
         for mode in ("pinv", "qp"):
             result = replay(recording, mode)
-            print(f"| {mode} | {result.frames} | {result.frames / result.wall:.0f} | "
-                  f"{result.max_torque_difference():.3g} |")
+            print(
+                f"| {mode} | {result.frames} | {result.frames / result.wall:.0f} | "
+                f"{result.max_torque_difference():.3g} |"
+            )
 
 
 if __name__ == "__main__":

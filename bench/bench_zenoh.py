@@ -49,8 +49,14 @@ def frame_payload_size() -> int:
 
     rng = np.random.default_rng(0)
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return len(wire.encode("encoder_frame", wire.EncoderFrame(
-        "pcv-1", 123456, 123.456, rng.normal(size=8), rng.normal(size=8), flags)))
+    return len(
+        wire.encode(
+            "encoder_frame",
+            wire.EncoderFrame(
+                "pcv-1", 123456, 123.456, rng.normal(size=8), rng.normal(size=8), flags
+            ),
+        )
+    )
 
 
 def _echo(listen: str, stop) -> None:
@@ -62,8 +68,9 @@ def _echo(listen: str, stop) -> None:
     inbox: queue.Queue = queue.Queue()
     with zenoh.open(loopback_config(listen=[listen])) as session:
         sub = session.declare_subscriber(PING, lambda s: inbox.put(s.payload.to_bytes()))
-        pub = session.declare_publisher(PONG, congestion_control=zenoh.CongestionControl.BLOCK,
-                                        express=True)
+        pub = session.declare_publisher(
+            PONG, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+        )
         while not stop.is_set():
             try:
                 payload = inbox.get(timeout=0.1)
@@ -92,8 +99,9 @@ def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
             sub = session.declare_subscriber(PONG, lambda s: inbox.put(s.payload.to_bytes()))
-            pub = session.declare_publisher(PING, congestion_control=zenoh.CongestionControl.BLOCK,
-                                            express=True)
+            pub = session.declare_publisher(
+                PING, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+            )
             deadline = time.monotonic() + 30.0
             while True:  # until the echo answers (its subscriber and ours are known)
                 if time.monotonic() > deadline:
@@ -135,18 +143,21 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
     to the command answering it dequeued [s]."""
     import zenoh
 
-    from sim.zenoh_run import _zenoh_allocator_process
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.plant_node import PlantNode, _steps
+    from sim.zenoh_run import _zenoh_allocator_process
 
     experiment = dataclasses.replace(load_experiment(config), duration=duration)
     steps = _steps(experiment)
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
     stop_allocator = context.Event()
-    allocator = context.Process(target=_zenoh_allocator_process, name="allocator", args=(
-        config, mode, vehicle, where, stop_allocator, logging.WARNING))
+    allocator = context.Process(
+        target=_zenoh_allocator_process,
+        name="allocator",
+        args=(config, mode, vehicle, where, stop_allocator, logging.WARNING),
+    )
     allocator.start()
     marks = np.empty(steps)
     sent = np.empty(steps)  # frame k published
@@ -179,8 +190,12 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
             allocator.terminate()
             allocator.join(5.0)
     timings = [states[k].timings for k in range(1, steps) if k in states]
-    return (np.diff(marks), np.array([t.latency for t in timings]),
-            np.array([t.compute for t in timings]), (answered - sent)[1:])
+    return (
+        np.diff(marks),
+        np.array([t.latency for t in timings]),
+        np.array([t.compute for t in timings]),
+        (answered - sent)[1:],
+    )
 
 
 def lockstep_inproc(config: str, mode: str, duration: float) -> np.ndarray:
@@ -214,27 +229,43 @@ def main(argv: list[str] | None = None) -> int:
     overhead_mean = 1e6 * (zen.mean() - inproc.mean())
     import importlib.metadata
 
-    print(f"# Zenoh {importlib.metadata.version('eclipse-zenoh')}, Python "
-          f"{platform.python_version()}, {platform.machine()}; payload {size} B; "
-          f"ping-pong {args.samples} samples at {args.rate:g} Hz; lockstep {args.mode}, "
-          f"{args.duration:g} s simulated ({len(zen)} periods)")
+    print(
+        f"# Zenoh {importlib.metadata.version('eclipse-zenoh')}, Python "
+        f"{platform.python_version()}, {platform.machine()}; payload {size} B; "
+        f"ping-pong {args.samples} samples at {args.rate:g} Hz; lockstep {args.mode}, "
+        f"{args.duration:g} s simulated ({len(zen)} periods)"
+    )
     print("| quantity | median [us] | p99 [us] | mean [us] |")
     print("|---|---:|---:|---:|")
-    print(f"| (a) Zenoh ping-pong round trip | {ping:.0f} | {us(rtt, 99):.0f} | "
-          f"{1e6 * rtt.mean():.0f} |")
-    print(f"| (b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s) | {us(zen, 50):.0f} | "
-          f"{us(zen, 99):.0f} | {1e6 * zen.mean():.0f} |")
-    print(f"| (c) same step in process ({1 / inproc.mean():.0f} steps/s) | {us(inproc, 50):.0f} | "
-          f"{us(inproc, 99):.0f} | {1e6 * inproc.mean():.0f} |")
-    print(f"| (b1) plant: frame published -> the command answering it dequeued | "
-          f"{us(round_trip, 50):.0f} | {us(round_trip, 99):.0f} | {1e6 * round_trip.mean():.0f} |")
-    print(f"| (b2) allocator: frame received -> command published | {us(latency, 50):.0f} | "
-          f"{us(latency, 99):.0f} | {1e6 * latency.mean():.0f} |")
-    print(f"| (b3) of which the controller step | {us(compute, 50):.0f} | {us(compute, 99):.0f} | "
-          f"{1e6 * compute.mean():.0f} |")
+    print(
+        f"| (a) Zenoh ping-pong round trip | {ping:.0f} | {us(rtt, 99):.0f} | "
+        f"{1e6 * rtt.mean():.0f} |"
+    )
+    print(
+        f"| (b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s) | {us(zen, 50):.0f} | "
+        f"{us(zen, 99):.0f} | {1e6 * zen.mean():.0f} |"
+    )
+    print(
+        f"| (c) same step in process ({1 / inproc.mean():.0f} steps/s) | {us(inproc, 50):.0f} | "
+        f"{us(inproc, 99):.0f} | {1e6 * inproc.mean():.0f} |"
+    )
+    print(
+        f"| (b1) plant: frame published -> the command answering it dequeued | "
+        f"{us(round_trip, 50):.0f} | {us(round_trip, 99):.0f} | {1e6 * round_trip.mean():.0f} |"
+    )
+    print(
+        f"| (b2) allocator: frame received -> command published | {us(latency, 50):.0f} | "
+        f"{us(latency, 99):.0f} | {1e6 * latency.mean():.0f} |"
+    )
+    print(
+        f"| (b3) of which the controller step | {us(compute, 50):.0f} | {us(compute, 99):.0f} | "
+        f"{1e6 * compute.mean():.0f} |"
+    )
     print(f"| overhead per step (b) - (c) | {overhead_median:.0f} | | {overhead_mean:.0f} |")
-    print(f"| overhead / ping-pong median (target <= 1.5) | {overhead_median / ping:.2f} | | "
-          f"{overhead_mean / ping:.2f} |")
+    print(
+        f"| overhead / ping-pong median (target <= 1.5) | {overhead_median / ping:.2f} | | "
+        f"{overhead_mean / ping:.2f} |"
+    )
     return 0
 
 

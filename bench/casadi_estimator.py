@@ -37,9 +37,15 @@ def triple_function() -> ca.Function:
         spreads.append((ca.sumsqr(c0) + ca.sumsqr(c1) + ca.sumsqr(c2)) / det**2)
     membership = ca.DM(MEMBERSHIP)
     per_triple = ca.reshape(ca.vertcat(*twists), 3, len(TRIPLES)).T
-    return ca.Function("triples", [rows, rates], [membership @ per_triple,
-                                                  membership @ ca.vertcat(*squares),
-                                                  membership @ ca.vertcat(*spreads)])
+    return ca.Function(
+        "triples",
+        [rows, rates],
+        [
+            membership @ per_triple,
+            membership @ ca.vertcat(*squares),
+            membership @ ca.vertcat(*spreads),
+        ],
+    )
 
 
 def median_us(fn, n: int = 3000) -> float:
@@ -62,10 +68,14 @@ def main() -> None:
         qdot = vehicle.jacobian(q[1::2]) @ np.array([0.2, 0.05, 0.1])
         print("| computation | median [us] |")
         print("|---|---:|")
-        print(f"| casadi SX function, triples + subset sums only | {median_us(lambda: function(rows, rates)):.0f} |")
+        print(
+            f"| casadi SX function, triples + subset sums only | {median_us(lambda: function(rows, rates)):.0f} |"
+        )
         print(f"| the same, compiled with gcc | {median_us(lambda: compiled(rows, rates)):.0f} |")
-        print(f"| numpy `SlipEstimator.update`, the whole update | "
-              f"{median_us(lambda: estimator.update(q, qdot, 1e-3)):.0f} |")
+        print(
+            f"| numpy `SlipEstimator.update`, the whole update | "
+            f"{median_us(lambda: estimator.update(q, qdot, 1e-3)):.0f} |"
+        )
 
 
 if __name__ == "__main__":

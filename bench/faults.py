@@ -41,26 +41,28 @@ FAULTS = dict(drop=0.05, duplicate=0.05, delay=0.05)
 def link_faults(config: str, duration: float, seed: int) -> dict:
     import zenoh
 
-    from sim.zenoh_run import _zenoh_allocator_process
     from allocator.service.waits import wait_for_node
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.fault_link import LinkFaults, run_faulty_link
+    from sim.zenoh_run import _zenoh_allocator_process
 
     experiment = dataclasses.replace(load_experiment(config), duration=duration)
-    steps = int(round(duration / experiment.plant_config.control_period))
+    steps = round(duration / experiment.plant_config.control_period)
     vehicle = f"faults-{seed}"
     where = endpoint(free_port())
     context = multiprocessing.get_context("spawn")
     stop = context.Event()
-    process = context.Process(target=_zenoh_allocator_process, args=(
-        config, "qp", vehicle, where, stop, logging.ERROR))
+    process = context.Process(
+        target=_zenoh_allocator_process, args=(config, "qp", vehicle, where, stop, logging.ERROR)
+    )
     process.start()
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
             wait_for_node(session, vehicle, timeout=60.0)
-            run = run_faulty_link(experiment, session, vehicle, LinkFaults(**FAULTS, seed=seed),
-                                  steps)
+            run = run_faulty_link(
+                experiment, session, vehicle, LinkFaults(**FAULTS, seed=seed), steps
+            )
     finally:
         stop.set()
         process.join(10.0)
@@ -68,33 +70,40 @@ def link_faults(config: str, duration: float, seed: int) -> dict:
             process.terminate()
     limit = experiment.vehicle.torque_max
     applied = run.torques[~np.isnan(run.torques[:, 0])]
-    return {"injected": run.link["dropped"] + run.link["duplicated"] + run.link["delayed"],
-            **run.link, "answered": run.answered,
-            "expected": run.link["sent"] + run.link["duplicated"], "unexpected": run.unexpected,
-            "rejected": run.health["rejected_total"],
-            "over_limit": int((np.abs(applied) > limit + 1e-9).any(axis=1).sum()),
-            "max_error_cm": 100 * float(run.error.max())}
+    return {
+        "injected": run.link["dropped"] + run.link["duplicated"] + run.link["delayed"],
+        **run.link,
+        "answered": run.answered,
+        "expected": run.link["sent"] + run.link["duplicated"],
+        "unexpected": run.unexpected,
+        "rejected": run.health["rejected_total"],
+        "over_limit": int((np.abs(applied) > limit + 1e-9).any(axis=1).sum()),
+        "max_error_cm": 100 * float(run.error.max()),
+    }
 
 
 def encoder_glitches(config: str, duration: float, seed: int) -> dict:
     from allocator.control.controller import Controller
-    from allocator.service.node_config import load_node_config
     from allocator.estimation.odometry import integrate_pose
+    from allocator.service.node_config import load_node_config
     from sim.experiment import load_experiment
 
     experiment = load_experiment(config)
     node = load_node_config(config, mode="qp")
-    steps = int(round(duration / experiment.plant_config.control_period))
+    steps = round(duration / experiment.plant_config.control_period)
     dt = experiment.plant_config.control_period
     rng = np.random.default_rng(seed)
-    every = int(round(0.1 / dt))
-    glitches = {k: (int(rng.integers(8)), float(rng.choice([-1, 1]) * rng.uniform(20, 50)))
-                for k in range(every, steps, every)}
+    every = round(0.1 / dt)
+    glitches = {
+        k: (int(rng.integers(8)), float(rng.choice([-1, 1]) * rng.uniform(20, 50)))
+        for k in range(every, steps, every)
+    }
 
     def run(glitch: bool):
         plant = experiment.build_plant()
-        controller = Controller.from_settings(node.vehicle, "qp", node.settings,
-                                              pose=node.start_pose)
+        controller = Controller.from_settings(
+            node.vehicle, "qp", node.settings, pose=node.start_pose
+        )
         naive = np.array(node.start_pose, dtype=float)
         frame = plant.reset(experiment.seed)
         fed, naive_poses, truth = [], [], []
@@ -103,8 +112,9 @@ def encoder_glitches(config: str, duration: float, seed: int) -> dict:
             if glitch and k in glitches:
                 joint, spike = glitches[k]
                 rates[joint] += spike
-            out = controller.step(frame.positions, rates, dt,
-                                  experiment.trajectory.reference(k * dt))
+            out = controller.step(
+                frame.positions, rates, dt, experiment.trajectory.reference(k * dt)
+            )
             integrate_pose(naive, out.estimate.twist_naive, dt)
             fed.append(out.pose)
             naive_poses.append(naive.copy())
@@ -119,8 +129,13 @@ def encoder_glitches(config: str, duration: float, seed: int) -> dict:
         return error_mm(fed), error_mm(naive_poses)
 
     (fed, naive), (clean, clean_naive) = run(True), run(False)
-    return {"glitches": len(glitches), "error_mm": fed, "clean_error_mm": clean,
-            "naive_error_mm": naive, "naive_clean_error_mm": clean_naive}
+    return {
+        "glitches": len(glitches),
+        "error_mm": fed,
+        "clean_error_mm": clean,
+        "naive_error_mm": naive,
+        "naive_clean_error_mm": clean_naive,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -131,27 +146,41 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
 
-    print(f"# (a) link faults, mode qp, {args.duration:g} s per seed, "
-          f"drop/duplicate/delay {FAULTS['drop']:.0%}/{FAULTS['duplicate']:.0%}/"
-          f"{FAULTS['delay']:.0%}")
-    print("| seed | faults injected (drop / dup / delay) | frames answered / expected | "
-          "unexpected commands | rejected by the allocator | commands over the limits | "
-          "max error [cm] |")
+    print(
+        f"# (a) link faults, mode qp, {args.duration:g} s per seed, "
+        f"drop/duplicate/delay {FAULTS['drop']:.0%}/{FAULTS['duplicate']:.0%}/"
+        f"{FAULTS['delay']:.0%}"
+    )
+    print(
+        "| seed | faults injected (drop / dup / delay) | frames answered / expected | "
+        "unexpected commands | rejected by the allocator | commands over the limits | "
+        "max error [cm] |"
+    )
     print("|---:|---:|---:|---:|---:|---:|---:|")
     for seed in range(1, args.seeds + 1):
         r = link_faults(args.config, args.duration, seed)
-        print(f"| {seed} | {r['injected']} ({r['dropped']} / {r['duplicated']} / {r['delayed']}) | "
-              f"{r['answered']} / {r['expected']} | {r['unexpected']} | {r['rejected']} | "
-              f"{r['over_limit']} | {r['max_error_cm']:.2f} |", flush=True)
-    print(f"\n# (b) encoder glitches, mode qp, {args.duration:g} s: one rate spike of 20-50 rad/s "
-          "every 100 ms")
-    print("| seed | glitches | fed-back pose: max error vs truth, glitches / none [mm] | "
-          "naive odometry: same [mm] |")
+        print(
+            f"| {seed} | {r['injected']} ({r['dropped']} / {r['duplicated']} / {r['delayed']}) | "
+            f"{r['answered']} / {r['expected']} | {r['unexpected']} | {r['rejected']} | "
+            f"{r['over_limit']} | {r['max_error_cm']:.2f} |",
+            flush=True,
+        )
+    print(
+        f"\n# (b) encoder glitches, mode qp, {args.duration:g} s: one rate spike of 20-50 rad/s "
+        "every 100 ms"
+    )
+    print(
+        "| seed | glitches | fed-back pose: max error vs truth, glitches / none [mm] | "
+        "naive odometry: same [mm] |"
+    )
     print("|---:|---:|---:|---:|")
     for seed in range(1, args.seeds + 1):
         r = encoder_glitches(args.config, args.duration, seed)
-        print(f"| {seed} | {r['glitches']} | {r['error_mm']:.2f} / {r['clean_error_mm']:.2f} | "
-              f"{r['naive_error_mm']:.2f} / {r['naive_clean_error_mm']:.2f} |", flush=True)
+        print(
+            f"| {seed} | {r['glitches']} | {r['error_mm']:.2f} / {r['clean_error_mm']:.2f} | "
+            f"{r['naive_error_mm']:.2f} / {r['naive_clean_error_mm']:.2f} |",
+            flush=True,
+        )
     return 0
 
 

@@ -20,25 +20,36 @@ import time
 import warnings
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-
 from hypothesis import HealthCheck, given, settings
 from hypothesis import seed as hypothesis_seed
 
 from allocator import wire
 from tests import fuzz_targets as targets
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def target_table(files: targets.LoaderFiles) -> dict:
     """name -> (strategy, target(input) -> "accepted" | "rejected")."""
-    table = {f"decode:{kind}": (targets.payloads(kind), lambda raw, k=kind: targets.decode_target(k, raw))
-             for kind in wire.KINDS}
-    table["experiment:paper"] = (targets.toml_texts(targets.EXPERIMENT_TEXT),
-                                 lambda raw: targets.experiment_target(files, raw))
-    table["experiment:full"] = (targets.toml_texts(targets.FULL_EXPERIMENT_TEXT),
-                                lambda raw: targets.experiment_target(files, raw))
-    table["vehicle"] = (targets.toml_texts(targets.VEHICLE_TEXT),
-                        lambda raw: targets.vehicle_target(files, raw))
+    table = {
+        f"decode:{kind}": (
+            targets.payloads(kind),
+            lambda raw, k=kind: targets.decode_target(k, raw),
+        )
+        for kind in wire.KINDS
+    }
+    table["experiment:paper"] = (
+        targets.toml_texts(targets.EXPERIMENT_TEXT),
+        lambda raw: targets.experiment_target(files, raw),
+    )
+    table["experiment:full"] = (
+        targets.toml_texts(targets.FULL_EXPERIMENT_TEXT),
+        lambda raw: targets.experiment_target(files, raw),
+    )
+    table["vehicle"] = (
+        targets.toml_texts(targets.VEHICLE_TEXT),
+        lambda raw: targets.vehicle_target(files, raw),
+    )
     return table
 
 
@@ -47,8 +58,14 @@ def fuzz(strategy, target, examples: int, seed: int | None) -> dict:
     counts = {"inputs": 0, "accepted": 0, "rejected": 0, "crashes": 0}
     distinct, crashes = set(), []
 
-    @settings(max_examples=examples, deadline=None, derandomize=seed is None, database=None,
-              suppress_health_check=list(HealthCheck), phases=["generate"])
+    @settings(
+        max_examples=examples,
+        deadline=None,
+        derandomize=seed is None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+        phases=["generate"],
+    )
     @given(raw=strategy)
     def run(raw):
         counts["inputs"] += 1
@@ -72,7 +89,9 @@ def fuzz(strategy, target, examples: int, seed: int | None) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--examples", type=int, default=2000, help="inputs per target")
-    parser.add_argument("--seed", type=int, default=None, help="random seed (default: derandomized)")
+    parser.add_argument(
+        "--seed", type=int, default=None, help="random seed (default: derandomized)"
+    )
     parser.add_argument("--targets", default="", help="comma-separated target names (default: all)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)  # overflow warnings from extreme values
@@ -83,15 +102,22 @@ def main(argv=None) -> int:
         unknown = [n for n in names if n not in table]
         if unknown:
             parser.error(f"unknown targets {unknown}; choose from {', '.join(table)}")
-        print(f"fuzz: {args.examples} inputs per target, "
-              f"{'seed ' + str(args.seed) if args.seed is not None else 'derandomized'}\n")
-        print("| target | inputs tried | distinct | accepted | rejected (typed error) | crashes | s |")
+        print(
+            f"fuzz: {args.examples} inputs per target, "
+            f"{'seed ' + str(args.seed) if args.seed is not None else 'derandomized'}\n"
+        )
+        print(
+            "| target | inputs tried | distinct | accepted | rejected (typed error) | crashes | s |"
+        )
         print("|---|---:|---:|---:|---:|---:|---:|")
         total, crashed = {"inputs": 0, "distinct": 0, "crashes": 0}, []
         for name in names:
             result = fuzz(*table[name], args.examples, args.seed)
-            print(f"| {name} | {result['inputs']} | {result['distinct']} | {result['accepted']} | "
-                  f"{result['rejected']} | {result['crashes']} | {result['seconds']:.1f} |", flush=True)
+            print(
+                f"| {name} | {result['inputs']} | {result['distinct']} | {result['accepted']} | "
+                f"{result['rejected']} | {result['crashes']} | {result['seconds']:.1f} |",
+                flush=True,
+            )
             for key in total:
                 total[key] += result[key]
             if result["first_crash"] is not None:

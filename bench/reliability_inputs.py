@@ -1,6 +1,7 @@
 """Bad-input classes and torque-limit violations, measured through the real API.
 
-    python3 -m bench.reliability_inputs [--allocations 20000] [--periods 4000] [--seed 1] [--cases-only]
+    python3 -m bench.reliability_inputs [--allocations 20000] [--periods 4000] [--seed 1]
+                                        [--cases-only]
 
 1. Runs every case of tests/helpers/bad_inputs.py (wrong sizes, NaN/inf, out-of-range
    values, wrong types, unknown modes and backends, trajectories beyond the
@@ -30,12 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-
 from allocator import Allocator, Controller, Reference
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError
 from tests import bad_inputs
+
+ROOT = Path(__file__).resolve().parents[1]
 
 BIG = np.finfo(float).max
 
@@ -49,17 +50,17 @@ def run_cases() -> tuple[dict, list]:
         try:
             case.call()
         except case.error as exc:
-            outcome = "rejected" if isinstance(exc, PcvError) and case.names in str(exc) else "unnamed"
+            outcome = (
+                "rejected" if isinstance(exc, PcvError) and case.names in str(exc) else "unnamed"
+            )
         except PcvError:
             outcome = "wrong type"
-        except Exception:  # noqa: BLE001 - a crash is what we count
+        except Exception:
             outcome = "crashed"
         table[case.klass][outcome] += 1
         if outcome != "rejected":
             problems.append((case, outcome))
     return table, problems
-
-
 
 
 def extreme(rng, size: int, scale: float) -> np.ndarray:
@@ -87,16 +88,26 @@ def run_allocations(count: int, rng) -> tuple[dict, int]:
         statuses = Counter()
         for k in range(per_variant):
             if k % 50 == 0:  # a new vehicle, friction and allocator every 50 requests
-                limits = rng.choice([1e-3, 20.0, 1e4]) if rng.random() < 0.3 else 10 ** rng.uniform(-3, 4, 2)
+                limits = (
+                    rng.choice([1e-3, 20.0, 1e4])
+                    if rng.random() < 0.3
+                    else 10 ** rng.uniform(-3, 4, 2)
+                )
                 roll, steer = np.broadcast_to(limits, (2,))
-                vehicle = dataclasses.replace(bad_inputs.VEHICLE, roll_torque_max=float(roll),
-                                              steer_torque_max=float(steer))
+                vehicle = dataclasses.replace(
+                    bad_inputs.VEHICLE, roll_torque_max=float(roll), steer_torque_max=float(steer)
+                )
                 mu = float(10 ** rng.uniform(-3, 1))
                 allocator = Allocator(vehicle, mode, solver, dataclasses.replace(config, mu=mu))
             loads = None if rng.random() < 0.5 else rng.choice([0.0, 1e-300, 1e3, 1e7], 4)
             feedforward = None if rng.random() < 0.5 else extreme(rng, 8, 1.0)
-            result = allocator.allocate(extreme(rng, 3, 300.0), extreme(rng, 4, 3.0),
-                                        extreme(rng, 8, 0.5), loads, feedforward)
+            result = allocator.allocate(
+                extreme(rng, 3, 300.0),
+                extreme(rng, 4, 3.0),
+                extreme(rng, 8, 0.5),
+                loads,
+                feedforward,
+            )
             statuses[result.status] += 1
             if not safe(result.torques, vehicle.torque_max):
                 statuses["VIOLATION"] += 1
@@ -120,8 +131,11 @@ def run_periods(count: int, rng) -> tuple[dict, int]:
             qdot = rng.uniform(-MAX_JOINT_RATE, MAX_JOINT_RATE, 8) * rng.choice([1e-4, 1e-2, 1.0])
             dt = float(np.clip(10 ** rng.uniform(-9, 3.5), MIN_PERIOD, MAX_PERIOD))
             if rng.random() < 0.5:  # an ordinary reference near the pose, or extreme entries
-                reference = Reference(controller.estimator.pose + rng.normal(size=3) * 0.05,
-                                      rng.normal(size=3) * 0.3, rng.normal(size=3))
+                reference = Reference(
+                    controller.estimator.pose + rng.normal(size=3) * 0.05,
+                    rng.normal(size=3) * 0.3,
+                    rng.normal(size=3),
+                )
             else:
                 reference = Reference(*(extreme(rng, 3, 1.0) for _ in range(3)))
             out = controller.step(q, qdot, dt, reference)
@@ -138,22 +152,29 @@ def main(argv=None) -> int:
     parser.add_argument("--allocations", type=int, default=20000, help="random allocation requests")
     parser.add_argument("--periods", type=int, default=4000, help="random controller periods")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--cases-only", action="store_true",
-                        help="only the bad-input table (also runs on a tree before this script)")
+    parser.add_argument(
+        "--cases-only",
+        action="store_true",
+        help="only the bad-input table (also runs on a tree before this script)",
+    )
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore", RuntimeWarning)  # overflow warnings from extreme values
     rng = np.random.default_rng(args.seed)
 
     table, problems = run_cases()
-    print("| bad-input class | tried | rejected, typed error naming it | other typed error "
-          "| accepted | crashed |")
+    print(
+        "| bad-input class | tried | rejected, typed error naming it | other typed error "
+        "| accepted | crashed |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     total = Counter()
     for klass, outcomes in [*table.items(), ("**all**", total)]:
         total.update(outcomes if klass != "**all**" else {})
         other = outcomes["wrong type"] + outcomes["unnamed"]
-        print(f"| {klass} | {sum(outcomes.values())} | {outcomes['rejected']} | {other} | "
-              f"{outcomes['accepted']} | {outcomes['crashed']} |")
+        print(
+            f"| {klass} | {sum(outcomes.values())} | {outcomes['rejected']} | {other} | "
+            f"{outcomes['accepted']} | {outcomes['crashed']} |"
+        )
     for case, outcome in problems:
         print(f"  NOT REJECTED AS EXPECTED ({outcome}): {case.klass}: {case.label}")
 
@@ -165,12 +186,19 @@ def main(argv=None) -> int:
     print(f"\ntorque-limit check, seed {args.seed} ({time.perf_counter() - start:.0f} s):\n")
     print("| variant | requests | torque-limit violations | statuses |")
     print("|---|---:|---:|---|")
-    for name, statuses in {**allocations, **{f"Controller.step {m}": s for m, s in periods.items()}}.items():
+    for name, statuses in {
+        **allocations,
+        **{f"Controller.step {m}": s for m, s in periods.items()},
+    }.items():
         shown = ", ".join(f"{s} {n}" for s, n in sorted(statuses.items()) if s != "VIOLATION")
-        print(f"| {name} | {sum(n for s, n in statuses.items() if s != 'VIOLATION')} | "
-              f"{statuses['VIOLATION']} | {shown} |")
-    requests = sum(sum(n for s, n in st.items() if s != "VIOLATION")
-                   for st in [*allocations.values(), *periods.values()])
+        print(
+            f"| {name} | {sum(n for s, n in statuses.items() if s != 'VIOLATION')} | "
+            f"{statuses['VIOLATION']} | {shown} |"
+        )
+    requests = sum(
+        sum(n for s, n in st.items() if s != "VIOLATION")
+        for st in [*allocations.values(), *periods.values()]
+    )
     print(f"| **all** | {requests} | {violations_a + violations_p} | |")
     return 1 if problems or violations_a or violations_p else 0
 

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from allocator.model.vehicle import load_vehicle
-
 from sim.dart_plant import DartPlant
 from sim.terrain import FrictionModel, terrain_from_dict
 
@@ -26,14 +25,34 @@ VEHICLE_FILE = Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml"
 
 TERRAINS = {
     "uniform": {"model": "uniform", "mu": 0.8},
-    "paper": {"model": "min", "models": [
-        {"model": "uniform", "mu": 0.8},
-        {"model": "random_wheel", "wheel": 1, "mu_low": 0.02, "mu_high": 0.3,
-         "correlation_time": 1.0}]},
-    "patches": {"model": "patches", "base_mu": 0.8, "patches": [
-        {"shape": "circle", "center": [0.5, 0.0], "radius": 0.3, "mu": 0.1},
-        {"shape": "rectangle", "x_min": 1.0, "x_max": 3.0, "y_min": -1.0, "y_max": 1.0,
-         "mu": 0.4}]},
+    "paper": {
+        "model": "min",
+        "models": [
+            {"model": "uniform", "mu": 0.8},
+            {
+                "model": "random_wheel",
+                "wheel": 1,
+                "mu_low": 0.02,
+                "mu_high": 0.3,
+                "correlation_time": 1.0,
+            },
+        ],
+    },
+    "patches": {
+        "model": "patches",
+        "base_mu": 0.8,
+        "patches": [
+            {"shape": "circle", "center": [0.5, 0.0], "radius": 0.3, "mu": 0.1},
+            {
+                "shape": "rectangle",
+                "x_min": 1.0,
+                "x_max": 3.0,
+                "y_min": -1.0,
+                "y_max": 1.0,
+                "mu": 0.4,
+            },
+        ],
+    },
 }
 
 
@@ -72,8 +91,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     for name in args.terrain:
         step_us, truth_us, loop_us = measure(terrain_from_dict(TERRAINS[name]), args.steps)
-        print(f"terrain {name:8s} step {step_us:6.1f} us   truth {truth_us:6.1f} us   "
-              f"loop {loop_us:6.1f} us")
+        print(
+            f"terrain {name:8s} step {step_us:6.1f} us   truth {truth_us:6.1f} us   "
+            f"loop {loop_us:6.1f} us"
+        )
 
 
 if __name__ == "__main__":

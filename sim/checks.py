@@ -35,8 +35,9 @@ def as_table(data: Mapping | Table, prefix: str) -> Table:
     return Table(dict(data), "<dict>", prefix)
 
 
-def build_from_table(table: Table, factory: Callable[..., T], *, ignore: tuple[str, ...] = (),
-                     **converted: Any) -> T:
+def build_from_table(
+    table: Table, factory: Callable[..., T], *, ignore: tuple[str, ...] = (), **converted: Any
+) -> T:
     """Call ``factory`` with the table's keys as keyword arguments.
 
     The known and required keys are the factory's parameters; keys in ``ignore``

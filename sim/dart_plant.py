@@ -1,6 +1,6 @@
 """The DART plant: the vehicle's URDF on a flat ground, behind emulated motor drivers.
 
-World: the skeleton of :meth:`allocator.model.vehicle.allocator.model.urdf.vehicle_urdf` (a free-floating
+World: the skeleton of :func:`allocator.model.urdf.vehicle_urdf` (a free-floating
 chassis, 4 x (steering revolute about z, rolling revolute about y), sphere
 collision wheels of radius r) and a fixed box whose top face is the plane z = 0
 with friction ``ground_mu`` (1 by default). DART takes the smaller friction of
@@ -30,15 +30,14 @@ from allocator.config import Table
 from allocator.errors import PlantError
 from allocator.extras import needs_extra
 from allocator.model.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
+from allocator.model.urdf import vehicle_urdf
 from allocator.model.vehicle import Vehicle
-
 from allocator.validation import as_integer
 from sim.checks import as_table
 from sim.encoder import Encoder
 from sim.motor_driver import MotorDriver, MotorDriverConfig
 from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
 from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
-from allocator.model.urdf import vehicle_urdf
 
 with needs_extra("sim", "sim.dart_plant (the DART plant)"):
     import dartpy as dart
@@ -54,30 +53,42 @@ class DartPlant(Plant):
         terrain: friction model (default: uniform ``vehicle.mu``).
     """
 
-    def __init__(self, vehicle: Vehicle, config: PlantConfig | None = None,
-                 motor_driver: MotorDriverConfig | None = None,
-                 terrain: FrictionModel | None = None):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        config: PlantConfig | None = None,
+        motor_driver: MotorDriverConfig | None = None,
+        terrain: FrictionModel | None = None,
+    ):
         self.vehicle = vehicle
         self.config = config or PlantConfig()
         self.terrain = terrain or UniformFriction(vehicle.mu)
         self.driver = MotorDriver(vehicle, motor_driver)
         driver_config = self.driver.config
-        self.encoder = Encoder(driver_config.counts_per_rev or vehicle.counts_per_rev,
-                               self.config.control_period, driver_config.encoder_noise_std)
+        self.encoder = Encoder(
+            driver_config.counts_per_rev or vehicle.counts_per_rev,
+            self.config.control_period,
+            driver_config.encoder_noise_std,
+        )
         self._substeps = self.config.substeps
         self._physics_dt = self.config.physics_dt
         self._ground_mu = self.config.ground_mu
         self._wheel_radius = vehicle.wheel_radius
         self._caster_offset = vehicle.caster_offset
         self._caster_axes = [  # wheel axle below each steering axis, in L [m]
-            (vehicle.caster_distance * math.cos(beta), vehicle.caster_distance * math.sin(beta),
-             -vehicle.steer_axis_drop) for beta in vehicle.caster_angles]
+            (
+                vehicle.caster_distance * math.cos(beta),
+                vehicle.caster_distance * math.sin(beta),
+                -vehicle.steer_axis_drop,
+            )
+            for beta in vehicle.caster_angles
+        ]
         self._world: dart.simulation.World | None = None
         self._frame: EncoderFrame | None = None
         self._forget_state()
 
     @classmethod
-    def from_tables(cls, vehicle: Vehicle, root: Mapping | Table) -> "DartPlant":
+    def from_tables(cls, vehicle: Vehicle, root: Mapping | Table) -> DartPlant:
         """Build from a parsed config holding optional ``[plant]``, ``[motor_driver]``
         and ``[terrain]`` tables (other keys of ``root`` are ignored).
 
@@ -86,9 +97,12 @@ class DartPlant(Plant):
         """
         root = as_table(root, "")
         terrain = root.table("terrain", required=False)
-        return cls(vehicle, PlantConfig.from_dict(root.table("plant", required=False)),
-                   MotorDriverConfig.from_dict(root.table("motor_driver", required=False)),
-                   terrain_from_dict(terrain) if terrain.data else None)
+        return cls(
+            vehicle,
+            PlantConfig.from_dict(root.table("plant", required=False)),
+            MotorDriverConfig.from_dict(root.table("motor_driver", required=False)),
+            terrain_from_dict(terrain) if terrain.data else None,
+        )
 
     # -- world construction -------------------------------------------------------------
     def _build_world(self) -> None:
@@ -107,7 +121,8 @@ class DartPlant(Plant):
         _, ground_body = ground.createWeldJointAndBodyNodePair(None)
         depth = 1.0
         shape_node = ground_body.createShapeNode(
-            dart.dynamics.BoxShape([config.ground_size, config.ground_size, depth]))
+            dart.dynamics.BoxShape([config.ground_size, config.ground_size, depth])
+        )
         shape_node.setRelativeTranslation([0.0, 0.0, -depth / 2])
         shape_node.createVisualAspect()
         shape_node.createCollisionAspect()
@@ -120,9 +135,10 @@ class DartPlant(Plant):
         # gathers on Python lists: DART's dof order -> joint order, and joint torques
         # (plus a 0 for the FreeJoint's dofs, index N_JOINTS) -> DART's dof order
         self._joint_values = operator.itemgetter(*self._dofs.tolist())
-        joint_of_dof = dict(zip(self._dofs.tolist(), range(N_JOINTS)))
+        joint_of_dof = dict(zip(self._dofs.tolist(), range(N_JOINTS), strict=False))
         self._dof_forces = operator.itemgetter(
-            *[joint_of_dof.get(dof, N_JOINTS) for dof in range(skel.getNumDofs())])
+            *[joint_of_dof.get(dof, N_JOINTS) for dof in range(skel.getNumDofs())]
+        )
         self._steer_dofs = self._dofs[STEER]
         self._steer_dof_list = self._steer_dofs.tolist()
         self._chassis = skel.getBodyNode("chassis")
@@ -134,20 +150,30 @@ class DartPlant(Plant):
         # for a wheel, whose COM is its origin (the URDF's), BodyNode.getCOMSpatialVelocity.
         world_frame = dart.dynamics.Frame.World()
         self._chassis_origin = dart.dynamics.SimpleFrame(self._chassis, "chassis_origin")
-        self._chassis_velocity = functools.partial(self._chassis_origin.getSpatialVelocity,
-                                                   world_frame, world_frame)
+        self._chassis_velocity = functools.partial(
+            self._chassis_origin.getSpatialVelocity, world_frame, world_frame
+        )
         self._wheel_velocity = [
-            functools.partial(wheel.getCOMSpatialVelocity if not np.any(wheel.getLocalCOM())
-                              else wheel.getSpatialVelocity, world_frame, world_frame)
-            for wheel in self._wheels]
+            functools.partial(
+                wheel.getCOMSpatialVelocity
+                if not np.any(wheel.getLocalCOM())
+                else wheel.getSpatialVelocity,
+                world_frame,
+                world_frame,
+            )
+            for wheel in self._wheels
+        ]
         self._wheel_friction = [_collision_dynamics(wheel) for wheel in self._wheels]
         self._world, self._skel = world, skel
 
         x, y, psi = config.initial_pose
         positions = np.zeros(skel.getNumDofs())
         positions[0:3] = (0.0, 0.0, psi)  # FreeJoint: rotation vector, then translation
-        positions[3:6] = (x, y, vehicle.wheel_radius + vehicle.steer_axis_drop
-                          + config.spawn_clearance)
+        positions[3:6] = (
+            x,
+            y,
+            vehicle.wheel_radius + vehicle.steer_axis_drop + config.spawn_clearance,
+        )
         positions[self._steer_dofs] = config.initial_steer
         skel.setPositions(positions)
 
@@ -177,17 +203,22 @@ class DartPlant(Plant):
             c, s = math.cos(angle), math.sin(angle)
             x, y, z = x / angle, y / angle, z / angle
             t = 1.0 - c
-            rotation = (c + x * x * t, x * y * t - z * s, x * z * t + y * s,
-                        y * x * t + z * s, c + y * y * t, y * z * t - x * s)
+            rotation = (
+                c + x * x * t,
+                x * y * t - z * s,
+                x * z * t + y * s,
+                y * x * t + z * s,
+                c + y * y * t,
+                y * z * t - x * s,
+            )
         r00, r01, r02, r10, r11, r12 = rotation
         x, y, b = q[3], q[4], self._caster_offset
         steer, centers = [], []
-        for (ax, ay, az), dof in zip(self._caster_axes, self._steer_dof_list):
+        for (ax, ay, az), dof in zip(self._caster_axes, self._steer_dof_list, strict=False):
             cos, sin = math.cos(q[dof]), math.sin(q[dof])
             ox, oy = ax - b * cos, ay - b * sin  # wheel centre in L [m]
             steer.append((cos, sin))
-            centers.append((x + r00 * ox + r01 * oy + r02 * az,
-                            y + r10 * ox + r11 * oy + r12 * az))
+            centers.append((x + r00 * ox + r01 * oy + r02 * az, y + r10 * ox + r11 * oy + r12 * az))
         self._geometry_cache = rotation, steer, centers
         self._geometry_at = self._step_index
         return self._geometry_cache
@@ -238,12 +269,12 @@ class DartPlant(Plant):
         q = self._q = self._skel.getPositions().tolist()  # kept for truth() and the terrain
         self._positions_at = self._step_index
         if not math.isfinite(sum(map(operator.mul, q, q))):  # a non-finite or huge entry
-            raise PlantError(f"simulation diverged at t = {self.time:.4f} s: "
-                             f"non-finite state {q}")
+            raise PlantError(f"simulation diverged at t = {self.time:.4f} s: non-finite state {q}")
         angles, rates = self.encoder.sample(self._joint_values(q))
         self._seq += 1
-        self._frame = EncoderFrame(self._seq, self._step_index * self._physics_dt, angles, rates,
-                                   self.driver.take_flags())
+        self._frame = EncoderFrame(
+            self._seq, self._step_index * self._physics_dt, angles, rates, self.driver.take_flags()
+        )
         return self._frame
 
     def reset(self, seed: int = 0) -> EncoderFrame:
@@ -308,7 +339,7 @@ class DartPlant(Plant):
         cos, sin = math.cos(psi), math.sin(psi)
         r = self._wheel_radius
         values = [q[3], q[4], psi, cos * vx + sin * vy, -sin * vx + cos * vy, wz]
-        for wheel_velocity, (cos, sin) in zip(self._wheel_velocity, steer):
+        for wheel_velocity, (cos, sin) in zip(self._wheel_velocity, steer, strict=False):
             hx, hy = r00 * cos + r01 * sin, r10 * cos + r11 * sin  # caster heading in W
             norm = math.hypot(hx, hy)
             hx, hy = hx / norm, hy / norm
@@ -323,8 +354,16 @@ class DartPlant(Plant):
         values += self._joint_values(rates)
         array = np.array(values)  # one array; the fields are views of it
         pairs = array.reshape(-1, 2)
-        return PlantTruth(self._step_index * self._physics_dt, array[0:3], array[3:6], pairs[3:7],
-                          array[14:18], pairs[9:13], array[26:34], array[34:42])
+        return PlantTruth(
+            self._step_index * self._physics_dt,
+            array[0:3],
+            array[3:6],
+            pairs[3:7],
+            array[14:18],
+            pairs[9:13],
+            array[26:34],
+            array[34:42],
+        )
 
     @property
     def time(self) -> float:

@@ -19,7 +19,6 @@ import math
 import numpy as np
 
 from allocator.model.kinematics import N_JOINTS, STEER
-
 from allocator.validation import as_integer, as_number
 
 
@@ -37,7 +36,7 @@ class Encoder:
         self.period = as_number("period", period, low=0.0, strict_low=True)
         self.noise_std = as_number("noise_std", noise_std, low=0.0)
         self.resolution = 2.0 * math.pi / self.counts_per_rev  # dq [rad / count]
-        self.rate_resolution = self.resolution / self.period   # [rad/s per count]
+        self.rate_resolution = self.resolution / self.period  # [rad/s per count]
         self._absolute = np.zeros(N_JOINTS, dtype=bool)
         self._absolute[STEER] = True
         self.reset(np.zeros(N_JOINTS))
@@ -80,11 +79,11 @@ class Encoder:
         angles = positions.tolist() if isinstance(positions, np.ndarray) else positions
         if self.noise_std > 0.0:
             noise = self._rng.normal(0.0, self.noise_std, N_JOINTS).tolist()
-            angles = [angle + e for angle, e in zip(angles, noise)]
+            angles = [angle + e for angle, e in zip(angles, noise, strict=False)]
         resolution, rate_resolution, copysign = self.resolution, self.rate_resolution, math.copysign
         counts, readings, rates = [], [], []
         try:
-            for angle, offset, last in zip(angles, self._offset, self._last):
+            for angle, offset, last in zip(angles, self._offset, self._last, strict=False):
                 count = (round(angle / resolution) or copysign(0.0, angle)) - offset
                 counts.append(count)
                 readings.append(count * resolution)

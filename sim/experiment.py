@@ -17,15 +17,18 @@ from pathlib import Path
 import numpy as np
 
 from allocator.config import Table, read_toml
+from allocator.control.controller import Controller
+from allocator.control.modes import CONTROLLER_MODES
+from allocator.control.settings import (
+    ControllerSettings,
+    controller_settings_from_table,
+    match_encoder_noise,
+)
+from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.evaluation.metrics import contact_slip_speed
 from allocator.evaluation.run_record import RunRecord
-from allocator.control.modes import CONTROLLER_MODES
-from allocator.control.controller import Controller
-from allocator.validation import NAME_PATTERN  # an experiment's name: like a vehicle id
-from allocator.control.settings import ControllerSettings, controller_settings_from_table, match_encoder_noise
-from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.model.vehicle import Vehicle, vehicle_of_experiment
-
+from allocator.validation import NAME_PATTERN  # an experiment's name: like a vehicle id
 from sim.motor_driver import MotorDriverConfig
 from sim.plant import PlantConfig
 from sim.terrain import terrain_from_dict
@@ -63,7 +66,7 @@ class Experiment:
     motor_driver: MotorDriverConfig
     terrain: Table | None
 
-    def with_duration(self, duration: float) -> "Experiment":
+    def with_duration(self, duration: float) -> Experiment:
         """This experiment with another simulated time [s]."""
         return dataclasses.replace(self, duration=duration)
 
@@ -85,21 +88,42 @@ def load_experiment(path: str | Path) -> Experiment:
         ConfigError: naming the file, the dotted key and the bad value.
     """
     root = read_toml(path)
-    root.reject_unknown({"name", "vehicle", "duration", "seed", "modes", "controller",
-                         "trajectory", "plant", "motor_driver", "terrain"})
+    root.reject_unknown(
+        {
+            "name",
+            "vehicle",
+            "duration",
+            "seed",
+            "modes",
+            "controller",
+            "trajectory",
+            "plant",
+            "motor_driver",
+            "terrain",
+        }
+    )
     vehicle = vehicle_of_experiment(root)
     trajectory = trajectory_from_table(root.table("trajectory"))
     modes = root.raw("modes", list(CONTROLLER_MODES))
-    if (not isinstance(modes, list) or not modes or any(m not in CONTROLLER_MODES for m in modes)
-            or len(set(modes)) != len(modes)):
-        raise root.error("modes", f"must be a list of distinct modes among {', '.join(CONTROLLER_MODES)}",
-                         modes)
-    duration = root.number("duration", trajectory.duration, low=0.0, strict_low=True,
-                           high=MAX_DURATION)
+    if (
+        not isinstance(modes, list)
+        or not modes
+        or any(m not in CONTROLLER_MODES for m in modes)
+        or len(set(modes)) != len(modes)
+    ):
+        raise root.error(
+            "modes", f"must be a list of distinct modes among {', '.join(CONTROLLER_MODES)}", modes
+        )
+    duration = root.number(
+        "duration", trajectory.duration, low=0.0, strict_low=True, high=MAX_DURATION
+    )
     name = root.string("name", Path(path).stem)
     if "name" in root and (not NAME_PATTERN.fullmatch(name) or set(name) == {"."}):
-        raise root.error("name", f"must match {NAME_PATTERN.pattern} (it names the results "
-                         "folder), not . or ..", name)
+        raise root.error(
+            "name",
+            f"must match {NAME_PATTERN.pattern} (it names the results folder), not . or ..",
+            name,
+        )
     plant_table = root.table("plant", required=False)
     plant_config = PlantConfig.from_dict(plant_table)
     if "initial_pose" not in plant_table:
@@ -108,14 +132,25 @@ def load_experiment(path: str | Path) -> Experiment:
     terrain = root.table("terrain", required=False)
     if terrain.data:
         terrain_from_dict(terrain)  # validate now, so a bad key fails before any run starts
-    settings = match_encoder_noise(controller_settings_from_table(root.table("controller", required=False)),
-                                   driver.counts_per_rev or vehicle.counts_per_rev,
-                                   driver.encoder_noise_std, vehicle)
+    settings = match_encoder_noise(
+        controller_settings_from_table(root.table("controller", required=False)),
+        driver.counts_per_rev or vehicle.counts_per_rev,
+        driver.encoder_noise_std,
+        vehicle,
+    )
     return Experiment(
-        name=name, path=str(path), vehicle=vehicle,
-        trajectory=trajectory, settings=settings, modes=tuple(modes),
-        seed=root.integer("seed", 0, low=0), duration=duration, plant_config=plant_config,
-        motor_driver=driver, terrain=terrain if terrain.data else None)
+        name=name,
+        path=str(path),
+        vehicle=vehicle,
+        trajectory=trajectory,
+        settings=settings,
+        modes=tuple(modes),
+        seed=root.integer("seed", 0, low=0),
+        duration=duration,
+        plant_config=plant_config,
+        motor_driver=driver,
+        terrain=terrain if terrain.data else None,
+    )
 
 
 def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> RunRecord:
@@ -134,12 +169,23 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
     try:
         frame = plant.reset(experiment.seed)
         period = plant.config.control_period
-        controller = Controller.from_settings(experiment.vehicle, mode, experiment.settings,
-                                              pose=experiment.trajectory.start_pose)
-        steps = int(round(experiment.duration / period))
-        log = {key: np.empty((steps,) + shape) for key, shape in (
-            ("desired", (3,)), ("actual", (3,)), ("estimated", (3,)), ("slip", (8,)),
-            ("contact_slip", (4,)), ("torques", (8,)), ("solve_time", ()), ("subset", (8,)))}
+        controller = Controller.from_settings(
+            experiment.vehicle, mode, experiment.settings, pose=experiment.trajectory.start_pose
+        )
+        steps = round(experiment.duration / period)
+        log = {
+            key: np.empty((steps, *shape))
+            for key, shape in (
+                ("desired", (3,)),
+                ("actual", (3,)),
+                ("estimated", (3,)),
+                ("slip", (8,)),
+                ("contact_slip", (4,)),
+                ("torques", (8,)),
+                ("solve_time", ()),
+                ("subset", (8,)),
+            )
+        }
         statuses: dict[str, int] = {}
         report_every = max(1, steps // 100)
         step_time = np.empty(steps)
@@ -169,14 +215,30 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
     finally:
         plant.close()
     return RunRecord(
-        mode, (np.arange(steps) + 1) * period, log["desired"], log["estimated"], log["slip"],
-        log["torques"], log["solve_time"], log["subset"].astype(bool), statuses,
-        wall=time.perf_counter() - start_wall, actual=log["actual"],
-        contact_slip=log["contact_slip"], step_time=step_time)
+        mode,
+        (np.arange(steps) + 1) * period,
+        log["desired"],
+        log["estimated"],
+        log["slip"],
+        log["torques"],
+        log["solve_time"],
+        log["subset"].astype(bool),
+        statuses,
+        wall=time.perf_counter() - start_wall,
+        actual=log["actual"],
+        contact_slip=log["contact_slip"],
+        step_time=step_time,
+    )
 
 
-def record_run(experiment: Experiment, mode: str, path: str | Path, progress=None,
-               compress: bool = False, vehicle: str = "pcv-1") -> RunRecord:
+def record_run(
+    experiment: Experiment,
+    mode: str,
+    path: str | Path,
+    progress=None,
+    compress: bool = False,
+    vehicle: str = "pcv-1",
+) -> RunRecord:
     """:func:`run_mode`, recorded to the MCAP file ``path``
     (:class:`allocator.recording.run_recorder.RunRecorder`; needs the ``[record]`` extra)."""
     from allocator.recording.run_recorder import RunRecorder

@@ -20,12 +20,11 @@ from typing import NamedTuple
 import numpy as np
 
 from allocator import wire
-from allocator.evaluation.metrics import tracking_error
 from allocator.errors import PlantError
+from allocator.evaluation.metrics import tracking_error
+from allocator.service.waits import ask_health, command_answering
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
-from allocator.service.waits import ask_health, command_answering
-
 from sim.experiment import Experiment
 
 ANSWER_TIMEOUT = 10.0  # [s] for the command answering a frame that went through
@@ -72,8 +71,15 @@ class FaultyLink:
         one; while one is held, a delay draw sends instead."""
         f = self.faults
         u = self._rng.random()
-        fate = ("dropped" if u < f.drop else "duplicated" if u < f.drop + f.duplicate
-                else "delayed" if u < f.drop + f.duplicate + f.delay else "sent")
+        fate = (
+            "dropped"
+            if u < f.drop
+            else "duplicated"
+            if u < f.drop + f.duplicate
+            else "delayed"
+            if u < f.drop + f.duplicate + f.delay
+            else "sent"
+        )
         if fate == "delayed" and self._held is not None:
             fate = "sent"
         if fate == "delayed":
@@ -115,8 +121,9 @@ class FaultyRun(NamedTuple):
     health: dict
 
 
-def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkFaults,
-                    steps: int) -> FaultyRun:
+def run_faulty_link(
+    experiment: Experiment, session, vehicle: str, faults: LinkFaults, steps: int
+) -> FaultyRun:
     """Play ``steps`` periods of ``experiment``'s plant to the allocator node of
     ``vehicle`` (already running, reachable from ``session``) through a faulty link.
 
@@ -129,10 +136,12 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
     keys = vehicle_keys(vehicle)
     commands: queue.Queue = queue.Queue()
     declarations = contextlib.ExitStack()  # undeclared, then the plant closed, in the finally
-    declarations.enter_context(session.declare_subscriber(keys.torques, lambda s: commands.put(
-        s.payload.to_bytes())))
-    publisher = declarations.enter_context(session.declare_publisher(
-        keys.encoders, congestion_control=zenoh.CongestionControl.BLOCK))
+    declarations.enter_context(
+        session.declare_subscriber(keys.torques, lambda s: commands.put(s.payload.to_bytes()))
+    )
+    publisher = declarations.enter_context(
+        session.declare_publisher(keys.encoders, congestion_control=zenoh.CongestionControl.BLOCK)
+    )
     plant = experiment.build_plant()
     link = FaultyLink(publisher.put, faults)
     torques = np.full((steps, 8), np.nan)
@@ -141,14 +150,22 @@ def run_faulty_link(experiment: Experiment, session, vehicle: str, faults: LinkF
     try:
         frame = plant.reset(experiment.seed)
         for k in range(steps):
-            fate = link.send(wire.encode(MessageKind.ENCODER_FRAME, wire.EncoderFrame(
-                vehicle, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
+            fate = link.send(
+                wire.encode(
+                    MessageKind.ENCODER_FRAME,
+                    wire.EncoderFrame(
+                        vehicle, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags
+                    ),
+                )
+            )
             command = None
             if fate in ("sent", "duplicated"):
                 command, extra = command_answering(commands, frame.seq, ANSWER_TIMEOUT)
                 if command is None:
-                    raise PlantError(f"frame {frame.seq} went through but was not answered "
-                                     f"within {ANSWER_TIMEOUT:g} s")
+                    raise PlantError(
+                        f"frame {frame.seq} went through but was not answered "
+                        f"within {ANSWER_TIMEOUT:g} s"
+                    )
                 answered += 1
                 unexpected += extra
             else:  # nothing to wait for; anything that came is unexpected

@@ -41,10 +41,7 @@ import numpy as np
 from allocator.config import Table
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
-
-from allocator.validation import as_vector
-
-from allocator.validation import as_flag, as_integer, as_number
+from allocator.validation import as_flag, as_integer, as_number, as_vector
 from sim.checks import as_table, build_from_table
 
 
@@ -91,24 +88,39 @@ class MotorDriverConfig:
 
     def __post_init__(self) -> None:
         checked = {
-            "current_time_constant": as_number("current_time_constant",
-                                               self.current_time_constant, low=0.0),
-            "roll_no_load_speed": as_number("roll_no_load_speed", self.roll_no_load_speed,
-                                            low=0.0, strict_low=True, allow_inf=True),
-            "steer_no_load_speed": as_number("steer_no_load_speed", self.steer_no_load_speed,
-                                             low=0.0, strict_low=True, allow_inf=True),
+            "current_time_constant": as_number(
+                "current_time_constant", self.current_time_constant, low=0.0
+            ),
+            "roll_no_load_speed": as_number(
+                "roll_no_load_speed",
+                self.roll_no_load_speed,
+                low=0.0,
+                strict_low=True,
+                allow_inf=True,
+            ),
+            "steer_no_load_speed": as_number(
+                "steer_no_load_speed",
+                self.steer_no_load_speed,
+                low=0.0,
+                strict_low=True,
+                allow_inf=True,
+            ),
             "friction": as_flag("friction", self.friction),
-            "watchdog_timeout": as_number("watchdog_timeout", self.watchdog_timeout, low=0.0,
-                                          strict_low=True, allow_inf=True),
-            "counts_per_rev": (None if self.counts_per_rev is None
-                               else as_integer("counts_per_rev", self.counts_per_rev, low=1)),
+            "watchdog_timeout": as_number(
+                "watchdog_timeout", self.watchdog_timeout, low=0.0, strict_low=True, allow_inf=True
+            ),
+            "counts_per_rev": (
+                None
+                if self.counts_per_rev is None
+                else as_integer("counts_per_rev", self.counts_per_rev, low=1)
+            ),
             "encoder_noise_std": as_number("encoder_noise_std", self.encoder_noise_std, low=0.0),
         }
         for name, value in checked.items():
             object.__setattr__(self, name, value)
 
     @classmethod
-    def from_dict(cls, data: Mapping | Table, prefix: str = "motor_driver.") -> "MotorDriverConfig":
+    def from_dict(cls, data: Mapping | Table, prefix: str = "motor_driver.") -> MotorDriverConfig:
         """Build from a parsed ``[motor_driver]`` table (missing keys take the defaults).
 
         Raises:
@@ -134,8 +146,9 @@ class DriverFlags:
     @property
     def any(self) -> bool:
         """True if any flag of any joint is set."""
-        return bool(self.saturated.any() or self.back_emf_limited.any()
-                    or self.watchdog_tripped.any())
+        return bool(
+            self.saturated.any() or self.back_emf_limited.any() or self.watchdog_tripped.any()
+        )
 
 
 class MotorDriver:
@@ -172,10 +185,10 @@ class MotorDriver:
 
     def reset(self, stamp: float = 0.0) -> None:
         """Zero the delivered torques and the command; arm the watchdog at ``stamp`` [s]."""
-        self._command = [0.0] * N_JOINTS   # saturated reference [N m]
-        self._torque = [0.0] * N_JOINTS    # delivered motor torque [N m]
+        self._command = [0.0] * N_JOINTS  # saturated reference [N m]
+        self._torque = [0.0] * N_JOINTS  # delivered motor torque [N m]
         self._last_command_stamp = float(stamp)
-        self._saturated = 0                # bit masks, bit j for joint j
+        self._saturated = 0  # bit masks, bit j for joint j
         self._limited = 0
         self._tripped = False
 
@@ -191,7 +204,8 @@ class MotorDriver:
         """
         values = as_vector("torque", torque, N_JOINTS).tolist()
         command, saturated = [], 0
-        for value, high, low, bit in zip(values, self._torque_max, self._neg_torque_max, _BITS):
+        limits = zip(values, self._torque_max, self._neg_torque_max, _BITS, strict=True)
+        for value, high, low, bit in limits:
             if value > high:
                 value, saturated = high, saturated | bit
             elif value < low:
@@ -228,8 +242,16 @@ class MotorDriver:
         friction = _ZERO if self._friction is None else self._friction(joint_rate)
         delivered, applied, limited_mask = [], [], self._limited
         for tau, ref, rate, slope, high, low, bit, loss in zip(
-                self._torque, reference, joint_rate, self._slope, self._torque_max,
-                self._neg_torque_max, _BITS, friction):
+            self._torque,
+            reference,
+            joint_rate,
+            self._slope,
+            self._torque_max,
+            self._neg_torque_max,
+            _BITS,
+            friction,
+            strict=False,
+        ):
             torque = tau + alpha * (ref - tau)  # within +-tau_max
             drop = slope * rate  # tau_max qdot / w0 [N m]
             # the envelope of the module docstring; its +-tau_max caps are implied by |torque|
@@ -264,8 +286,7 @@ class MotorDriver:
         key = (self._saturated, self._limited, self._tripped)
         flags = _FLAG_SETS.get(key)
         if flags is None:  # immutable, so one instance per combination serves every period
-            flags = DriverFlags(_FLAGS[key[0]], _FLAGS[key[1]],
-                                _ALL_TRUE if key[2] else _ALL_FALSE)
+            flags = DriverFlags(_FLAGS[key[0]], _FLAGS[key[1]], _ALL_TRUE if key[2] else _ALL_FALSE)
             if len(_FLAG_SETS) < 4096:  # a few combinations occur; bound the rest
                 _FLAG_SETS[key] = flags
         self._limited = 0
@@ -301,19 +322,28 @@ class _Friction:
         except (AttributeError, TypeError, ValueError):
             model = None
         rng = np.random.default_rng(0)
-        probes = [np.array([0.0, -0.0, 1e-4, -0.03, 0.05, -1.0, 37.5, -400.0]),
-                  rng.normal(0.0, 0.1, N_JOINTS), rng.normal(0.0, 20.0, N_JOINTS)]
+        probes = [
+            np.array([0.0, -0.0, 1e-4, -0.03, 0.05, -1.0, 37.5, -400.0]),
+            rng.normal(0.0, 0.1, N_JOINTS),
+            rng.normal(0.0, 20.0, N_JOINTS),
+        ]
         for rates in probes:
             expected = np.asarray(vehicle.friction_torque(rates), dtype=float)
-            if (model is None or expected.shape != (N_JOINTS,)
-                    or np.array(model(rates.tolist())).tobytes() != expected.tobytes()):
-                return lambda rates: np.asarray(vehicle.friction_torque(np.array(rates)),
-                                                dtype=float).tolist()
+            if (
+                model is None
+                or expected.shape != (N_JOINTS,)
+                or np.array(model(rates.tolist())).tobytes() != expected.tobytes()
+            ):
+                return lambda rates: np.asarray(
+                    vehicle.friction_torque(np.array(rates)), dtype=float
+                ).tolist()
         return model
 
     def __call__(self, rates: list[float]) -> list[float]:
         """Friction torques [N m] of the 8 joint rates [rad/s]."""
         smoothing = self._smoothing
         tanh = np.tanh([rate / smoothing for rate in rates]).tolist()
-        return [v * rate + c * t
-                for v, rate, c, t in zip(self._viscous, rates, self._coulomb, tanh)]
+        return [
+            v * rate + c * t
+            for v, rate, c, t in zip(self._viscous, rates, self._coulomb, tanh, strict=True)
+        ]

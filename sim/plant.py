@@ -16,7 +16,6 @@ import numpy as np
 
 from allocator.config import Table
 from allocator.errors import InputError
-
 from allocator.validation import as_number, as_numbers
 from sim.checks import as_table, build_from_table
 from sim.motor_driver import DriverFlags
@@ -112,8 +111,11 @@ class PlantConfig:
             object.__setattr__(self, name, value)
         ratio = self.control_period / self.physics_dt
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-            raise InputError("control_period", "must be a whole number of physics steps "
-                             f"(physics_dt = {self.physics_dt}). Got: {self.control_period!r}")
+            raise InputError(
+                "control_period",
+                "must be a whole number of physics steps "
+                f"(physics_dt = {self.physics_dt}). Got: {self.control_period!r}",
+            )
 
     @property
     def substeps(self) -> int:
@@ -126,7 +128,7 @@ class PlantConfig:
         return round(self.settle_time / self.physics_dt)
 
     @classmethod
-    def from_dict(cls, data: Mapping | Table, prefix: str = "plant.") -> "PlantConfig":
+    def from_dict(cls, data: Mapping | Table, prefix: str = "plant.") -> PlantConfig:
         """Build from a parsed ``[plant]`` table (missing keys take the defaults).
 
         Raises:
@@ -161,10 +163,10 @@ class Plant(ABC):
     def truth(self) -> PlantTruth:
         """Ground truth now (evaluation only)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 (optional: a plant without resources has nothing to do)
         """Release the simulation's resources."""
 
-    def __enter__(self) -> "Plant":
+    def __enter__(self) -> Plant:
         return self
 
     def __exit__(self, *exc_info: object) -> None:

@@ -35,16 +35,15 @@ import time
 import numpy as np
 
 from allocator import wire
-from allocator.wire import MessageKind
 from allocator.errors import MessageError, NodeNotAnswering, PlantError
-from allocator.service.health import CounterKind, Health
-from allocator.service.waits import wait_for_node
-from allocator.service.zenoh_config import open_session
-from allocator.wire.keys import vehicle_keys
-from allocator.service.node_config import DEFAULT_VEHICLE
-
 from allocator.evaluation.metrics import contact_slip_speed
 from allocator.evaluation.run_record import RunRecord, record_of_states
+from allocator.service.health import CounterKind, Health
+from allocator.service.node_config import DEFAULT_VEHICLE
+from allocator.service.waits import wait_for_node
+from allocator.service.zenoh_config import open_session
+from allocator.wire import MessageKind
+from allocator.wire.keys import vehicle_keys
 from sim.experiment import Experiment
 
 log = logging.getLogger("pcv.plant")
@@ -64,8 +63,13 @@ class PlantNode:
         frame_sent: ``time.perf_counter()`` [s] just after the last frame went out.
     """
 
-    def __init__(self, session, experiment: Experiment, vehicle_id: str = DEFAULT_VEHICLE,
-                 record_state: bool = False):
+    def __init__(
+        self,
+        session,
+        experiment: Experiment,
+        vehicle_id: str = DEFAULT_VEHICLE,
+        record_state: bool = False,
+    ):
         import zenoh
 
         self.session, self.experiment, self.vehicle_id = session, experiment, vehicle_id
@@ -76,18 +80,23 @@ class PlantNode:
         self.frames = 0
         self.frame_sent = 0.0
         self._tripped = False
-        self._commands: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
+        self._commands: queue.Queue = (
+            queue.Queue()
+        )  # not SimpleQueue: see allocator/service/node.py
         self._states: queue.Queue = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
         declare = self._declarations.enter_context
-        declare(session.declare_subscriber(self.keys.torques,
-                                           lambda sample: self._commands.put(sample)))
+        declare(
+            session.declare_subscriber(self.keys.torques, lambda sample: self._commands.put(sample))
+        )
         if record_state:
-            declare(session.declare_subscriber(self.keys.state,
-                                               lambda sample: self._states.put(sample)))
-        self._encoders = declare(session.declare_publisher(
-            self.keys.encoders, congestion_control=block, express=True))
+            declare(
+                session.declare_subscriber(self.keys.state, lambda sample: self._states.put(sample))
+            )
+        self._encoders = declare(
+            session.declare_publisher(self.keys.encoders, congestion_control=block, express=True)
+        )
         self._truth = declare(session.declare_publisher(self.keys.truth, congestion_control=block))
         declare(session.liveliness().declare_token(self.keys.alive_plant))
 
@@ -107,19 +116,42 @@ class PlantNode:
         try:
             wait_for_node(self.session, self.vehicle_id, timeout, self._encoders, stop, token=True)
         except NodeNotAnswering:
-            raise NodeNotAnswering(f"no allocator on {self.keys.alive_allocator} within "
-                                   f"{timeout:g} s") from None
+            raise NodeNotAnswering(
+                f"no allocator on {self.keys.alive_allocator} within {timeout:g} s"
+            ) from None
 
     def _publish(self, frame):
         """Publish ``frame``, then compute and publish its truth (after: the frame
         is what the allocator waits for); returns the truth."""
-        self._encoders.put(wire.encode(MessageKind.ENCODER_FRAME, wire.EncoderFrame(
-            self.vehicle_id, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags)))
+        self._encoders.put(
+            wire.encode(
+                MessageKind.ENCODER_FRAME,
+                wire.EncoderFrame(
+                    self.vehicle_id,
+                    frame.seq,
+                    frame.stamp,
+                    frame.positions,
+                    frame.rates,
+                    frame.flags,
+                ),
+            )
+        )
         self.frame_sent = time.perf_counter()
         truth = self.plant.truth()
-        self._truth.put(wire.encode(MessageKind.GROUND_TRUTH, wire.GroundTruth(
-            self.vehicle_id, frame.seq, frame.stamp, truth.pose, truth.twist, truth.contact_slip,
-            truth.mu)))
+        self._truth.put(
+            wire.encode(
+                MessageKind.GROUND_TRUTH,
+                wire.GroundTruth(
+                    self.vehicle_id,
+                    frame.seq,
+                    frame.stamp,
+                    truth.pose,
+                    truth.twist,
+                    truth.contact_slip,
+                    truth.mu,
+                ),
+            )
+        )
         self.frames += 1
         tripped = bool(frame.flags.watchdog_tripped.any())
         if tripped and not self._tripped:
@@ -127,8 +159,9 @@ class PlantNode:
         self._tripped = tripped
         return truth
 
-    def _command_for(self, seq: int, stop: threading.Event,
-                     timeout: float) -> wire.TorqueCommand | None:
+    def _command_for(
+        self, seq: int, stop: threading.Event, timeout: float
+    ) -> wire.TorqueCommand | None:
         """The command answering frame ``seq`` (others are rejected); None if stopped."""
         deadline = time.monotonic() + timeout
         while not stop.is_set():
@@ -175,8 +208,13 @@ class PlantNode:
             if on_step is not None:
                 on_step(k, command, truth)
         wall = time.perf_counter() - start
-        log.info("plant %s: %d lockstep period(s) in %.2f s (%.0f steps/s)", self.vehicle_id,
-                 steps, wall, steps / wall if wall > 0 else 0.0)
+        log.info(
+            "plant %s: %d lockstep period(s) in %.2f s (%.0f steps/s)",
+            self.vehicle_id,
+            steps,
+            wall,
+            steps / wall if wall > 0 else 0.0,
+        )
 
     def run_realtime(self, steps: int, stop: threading.Event, on_step=None) -> dict:
         """Reset, then ``steps`` periods at wall-clock rate (fewer if ``stop`` is set).
@@ -212,8 +250,11 @@ class PlantNode:
                     break
                 queued -= 1
                 try:
-                    sample = (self._commands.get(timeout=left) if left > 0
-                              else self._commands.get_nowait())
+                    sample = (
+                        self._commands.get(timeout=left)
+                        if left > 0
+                        else self._commands.get_nowait()
+                    )
                 except queue.Empty:
                     break
                 candidate = self._accept(sample)
@@ -223,9 +264,10 @@ class PlantNode:
                 if newest < candidate.frame_seq <= frame.seq:
                     command = candidate
                 else:
-                    self._reject("stale or future frame_seq",
-                                 f"frame_seq {candidate.frame_seq}, newest {newest}, "
-                                 f"current {frame.seq}")
+                    self._reject(
+                        "stale or future frame_seq",
+                        f"frame_seq {candidate.frame_seq}, newest {newest}, current {frame.seq}",
+                    )
             if command is None:
                 counts["held"] += 1
             else:
@@ -283,13 +325,22 @@ class PlantNode:
         """Undeclare everything and close the plant (idempotent)."""
         self._declarations.close()
         self.plant.close()
-        log.info("plant %s stopped: %d frame(s) published; counts: %s", self.vehicle_id,
-                 self.frames, self.health.summary())
+        log.info(
+            "plant %s stopped: %d frame(s) published; counts: %s",
+            self.vehicle_id,
+            self.frames,
+            self.health.summary(),
+        )
 
 
-def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,
-              vehicle_id: str = DEFAULT_VEHICLE, stop: threading.Event | None = None,
-              clock: str = "lockstep") -> int:
+def run_plant(
+    experiment: Experiment,
+    zenoh_config,
+    steps: int | None = None,
+    vehicle_id: str = DEFAULT_VEHICLE,
+    stop: threading.Event | None = None,
+    clock: str = "lockstep",
+) -> int:
     """``pcv plant``: open a session, run ``steps`` periods (default: the experiment's
     duration) on ``clock`` (``lockstep`` or ``realtime``), close. Returns the number
     of frames published."""
@@ -305,19 +356,27 @@ def run_plant(experiment: Experiment, zenoh_config, steps: int | None = None,
 
 
 def _steps(experiment: Experiment) -> int:
-    return int(round(experiment.duration / experiment.plant_config.control_period))
+    return round(experiment.duration / experiment.plant_config.control_period)
 
 
-def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
-                    vehicle_id: str = DEFAULT_VEHICLE) -> RunRecord:
+def record_lockstep(
+    experiment: Experiment, mode: str, zenoh_config, vehicle_id: str = DEFAULT_VEHICLE
+) -> RunRecord:
     """One lockstep run over Zenoh against an allocator node running ``mode``, logged
     like :func:`sim.experiment.run_mode` (row k: the command answering frame k, the
     truth after it, the allocator's state of frame k)."""
     start_wall = time.perf_counter()
     stop = threading.Event()
     steps = _steps(experiment)
-    rows = {key: np.empty((steps,) + shape) for key, shape in (
-        ("desired", (3,)), ("actual", (3,)), ("contact_slip", (4,)), ("torques", (8,)))}
+    rows = {
+        key: np.empty((steps, *shape))
+        for key, shape in (
+            ("desired", (3,)),
+            ("actual", (3,)),
+            ("contact_slip", (4,)),
+            ("torques", (8,)),
+        )
+    }
 
     def on_step(k: int, command, truth) -> None:
         rows["desired"][k] = experiment.trajectory.reference((k + 1) * node.period).pose
@@ -336,6 +395,12 @@ def record_lockstep(experiment: Experiment, mode: str, zenoh_config,
     if missing:
         raise PlantError(f"{len(missing)} allocator state(s) missing, first for frame {missing[0]}")
     return record_of_states(
-        mode, (np.arange(steps) + 1) * node.period, [states[k] for k in range(steps)],
-        rows["torques"], desired=rows["desired"], actual=rows["actual"],
-        contact_slip=rows["contact_slip"], wall=time.perf_counter() - start_wall)
+        mode,
+        (np.arange(steps) + 1) * node.period,
+        [states[k] for k in range(steps)],
+        rows["torques"],
+        desired=rows["desired"],
+        actual=rows["actual"],
+        contact_slip=rows["contact_slip"],
+        wall=time.perf_counter() - start_wall,
+    )

@@ -34,7 +34,6 @@ import numpy as np
 
 from allocator.config import Table
 from allocator.errors import InputError
-
 from allocator.validation import as_integer, as_number, as_numbers, as_wheel, renamed
 from sim.checks import as_table, build_from_table
 
@@ -58,7 +57,7 @@ class FrictionModel(ABC):
 
     uses_position: bool = False
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 (optional hook)
         """Restart the model's random processes (no-op for deterministic models).
 
         Args:
@@ -140,8 +139,9 @@ class RectanglePatch(NamedTuple):
     mu: float
 
     @classmethod
-    def checked(cls, x_min: float, x_max: float, y_min: float, y_max: float,
-                mu: float) -> "RectanglePatch":
+    def checked(
+        cls, x_min: float, x_max: float, y_min: float, y_max: float, mu: float
+    ) -> RectanglePatch:
         """Validated constructor: ``x_min < x_max``, ``y_min < y_max``, ``mu >= 0``."""
         x_lo, x_hi = as_number("x_min", x_min), as_number("x_max", x_max)
         y_lo, y_hi = as_number("y_min", y_min), as_number("y_max", y_max)
@@ -164,10 +164,13 @@ class CirclePatch(NamedTuple):
     mu: float
 
     @classmethod
-    def checked(cls, center: Sequence[float], radius: float, mu: float) -> "CirclePatch":
+    def checked(cls, center: Sequence[float], radius: float, mu: float) -> CirclePatch:
         """Validated constructor: ``radius > 0``, ``mu >= 0``."""
-        return cls(as_numbers("center", center, 2),
-                   as_number("radius", radius, low=0.0, strict_low=True), _as_mu("mu", mu))
+        return cls(
+            as_numbers("center", center, 2),
+            as_number("radius", radius, low=0.0, strict_low=True),
+            _as_mu("mu", mu),
+        )
 
     def contains(self, x: float, y: float) -> bool:
         """Whether the point (x, y) [m] lies in the disc."""
@@ -206,15 +209,22 @@ class PatchFriction(_ValuesModel):
 
     def __init__(self, base_mu: float, patches: Sequence[Patch] = ()):
         self.base_mu = _as_mu("base_mu", base_mu, allow_inf=True)
-        self.patches = _checked_items("patches", patches, RectanglePatch | CirclePatch,
-                                      "RectanglePatch or CirclePatch")
+        self.patches = _checked_items(
+            "patches", patches, RectanglePatch | CirclePatch, "RectanglePatch or CirclePatch"
+        )
         self._tests_of = None  # the patches as flat tuples, built on first use
 
     def values(self, time: float, contact_xy: list | None) -> list[float]:
         if self._tests_of is not self.patches:
-            self._tests_of, self._tests = self.patches, [
-                (True, p.center[0], p.center[1], p.radius * p.radius, 0.0, p.mu)
-                if isinstance(p, CirclePatch) else (False, *p) for p in self.patches]
+            self._tests_of, self._tests = (
+                self.patches,
+                [
+                    (True, p.center[0], p.center[1], p.radius * p.radius, 0.0, p.mu)
+                    if isinstance(p, CirclePatch)
+                    else (False, *p)
+                    for p in self.patches
+                ],
+            )
         mu, base = [], self.base_mu
         for x, y in contact_xy:  # a few points and patches: plain Python is fastest
             value = base
@@ -254,15 +264,17 @@ class RandomWheelFriction(_ValuesModel):
 
     _BLOCK = 256  # knots drawn at a time, so knot k is the k-th draw whatever the query order
 
-    def __init__(self, wheel: int, mu_low: float, mu_high: float, correlation_time: float,
-                 seed: int = 0):
+    def __init__(
+        self, wheel: int, mu_low: float, mu_high: float, correlation_time: float, seed: int = 0
+    ):
         self.wheel = as_wheel("wheel", wheel)
         self.mu_low = _as_mu("mu_low", mu_low)
         self.mu_high = _as_mu("mu_high", mu_high)
         if self.mu_high < self.mu_low:
             raise InputError("mu_high", f"must be >= mu_low = {self.mu_low}. Got: {mu_high!r}")
-        self.correlation_time = as_number("correlation_time", correlation_time, low=0.0,
-                                          strict_low=True)
+        self.correlation_time = as_number(
+            "correlation_time", correlation_time, low=0.0, strict_low=True
+        )
         self.seed = as_integer("seed", seed, low=0)
         self.reset()
 
@@ -304,10 +316,11 @@ class FrictionEvent(NamedTuple):
     mu: float
 
     @classmethod
-    def checked(cls, time: float, wheel: int, mu: float) -> "FrictionEvent":
+    def checked(cls, time: float, wheel: int, mu: float) -> FrictionEvent:
         """Validated constructor: finite time, wheel 1..4, ``mu >= 0`` (``inf`` allowed)."""
-        return cls(as_number("time", time), as_wheel("wheel", wheel),
-                   _as_mu("mu", mu, allow_inf=True))
+        return cls(
+            as_number("time", time), as_wheel("wheel", wheel), _as_mu("mu", mu, allow_inf=True)
+        )
 
 
 class ScriptedFriction(_ValuesModel):
@@ -364,19 +377,21 @@ class MinFriction(_ValuesModel):
         for model in self.models[1:]:
             other = model.values(time, contact_xy)
             # np.minimum's result, NaN included (a model of the user's may return one)
-            mu = [a if a <= b or a != a else b for a, b in zip(mu, other)]
+            mu = [a if a <= b or a != a else b for a, b in zip(mu, other, strict=False)]
         return mu
 
 
 # -- configuration ------------------------------------------------------------------
+
 
 def _tables(table: Table, key: str) -> list[Table]:
     """The list of tables under ``key`` (TOML ``[[terrain.patches]]``), each with its own prefix."""
     items = table.raw(key)
     if not isinstance(items, list) or not all(isinstance(item, Mapping) for item in items):
         raise table.error(key, "must be a list of tables", items)
-    return [Table(dict(item), table.path, f"{table.key(key)}[{i}].")
-            for i, item in enumerate(items)]
+    return [
+        Table(dict(item), table.path, f"{table.key(key)}[{i}].") for i, item in enumerate(items)
+    ]
 
 
 _PATCH_SHAPES = {"rectangle": RectanglePatch.checked, "circle": CirclePatch.checked}
@@ -393,8 +408,11 @@ def _event_from_table(table: Table) -> FrictionEvent:
 
 def _model_from_table(table: Table) -> FrictionModel:
     kind, nested = _MODELS[table.string("model", choices=MODEL_NAMES)]
-    converted = {key: [build(item) for item in _tables(table, key)]
-                 for key, build in nested.items() if key in table}
+    converted = {
+        key: [build(item) for item in _tables(table, key)]
+        for key, build in nested.items()
+        if key in table
+    }
     return build_from_table(table, kind, ignore=("model",), **converted)
 
 

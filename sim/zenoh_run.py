@@ -11,8 +11,9 @@ from allocator.errors import ServiceRunError
 log = logging.getLogger("pcv.compare")
 
 
-def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, stop,
-                             level: int) -> None:
+def _zenoh_allocator_process(
+    path: str, mode: str, vehicle: str, listen: str, stop, level: int
+) -> None:
     """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from allocator.service.node import serve
@@ -22,30 +23,30 @@ def _zenoh_allocator_process(path: str, mode: str, vehicle: str, listen: str, st
     serve(load_node_config(path, vehicle, mode), loopback_config(listen=[listen]), stop)
 
 
-
-def _zenoh_plant_process(path: str, mode: str, duration: float | None, vehicle: str,
-                         connect: str, results, level: int) -> None:
+def _zenoh_plant_process(
+    path: str, mode: str, duration: float | None, vehicle: str, connect: str, results, level: int
+) -> None:
     """Child of ``compare --transport zenoh``: the plant node, lockstep, logging the run."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
+    from allocator.service.zenoh_config import loopback_config
     from sim.experiment import load_experiment
     from sim.plant_node import record_lockstep
-
-    from allocator.service.zenoh_config import loopback_config
 
     try:
         experiment = load_experiment(path)
         if duration is not None:
             experiment = experiment.with_duration(duration)
-        results.put(("ok", record_lockstep(experiment, mode, loopback_config(connect=[connect]),
-                                           vehicle)))
+        results.put(
+            ("ok", record_lockstep(experiment, mode, loopback_config(connect=[connect]), vehicle))
+        )
     except Exception as exc:  # reported to the parent, which fails the run
         results.put(("error", f"{type(exc).__name__}: {exc}"))
 
 
-
 def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = "pcv-1"):
     """One mode over Zenoh: allocator and plant nodes as spawned processes on a free
-    loopback port, lockstep; returns the plant's :class:`~allocator.evaluation.run_record.RunRecord`."""
+    loopback port, lockstep; returns the plant's
+    :class:`~allocator.evaluation.run_record.RunRecord`."""
     import queue
 
     from allocator.service.zenoh_config import endpoint, free_port
@@ -54,10 +55,16 @@ def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = 
     where = endpoint(free_port())
     stop, results = context.Event(), context.Queue()
     level = logging.getLogger().getEffectiveLevel()
-    allocator = context.Process(target=_zenoh_allocator_process, name=f"allocator-{mode}",
-                                args=(path, mode, vehicle, where, stop, level))
-    plant = context.Process(target=_zenoh_plant_process, name=f"plant-{mode}",
-                            args=(path, mode, duration, vehicle, where, results, level))
+    allocator = context.Process(
+        target=_zenoh_allocator_process,
+        name=f"allocator-{mode}",
+        args=(path, mode, vehicle, where, stop, level),
+    )
+    plant = context.Process(
+        target=_zenoh_plant_process,
+        name=f"plant-{mode}",
+        args=(path, mode, duration, vehicle, where, results, level),
+    )
     allocator.start()
     plant.start()
     try:
@@ -80,4 +87,3 @@ def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = 
     if status != "ok":
         raise ServiceRunError(f"mode {mode} over zenoh: {value}")
     return value
-

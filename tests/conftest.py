@@ -1,9 +1,7 @@
-
 import numpy as np
 import pytest
 
 from allocator import load_vehicle
-
 from tests.helpers import VEHICLE_PATH
 
 

@@ -9,7 +9,6 @@ import sys
 import pytest
 
 from allocator.service.zenoh_config import endpoint, free_port
-
 from tests.helpers.service import PAPER, ROOT, Node, PcvProcess, stopped_at_exit
 
 pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
@@ -17,7 +16,7 @@ pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
 
 def example_code() -> str:
     text = (ROOT / "docs" / "service.md").read_text()
-    section = text[text.index("## A Python client"):]
+    section = text[text.index("## A Python client") :]
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
@@ -29,11 +28,13 @@ def test_the_documented_client_switches_the_mode_and_reads_states():
     serve = Node("docs-1", "--listen", where)
     with stopped_at_exit(serve):
         serve.wait_for_log("allocator node docs-1")
-        plant = PcvProcess("plant", PAPER, "--vehicle", "docs-1", "--connect", where,
-                           "--duration", "20")
+        plant = PcvProcess(
+            "plant", PAPER, "--vehicle", "docs-1", "--connect", where, "--duration", "20"
+        )
         with stopped_at_exit(plant):
-            result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                                    text=True, timeout=120)
+            result = subprocess.run(
+                [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
+            )
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0] == "accepted qp daqp"

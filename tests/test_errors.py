@@ -44,31 +44,53 @@ ARGUMENTS = {
     errors.NodeNotAnswering: ("no allocator node answers on pcv/x/health within 1 s",),
     errors.DriveError: ("no allocator on pcv/x/alive/allocator within 30 s",),
     errors.ReplayClientError: ("3 frames in a row unanswered",),
-    errors.SessionOpenError: ("cannot connect to tcp/127.0.0.1:9: nothing listens there",
-                              ("tcp/127.0.0.1:9",)),
+    errors.SessionOpenError: (
+        "cannot connect to tcp/127.0.0.1:9: nothing listens there",
+        ("tcp/127.0.0.1:9",),
+    ),
     errors.MissingExtraError: ("pcv compare", "sim"),
 }
 #: the documented exit codes (docs/api.md, "Errors and exit codes")
 EXIT_CODES = {
-    errors.PcvError: 1, errors.InputError: 2, errors.ConfigError: 2,
-    errors.UnknownModeError: 2, errors.UnknownSolverError: 2, errors.MessageError: 2,
-    errors.RecordingError: 2, errors.PlantError: 1, errors.ServiceRunError: 1,
-    errors.WorkerError: 1, errors.NodeNotAnswering: 3, errors.DriveError: 3,
-    errors.ReplayClientError: 3, errors.SessionOpenError: 3, errors.MissingExtraError: 2,
+    errors.PcvError: 1,
+    errors.InputError: 2,
+    errors.ConfigError: 2,
+    errors.UnknownModeError: 2,
+    errors.UnknownSolverError: 2,
+    errors.MessageError: 2,
+    errors.RecordingError: 2,
+    errors.PlantError: 1,
+    errors.ServiceRunError: 1,
+    errors.WorkerError: 1,
+    errors.NodeNotAnswering: 3,
+    errors.DriveError: 3,
+    errors.ReplayClientError: 3,
+    errors.SessionOpenError: 3,
+    errors.MissingExtraError: 2,
 }
 #: the builtin each class also is
 BUILTINS = {
-    errors.InputError: ValueError, errors.ConfigError: ValueError,
-    errors.UnknownModeError: ValueError, errors.UnknownSolverError: ValueError,
-    errors.MessageError: ValueError, errors.RecordingError: ValueError,
-    errors.PlantError: RuntimeError, errors.ServiceRunError: RuntimeError,
-    errors.WorkerError: RuntimeError, errors.NodeNotAnswering: TimeoutError,
-    errors.DriveError: TimeoutError, errors.ReplayClientError: TimeoutError,
-    errors.SessionOpenError: ConnectionError, errors.MissingExtraError: ImportError,
+    errors.InputError: ValueError,
+    errors.ConfigError: ValueError,
+    errors.UnknownModeError: ValueError,
+    errors.UnknownSolverError: ValueError,
+    errors.MessageError: ValueError,
+    errors.RecordingError: ValueError,
+    errors.PlantError: RuntimeError,
+    errors.ServiceRunError: RuntimeError,
+    errors.WorkerError: RuntimeError,
+    errors.NodeNotAnswering: TimeoutError,
+    errors.DriveError: TimeoutError,
+    errors.ReplayClientError: TimeoutError,
+    errors.SessionOpenError: ConnectionError,
+    errors.MissingExtraError: ImportError,
 }
-ATTRIBUTES = {errors.InputError: ("argument",), errors.ConfigError: ("path", "key", "value"),
-              errors.SessionOpenError: ("endpoints",),
-              errors.MissingExtraError: ("needed_by", "extra")}
+ATTRIBUTES = {
+    errors.InputError: ("argument",),
+    errors.ConfigError: ("path", "key", "value"),
+    errors.SessionOpenError: ("endpoints",),
+    errors.MissingExtraError: ("needed_by", "extra"),
+}
 CLASSES = list(ARGUMENTS)
 RAISE = "PCV_TEST_WORKER_RAISES"  # what raise_in_worker does, for the spawned workers
 
@@ -113,6 +135,7 @@ def raise_in_worker(path: str, mode: str, index: int, duration, record) -> None:
 
 # ---------------------------------------------------------------- one module, one tree
 
+
 def test_every_error_class_of_the_project_is_in_allocator_errors():
     outside = []
     for path in [*(ROOT / "allocator").rglob("*.py"), *(ROOT / "sim").rglob("*.py")]:
@@ -120,12 +143,16 @@ def test_every_error_class_of_the_project_is_in_allocator_errors():
             continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ClassDef) and any(
-                    re.search(r"(Error|Exception|NotAnswering)$", ast.unparse(base))
-                    for base in node.bases):
+                re.search(r"(Error|Exception|NotAnswering)$", ast.unparse(base))
+                for base in node.bases
+            ):
                 outside.append(f"{path.relative_to(ROOT)}: {node.name}")
     assert not outside
-    defined = {value for value in vars(errors).values()
-               if isinstance(value, type) and issubclass(value, BaseException)}
+    defined = {
+        value
+        for value in vars(errors).values()
+        if isinstance(value, type) and issubclass(value, BaseException)
+    }
     assert defined == set(CLASSES)  # a new class needs a sample and a documented exit code
     assert set(EXIT_CODES) == set(CLASSES)
 
@@ -144,7 +171,10 @@ def test_old_import_names_still_work():
     from sim import PlantError
 
     assert (NodeNotAnswering, ReplayClientError, PlantError) == (
-        errors.NodeNotAnswering, errors.ReplayClientError, errors.PlantError)
+        errors.NodeNotAnswering,
+        errors.ReplayClientError,
+        errors.PlantError,
+    )
 
 
 def test_messages_and_attributes_are_as_before():
@@ -158,6 +188,7 @@ def test_messages_and_attributes_are_as_before():
 
 
 # ---------------------------------------------------------------- pickling
+
 
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
 def test_round_trips_through_pickle(cls):
@@ -188,6 +219,7 @@ def test_arrives_intact_from_a_spawned_worker(spawned, cls):
 
 # ---------------------------------------------------------------- pcv compare never hangs
 
+
 def mode_workers() -> list:
     return [p for p in multiprocessing.active_children() if p.name.startswith("pcv-")]
 
@@ -200,7 +232,7 @@ def bounded(function, *args):
     def target() -> None:
         try:
             outcome["value"] = function(*args)
-        except BaseException as exc:  # noqa: BLE001 - raised again below
+        except BaseException as exc:
             outcome["error"] = exc
 
     thread = threading.Thread(target=target, daemon=True)
@@ -228,10 +260,13 @@ def test_run_modes_raises_the_worker_error_and_stops_the_others(cls, monkeypatch
     assert not mode_workers()  # the endless pinv worker was stopped
 
 
-@pytest.mark.parametrize("what, message", [
-    ("SIGKILL", "mode qp: the worker process ended without a result (killed by SIGKILL)"),
-    ("NotUnpicklable", "NotUnpicklable: argument: message"),
-])
+@pytest.mark.parametrize(
+    "what, message",
+    [
+        ("SIGKILL", "mode qp: the worker process ended without a result (killed by SIGKILL)"),
+        ("NotUnpicklable", "NotUnpicklable: argument: message"),
+    ],
+)
 def test_run_modes_survives_a_dead_worker_and_an_unpicklable_error(what, message, monkeypatch):
     with pytest.raises(errors.WorkerError, match=re.escape(message)):
         run_modes_directly(what, monkeypatch)
@@ -255,13 +290,24 @@ def pcv_compare_with_raising_worker(what: str, tmp_path) -> subprocess.Completed
         "experiments.run_modes = functools.partial(experiments.run_modes, "
         "run_one=raise_in_worker)\n"
         f"sys.exit(main(['compare', {PAPER!r}, '--modes', 'pinv,qp', '--jobs', '2', "
-        f"'--quiet', '--out', {str(tmp_path / 'out')!r}]))\n")
-    return subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True,
-                          text=True, timeout=WAIT, env={**os.environ, RAISE: what}, check=False)
+        f"'--quiet', '--out', {str(tmp_path / 'out')!r}]))\n"
+    )
+    return subprocess.run(
+        [sys.executable, "-c", script],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=WAIT,
+        env={**os.environ, RAISE: what},
+        check=False,
+    )
 
 
-@pytest.mark.parametrize("cls", [errors.ConfigError, errors.PlantError, errors.NodeNotAnswering],
-                         ids=lambda c: c.__name__)
+@pytest.mark.parametrize(
+    "cls",
+    [errors.ConfigError, errors.PlantError, errors.NodeNotAnswering],
+    ids=lambda c: c.__name__,
+)
 def test_pcv_compare_exits_with_the_worker_error_code(cls, tmp_path):
     result = pcv_compare_with_raising_worker(cls.__name__, tmp_path)
     assert result.returncode == EXIT_CODES[cls], result.stderr
@@ -273,10 +319,12 @@ def test_pcv_compare_exits_1_when_a_worker_is_killed(tmp_path):
     result = pcv_compare_with_raising_worker("SIGKILL", tmp_path)
     assert result.returncode == 1, result.stderr
     assert result.stderr.splitlines() == [
-        "pcv: error: mode qp: the worker process ended without a result (killed by SIGKILL)"]
+        "pcv: error: mode qp: the worker process ended without a result (killed by SIGKILL)"
+    ]
 
 
 # ---------------------------------------------------------------- pcv exit codes
+
 
 @pytest.mark.parametrize("cls", CLASSES, ids=lambda c: c.__name__)
 def test_pcv_maps_each_error_to_its_exit_code_with_one_line(cls, monkeypatch, capsys):
@@ -304,14 +352,24 @@ def test_pcv_interrupted_exits_130(monkeypatch, capsys):
 
 
 def pcv(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "allocator.cli", *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=WAIT, check=False)
+    return subprocess.run(
+        [sys.executable, "-m", "allocator.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=WAIT,
+        check=False,
+    )
 
 
 def test_bad_config_exits_2_with_one_line(tmp_path):
     bad = tmp_path / "bad.toml"
-    bad.write_text(Path(PAPER).read_text().replace("speed = 0.2", "speed = -0.2")
-                   .replace('vehicle = "vehicles/', f'vehicle = "{ROOT}/configs/vehicles/'))
+    bad.write_text(
+        Path(PAPER)
+        .read_text()
+        .replace("speed = 0.2", "speed = -0.2")
+        .replace('vehicle = "vehicles/', f'vehicle = "{ROOT}/configs/vehicles/')
+    )
     result = pcv("run", str(bad), "--mode", "qp")
     assert result.returncode == 2
     assert result.stderr.splitlines() == [result.stderr.strip()]
@@ -327,15 +385,17 @@ def closed_port() -> str:
 CLIENT = ["--zenoh-config", str(ROOT / "configs/zenoh/secure/client.json5")]
 
 
-@pytest.mark.parametrize("command", [
-    ["health"], ["drive", PAPER], ["plant", PAPER], ["record", "{tmp}/x.mcap"]],
-    ids=lambda c: c[0])
+@pytest.mark.parametrize(
+    "command",
+    [["health"], ["drive", PAPER], ["plant", PAPER], ["record", "{tmp}/x.mcap"]],
+    ids=lambda c: c[0],
+)
 def test_no_hub_on_the_connect_endpoint_exits_3_naming_it(command, tmp_path):
     where = closed_port()
     command = [part.format(tmp=tmp_path) for part in command]
     result = pcv(*command, *CLIENT, "--connect", where)
     assert result.returncode == 3, result.stderr
-    line, = [line for line in result.stderr.splitlines() if not line.startswith("WARNING")]
+    (line,) = [line for line in result.stderr.splitlines() if not line.startswith("WARNING")]
     assert line.startswith(f"pcv: error: cannot connect to {where}: nothing listens there")
     assert "--zenoh-credentials" in line and ".rs" not in line and "Traceback" not in result.stderr
 
@@ -347,24 +407,32 @@ def test_a_hub_refusing_the_password_is_named_as_a_likely_cause(tmp_path):
     secure, credentials = ROOT / "configs/zenoh/secure", ROOT / "configs/zenoh/test-credentials"
     wrong = tmp_path / "wrong.toml"
     wrong.write_text('user = "operator"\npassword = "not-the-password"\ntest_only = true\n')
-    hub = loopback_config(listen=[where], config_file=secure / "allocator.json5",
-                          credentials=credentials / "allocator.toml")
-    client = loopback_config(connect=[where], config_file=secure / "client.json5",
-                             credentials=wrong)
+    hub = loopback_config(
+        listen=[where],
+        config_file=secure / "allocator.json5",
+        credentials=credentials / "allocator.toml",
+    )
+    client = loopback_config(
+        connect=[where], config_file=secure / "client.json5", credentials=wrong
+    )
     with open_session(hub), pytest.raises(errors.SessionOpenError) as info:
         open_session(client)
     assert info.value.endpoints == (where,)
-    assert str(info.value) == (f"cannot connect to {where}: nothing listens there (is the "
-                               "allocator hub running?), or it refused the user/password of "
-                               "--zenoh-credentials (docs/security.md)")
+    assert str(info.value) == (
+        f"cannot connect to {where}: nothing listens there (is the "
+        "allocator hub running?), or it refused the user/password of "
+        "--zenoh-credentials (docs/security.md)"
+    )
 
 
 def test_a_taken_listen_port_exits_3_naming_it():
     from allocator.service.zenoh_config import loopback_config, open_session
 
     where = closed_port()
-    with open_session(loopback_config(listen=[where])), \
-            pytest.raises(errors.SessionOpenError) as info:
+    with (
+        open_session(loopback_config(listen=[where])),
+        pytest.raises(errors.SessionOpenError) as info,
+    ):
         open_session(loopback_config(listen=[where]))
     assert str(info.value) == f"cannot listen on {where}: the port is in use (another node on it?)"
     assert info.value.exit_code == 3
@@ -374,14 +442,21 @@ def test_no_node_answering_a_peer_exits_3():
     result = pcv("health", "--vehicle", "nobody", "--connect", closed_port(), "--timeout", "1")
     assert result.returncode == 3
     assert result.stderr.splitlines() == [
-        "pcv: error: no allocator node answers on pcv/nobody/health within 1 s"]
+        "pcv: error: no allocator node answers on pcv/nobody/health within 1 s"
+    ]
 
 
 # ---------------------------------------------------------------- docs
 
+
 def test_docs_table_lists_every_class_with_its_base_and_exit_code():
     text = (ROOT / "docs" / "api.md").read_text()
-    rows = {m["name"]: (m["base"], int(m["code"])) for m in re.finditer(
-        r"^\| `(?P<name>\w+)` \| `(?P<base>\w+)` \| (?P<code>\d+) \|", text, re.MULTILINE)}
-    assert rows == {cls.__name__: (BUILTINS.get(cls, Exception).__name__, EXIT_CODES[cls])
-                    for cls in CLASSES}
+    rows = {
+        m["name"]: (m["base"], int(m["code"]))
+        for m in re.finditer(
+            r"^\| `(?P<name>\w+)` \| `(?P<base>\w+)` \| (?P<code>\d+) \|", text, re.MULTILINE
+        )
+    }
+    assert rows == {
+        cls.__name__: (BUILTINS.get(cls, Exception).__name__, EXIT_CODES[cls]) for cls in CLASSES
+    }

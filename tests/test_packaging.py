@@ -28,7 +28,6 @@ from allocator.cli.main import main
 from allocator.errors import MissingExtraError, PcvError, UnknownSolverError
 from allocator.extras import EXTRA_MODULES, needs_extra, require_extra
 from allocator.service.zenoh_config import endpoint, free_port
-
 from tests.helpers import ROOT
 
 PAPER = str(ROOT / "configs" / "paper.toml")
@@ -52,19 +51,28 @@ def hide(monkeypatch, *tops: str) -> None:
             monkeypatch.setitem(sys.modules, name, None)
 
 
-@pytest.mark.parametrize("argv, hidden, command, extra", [
-    (["compare", PAPER], ["dartpy"], "pcv compare", "sim"),
-    (["run", PAPER, "--mode", "qp"], ["dartpy"], "pcv run", "sim"),
-    (["plant", PAPER], ["dartpy"], "pcv plant", "sim"),
-    (["compare", PAPER], ["matplotlib"], "pcv compare", "plot"),  # before it simulates
-    (["run", PAPER, "--mode", "qp", "--record", "x.mcap"], ["mcap"], "pcv run --record", "record"),
-    (["record", "x.mcap"], ["mcap"], "pcv record", "record"),
-    (["replay", "x.mcap"], ["mcap_protobuf"], "pcv replay", "record"),
-    (["plot", "x.mcap"], ["mcap"], "pcv plot", "record"),
-    (["plot", "x.mcap"], ["matplotlib"], "pcv plot", "plot"),
-])
+@pytest.mark.parametrize(
+    "argv, hidden, command, extra",
+    [
+        (["compare", PAPER], ["dartpy"], "pcv compare", "sim"),
+        (["run", PAPER, "--mode", "qp"], ["dartpy"], "pcv run", "sim"),
+        (["plant", PAPER], ["dartpy"], "pcv plant", "sim"),
+        (["compare", PAPER], ["matplotlib"], "pcv compare", "plot"),  # before it simulates
+        (
+            ["run", PAPER, "--mode", "qp", "--record", "x.mcap"],
+            ["mcap"],
+            "pcv run --record",
+            "record",
+        ),
+        (["record", "x.mcap"], ["mcap"], "pcv record", "record"),
+        (["replay", "x.mcap"], ["mcap_protobuf"], "pcv replay", "record"),
+        (["plot", "x.mcap"], ["mcap"], "pcv plot", "record"),
+        (["plot", "x.mcap"], ["matplotlib"], "pcv plot", "plot"),
+    ],
+)
 def test_a_command_without_its_extra_exits_2_with_one_line_naming_it(
-        monkeypatch, capsys, tmp_path, argv, hidden, command, extra):
+    monkeypatch, capsys, tmp_path, argv, hidden, command, extra
+):
     monkeypatch.chdir(tmp_path)
     hide(monkeypatch, *hidden)
     assert main(argv) == 2
@@ -79,20 +87,40 @@ def test_a_run_without_the_record_extra_runs(monkeypatch, tmp_path):
         monkeypatch.delitem(sys.modules, name)  # imported afresh, if at all
     hide(monkeypatch, "mcap", "mcap_protobuf")
     report = tmp_path / "report.json"
-    assert main(["run", PAPER, "--mode", "qp", "--duration", "0.02", "--quiet",
-                 "--out", str(tmp_path / "out"), "--json", str(report)]) == 0
+    assert (
+        main(
+            [
+                "run",
+                PAPER,
+                "--mode",
+                "qp",
+                "--duration",
+                "0.02",
+                "--quiet",
+                "--out",
+                str(tmp_path / "out"),
+                "--json",
+                str(report),
+            ]
+        )
+        == 0
+    )
     assert set(json.loads(report.read_text())["modes"]) == {"qp"}
 
 
-@pytest.mark.parametrize("module, hidden, extra", [
-    ("sim.dart_plant", "dartpy", "sim"),
-    ("allocator.plot.figures", "matplotlib", "plot"),
-    ("allocator.recording.reader", "mcap", "record"),
-    ("allocator.recording.writer", "mcap_protobuf", "record"),
-    ("allocator.model.kinematics_symbolic", "casadi", "test"),
-])
-def test_a_module_without_its_extra_raises_a_missing_extra_error(monkeypatch, module, hidden,
-                                                                  extra):
+@pytest.mark.parametrize(
+    "module, hidden, extra",
+    [
+        ("sim.dart_plant", "dartpy", "sim"),
+        ("allocator.plot.figures", "matplotlib", "plot"),
+        ("allocator.recording.reader", "mcap", "record"),
+        ("allocator.recording.writer", "mcap_protobuf", "record"),
+        ("allocator.model.kinematics_symbolic", "casadi", "test"),
+    ],
+)
+def test_a_module_without_its_extra_raises_a_missing_extra_error(
+    monkeypatch, module, hidden, extra
+):
     monkeypatch.delitem(sys.modules, module, raising=False)  # restored after the test
     hide(monkeypatch, hidden)
     with pytest.raises(MissingExtraError) as raised:
@@ -119,10 +147,14 @@ def test_a_qp_solver_of_an_extra_is_named_with_it(monkeypatch):
 
     from allocator.allocation.backends import make_backend
 
-    monkeypatch.setattr(qpsolvers, "available_solvers",
-                        [s for s in qpsolvers.available_solvers if s != "quadprog"])
-    with pytest.raises(UnknownSolverError, match=r"the \[test\] extra: pip install "
-                                                 r"'pcv-allocator\[test\]'"):
+    monkeypatch.setattr(
+        qpsolvers, "available_solvers", [s for s in qpsolvers.available_solvers if s != "quadprog"]
+    )
+    with pytest.raises(
+        UnknownSolverError,
+        match=r"the \[test\] extra: pip install "
+        r"'pcv-allocator\[test\]'",
+    ):
         make_backend("quadprog")
 
 
@@ -137,24 +169,49 @@ def clean_env() -> dict[str, str]:
     return env
 
 
-def run(args: list[str], cwd: Path, timeout: float = COMMAND_TIMEOUT) -> subprocess.CompletedProcess:
+def run(
+    args: list[str], cwd: Path, timeout: float = COMMAND_TIMEOUT
+) -> subprocess.CompletedProcess:
     try:
-        return subprocess.run(args, cwd=cwd, env=clean_env(), capture_output=True, text=True,
-                              timeout=timeout, check=False)
+        return subprocess.run(
+            args,
+            cwd=cwd,
+            env=clean_env(),
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+        )
     except subprocess.TimeoutExpired as exc:
-        raise AssertionError(f"{args} did not finish within {timeout:g} s:\n"
-                             f"{exc.stdout}\n{exc.stderr}") from None
+        raise AssertionError(
+            f"{args} did not finish within {timeout:g} s:\n{exc.stdout}\n{exc.stderr}"
+        ) from None
 
 
 def copy_of_the_repository(destination: Path) -> Path:
     """What a clean clone holds (the tracked and the new, not ignored files), so the build
     neither sees nor leaves build outputs in the working tree."""
-    listing = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z", "--cached", "--others",
-                              "--exclude-standard"], capture_output=True, timeout=60, check=False)
+    listing = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        capture_output=True,
+        timeout=60,
+        check=False,
+    )
     if listing.returncode != 0:  # not a git checkout (e.g. an unpacked sdist): copy it all
-        shutil.copytree(ROOT, destination, ignore=shutil.ignore_patterns(
-            ".git", "build", "dist", "results", "*.egg-info", "__pycache__", ".*_cache",
-            ".hypothesis"))
+        shutil.copytree(
+            ROOT,
+            destination,
+            ignore=shutil.ignore_patterns(
+                ".git",
+                "build",
+                "dist",
+                "results",
+                "*.egg-info",
+                "__pycache__",
+                ".*_cache",
+                ".hypothesis",
+            ),
+        )
         return destination
     for name in filter(None, listing.stdout.decode().split("\0")):
         source = ROOT / name
@@ -171,8 +228,11 @@ def core_venv(tmp_path_factory) -> Path:
     source = copy_of_the_repository(base / "src")
     venv.EnvBuilder(with_pip=True, system_site_packages=False, clear=True).create(base / "venv")
     bin_dir = base / "venv" / "bin"
-    installed = run([str(bin_dir / "python"), "-m", "pip", "install", "-q", str(source)], base,
-                    timeout=INSTALL_TIMEOUT)
+    installed = run(
+        [str(bin_dir / "python"), "-m", "pip", "install", "-q", str(source)],
+        base,
+        timeout=INSTALL_TIMEOUT,
+    )
     assert installed.returncode == 0, installed.stdout + installed.stderr
     return bin_dir
 
@@ -197,8 +257,9 @@ print(json.dumps({"file": allocator.__file__, "torques": out.torques.tolist(),
 
 @pytest.mark.slow
 def test_the_core_install_runs_a_controller_step_without_the_extras(core_venv, tmp_path):
-    result = run([str(core_venv / "python"), "-c", CORE_SCRIPT, VEHICLE, ",".join(OPTIONAL)],
-                 tmp_path)
+    result = run(
+        [str(core_venv / "python"), "-c", CORE_SCRIPT, VEHICLE, ",".join(OPTIONAL)], tmp_path
+    )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
     assert Path(report["file"]).is_relative_to(core_venv.parent)  # not the repository's
@@ -214,11 +275,19 @@ def test_the_core_install_serves_answers_health_and_stops_at_sigint(core_venv, t
     where = endpoint(free_port())
     log_path = tmp_path / "serve.log"
     with open(log_path, "w") as log:  # a file, not a pipe nobody reads
-        node = subprocess.Popen([str(core_venv / "pcv"), "-v", "serve", PAPER, "--listen", where],
-                                cwd=tmp_path, env=clean_env(), stdout=log, stderr=log, text=True)
+        node = subprocess.Popen(
+            [str(core_venv / "pcv"), "-v", "serve", PAPER, "--listen", where],
+            cwd=tmp_path,
+            env=clean_env(),
+            stdout=log,
+            stderr=log,
+            text=True,
+        )
     try:
-        health = run([str(core_venv / "pcv"), "health", "--connect", where, "--json",
-                      "--timeout", "60"], tmp_path)
+        health = run(
+            [str(core_venv / "pcv"), "health", "--connect", where, "--json", "--timeout", "60"],
+            tmp_path,
+        )
         assert health.returncode == 0, f"{health.stderr}\nserve log:\n{log_path.read_text()}"
         report = json.loads(health.stdout)
         assert report["vehicle"] == "pcv-1" and report["mode"] == "naive"  # the file's first
@@ -230,7 +299,9 @@ def test_the_core_install_serves_answers_health_and_stops_at_sigint(core_venv, t
         except subprocess.TimeoutExpired:
             node.kill()
             node.wait()
-            raise AssertionError(f"pcv serve did not stop at SIGINT:\n{log_path.read_text()}")
+            raise AssertionError(
+                f"pcv serve did not stop at SIGINT:\n{log_path.read_text()}"
+            ) from None
     text = log_path.read_text()
     assert code == 0, text
     assert "Traceback" not in text and "allocator node pcv-1 stopped" in text
@@ -238,12 +309,17 @@ def test_the_core_install_serves_answers_health_and_stops_at_sigint(core_venv, t
 
 @pytest.mark.slow
 def test_the_core_install_names_the_extra_of_each_command(core_venv, tmp_path):
-    for argv, command, extra in [(["compare", PAPER], "pcv compare", "sim"),
-                                 (["run", PAPER, "--mode", "qp"], "pcv run", "sim"),
-                                 (["plant", PAPER], "pcv plant", "sim"),
-                                 (["record", "x.mcap"], "pcv record", "record"),
-                                 (["replay", "x.mcap"], "pcv replay", "record"),
-                                 (["plot", "x.mcap"], "pcv plot", "record")]:
+    for argv, command, extra in [
+        (["compare", PAPER], "pcv compare", "sim"),
+        (["run", PAPER, "--mode", "qp"], "pcv run", "sim"),
+        (["plant", PAPER], "pcv plant", "sim"),
+        (["record", "x.mcap"], "pcv record", "record"),
+        (["replay", "x.mcap"], "pcv replay", "record"),
+        (["plot", "x.mcap"], "pcv plot", "record"),
+    ]:
         result = run([str(core_venv / "pcv"), *argv], tmp_path)
         assert (result.returncode, result.stderr, result.stdout) == (
-            2, message(command, extra) + "\n", ""), argv
+            2,
+            message(command, extra) + "\n",
+            "",
+        ), argv

@@ -8,10 +8,17 @@ import math
 import numpy as np
 import pytest
 
+from allocator.control.trajectory import (
+    MAX_ACCELERATION,
+    MAX_SPEED,
+    Circle,
+    Hold,
+    Line,
+    Sine,
+    Trajectory,
+    Waypoints,
+)
 from allocator.errors import PcvError
-from allocator.control.trajectory import (MAX_ACCELERATION, MAX_SPEED, Circle, Hold, Line, Sine,
-                                  Trajectory, Waypoints)
-
 from tests.helpers import bad_inputs
 from tests.helpers.bad_inputs import CASES
 
@@ -27,17 +34,21 @@ def test_bad_input_is_rejected_with_a_typed_error_naming_it(case):
 
 def test_every_class_has_cases():
     counts = {klass: sum(c.klass == klass for c in CASES) for klass in bad_inputs.CLASSES}
-    assert set(c.klass for c in CASES) == set(bad_inputs.CLASSES)
+    assert {c.klass for c in CASES} == set(bad_inputs.CLASSES)
     assert min(counts.values()) >= 8, counts
 
 
-@pytest.mark.parametrize("segment", [
-    Line(10.0, MAX_SPEED, 0.3, 1.5 * MAX_SPEED / MAX_ACCELERATION),   # both limits exactly
-    Circle(10.0, 1.0, 1.0 / MAX_ACCELERATION),                         # centripetal at the limit
-    Sine(10.0, 0.2, 0.5, 5.0, 0.0, 2.0),                               # the paper's
-    Waypoints((0.0, 1.0, 2.0), ((0.0, 0.0), (0.5, 0.2), (1.0, 0.0))),
-    Hold(1.0),
-], ids=lambda s: type(s).__name__)
+@pytest.mark.parametrize(
+    "segment",
+    [
+        Line(10.0, MAX_SPEED, 0.3, 1.5 * MAX_SPEED / MAX_ACCELERATION),  # both limits exactly
+        Circle(10.0, 1.0, 1.0 / MAX_ACCELERATION),  # centripetal at the limit
+        Sine(10.0, 0.2, 0.5, 5.0, 0.0, 2.0),  # the paper's
+        Waypoints((0.0, 1.0, 2.0), ((0.0, 0.0), (0.5, 0.2), (1.0, 0.0))),
+        Hold(1.0),
+    ],
+    ids=lambda s: type(s).__name__,
+)
 def test_segments_at_or_within_the_limits_are_accepted_and_stay_within_them(segment):
     speed, acceleration = segment.peaks()
     assert speed <= MAX_SPEED * (1 + 1e-9) and acceleration <= MAX_ACCELERATION * (1 + 1e-9)
@@ -84,9 +95,11 @@ def test_a_rejected_frame_leaves_the_controller_as_it_was():
     controller = Controller(bad_inputs.VEHICLE, "qp")
     good = (np.zeros(8), np.full(8, 0.1), 1e-3, bad_inputs.REST)
     twin = Controller(bad_inputs.VEHICLE, "qp")
-    for bad in ((np.zeros(8), np.full(8, math.nan), 1e-3, bad_inputs.REST),
-                (np.zeros(8), np.full(8, 0.1), -1.0, bad_inputs.REST),
-                (np.zeros(8), np.full(8, 0.1), 1e-3, (np.zeros(3), np.full(3, math.inf), np.zeros(3)))):
+    for bad in (
+        (np.zeros(8), np.full(8, math.nan), 1e-3, bad_inputs.REST),
+        (np.zeros(8), np.full(8, 0.1), -1.0, bad_inputs.REST),
+        (np.zeros(8), np.full(8, 0.1), 1e-3, (np.zeros(3), np.full(3, math.inf), np.zeros(3))),
+    ):
         with pytest.raises(InputError):
             controller.step(*bad)
     np.testing.assert_array_equal(controller.step(*good).torques, twin.step(*good).torques)

@@ -1,11 +1,9 @@
 """The allocation family: pseudo-inverse and QP modes behind one interface."""
 
 from allocator.allocation.allocator import MODES, Allocator, AllocatorConfig
-from allocator.allocation.result import AllocationMode
-from allocator.allocation.backends import (QpSolution, SolveStatus, available_backends,
-                                          make_backend)
+from allocator.allocation.backends import QpSolution, SolveStatus, available_backends, make_backend
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
-from allocator.allocation.result import STATUSES, Allocation, AllocationStatus
+from allocator.allocation.result import STATUSES, Allocation, AllocationMode, AllocationStatus
 
 __all__ = [
     "MODES",

@@ -22,16 +22,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from allocator.errors import InputError, UnknownModeError
-from allocator.model.kinematics import N_JOINTS, ROLL, STEER
-from allocator.validation import as_nonnegative, as_number, as_vector
-from allocator.model.vehicle import Vehicle
 from allocator.allocation.backends import SolveStatus, make_backend
 from allocator.allocation.pinv import limit_null_step, min_norm_torques, null_space_term, saturate
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
 from allocator.allocation.result import Allocation, AllocationMode, AllocationStatus
-
-
+from allocator.errors import InputError, UnknownModeError
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER
+from allocator.model.vehicle import Vehicle
+from allocator.validation import as_nonnegative, as_number, as_vector
 
 MODES = tuple(AllocationMode)  #: the allocation modes (:class:`AllocationMode` members)
 MAX_MU = 10.0  #: [-] largest friction coefficient accepted (rubber on dry concrete is ~1)
@@ -72,9 +70,12 @@ class AllocatorConfig:
             as_nonnegative("time_budget", self.time_budget)
         as_nonnegative("violation_tolerance", self.violation_tolerance)
         if not isinstance(self.solver_settings, Mapping) or not all(
-                isinstance(key, str) for key in self.solver_settings):
-            raise InputError("solver_settings", "must be a table of setting names to values. "
-                             f"Got: {self.solver_settings!r}")
+            isinstance(key, str) for key in self.solver_settings
+        ):
+            raise InputError(
+                "solver_settings",
+                f"must be a table of setting names to values. Got: {self.solver_settings!r}",
+            )
 
 
 #: [N, N m] wrenches beyond this (max-norm) are scaled down to it, direction kept:
@@ -118,11 +119,17 @@ class Allocator:
         UnknownModeError, UnknownSolverError: naming the bad value and the choices.
     """
 
-    def __init__(self, vehicle: Vehicle, mode: AllocationMode | str = AllocationMode.QP,
-                 solver: str = "daqp",
-                 config: AllocatorConfig | None = None):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        mode: AllocationMode | str = AllocationMode.QP,
+        solver: str = "daqp",
+        config: AllocatorConfig | None = None,
+    ):
         if not isinstance(mode, str) or mode not in MODES:
-            raise UnknownModeError(f"mode: unknown allocation mode {mode!r}; choose one of {', '.join(MODES)}")
+            raise UnknownModeError(
+                f"mode: unknown allocation mode {mode!r}; choose one of {', '.join(MODES)}"
+            )
         self.vehicle = vehicle
         self.mode = mode = AllocationMode(mode)
         self.config = config or AllocatorConfig()
@@ -188,10 +195,14 @@ class Allocator:
         wrench, slip, feedforward, problem = _sanitize(wrench, slip, feedforward)
         if problem:  # a non-finite wrench: nothing to allocate, the feedforward alone
             torques, _ = saturate(np.zeros(N_JOINTS), feedforward, self.limits)
-            status = (AllocationStatus.SATURATED if self.mode is AllocationMode.PINV
-                      else AllocationStatus.FALLBACK_SOLVER_ERROR)
-            result = self._result(torques, feedforward, jac, np.zeros(3), status, 0, start,
-                                  detail=problem)
+            status = (
+                AllocationStatus.SATURATED
+                if self.mode is AllocationMode.PINV
+                else AllocationStatus.FALLBACK_SOLVER_ERROR
+            )
+            result = self._result(
+                torques, feedforward, jac, np.zeros(3), status, 0, start, detail=problem
+            )
             self._remember(result.torques - feedforward)
             return result
         if self.mode is AllocationMode.PINV:
@@ -220,16 +231,22 @@ class Allocator:
         fail = None
         if solution.status != SolveStatus.OPTIMAL:
             infeasible = solution.status == SolveStatus.INFEASIBLE
-            fail = (AllocationStatus.FALLBACK_INFEASIBLE if infeasible
-                    else AllocationStatus.FALLBACK_SOLVER_ERROR, solution.detail)
+            fail = (
+                AllocationStatus.FALLBACK_INFEASIBLE
+                if infeasible
+                else AllocationStatus.FALLBACK_SOLVER_ERROR,
+                solution.detail,
+            )
         elif solution.x.shape != (N_JOINTS,) or not math.isfinite(solution.x @ solution.x):
             fail = (AllocationStatus.FALLBACK_SOLVER_ERROR, "non-finite solution")
         else:
             violation = problem.violation(solution.x)
             budget = self.config.time_budget
             if violation > self.config.violation_tolerance:
-                fail = (AllocationStatus.FALLBACK_SOLVER_ERROR,
-                        f"constraint violation {violation:.3g}")
+                fail = (
+                    AllocationStatus.FALLBACK_SOLVER_ERROR,
+                    f"constraint violation {violation:.3g}",
+                )
             elif budget is not None and time.perf_counter() - start > budget:
                 fail = (AllocationStatus.FALLBACK_OVERRUN, f"solve exceeded {budget * 1e6:.0f} us")
         if fail is not None:
@@ -237,18 +254,37 @@ class Allocator:
             if status is not AllocationStatus.FALLBACK_OVERRUN and hasattr(self.backend, "discard"):
                 self.backend.discard()  # a solved-but-wrong answer: do not warm-start from it
             torques, _ = saturate(min_norm_torques(jac, wrench), feedforward, self.limits)
-            return self._result(torques, feedforward, jac, wrench, status, solution.iterations,
-                                start, detail=detail)
+            return self._result(
+                torques, feedforward, jac, wrench, status, solution.iterations, start, detail=detail
+            )
         # clip: solver tolerance at the bounds
         torques = np.minimum(np.maximum(solution.x + feedforward, self._minus_limits), self.limits)
-        return self._result(torques, feedforward, jac, wrench, AllocationStatus.OPTIMAL,
-                            solution.iterations, start, violation)
+        return self._result(
+            torques,
+            feedforward,
+            jac,
+            wrench,
+            AllocationStatus.OPTIMAL,
+            solution.iterations,
+            start,
+            violation,
+        )
 
-    def _result(self, torques, feedforward, jac, wrench, status, iterations, start, violation=0.0,
-                detail="") -> Allocation:
+    def _result(
+        self, torques, feedforward, jac, wrench, status, iterations, start, violation=0.0, detail=""
+    ) -> Allocation:
         error = jac.T @ (torques - feedforward) - wrench
         residual = math.sqrt(error @ error)
         if not math.isfinite(residual):  # a feedforward near the largest float: no overflow
             residual = min(math.hypot(*np.nan_to_num(error).tolist()), sys.float_info.max)
-        return Allocation(torques, self.mode, self.solver, status, iterations,
-                          time.perf_counter() - start, residual, violation, detail)
+        return Allocation(
+            torques,
+            self.mode,
+            self.solver,
+            status,
+            iterations,
+            time.perf_counter() - start,
+            residual,
+            violation,
+            detail,
+        )

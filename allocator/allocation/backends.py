@@ -17,21 +17,21 @@ from __future__ import annotations
 import inspect
 import time
 from enum import StrEnum
-from typing import NamedTuple
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from allocator.errors import InputError, UnknownSolverError
 from allocator.allocation.problem import QpProblem
+from allocator.errors import InputError, UnknownSolverError
 from allocator.extras import extra_of
 
 
 class SolveStatus(StrEnum):
     """How a backend's solve ended."""
 
-    OPTIMAL = "optimal"        #: solved; ``x`` is the solution
+    OPTIMAL = "optimal"  #: solved; ``x`` is the solution
     INFEASIBLE = "infeasible"  #: the constraints admit no solution
-    ERROR = "error"            #: the solver failed (numerics, settings, iteration limit)
+    ERROR = "error"  #: the solver failed (numerics, settings, iteration limit)
 
 
 class QpSolution(NamedTuple):
@@ -65,8 +65,10 @@ class DaqpBackend:
         known = _keyword_names(daqp.solve, exclude=("H", "f", "A", "bupper", "blower", "sense"))
         unknown = sorted(set(settings) - known) if known else []
         if unknown:
-            raise InputError("solver_settings", f"unknown daqp setting {unknown[0]!r}; "
-                             f"known: {', '.join(sorted(known))}")
+            raise InputError(
+                "solver_settings",
+                f"unknown daqp setting {unknown[0]!r}; known: {', '.join(sorted(known))}",
+            )
         self.settings = settings
         self._key = None
 
@@ -81,17 +83,25 @@ class DaqpBackend:
         if key != self._key:  # the constant parts of the bounds and the row types
             self._key = key
             self._sense = np.zeros(len(upper), dtype=np.int32)
-            self._sense[len(upper) - n_eq:] = 5  # equality rows
+            self._sense[len(upper) - n_eq :] = 5  # equality rows
             self._no_lower = np.full(n_ineq, -1e30)
         lower = np.concatenate([problem.lb, self._no_lower, problem.b])
         sense = self._sense.copy()  # daqp writes the active set into it
         start = time.perf_counter()
         try:
-            x, _, exitflag, info = self._solve(np.ascontiguousarray(problem.P), problem.q, rows,
-                                               upper, lower, sense, **self.settings)
+            x, _, exitflag, info = self._solve(
+                np.ascontiguousarray(problem.P),
+                problem.q,
+                rows,
+                upper,
+                lower,
+                sense,
+                **self.settings,
+            )
         except Exception as exc:  # e.g. a setting of the wrong type: a status, not a raise
-            return QpSolution(None, SolveStatus.ERROR, -1, time.perf_counter() - start,
-                              f"daqp: {exc}")
+            return QpSolution(
+                None, SolveStatus.ERROR, -1, time.perf_counter() - start, f"daqp: {exc}"
+            )
         elapsed = time.perf_counter() - start
         iterations = int(info.get("iterations", -1))
         if exitflag == 1:
@@ -112,8 +122,14 @@ class OsqpBackend:
     """
 
     name = "osqp"
-    DEFAULTS = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=20000, polishing=False, verbose=False,
-                    warm_starting=True)
+    DEFAULTS: ClassVar[dict] = dict(
+        eps_abs=1e-9,
+        eps_rel=1e-9,
+        max_iter=20000,
+        polishing=False,
+        verbose=False,
+        warm_starting=True,
+    )
 
     def __init__(self, **settings):
         import osqp
@@ -129,7 +145,9 @@ class OsqpBackend:
                 osqp.OSQP().setup(one, np.zeros(1), one, -np.ones(1), np.ones(1), **self.settings)
             except Exception as exc:  # unknown names and bad values alike
                 reason = str(exc) if len(str(exc)) > 3 else f"a bad value (osqp setup error {exc})"
-                raise InputError("solver_settings", f"osqp rejects {settings!r}: {reason}") from None
+                raise InputError(
+                    "solver_settings", f"osqp rejects {settings!r}: {reason}"
+                ) from None
 
     def _stack(self, problem: QpProblem):
         n = len(problem.q)
@@ -144,10 +162,12 @@ class OsqpBackend:
         # store every upper-triangle entry (explicit zeros too) so the pattern never changes
         order = np.lexsort((rows, cols))
         self._p_index = (rows[order], cols[order])
-        p_csc = self._sparse.csc_matrix((problem.P[self._p_index], (rows[order], cols[order])), shape=(n, n))
+        p_csc = self._sparse.csc_matrix(
+            (problem.P[self._p_index], (rows[order], cols[order])), shape=(n, n)
+        )
         pattern = matrix != 0.0
         if len(problem.b):
-            pattern[-len(problem.b):] = True  # C^T entries change with the steering angles
+            pattern[-len(problem.b) :] = True  # C^T entries change with the steering angles
         a_rows, a_cols = np.nonzero(pattern)
         order = np.lexsort((a_rows, a_cols))
         self._a_index = (a_rows[order], a_cols[order])
@@ -167,34 +187,50 @@ class OsqpBackend:
         start = time.perf_counter()
         # osqp reads |bounds| >= 1e30 as infinite and rejects (printing from C) a row whose
         # lower bound is then above its upper one: such a row cannot be met anyway
-        if np.any(lower >= OSQP_INFINITY) or np.any(upper <= -OSQP_INFINITY) or np.any(lower > upper):
-            return QpSolution(None, SolveStatus.INFEASIBLE, 0, time.perf_counter() - start,
-                              "osqp: bounds out of reach (a lower bound above +1e30 or an "
-                              "upper one below -1e30)")
+        if (
+            np.any(lower >= OSQP_INFINITY)
+            or np.any(upper <= -OSQP_INFINITY)
+            or np.any(lower > upper)
+        ):
+            return QpSolution(
+                None,
+                SolveStatus.INFEASIBLE,
+                0,
+                time.perf_counter() - start,
+                "osqp: bounds out of reach (a lower bound above +1e30 or an upper one below -1e30)",
+            )
         try:
             if self._solver is None or self._shape != (matrix.shape, len(problem.b)):
                 self._setup(problem, matrix, lower, upper)
             else:
-                self._solver.update(q=problem.q, l=lower, u=upper, Px=problem.P[self._p_index],
-                                    Ax=matrix[self._a_index])
+                self._solver.update(
+                    q=problem.q,
+                    l=lower,
+                    u=upper,
+                    Px=problem.P[self._p_index],
+                    Ax=matrix[self._a_index],
+                )
             if warm_start is not None:
                 self._solver.warm_start(x=warm_start)
             result = self._solver.solve(raise_error=False)
         except Exception as exc:  # the C library reports errors as exceptions
             self.discard()
-            return QpSolution(None, SolveStatus.ERROR, -1, time.perf_counter() - start,
-                              f"osqp: {exc}")
+            return QpSolution(
+                None, SolveStatus.ERROR, -1, time.perf_counter() - start, f"osqp: {exc}"
+            )
         elapsed = time.perf_counter() - start
         status = self._osqp.SolverStatus(result.info.status_val)
         if status == self._osqp.SolverStatus.OSQP_SOLVED:
-            return QpSolution(np.array(result.x), SolveStatus.OPTIMAL, int(result.info.iter),
-                              elapsed)
+            return QpSolution(
+                np.array(result.x), SolveStatus.OPTIMAL, int(result.info.iter), elapsed
+            )
         self.discard()
-        infeasible = status in (self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
-                                self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE)
+        infeasible = status in (
+            self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE,
+            self._osqp.SolverStatus.OSQP_PRIMAL_INFEASIBLE_INACCURATE,
+        )
         status = SolveStatus.INFEASIBLE if infeasible else SolveStatus.ERROR
-        return QpSolution(None, status, int(result.info.iter),
-                          elapsed, f"osqp: {status.name}")
+        return QpSolution(None, status, int(result.info.iter), elapsed, f"osqp: {status.name}")
 
 
 class QpsolversBackend:
@@ -209,22 +245,30 @@ class QpsolversBackend:
 
     def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
         qp = self._qpsolvers.Problem(
-            problem.P, problem.q,
-            problem.G if len(problem.h) else None, problem.h if len(problem.h) else None,
-            problem.A if len(problem.b) else None, problem.b if len(problem.b) else None,
-            problem.lb, problem.ub)
+            problem.P,
+            problem.q,
+            problem.G if len(problem.h) else None,
+            problem.h if len(problem.h) else None,
+            problem.A if len(problem.b) else None,
+            problem.b if len(problem.b) else None,
+            problem.lb,
+            problem.ub,
+        )
         start = time.perf_counter()
         try:
-            solution = self._qpsolvers.solve_problem(qp, solver=self.name, initvals=warm_start,
-                                                     **self.settings)
+            solution = self._qpsolvers.solve_problem(
+                qp, solver=self.name, initvals=warm_start, **self.settings
+            )
         except Exception as exc:  # backends raise their own errors
-            return QpSolution(None, SolveStatus.ERROR, -1, time.perf_counter() - start,
-                              f"{self.name}: {exc}")
+            return QpSolution(
+                None, SolveStatus.ERROR, -1, time.perf_counter() - start, f"{self.name}: {exc}"
+            )
         elapsed = time.perf_counter() - start
         if solution.found and solution.x is not None and np.all(np.isfinite(solution.x)):
             return QpSolution(np.asarray(solution.x, dtype=float), SolveStatus.OPTIMAL, -1, elapsed)
-        return QpSolution(None, SolveStatus.INFEASIBLE, -1, elapsed,
-                          f"{self.name}: no solution found")
+        return QpSolution(
+            None, SolveStatus.INFEASIBLE, -1, elapsed, f"{self.name}: no solution found"
+        )
 
 
 _NATIVE = {"daqp": DaqpBackend, "osqp": OsqpBackend}
@@ -244,8 +288,10 @@ def make_backend(name: str, **settings):
         UnknownSolverError: the name is unknown or its package is not installed.
     """
     if not isinstance(name, str):
-        raise UnknownSolverError(f"solver: must be a backend name; available: "
-                                 f"{', '.join(available_backends())}. Got: {name!r}")
+        raise UnknownSolverError(
+            f"solver: must be a backend name; available: "
+            f"{', '.join(available_backends())}. Got: {name!r}"
+        )
     if name in _NATIVE:
         return _NATIVE[name](**settings)
     import qpsolvers
@@ -258,4 +304,5 @@ def make_backend(name: str, **settings):
     if extra is not None:  # e.g. quadprog, the tests' reference solver
         hint = f" (in the [{extra}] extra: pip install 'pcv-allocator[{extra}]')"
     raise UnknownSolverError(
-        f"solver: unknown QP backend {name!r}{hint}; available: {', '.join(available_backends())}")
+        f"solver: unknown QP backend {name!r}{hint}; available: {', '.join(available_backends())}"
+    )

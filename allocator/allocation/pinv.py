@@ -59,7 +59,9 @@ def limit_null_step(base: np.ndarray, step: np.ndarray, slip: np.ndarray) -> np.
     return alpha * step
 
 
-def saturate(torques: np.ndarray, feedforward: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, bool]:
+def saturate(
+    torques: np.ndarray, feedforward: np.ndarray, limits: np.ndarray
+) -> tuple[np.ndarray, bool]:
     """``alpha * torques + feedforward`` within ``|tau_j| <= limit_j``, with the largest
     ``alpha`` in [0, 1] that fits: the allocated part is scaled uniformly, which keeps
     the direction of the delivered wrench. Returns the torques and whether alpha < 1.
@@ -75,5 +77,7 @@ def saturate(torques: np.ndarray, feedforward: np.ndarray, limits: np.ndarray) -
         return np.clip(feedforward, -limits, limits), True
     headroom = np.maximum(limits - np.sign(torques) * feedforward, 0.0)
     with np.errstate(divide="ignore", over="ignore"):
-        alpha = min(1.0, float(np.min(np.where(torques != 0.0, headroom / np.abs(torques), np.inf))))
+        alpha = min(
+            1.0, float(np.min(np.where(torques != 0.0, headroom / np.abs(torques), np.inf)))
+        )
     return np.clip(alpha * torques + feedforward, -limits, limits), True

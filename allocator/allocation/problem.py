@@ -31,8 +31,8 @@ import numpy as np
 
 from allocator.errors import InputError
 from allocator.model.kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
-from allocator.validation import as_flag, as_nonnegative, as_positive
 from allocator.model.vehicle import Vehicle
+from allocator.validation import as_flag, as_nonnegative, as_positive
 
 
 class QpProblem(NamedTuple):
@@ -99,7 +99,9 @@ class QpWeights:
         if self.slip_memory >= 1.0:
             raise InputError("slip_memory", f"must be < 1. Got: {self.slip_memory!r}")
         if type(self.friction_faces) is not int or self.friction_faces not in (0, 4, 8, 16):
-            raise InputError("friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}")
+            raise InputError(
+                "friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}"
+            )
         as_flag("torque_limits", self.torque_limits)
 
 
@@ -117,17 +119,20 @@ class AllocationQp:
         self.weights = weights
         self.mu = vehicle.mu if mu is None else mu
         length = vehicle.caster_distance
-        self._tracking = (None if weights.tracking is None
-                          else weights.tracking * np.array([1.0, 1.0, 1.0 / length**2]))
+        self._tracking = (
+            None
+            if weights.tracking is None
+            else weights.tracking * np.array([1.0, 1.0, 1.0 / length**2])
+        )
         self.limits = vehicle.torque_max
         faces = weights.friction_faces
         if faces:
             angle = 2.0 * np.pi * np.arange(faces) / faces + np.pi / faces
-            normals = np.stack([np.cos(angle), np.sin(angle)], axis=1)       # (n_f, 2)
+            normals = np.stack([np.cos(angle), np.sin(angle)], axis=1)  # (n_f, 2)
             G = np.zeros((N_CASTERS * faces, N_JOINTS))
             for i in range(N_CASTERS):
-                G[i * faces:(i + 1) * faces, 2 * i] = normals[:, 0] / vehicle.wheel_radius
-                G[i * faces:(i + 1) * faces, 2 * i + 1] = normals[:, 1] / vehicle.caster_offset
+                G[i * faces : (i + 1) * faces, 2 * i] = normals[:, 0] / vehicle.wheel_radius
+                G[i * faces : (i + 1) * faces, 2 * i + 1] = normals[:, 1] / vehicle.caster_offset
             self._cone_scale = np.cos(np.pi / faces)
         else:
             G = np.zeros((0, N_JOINTS))
@@ -149,9 +154,15 @@ class AllocationQp:
         """(4,) slip magnitude sigma_i of each wheel from the 8 joint slip ratios."""
         return np.hypot(slip[ROLL], slip[STEER])
 
-    def build(self, jac: np.ndarray, wrench: np.ndarray, slip: np.ndarray,
-              normal_load: np.ndarray, torque_prev: np.ndarray,
-              feedforward: np.ndarray | None = None) -> QpProblem:
+    def build(
+        self,
+        jac: np.ndarray,
+        wrench: np.ndarray,
+        slip: np.ndarray,
+        normal_load: np.ndarray,
+        torque_prev: np.ndarray,
+        feedforward: np.ndarray | None = None,
+    ) -> QpProblem:
         """The QP for one period.
 
         Args:
@@ -174,15 +185,19 @@ class AllocationQp:
             q = (-2.0 * w.smoothing) * torque_prev
             A, b = jac.T.copy(), wrench.copy()
         else:
-            weighted = jac * self._tracking                 # C W, (8, 3)
+            weighted = jac * self._tracking  # C W, (8, 3)
             P = 2.0 * (weighted @ jac.T)
-            P.ravel()[::N_JOINTS + 1] += effort             # the diagonal
+            P.ravel()[:: N_JOINTS + 1] += effort  # the diagonal
             q = -2.0 * (weighted @ wrench + w.smoothing * torque_prev)
             A, b = self._no_equality, self._no_rows
         if self._faces:
-            h = ((self.mu * self._cone_scale) * normal_load / (1.0 + w.mu_slip * sigma))[self._face_wheel]
+            h = ((self.mu * self._cone_scale) * normal_load / (1.0 + w.mu_slip * sigma))[
+                self._face_wheel
+            ]
         else:
             h = self._no_rows
         if feedforward is None:
             return QpProblem(P, q, self.G, h, A, b, self._lower, self._upper)
-        return QpProblem(P, q, self.G, h, A, b, self._lower - feedforward, self._upper - feedforward)
+        return QpProblem(
+            P, q, self.G, h, A, b, self._lower - feedforward, self._upper - feedforward
+        )

@@ -12,7 +12,7 @@ class AllocationMode(StrEnum):
     """How the :class:`~allocator.allocation.allocator.Allocator` distributes the wrench."""
 
     PINV = "pinv"  #: pseudo-inverse with the slip-driven null-space term
-    QP = "qp"      #: the slip-weighted QP, the saturated pseudo-inverse as its fallback
+    QP = "qp"  #: the slip-weighted QP, the saturated pseudo-inverse as its fallback
 
 
 class AllocationStatus(StrEnum):
@@ -20,12 +20,12 @@ class AllocationStatus(StrEnum):
     on the wire; the value is the string of recordings and JSON). ``FALLBACK_*``: the QP
     was not used and the saturated pseudo-inverse was returned instead."""
 
-    OPTIMAL = "optimal"                              #: QP solved
-    OK = "ok"                                        #: pseudo-inverse within the motor limits
-    SATURATED = "saturated"                          #: pseudo-inverse scaled down to the limits
-    FALLBACK_INFEASIBLE = "fallback_infeasible"      #: QP infeasible
+    OPTIMAL = "optimal"  #: QP solved
+    OK = "ok"  #: pseudo-inverse within the motor limits
+    SATURATED = "saturated"  #: pseudo-inverse scaled down to the limits
+    FALLBACK_INFEASIBLE = "fallback_infeasible"  #: QP infeasible
     FALLBACK_SOLVER_ERROR = "fallback_solver_error"  #: QP solver failed or answered wrong
-    FALLBACK_OVERRUN = "fallback_overrun"            #: QP over its time budget
+    FALLBACK_OVERRUN = "fallback_overrun"  #: QP over its time budget
 
     @property
     def is_fallback(self) -> bool:
@@ -33,8 +33,13 @@ class AllocationStatus(StrEnum):
         return self in _FALLBACKS
 
 
-_FALLBACKS = frozenset({AllocationStatus.FALLBACK_INFEASIBLE,
-                        AllocationStatus.FALLBACK_SOLVER_ERROR, AllocationStatus.FALLBACK_OVERRUN})
+_FALLBACKS = frozenset(
+    {
+        AllocationStatus.FALLBACK_INFEASIBLE,
+        AllocationStatus.FALLBACK_SOLVER_ERROR,
+        AllocationStatus.FALLBACK_OVERRUN,
+    }
+)
 
 #: Statuses of an :class:`Allocation`, as a tuple (:class:`AllocationStatus` members).
 STATUSES = tuple(AllocationStatus)

@@ -9,7 +9,6 @@ log = logging.getLogger("pcv")
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
-
 def session_config(args, default: str = "listen"):
     """The loopback-only Zenoh config of ``--listen`` / ``--connect``; with neither,
     ``default`` ("listen" or "connect") on :data:`DEFAULT_ENDPOINT`."""
@@ -19,24 +18,46 @@ def session_config(args, default: str = "listen"):
     config_file = getattr(args, "zenoh_config", None)
     if not listen and not connect and config_file is None:
         (listen if default == "listen" else connect).append(DEFAULT_ENDPOINT)
-    return loopback_config(listen, connect, config_file=config_file,
-                           credentials=getattr(args, "zenoh_credentials", None))
+    return loopback_config(
+        listen,
+        connect,
+        config_file=config_file,
+        credentials=getattr(args, "zenoh_credentials", None),
+    )
 
 
 def add_zenoh_arguments(p, vehicle: str | None = "pcv-1") -> None:
-    p.add_argument("--vehicle", default=vehicle, help="vehicle id: keys under pcv/<vehicle>/"
-                   + ("" if vehicle else " (default: the recorded one)"))
-    p.add_argument("--listen", action="append", metavar="tcp/127.0.0.1:PORT",
-                   help=f"listen endpoint, loopback only (default {DEFAULT_ENDPOINT} "
-                   "unless --connect is given)")
-    p.add_argument("--connect", action="append", metavar="tcp/127.0.0.1:PORT",
-                   help="connect endpoint, loopback only")
-    p.add_argument("--zenoh-config", metavar="FILE", help="start from this json5 session config "
-                   "(e.g. configs/zenoh/secure/*.json5, docs/security.md); --listen/--connect "
-                   "replace its endpoints")
-    p.add_argument("--zenoh-credentials", metavar="FILE",
-                   help="user/password authentication: a credentials file (docs/security.md)")
-
+    p.add_argument(
+        "--vehicle",
+        default=vehicle,
+        help="vehicle id: keys under pcv/<vehicle>/"
+        + ("" if vehicle else " (default: the recorded one)"),
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="tcp/127.0.0.1:PORT",
+        help=f"listen endpoint, loopback only (default {DEFAULT_ENDPOINT} "
+        "unless --connect is given)",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        metavar="tcp/127.0.0.1:PORT",
+        help="connect endpoint, loopback only",
+    )
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="start from this json5 session config "
+        "(e.g. configs/zenoh/secure/*.json5, docs/security.md); --listen/--connect "
+        "replace its endpoints",
+    )
+    p.add_argument(
+        "--zenoh-credentials",
+        metavar="FILE",
+        help="user/password authentication: a credentials file (docs/security.md)",
+    )
 
 
 def parse_modes(text: str, option: str) -> list[str]:
@@ -51,8 +72,10 @@ def parse_modes(text: str, option: str) -> list[str]:
     modes = [m.strip() for m in text.split(",") if m.strip()]
     bad = [m for m in modes if m not in CONTROLLER_MODES]
     if bad or not modes:
-        raise UnknownModeError(f"{option}: unknown mode(s) {', '.join(bad) or '(none)'}; "
-                               f"choose from {', '.join(CONTROLLER_MODES)}")
+        raise UnknownModeError(
+            f"{option}: unknown mode(s) {', '.join(bad) or '(none)'}; "
+            f"choose from {', '.join(CONTROLLER_MODES)}"
+        )
     return modes
 
 
@@ -74,8 +97,10 @@ def modes_argument(option: str):
 def markdown_table(columns: list[tuple[str, str]], rows: list[list[str]]) -> str:
     """A markdown table: ``columns`` as (title, alignment: "l" or "r"), then the
     rows of cell texts (a row may be shorter: the rest is left empty)."""
-    lines = ["| " + " | ".join(title for title, _ in columns) + " |",
-             "|" + "|".join("---:" if align == "r" else "---" for _, align in columns) + "|"]
+    lines = [
+        "| " + " | ".join(title for title, _ in columns) + " |",
+        "|" + "|".join("---:" if align == "r" else "---" for _, align in columns) + "|",
+    ]
     for row in rows:
         cells = list(row) + [""] * (len(columns) - len(row))
         lines.append("|" + "|".join(f" {cell} " if cell else " " for cell in cells) + "|")

@@ -27,7 +27,6 @@ PAPER_MEAN_ERROR_CM = {"common PD (paper)": 19.18, "proposed (paper)": 5.24}
 _progress = None  # shared progress array in workers
 
 
-
 def _run_one(path: str, mode: str, index: int, duration: float | None, record: str | None = None):
     from sim.experiment import load_experiment, run_mode
 
@@ -49,11 +48,9 @@ def _run_one(path: str, mode: str, index: int, duration: float | None, record: s
     return record
 
 
-
 def _progress_line(modes, progress, start) -> str:
-    parts = [f"{m} {100 * p:5.1f}%" for m, p in zip(modes, progress)]
+    parts = [f"{m} {100 * p:5.1f}%" for m, p in zip(modes, progress, strict=False)]
     return f"\r  {' | '.join(parts)}  [{time.perf_counter() - start:6.1f} s]"
-
 
 
 def _worker(sender, progress, run_one, task: tuple) -> None:
@@ -63,16 +60,16 @@ def _worker(sender, progress, run_one, task: tuple) -> None:
     _progress = progress
     try:
         result = ("ok", run_one(*task))
-    except BaseException as exc:  # noqa: BLE001 - raised again in the parent
+    except BaseException as exc:
         exc.add_note("in the worker:\n" + "".join(traceback.format_exception(exc)).rstrip())
         result = ("error", _portable(exc))
     try:
         sender.send(result)
-    except Exception as exc:  # noqa: BLE001 - a result that does not pickle
-        sender.send(("error", WorkerError(f"the result does not pickle: "
-                                          f"{type(exc).__name__}: {exc}")))
+    except Exception as exc:
+        sender.send(
+            ("error", WorkerError(f"the result does not pickle: {type(exc).__name__}: {exc}"))
+        )
     sender.close()
-
 
 
 def _portable(exc: BaseException) -> BaseException:
@@ -80,10 +77,9 @@ def _portable(exc: BaseException) -> BaseException:
     that fails to unpickle in the parent must not take the run down with it."""
     try:
         pickle.loads(pickle.dumps(exc))
-    except Exception:  # noqa: BLE001 - any failure to round-trip
+    except Exception:
         return WorkerError(f"{type(exc).__name__}: {exc}")
     return exc
-
 
 
 def _received(mode: str, process, receiver):
@@ -98,18 +94,20 @@ def _received(mode: str, process, receiver):
         status, value = receiver.recv()
     except EOFError:
         process.join()
-        raise WorkerError(f"mode {mode}: the worker process ended without a result "
-                          f"({_how_it_ended(process.exitcode)})") from None
-    except Exception as exc:  # noqa: BLE001 - e.g. an error class that does not unpickle
-        raise WorkerError(f"mode {mode}: the worker's result cannot be read: "
-                          f"{type(exc).__name__}: {exc}") from None
+        raise WorkerError(
+            f"mode {mode}: the worker process ended without a result "
+            f"({_how_it_ended(process.exitcode)})"
+        ) from None
+    except Exception as exc:
+        raise WorkerError(
+            f"mode {mode}: the worker's result cannot be read: {type(exc).__name__}: {exc}"
+        ) from None
     finally:
         receiver.close()
     process.join()
     if status == "error":
         raise value
     return value
-
 
 
 def _how_it_ended(exitcode: int | None) -> str:
@@ -122,9 +120,15 @@ def _how_it_ended(exitcode: int | None) -> str:
     return f"exit code {exitcode}"
 
 
-
-def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, quiet: bool = False,
-              record: str | None = None, run_one=_run_one):
+def run_modes(
+    path: str,
+    modes: list[str],
+    jobs: int,
+    duration: float | None,
+    quiet: bool = False,
+    record: str | None = None,
+    run_one=_run_one,
+):
     """Run ``modes`` of the experiment at ``path`` in up to ``jobs`` spawned processes (one
     per mode); return their records, in the order of ``modes``.
 
@@ -152,8 +156,10 @@ def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, qu
     start = time.perf_counter()
     live = not quiet and sys.stderr.isatty()  # a redrawn bar on a terminal, else a line per 10 s
     last_line = start
-    waiting = [(i, (path, mode, i, duration, record and str(mode_path(record, mode, modes))))
-               for i, mode in enumerate(modes)]
+    waiting = [
+        (i, (path, mode, i, duration, record and str(mode_path(record, mode, modes))))
+        for i, mode in enumerate(modes)
+    ]
     running: dict[int, tuple] = {}  # mode index -> (process, receiving end of its pipe)
     records: list = [None] * len(modes)
     try:
@@ -161,8 +167,12 @@ def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, qu
             while waiting and len(running) < jobs:
                 index, task = waiting.pop(0)
                 receiver, sender = context.Pipe(duplex=False)
-                process = context.Process(target=_worker, args=(sender, progress, run_one, task),
-                                          name=f"pcv-{modes[index]}", daemon=True)
+                process = context.Process(
+                    target=_worker,
+                    args=(sender, progress, run_one, task),
+                    name=f"pcv-{modes[index]}",
+                    daemon=True,
+                )
                 process.start()
                 sender.close()  # the worker's end: its exit reads as EOF here
                 running[index] = (process, receiver)
@@ -189,12 +199,18 @@ def run_modes(path: str, modes: list[str], jobs: int, duration: float | None, qu
     return records
 
 
-
 _COMPARE_COLUMNS = [
-    ("mode", "l"), ("mean E [cm]", "r"), ("RMS E [cm]", "r"), ("max E [cm]", "r"),
-    ("final E [cm]", "r"), ("wheel 1 mean abs slip (roll, steer)", "r"),
-    ("wheel 1 contact slip [mm/s]", "r"), ("alloc p50 / p99 [us]", "r"), ("fallbacks", "r"),
-    ("wall [s]", "r")]
+    ("mode", "l"),
+    ("mean E [cm]", "r"),
+    ("RMS E [cm]", "r"),
+    ("max E [cm]", "r"),
+    ("final E [cm]", "r"),
+    ("wheel 1 mean abs slip (roll, steer)", "r"),
+    ("wheel 1 contact slip [mm/s]", "r"),
+    ("alloc p50 / p99 [us]", "r"),
+    ("fallbacks", "r"),
+    ("wall [s]", "r"),
+]
 
 
 def format_table(records) -> str:
@@ -203,22 +219,40 @@ def format_table(records) -> str:
     rows = []
     for rec in records:
         m = rec.metrics()
-        rows.append([
-            rec.mode, f"{100 * m['mean_error_m']:.2f}", f"{100 * m['rms_error_m']:.2f}",
-            f"{100 * m['max_error_m']:.2f}", f"{100 * m['final_error_m']:.2f}",
-            f"{m['mean_abs_slip'][0]:.3f}, {m['mean_abs_slip'][1]:.3f}",
-            f"{1000 * m['mean_contact_slip_mps'][0]:.1f}",
-            f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f}", f"{m['fallbacks']}",
-            f"{m['wall_s']:.1f}"])
+        rows.append(
+            [
+                rec.mode,
+                f"{100 * m['mean_error_m']:.2f}",
+                f"{100 * m['rms_error_m']:.2f}",
+                f"{100 * m['max_error_m']:.2f}",
+                f"{100 * m['final_error_m']:.2f}",
+                f"{m['mean_abs_slip'][0]:.3f}, {m['mean_abs_slip'][1]:.3f}",
+                f"{1000 * m['mean_contact_slip_mps'][0]:.1f}",
+                f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f}",
+                f"{m['fallbacks']}",
+                f"{m['wall_s']:.1f}",
+            ]
+        )
     rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
     return markdown_table(_COMPARE_COLUMNS, rows)
 
 
-def _write_outputs(experiment, records, out: Path | None, json_file: Path | None, wall: float,
-                   transport: str = "inproc") -> None:
-    payload = {"config": experiment.path, "transport": transport, "duration_s": experiment.duration,
-               "seed": experiment.seed, "wall_s": wall,
-               "modes": {rec.mode: rec.metrics() for rec in records}}
+def _write_outputs(
+    experiment,
+    records,
+    out: Path | None,
+    json_file: Path | None,
+    wall: float,
+    transport: str = "inproc",
+) -> None:
+    payload = {
+        "config": experiment.path,
+        "transport": transport,
+        "duration_s": experiment.duration,
+        "seed": experiment.seed,
+        "wall_s": wall,
+        "modes": {rec.mode: rec.metrics() for rec in records},
+    }
     if out is not None:
         from allocator.plot.figures import write_figures
 
@@ -231,7 +265,6 @@ def _write_outputs(experiment, records, out: Path | None, json_file: Path | None
     if json_file is not None:
         json_file.parent.mkdir(parents=True, exist_ok=True)
         json_file.write_text(json.dumps(payload, indent=2))
-
 
 
 def _experiment_command(args) -> int:
@@ -249,8 +282,10 @@ def _experiment_command(args) -> int:
     if args.record and transport == "zenoh":
         from allocator.recording.writer import RecordingError
 
-        raise RecordingError("--record: in-process runs only; record a Zenoh session with "
-                             "`pcv record` (docs/recording.md)")
+        raise RecordingError(
+            "--record: in-process runs only; record a Zenoh session with "
+            "`pcv record` (docs/recording.md)"
+        )
     start = time.perf_counter()
     if transport == "zenoh":
         from concurrent.futures import ThreadPoolExecutor
@@ -258,47 +293,71 @@ def _experiment_command(args) -> int:
         from sim.zenoh_run import run_mode_zenoh
 
         jobs = args.jobs or 1
-        print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
-              f"seed {experiment.seed}, over zenoh (lockstep, {jobs} mode(s) at a time)")
+        print(
+            f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
+            f"seed {experiment.seed}, over zenoh (lockstep, {jobs} mode(s) at a time)"
+        )
         with ThreadPoolExecutor(jobs) as pool:  # each mode: its own vehicle id, nodes, port
-            records = list(pool.map(lambda mode: run_mode_zenoh(
-                args.config, mode, args.duration, f"pcv-{mode}"), modes))
+            records = list(
+                pool.map(
+                    lambda mode: run_mode_zenoh(args.config, mode, args.duration, f"pcv-{mode}"),
+                    modes,
+                )
+            )
     else:
         jobs = args.jobs or min(len(modes), os.cpu_count() or 1)
-        print(f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
-              f"seed {experiment.seed}, {jobs} process(es)")
+        print(
+            f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
+            f"seed {experiment.seed}, {jobs} process(es)"
+        )
         records = run_modes(args.config, modes, jobs, args.duration, args.quiet, args.record)
     wall = time.perf_counter() - start
     print(format_table(records))
     print(f"wall time {wall:.1f} s")
     out = Path(args.out) if args.out else Path("results") / experiment.name
-    _write_outputs(experiment, records, out, Path(args.json) if args.json else None, wall,
-                   transport)
+    _write_outputs(
+        experiment, records, out, Path(args.json) if args.json else None, wall, transport
+    )
     return 0
-
 
 
 def add_commands(sub) -> None:
     """``compare`` and ``run``."""
-    for name, help_text in (("compare", "run several modes of an experiment and compare them"),
-                            ("run", "run one mode of an experiment")):
+    for name, help_text in (
+        ("compare", "run several modes of an experiment and compare them"),
+        ("run", "run one mode of an experiment"),
+    ):
         p = sub.add_parser(name, help=help_text)
         p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
         if name == "compare":
-            p.add_argument("--modes", type=modes_argument("--modes"), help="comma-separated, default: the file's modes")
+            p.add_argument(
+                "--modes",
+                type=modes_argument("--modes"),
+                help="comma-separated, default: the file's modes",
+            )
         else:
-            p.add_argument("--mode", required=True,
-                           choices=[str(mode) for mode in CONTROLLER_MODES])
+            p.add_argument(
+                "--mode", required=True, choices=[str(mode) for mode in CONTROLLER_MODES]
+            )
         p.add_argument("--out", help="results folder (default results/<name>)")
         p.add_argument("--json", help="also write the metrics JSON here")
-        p.add_argument("--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)")
+        p.add_argument(
+            "--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)"
+        )
         p.add_argument("--duration", type=float, help="override the simulated time [s]")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
-        p.add_argument("--record", metavar="FILE", help="record each run to an MCAP file "
-                       "(compare: FILE-<mode>.mcap per mode; docs/recording.md)")
+        p.add_argument(
+            "--record",
+            metavar="FILE",
+            help="record each run to an MCAP file "
+            "(compare: FILE-<mode>.mcap per mode; docs/recording.md)",
+        )
         if name == "compare":
-            p.add_argument("--transport", choices=("inproc", "zenoh"), default="inproc",
-                           help="inproc: one process per mode; zenoh: plant and allocator nodes "
-                           "as separate processes over loopback Zenoh, lockstep")
+            p.add_argument(
+                "--transport",
+                choices=("inproc", "zenoh"),
+                default="inproc",
+                help="inproc: one process per mode; zenoh: plant and allocator nodes "
+                "as separate processes over loopback Zenoh, lockstep",
+            )
         p.set_defaults(handler=_experiment_command)
-

@@ -34,8 +34,10 @@ from allocator.errors import EXIT_INTERRUPTED, PcvError
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pcv", description="pcv-allocator: slip-aware torque "
-                                     "allocation for 4-powered-caster vehicles")
+    parser = argparse.ArgumentParser(
+        prog="pcv",
+        description="pcv-allocator: slip-aware torque allocation for 4-powered-caster vehicles",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
     sub = parser.add_subparsers(dest="command", required=True)
     experiments.add_commands(sub)
@@ -47,8 +49,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
     try:
         return args.handler(args)
     except PcvError as exc:

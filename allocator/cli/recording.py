@@ -26,26 +26,43 @@ def add_commands(sub) -> None:
     _add_record_arguments(p)
     add_zenoh_arguments(p)
     p.set_defaults(handler=lambda args: _record(args, session_config(args, default="connect")))
-    p = sub.add_parser("replay", help="replay a recording's encoder frames through a mode "
-                       "offline, or (--to-node) through a running allocator node")
+    p = sub.add_parser(
+        "replay",
+        help="replay a recording's encoder frames through a mode "
+        "offline, or (--to-node) through a running allocator node",
+    )
     _add_replay_arguments(p)
-    p.add_argument("--to-node", action="store_true", help="send the frames and trajectories to "
-                   "a running pcv serve (acting as its plant) instead of replaying offline")
+    p.add_argument(
+        "--to-node",
+        action="store_true",
+        help="send the frames and trajectories to "
+        "a running pcv serve (acting as its plant) instead of replaying offline",
+    )
     add_zenoh_arguments(p, vehicle=None)
-    p.set_defaults(handler=lambda args: _replay(
-        args, session_config(args, default="connect") if args.to_node else None))
+    p.set_defaults(
+        handler=lambda args: _replay(
+            args, session_config(args, default="connect") if args.to_node else None
+        )
+    )
     _add_plot_arguments(sub.add_parser("plot", help="paper-style figures of a recording (PNG)"))
 
 
 def _add_record_arguments(parser) -> None:
     """The arguments of ``pcv record`` (the Zenoh ones are added by the CLI)."""
     parser.add_argument("file", help="the MCAP file to write")
-    parser.add_argument("--config", metavar="CONFIG", help="the experiment file the nodes run, "
-                        "attached so that `pcv replay` needs nothing else")
-    parser.add_argument("--duration", type=float, help="stop after S s of wall time "
-                        "(default: at SIGINT or SIGTERM)")
-    parser.add_argument("--compress", action="store_true", help="zstd chunks: smaller, but a "
-                        "killed recorder loses the open chunk")
+    parser.add_argument(
+        "--config",
+        metavar="CONFIG",
+        help="the experiment file the nodes run, attached so that `pcv replay` needs nothing else",
+    )
+    parser.add_argument(
+        "--duration", type=float, help="stop after S s of wall time (default: at SIGINT or SIGTERM)"
+    )
+    parser.add_argument(
+        "--compress",
+        action="store_true",
+        help="zstd chunks: smaller, but a killed recorder loses the open chunk",
+    )
 
 
 def _record(args, zenoh_config) -> int:
@@ -58,17 +75,24 @@ def _record(args, zenoh_config) -> int:
         raise RecordingError(f"--duration: must be > 0. Got: {args.duration}")
     stop = threading.Event()
     stop_on_signals(stop)
-    writer = record_zenoh(args.file, args.vehicle, zenoh_config, stop, args.duration,
-                          args.config, args.compress)
+    writer = record_zenoh(
+        args.file, args.vehicle, zenoh_config, stop, args.duration, args.config, args.compress
+    )
     counts = ", ".join(f"{suffix} {n}" for suffix, n in sorted(writer.counts.items()))
     print(f"{args.file}: {counts or 'no messages'}")
     return 0
 
 
 _REPLAY_COLUMNS = [
-    ("mode", "l"), ("solver", "l"), ("frames", "r"), ("frames/s", "r"),
-    ("RMS Δτ vs recorded per joint [N m]", "l"), ("max abs Δτ [N m]", "r"), ("fallbacks", "r"),
-    ("solve p50 / p99 [us]", "r")]
+    ("mode", "l"),
+    ("solver", "l"),
+    ("frames", "r"),
+    ("frames/s", "r"),
+    ("RMS Δτ vs recorded per joint [N m]", "l"),
+    ("max abs Δτ [N m]", "r"),
+    ("fallbacks", "r"),
+    ("solve p50 / p99 [us]", "r"),
+]
 
 
 def replay_table(results: list[ReplayResult]) -> str:
@@ -78,11 +102,18 @@ def replay_table(results: list[ReplayResult]) -> str:
         s = result.summary()
         difference = s["torque_difference_rms_nm"]
         largest = s["torque_difference_max_nm"]
-        rows.append([
-            result.mode, result.solver, f"{s['frames']}", f"{s['frames_per_s']:.0f}",
-            "n/a" if difference is None else " ".join(f"{v:.3g}" for v in difference),
-            "n/a" if largest is None else f"{largest:.3g}", f"{s['fallbacks']}",
-            f"{s['solve_us_p50']:.0f} / {s['solve_us_p99']:.0f}"])
+        rows.append(
+            [
+                result.mode,
+                result.solver,
+                f"{s['frames']}",
+                f"{s['frames_per_s']:.0f}",
+                "n/a" if difference is None else " ".join(f"{v:.3g}" for v in difference),
+                "n/a" if largest is None else f"{largest:.3g}",
+                f"{s['fallbacks']}",
+                f"{s['solve_us_p50']:.0f} / {s['solve_us_p99']:.0f}",
+            ]
+        )
     return markdown_table(_REPLAY_COLUMNS, rows)
 
 
@@ -90,14 +121,22 @@ def _add_replay_arguments(parser) -> None:
     """The arguments of ``pcv replay``."""
     parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
     which = parser.add_mutually_exclusive_group()
-    which.add_argument("--mode", choices=[str(mode) for mode in CONTROLLER_MODES],
-                       help="default: the recorded mode")
+    which.add_argument(
+        "--mode",
+        choices=[str(mode) for mode in CONTROLLER_MODES],
+        help="default: the recorded mode",
+    )
     which.add_argument("--compare", metavar="MODES", help="comma-separated modes, e.g. pinv,qp")
     parser.add_argument("--solver", help="QP backend (default: the experiment's)")
-    parser.add_argument("--config", metavar="CONFIG",
-                        help="experiment file to use instead of the attached one")
-    parser.add_argument("--out", metavar="FILE", help="write the recording with the replayed "
-                        "commands and states beside the recorded ones (MCAP)")
+    parser.add_argument(
+        "--config", metavar="CONFIG", help="experiment file to use instead of the attached one"
+    )
+    parser.add_argument(
+        "--out",
+        metavar="FILE",
+        help="write the recording with the replayed "
+        "commands and states beside the recorded ones (MCAP)",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the per-mode summary here")
 
 
@@ -113,33 +152,45 @@ def _replay(args, zenoh_config=None) -> int:
     recording = read_recording(args.file)
     if zenoh_config is not None:
         if args.compare or args.mode or args.solver or args.config:
-            raise InputError("--to-node", "the node runs its own mode and settings; drop "
-                             "--mode, --compare, --solver and --config")
+            raise InputError(
+                "--to-node",
+                "the node runs its own mode and settings; drop "
+                "--mode, --compare, --solver and --config",
+            )
         from allocator.recording.replay_to_node import replay_to_node
 
         results = [replay_to_node(recording, zenoh_config, args.vehicle)]
     else:
         modes = parse_modes(args.compare, "--compare") if args.compare else [args.mode]
         results = [replay(recording, mode, args.solver, args.config) for mode in modes]
-    state = "complete" if recording.complete else "cut short" if recording.truncated else "unfinished"
-    print(f"{args.file}: {len(recording.messages)} message(s), {state}; "
-          f"recorded mode {recorded_mode(recording) or 'unknown'}")
+    state = (
+        "complete" if recording.complete else "cut short" if recording.truncated else "unfinished"
+    )
+    print(
+        f"{args.file}: {len(recording.messages)} message(s), {state}; "
+        f"recorded mode {recorded_mode(recording) or 'unknown'}"
+    )
     print(replay_table(results))
     if args.out:
         print(f"wrote {write_replay(recording, results, args.out)}")
     if args.json:
         path = Path(args.json)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps({"recording": str(args.file),
-                                    "modes": {r.mode: r.summary() for r in results}}, indent=2))
+        path.write_text(
+            json.dumps(
+                {"recording": str(args.file), "modes": {r.mode: r.summary() for r in results}},
+                indent=2,
+            )
+        )
     return 0
 
 
 def _add_plot_arguments(parser) -> None:
     """The arguments of ``pcv plot``."""
     parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
-    parser.add_argument("--out", metavar="DIR", help="folder of the PNGs (default: FILE "
-                        "without its suffix)")
+    parser.add_argument(
+        "--out", metavar="DIR", help="folder of the PNGs (default: FILE without its suffix)"
+    )
     parser.set_defaults(handler=_plot_command)
 
 

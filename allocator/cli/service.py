@@ -26,15 +26,13 @@ def _serve_command(args) -> int:
     return 0
 
 
-
 def _plant_command(args) -> int:
     import threading
 
     require_extra("sim", "pcv plant")
+    from allocator.service.node import stop_on_signals
     from sim.experiment import load_experiment
     from sim.plant_node import run_plant
-
-    from allocator.service.node import stop_on_signals
 
     experiment = load_experiment(args.config)
     if args.duration is not None:
@@ -42,11 +40,11 @@ def _plant_command(args) -> int:
     zenoh_config = session_config(args, default="connect")
     stop = threading.Event()
     stop_on_signals(stop)
-    frames = run_plant(experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop,
-                       clock=args.clock)
+    frames = run_plant(
+        experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop, clock=args.clock
+    )
     log.info("plant %s: %d frame(s) published", args.vehicle, frames)
     return 0
-
 
 
 def _drive_command(args) -> int:
@@ -59,11 +57,11 @@ def _drive_command(args) -> int:
     zenoh_config = session_config(args, default="connect")
     stop = threading.Event()
     stop_on_signals(stop)
-    summary = drive(zenoh_config, args.vehicle, trajectory, stop, args.duration,
-                    json_file=args.json)
+    summary = drive(
+        zenoh_config, args.vehicle, trajectory, stop, args.duration, json_file=args.json
+    )
     print(summary.text())
     return 0
-
 
 
 def _health_command(args) -> int:
@@ -74,36 +72,51 @@ def _health_command(args) -> int:
     return 0
 
 
-
 def add_commands(sub) -> None:
     """``serve``, ``plant``, ``drive`` and ``health``."""
     p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
     p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")
-    p.add_argument("--mode", choices=[str(mode) for mode in CONTROLLER_MODES],
-                   help="initial mode (default: the file's first)")
+    p.add_argument(
+        "--mode",
+        choices=[str(mode) for mode in CONTROLLER_MODES],
+        help="initial mode (default: the file's first)",
+    )
     add_zenoh_arguments(p)
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
     p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
-    p.add_argument("--clock", choices=("lockstep", "realtime"), default="lockstep",
-                   help="lockstep: wait for the command answering each frame; realtime: "
-                   "wall-clock rate, last command held")
+    p.add_argument(
+        "--clock",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="lockstep: wait for the command answering each frame; realtime: "
+        "wall-clock rate, last command held",
+    )
     p.add_argument("--duration", type=float, help="override the simulated time [s]")
     add_zenoh_arguments(p)
     p.set_defaults(handler=_plant_command)
-    p = sub.add_parser("drive", help="send a trajectory to a running allocator node and stream "
-                       "its state (docs/service.md)")
+    p = sub.add_parser(
+        "drive",
+        help="send a trajectory to a running allocator node and stream its state (docs/service.md)",
+    )
     p.add_argument("config", help="experiment file whose [trajectory] is sent")
-    p.add_argument("--trajectory", metavar="FILE",
-                   help="a TOML file with a [trajectory] table, sent instead of CONFIG's")
-    p.add_argument("--duration", type=float, help="stop after S s of wall time (default: at SIGINT)")
+    p.add_argument(
+        "--trajectory",
+        metavar="FILE",
+        help="a TOML file with a [trajectory] table, sent instead of CONFIG's",
+    )
+    p.add_argument(
+        "--duration", type=float, help="stop after S s of wall time (default: at SIGINT)"
+    )
     p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
     add_zenoh_arguments(p)
     p.set_defaults(handler=_drive_command)
-    p = sub.add_parser("health", help="a running allocator node's counters: rejected inputs by "
-                       "reason, fallbacks, deadlines, watchdog trips, restarts")
+    p = sub.add_parser(
+        "health",
+        help="a running allocator node's counters: rejected inputs by "
+        "reason, fallbacks, deadlines, watchdog trips, restarts",
+    )
     p.add_argument("--json", action="store_true", help="print the JSON report")
     p.add_argument("--timeout", type=float, default=5.0, help="wait for an answer [s]")
     add_zenoh_arguments(p)
     p.set_defaults(handler=_health_command)
-

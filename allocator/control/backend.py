@@ -24,6 +24,9 @@ def checked_backend(backend) -> str:
         InputError: naming ``backend`` and the choices.
     """
     if not isinstance(backend, str) or backend not in CONTROLLER_BACKENDS:
-        raise InputError("backend", f"unknown controller backend {backend!r}; choose one of "
-                         f"{', '.join(CONTROLLER_BACKENDS)}")
+        raise InputError(
+            "backend",
+            f"unknown controller backend {backend!r}; choose one of "
+            f"{', '.join(CONTROLLER_BACKENDS)}",
+        )
     return backend

@@ -32,8 +32,14 @@ from dataclasses import replace
 import numpy as np
 
 from allocator import _core
-from allocator.allocation import (Allocation, AllocationMode, AllocationStatus, AllocatorConfig,
-                                  QpProblem, make_backend)
+from allocator.allocation import (
+    Allocation,
+    AllocationMode,
+    AllocationStatus,
+    AllocatorConfig,
+    QpProblem,
+    make_backend,
+)
 from allocator.allocation.pinv import min_norm_torques, saturate
 from allocator.control.law import ControlOutput
 from allocator.control.modes import ControllerMode
@@ -44,8 +50,12 @@ from allocator.model.kinematics import N_JOINTS
 from allocator.model.vehicle import Vehicle
 from allocator.validation import MAX_PERIOD, MIN_PERIOD, as_vector
 
-NAIVE, PD, PINV, QP = (ControllerMode.NAIVE, ControllerMode.PD, ControllerMode.PINV,
-                       ControllerMode.QP)
+NAIVE, PD, PINV, QP = (
+    ControllerMode.NAIVE,
+    ControllerMode.PD,
+    ControllerMode.PINV,
+    ControllerMode.QP,
+)
 OPTIMAL, OK, SATURATED = AllocationStatus.OPTIMAL, AllocationStatus.OK, AllocationStatus.SATURATED
 FALLBACK_INFEASIBLE = AllocationStatus.FALLBACK_INFEASIBLE
 FALLBACK_SOLVER_ERROR = AllocationStatus.FALLBACK_SOLVER_ERROR
@@ -62,7 +72,9 @@ class CompiledEstimator:
         config: its :class:`EstimatorConfig`.
     """
 
-    def __init__(self, vehicle: Vehicle, config: EstimatorConfig | None = None, pose=(0.0, 0.0, 0.0)):
+    def __init__(
+        self, vehicle: Vehicle, config: EstimatorConfig | None = None, pose=(0.0, 0.0, 0.0)
+    ):
         self.vehicle = vehicle
         self.config = config or EstimatorConfig()
         self.core = _core.Estimator(vehicle, self.config, as_vector("pose", pose, 3))
@@ -95,15 +107,24 @@ class CompiledAllocator:
         UnknownSolverError, InputError: a bad solver or solver setting (as ``Allocator``).
     """
 
-    def __init__(self, vehicle: Vehicle, mode: str, solver: str = "daqp",
-                 config: AllocatorConfig | None = None):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        mode: str,
+        solver: str = "daqp",
+        config: AllocatorConfig | None = None,
+    ):
         self.vehicle, self.mode = vehicle, AllocationMode(mode)
         self.config = config or AllocatorConfig()
         self.limits = vehicle.torque_max
         self._load = vehicle.normal_load_static
         self._pinv = _core.Pinv(vehicle, self.config.null_space_gain)
         self.torque_prev = np.zeros(N_JOINTS)  # allocated part, without feedforward
-        self._wrench, self._slip, self._feedforward = np.empty(3), np.empty(N_JOINTS), np.empty(N_JOINTS)
+        self._wrench, self._slip, self._feedforward = (
+            np.empty(3),
+            np.empty(N_JOINTS),
+            np.empty(N_JOINTS),
+        )
         self.qp = self.backend = self._daqp = None
         self.solver = "numpy"
         if mode == QP_ALLOCATION:
@@ -115,7 +136,11 @@ class CompiledAllocator:
                 self._daqp = daqp.solve
             self.qp = _core.QpBuilder(vehicle, self.config.weights, self.config.mu)
             rows, bounds = self.qp.rows, self.qp.bounds
-            self._H, self._f, self._A = np.empty((N_JOINTS, N_JOINTS)), np.empty(N_JOINTS), np.empty((rows, N_JOINTS))
+            self._H, self._f, self._A = (
+                np.empty((N_JOINTS, N_JOINTS)),
+                np.empty(N_JOINTS),
+                np.empty((rows, N_JOINTS)),
+            )
             self._upper, self._lower = np.empty(bounds), np.empty(bounds)
             self._sense = np.empty(bounds, dtype=np.int32)
         self.reset()
@@ -126,8 +151,14 @@ class CompiledAllocator:
         if self.qp is not None:
             self.qp.reset()
 
-    def allocate(self, wrench: np.ndarray, slip: np.ndarray, jac: np.ndarray,
-                 feedforward: np.ndarray, normal_load: np.ndarray | None = None) -> Allocation:
+    def allocate(
+        self,
+        wrench: np.ndarray,
+        slip: np.ndarray,
+        jac: np.ndarray,
+        feedforward: np.ndarray,
+        normal_load: np.ndarray | None = None,
+    ) -> Allocation:
         """Motor torques for one period, as ``Allocator._allocate``: wrench F (3,)
         [N, N, N m], slip ratios (8,) [-], C (8, 3), feedforward (8,) [N m] and the wheel
         normal loads (4,) [N] (None: the static ones), float64 arrays from the law and
@@ -138,19 +169,42 @@ class CompiledAllocator:
             # a non-finite wrench: nothing to allocate, the feedforward alone
             torques, _ = saturate(np.zeros(N_JOINTS), ff, self.limits)
             status = SATURATED if self.mode == PINV_ALLOCATION else FALLBACK_SOLVER_ERROR
-            return self._result(torques, ff, jac, bounded, status, 0, start,
-                                detail=f"non-finite wrench {wrench.tolist()}: no torque allocated")
+            return self._result(
+                torques,
+                ff,
+                jac,
+                bounded,
+                status,
+                0,
+                start,
+                detail=f"non-finite wrench {wrench.tolist()}: no torque allocated",
+            )
         if self.mode == PINV_ALLOCATION:
             torques = np.empty(N_JOINTS)
             # the kernel bounds its inputs itself, as the ones above
             scaled = self._pinv.allocate(jac, wrench, slip, feedforward, torques)
             return self._result(torques, ff, jac, bounded, SATURATED if scaled else OK, 0, start)
-        return self._solve(jac, bounded, slip_bounded, ff, self._load if normal_load is None else normal_load,
-                           start)
+        return self._solve(
+            jac,
+            bounded,
+            slip_bounded,
+            ff,
+            self._load if normal_load is None else normal_load,
+            start,
+        )
 
     def _solve(self, jac, wrench, slip, ff, normal_load, start) -> Allocation:
-        H, f, A, upper, lower, sense = self._H, self._f, self._A, self._upper, self._lower, self._sense
-        self.qp.build(jac, wrench, slip, normal_load, self.torque_prev, ff, H, f, A, upper, lower, sense)
+        H, f, A, upper, lower, sense = (
+            self._H,
+            self._f,
+            self._A,
+            self._upper,
+            self._lower,
+            self._sense,
+        )
+        self.qp.build(
+            jac, wrench, slip, normal_load, self.torque_prev, ff, H, f, A, upper, lower, sense
+        )
         x, fail, iterations = self._run_solver()
         violation = 0.0
         if fail is None:
@@ -169,7 +223,9 @@ class CompiledAllocator:
             if fail[0] != FALLBACK_OVERRUN and hasattr(self.backend, "discard"):
                 self.backend.discard()  # a solved-but-wrong answer: do not warm-start from it
             torques, _ = saturate(min_norm_torques(jac, wrench), ff, self.limits)
-            return self._result(torques, ff, jac, wrench, fail[0], iterations, start, detail=fail[1])
+            return self._result(
+                torques, ff, jac, wrench, fail[0], iterations, start, detail=fail[1]
+            )
         torques = np.empty(N_JOINTS)
         _core.clip_torques(x, ff, self.limits, torques)  # solver tolerance at the bounds
         return self._result(torques, ff, jac, wrench, OPTIMAL, iterations, start, violation)
@@ -180,13 +236,24 @@ class CompiledAllocator:
         if self._daqp is None:
             solution = self.backend.solve(self._problem(), self.torque_prev.copy())
             if solution.status != "optimal":
-                reason = FALLBACK_INFEASIBLE if solution.status == "infeasible" else FALLBACK_SOLVER_ERROR
+                reason = (
+                    FALLBACK_INFEASIBLE
+                    if solution.status == "infeasible"
+                    else FALLBACK_SOLVER_ERROR
+                )
                 return None, (reason, solution.detail), solution.iterations
             return solution.x, None, solution.iterations
         try:
-            x, _, exitflag, info = self._daqp(self._H, self._f, self._A, self._upper, self._lower,
-                                              self._sense, **self.config.solver_settings)
-        except Exception as exc:  # noqa: BLE001 (as DaqpBackend: a status, not a raise)
+            x, _, exitflag, info = self._daqp(
+                self._H,
+                self._f,
+                self._A,
+                self._upper,
+                self._lower,
+                self._sense,
+                **self.config.solver_settings,
+            )
+        except Exception as exc:
             return None, (FALLBACK_SOLVER_ERROR, f"daqp: {exc}"), -1
         iterations = int(info.get("iterations", -1))
         if exitflag == 1:
@@ -198,20 +265,37 @@ class CompiledAllocator:
         """The built QP as a :class:`QpProblem` (copies: the arrays are refilled)."""
         n, rows, eq = N_JOINTS, self.qp.inequalities, self.qp.equalities
         A, upper = self._A, self._upper
-        return QpProblem(self._H.copy(), self._f.copy(), A[:rows].copy(), upper[n:n + rows].copy(),
-                         A[rows:rows + eq].copy(), upper[n + rows:n + rows + eq].copy(),
-                         self._lower[:n].copy(), upper[:n].copy())
+        return QpProblem(
+            self._H.copy(),
+            self._f.copy(),
+            A[:rows].copy(),
+            upper[n : n + rows].copy(),
+            A[rows : rows + eq].copy(),
+            upper[n + rows : n + rows + eq].copy(),
+            self._lower[:n].copy(),
+            upper[:n].copy(),
+        )
 
-    def _result(self, torques, ff, jac, wrench, status, iterations, start, violation=0.0,
-                detail="") -> Allocation:
+    def _result(
+        self, torques, ff, jac, wrench, status, iterations, start, violation=0.0, detail=""
+    ) -> Allocation:
         residual = _core.settle(jac, torques, ff, wrench, self.limits, self.torque_prev)
         if not math.isfinite(residual):  # a feedforward near the largest float: numpy's guard
             error = jac.T @ (torques - ff) - wrench
             residual = math.sqrt(error @ error)
             if not math.isfinite(residual):
                 residual = min(math.hypot(*np.nan_to_num(error).tolist()), sys.float_info.max)
-        return Allocation(torques, self.mode, self.solver, status, iterations,
-                          time.perf_counter() - start, residual, violation, detail)
+        return Allocation(
+            torques,
+            self.mode,
+            self.solver,
+            status,
+            iterations,
+            time.perf_counter() - start,
+            residual,
+            violation,
+            detail,
+        )
 
 
 class CompiledPeriod:
@@ -225,8 +309,13 @@ class CompiledPeriod:
         pose: initial pose (x, y, psi) in W.
     """
 
-    def __init__(self, vehicle: Vehicle, estimator: EstimatorConfig | None = None,
-                 friction_compensation: bool = True, pose=(0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        estimator: EstimatorConfig | None = None,
+        friction_compensation: bool = True,
+        pose=(0.0, 0.0, 0.0),
+    ):
         self.vehicle = vehicle
         self.friction_compensation = friction_compensation
         self.estimator = CompiledEstimator(vehicle, estimator, pose)
@@ -234,8 +323,9 @@ class CompiledPeriod:
         self._info = np.empty(3)
         self._no_slip = np.zeros(N_JOINTS)
 
-    def switch(self, mode: str, gains: Gains | None, allocator: AllocatorConfig | None,
-               solver: str) -> CompiledAllocator:
+    def switch(
+        self, mode: str, gains: Gains | None, allocator: AllocatorConfig | None, solver: str
+    ) -> CompiledAllocator:
         """Law and allocator of ``mode`` (one of :data:`CONTROLLER_MODES`) from the next
         period; returns the new allocator. The estimator carries over.
 
@@ -245,8 +335,9 @@ class CompiledPeriod:
         allocator = allocator or AllocatorConfig()
         if mode in (NAIVE, PD):
             allocator = replace(allocator, null_space_gain=(0.0, 0.0))
-        new_allocator = CompiledAllocator(self.vehicle, QP_ALLOCATION if mode == QP else PINV_ALLOCATION,
-                                          solver, allocator)
+        new_allocator = CompiledAllocator(
+            self.vehicle, QP_ALLOCATION if mode == QP else PINV_ALLOCATION, solver, allocator
+        )
         self._law = _core.Law(self.vehicle, gains or Gains(), self.friction_compensation)
         self.allocator, self.mode = new_allocator, mode
         self._naive, self._uses_slip = mode == NAIVE, mode in (PINV, QP)
@@ -266,19 +357,47 @@ class CompiledPeriod:
         slip, predicted, jacobian = empty(N_JOINTS), empty(N_JOINTS), empty((N_JOINTS, 3))
         subset = empty(N_JOINTS, dtype=bool)
         info = self._info
-        self.estimator.core.estimate(q, qdot, dt, True, twist, twist_naive, pose, slip, subset,
-                                     predicted, jacobian, info)
+        self.estimator.core.estimate(
+            q, qdot, dt, True, twist, twist_naive, pose, slip, subset, predicted, jacobian, info
+        )
         variance, noise_variance, consensus = info.tolist()
-        estimate = Estimate(twist, twist_naive, pose, slip, subset, variance, noise_variance,
-                            consensus != 0.0, predicted, jacobian)
+        estimate = Estimate(
+            twist,
+            twist_naive,
+            pose,
+            slip,
+            subset,
+            variance,
+            noise_variance,
+            consensus != 0.0,
+            predicted,
+            jacobian,
+        )
         _core.integrate_pose(naive_pose, twist_naive, dt)  # every period: modes may switch
         if self._naive:
             twist, pose = twist_naive, naive_pose.copy()
-        wrench, feedforward, acceleration, pose_error = empty(3), empty(N_JOINTS), empty(3), empty(3)
+        wrench, feedforward, acceleration, pose_error = (
+            empty(3),
+            empty(N_JOINTS),
+            empty(3),
+            empty(3),
+        )
         reference_pose, velocity, reference_acceleration = reference
-        self._law.compute_at(reference_pose, velocity, reference_acceleration, pose, twist, q, qdot,
-                             wrench, feedforward, acceleration, pose_error)
+        self._law.compute_at(
+            reference_pose,
+            velocity,
+            reference_acceleration,
+            pose,
+            twist,
+            q,
+            qdot,
+            wrench,
+            feedforward,
+            acceleration,
+            pose_error,
+        )
         control = ControlOutput(wrench, feedforward, acceleration, pose_error)
-        allocation = self.allocator.allocate(wrench, slip if self._uses_slip else self._no_slip,
-                                             jacobian, feedforward)
+        allocation = self.allocator.allocate(
+            wrench, slip if self._uses_slip else self._no_slip, jacobian, feedforward
+        )
         return PeriodOutput(allocation.torques, pose, twist, estimate, control, allocation)

@@ -23,12 +23,14 @@ from allocator.allocation import AllocationMode, Allocator, AllocatorConfig
 from allocator.control.backend import COMPILED, DEFAULT_BACKEND, checked_backend
 from allocator.control.law import ComputedTorqueLaw, Gains, Reference
 from allocator.control.modes import CONTROLLER_MODES, ControllerMode
-from allocator.control.period import (MAX_JOINT_RATE, PeriodOutput, checked_frame,  # noqa: F401 (API)
-                                      checked_reference)
+from allocator.control.period import MAX_JOINT_RATE as MAX_JOINT_RATE  # re-exported (API)
+from allocator.control.period import PeriodOutput as PeriodOutput  # re-exported (API)
+from allocator.control.period import checked_frame
+from allocator.control.period import checked_reference as checked_reference  # re-exported
 from allocator.errors import UnknownModeError
 from allocator.estimation.estimator import EstimatorConfig, SlipEstimator
-from allocator.model.kinematics import STEER
 from allocator.estimation.odometry import integrate_pose
+from allocator.model.kinematics import STEER
 from allocator.model.vehicle import Vehicle
 
 
@@ -56,22 +58,45 @@ class Controller:
     """
 
     @classmethod
-    def from_settings(cls, vehicle: Vehicle, mode: ControllerMode | str, settings, pose=(0.0, 0.0, 0.0),
-                      backend: str | None = None) -> Controller:
+    def from_settings(
+        cls,
+        vehicle: Vehicle,
+        mode: ControllerMode | str,
+        settings,
+        pose=(0.0, 0.0, 0.0),
+        backend: str | None = None,
+    ) -> Controller:
         """Build from :class:`~allocator.control.settings.ControllerSettings`; ``backend``
         overrides the settings' one."""
-        return cls(vehicle, mode, settings.gains, settings.estimator, settings.allocator,
-                   settings.solver, pose, settings.friction_compensation,
-                   backend=settings.backend if backend is None else backend)
+        return cls(
+            vehicle,
+            mode,
+            settings.gains,
+            settings.estimator,
+            settings.allocator,
+            settings.solver,
+            pose,
+            settings.friction_compensation,
+            backend=settings.backend if backend is None else backend,
+        )
 
     def switch_settings(self, mode: ControllerMode | str, settings) -> None:
         """:meth:`switch` from :class:`~allocator.control.settings.ControllerSettings`."""
         self.switch(mode, settings.gains, settings.allocator, settings.solver)
 
-    def __init__(self, vehicle: Vehicle, mode: ControllerMode | str = ControllerMode.QP, gains: Gains | None = None,
-                 estimator: EstimatorConfig | None = None, allocator: AllocatorConfig | None = None,
-                 solver: str = "daqp", pose=(0.0, 0.0, 0.0), friction_compensation: bool = True,
-                 *, backend: str = DEFAULT_BACKEND):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        mode: ControllerMode | str = ControllerMode.QP,
+        gains: Gains | None = None,
+        estimator: EstimatorConfig | None = None,
+        allocator: AllocatorConfig | None = None,
+        solver: str = "daqp",
+        pose=(0.0, 0.0, 0.0),
+        friction_compensation: bool = True,
+        *,
+        backend: str = DEFAULT_BACKEND,
+    ):
         self.vehicle = vehicle
         self.backend = checked_backend(backend)
         self._compiled = None
@@ -87,8 +112,13 @@ class Controller:
         self.switch(mode, gains, allocator, solver)
         self.reset(pose)
 
-    def switch(self, mode: ControllerMode | str, gains: Gains | None = None,
-               allocator: AllocatorConfig | None = None, solver: str = "daqp") -> None:
+    def switch(
+        self,
+        mode: ControllerMode | str,
+        gains: Gains | None = None,
+        allocator: AllocatorConfig | None = None,
+        solver: str = "daqp",
+    ) -> None:
         """Change mode, gains and allocator from the next period. The estimator (pose,
         window), the naive odometry and the dynamics model carry over; the allocator
         starts without memory.
@@ -97,8 +127,10 @@ class Controller:
             UnknownModeError, UnknownSolverError: naming the bad value; nothing changes.
         """
         if mode not in CONTROLLER_MODES:
+            choices = ", ".join(CONTROLLER_MODES)
             raise UnknownModeError(
-                f"mode: unknown controller mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
+                f"mode: unknown controller mode {mode!r}; choose one of {choices}"
+            )
         mode = ControllerMode(mode)
         if self._compiled is not None:
             self.allocator, self.mode = self._compiled.switch(mode, gains, allocator, solver), mode
@@ -108,8 +140,9 @@ class Controller:
             allocator = replace(allocator, null_space_gain=(0.0, 0.0))
         allocation = AllocationMode.QP if mode is ControllerMode.QP else AllocationMode.PINV
         new_allocator = Allocator(self.vehicle, allocation, solver, allocator)
-        self.law = ComputedTorqueLaw(self.vehicle, gains, self.law.friction_compensation,
-                                     self.law.dynamics)
+        self.law = ComputedTorqueLaw(
+            self.vehicle, gains, self.law.friction_compensation, self.law.dynamics
+        )
         self.allocator, self.mode = new_allocator, mode
         self._uses_slip = mode in (ControllerMode.PINV, ControllerMode.QP)
 
@@ -126,7 +159,8 @@ class Controller:
             q: (8,) joint positions [rad], finite.
             qdot: (8,) joint rates [rad/s], each within +-:data:`MAX_JOINT_RATE`.
             dt: time since the previous frame [s], in
-                [:data:`~allocator.validation.MIN_PERIOD`, :data:`~allocator.validation.MAX_PERIOD`].
+                [:data:`~allocator.validation.MIN_PERIOD`,
+                :data:`~allocator.validation.MAX_PERIOD`].
             reference: desired pose, velocity and acceleration in W (finite (3,) each).
 
         Raises:
@@ -146,6 +180,12 @@ class Controller:
             twist, pose = estimate.twist, estimate.pose
         control = self.law._compute(reference, pose, twist, steer, qdot)
         slip = estimate.slip if self._uses_slip else self._no_slip
-        allocation = self.allocator._allocate(control.wrench, steer, slip, self.vehicle.normal_load_static,
-                                              estimate.jacobian, control.feedforward)
+        allocation = self.allocator._allocate(
+            control.wrench,
+            steer,
+            slip,
+            self.vehicle.normal_load_static,
+            estimate.jacobian,
+            control.feedforward,
+        )
         return PeriodOutput(allocation.torques, pose, twist, estimate, control, allocation)

@@ -22,15 +22,14 @@ The same compensation serves every mode.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
-
 import math
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
-from allocator.validation import as_vector
-from allocator.model.vehicle import Vehicle
 from allocator.control.reference import Gains, Reference
+from allocator.model.vehicle import Vehicle
+from allocator.validation import as_vector
 
 if TYPE_CHECKING:
     from allocator.model.dynamics import ReducedDynamics
@@ -64,8 +63,13 @@ class ComputedTorqueLaw:
         dynamics: a :class:`ReducedDynamics` to share; built from ``vehicle`` if None.
     """
 
-    def __init__(self, vehicle: Vehicle, gains: Gains | None = None,
-                 friction_compensation: bool = True, dynamics: ReducedDynamics | None = None):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        gains: Gains | None = None,
+        friction_compensation: bool = True,
+        dynamics: ReducedDynamics | None = None,
+    ):
         self.vehicle = vehicle
         self.gains = gains or Gains()
         self.friction_compensation = friction_compensation
@@ -76,7 +80,9 @@ class ComputedTorqueLaw:
             dynamics = ReducedDynamics(vehicle)
         self.dynamics = dynamics
 
-    def compute(self, reference: Reference, pose, twist_body, steer, joint_rate=None) -> ControlOutput:
+    def compute(
+        self, reference: Reference, pose, twist_body, steer, joint_rate=None
+    ) -> ControlOutput:
         """Desired body wrench from the estimated state.
 
         Args:
@@ -111,6 +117,9 @@ class ComputedTorqueLaw:
         accel_body = np.array([cos * ux + sin * uy + wz * vy, -sin * ux + cos * uy - wz * vx, uz])
         pose_error = np.array(error)
         inertia, bias = self.dynamics.compute(steer, twist_body)
-        feedforward = (self.vehicle.friction_torque(joint_rate) if self.friction_compensation
-                       else self._no_feedforward)
+        feedforward = (
+            self.vehicle.friction_torque(joint_rate)
+            if self.friction_compensation
+            else self._no_feedforward
+        )
         return ControlOutput(inertia @ accel_body + bias, feedforward, accel_body, pose_error)

@@ -28,11 +28,15 @@ def checked_reference(reference) -> Reference:
     try:
         pose, velocity, acceleration = reference
     except (TypeError, ValueError):
-        raise InputError("reference", "must be a Reference(pose, velocity, acceleration). "
-                         f"Got: {type(reference).__name__}") from None
-    return Reference(as_vector("reference.pose", pose, 3),
-                     as_vector("reference.velocity", velocity, 3),
-                     as_vector("reference.acceleration", acceleration, 3))
+        raise InputError(
+            "reference",
+            f"must be a Reference(pose, velocity, acceleration). Got: {type(reference).__name__}",
+        ) from None
+    return Reference(
+        as_vector("reference.pose", pose, 3),
+        as_vector("reference.velocity", velocity, 3),
+        as_vector("reference.acceleration", acceleration, 3),
+    )
 
 
 def checked_frame(q, qdot, dt, reference) -> tuple[np.ndarray, np.ndarray, float, Reference]:
@@ -43,8 +47,12 @@ def checked_frame(q, qdot, dt, reference) -> tuple[np.ndarray, np.ndarray, float
     Raises:
         InputError: naming the first bad argument.
     """
-    return (as_vector("q", q, 8), as_bounded_vector("qdot", qdot, 8, MAX_JOINT_RATE, " rad/s"),
-            as_period("dt", dt), checked_reference(reference))
+    return (
+        as_vector("q", q, 8),
+        as_bounded_vector("qdot", qdot, 8, MAX_JOINT_RATE, " rad/s"),
+        as_period("dt", dt),
+        checked_reference(reference),
+    )
 
 
 class PeriodOutput(NamedTuple):

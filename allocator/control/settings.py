@@ -68,40 +68,55 @@ def _build(table: Table, cls, exclude: tuple = (), **extra):
         return cls(**values, **extra)
     except (PcvError, ValueError, TypeError) as exc:
         # the dataclass names the field in its message: map it to the dotted key
-        name = getattr(exc, "argument", None) or next((n for n in values if n in str(exc)), "<table>")
+        name = getattr(exc, "argument", None) or next(
+            (n for n in values if n in str(exc)), "<table>"
+        )
         raise table.error(name, str(exc), values.get(name)) from None
 
 
 def controller_settings_from_table(table: Table) -> ControllerSettings:
     """Parse a ``[controller]`` table (every key optional)."""
-    table.reject_unknown({"kp", "kd", "solver", "friction_compensation", "estimator",
-                          "allocator", "qp", "backend"})
+    table.reject_unknown(
+        {"kp", "kd", "solver", "friction_compensation", "estimator", "allocator", "qp", "backend"}
+    )
     try:
         gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
     except InputError as exc:  # e.g. a negative gain: name the key, as for every other value
-        raise table.error(exc.argument, str(exc).removeprefix(f"{exc.argument}: "),
-                          table.data.get(exc.argument)) from None
+        raise table.error(
+            exc.argument, str(exc).removeprefix(f"{exc.argument}: "), table.data.get(exc.argument)
+        ) from None
     solver = table.string("solver", "daqp")
     if solver not in available_backends():
-        raise table.error("solver", f"unknown QP backend; available: {', '.join(available_backends())}",
-                          solver)
+        raise table.error(
+            "solver", f"unknown QP backend; available: {', '.join(available_backends())}", solver
+        )
     weights = _build(table.table("qp", required=False), QpWeights)
-    allocator = _build(table.table("allocator", required=False), AllocatorConfig,
-                       exclude=("weights",), weights=weights)
+    allocator = _build(
+        table.table("allocator", required=False),
+        AllocatorConfig,
+        exclude=("weights",),
+        weights=weights,
+    )
     try:  # the backend checks its settings' names now, not at the first solve
         make_backend(solver, **allocator.solver_settings)
     except InputError as exc:
         raise table.table("allocator", required=False).error(
-            "solver_settings", str(exc).removeprefix("solver_settings: "),
-            allocator.solver_settings) from None
+            "solver_settings", str(exc).removeprefix("solver_settings: "), allocator.solver_settings
+        ) from None
     estimator = _build(table.table("estimator", required=False), EstimatorConfig)
-    return ControllerSettings(gains, estimator, allocator, solver,
-                              table.boolean("friction_compensation", True),
-                              table.string("backend", DEFAULT_BACKEND, choices=CONTROLLER_BACKENDS))
+    return ControllerSettings(
+        gains,
+        estimator,
+        allocator,
+        solver,
+        table.boolean("friction_compensation", True),
+        table.string("backend", DEFAULT_BACKEND, choices=CONTROLLER_BACKENDS),
+    )
 
 
-def match_encoder_noise(settings: ControllerSettings, counts_per_rev: int, angle_noise_std: float,
-                        vehicle: Vehicle) -> ControllerSettings:
+def match_encoder_noise(
+    settings: ControllerSettings, counts_per_rev: int, angle_noise_std: float, vehicle: Vehicle
+) -> ControllerSettings:
     """Give the estimator the encoder model of the vehicle it runs on (counts per
     revolution [-] and the std of the noise on each angle reading [rad]), unless the
     settings set the estimator's angle noise themselves."""

@@ -51,14 +51,14 @@ from allocator.control.reference import Reference
 from allocator.errors import InputError
 from allocator.validation import as_number, as_vector
 
-MAX_SPEED = 2.0         # [m/s] the vehicle's limit: faster trajectories are rejected
+MAX_SPEED = 2.0  # [m/s] the vehicle's limit: faster trajectories are rejected
 MAX_ACCELERATION = 4.0  # [m/s^2] below what friction (mu g = 7.8) and the motors (6.3) allow
-MAX_DURATION = 1e6      # [s] per segment
-MIN_LENGTH = 0.01       # [m] smallest radius or wavelength
-MAX_EXTENT = 1e4        # [m] largest amplitude, radius or wavelength
-MAX_SEGMENTS = 10_000   # per trajectory (appends included)
+MAX_DURATION = 1e6  # [s] per segment
+MIN_LENGTH = 0.01  # [m] smallest radius or wavelength
+MAX_EXTENT = 1e4  # [m] largest amplitude, radius or wavelength
+MAX_SEGMENTS = 10_000  # per trajectory (appends included)
 MAX_WAYPOINTS = 10_000  # per waypoints segment
-_SLACK = 1e-9           # relative round-off allowed at a limit
+_SLACK = 1e-9  # relative round-off allowed at a limit
 
 
 def _progress(tau: float, speed: float, ramp: float) -> tuple[float, float, float]:
@@ -66,8 +66,11 @@ def _progress(tau: float, speed: float, ramp: float) -> tuple[float, float, floa
     smoothstep speed ramp ``speed (3 u^2 - 2 u^3)``, ``u = tau / ramp``."""
     if ramp > 0.0 and tau < ramp:
         u = tau / ramp
-        return (speed * ramp * (u**3 - 0.5 * u**4), speed * (3 * u**2 - 2 * u**3),
-                speed / ramp * (6 * u - 6 * u**2))
+        return (
+            speed * ramp * (u**3 - 0.5 * u**4),
+            speed * (3 * u**2 - 2 * u**3),
+            speed / ramp * (6 * u - 6 * u**2),
+        )
     if ramp > 0.0:
         return speed * (0.5 * ramp + (tau - ramp)), speed, 0.0
     return speed * tau, speed, 0.0
@@ -91,17 +94,22 @@ def _check_profile(segment, duration: bool = True) -> None:
 
 def _check_peak(name: str, what: str, value: float, limit: float, unit: str, detail: str) -> None:
     if not value <= limit * (1.0 + _SLACK):
-        raise InputError(name, f"implies a peak {what} of {value:.3g} {unit} ({detail}), "
-                         f"above the limit {limit} {unit}")
+        raise InputError(
+            name,
+            f"implies a peak {what} of {value:.3g} {unit} ({detail}), "
+            f"above the limit {limit} {unit}",
+        )
 
 
 def _check_acceleration(ramp_part: float, other: float, name: str, detail: str) -> None:
     """Peak acceleration sqrt(ramp_part^2 + other^2); blame the ramp if it alone exceeds."""
     if ramp_part > MAX_ACCELERATION * (1.0 + _SLACK):
-        _check_peak("ramp", "acceleration", ramp_part, MAX_ACCELERATION, "m/s^2",
-                    "1.5 speed / ramp")
-    _check_peak(name, "acceleration", math.hypot(ramp_part, other), MAX_ACCELERATION, "m/s^2",
-                detail)
+        _check_peak(
+            "ramp", "acceleration", ramp_part, MAX_ACCELERATION, "m/s^2", "1.5 speed / ramp"
+        )
+    _check_peak(
+        name, "acceleration", math.hypot(ramp_part, other), MAX_ACCELERATION, "m/s^2", detail
+    )
 
 
 @dataclass(frozen=True)
@@ -145,12 +153,22 @@ class Sine:
         as_number("amplitude", self.amplitude, low=0.0, high=MAX_EXTENT)
         as_number("wavelength", self.wavelength, low=MIN_LENGTH, high=MAX_EXTENT)
         speed, _ = self.peaks()
-        _check_peak("amplitude", "speed", speed, MAX_SPEED, "m/s",
-                    "speed sqrt(1 + (2 pi amplitude / wavelength)^2)")
+        _check_peak(
+            "amplitude",
+            "speed",
+            speed,
+            MAX_SPEED,
+            "m/s",
+            "speed sqrt(1 + (2 pi amplitude / wavelength)^2)",
+        )
         ramp, slope, k = _ramp_acceleration(self.speed, self.ramp), self._slope(), self._k()
         # |accel|^2 = a^2 + g^2 (cos a - k sin v^2)^2 <= a^2 + g^2 (a^2 + k^2 v^4), g = A k
-        _check_acceleration(ramp * math.sqrt(1.0 + slope * slope), slope * k * self.speed**2,
-                            "amplitude", "lateral: amplitude (2 pi / wavelength)^2 speed^2")
+        _check_acceleration(
+            ramp * math.sqrt(1.0 + slope * slope),
+            slope * k * self.speed**2,
+            "amplitude",
+            "lateral: amplitude (2 pi / wavelength)^2 speed^2",
+        )
 
     def _k(self) -> float:
         return 2.0 * math.pi / self.wavelength
@@ -162,26 +180,34 @@ class Sine:
         """Peak speed [m/s] and an upper bound of the peak acceleration [m/s^2]
         (exact without a ramp)."""
         ramp, slope, k = _ramp_acceleration(self.speed, self.ramp), self._slope(), self._k()
-        return (self.speed * math.sqrt(1.0 + slope * slope),
-                math.sqrt(ramp * ramp * (1.0 + slope * slope) + (slope * k * self.speed**2) ** 2))
+        return (
+            self.speed * math.sqrt(1.0 + slope * slope),
+            math.sqrt(ramp * ramp * (1.0 + slope * slope) + (slope * k * self.speed**2) ** 2),
+        )
 
     def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
         k = 2.0 * math.pi / self.wavelength
         sin, cos = math.sin(k * s), math.cos(k * s)
-        lateral = self.amplitude * sin                       # offset along the normal
+        lateral = self.amplitude * sin  # offset along the normal
         lateral_rate = self.amplitude * k * cos * v
         lateral_accel = self.amplitude * k * (cos * a - k * sin * v * v)
         c, d = math.cos(self.direction), math.sin(self.direction)  # axis (c, d), normal (-d, c)
-        return (s * c - lateral * d, s * d + lateral * c, v * c - lateral_rate * d,
-                v * d + lateral_rate * c, a * c - lateral_accel * d, a * d + lateral_accel * c)
+        return (
+            s * c - lateral * d,
+            s * d + lateral * c,
+            v * c - lateral_rate * d,
+            v * d + lateral_rate * c,
+            a * c - lateral_accel * d,
+            a * d + lateral_accel * c,
+        )
 
 
 class Turn(StrEnum):
     """Side a :class:`Circle` turns to, relative to its initial direction (``turn`` of a
     circle segment in a config file; ``pcv.v1.Turn`` on the wire)."""
 
-    LEFT = "left"    #: counter-clockwise seen from above
+    LEFT = "left"  #: counter-clockwise seen from above
     RIGHT = "right"  #: clockwise
 
 
@@ -202,8 +228,12 @@ class Circle:
         as_number("radius", self.radius, low=MIN_LENGTH, high=MAX_EXTENT)
         if not isinstance(self.left, bool | np.bool_):
             raise InputError("left", f"must be true or false. Got: {self.left!r}")
-        _check_acceleration(_ramp_acceleration(self.speed, self.ramp), self.speed**2 / self.radius,
-                            "radius", "centripetal: speed^2 / radius")
+        _check_acceleration(
+            _ramp_acceleration(self.speed, self.ramp),
+            self.speed**2 / self.radius,
+            "radius",
+            "centripetal: speed^2 / radius",
+        )
 
     @property
     def turn(self) -> Turn:
@@ -212,20 +242,27 @@ class Circle:
 
     def peaks(self) -> tuple[float, float]:
         """Peak speed [m/s] and an upper bound of the peak acceleration [m/s^2]."""
-        return self.speed, math.hypot(_ramp_acceleration(self.speed, self.ramp),
-                                      self.speed**2 / self.radius)
+        return self.speed, math.hypot(
+            _ramp_acceleration(self.speed, self.ramp), self.speed**2 / self.radius
+        )
 
     def evaluate(self, tau: float) -> tuple:
         s, v, a = _progress(tau, self.speed, self.ramp)
         turn = 1.0 if self.left else -1.0
         radius = self.radius
-        heading = self.direction + turn * s / radius              # direction of motion
-        tx, ty = math.cos(heading), math.sin(heading)             # tangent
-        rx, ry = turn * ty, -turn * tx                            # centre -> point
+        heading = self.direction + turn * s / radius  # direction of motion
+        tx, ty = math.cos(heading), math.sin(heading)  # tangent
+        rx, ry = turn * ty, -turn * tx  # centre -> point
         cx, cy = -turn * radius * math.sin(self.direction), turn * radius * math.cos(self.direction)
         centripetal = v * v / radius
-        return (cx + radius * rx, cy + radius * ry, v * tx, v * ty,
-                a * tx - centripetal * rx, a * ty - centripetal * ry)
+        return (
+            cx + radius * rx,
+            cy + radius * ry,
+            v * tx,
+            v * ty,
+            a * tx - centripetal * rx,
+            a * ty - centripetal * ry,
+        )
 
 
 @dataclass(frozen=True)
@@ -233,8 +270,8 @@ class Waypoints:
     """Cubic Hermite through timed points; ``times`` [s] from 0, increasing,
     ``points`` [m] relative to the segment start."""
 
-    times: tuple      # (n,) [s] from 0, increasing
-    points: tuple     # (n, 2) [m] relative to the segment start
+    times: tuple  # (n,) [s] from 0, increasing
+    points: tuple  # (n, 2) [m] relative to the segment start
 
     def __post_init__(self):
         try:
@@ -243,17 +280,29 @@ class Waypoints:
         except (TypeError, ValueError):
             raise InputError("points", "times (n,) and points (n, 2) must be numbers") from None
         if t.ndim != 1 or not 2 <= len(t) <= MAX_WAYPOINTS or p.shape != (len(t), 2):
-            raise InputError("points", f"must be 2 to {MAX_WAYPOINTS} points (n, 2) with n times. "
-                             f"Got: times {t.shape}, points {p.shape}")
-        if (not np.isfinite(t).all() or not np.isfinite(p).all() or t[0] != 0.0
-                or np.any(np.diff(t) <= 0) or t[-1] > MAX_DURATION
-                or np.abs(p).max() > MAX_EXTENT):
-            raise InputError("points", "times must start at 0 and increase (at most "
-                             f"{MAX_DURATION:g} s); values finite, within {MAX_EXTENT:g} m")
+            raise InputError(
+                "points",
+                f"must be 2 to {MAX_WAYPOINTS} points (n, 2) with n times. "
+                f"Got: times {t.shape}, points {p.shape}",
+            )
+        if (
+            not np.isfinite(t).all()
+            or not np.isfinite(p).all()
+            or t[0] != 0.0
+            or np.any(np.diff(t) <= 0)
+            or t[-1] > MAX_DURATION
+            or np.abs(p).max() > MAX_EXTENT
+        ):
+            raise InputError(
+                "points",
+                "times must start at 0 and increase (at most "
+                f"{MAX_DURATION:g} s); values finite, within {MAX_EXTENT:g} m",
+            )
         speed, acceleration = self.peaks()
         _check_peak("points", "speed", speed, MAX_SPEED, "m/s", "the Hermite curve")
-        _check_peak("points", "acceleration", acceleration, MAX_ACCELERATION, "m/s^2",
-                    "the Hermite curve")
+        _check_peak(
+            "points", "acceleration", acceleration, MAX_ACCELERATION, "m/s^2", "the Hermite curve"
+        )
 
     @property
     def duration(self) -> float:
@@ -270,14 +319,16 @@ class Waypoints:
         an end or at a real root in [0, 1] of the cubic ``d|v|^2/du = 0``; the
         acceleration is linear in u, so it peaks at an end."""
         t, p = np.asarray(self.times, dtype=float), np.asarray(self.points, dtype=float)
-        h = np.diff(t)[:, None]                                    # (n-1, 1)
+        h = np.diff(t)[:, None]  # (n-1, 1)
         slopes = self._slopes(t, p)
         p0, p1, m0, m1 = p[:-1], p[1:], slopes[:-1] * h, slopes[1:] * h
         a = (6 * p0 + 3 * m0 - 6 * p1 + 3 * m1) / h
         b = (-6 * p0 - 4 * m0 + 6 * p1 - 2 * m1) / h
         c = m0 / h
         dot = lambda x, y: (x * y).sum(axis=1)  # noqa: E731
-        cubic = np.stack([2 * dot(a, a), 3 * dot(a, b), dot(b, b) + 2 * dot(a, c), dot(b, c)], axis=1)
+        cubic = np.stack(
+            [2 * dot(a, a), 3 * dot(a, b), dot(b, b) + 2 * dot(a, c), dot(b, c)], axis=1
+        )
         u = [np.zeros(len(h)), np.ones(len(h))]
         curved = cubic[:, 0] > 1e-12 * np.abs(cubic).max(initial=0.0)
         if curved.any():  # roots as eigenvalues of the companion matrices, all intervals at once
@@ -285,17 +336,20 @@ class Waypoints:
             companion = np.zeros((len(lead), 3, 3))
             companion[:, 0, :] = -lead[:, 1:] / lead[:, :1]
             companion[:, 1, 0] = companion[:, 2, 1] = 1.0
-            roots = np.linalg.eigvals(companion)                   # (k, 3)
+            roots = np.linalg.eigvals(companion)  # (k, 3)
             real = np.where(np.abs(roots.imag) < 1e-9, np.clip(roots.real, 0.0, 1.0), 0.0)
             for column in real.T:
                 candidate = np.zeros(len(h))
                 candidate[curved] = column
                 u.append(candidate)
-        speed = max(float(np.linalg.norm(a * x[:, None]**2 + b * x[:, None] + c, axis=1).max())
-                    for x in u)
+        speed = max(
+            float(np.linalg.norm(a * x[:, None] ** 2 + b * x[:, None] + c, axis=1).max()) for x in u
+        )
         start = (-6 * p0 - 4 * m0 + 6 * p1 - 2 * m1) / h**2
         end = (6 * p0 + 2 * m0 - 6 * p1 + 4 * m1) / h**2
-        return speed, float(max(np.linalg.norm(start, axis=1).max(), np.linalg.norm(end, axis=1).max()))
+        return speed, float(
+            max(np.linalg.norm(start, axis=1).max(), np.linalg.norm(end, axis=1).max())
+        )
 
     def evaluate(self, tau: float) -> tuple:
         t, p = np.asarray(self.times), np.asarray(self.points)
@@ -304,8 +358,18 @@ class Waypoints:
         h = t[i + 1] - t[i]
         u = (tau - t[i]) / h
         p0, p1, m0, m1 = p[i], p[i + 1], slopes[i] * h, slopes[i + 1] * h
-        h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
-        d00, d10, d01, d11 = 6 * u**2 - 6 * u, 3 * u**2 - 4 * u + 1, -6 * u**2 + 6 * u, 3 * u**2 - 2 * u
+        h00, h10, h01, h11 = (
+            2 * u**3 - 3 * u**2 + 1,
+            u**3 - 2 * u**2 + u,
+            -2 * u**3 + 3 * u**2,
+            u**3 - u**2,
+        )
+        d00, d10, d01, d11 = (
+            6 * u**2 - 6 * u,
+            3 * u**2 - 4 * u + 1,
+            -6 * u**2 + 6 * u,
+            3 * u**2 - 2 * u,
+        )
         s00, s10, s01, s11 = 12 * u - 6, 6 * u - 4, -12 * u + 6, 6 * u - 2
         position = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
         velocity = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) / h
@@ -344,12 +408,18 @@ class Trajectory:
             InputError: naming ``segments[i]`` or ``start_pose``."""
         segments = list(segments) if isinstance(segments, list | tuple) else segments
         if not isinstance(segments, list) or not 1 <= len(segments) <= MAX_SEGMENTS:
-            raise InputError("segments", f"a trajectory needs 1 to {MAX_SEGMENTS} segments. "
-                             f"Got: {len(segments) if isinstance(segments, list) else segments!r}")
+            raise InputError(
+                "segments",
+                f"a trajectory needs 1 to {MAX_SEGMENTS} segments. "
+                f"Got: {len(segments) if isinstance(segments, list) else segments!r}",
+            )
         for index, segment in enumerate(segments):
             if type(segment) not in SEGMENT_TYPES:
-                raise InputError(f"segments[{index}]", "must be a Line, Sine, Circle, Waypoints or "
-                                 f"Hold. Got: {type(segment).__name__}")
+                raise InputError(
+                    f"segments[{index}]",
+                    "must be a Line, Sine, Circle, Waypoints or "
+                    f"Hold. Got: {type(segment).__name__}",
+                )
         self.segments = segments
         self.start_pose = as_vector("start_pose", start_pose, 3).copy()
         self.starts = [0.0]
@@ -380,8 +450,9 @@ class Trajectory:
         k = max(0, bisect.bisect_right(self.starts, t) - 1)
         x, y, vx, vy, ax, ay = self.segments[k].evaluate(max(0.0, t - self.starts[k]))
         ox, oy = self.origins[k]
-        return Reference(np.array([ox + x, oy + y, psi]), np.array([vx, vy, 0.0]),
-                         np.array([ax, ay, 0.0]))
+        return Reference(
+            np.array([ox + x, oy + y, psi]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0])
+        )
 
 
 def trajectory_from_table(table: Table) -> Trajectory:
@@ -429,14 +500,21 @@ def _segment_of_table(t: Table):
     t.reject_unknown(_KEYS[kind])
     if kind == "waypoints":
         points = t.raw("points")
-        if not isinstance(points, list) or len(points) < 2 or not all(
-                isinstance(p, list) and len(p) == 3 for p in points):
+        if (
+            not isinstance(points, list)
+            or len(points) < 2
+            or not all(isinstance(p, list) and len(p) == 3 for p in points)
+        ):
             raise t.error("points", "must be a list of at least two [t, x, y] entries", points)
         try:
             array = np.array(points, dtype=float)
         except (TypeError, ValueError, OverflowError):
             raise t.error("points", "must be a list of [t, x, y] numbers", points) from None
-        if not np.all(np.isfinite(array)) or array[0, 0] != 0.0 or np.any(np.diff(array[:, 0]) <= 0):
+        if (
+            not np.all(np.isfinite(array))
+            or array[0, 0] != 0.0
+            or np.any(np.diff(array[:, 0]) <= 0)
+        ):
             raise t.error("points", "times must start at 0 and increase; values finite", points)
         return Waypoints(tuple(array[:, 0]), tuple(map(tuple, array[:, 1:] - array[0, 1:])))
     duration = t.number("duration", low=0.0, strict_low=True, high=MAX_DURATION)
@@ -448,8 +526,15 @@ def _segment_of_table(t: Table):
     if kind == "line":
         return Line(duration, speed, direction, ramp)
     if kind == "sine":
-        return Sine(duration, speed, t.number("amplitude", low=0.0, high=MAX_EXTENT),
-                    t.number("wavelength", low=MIN_LENGTH, high=MAX_EXTENT), direction, ramp)
+        return Sine(
+            duration,
+            speed,
+            t.number("amplitude", low=0.0, high=MAX_EXTENT),
+            t.number("wavelength", low=MIN_LENGTH, high=MAX_EXTENT),
+            direction,
+            ramp,
+        )
     left = t.string("turn", Turn.LEFT, choices=tuple(Turn)) == Turn.LEFT
-    return Circle(duration, speed, t.number("radius", low=MIN_LENGTH, high=MAX_EXTENT), direction,
-                  left, ramp)
+    return Circle(
+        duration, speed, t.number("radius", low=MIN_LENGTH, high=MAX_EXTENT), direction, left, ramp
+    )

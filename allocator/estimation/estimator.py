@@ -47,11 +47,11 @@ from typing import NamedTuple
 import numpy as np
 
 from allocator.errors import InputError
-from allocator.model.kinematics import N_JOINTS, ROLL, STEER
-from allocator.linalg import solve3
 from allocator.estimation.odometry import integrate_pose, wrap_angle
-from allocator.validation import as_period, as_positive, as_vector
+from allocator.linalg import solve3
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
+from allocator.validation import as_period, as_positive, as_vector
 
 TRIPLES = np.array(list(itertools.combinations(range(N_JOINTS), 3)))  # (56, 3)
 SUBSETS = [s for m in range(N_JOINTS, 3, -1) for s in itertools.combinations(range(N_JOINTS), m)]
@@ -67,9 +67,13 @@ def _cofactor_gathers() -> np.ndarray:
     """Flat indices into a (8, 3) row array giving, per triple, the four factors of
     its cofactor rows: row k of the cofactor matrix is row (k+1) x row (k+2)."""
     nxt1, nxt2 = TRIPLES[:, [1, 2, 0]], TRIPLES[:, [2, 0, 1]]  # (56, 3) row indices
-    col1, col2 = np.array([1, 2, 0]), np.array([2, 0, 1])     # cross-product columns
-    flat = [3 * nxt1[:, :, None] + col1, 3 * nxt2[:, :, None] + col2,
-            3 * nxt1[:, :, None] + col2, 3 * nxt2[:, :, None] + col1]
+    col1, col2 = np.array([1, 2, 0]), np.array([2, 0, 1])  # cross-product columns
+    flat = [
+        3 * nxt1[:, :, None] + col1,
+        3 * nxt2[:, :, None] + col2,
+        3 * nxt1[:, :, None] + col2,
+        3 * nxt2[:, :, None] + col1,
+    ]
     return np.stack(flat).reshape(4, -1)  # (4, 504)
 
 
@@ -118,8 +122,15 @@ class EstimatorConfig:
     spike_gate: float = 8.0
 
     def __post_init__(self):
-        for name in ("min_volume", "consensus_factor", "rate_noise_floor", "roll_slip_floor",
-                     "steer_slip_floor", "slip_max", "spike_gate"):
+        for name in (
+            "min_volume",
+            "consensus_factor",
+            "rate_noise_floor",
+            "roll_slip_floor",
+            "steer_slip_floor",
+            "slip_max",
+            "spike_gate",
+        ):
             as_positive(name, getattr(self, name))
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
             raise InputError("window", f"must be an integer >= 1. Got: {self.window!r}")
@@ -172,7 +183,9 @@ class SlipEstimator:
         pose: initial pose (x, y, psi) in W [m, m, rad].
     """
 
-    def __init__(self, vehicle: Vehicle, config: EstimatorConfig | None = None, pose=(0.0, 0.0, 0.0)):
+    def __init__(
+        self, vehicle: Vehicle, config: EstimatorConfig | None = None, pose=(0.0, 0.0, 0.0)
+    ):
         self.vehicle = vehicle
         self.config = config or EstimatorConfig()
         length = self.config.length_scale or vehicle.caster_distance
@@ -245,34 +258,38 @@ class SlipEstimator:
         dt = as_period("dt", dt)
         return self.estimate(q, qdot, dt, integrate=True)
 
-    def estimate(self, q: np.ndarray, qdot: np.ndarray, dt: float,
-                 integrate: bool = False) -> Estimate:
+    def estimate(
+        self, q: np.ndarray, qdot: np.ndarray, dt: float, integrate: bool = False
+    ) -> Estimate:
         """:meth:`update` without input checks; the pose advances by ``dt`` only if
         ``integrate`` (the returned ``pose`` is the current one)."""
         cfg = self.config
-        jac = self.vehicle.kinematics.jacobian(q[STEER])     # (8, 3)
+        jac = self.vehicle.kinematics.jacobian(q[STEER])  # (8, 3)
         jac_window, rates_window, span = self._windowed(q, jac, qdot, dt)
         noise, scale = self._noise(span)
-        rows = jac_window * scale                             # noise-weighted rows in z
-        rates = rates_window / noise                          # noise-weighted rates
+        rows = jac_window * scale  # noise-weighted rows in z
+        rates = rates_window / noise  # noise-weighted rates
         # eq. (15) by cofactors: X_m = cof_m^T y_m / det_m, cof row k = row k+1 x row k+2;
         # one gather gives the cofactors' factors and the triples' own rows
-        factors = np.take(rows, _TRIPLE_GATHER)                # (5, 504)
+        factors = np.take(rows, _TRIPLE_GATHER)  # (5, 504)
         cof = factors[0] * factors[1] - factors[2] * factors[3]  # (504,) = (56, 3, 3)
         products = (factors[4] * cof).reshape(-1, 9)
         det = products[:, 0] + products[:, 1] + products[:, 2]  # Laplace along row 0
         # skip near-singular triples: normalized volume |det| / prod ||row|| < min_volume
         row_norm2 = (factors[4] * factors[4]).reshape(-1, 3, 3).sum(axis=2).prod(axis=1)
         valid = det * det >= self._min_volume2 * row_norm2
-        inv_det = valid / np.where(valid, det, 1.0)              # 0 for skipped triples
-        moments = np.empty((len(TRIPLES), 6))                 # per triple: 1, X, |X|^2, tr(cov)
+        inv_det = valid / np.where(valid, det, 1.0)  # 0 for skipped triples
+        moments = np.empty((len(TRIPLES), 6))  # per triple: 1, X, |X|^2, tr(cov)
         moments[:, 0] = valid
         twists = moments[:, 1:4]
-        np.multiply((np.take(rates, TRIPLES)[:, None, :] @ cof.reshape(-1, 3, 3))[:, 0],
-                    inv_det[:, None], out=twists)
+        np.multiply(
+            (np.take(rates, TRIPLES)[:, None, :] @ cof.reshape(-1, 3, 3))[:, 0],
+            inv_det[:, None],
+            out=twists,
+        )
         moments[:, 4] = (twists * twists).sum(axis=1)
         moments[:, 5] = (cof * cof).reshape(-1, 9).sum(axis=1) * (inv_det * inv_det)
-        sums = MEMBERSHIP @ moments                            # (163, 6): eq. (17) per subset
+        sums = MEMBERSHIP @ moments  # (163, 6): eq. (17) per subset
         inv_count = 1.0 / np.maximum(sums[:, 0], 1.0)
         mean = sums[:, 1:4] * inv_count[:, None]
         variance = (sums[:, 4] - (mean * mean).sum(axis=1) * sums[:, 0]) * inv_count
@@ -288,7 +305,7 @@ class SlipEstimator:
         # from the current frame; and on the subset over the window, for the slip
         frame_noise, frame_scale = self._noise(dt)
         frame_rows = jac * frame_scale
-        select = _SELECT[best]                                  # (2, 8)
+        select = _SELECT[best]  # (2, 8)
         normal = np.einsum("kj,ja,jb->kab", select, frame_rows, frame_rows).reshape(2, 9)
         rhs = select @ (frame_rows * (qdot / frame_noise)[:, None])  # (2, 3)
         twist = self._solve(normal[0], rhs[0], frame_rows, qdot / frame_noise)
@@ -297,8 +314,9 @@ class SlipEstimator:
             jac_window, rates_window, twist_window = jac, qdot, twist
         else:
             chosen = rows[subset]
-            twist_window = self._solve((chosen.T @ chosen).ravel(), chosen.T @ rates[subset],
-                                       rows, rates)
+            twist_window = self._solve(
+                (chosen.T @ chosen).ravel(), chosen.T @ rates[subset], rows, rates
+            )
             # an encoder glitch: this frame's rates of the subset disagree with its
             # twist (a one-frame spike the windowed test cannot see): use the window's
             residual = np.abs(qdot - jac @ twist) / frame_noise
@@ -309,8 +327,18 @@ class SlipEstimator:
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
         if integrate:
             integrate_pose(self.pose, twist, dt)
-        return Estimate(twist, twist_naive, self.pose.copy(), slip, subset, float(variance[best]),
-                        float(noise_var[best]), bool(passed[best]), jac @ twist, jac)
+        return Estimate(
+            twist,
+            twist_naive,
+            self.pose.copy(),
+            slip,
+            subset,
+            float(variance[best]),
+            float(noise_var[best]),
+            bool(passed[best]),
+            jac @ twist,
+            jac,
+        )
 
     def _solve(self, normal: np.ndarray, rhs: np.ndarray, rows: np.ndarray, rates: np.ndarray):
         """Twist from normal equations in z; lstsq on all rows if they are singular."""

@@ -3,8 +3,8 @@ statistics, torque RMS, solve-time percentiles and fallback counts.
 
 One implementation for every source of a :class:`~allocator.evaluation.run_record.RunRecord`
 (an in-process run, a Zenoh run, a recording, a replay) and for the figures.
-:meth:`~allocator.evaluation.run_record.RunRecord.metrics` is the per-mode entry of ``pcv compare --json``
-(docs/experiments.md); its keys and values are part of that contract.
+:meth:`~allocator.evaluation.run_record.RunRecord.metrics` is the per-mode entry of
+``pcv compare --json`` (docs/experiments.md); its keys and values are part of that contract.
 
 .. math::
 
@@ -24,7 +24,9 @@ from numpy.typing import NDArray
 from allocator.allocation.result import AllocationStatus
 
 
-def tracking_error(desired: NDArray[np.float64], actual: NDArray[np.float64]) -> NDArray[np.float64]:
+def tracking_error(
+    desired: NDArray[np.float64], actual: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """E(t) of eq. (26): the distance from the desired to the actual position [m].
 
     Args:
@@ -67,8 +69,7 @@ def torque_rms(torques: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def solve_time_percentiles_us(solve_time: NDArray[np.float64]) -> tuple[float, float]:
     """The 50th and 99th percentiles [us] of (N,) allocation times [s], N >= 1."""
-    return (float(np.percentile(solve_time, 50) * 1e6),
-            float(np.percentile(solve_time, 99) * 1e6))
+    return (float(np.percentile(solve_time, 50) * 1e6), float(np.percentile(solve_time, 99) * 1e6))
 
 
 def fallback_count(statuses: Mapping[str, int]) -> int:

@@ -14,8 +14,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from allocator.evaluation.metrics import (error_statistics, fallback_count, mean_abs_slip,
-                                          solve_time_percentiles_us, torque_rms, tracking_error)
+from allocator.evaluation.metrics import (
+    error_statistics,
+    fallback_count,
+    mean_abs_slip,
+    solve_time_percentiles_us,
+    torque_rms,
+    tracking_error,
+)
 
 
 @dataclass
@@ -77,8 +83,11 @@ class RunRecord:
         """
         error = self.error
         p50, p99 = solve_time_percentiles_us(self.solve_time)
-        statistics = (error_statistics(error) if error is not None else
-                      dict.fromkeys(("mean_error_m", "rms_error_m", "max_error_m", "final_error_m")))
+        statistics = (
+            error_statistics(error)
+            if error is not None
+            else dict.fromkeys(("mean_error_m", "rms_error_m", "max_error_m", "final_error_m"))
+        )
         return {
             **statistics,
             "mean_abs_slip": mean_abs_slip(self.slip),
@@ -87,16 +96,25 @@ class RunRecord:
             "solve_us_p99": p99,
             "fallbacks": fallback_count(self.statuses),
             "wall_s": None if self.wall is None else float(self.wall),
-            "mean_contact_slip_mps": (None if self.contact_slip is None
-                                      else self.contact_slip.mean(axis=0).tolist()),
+            "mean_contact_slip_mps": (
+                None if self.contact_slip is None else self.contact_slip.mean(axis=0).tolist()
+            ),
             "statuses": dict(self.statuses),
         }
 
 
-def record_of_states(mode: str, time: np.ndarray, states: Sequence, torques: np.ndarray, *,
-                     desired: np.ndarray | None = None, actual: np.ndarray | None = None,
-                     contact_slip: np.ndarray | None = None, statuses: dict | None = None,
-                     wall: float | None = None) -> RunRecord:
+def record_of_states(
+    mode: str,
+    time: np.ndarray,
+    states: Sequence,
+    torques: np.ndarray,
+    *,
+    desired: np.ndarray | None = None,
+    actual: np.ndarray | None = None,
+    contact_slip: np.ndarray | None = None,
+    statuses: dict | None = None,
+    wall: float | None = None,
+) -> RunRecord:
     """A record whose estimator and allocation series come from allocator states.
 
     Args:
@@ -111,16 +129,24 @@ def record_of_states(mode: str, time: np.ndarray, states: Sequence, torques: np.
     nan3, nan8 = np.full(3, np.nan), np.full(8, np.nan)
     estimated = np.array([nan3 if s is None else s.pose for s in states]).reshape(-1, 3)
     if desired is None:
-        desired = np.array([nan3 if s is None else np.asarray(s.pose) + np.asarray(s.pose_error)
-                            for s in states]).reshape(-1, 3)
+        desired = np.array(
+            [nan3 if s is None else np.asarray(s.pose) + np.asarray(s.pose_error) for s in states]
+        ).reshape(-1, 3)
     if statuses is None:
         statuses = dict(Counter(s.status for s in states if s is not None))
     return RunRecord(
-        mode, np.asarray(time), desired, estimated,
+        mode,
+        np.asarray(time),
+        desired,
+        estimated,
         np.array([nan8 if s is None else s.slip for s in states]).reshape(-1, 8),
         np.asarray(torques),
         np.array([np.nan if s is None else s.solve_time for s in states], dtype=float),
-        np.array([np.zeros(8, bool) if s is None else s.subset for s in states],
-                 dtype=bool).reshape(-1, 8),
-        statuses, wall, actual, contact_slip)
-
+        np.array(
+            [np.zeros(8, bool) if s is None else s.subset for s in states], dtype=bool
+        ).reshape(-1, 8),
+        statuses,
+        wall,
+        actual,
+        contact_slip,
+    )

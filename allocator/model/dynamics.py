@@ -19,8 +19,8 @@ import numpy as np
 import pinocchio as pin
 
 from allocator.model.kinematics import JOINT_NAMES, STEER
-from allocator.model.vehicle import Vehicle
 from allocator.model.urdf import vehicle_urdf
+from allocator.model.vehicle import Vehicle
 
 _COS_SIN = np.array([0.0, np.pi / 2])  # cos(phi - _COS_SIN) = (cos phi, sin phi)
 
@@ -40,7 +40,9 @@ class ReducedDynamics:
 
     def __init__(self, vehicle: Vehicle, massless_casters: bool = False):
         self.vehicle = vehicle
-        self.model = pin.buildModelFromXML(vehicle_urdf(vehicle, massless_casters), pin.JointModelPlanar())
+        self.model = pin.buildModelFromXML(
+            vehicle_urdf(vehicle, massless_casters), pin.JointModelPlanar()
+        )
         self.model.gravity.setZero()
         self.data = self.model.createData()
         ids = [self.model.getJointId(name) for name in JOINT_NAMES]

@@ -24,7 +24,7 @@ import numpy as np
 N_CASTERS = 4
 N_JOINTS = 8
 JOINT_NAMES = tuple(f"{kind}_{i}" for i in range(1, N_CASTERS + 1) for kind in ("roll", "steer"))
-ROLL = slice(0, N_JOINTS, 2)   # roll joints in the joint vector
+ROLL = slice(0, N_JOINTS, 2)  # roll joints in the joint vector
 STEER = slice(1, N_JOINTS, 2)  # steering joints in the joint vector
 CASTER_OF_JOINT = np.repeat(np.arange(N_CASTERS), 2)  # (8,) caster index of each joint
 # cos(phi - phase) gives (cos, sin) in row 0 and (-sin, cos) = d/dphi in row 1
@@ -44,8 +44,13 @@ class CasterKinematics:
         caster_angles: beta_i [rad], shape (4,).
     """
 
-    def __init__(self, wheel_radius: float, caster_offset: float, caster_distance: float,
-                 caster_angles: np.ndarray):
+    def __init__(
+        self,
+        wheel_radius: float,
+        caster_offset: float,
+        caster_distance: float,
+        caster_angles: np.ndarray,
+    ):
         r, b, h = wheel_radius, caster_offset, caster_distance
         beta = np.asarray(caster_angles, dtype=float)
         k0 = np.zeros((N_CASTERS, 2, 3))  # constant part of (roll row, steer row)
@@ -73,8 +78,7 @@ class CasterKinematics:
         """
         trig = np.cos(steer[:, None, None] - _PHASE)  # (4, 2, 2): (cos, sin), (-sin, cos)
         both = trig @ self.coefficients  # (4, 2, 6)
-        return ((both[:, :1] + self.constant).reshape(N_JOINTS, 3),
-                both[:, 1].reshape(N_JOINTS, 3))
+        return ((both[:, :1] + self.constant).reshape(N_JOINTS, 3), both[:, 1].reshape(N_JOINTS, 3))
 
     def jacobian_rate(self, steer: np.ndarray, twist_body: np.ndarray) -> np.ndarray:
         """Cdot, shape (8, 3), along the motion ``phidot = C_steer(phi) nu``."""

@@ -5,7 +5,10 @@ not on the control path (a casadi call costs 5-9x the numpy template).
 
 Derivation: the contact point of caster i in the world frame is
 
-.. math::  p_i = [x, y] + R(\\psi) \\left(h [\\cos\\beta_i, \\sin\\beta_i] - b [\\cos\\phi_i, \\sin\\phi_i]\\right)
+.. math::
+
+    p_i = [x, y] + R(\\psi) \\left(h [\\cos\\beta_i, \\sin\\beta_i]
+          - b [\\cos\\phi_i, \\sin\\phi_i]\\right)
 
 With the heading ``e_i = R(psi) [cos phi_i, sin phi_i]`` and its normal ``n_i``
 in the world, rolling without slip and no lateral slip of the contact read
@@ -27,8 +30,9 @@ with needs_extra("test", "allocator.model.kinematics_symbolic (casadi)"):
     import casadi as ca
 
 
-def derive_jacobian(wheel_radius: float, caster_offset: float, caster_distance: float,
-                    caster_angles: np.ndarray) -> tuple[ca.Function, ca.Function]:
+def derive_jacobian(
+    wheel_radius: float, caster_offset: float, caster_distance: float, caster_angles: np.ndarray
+) -> tuple[ca.Function, ca.Function]:
     """Return casadi Functions ``C(phi, psi) -> (8, 3)`` and ``dC(phi, psi) -> (8, 3)``.
 
     ``psi`` (the heading) is an input so that a test can show C does not depend
@@ -47,7 +51,9 @@ def derive_jacobian(wheel_radius: float, caster_offset: float, caster_distance: 
         axis = h * ca.vertcat(np.cos(beta), np.sin(beta))
         heading_body = ca.vertcat(ca.cos(phi[i]), ca.sin(phi[i]))
         contact = pose[:2] + rot @ (axis - b * heading_body)
-        contact_rate = ca.jacobian(contact, pose) @ pose_rate + ca.jacobian(contact, phi[i]) * steer_rate
+        contact_rate = (
+            ca.jacobian(contact, pose) @ pose_rate + ca.jacobian(contact, phi[i]) * steer_rate
+        )
         heading = rot @ heading_body
         normal = rot @ ca.vertcat(-ca.sin(phi[i]), ca.cos(phi[i]))
         # n^T pdot = 0 is affine in phidot: a0 + a1 phidot = 0.
@@ -55,7 +61,9 @@ def derive_jacobian(wheel_radius: float, caster_offset: float, caster_distance: 
         a1 = ca.jacobian(lateral, steer_rate)
         a0 = ca.substitute(lateral, steer_rate, 0)
         steer_rate_solution = -a0 / a1
-        roll_rate = ca.substitute(ca.dot(heading, contact_rate), steer_rate, steer_rate_solution) / r
+        roll_rate = (
+            ca.substitute(ca.dot(heading, contact_rate), steer_rate, steer_rate_solution) / r
+        )
         rows += [ca.jacobian(roll_rate, nu), ca.jacobian(steer_rate_solution, nu)]
     jac = ca.vertcat(*rows)  # (8, 3)
     djac = ca.vertcat(*[ca.jacobian(jac[j, :], phi[j // 2]).T for j in range(8)])

@@ -18,13 +18,15 @@ from allocator.model.vehicle import Vehicle
 
 def _inertial(mass: float, xyz: tuple, moment: tuple) -> str:
     ixx, iyy, izz = moment
-    return (f'<inertial><origin xyz="{xyz[0]:.10g} {xyz[1]:.10g} {xyz[2]:.10g}" rpy="0 0 0"/>'
-            f'<mass value="{mass:.10g}"/>'
-            f'<inertia ixx="{ixx:.10g}" ixy="0" ixz="0" iyy="{iyy:.10g}" iyz="0" izz="{izz:.10g}"/>'
-            f'</inertial>')
+    return (
+        f'<inertial><origin xyz="{xyz[0]:.10g} {xyz[1]:.10g} {xyz[2]:.10g}" rpy="0 0 0"/>'
+        f'<mass value="{mass:.10g}"/>'
+        f'<inertia ixx="{ixx:.10g}" ixy="0" ixz="0" iyy="{iyy:.10g}" iyz="0" izz="{izz:.10g}"/>'
+        f"</inertial>"
+    )
 
 
-def vehicle_urdf(vehicle: "Vehicle", massless_casters: bool = False) -> str:
+def vehicle_urdf(vehicle: Vehicle, massless_casters: bool = False) -> str:
     """Return the URDF of ``vehicle``.
 
     Args:
@@ -37,16 +39,17 @@ def vehicle_urdf(vehicle: "Vehicle", massless_casters: bool = False) -> str:
     chassis_mass = vehicle.total_mass if massless_casters else inertia.chassis_mass
     wheel_mass = 0.0 if massless_casters else vehicle.wheel_mass
     link_mass = 0.0 if massless_casters else vehicle.steer_link_mass
-    link_moment = ((0.0, 0.0, inertia.steer_link_moment[2]) if massless_casters
-                   else inertia.steer_link_moment)
+    link_moment = (
+        (0.0, 0.0, inertia.steer_link_moment[2]) if massless_casters else inertia.steer_link_moment
+    )
     height = vehicle.chassis_height
     parts = [
         f'<?xml version="1.0"?>\n<robot name="{vehicle.name}">',
         '<link name="chassis">'
         + _inertial(chassis_mass, (0.0, 0.0, height / 2), inertia.chassis_moment)
         + f'<visual><origin xyz="0 0 {height / 2:.10g}"/><geometry>'
-          f'<cylinder radius="{vehicle.platform_radius:.10g}" length="{height:.10g}"/>'
-          '</geometry></visual></link>',
+        f'<cylinder radius="{vehicle.platform_radius:.10g}" length="{height:.10g}"/>'
+        "</geometry></visual></link>",
     ]
     for i, beta in enumerate(vehicle.caster_angles, start=1):
         x, y = vehicle.caster_distance * np.cos(beta), vehicle.caster_distance * np.sin(beta)
@@ -54,20 +57,20 @@ def vehicle_urdf(vehicle: "Vehicle", massless_casters: bool = False) -> str:
             f'<joint name="steer_{i}" type="continuous"><parent link="chassis"/>'
             f'<child link="steer_link_{i}"/><origin xyz="{x:.12g} {y:.12g} 0" rpy="0 0 0"/>'
             f'<axis xyz="0 0 1"/><limit effort="{vehicle.steer_torque_max:.10g}" velocity="1000"/>'
-            '</joint>',
+            "</joint>",
             f'<link name="steer_link_{i}">'
             + _inertial(link_mass, (-b / 2, 0.0, -drop / 2), link_moment)
-            + '</link>',
+            + "</link>",
             f'<joint name="roll_{i}" type="continuous"><parent link="steer_link_{i}"/>'
             f'<child link="wheel_{i}"/><origin xyz="{-b:.10g} 0 {-drop:.10g}" rpy="0 0 0"/>'
             f'<axis xyz="0 1 0"/><limit effort="{vehicle.roll_torque_max:.10g}" velocity="1000"/>'
-            '</joint>',
+            "</joint>",
             f'<link name="wheel_{i}">'
             + _inertial(wheel_mass, (0.0, 0.0, 0.0), inertia.wheel_moment)
             + f'<visual><origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/><geometry>'
-              f'<cylinder radius="{r:.10g}" length="{vehicle.wheel_width:.10g}"/></geometry></visual>'
+            f'<cylinder radius="{r:.10g}" length="{vehicle.wheel_width:.10g}"/></geometry></visual>'
             + f'<collision><geometry><sphere radius="{r:.10g}"/></geometry></collision>'
-            + '</link>',
+            + "</link>",
         ]
     parts.append("</robot>\n")
     return "\n".join(parts)

@@ -13,39 +13,61 @@ from pathlib import Path
 import numpy as np
 
 from allocator.config import Table, read_toml
-from allocator.model.kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
 from allocator.errors import ConfigError, InputError
+from allocator.model.kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
 from allocator.validation import as_number, as_vector
 
-
-MAX_LENGTH = 100.0       #: [m] largest length of any part
-MIN_LENGTH = 1e-4        #: [m] smallest (0.1 mm; below, C's 1/r and 1/b leave the floats)
-MAX_MASS = 1e6           #: [kg]
-MAX_TORQUE = 1e6         #: [N m] largest motor limit or drive-train friction term
-MAX_MU = 10.0            #: [-] largest friction coefficient (rubber on dry concrete is ~1)
-MAX_GRAVITY = 100.0      #: [m/s^2]
+MAX_LENGTH = 100.0  #: [m] largest length of any part
+MIN_LENGTH = 1e-4  #: [m] smallest (0.1 mm; below, C's 1/r and 1/b leave the floats)
+MAX_MASS = 1e6  #: [kg]
+MAX_TORQUE = 1e6  #: [N m] largest motor limit or drive-train friction term
+MAX_MU = 10.0  #: [-] largest friction coefficient (rubber on dry concrete is ~1)
+MAX_GRAVITY = 100.0  #: [m/s^2]
 MAX_COUNTS_PER_REV = 2**32
-_LENGTHS = ("platform_radius", "wheel_radius", "caster_offset", "caster_distance",
-            "steer_axis_drop", "chassis_height", "wheel_width")
+_LENGTHS = (
+    "platform_radius",
+    "wheel_radius",
+    "caster_offset",
+    "caster_distance",
+    "steer_axis_drop",
+    "chassis_height",
+    "wheel_width",
+)
 #: field -> (low, high), both inclusive; all finite
 _FIELD_RANGES = {
-    **{name: (MIN_LENGTH, MAX_LENGTH) for name in _LENGTHS},
-    **{name: (1e-6, MAX_MASS) for name in ("total_mass", "wheel_mass", "steer_link_mass")},
-    **{name: (1e-6, MAX_TORQUE) for name in ("roll_torque_max", "steer_torque_max")},
-    **{name: (0.0, MAX_TORQUE) for name in ("roll_viscous", "roll_coulomb", "steer_viscous",
-                                              "steer_coulomb")},
-    "coulomb_smoothing": (1e-6, 1e6), "mu": (1e-6, MAX_MU), "gravity": (1e-3, MAX_GRAVITY),
+    **dict.fromkeys(_LENGTHS, (MIN_LENGTH, MAX_LENGTH)),
+    **dict.fromkeys(("total_mass", "wheel_mass", "steer_link_mass"), (1e-06, MAX_MASS)),
+    **dict.fromkeys(("roll_torque_max", "steer_torque_max"), (1e-06, MAX_TORQUE)),
+    **dict.fromkeys(
+        ("roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb"), (0.0, MAX_TORQUE)
+    ),
+    "coulomb_smoothing": (1e-6, 1e6),
+    "mu": (1e-6, MAX_MU),
+    "gravity": (1e-3, MAX_GRAVITY),
 }
 #: Vehicle field -> its dotted key in a vehicle file
 _FIELD_KEYS = {
     **{name: f"geometry.{name}" for name in _LENGTHS[:5]},
-    "chassis_height": "mass.chassis_height", "wheel_width": "mass.wheel_width",
-    "caster_angles": "geometry.caster_angles_deg", "total_mass": "mass.total",
-    "wheel_mass": "mass.wheel", "steer_link_mass": "mass.steer_link",
+    "chassis_height": "mass.chassis_height",
+    "wheel_width": "mass.wheel_width",
+    "caster_angles": "geometry.caster_angles_deg",
+    "total_mass": "mass.total",
+    "wheel_mass": "mass.wheel",
+    "steer_link_mass": "mass.steer_link",
     **{name: f"motors.{name}" for name in ("roll_torque_max", "steer_torque_max")},
-    **{name: f"drivetrain_friction.{name}" for name in (
-        "roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb", "coulomb_smoothing")},
-    "mu": "contact.mu", "gravity": "contact.gravity", "counts_per_rev": "encoders.counts_per_rev",
+    **{
+        name: f"drivetrain_friction.{name}"
+        for name in (
+            "roll_viscous",
+            "roll_coulomb",
+            "steer_viscous",
+            "steer_coulomb",
+            "coulomb_smoothing",
+        )
+    },
+    "mu": "contact.mu",
+    "gravity": "contact.gravity",
+    "counts_per_rev": "encoders.counts_per_rev",
 }
 
 
@@ -56,10 +78,10 @@ class Inertias:
     Moments are about each body's centre of mass, axes of its own frame [kg m^2].
     """
 
-    chassis_mass: float        # [kg]
-    chassis_moment: tuple      # (Ixx, Iyy, Izz) solid disc of radius R, height H
-    wheel_moment: tuple        # (Ixx, Iyy, Izz) solid disc, spin axis y
-    steer_link_moment: tuple   # (Ixx, Iyy, Izz) solid block under the steering axis
+    chassis_mass: float  # [kg]
+    chassis_moment: tuple  # (Ixx, Iyy, Izz) solid disc of radius R, height H
+    wheel_moment: tuple  # (Ixx, Iyy, Izz) solid disc, spin axis y
+    steer_link_moment: tuple  # (Ixx, Iyy, Izz) solid block under the steering axis
 
 
 @dataclass(frozen=True)
@@ -72,44 +94,54 @@ class Vehicle:
     """
 
     name: str
-    platform_radius: float          # R
-    wheel_radius: float             # r
-    caster_offset: float            # b
-    caster_distance: float          # h
-    caster_angles: tuple            # beta_i [rad], caster order 1..4
-    steer_axis_drop: float          # steering joint above the wheel axle
-    total_mass: float               # m
+    platform_radius: float  # R
+    wheel_radius: float  # r
+    caster_offset: float  # b
+    caster_distance: float  # h
+    caster_angles: tuple  # beta_i [rad], caster order 1..4
+    steer_axis_drop: float  # steering joint above the wheel axle
+    total_mass: float  # m
     wheel_mass: float
     steer_link_mass: float
     chassis_height: float
     wheel_width: float
     roll_torque_max: float
     steer_torque_max: float
-    roll_viscous: float             # [N m s/rad]
-    roll_coulomb: float             # [N m]
+    roll_viscous: float  # [N m s/rad]
+    roll_coulomb: float  # [N m]
     steer_viscous: float
     steer_coulomb: float
-    coulomb_smoothing: float        # [rad/s]
-    mu: float                       # nominal tyre-ground friction [-]
-    gravity: float                  # [m/s^2]
-    counts_per_rev: int             # encoder counts per joint revolution
+    coulomb_smoothing: float  # [rad/s]
+    mu: float  # nominal tyre-ground friction [-]
+    gravity: float  # [m/s^2]
+    counts_per_rev: int  # encoder counts per joint revolution
     source: str = "<dict>"
 
     def __post_init__(self):
         for name, (low, high) in _FIELD_RANGES.items():
             as_number(name, getattr(self, name), low=low, high=high)
         counts = self.counts_per_rev
-        if isinstance(counts, bool) or not isinstance(counts, int | np.integer) or not (
-                1 <= counts <= MAX_COUNTS_PER_REV):
-            raise InputError("counts_per_rev", f"must be an integer in [1, {MAX_COUNTS_PER_REV}]. "
-                             f"Got: {counts!r}")
+        if (
+            isinstance(counts, bool)
+            or not isinstance(counts, int | np.integer)
+            or not (1 <= counts <= MAX_COUNTS_PER_REV)
+        ):
+            raise InputError(
+                "counts_per_rev",
+                f"must be an integer in [1, {MAX_COUNTS_PER_REV}]. Got: {counts!r}",
+            )
         beta = as_vector("caster_angles", self.caster_angles, 4)
-        object.__setattr__(self, "_kinematics", CasterKinematics(
-            self.wheel_radius, self.caster_offset, self.caster_distance, beta))
+        object.__setattr__(
+            self,
+            "_kinematics",
+            CasterKinematics(self.wheel_radius, self.caster_offset, self.caster_distance, beta),
+        )
         per_joint = {}  # (8,) constants in joint order, computed once
-        for name, roll, steer in (("torque_max", self.roll_torque_max, self.steer_torque_max),
-                                  ("viscous", self.roll_viscous, self.steer_viscous),
-                                  ("coulomb", self.roll_coulomb, self.steer_coulomb)):
+        for name, roll, steer in (
+            ("torque_max", self.roll_torque_max, self.steer_torque_max),
+            ("viscous", self.roll_viscous, self.steer_viscous),
+            ("coulomb", self.roll_coulomb, self.steer_coulomb),
+        ):
             values = np.empty(N_JOINTS)
             values[ROLL], values[STEER] = roll, steer
             values.flags.writeable = False
@@ -145,7 +177,9 @@ class Vehicle:
         ``M_f = viscous * qdot + coulomb * tanh(qdot / coulomb_smoothing)``.
         """
         table = self._per_joint
-        return table["viscous"] * joint_rate + table["coulomb"] * np.tanh(joint_rate / self.coulomb_smoothing)
+        return table["viscous"] * joint_rate + table["coulomb"] * np.tanh(
+            joint_rate / self.coulomb_smoothing
+        )
 
     @property
     def normal_load_static(self) -> np.ndarray:
@@ -163,10 +197,17 @@ class Vehicle:
         # steering link: a block of b + 2 w (along heading) x 2 w (lateral) x drop (vertical)
         lx, ly, lz = self.caster_offset + 2 * w, 2 * w, self.steer_axis_drop
         mass = self.steer_link_mass
-        link = (mass * (ly**2 + lz**2) / 12.0, mass * (lx**2 + lz**2) / 12.0,
-                mass * (lx**2 + ly**2) / 12.0)
-        return Inertias(m_c, (chassis_xy, chassis_xy, 0.5 * m_c * big_r**2),
-                        (wheel_diam, wheel_axle, wheel_diam), link)
+        link = (
+            mass * (ly**2 + lz**2) / 12.0,
+            mass * (lx**2 + lz**2) / 12.0,
+            mass * (lx**2 + ly**2) / 12.0,
+        )
+        return Inertias(
+            m_c,
+            (chassis_xy, chassis_xy, 0.5 * m_c * big_r**2),
+            (wheel_diam, wheel_axle, wheel_diam),
+            link,
+        )
 
 
 def load_vehicle(path: str | Path) -> Vehicle:
@@ -181,38 +222,53 @@ def load_vehicle(path: str | Path) -> Vehicle:
 
 def vehicle_from_table(root: Table) -> Vehicle:
     """Build a :class:`Vehicle` from a parsed config table."""
-    root.reject_unknown({"name", "geometry", "mass", "motors", "drivetrain_friction",
-                         "contact", "encoders"})
+    root.reject_unknown(
+        {"name", "geometry", "mass", "motors", "drivetrain_friction", "contact", "encoders"}
+    )
     geo, mass, motors = root.table("geometry"), root.table("mass"), root.table("motors")
     fric, contact = root.table("drivetrain_friction"), root.table("contact")
     enc = root.table("encoders")
-    geo.reject_unknown({"platform_radius", "wheel_radius", "caster_offset", "caster_distance",
-                        "caster_angles_deg", "steer_axis_drop"})
+    geo.reject_unknown(
+        {
+            "platform_radius",
+            "wheel_radius",
+            "caster_offset",
+            "caster_distance",
+            "caster_angles_deg",
+            "steer_axis_drop",
+        }
+    )
     mass.reject_unknown({"total", "wheel", "steer_link", "chassis_height", "wheel_width"})
     motors.reject_unknown({"roll_torque_max", "steer_torque_max"})
-    fric.reject_unknown({"roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb",
-                         "coulomb_smoothing"})
+    fric.reject_unknown(
+        {"roll_viscous", "roll_coulomb", "steer_viscous", "steer_coulomb", "coulomb_smoothing"}
+    )
     contact.reject_unknown({"mu", "gravity"})
     enc.reject_unknown({"counts_per_rev"})
     angles = geo.numbers("caster_angles_deg", 4)
-    if len(set(round(a % 360.0, 6) for a in angles)) != 4:
+    if len({round(a % 360.0, 6) for a in angles}) != 4:
         raise geo.error("caster_angles_deg", "must be four distinct angles", angles)
     offset = geo.positive("caster_offset")
     wheel_radius = geo.positive("wheel_radius")
     try:
-        vehicle = _vehicle_of(root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius)
+        vehicle = _vehicle_of(
+            root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius
+        )
     except InputError as exc:  # an upper bound: name the file's key
         key = _FIELD_KEYS.get(exc.argument, exc.argument)
         raise ConfigError(root.path, key, str(exc).removeprefix(f"{exc.argument}: ")) from None
     if vehicle.inertias.chassis_mass <= 0.0:
         raise mass.error("total", "must exceed the mass of the four casters", vehicle.total_mass)
     if vehicle.caster_distance >= vehicle.platform_radius:
-        raise geo.error("caster_distance", "must be inside the platform radius",
-                        vehicle.caster_distance)
+        raise geo.error(
+            "caster_distance", "must be inside the platform radius", vehicle.caster_distance
+        )
     return vehicle
 
 
-def _vehicle_of(root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius) -> Vehicle:
+def _vehicle_of(
+    root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius
+) -> Vehicle:
     return Vehicle(
         name=root.string("name"),
         platform_radius=geo.positive("platform_radius"),

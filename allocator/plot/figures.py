@@ -35,7 +35,7 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     n = len(records)
 
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.6 * n), sharex=True, squeeze=False)
-    for ax, rec in zip(axes[:, 0], records):
+    for ax, rec in zip(axes[:, 0], records, strict=False):
         s = _decimate(len(rec.time))
         ax.plot(rec.desired[s, 0], rec.desired[s, 1], "k--", lw=1, label="desired")
         ax.plot(rec.actual[s, 0], rec.actual[s, 1], lw=1.2, label="actual (truth)")
@@ -53,14 +53,13 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     plt.close(fig)
 
     fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
-    for ax, rec in zip(axes[:, 0], records):
+    for ax, rec in zip(axes[:, 0], records, strict=False):
         s = _decimate(len(rec.time))
         ax.plot(rec.time[s], rec.slip[s, 0], lw=0.8, label="roll_1")
         ax.plot(rec.time[s], rec.slip[s, 1], lw=0.8, label="steer_1")
         ax.set_ylabel("slip ratio")
         roll, steer = mean_abs_slip(rec.slip)[:2]
-        ax.set_title(f"{rec.mode}: wheel 1 mean |s| roll {roll:.2f}, steer {steer:.2f}",
-                     fontsize=9)
+        ax.set_title(f"{rec.mode}: wheel 1 mean |s| roll {roll:.2f}, steer {steer:.2f}", fontsize=9)
     axes[0, 0].legend(fontsize=8, loc="upper right")
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(f"{title}: estimated slip ratio of wheel 1")
@@ -73,7 +72,9 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     for rec in records:
         s = _decimate(len(rec.time))
         mean_error = error_statistics(rec.error)["mean_error_m"]
-        ax.plot(rec.time[s], 100 * rec.error[s], lw=1, label=f"{rec.mode} ({100 * mean_error:.2f} cm)")
+        ax.plot(
+            rec.time[s], 100 * rec.error[s], lw=1, label=f"{rec.mode} ({100 * mean_error:.2f} cm)"
+        )
     ax.set_xlabel("t [s]")
     ax.set_ylabel("E(t) [cm]")
     ax.set_title(f"{title}: tracking error (eq. 26)")
@@ -97,10 +98,19 @@ def write_wheel_slip(record, out: Path, title: str) -> Path:
     top = max(float(slip.max()), 1e-6)
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), layout="constrained")
     for wheel, ax in enumerate(axes.flat):
-        points = ax.scatter(record.actual[s, 0], record.actual[s, 1], c=slip[:, wheel], s=2,
-                            cmap="viridis", vmin=0.0, vmax=top)
-        ax.set_title(f"wheel {wheel + 1}: mean {slip[:, wheel].mean():.3f}, "
-                     f"max {slip[:, wheel].max():.3f}", fontsize=9)
+        points = ax.scatter(
+            record.actual[s, 0],
+            record.actual[s, 1],
+            c=slip[:, wheel],
+            s=2,
+            cmap="viridis",
+            vmin=0.0,
+            vmax=top,
+        )
+        ax.set_title(
+            f"wheel {wheel + 1}: mean {slip[:, wheel].mean():.3f}, max {slip[:, wheel].max():.3f}",
+            fontsize=9,
+        )
         ax.set_aspect("equal", adjustable="datalim")
     for ax in axes[-1]:
         ax.set_xlabel("x [m]")

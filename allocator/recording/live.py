@@ -13,17 +13,19 @@ from pathlib import Path
 
 from google.protobuf.message import DecodeError
 
-from proto import pcv_pb2 as pb
-
 from allocator import wire
+from allocator.recording.writer import (
+    _PROTO_CLASSES,
+    _STAMP_FIELD,
+    WIRE_TOPICS,
+    RecordingWriter,
+    config_attachments,
+)
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
+from proto import pcv_pb2 as pb
 
 log = logging.getLogger("pcv.record")
-
-from allocator.recording.writer import (_PROTO_CLASSES, _STAMP_FIELD, WIRE_TOPICS, RecordingWriter,
-                                       config_attachments)
-
 
 # ---------------------------------------------------------------- the Zenoh recorder
 
@@ -44,15 +46,21 @@ def _stamp_of(kind: str, payload: bytes) -> tuple[float, int] | None:
     return getattr(message, stamp), getattr(message, seq)
 
 
-def _write_derived_poses(writer: RecordingWriter, kind: str, payload: bytes, stamp: float,
-                         seq: int, received: int) -> None:
+def _write_derived_poses(
+    writer: RecordingWriter, kind: str, payload: bytes, stamp: float, seq: int, received: int
+) -> None:
     """The Foxglove poses of a state (estimated, desired) or a truth payload."""
     if kind == MessageKind.ALLOCATOR_STATE:
         state = pb.AllocatorState.FromString(payload)
         pose, error = state.estimated_pose_in_world, state.pose_error_in_world
         writer.write_pose("estimated_pose", stamp, (pose.x, pose.y, pose.psi), seq, received)
-        writer.write_pose("desired_pose", stamp, (pose.x + error.x, pose.y + error.y,
-                                                  pose.psi + error.psi), seq, received)
+        writer.write_pose(
+            "desired_pose",
+            stamp,
+            (pose.x + error.x, pose.y + error.y, pose.psi + error.psi),
+            seq,
+            received,
+        )
     elif kind == MessageKind.GROUND_TRUTH:
         pose = pb.GroundTruth.FromString(payload).pose_in_world
         writer.write_pose("truth_pose", stamp, (pose.x, pose.y, pose.psi), seq, received)
@@ -108,8 +116,7 @@ class ZenohRecorder:
         self.writer.write(suffix, payload, stamp, seq, received)
         _write_derived_poses(self.writer, kind, payload, stamp, seq, received)
 
-    def run(self, stop: threading.Event, duration: float | None = None,
-            poll: float = 0.1) -> None:
+    def run(self, stop: threading.Event, duration: float | None = None, poll: float = 0.1) -> None:
         """Write until ``stop`` is set (or ``duration`` s of wall time passed)."""
         deadline = None if duration is None else time.monotonic() + duration
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
@@ -131,9 +138,16 @@ class ZenohRecorder:
         self._write_queued()
 
 
-def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.Event,
-                 duration: float | None = None, config: str | Path | None = None,
-                 compress: bool = False, ready: threading.Event | None = None) -> RecordingWriter:
+def record_zenoh(
+    path: str | Path,
+    vehicle: str,
+    zenoh_config,
+    stop: threading.Event,
+    duration: float | None = None,
+    config: str | Path | None = None,
+    compress: bool = False,
+    ready: threading.Event | None = None,
+) -> RecordingWriter:
     """Record ``pcv/<vehicle>/**`` from a live network into ``path`` until ``stop``
     (or ``duration`` s of wall time). ``config``: the experiment file the nodes run,
     attached so that the recording can be replayed without it. ``ready`` is set once
@@ -164,4 +178,3 @@ def record_zenoh(path: str | Path, vehicle: str, zenoh_config, stop: threading.E
     if recorder.skipped:
         log.warning("not recorded: %s", dict(recorder.skipped))
     return writer
-

@@ -24,10 +24,10 @@ with needs_extra("record", "allocator.recording (MCAP recordings)"):
     from mcap.writer import MCAP0_MAGIC as MCAP_MAGIC
     from mcap_protobuf.decoder import DecoderFactory
 
-log = logging.getLogger("pcv.record")
 
 from allocator.recording.writer import METADATA_NAME, WIRE_TOPICS
 
+log = logging.getLogger("pcv.record")
 
 # ---------------------------------------------------------------- reading
 
@@ -130,7 +130,8 @@ class Recording:
         if decoder is None:
             channel = self._channels[message.topic]
             decoder = self._decoders[message.topic] = self._factory.decoder_for(
-                channel.message_encoding, self._schema_records[message.topic])
+                channel.message_encoding, self._schema_records[message.topic]
+            )
         return decoder(message.data)
 
 
@@ -162,9 +163,17 @@ def read_recording(path: str | Path) -> Recording:
             for record in reader.records:
                 if isinstance(record, Message):
                     channel, suffix, kind = channels[record.channel_id]
-                    recording.messages.append(RecordedMessage(
-                        channel.topic, suffix, kind, record.log_time, record.publish_time,
-                        record.sequence, bytes(record.data)))
+                    recording.messages.append(
+                        RecordedMessage(
+                            channel.topic,
+                            suffix,
+                            kind,
+                            record.log_time,
+                            record.publish_time,
+                            record.sequence,
+                            bytes(record.data),
+                        )
+                    )
                 elif isinstance(record, Schema):
                     schemas[record.id] = record
                 elif isinstance(record, Channel):
@@ -186,12 +195,12 @@ def read_recording(path: str | Path) -> Recording:
                     recording.attachments[record.name] = bytes(record.data)
                 elif isinstance(record, Footer):
                     recording.complete = True
-        except (McapError, KeyError, ValueError, EOFError, UnicodeDecodeError,
-                struct.error) as exc:
+        except (McapError, KeyError, ValueError, EOFError, UnicodeDecodeError, struct.error) as exc:
             # a record cut short (inside a length or string field too), or garbage
             if not _has_magic(path):
-                raise RecordingError(f"{path}: not an MCAP file ({type(exc).__name__}: "
-                                     f"{exc})") from None
+                raise RecordingError(
+                    f"{path}: not an MCAP file ({type(exc).__name__}: {exc})"
+                ) from None
             recording.truncated = True
     return recording
 
@@ -199,7 +208,6 @@ def read_recording(path: str | Path) -> Recording:
 def _has_magic(path: Path) -> bool:
     with path.open("rb") as stream:
         return stream.read(len(MCAP_MAGIC)) == MCAP_MAGIC
-
 
 
 # ---------------------------------------------------------------- the run of a recording
@@ -237,9 +245,12 @@ def record_of_recording(recording: Recording, require_truth: bool = False) -> Ru
     truths = recording.by_seq("truth", "seq")
     seqs = sorted(states.keys() & truths.keys())
     if not seqs and (require_truth or not states):
-        raise RecordingError(f"{recording.path}: no frame with both a state ({len(states)}) and "
-                             f"a truth ({len(truths)}); the figures need both" if require_truth
-                             else f"{recording.path}: no allocator state recorded")
+        raise RecordingError(
+            f"{recording.path}: no frame with both a state ({len(states)}) and "
+            f"a truth ({len(truths)}); the figures need both"
+            if require_truth
+            else f"{recording.path}: no allocator state recorded"
+        )
     with_truth = bool(seqs)
     seqs = seqs or sorted(states)
     rows = [states[k] for k in seqs]
@@ -250,6 +261,10 @@ def record_of_recording(recording: Recording, require_truth: bool = False) -> Ru
         actual = np.array([truths[k].pose for k in seqs])
         contact_slip = np.array([contact_slip_speed(truths[k].contact_slip) for k in seqs])
     return record_of_states(
-        recorded_mode(recording) or rows[0].mode, np.array([s.frame_stamp for s in rows]), rows,
+        recorded_mode(recording) or rows[0].mode,
+        np.array([s.frame_stamp for s in rows]),
+        rows,
         np.array([commands[k].torques if k in commands else nan8 for k in seqs]),
-        actual=actual, contact_slip=contact_slip)
+        actual=actual,
+        contact_slip=contact_slip,
+    )

@@ -36,17 +36,23 @@ from pathlib import Path
 import numpy as np
 
 from allocator import wire
-from allocator.wire import MessageKind
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError, UnknownModeError
 from allocator.evaluation.metrics import fallback_count, solve_time_percentiles_us, torque_rms
 from allocator.evaluation.run_record import RunRecord, record_of_states
+from allocator.recording.reader import Recording, read_recording, recorded_mode
+from allocator.recording.writer import (
+    EXPERIMENT_ATTACHMENT,
+    METADATA_NAME,
+    VEHICLE_ATTACHMENT,
+    RecordingError,
+    RecordingWriter,
+)
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import CounterKind, Health
 from allocator.service.node import NodeConfig
 from allocator.service.node_config import load_node_config
-from allocator.recording.reader import Recording, read_recording, recorded_mode
-from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
+from allocator.wire import MessageKind
 
 log = logging.getLogger("pcv.replay")
 
@@ -57,29 +63,39 @@ def _materialize(recording: Recording, folder: Path) -> Path:
     """Write the attached experiment and vehicle files under ``folder``, laid out so
     that the experiment's ``vehicle`` path finds the vehicle file; return the
     experiment file's path."""
-    missing = [name for name in (EXPERIMENT_ATTACHMENT, VEHICLE_ATTACHMENT)
-               if name not in recording.attachments]
+    missing = [
+        name
+        for name in (EXPERIMENT_ATTACHMENT, VEHICLE_ATTACHMENT)
+        if name not in recording.attachments
+    ]
     if missing:
-        raise RecordingError(f"{recording.path}: no {', '.join(missing)} attached (record with "
-                             "--config CONFIG, or give the experiment file with --config)")
+        raise RecordingError(
+            f"{recording.path}: no {', '.join(missing)} attached (record with "
+            "--config CONFIG, or give the experiment file with --config)"
+        )
     vehicle_file = Path(recording.info.get("vehicle_file", VEHICLE_ATTACHMENT))
     if vehicle_file.is_absolute():
-        raise RecordingError(f"{recording.path}: the experiment names its vehicle by an absolute "
-                             f"path ({vehicle_file}); give the experiment file with --config")
+        raise RecordingError(
+            f"{recording.path}: the experiment names its vehicle by an absolute "
+            f"path ({vehicle_file}); give the experiment file with --config"
+        )
     depth = sum(part == ".." for part in vehicle_file.parts)
     experiment = folder.joinpath(*(["e"] * depth), EXPERIMENT_ATTACHMENT)
     vehicle = (experiment.parent / vehicle_file).resolve()
     if not vehicle.is_relative_to(folder.resolve()):
-        raise RecordingError(f"{recording.path}: vehicle_file {vehicle_file}: cannot be laid out; "
-                             "give the experiment file with --config")
+        raise RecordingError(
+            f"{recording.path}: vehicle_file {vehicle_file}: cannot be laid out; "
+            "give the experiment file with --config"
+        )
     for path, name in ((experiment, EXPERIMENT_ATTACHMENT), (vehicle, VEHICLE_ATTACHMENT)):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_bytes(recording.attachments[name])
     return experiment
 
 
-def replay_config(recording: Recording, mode: str | None = None,
-                  config: str | Path | None = None) -> NodeConfig:
+def replay_config(
+    recording: Recording, mode: str | None = None, config: str | Path | None = None
+) -> NodeConfig:
     """The allocator settings of a recording (:class:`~allocator.service.node.NodeConfig`):
     from ``config`` if given, else from the attached files; ``mode`` defaults to
     :func:`recorded_mode`, then to the experiment's first mode.
@@ -163,12 +179,15 @@ class ReplayResult:
         difference = self.torque_difference()
         p50, p99 = solve_time_percentiles_us(self.solve_time) if self.frames else (0.0, 0.0)
         return {
-            "mode": self.mode, "solver": self.solver, "frames": self.frames,
+            "mode": self.mode,
+            "solver": self.solver,
+            "frames": self.frames,
             "frames_per_s": self.frames / self.wall if self.wall > 0 else None,
             "torque_rms_nm": torque_rms(self.torques).tolist() if self.frames else None,
             "torque_difference_rms_nm": None if difference is None else difference.tolist(),
             "torque_difference_max_nm": self.max_torque_difference(),
-            "fallbacks": self.fallbacks, "statuses": dict(self.statuses),
+            "fallbacks": self.fallbacks,
+            "statuses": dict(self.statuses),
             "solve_us_p50": p50,
             "solve_us_p99": p99,
             "rejected": dict(self.rejected),
@@ -195,12 +214,18 @@ def recorded_rows(recording: Recording, seqs: np.ndarray) -> tuple[np.ndarray, n
     nan8 = np.full(8, np.nan)
     torques = {seq: c.torques for seq, c in recording.by_seq("torques").items()}
     slip = {seq: s.slip for seq, s in recording.by_seq("state").items()}
-    return (np.array([torques.get(seq, nan8) for seq in seqs.tolist()]),
-            np.array([slip.get(seq, nan8) for seq in seqs.tolist()]))
+    return (
+        np.array([torques.get(seq, nan8) for seq in seqs.tolist()]),
+        np.array([slip.get(seq, nan8) for seq in seqs.tolist()]),
+    )
 
 
-def replay(recording: Recording | str | Path, mode: str | None = None, solver: str | None = None,
-           config: str | Path | None = None) -> ReplayResult:
+def replay(
+    recording: Recording | str | Path,
+    mode: str | None = None,
+    solver: str | None = None,
+    config: str | Path | None = None,
+) -> ReplayResult:
     """Replay the recording's frames through ``mode`` (default: the recorded mode).
 
     Args:
@@ -215,12 +240,12 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
     if not isinstance(recording, Recording):
         recording = read_recording(recording)
     if mode is not None and mode not in CONTROLLER_MODES:
-        raise UnknownModeError(f"--mode: unknown mode {mode!r}; choose one of "
-                               f"{', '.join(CONTROLLER_MODES)}")
+        raise UnknownModeError(
+            f"--mode: unknown mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}"
+        )
     node = replay_config(recording, mode, config)
     if solver is not None:
-        node = dataclasses.replace(node, settings=dataclasses.replace(node.settings,
-                                                                      solver=solver))
+        node = dataclasses.replace(node, settings=dataclasses.replace(node.settings, solver=solver))
     clock = recording.info.get("reference_clock", "stamp")
     health = Health("replay", node.vehicle_id, log)
     handler = FrameHandler(node, health, reference_clock=clock)
@@ -234,18 +259,33 @@ def replay(recording: Recording | str | Path, mode: str | None = None, solver: s
         out = handler.frame(value)
         if out is not None:
             rows.append((value.seq, value.stamp, out))
-            states.append(wire.AllocatorState.from_period(
-                vehicle, value.seq, value.stamp, node.mode, solver_name, out))
+            states.append(
+                wire.AllocatorState.from_period(
+                    vehicle, value.seq, value.stamp, node.mode, solver_name, out
+                )
+            )
     wall = time.perf_counter() - start
     if not rows:
         raise RecordingError(f"{recording.path}: no encoder frame to replay")
     seqs = np.array([seq for seq, _, _ in rows], dtype=np.int64)
     recorded, recorded_slip = recorded_rows(recording, seqs)
-    run = record_of_states(node.mode, np.array([stamp for _, stamp, _ in rows]), states,
-                           np.array([out.torques for _, _, out in rows]), wall=wall)
+    run = record_of_states(
+        node.mode,
+        np.array([stamp for _, stamp, _ in rows]),
+        states,
+        np.array([out.torques for _, _, out in rows]),
+        wall=wall,
+    )
     return ReplayResult(
-        run, solver_name, seqs, recorded, recorded_slip,
-        np.array([out.allocation.iterations for _, _, out in rows]), health.rejected(), states)
+        run,
+        solver_name,
+        seqs,
+        recorded,
+        recorded_slip,
+        np.array([out.allocation.iterations for _, _, out in rows]),
+        health.rejected(),
+        states,
+    )
 
 
 def write_replay(recording: Recording, results: list[ReplayResult], path: str | Path) -> Path:
@@ -262,21 +302,43 @@ def write_replay(recording: Recording, results: list[ReplayResult], path: str | 
             if name != METADATA_NAME:
                 writer.add_metadata(name, data)
         for result in results:
-            writer.add_metadata(f"{REPLAY_METADATA}.{result.mode}", {
-                "mode": result.mode, "solver": result.solver, "source": str(recording.path)})
+            writer.add_metadata(
+                f"{REPLAY_METADATA}.{result.mode}",
+                {"mode": result.mode, "solver": result.solver, "source": str(recording.path)},
+            )
         for message in recording.messages:
-            writer.write_raw(message.suffix, message.kind, message.data, message.log_time,
-                             message.publish_time, message.sequence)
+            writer.write_raw(
+                message.suffix,
+                message.kind,
+                message.data,
+                message.log_time,
+                message.publish_time,
+                message.sequence,
+            )
         for result in results:
             for row, state in enumerate(result.states):
                 if state is None:  # a node's state that did not arrive (--to-node)
                     continue
-                writer.write_value_as(f"replay/{result.mode}/torques", MessageKind.TORQUE_COMMAND,
-                                      wire.TorqueCommand(
-                                          state.vehicle, state.frame_seq, state.frame_stamp,
-                                          result.torques[row], result.mode, state.status,
-                                          state.fallback_reason),
-                                      state.frame_stamp, state.frame_seq)
-                writer.write_value_as(f"replay/{result.mode}/state", MessageKind.ALLOCATOR_STATE,
-                                      state, state.frame_stamp, state.frame_seq)
+                writer.write_value_as(
+                    f"replay/{result.mode}/torques",
+                    MessageKind.TORQUE_COMMAND,
+                    wire.TorqueCommand(
+                        state.vehicle,
+                        state.frame_seq,
+                        state.frame_stamp,
+                        result.torques[row],
+                        result.mode,
+                        state.status,
+                        state.fallback_reason,
+                    ),
+                    state.frame_stamp,
+                    state.frame_seq,
+                )
+                writer.write_value_as(
+                    f"replay/{result.mode}/state",
+                    MessageKind.ALLOCATOR_STATE,
+                    state,
+                    state.frame_stamp,
+                    state.frame_seq,
+                )
     return path

@@ -22,15 +22,15 @@ from collections import Counter
 import numpy as np
 
 from allocator import wire
-from allocator.wire import MessageKind
 from allocator.errors import MessageError, ReplayClientError
 from allocator.evaluation.run_record import record_of_states
-from allocator.wire.keys import vehicle_keys
 from allocator.recording.reader import Recording, read_recording
-from allocator.recording.writer import RecordingError
 from allocator.recording.replay import ReplayResult, recorded_rows, replay_inputs
+from allocator.recording.writer import RecordingError
 from allocator.service.waits import command_answering, wait_for_node
 from allocator.service.zenoh_config import open_session
+from allocator.wire import MessageKind
+from allocator.wire.keys import vehicle_keys
 
 log = logging.getLogger("pcv.replay")
 
@@ -39,8 +39,12 @@ ANSWER_TIMEOUT = 2.0  # [s] per frame
 GIVE_UP_AFTER = 3  # consecutive unanswered frames: the node is not answering
 
 
-def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None = None,
-                   answer_timeout: float = ANSWER_TIMEOUT) -> ReplayResult:
+def replay_to_node(
+    recording: Recording | str,
+    zenoh_config,
+    vehicle: str | None = None,
+    answer_timeout: float = ANSWER_TIMEOUT,
+) -> ReplayResult:
     """Send the recording's frames and trajectories to the node of ``vehicle``
     (default: the recorded vehicle) and collect its answers.
 
@@ -63,10 +67,10 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     last_seq, last_stamp = -1, -1.0  # of the last answered frame
     with open_session(zenoh_config) as session, contextlib.ExitStack() as declarations:
         declare = declarations.enter_context  # undeclared in reverse order, before the close
-        declare(session.declare_subscriber(keys.torques,
-                                           lambda s: commands.put(s.payload.to_bytes())))
-        declare(session.declare_subscriber(keys.state,
-                                           lambda s: states.put(s.payload.to_bytes())))
+        declare(
+            session.declare_subscriber(keys.torques, lambda s: commands.put(s.payload.to_bytes()))
+        )
+        declare(session.declare_subscriber(keys.state, lambda s: states.put(s.payload.to_bytes())))
         encoders = declare(session.declare_publisher(keys.encoders, congestion_control=block))
         trajectory = declare(session.declare_publisher(keys.trajectory, congestion_control=block))
         declare(session.liveliness().declare_token(keys.alive_plant))
@@ -88,7 +92,8 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
                     raise ReplayClientError(
                         f"{keys.encoders}: {in_a_row} frames in a row unanswered (up to seq "
                         f"{value.seq}); is another plant running, or the node's vehicle "
-                        "another?")
+                        "another?"
+                    )
                 continue
             in_a_row = 0
             answers[value.seq] = command
@@ -102,15 +107,30 @@ def replay_to_node(recording: Recording | str, zenoh_config, vehicle: str | None
     first = next((s for s in ordered if s is not None), None)
     recorded, recorded_slip = recorded_rows(recording, seqs)
     run = record_of_states(
-        answers[int(seqs[0])].mode, np.array([answers[seq].frame_stamp for seq in seqs.tolist()]),
-        ordered, np.array([answers[seq].torques for seq in seqs.tolist()]),
-        statuses=dict(Counter(answers[seq].status for seq in seqs.tolist())), wall=wall)
+        answers[int(seqs[0])].mode,
+        np.array([answers[seq].frame_stamp for seq in seqs.tolist()]),
+        ordered,
+        np.array([answers[seq].torques for seq in seqs.tolist()]),
+        statuses=dict(Counter(answers[seq].status for seq in seqs.tolist())),
+        wall=wall,
+    )
     return ReplayResult(
-        run, first.solver if first is not None else "?", seqs, recorded, recorded_slip,
+        run,
+        first.solver if first is not None else "?",
+        seqs,
+        recorded,
+        recorded_slip,
         np.array([-1 if s is None else s.iterations for s in ordered]),
-        {key: n for key, n in (("encoders: unanswered by the node", unanswered),
-                               ("encoders: not sent, not above the last answered", not_sent))
-         if n}, ordered)
+        {
+            key: n
+            for key, n in (
+                ("encoders: unanswered by the node", unanswered),
+                ("encoders: not sent, not above the last answered", not_sent),
+            )
+            if n
+        },
+        ordered,
+    )
 
 
 def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:

@@ -9,14 +9,11 @@ import time
 from collections.abc import Iterable
 from pathlib import Path
 
-
-
 from allocator import wire
 from allocator.evaluation.metrics import tracking_error
+from allocator.recording.writer import RecordingWriter, config_attachments
 
 log = logging.getLogger("pcv.record")
-
-from allocator.recording.writer import RecordingWriter, config_attachments
 
 
 class RunRecorder:
@@ -34,15 +31,32 @@ class RunRecorder:
         compress: see :class:`RecordingWriter`.
     """
 
-    def __init__(self, experiment, mode: str, path: str | Path, vehicle: str = "pcv-1",
-                 compress: bool = False):
+    def __init__(
+        self,
+        experiment,
+        mode: str,
+        path: str | Path,
+        vehicle: str = "pcv-1",
+        compress: bool = False,
+    ):
         attachments, info = config_attachments(experiment.path)
         period = experiment.plant_config.control_period
-        info.update(source="inproc", mode=mode, solver=experiment.settings.solver,
-                    control_period=repr(period), reference_clock="seq", seed=experiment.seed,
-                    duration=repr(experiment.duration), experiment=experiment.name,
-                    gains=json.dumps({"kp": list(map(float, experiment.settings.gains.kp)),
-                                      "kd": list(map(float, experiment.settings.gains.kd))}))
+        info.update(
+            source="inproc",
+            mode=mode,
+            solver=experiment.settings.solver,
+            control_period=repr(period),
+            reference_clock="seq",
+            seed=experiment.seed,
+            duration=repr(experiment.duration),
+            experiment=experiment.name,
+            gains=json.dumps(
+                {
+                    "kp": list(map(float, experiment.settings.gains.kp)),
+                    "kd": list(map(float, experiment.settings.gains.kd)),
+                }
+            ),
+        )
         self.vehicle, self.mode, self.solver = vehicle, mode, experiment.settings.solver
         self.trajectory = experiment.trajectory
         self.writer = RecordingWriter(path, vehicle, info, attachments, compress)
@@ -53,24 +67,52 @@ class RunRecorder:
         begin = time.perf_counter()
         write, vehicle = self.writer.write_value, self.vehicle
         if k == 0:
-            write("trajectory", wire.TrajectoryUpdate.from_trajectory(self.trajectory, 0.0),
-                  frame.stamp)
+            write(
+                "trajectory",
+                wire.TrajectoryUpdate.from_trajectory(self.trajectory, 0.0),
+                frame.stamp,
+            )
         seq, stamp = frame.seq, frame.stamp
-        write("encoders", wire.EncoderFrame(vehicle, seq, stamp, frame.positions,
-                                                frame.rates, frame.flags), stamp, seq)
-        write("torques", wire.TorqueCommand.from_period(vehicle, seq, stamp, self.mode, out),
-              stamp, seq)
+        write(
+            "encoders",
+            wire.EncoderFrame(vehicle, seq, stamp, frame.positions, frame.rates, frame.flags),
+            stamp,
+            seq,
+        )
+        write(
+            "torques",
+            wire.TorqueCommand.from_period(vehicle, seq, stamp, self.mode, out),
+            stamp,
+            seq,
+        )
         desired = out.pose + out.control.pose_error
         error = None
         if self._last_truth is not None and self._last_truth[0] == stamp:
             error = float(tracking_error(desired, self._last_truth[1]))
-        write("state", wire.AllocatorState.from_period(
-            vehicle, seq, stamp, self.mode, self.solver, out, tracking_error=error), stamp, seq)
+        write(
+            "state",
+            wire.AllocatorState.from_period(
+                vehicle, seq, stamp, self.mode, self.solver, out, tracking_error=error
+            ),
+            stamp,
+            seq,
+        )
         self.writer.write_pose("estimated_pose", stamp, out.pose, seq)
         self.writer.write_pose("desired_pose", stamp, desired, seq)
-        write("truth", wire.GroundTruth(vehicle, next_frame.seq, next_frame.stamp, truth.pose,
-                                            truth.twist, truth.contact_slip, truth.mu),
-              next_frame.stamp, next_frame.seq)
+        write(
+            "truth",
+            wire.GroundTruth(
+                vehicle,
+                next_frame.seq,
+                next_frame.stamp,
+                truth.pose,
+                truth.twist,
+                truth.contact_slip,
+                truth.mu,
+            ),
+            next_frame.stamp,
+            next_frame.seq,
+        )
         self.writer.write_pose("truth_pose", next_frame.stamp, truth.pose, next_frame.seq)
         self._last_truth = (next_frame.stamp, truth.pose)
         self.writer.flush()
@@ -80,7 +122,6 @@ class RunRecorder:
         self.writer.close()
 
 
-
 def mode_path(path: str | Path, mode: str, modes: Iterable[str]) -> Path:
     """The file of ``mode`` for ``--record FILE``: FILE itself for one mode, else
     ``<stem>-<mode><suffix>`` beside it."""
@@ -88,4 +129,3 @@ def mode_path(path: str | Path, mode: str, modes: Iterable[str]) -> Path:
     if len(list(modes)) == 1:
         return path
     return path.with_name(f"{path.stem}-{mode}{path.suffix or '.mcap'}")
-

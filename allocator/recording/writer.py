@@ -26,6 +26,7 @@ smaller files, but a kill loses the chunk being built.
 This module imports the allocator, protobuf and mcap; never ``sim`` or dartpy
 (the Zenoh recorder imports zenoh when it runs).
 """
+
 from __future__ import annotations
 
 import logging
@@ -35,14 +36,13 @@ from collections import Counter
 from pathlib import Path
 from typing import IO
 
-from proto import foxglove_pb2 as fg
-from proto import pcv_pb2 as pb
-
 from allocator import wire
-from allocator.wire import MessageKind
 from allocator.errors import RecordingError
 from allocator.extras import needs_extra
+from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
+from proto import foxglove_pb2 as fg
+from proto import pcv_pb2 as pb
 
 with needs_extra("record", "allocator.recording (MCAP recordings)"):
     from mcap.writer import CompressionType
@@ -60,20 +60,28 @@ CHUNK_SIZE = 256 * 1024  #: [bytes] chunk size of compressed recordings
 WORLD_FRAME = "world"  #: frame_id of the Foxglove poses (W)
 
 #: key suffix -> message kind of :mod:`allocator.wire.codec`, in the order written
-WIRE_TOPICS = {"encoders": MessageKind.ENCODER_FRAME, "torques": MessageKind.TORQUE_COMMAND,
-               "state": MessageKind.ALLOCATOR_STATE, "truth": MessageKind.GROUND_TRUTH,
-               "trajectory": MessageKind.TRAJECTORY}
+WIRE_TOPICS = {
+    "encoders": MessageKind.ENCODER_FRAME,
+    "torques": MessageKind.TORQUE_COMMAND,
+    "state": MessageKind.ALLOCATOR_STATE,
+    "truth": MessageKind.GROUND_TRUTH,
+    "trajectory": MessageKind.TRAJECTORY,
+}
 POSE_TOPICS = ("estimated_pose", "desired_pose", "truth_pose")  #: under ``foxglove/``
-_PROTO_CLASSES = {MessageKind.ENCODER_FRAME: pb.EncoderFrame,
-                  MessageKind.TORQUE_COMMAND: pb.TorqueCommand,
-                  MessageKind.ALLOCATOR_STATE: pb.AllocatorState,
-                  MessageKind.GROUND_TRUTH: pb.GroundTruth, MessageKind.TRAJECTORY: pb.Trajectory,
-                  "pose": fg.PoseInFrame}
-_STAMP_FIELD = {MessageKind.ENCODER_FRAME: ("stamp", "seq"),
-                MessageKind.GROUND_TRUTH: ("stamp", "seq"),
-                MessageKind.TORQUE_COMMAND: ("frame_stamp", "frame_seq"),
-                MessageKind.ALLOCATOR_STATE: ("frame_stamp", "frame_seq")}
-
+_PROTO_CLASSES = {
+    MessageKind.ENCODER_FRAME: pb.EncoderFrame,
+    MessageKind.TORQUE_COMMAND: pb.TorqueCommand,
+    MessageKind.ALLOCATOR_STATE: pb.AllocatorState,
+    MessageKind.GROUND_TRUTH: pb.GroundTruth,
+    MessageKind.TRAJECTORY: pb.Trajectory,
+    "pose": fg.PoseInFrame,
+}
+_STAMP_FIELD = {
+    MessageKind.ENCODER_FRAME: ("stamp", "seq"),
+    MessageKind.GROUND_TRUTH: ("stamp", "seq"),
+    MessageKind.TORQUE_COMMAND: ("frame_stamp", "frame_seq"),
+    MessageKind.ALLOCATOR_STATE: ("frame_stamp", "frame_seq"),
+}
 
 
 def nanoseconds(stamp: float) -> int:
@@ -132,8 +140,14 @@ class RecordingWriter:
         RecordingError: the file cannot be created.
     """
 
-    def __init__(self, path: str | Path, vehicle: str, info: dict | None = None,
-                 attachments: dict | None = None, compress: bool = False):
+    def __init__(
+        self,
+        path: str | Path,
+        vehicle: str,
+        info: dict | None = None,
+        attachments: dict | None = None,
+        compress: bool = False,
+    ):
         self.path = Path(path)
         self.vehicle = vehicle
         self.topics = topic_names(vehicle)
@@ -144,9 +158,11 @@ class RecordingWriter:
         except OSError as exc:
             raise RecordingError(f"{path}: cannot create the recording: {exc}") from None
         self._writer = McapWriter(
-            self._file, chunk_size=CHUNK_SIZE,
+            self._file,
+            chunk_size=CHUNK_SIZE,
             compression=CompressionType.ZSTD if compress else CompressionType.NONE,
-            use_chunking=compress)
+            use_chunking=compress,
+        )
         self._writer.start(profile=PROFILE, library=f"pcv-allocator recording {FORMAT_VERSION}")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
@@ -166,14 +182,21 @@ class RecordingWriter:
             schema = self._schemas.get(name)
             if schema is None:
                 schema = self._schemas[name] = self._writer.register_schema(
-                    name, "protobuf",
-                    build_file_descriptor_set(message_class).SerializeToString())
+                    name, "protobuf", build_file_descriptor_set(message_class).SerializeToString()
+                )
             channel = self._channels[suffix] = self._writer.register_channel(
-                self.topics[suffix], "protobuf", schema, {"kind": kind})
+                self.topics[suffix], "protobuf", schema, {"kind": kind}
+            )
         return channel
 
-    def write(self, suffix: str, payload: bytes, stamp: float, sequence: int = 0,
-              publish_time: int | None = None) -> None:
+    def write(
+        self,
+        suffix: str,
+        payload: bytes,
+        stamp: float,
+        sequence: int = 0,
+        publish_time: int | None = None,
+    ) -> None:
         """Write one payload on ``pcv/<vehicle>/<suffix>``.
 
         Args:
@@ -184,17 +207,31 @@ class RecordingWriter:
             publish_time: [ns] when it was published (default: the log time).
         """
         log_time = nanoseconds(stamp)
-        self.write_raw(suffix, WIRE_TOPICS.get(suffix, "pose"), payload, log_time,
-                       log_time if publish_time is None else publish_time, sequence)
+        self.write_raw(
+            suffix,
+            WIRE_TOPICS.get(suffix, "pose"),
+            payload,
+            log_time,
+            log_time if publish_time is None else publish_time,
+            sequence,
+        )
 
-    def write_raw(self, suffix: str, kind: str, payload: bytes, log_time: int,
-                  publish_time: int, sequence: int = 0) -> None:
+    def write_raw(
+        self,
+        suffix: str,
+        kind: str,
+        payload: bytes,
+        log_time: int,
+        publish_time: int,
+        sequence: int = 0,
+    ) -> None:
         """Write a payload of message ``kind`` on ``pcv/<vehicle>/<suffix>`` (any
         suffix, e.g. ``replay/qp/torques``) with times in [ns]."""
         if suffix not in self.topics:
             self.topics[suffix] = f"{self.topics['encoders'].removesuffix('encoders')}{suffix}"
-        self._writer.add_message(self._channel(suffix, kind), log_time, payload, publish_time,
-                                 sequence & 0xFFFFFFFF)
+        self._writer.add_message(
+            self._channel(suffix, kind), log_time, payload, publish_time, sequence & 0xFFFFFFFF
+        )
         self.counts[suffix] += 1
 
     def write_value(self, suffix: str, value, stamp: float, sequence: int = 0) -> None:
@@ -202,17 +239,24 @@ class RecordingWriter:
         wire topic (:data:`WIRE_TOPICS`)."""
         self.write(suffix, wire.encode(WIRE_TOPICS[suffix], value), stamp, sequence)
 
-    def write_value_as(self, suffix: str, kind: str, value, stamp: float,
-                       sequence: int = 0) -> None:
+    def write_value_as(
+        self, suffix: str, kind: str, value, stamp: float, sequence: int = 0
+    ) -> None:
         """Encode a library value of message ``kind`` and write it on any suffix."""
         log_time = nanoseconds(stamp)
         self.write_raw(suffix, kind, wire.encode(kind, value), log_time, log_time, sequence)
 
-    def write_pose(self, name: str, stamp: float, pose, sequence: int = 0,
-                   publish_time: int | None = None) -> None:
+    def write_pose(
+        self, name: str, stamp: float, pose, sequence: int = 0, publish_time: int | None = None
+    ) -> None:
         """Write a planar pose (x, y, psi) in W [m, m, rad] on ``foxglove/<name>``."""
-        self.write(f"foxglove/{name}", pose_message(stamp, pose).SerializeToString(), stamp,
-                   sequence, publish_time)
+        self.write(
+            f"foxglove/{name}",
+            pose_message(stamp, pose).SerializeToString(),
+            stamp,
+            sequence,
+            publish_time,
+        )
 
     def add_metadata(self, name: str, data: dict) -> None:
         """Write a metadata record (string keys and values)."""
@@ -262,12 +306,14 @@ def config_attachments(config: str | Path) -> tuple[dict, dict]:
     try:
         vehicle_file = tomllib.loads(text.decode())["vehicle"]
     except (tomllib.TOMLDecodeError, UnicodeDecodeError, KeyError, TypeError) as exc:
-        raise RecordingError(f"{config}: not an experiment file with a 'vehicle' key "
-                             f"({type(exc).__name__}: {exc})") from None
+        raise RecordingError(
+            f"{config}: not an experiment file with a 'vehicle' key ({type(exc).__name__}: {exc})"
+        ) from None
     vehicle_path = Path(vehicle_file)
     if not vehicle_path.is_absolute():
         vehicle_path = config.parent / vehicle_path
-    attachments = {EXPERIMENT_ATTACHMENT: ("application/toml", text),
-                   VEHICLE_ATTACHMENT: ("application/toml", _text_of(vehicle_path))}
+    attachments = {
+        EXPERIMENT_ATTACHMENT: ("application/toml", text),
+        VEHICLE_ATTACHMENT: ("application/toml", _text_of(vehicle_path)),
+    }
     return attachments, {"config": str(config), "vehicle_file": str(vehicle_file)}
-

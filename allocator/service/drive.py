@@ -8,10 +8,11 @@
 The trajectory is the ``[trajectory]`` table of ``--trajectory FILE`` (any TOML file
 holding one) or else of the experiment file ``CONFIG``. The client waits for the
 allocator of ``pcv/<vehicle>/`` (its liveliness token and an answered health query,
-:func:`allocator.service.waits.wait_for_node`), publishes the trajectory as a replace on ``trajectory`` and confirms it with a
-second empty mode query (the node handles its inbox in order, so once answered the
-trajectory is in effect). Its t = 0 is the newest plant stamp seen in the allocator's
-state, or plant stamp 0 when no state arrived yet (the allocator waits for a plant).
+:func:`allocator.service.waits.wait_for_node`), publishes the trajectory as a replace
+on ``trajectory`` and confirms it with a second empty mode query (the node handles its
+inbox in order, so once answered the trajectory is in effect). Its t = 0 is the newest
+plant stamp seen in the allocator's state, or plant stamp 0 when no state arrived yet
+(the allocator waits for a plant).
 
 It then streams ``state`` as one live line (a redrawn line on a terminal, else a line
 per second): seq, plant time, estimated pose, tracking error E, the four wheels'
@@ -43,14 +44,14 @@ from pathlib import Path
 import numpy as np
 
 from allocator import wire
-from allocator.wire import MessageKind
 from allocator.config import read_toml
+from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.errors import DriveError, MessageError
 from allocator.evaluation.metrics import tracking_error
 from allocator.service.waits import NodeNotAnswering, wait_for_node
 from allocator.service.zenoh_config import open_session
+from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
-from allocator.control.trajectory import Trajectory, trajectory_from_table
 
 log = logging.getLogger("pcv.drive")
 
@@ -61,7 +62,9 @@ FOLLOW_TOLERANCE = 1e-9  # [m] desired pose equal to the sent trajectory's
 PAIRING_WINDOW = 4096  # states / truths kept while waiting for their partner
 
 
-def load_drive_trajectory(config: str | Path, trajectory_file: str | Path | None = None) -> Trajectory:
+def load_drive_trajectory(
+    config: str | Path, trajectory_file: str | Path | None = None
+) -> Trajectory:
     """The ``[trajectory]`` table of ``trajectory_file``, else of the experiment file.
 
     Raises:
@@ -110,14 +113,19 @@ class DriveSummary:
     def text(self) -> str:
         if self.states == 0:
             return f"drive {self.vehicle}: no allocator state received"
-        line = (f"drive {self.vehicle}: {self.states} state(s), seq {self.first_seq}..{self.last_seq};"
-                f" on the sent trajectory: {self.following}")
+        line = (
+            f"drive {self.vehicle}: {self.states} state(s), seq {self.first_seq}..{self.last_seq};"
+            f" on the sent trajectory: {self.following}"
+        )
         if self.first_following_seq is not None:
-            line += (f" from seq {self.first_following_seq} (max deviation "
-                     f"{self.max_deviation_m:.2g} m)")
+            line += (
+                f" from seq {self.first_following_seq} (max deviation {self.max_deviation_m:.2g} m)"
+            )
         if self.errors:
-            line += (f"; E mean {100 * self.mean_error_m:.2f} cm, max "
-                     f"{100 * self.max_error_m:.2f} cm over {self.errors} state(s)")
+            line += (
+                f"; E mean {100 * self.mean_error_m:.2f} cm, max "
+                f"{100 * self.max_error_m:.2f} cm over {self.errors} state(s)"
+            )
         return line
 
 
@@ -154,8 +162,11 @@ class DriveClient:
     # ------------------------------------------------------------ start
 
     def _mode_query(self) -> wire.ModeReply | None:
-        replies = self.session.get(self.keys.mode, timeout=QUERY_TIMEOUT, payload=wire.encode(
-            MessageKind.MODE_REQUEST, wire.ModeRequest()))
+        replies = self.session.get(
+            self.keys.mode,
+            timeout=QUERY_TIMEOUT,
+            payload=wire.encode(MessageKind.MODE_REQUEST, wire.ModeRequest()),
+        )
         for reply in replies:
             if reply.ok is not None:
                 return wire.decode(MessageKind.MODE_REPLY, reply.ok.payload.to_bytes())
@@ -171,11 +182,16 @@ class DriveClient:
         """
         timeout = START_TIMEOUT if timeout is None else timeout
         try:
-            return wait_for_node(self.session, self.summary.vehicle, timeout, self._publisher,
-                                 stop, token=True) is not None
+            return (
+                wait_for_node(
+                    self.session, self.summary.vehicle, timeout, self._publisher, stop, token=True
+                )
+                is not None
+            )
         except NodeNotAnswering:
-            raise DriveError(f"no allocator on {self.keys.alive_allocator} within "
-                             f"{timeout:g} s") from None
+            raise DriveError(
+                f"no allocator on {self.keys.alive_allocator} within {timeout:g} s"
+            ) from None
 
     def send(self) -> wire.ModeReply:
         """Publish the trajectory (t = 0 at the newest plant stamp seen, else 0) and
@@ -186,16 +202,24 @@ class DriveClient:
         """
         self._drain()  # states seen so far: the plant clock, if a plant runs
         start = self._newest_stamp if self._newest_stamp is not None else 0.0
-        self._publisher.put(wire.encode(MessageKind.TRAJECTORY,
-                                        wire.TrajectoryUpdate.from_trajectory(
-                                            self.trajectory, start_stamp=start)))
+        self._publisher.put(
+            wire.encode(
+                MessageKind.TRAJECTORY,
+                wire.TrajectoryUpdate.from_trajectory(self.trajectory, start_stamp=start),
+            )
+        )
         reply = self._mode_query()
         if reply is None:
             raise DriveError(f"the allocator on {self.keys.mode} did not confirm the trajectory")
         self.summary.start_stamp = start
-        log.info("trajectory sent: %d segment(s), %.3g s, t = 0 at plant stamp %g; mode %s, "
-                 "solver %s", len(self.trajectory.segments), self.trajectory.duration, start,
-                 reply.mode, reply.solver)
+        log.info(
+            "trajectory sent: %d segment(s), %.3g s, t = 0 at plant stamp %g; mode %s, solver %s",
+            len(self.trajectory.segments),
+            self.trajectory.duration,
+            start,
+            reply.mode,
+            reply.solver,
+        )
         return reply
 
     def _drain(self) -> None:
@@ -213,8 +237,14 @@ class DriveClient:
 
     # ------------------------------------------------------------ stream
 
-    def stream(self, stop: threading.Event, duration: float | None = None, out=None,
-               live: bool | None = None, interval: float = 1.0) -> DriveSummary:
+    def stream(
+        self,
+        stop: threading.Event,
+        duration: float | None = None,
+        out=None,
+        live: bool | None = None,
+        interval: float = 1.0,
+    ) -> DriveSummary:
         """Handle states and truths until ``stop`` is set or ``duration`` [s] of wall
         time has passed; write the live line to ``out`` (a redrawn line if ``live``,
         default: ``out`` is a terminal; else one line per ``interval``)."""
@@ -226,7 +256,9 @@ class DriveClient:
         drawn = False
         while not stop.is_set() and time.monotonic() < end:
             try:
-                batch = [self._inbox.get(timeout=min(POLL_INTERVAL, max(0.0, end - time.monotonic())))]
+                batch = [
+                    self._inbox.get(timeout=min(POLL_INTERVAL, max(0.0, end - time.monotonic())))
+                ]
             except queue.Empty:
                 batch = []
             while True:
@@ -270,7 +302,9 @@ class DriveClient:
         s.last_seq, s.mode, s.status = state.frame_seq, state.mode, state.status
         s.pose = [float(v) for v in state.pose]
         self._last = state
-        desired = np.asarray(state.pose[:2], dtype=float) + np.asarray(state.pose_error[:2], dtype=float)
+        desired = np.asarray(state.pose[:2], dtype=float) + np.asarray(
+            state.pose_error[:2], dtype=float
+        )
         t = max(0.0, state.frame_stamp - (s.start_stamp or 0.0))
         deviation = float(tracking_error(desired, self.trajectory.reference(t).pose))
         self._last_following = deviation <= FOLLOW_TOLERANCE
@@ -288,14 +322,18 @@ class DriveClient:
     def _pair(self, seq: int, desired=None, truth=None) -> None:
         """E from a state's desired pose and the truth of the same frame, whichever
         arrives second."""
-        mine, other = (self._desired, self._truth) if desired is not None else (self._truth, self._desired)
+        mine, other = (
+            (self._desired, self._truth) if desired is not None else (self._truth, self._desired)
+        )
         partner = other.pop(seq, None)
         if partner is None:
             mine[seq] = desired if desired is not None else truth
             while len(mine) > PAIRING_WINDOW:
                 mine.popitem(last=False)
             return
-        self._record_error(float(tracking_error(partner, desired if desired is not None else truth)))
+        self._record_error(
+            float(tracking_error(partner, desired if desired is not None else truth))
+        )
 
     def _record_error(self, error: float) -> None:
         s = self.summary
@@ -314,18 +352,27 @@ class DriveClient:
         error = "n/a" if self._last_error is None else f"{100 * self._last_error:6.2f} cm"
         slip = " ".join(f"{v:+.3f}" for v in state.slip[0::2])
         follows = "on trajectory" if self._last_following else "NOT on the sent trajectory"
-        return (f"seq {state.frame_seq:>7}  t {state.frame_stamp:8.3f} s  pose ({x:+.3f}, {y:+.3f}) m "
-                f"{math.degrees(psi):+6.1f} deg  E {error}  slip {slip}  {state.status}  "
-                f"{state.mode}  {follows}")
+        return (
+            f"seq {state.frame_seq:>7}  t {state.frame_stamp:8.3f} s  pose ({x:+.3f}, {y:+.3f}) m "
+            f"{math.degrees(psi):+6.1f} deg  E {error}  slip {slip}  {state.status}  "
+            f"{state.mode}  {follows}"
+        )
 
     def close(self) -> None:
         """Undeclare the subscribers and the publisher (idempotent)."""
         self._declarations.close()
 
 
-def drive(zenoh_config, vehicle_id: str, trajectory: Trajectory, stop: threading.Event | None = None,
-          duration: float | None = None, out=None, live: bool | None = None,
-          json_file: str | Path | None = None) -> DriveSummary:
+def drive(
+    zenoh_config,
+    vehicle_id: str,
+    trajectory: Trajectory,
+    stop: threading.Event | None = None,
+    duration: float | None = None,
+    out=None,
+    live: bool | None = None,
+    json_file: str | Path | None = None,
+) -> DriveSummary:
     """``pcv drive``: open a session, wait for the allocator, send the trajectory,
     stream its state until ``stop`` or ``duration``, then undeclare and close.
 
@@ -339,7 +386,9 @@ def drive(zenoh_config, vehicle_id: str, trajectory: Trajectory, stop: threading
         try:
             if client.wait_for_allocator(stop) and not stop.is_set():
                 client.send()
-                left = None if duration is None else max(0.0, duration - (time.monotonic() - started))
+                left = (
+                    None if duration is None else max(0.0, duration - (time.monotonic() - started))
+                )
                 client.stream(stop, left, out, live)
         finally:
             client.close()

@@ -1,6 +1,6 @@
 """What the allocator node does with its inputs, without the network: shared by the
-node (:mod:`allocator.service.node`) and offline replay (:mod:`allocator.recording.replay`), so a replay
-of a recording makes the node's decisions.
+node (:mod:`allocator.service.node`) and offline replay
+(:mod:`allocator.recording.replay`), so a replay of a recording makes the node's decisions.
 
 :class:`FrameHandler` accepts or rejects encoder frames (vehicle, seq, stamp), keeps
 the trajectory and its time base, steps the controller, switches modes, starts over
@@ -19,12 +19,11 @@ import time
 import numpy as np
 
 from allocator import wire
-from allocator.control.reference import Reference
 from allocator.control.controller import Controller, PeriodOutput
+from allocator.control.reference import Reference
 from allocator.errors import PcvError
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
-
 
 log = logging.getLogger("pcv.node")
 
@@ -59,12 +58,15 @@ class FrameHandler:
 
     def __init__(self, config: NodeConfig, health: Health, reference_clock: str = "stamp"):
         if reference_clock not in REFERENCE_CLOCKS:
-            raise ValueError(f"reference_clock: one of {REFERENCE_CLOCKS}. Got: {reference_clock!r}")
+            raise ValueError(
+                f"reference_clock: one of {REFERENCE_CLOCKS}. Got: {reference_clock!r}"
+            )
         self.config, self.health = config, health
         self.reference_by_seq = reference_clock == "seq"
         self.mode, self.settings = config.mode, config.settings
-        self.controller = Controller.from_settings(config.vehicle, config.mode, config.settings,
-                                                   pose=config.start_pose)
+        self.controller = Controller.from_settings(
+            config.vehicle, config.mode, config.settings, pose=config.start_pose
+        )
         self.compute = 0.0
         self._watchdog_seen = False
         self._plant_lost = False  # its token went away since the last frame
@@ -110,8 +112,11 @@ class FrameHandler:
                 self._start_over(f"frame {frame.seq} (stamp {frame.stamp:g} s) went back")
             elif self._restarted(frame):
                 self._held = frame
-                return self._reject(CounterKind.ENCODERS, "restart held for confirmation",
-                                    f"seq {frame.seq}, stamp {frame.stamp:g} s")
+                return self._reject(
+                    CounterKind.ENCODERS,
+                    "restart held for confirmation",
+                    f"seq {frame.seq}, stamp {frame.stamp:g} s",
+                )
             else:
                 self._held = held  # a stale frame does not decide about a held one
                 reason = "duplicate seq" if frame.seq == last else "stale seq"
@@ -119,18 +124,26 @@ class FrameHandler:
             last = None
         elif last is not None and frame.stamp <= self._last_stamp:
             self._held = held
-            return self._reject(CounterKind.ENCODERS, "stamp not increasing",
-                                f"stamp {frame.stamp}, last {self._last_stamp}")
+            return self._reject(
+                CounterKind.ENCODERS,
+                "stamp not increasing",
+                f"stamp {frame.stamp}, last {self._last_stamp}",
+            )
         if self.jumps(frame) and not confirmed:
             if held is not None:
-                self.health.count(CounterKind.GLITCH, "a held frame not followed, dropped",
-                                  f"seq {held.seq}")
+                self.health.count(
+                    CounterKind.GLITCH, "a held frame not followed, dropped", f"seq {held.seq}"
+                )
             self._held = frame
-            return self._reject(CounterKind.ENCODERS, "jump held for confirmation",
-                                f"seq {last} -> {frame.seq}, stamp {frame.stamp:g} s")
+            return self._reject(
+                CounterKind.ENCODERS,
+                "jump held for confirmation",
+                f"seq {last} -> {frame.seq}, stamp {frame.stamp:g} s",
+            )
         if held is not None and not confirmed:
-            self.health.count(CounterKind.GLITCH, "a held frame not followed, dropped",
-                              f"seq {held.seq}")
+            self.health.count(
+                CounterKind.GLITCH, "a held frame not followed, dropped", f"seq {held.seq}"
+            )
         silence = 0.0 if last is None else (frame.seq - last) * self.config.period
         gap = 1 if last is None or silence > MAX_GAP else frame.seq - last
         joined = last is None and frame.stamp > MAX_GAP and self.trajectory is not None
@@ -139,22 +152,33 @@ class FrameHandler:
         if trajectory is not None and trajectory_start is None:
             trajectory_start = frame.stamp  # a replace without a start stamp
         if silence > MAX_GAP:
-            self.health.count(CounterKind.GAP, "estimator restarted after a silence",
-                              f"{frame.seq - last} frames after seq {last}", logging.INFO)
+            self.health.count(
+                CounterKind.GAP,
+                "estimator restarted after a silence",
+                f"{frame.seq - last} frames after seq {last}",
+                logging.INFO,
+            )
             naive_pose = self.controller.naive_pose.copy()
             self.controller.reset(self.controller.estimator.pose.copy())
             self.controller.naive_pose = naive_pose
         start = time.perf_counter()
         try:
-            out = self.controller.step(frame.positions, frame.rates, self.config.period * gap,
-                                       self._reference(frame, trajectory, trajectory_start))
+            out = self.controller.step(
+                frame.positions,
+                frame.rates,
+                self.config.period * gap,
+                self._reference(frame, trajectory, trajectory_start),
+            )
         except PcvError as exc:
             return self._reject(CounterKind.ENCODERS, "controller refused the frame", exc)
         self.compute = time.perf_counter() - start
         if joined:
-            self.health.count(CounterKind.RESTART, "joined a running plant",
-                              f"first frame seq {frame.seq}, stamp {frame.stamp:g} s; holding "
-                              "the pose estimate until a trajectory arrives")
+            self.health.count(
+                CounterKind.RESTART,
+                "joined a running plant",
+                f"first frame seq {frame.seq}, stamp {frame.stamp:g} s; holding "
+                "the pose estimate until a trajectory arrives",
+            )
         self.trajectory, self.trajectory_start = trajectory, trajectory_start
         self.last_seq, self._last_stamp = frame.seq, frame.stamp
         self._count_events(frame, out)
@@ -172,19 +196,25 @@ class FrameHandler:
     def in_sequence(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` would be taken at once (newer than the last, not a jump)."""
         last = self.last_seq
-        return (frame.vehicle == self.config.vehicle_id and not self.jumps(frame)
-                and (last is None or (frame.seq > last and frame.stamp > self._last_stamp)))
+        return (
+            frame.vehicle == self.config.vehicle_id
+            and not self.jumps(frame)
+            and (last is None or (frame.seq > last and frame.stamp > self._last_stamp))
+        )
 
     def _restarted(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` goes back as a restarted plant's first frames do: below the last
         answered seq, and seq 0 or a stamp more than ``MAX_GAP`` behind the last."""
-        return frame.seq < self.last_seq and (frame.seq == 0
-                                              or frame.stamp < self._last_stamp - MAX_GAP)
+        return frame.seq < self.last_seq and (
+            frame.seq == 0 or frame.stamp < self._last_stamp - MAX_GAP
+        )
 
     def _follows(self, held: wire.EncoderFrame, frame: wire.EncoderFrame) -> bool:
         """``frame`` comes right after ``held`` (within ``JUMP``, seq and stamp)."""
-        return (0 < (frame.seq - held.seq) * self.config.period <= JUMP
-                and 0 < frame.stamp - held.stamp <= JUMP)
+        return (
+            0 < (frame.seq - held.seq) * self.config.period <= JUMP
+            and 0 < frame.stamp - held.stamp <= JUMP
+        )
 
     def skip(self, frame: wire.EncoderFrame, newest: int, repeated: bool = False) -> None:
         """Count a frame in sequence left unanswered because frame ``newest`` of the
@@ -193,8 +223,11 @@ class FrameHandler:
         if frame.seq == newest or repeated:
             self._reject(CounterKind.ENCODERS, "duplicate seq", f"seq {frame.seq}")
         else:
-            self._reject(CounterKind.ENCODERS, "superseded by a newer frame",
-                         f"seq {frame.seq}, newest {newest}")
+            self._reject(
+                CounterKind.ENCODERS,
+                "superseded by a newer frame",
+                f"seq {frame.seq}, newest {newest}",
+            )
 
     def _reference(self, frame: wire.EncoderFrame, trajectory, start: float | None) -> Reference:
         if trajectory is None:
@@ -209,8 +242,12 @@ class FrameHandler:
         if allocation.fallback:
             self.health.count(CounterKind.FALLBACK, allocation.status, allocation.detail)
         if self.compute > self.config.period:
-            self.health.count(CounterKind.DEADLINE, "compute over the period",
-                              f"{1e3 * self.compute:.3f} ms", logging.INFO)
+            self.health.count(
+                CounterKind.DEADLINE,
+                "compute over the period",
+                f"{1e3 * self.compute:.3f} ms",
+                logging.INFO,
+            )
         tripped = bool(np.any(frame.flags.watchdog_tripped))
         if tripped and not self._watchdog_seen:
             self.health.count(CounterKind.PLANT, "watchdog tripped", f"frame {frame.seq}")
@@ -228,8 +265,12 @@ class FrameHandler:
         if update.action == wire.TrajectoryAction.REPLACE:
             self.trajectory_start = update.start_stamp  # None: the next frame's stamp
         self.trajectory = trajectory
-        log.info("trajectory %s: %d segment(s), %.3g s", update.action, len(trajectory.segments),
-                 trajectory.duration)
+        log.info(
+            "trajectory %s: %d segment(s), %.3g s",
+            update.action,
+            len(trajectory.segments),
+            trajectory.duration,
+        )
         return True
 
     def switch(self, request: wire.ModeRequest) -> None:
@@ -262,8 +303,11 @@ class FrameHandler:
             self._start_over("a plant declared its token again")
 
     def _start_over(self, why: str) -> None:
-        log.info("plant restarted (%s) after frame %s: resetting the estimator and the "
-                 "trajectory", why, self.last_seq)
+        log.info(
+            "plant restarted (%s) after frame %s: resetting the estimator and the trajectory",
+            why,
+            self.last_seq,
+        )
         self.health.count(CounterKind.RESTART, "plant restarted", why, logging.INFO)
         self.restart()
         self._plant_lost = False

@@ -26,19 +26,19 @@ class CounterKind(StrEnum):
     """What a health counter counts: input rejected on a key (the value is the key's
     suffix, ``pcv/<vehicle>/<key>``), or an event the node saw."""
 
-    ENCODERS = "encoders"      #: rejected encoder frames
+    ENCODERS = "encoders"  #: rejected encoder frames
     TRAJECTORY = "trajectory"  #: rejected trajectory updates
-    MODE = "mode"              #: rejected mode requests
-    TORQUES = "torques"        #: rejected torque commands (the plant node)
-    STATE = "state"            #: rejected allocator states (the plant node)
-    FALLBACK = "fallback"      #: allocations that fell back to the pseudo-inverse, by status
-    DEADLINE = "deadline"      #: compute over the period, missed plant deadlines
-    PLANT = "plant"            #: the plant's watchdog tripped, its token went away
-    WATCHDOG = "watchdog"      #: the plant's own watchdog tripped (the plant node)
-    RESTART = "restart"        #: the node started over (plant restarted, joined a running one)
-    GLITCH = "glitch"          #: a held frame not followed, dropped
-    GAP = "gap"                #: the estimator restarted after a silence
-    INTERNAL = "internal"      #: an unexpected error, or unsafe torques replaced by zeros
+    MODE = "mode"  #: rejected mode requests
+    TORQUES = "torques"  #: rejected torque commands (the plant node)
+    STATE = "state"  #: rejected allocator states (the plant node)
+    FALLBACK = "fallback"  #: allocations that fell back to the pseudo-inverse, by status
+    DEADLINE = "deadline"  #: compute over the period, missed plant deadlines
+    PLANT = "plant"  #: the plant's watchdog tripped, its token went away
+    WATCHDOG = "watchdog"  #: the plant's own watchdog tripped (the plant node)
+    RESTART = "restart"  #: the node started over (plant restarted, joined a running one)
+    GLITCH = "glitch"  #: a held frame not followed, dropped
+    GAP = "gap"  #: the estimator restarted after a silence
+    INTERNAL = "internal"  #: an unexpected error, or unsafe torques replaced by zeros
 
     @property
     def is_rejected_input(self) -> bool:
@@ -47,8 +47,15 @@ class CounterKind(StrEnum):
 
 
 #: the kinds of counters that count rejected input
-REJECTED_KINDS = frozenset({CounterKind.ENCODERS, CounterKind.TRAJECTORY, CounterKind.MODE,
-                            CounterKind.TORQUES, CounterKind.STATE})
+REJECTED_KINDS = frozenset(
+    {
+        CounterKind.ENCODERS,
+        CounterKind.TRAJECTORY,
+        CounterKind.MODE,
+        CounterKind.TORQUES,
+        CounterKind.STATE,
+    }
+)
 
 
 class CounterKey(NamedTuple):
@@ -81,8 +88,9 @@ class Health:
         self.counts: Counter[CounterKey] = Counter()
         self.started = time.time()
 
-    def count(self, kind: CounterKind, reason: str, detail: object = "",
-              level: int = logging.WARNING) -> int:
+    def count(
+        self, kind: CounterKind, reason: str, detail: object = "", level: int = logging.WARNING
+    ) -> int:
         """Add one to the counter ``(kind, reason)``; log it (throttled, see the module
         docstring). Returns the count so far."""
         key = CounterKey(CounterKind(kind), reason)
@@ -104,10 +112,15 @@ class Health:
     def report(self, **extra) -> dict:
         """The health JSON object: ``{"version", "node", "vehicle", "uptime_s",
         "counts", "rejected_total", ...extra}`` (``counts`` by name, sorted)."""
-        return {"version": HEALTH_VERSION, "node": self.node, "vehicle": self.vehicle,
-                "uptime_s": round(time.time() - self.started, 3),
-                "counts": self.named_counts(),
-                "rejected_total": sum(self.rejected().values()), **extra}
+        return {
+            "version": HEALTH_VERSION,
+            "node": self.node,
+            "vehicle": self.vehicle,
+            "uptime_s": round(time.time() - self.started, 3),
+            "counts": self.named_counts(),
+            "rejected_total": sum(self.rejected().values()),
+            **extra,
+        }
 
     def summary(self) -> str:
         return ", ".join(f"{k}: {n}" for k, n in self.named_counts().items()) or "none"
@@ -129,9 +142,11 @@ def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
 
 def format_health(report: dict) -> str:
     """``report`` as lines for a terminal."""
-    lines = [f"{report['node']} {report['vehicle']}: up {report['uptime_s']:.1f} s, "
-             f"{report.get('answered', 0)} frame(s) answered, mode {report.get('mode')}, "
-             f"solver {report.get('solver')}, last seq {report.get('last_seq')}",
-             f"rejected inputs: {report['rejected_total']}"]
+    lines = [
+        f"{report['node']} {report['vehicle']}: up {report['uptime_s']:.1f} s, "
+        f"{report.get('answered', 0)} frame(s) answered, mode {report.get('mode')}, "
+        f"solver {report.get('solver')}, last seq {report.get('last_seq')}",
+        f"rejected inputs: {report['rejected_total']}",
+    ]
     lines += [f"  {name}: {count}" for name, count in report["counts"].items()]
     return "\n".join(lines)

@@ -38,14 +38,14 @@ import time
 import numpy as np
 
 from allocator import wire
-from allocator.wire import MessageKind
+from allocator.control.settings import ControllerSettings
 from allocator.errors import MessageError, PcvError
 from allocator.service.frame_rules import FrameHandler
-from allocator.service.node_config import NodeConfig
 from allocator.service.health import CounterKind, Health
+from allocator.service.node_config import NodeConfig
 from allocator.service.zenoh_config import open_session
+from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
-from allocator.control.settings import ControllerSettings
 
 log = logging.getLogger("pcv.node")
 
@@ -85,14 +85,21 @@ class AllocatorNode:
         declare(session.declare_subscriber(self.keys.trajectory, self._enqueue("trajectory")))
         declare(session.declare_queryable(self.keys.mode, self._enqueue("mode")))
         declare(session.declare_queryable(self.keys.health, self._enqueue("health")))
-        declare(session.liveliness().declare_subscriber(self.keys.alive_plant,
-                                                        self._enqueue("plant")))
-        self._torques = declare(session.declare_publisher(
-            self.keys.torques, congestion_control=block, express=True))
+        declare(
+            session.liveliness().declare_subscriber(self.keys.alive_plant, self._enqueue("plant"))
+        )
+        self._torques = declare(
+            session.declare_publisher(self.keys.torques, congestion_control=block, express=True)
+        )
         self._state = declare(session.declare_publisher(self.keys.state, congestion_control=block))
         declare(session.liveliness().declare_token(self.keys.alive_allocator))
-        log.info("allocator node %s: mode %s, solver %s, period %g s", config.vehicle_id,
-                 config.mode, config.settings.solver, config.period)
+        log.info(
+            "allocator node %s: mode %s, solver %s, period %g s",
+            config.vehicle_id,
+            config.mode,
+            config.settings.solver,
+            config.period,
+        )
 
     @property
     def mode(self) -> str:
@@ -135,8 +142,9 @@ class AllocatorNode:
                 decoded.append((kind, item, received))
                 continue
             try:
-                message = (MessageKind.ENCODER_FRAME if kind == "encoders"
-                           else MessageKind.TRAJECTORY)
+                message = (
+                    MessageKind.ENCODER_FRAME if kind == "encoders" else MessageKind.TRAJECTORY
+                )
                 value = wire.decode(message, item.payload.to_bytes())
             except MessageError as exc:
                 self.health.count(CounterKind(kind), "bad message", exc)
@@ -168,8 +176,9 @@ class AllocatorNode:
                 self._on_plant_liveliness(value)
         except Exception as exc:
             log.exception("internal error on %s", kind)
-            self.health.count(CounterKind.INTERNAL, f"{type(exc).__name__} on {kind}", exc,
-                              logging.ERROR)
+            self.health.count(
+                CounterKind.INTERNAL, f"{type(exc).__name__} on {kind}", exc, logging.ERROR
+            )
 
     def _on_frames(self, run: list) -> None:
         """Frames queued together: of those in sequence, the newest the handler takes
@@ -177,8 +186,11 @@ class AllocatorNode:
         the rest (other vehicles, stale, jumps to confirm) go through the handler in
         seq order."""
         handler = self.handler
-        in_sequence = sorted((item for item in run if handler.in_sequence(item[0])),
-                             key=lambda item: item[0].seq, reverse=True)
+        in_sequence = sorted(
+            (item for item in run if handler.in_sequence(item[0])),
+            key=lambda item: item[0].seq,
+            reverse=True,
+        )
         answered, seen = None, set()
         for frame, received in in_sequence:
             if answered is None:
@@ -190,8 +202,9 @@ class AllocatorNode:
                 handler.skip(frame, answered, repeated=frame.seq in seen)
             seen.add(frame.seq)
         taken = {id(item) for item in in_sequence}
-        for frame, received in sorted((item for item in run if id(item) not in taken),
-                                      key=lambda item: item[0].seq):
+        for frame, received in sorted(
+            (item for item in run if id(item) not in taken), key=lambda item: item[0].seq
+        ):
             self._guarded("encoders", frame, received)
 
     # ------------------------------------------------------------ handlers
@@ -203,18 +216,34 @@ class AllocatorNode:
         torques, limit = out.torques, self.config.vehicle.torque_max
         if not (np.isfinite(torques).all() and (np.abs(torques) <= limit).all()):
             # never happens by construction (tests/allocation/test_safety.py); a last line anyway
-            self.health.count(CounterKind.INTERNAL, "unsafe torques, zeros sent", torques,
-                              logging.ERROR)
+            self.health.count(
+                CounterKind.INTERNAL, "unsafe torques, zeros sent", torques, logging.ERROR
+            )
             out = out._replace(torques=np.zeros_like(torques))
         vehicle, mode = self.config.vehicle_id, self.handler.mode
-        self._torques.put(wire.encode(MessageKind.TORQUE_COMMAND, wire.TorqueCommand.from_period(
-            vehicle, frame.seq, frame.stamp, mode, out)))
+        self._torques.put(
+            wire.encode(
+                MessageKind.TORQUE_COMMAND,
+                wire.TorqueCommand.from_period(vehicle, frame.seq, frame.stamp, mode, out),
+            )
+        )
         latency = time.perf_counter() - received
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received
-        self._state.put(wire.encode(MessageKind.ALLOCATOR_STATE, wire.AllocatorState.from_period(
-            vehicle, frame.seq, frame.stamp, mode, self.handler.settings.solver, out,
-            wire.PeriodTimings(self.handler.compute, latency, max(0.0, interval)))))
+        self._state.put(
+            wire.encode(
+                MessageKind.ALLOCATOR_STATE,
+                wire.AllocatorState.from_period(
+                    vehicle,
+                    frame.seq,
+                    frame.stamp,
+                    mode,
+                    self.handler.settings.solver,
+                    out,
+                    wire.PeriodTimings(self.handler.compute, latency, max(0.0, interval)),
+                ),
+            )
+        )
         self.answered += 1
 
     def _on_plant_liveliness(self, sample) -> None:
@@ -228,16 +257,23 @@ class AllocatorNode:
     def _on_health_query(self, query) -> None:
         import json
 
-        report = self.health.report(answered=self.answered, mode=self.mode,
-                                    solver=self.settings.solver, last_seq=self.handler.last_seq)
+        report = self.health.report(
+            answered=self.answered,
+            mode=self.mode,
+            solver=self.settings.solver,
+            last_seq=self.handler.last_seq,
+        )
         with query:  # the get completes when the query is finalized
             query.reply(self.keys.health, json.dumps(report))
 
     def _on_mode_query(self, query) -> None:
         try:
             payload = query.payload
-            request = (wire.ModeRequest() if payload is None
-                       else wire.decode(MessageKind.MODE_REQUEST, payload.to_bytes()))
+            request = (
+                wire.ModeRequest()
+                if payload is None
+                else wire.decode(MessageKind.MODE_REQUEST, payload.to_bytes())
+            )
         except MessageError as exc:
             self.health.count(CounterKind.MODE, "bad message", exc)
             self._reply(query, False, str(exc))
@@ -252,25 +288,39 @@ class AllocatorNode:
             self._reply(query, False, str(exc))
             return
         gains = self.settings.gains
-        log.info("mode %s, solver %s, gains kp %s kd %s from the next period", self.mode,
-                 self.settings.solver, [float(v) for v in gains.kp], [float(v) for v in gains.kd])
+        log.info(
+            "mode %s, solver %s, gains kp %s kd %s from the next period",
+            self.mode,
+            self.settings.solver,
+            [float(v) for v in gains.kp],
+            [float(v) for v in gains.kd],
+        )
         self._reply(query, True, "")
 
     def _reply(self, query, accepted: bool, reason: str) -> None:
-        reply = wire.ModeReply(accepted, reason, self.mode, self.settings.solver,
-                                   self.settings.gains)
+        reply = wire.ModeReply(
+            accepted, reason, self.mode, self.settings.solver, self.settings.gains
+        )
         with query:  # the get completes when the query is finalized
             query.reply(self.keys.mode, wire.encode(MessageKind.MODE_REPLY, reply))
 
     def close(self) -> None:
         """Undeclare the token, publishers, subscribers and queryables (idempotent)."""
         self._declarations.close()
-        log.info("allocator node %s stopped: %d frame(s) answered; counts: %s",
-                 self.config.vehicle_id, self.answered, self.health.summary())
+        log.info(
+            "allocator node %s stopped: %d frame(s) answered; counts: %s",
+            self.config.vehicle_id,
+            self.answered,
+            self.health.summary(),
+        )
 
 
-def serve(config: NodeConfig, zenoh_config, stop: threading.Event | None = None,
-          max_frames: int | None = None) -> AllocatorNode:
+def serve(
+    config: NodeConfig,
+    zenoh_config,
+    stop: threading.Event | None = None,
+    max_frames: int | None = None,
+) -> AllocatorNode:
     """Open a session, run the node until ``stop`` is set, then undeclare and close.
 
     Returns the (closed) node, for its counters.
@@ -287,6 +337,7 @@ def serve(config: NodeConfig, zenoh_config, stop: threading.Event | None = None,
 
 def stop_on_signals(stop: threading.Event) -> None:
     """Set ``stop`` on SIGINT and SIGTERM (main thread only)."""
+
     def handler(signum, _frame) -> None:
         log.info("%s: stopping", signal.Signals(signum).name)
         stop.set()

@@ -7,8 +7,11 @@ from pathlib import Path
 
 from allocator.config import read_toml
 from allocator.control.modes import CONTROLLER_MODES, ControllerMode
-from allocator.control.settings import (ControllerSettings, controller_settings_from_table,
-                                        match_encoder_noise)
+from allocator.control.settings import (
+    ControllerSettings,
+    controller_settings_from_table,
+    match_encoder_noise,
+)
 from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.errors import UnknownModeError
 from allocator.model.vehicle import Vehicle, vehicle_of_experiment
@@ -43,8 +46,9 @@ class NodeConfig:
     start_pose: tuple = (0.0, 0.0, 0.0)
 
 
-def load_node_config(path: str | Path, vehicle_id: str = DEFAULT_VEHICLE,
-                     mode: str | None = None) -> NodeConfig:
+def load_node_config(
+    path: str | Path, vehicle_id: str = DEFAULT_VEHICLE, mode: str | None = None
+) -> NodeConfig:
     """A :class:`NodeConfig` from an experiment file (docs/experiments.md).
 
     Reads ``vehicle``, ``[controller]``, ``[trajectory]``, ``[plant] control_period``,
@@ -60,15 +64,21 @@ def load_node_config(path: str | Path, vehicle_id: str = DEFAULT_VEHICLE,
     trajectory = trajectory_from_table(root.table("trajectory")) if "trajectory" in root else None
     settings = controller_settings_from_table(root.table("controller", required=False))
     driver = root.table("motor_driver", required=False)
-    settings = match_encoder_noise(settings, driver.integer("counts_per_rev", vehicle.counts_per_rev, low=1),
-                                   driver.nonnegative("encoder_noise_std", 0.0), vehicle)
+    settings = match_encoder_noise(
+        settings,
+        driver.integer("counts_per_rev", vehicle.counts_per_rev, low=1),
+        driver.nonnegative("encoder_noise_std", 0.0),
+        vehicle,
+    )
     modes = root.raw("modes", list(CONTROLLER_MODES))
     if mode is None:
         if not isinstance(modes, list) or not modes or modes[0] not in CONTROLLER_MODES:
             raise root.error("modes", f"must be a list of {', '.join(CONTROLLER_MODES)}", modes)
         mode = modes[0]
     if mode not in CONTROLLER_MODES:
-        raise UnknownModeError(f"--mode: unknown mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}")
+        raise UnknownModeError(
+            f"--mode: unknown mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}"
+        )
     mode = ControllerMode(mode)
     period = root.table("plant", required=False).positive("control_period", DEFAULT_CONTROL_PERIOD)
     vehicle_keys(vehicle_id)  # checks the id

@@ -16,8 +16,8 @@ import threading
 import time
 
 from allocator import wire
-from allocator.wire import MessageKind
 from allocator.errors import MessageError, NodeNotAnswering
+from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 
 POLL_INTERVAL = 0.1  # [s] between two attempts
@@ -35,8 +35,14 @@ def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
     return None
 
 
-def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None,
-                  stop: threading.Event | None = None, token: bool = False) -> dict | None:
+def wait_for_node(
+    session,
+    vehicle: str,
+    timeout: float = 30.0,
+    publisher=None,
+    stop: threading.Event | None = None,
+    token: bool = False,
+) -> dict | None:
     """Until the node of ``vehicle`` answers a health query (and, if given,
     ``publisher`` has a matching subscriber; with ``token``, its ``alive/allocator``
     liveliness token is seen); returns the report, or None if ``stop`` is set first.
@@ -51,14 +57,16 @@ def wait_for_node(session, vehicle: str, timeout: float = 30.0, publisher=None,
     keys = vehicle_keys(vehicle)
     deadline = time.monotonic() + timeout
     while stop is None or not stop.is_set():
-        if ((publisher is None or publisher.matching_status.matching)
-                and (not token or _token_alive(session, keys.alive_allocator))):
+        if (publisher is None or publisher.matching_status.matching) and (
+            not token or _token_alive(session, keys.alive_allocator)
+        ):
             report = ask_health(session, vehicle, timeout=min(1.0, timeout))
             if report is not None:
                 return report
         if time.monotonic() > deadline:
-            raise NodeNotAnswering(f"no allocator node answers on {keys.health} "
-                                   f"within {timeout:g} s")
+            raise NodeNotAnswering(
+                f"no allocator node answers on {keys.health} within {timeout:g} s"
+            )
         if stop is None:
             time.sleep(POLL_INTERVAL)
         else:

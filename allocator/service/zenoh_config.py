@@ -85,10 +85,14 @@ def loopback_settings(listen: Iterable[str] = (), connect: Iterable[str] = ()) -
     }
 
 
-def loopback_config(listen: Iterable[str] = (), connect: Iterable[str] = (), *,
-                    config_file: str | Path | None = None,
-                    credentials: str | Path | Credentials | None = None,
-                    overrides: Mapping[str, object] | None = None):
+def loopback_config(
+    listen: Iterable[str] = (),
+    connect: Iterable[str] = (),
+    *,
+    config_file: str | Path | None = None,
+    credentials: str | Path | Credentials | None = None,
+    overrides: Mapping[str, object] | None = None,
+):
     """A ``zenoh.Config`` on the given loopback endpoints only, without scouting.
 
     Without ``config_file``: a peer on ``listen`` / ``connect``. With it: the json5
@@ -159,19 +163,23 @@ def _open_error(conf, reason: str) -> SessionOpenError:
     listen, connect = (_endpoint_list(conf, f"{key}/endpoints") for key in ("listen", "connect"))
     if "Unable to connect" in reason and connect:
         if _get(conf, "transport/auth/usrpwd/user"):
-            cause = ("nothing listens there (is the allocator hub running?), or it refused "
-                     "the user/password of --zenoh-credentials (docs/security.md)")
+            cause = (
+                "nothing listens there (is the allocator hub running?), or it refused "
+                "the user/password of --zenoh-credentials (docs/security.md)"
+            )
         else:
-            cause = ("nothing listens there (is `pcv serve` running?), or it is a secured hub "
-                     "that needs --zenoh-credentials (docs/security.md)")
+            cause = (
+                "nothing listens there (is `pcv serve` running?), or it is a secured hub "
+                "that needs --zenoh-credentials (docs/security.md)"
+            )
         return SessionOpenError(f"cannot connect to {', '.join(connect)}: {cause}", tuple(connect))
     if "listener" in reason and listen:
-        cause = ("the port is in use (another node on it?)" if "in use" in reason
-                 else reason)
+        cause = "the port is in use (another node on it?)" if "in use" in reason else reason
         return SessionOpenError(f"cannot listen on {', '.join(listen)}: {cause}", tuple(listen))
     endpoints = connect or listen
-    return SessionOpenError(f"cannot open a Zenoh session on {', '.join(endpoints) or '-'}: "
-                            f"{reason}", tuple(endpoints))
+    return SessionOpenError(
+        f"cannot open a Zenoh session on {', '.join(endpoints) or '-'}: {reason}", tuple(endpoints)
+    )
 
 
 def _endpoint_list(conf, key: str) -> list[str]:
@@ -223,8 +231,9 @@ def check_loopback(conf, where: str = "<zenoh>") -> None:
             try:
                 check_endpoint(e)
             except ConfigError as exc:
-                raise ConfigError(where, key, "address must be tcp/ in 127.0.0.0/8 "
-                                  "(loopback only)", e) from exc
+                raise ConfigError(
+                    where, key, "address must be tcp/ in 127.0.0.0/8 (loopback only)", e
+                ) from exc
         total += len(endpoints)
     if not total:
         raise ConfigError(where, "listen/endpoints", "give at least one listen or connect endpoint")
@@ -232,8 +241,9 @@ def check_loopback(conf, where: str = "<zenoh>") -> None:
         if _get(conf, key) is not False:
             raise ConfigError(where, key, "must be false (loopback only)", _get(conf, key))
     if _get(conf, "plugins_loading/enabled") or _get(conf, "plugins"):
-        raise ConfigError(where, "plugins", "no plugins (they open their own sockets)",
-                          _get(conf, "plugins"))
+        raise ConfigError(
+            where, "plugins", "no plugins (they open their own sockets)", _get(conf, "plugins")
+        )
 
 
 @dataclass(frozen=True)
@@ -282,16 +292,23 @@ def read_credentials(path: str | Path) -> Credentials:
 
     table = read_toml(path)
     table.reject_unknown({"user", "password", "dictionary_file", "test_only"})
-    user, password, dictionary = (table.string(name) if name in table else None
-                                  for name in ("user", "password", "dictionary_file"))
+    user, password, dictionary = (
+        table.string(name) if name in table else None
+        for name in ("user", "password", "dictionary_file")
+    )
     if (user is None) != (password is None):
-        raise table.error("password" if user is not None else "user",
-                          "user and password go together")
+        raise table.error(
+            "password" if user is not None else "user", "user and password go together"
+        )
     for name, value in (("user", user), ("password", password)):
-        if value is not None and (not value or ":" in value or value != value.strip()
-                                  or "\n" in value):
-            raise table.error(name, "must be non-empty, without ':', newlines or edge blanks",
-                              "<hidden>" if name == "password" else value)
+        if value is not None and (
+            not value or ":" in value or value != value.strip() or "\n" in value
+        ):
+            raise table.error(
+                name,
+                "must be non-empty, without ':', newlines or edge blanks",
+                "<hidden>" if name == "password" else value,
+            )
     dictionary_file = None
     if dictionary is not None:
         dictionary_file = (Path(path).parent / dictionary).resolve()
@@ -318,8 +335,12 @@ def _check_dictionary(path: Path, table) -> None:
     for number, line in enumerate(lines, 1):
         user, sep, password = line.partition(":")
         if line.strip() and (not sep or not user or not password or line.startswith("#")):
-            raise table.error("dictionary_file", f"line {number}: must be user:password "
-                              "(zenoh refuses the whole file otherwise; no comments)", str(path))
+            raise table.error(
+                "dictionary_file",
+                f"line {number}: must be user:password "
+                "(zenoh refuses the whole file otherwise; no comments)",
+                str(path),
+            )
     if not any(line.strip() for line in lines):
         raise table.error("dictionary_file", "no user:password line", str(path))
 

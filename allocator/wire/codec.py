@@ -48,21 +48,38 @@ from typing import NamedTuple
 import numpy as np
 from google.protobuf.message import DecodeError, Message
 
-from proto import pcv_pb2 as pb
-
 from allocator.allocation.result import AllocationStatus
 from allocator.config import Table
 from allocator.control.modes import CONTROLLER_MODES, ControllerMode
 from allocator.control.reference import Gains
-from allocator.control.trajectory import (Circle, Hold, Line, Sine, Turn, Waypoints,
-                                          trajectory_from_table)
+from allocator.control.trajectory import (
+    Circle,
+    Hold,
+    Line,
+    Sine,
+    Turn,
+    Waypoints,
+    trajectory_from_table,
+)
 from allocator.errors import ConfigError, InputError, MessageError
 from allocator.validation import NAME_PATTERN, as_float_list, as_number
 from allocator.wire.kinds import MessageKind
-from allocator.wire.values import (MAX_STAMP, SCHEMA_VERSION, SUPPORTED_VERSIONS,
-                                   AllocatorState, DriverFlags, EncoderFrame, GroundTruth,
-                                   ModeReply, ModeRequest, PeriodTimings, TorqueCommand,
-                                   TrajectoryAction, TrajectoryUpdate)
+from allocator.wire.values import (
+    MAX_STAMP,
+    SCHEMA_VERSION,
+    SUPPORTED_VERSIONS,
+    AllocatorState,
+    DriverFlags,
+    EncoderFrame,
+    GroundTruth,
+    ModeReply,
+    ModeRequest,
+    PeriodTimings,
+    TorqueCommand,
+    TrajectoryAction,
+    TrajectoryUpdate,
+)
+from proto import pcv_pb2 as pb
 
 # ---------------------------------------------------------------- reading helpers
 # Each raises MessageError("<field>: <reason>"), or the InputError of a shared
@@ -80,8 +97,7 @@ def _present(message: Message, field: str):
     return getattr(message, field)
 
 
-def _number(field: str, value: float, low: float | None = None,
-            high: float | None = None) -> float:
+def _number(field: str, value: float, low: float | None = None, high: float | None = None) -> float:
     """A finite scalar field (:func:`allocator.validation.as_number`; its InputError
     becomes a MessageError in :func:`from_message`)."""
     return as_number(field, value, low=low, high=high)
@@ -166,8 +182,10 @@ class EnumMapping:
         names = {f"{prefix}{member.name}" for member in library}
         mapped = set(proto.keys()) - {f"{prefix}UNSPECIFIED"}
         if names != mapped:
-            raise ValueError(f"{library.__name__} and {proto.DESCRIPTOR.full_name} differ: "
-                             f"{sorted(names ^ mapped)}")
+            raise ValueError(
+                f"{library.__name__} and {proto.DESCRIPTOR.full_name} differ: "
+                f"{sorted(names ^ mapped)}"
+            )
         self.to_proto = {member: proto.Value(f"{prefix}{member.name}") for member in library}
         self.from_proto = {number: member for member, number in self.to_proto.items()}
 
@@ -224,19 +242,31 @@ def _gains_message(gains: Gains) -> pb.Gains:
 
 
 def _encoder_frame_message(value: EncoderFrame) -> pb.EncoderFrame:
-    flags = pb.DriverFlags(**{name: _bool_list(getattr(value.flags, name))
-                              for name in DriverFlags._fields})
-    return pb.EncoderFrame(vehicle=value.vehicle, seq=value.seq, stamp=value.stamp,
-                           positions=_list(value.positions), rates=_list(value.rates), flags=flags)
+    flags = pb.DriverFlags(
+        **{name: _bool_list(getattr(value.flags, name)) for name in DriverFlags._fields}
+    )
+    return pb.EncoderFrame(
+        vehicle=value.vehicle,
+        seq=value.seq,
+        stamp=value.stamp,
+        positions=_list(value.positions),
+        rates=_list(value.rates),
+        flags=flags,
+    )
 
 
 def _encoder_frame_value(message: pb.EncoderFrame) -> EncoderFrame:
     flags = _present(message, "flags")
     return EncoderFrame(
-        _name("vehicle", message.vehicle), _present(message, "seq"), _stamp(message, "stamp"),
-        _floats("positions", message.positions, 8), _floats("rates", message.rates, 8),
-        DriverFlags(*(_bools(f"flags.{name}", getattr(flags, name), 8)
-                      for name in DriverFlags._fields)))
+        _name("vehicle", message.vehicle),
+        _present(message, "seq"),
+        _stamp(message, "stamp"),
+        _floats("positions", message.positions, 8),
+        _floats("rates", message.rates, 8),
+        DriverFlags(
+            *(_bools(f"flags.{name}", getattr(flags, name), 8) for name in DriverFlags._fields)
+        ),
+    )
 
 
 def _ground_truth_message(value: GroundTruth) -> pb.GroundTruth:
@@ -244,19 +274,32 @@ def _ground_truth_message(value: GroundTruth) -> pb.GroundTruth:
     if contact_slip.shape != (4, 2):
         raise ValueError(f"contact_slip: must have shape (4, 2). Got: {contact_slip.shape}")
     return pb.GroundTruth(
-        vehicle=value.vehicle, seq=value.seq, stamp=value.stamp,
-        pose_in_world=_pose_message(value.pose), twist_in_body=_twist_message(value.twist),
+        vehicle=value.vehicle,
+        seq=value.seq,
+        stamp=value.stamp,
+        pose_in_world=_pose_message(value.pose),
+        twist_in_body=_twist_message(value.twist),
         contact_slip_longitudinal=contact_slip[:, 0].tolist(),
-        contact_slip_lateral=contact_slip[:, 1].tolist(), mu=_list(value.mu))
+        contact_slip_lateral=contact_slip[:, 1].tolist(),
+        mu=_list(value.mu),
+    )
 
 
 def _ground_truth_value(message: pb.GroundTruth) -> GroundTruth:
     return GroundTruth(
-        _name("vehicle", message.vehicle), _present(message, "seq"), _stamp(message, "stamp"),
-        _pose(message, "pose_in_world"), _twist(message, "twist_in_body"),
-        np.column_stack([_floats("contact_slip_longitudinal", message.contact_slip_longitudinal, 4),
-                         _floats("contact_slip_lateral", message.contact_slip_lateral, 4)]),
-        _floats("mu", message.mu, 4, low=0.0))
+        _name("vehicle", message.vehicle),
+        _present(message, "seq"),
+        _stamp(message, "stamp"),
+        _pose(message, "pose_in_world"),
+        _twist(message, "twist_in_body"),
+        np.column_stack(
+            [
+                _floats("contact_slip_longitudinal", message.contact_slip_longitudinal, 4),
+                _floats("contact_slip_lateral", message.contact_slip_lateral, 4),
+            ]
+        ),
+        _floats("mu", message.mu, 4, low=0.0),
+    )
 
 
 # ---------------------------------------------------------------- torque command
@@ -264,23 +307,38 @@ def _ground_truth_value(message: pb.GroundTruth) -> GroundTruth:
 
 def _torque_command_message(value: TorqueCommand) -> pb.TorqueCommand:
     return pb.TorqueCommand(
-        vehicle=value.vehicle, frame_seq=value.frame_seq, frame_stamp=value.frame_stamp,
-        torques=_list(value.torques), mode=value.mode, status=_STATUS.write("status", value.status),
-        fallback_reason=value.fallback_reason)
+        vehicle=value.vehicle,
+        frame_seq=value.frame_seq,
+        frame_stamp=value.frame_stamp,
+        torques=_list(value.torques),
+        mode=value.mode,
+        status=_STATUS.write("status", value.status),
+        fallback_reason=value.fallback_reason,
+    )
 
 
 def _torque_command_value(message: pb.TorqueCommand) -> TorqueCommand:
     return TorqueCommand(
-        _name("vehicle", message.vehicle), _present(message, "frame_seq"),
-        _stamp(message, "frame_stamp"), _floats("torques", message.torques, 8),
-        _mode("mode", message.mode), _STATUS.read("status", message.status),
-        message.fallback_reason)
+        _name("vehicle", message.vehicle),
+        _present(message, "frame_seq"),
+        _stamp(message, "frame_stamp"),
+        _floats("torques", message.torques, 8),
+        _mode("mode", message.mode),
+        _STATUS.read("status", message.status),
+        message.fallback_reason,
+    )
 
 
 # ---------------------------------------------------------------- trajectory
 
 # segment type -> its field of pcv.v1.Segment
-_SEGMENT_KINDS = {Line: "line", Sine: "sine", Circle: "circle", Waypoints: "waypoints", Hold: "hold"}
+_SEGMENT_KINDS = {
+    Line: "line",
+    Sine: "sine",
+    Circle: "circle",
+    Waypoints: "waypoints",
+    Hold: "hold",
+}
 
 
 def _segment_message(segment) -> pb.Segment:
@@ -315,9 +373,12 @@ def _segment_table(field: str, message: pb.Segment) -> dict:
     if kind == "waypoints":
         times, xs, ys = body.times, body.x, body.y
         if not len(times) == len(xs) == len(ys):
-            raise _fail(f"{field}.waypoints", "times, x and y must have the same length. "
-                        f"Got: {len(times)}, {len(xs)}, {len(ys)}")
-        return {"kind": kind, "points": [list(point) for point in zip(times, xs, ys)]}
+            raise _fail(
+                f"{field}.waypoints",
+                "times, x and y must have the same length. "
+                f"Got: {len(times)}, {len(xs)}, {len(ys)}",
+            )
+        return {"kind": kind, "points": [list(point) for point in zip(times, xs, ys, strict=False)]}
     table = {"kind": kind}
     for descriptor in body.DESCRIPTOR.fields:
         name, value = descriptor.name, getattr(body, descriptor.name)
@@ -334,8 +395,10 @@ def _segments(message: pb.Trajectory) -> tuple:
     """The segments, checked by the config file's rules (allocator.control.trajectory)."""
     if not message.segments:
         raise _fail("segments", "missing; at least one segment")
-    tables = [_segment_table(f"segments[{index}]", segment)
-              for index, segment in enumerate(message.segments)]
+    tables = [
+        _segment_table(f"segments[{index}]", segment)
+        for index, segment in enumerate(message.segments)
+    ]
     try:
         segments = trajectory_from_table(Table({"segments": tables}, "", "")).segments
     except ConfigError as exc:  # "<path>: <key>: <reason>" -> "<key>: <reason>"
@@ -343,14 +406,19 @@ def _segments(message: pb.Trajectory) -> tuple:
     except (ArithmeticError, ValueError) as exc:  # e.g. math.cos(inf) for extreme parameters
         raise _fail("segments", f"cannot be evaluated: {exc}") from None
     # the table carries degrees; keep the exact radians of the message
-    return tuple(replace(segment, direction=getattr(part, part.WhichOneof("kind")).direction)
-                 if hasattr(segment, "direction") else segment
-                 for segment, part in zip(segments, message.segments))
+    return tuple(
+        replace(segment, direction=getattr(part, part.WhichOneof("kind")).direction)
+        if hasattr(segment, "direction")
+        else segment
+        for segment, part in zip(segments, message.segments, strict=False)
+    )
 
 
 def _trajectory_message(value: TrajectoryUpdate) -> pb.Trajectory:
-    message = pb.Trajectory(action=_ACTION.write("action", value.action),
-                            segments=[_segment_message(segment) for segment in value.segments])
+    message = pb.Trajectory(
+        action=_ACTION.write("action", value.action),
+        segments=[_segment_message(segment) for segment in value.segments],
+    )
     if value.start_pose is not None:
         message.start_pose_in_world.CopyFrom(_pose_message(value.start_pose))
     if value.start_stamp is not None:
@@ -365,8 +433,11 @@ def _trajectory_value(message: pb.Trajectory) -> TrajectoryUpdate:
     if action is TrajectoryAction.REPLACE and not has_pose:
         raise _fail("start_pose_in_world", "missing; required to replace")
     return TrajectoryUpdate(
-        action, segments, _pose(message, "start_pose_in_world") if has_pose else None,
-        _stamp(message, "start_stamp") if message.HasField("start_stamp") else None)
+        action,
+        segments,
+        _pose(message, "start_pose_in_world") if has_pose else None,
+        _stamp(message, "start_stamp") if message.HasField("start_stamp") else None,
+    )
 
 
 # ---------------------------------------------------------------- allocator state
@@ -374,14 +445,24 @@ def _trajectory_value(message: pb.Trajectory) -> TrajectoryUpdate:
 
 def _allocator_state_message(value: AllocatorState) -> pb.AllocatorState:
     message = pb.AllocatorState(
-        vehicle=value.vehicle, frame_seq=value.frame_seq, frame_stamp=value.frame_stamp,
-        mode=value.mode, solver=value.solver, estimated_pose_in_world=_pose_message(value.pose),
-        estimated_twist_in_body=_twist_message(value.twist), slip=_list(value.slip),
-        subset=_bool_list(value.subset), consensus=bool(value.consensus),
+        vehicle=value.vehicle,
+        frame_seq=value.frame_seq,
+        frame_stamp=value.frame_stamp,
+        mode=value.mode,
+        solver=value.solver,
+        estimated_pose_in_world=_pose_message(value.pose),
+        estimated_twist_in_body=_twist_message(value.twist),
+        slip=_list(value.slip),
+        subset=_bool_list(value.subset),
+        consensus=bool(value.consensus),
         pose_error_in_world=_pose_message(value.pose_error),
-        status=_STATUS.write("status", value.status), fallback_reason=value.fallback_reason,
-        iterations=value.iterations, solve_time=value.solve_time, residual=value.residual,
-        timings=pb.PeriodTimings(**value.timings._asdict()))
+        status=_STATUS.write("status", value.status),
+        fallback_reason=value.fallback_reason,
+        iterations=value.iterations,
+        solve_time=value.solve_time,
+        residual=value.residual,
+        timings=pb.PeriodTimings(**value.timings._asdict()),
+    )
     if value.tracking_error is not None:
         message.tracking_error = value.tracking_error
     return message
@@ -390,19 +471,34 @@ def _allocator_state_message(value: AllocatorState) -> pb.AllocatorState:
 def _allocator_state_value(message: pb.AllocatorState) -> AllocatorState:
     timings = _present(message, "timings")
     return AllocatorState(
-        _name("vehicle", message.vehicle), _present(message, "frame_seq"),
-        _stamp(message, "frame_stamp"), _mode("mode", message.mode),
-        _name("solver", message.solver), _pose(message, "estimated_pose_in_world"),
-        _twist(message, "estimated_twist_in_body"), _floats("slip", message.slip, 8),
-        _bools("subset", message.subset, 8), message.consensus,
+        _name("vehicle", message.vehicle),
+        _present(message, "frame_seq"),
+        _stamp(message, "frame_stamp"),
+        _mode("mode", message.mode),
+        _name("solver", message.solver),
+        _pose(message, "estimated_pose_in_world"),
+        _twist(message, "estimated_twist_in_body"),
+        _floats("slip", message.slip, 8),
+        _bools("subset", message.subset, 8),
+        message.consensus,
         _pose(message, "pose_error_in_world"),
-        (_number("tracking_error", message.tracking_error, low=0.0)
-         if message.HasField("tracking_error") else None),
-        _STATUS.read("status", message.status), message.fallback_reason, message.iterations,
+        (
+            _number("tracking_error", message.tracking_error, low=0.0)
+            if message.HasField("tracking_error")
+            else None
+        ),
+        _STATUS.read("status", message.status),
+        message.fallback_reason,
+        message.iterations,
         _number("solve_time", message.solve_time, low=0.0),
         _number("residual", message.residual, low=0.0),
-        PeriodTimings(*(_number(f"timings.{name}", getattr(timings, name), low=0.0)
-                        for name in PeriodTimings._fields)))
+        PeriodTimings(
+            *(
+                _number(f"timings.{name}", getattr(timings, name), low=0.0)
+                for name in PeriodTimings._fields
+            )
+        ),
+    )
 
 
 # ---------------------------------------------------------------- mode request and reply
@@ -416,20 +512,31 @@ def _mode_request_message(value: ModeRequest) -> pb.ModeRequest:
 
 
 def _mode_request_value(message: pb.ModeRequest) -> ModeRequest:
-    return ModeRequest(_optional_mode("mode", message.mode),
-                       _optional_name("solver", message.solver),
-                       _gains(message, "gains") if message.HasField("gains") else None)
+    return ModeRequest(
+        _optional_mode("mode", message.mode),
+        _optional_name("solver", message.solver),
+        _gains(message, "gains") if message.HasField("gains") else None,
+    )
 
 
 def _mode_reply_message(value: ModeReply) -> pb.ModeReply:
-    return pb.ModeReply(accepted=value.accepted, reason=value.reason, mode=value.mode,
-                        solver=value.solver, gains=_gains_message(value.gains))
+    return pb.ModeReply(
+        accepted=value.accepted,
+        reason=value.reason,
+        mode=value.mode,
+        solver=value.solver,
+        gains=_gains_message(value.gains),
+    )
 
 
 def _mode_reply_value(message: pb.ModeReply) -> ModeReply:
-    return ModeReply(message.accepted, message.reason,
-                     _mode("mode", message.mode),
-                     _name("solver", message.solver), _gains(message, "gains"))
+    return ModeReply(
+        message.accepted,
+        message.reason,
+        _mode("mode", message.mode),
+        _name("solver", message.solver),
+        _gains(message, "gains"),
+    )
 
 
 # ---------------------------------------------------------------- registry and entry points
@@ -442,14 +549,17 @@ class _Codec(NamedTuple):
 
 
 _CODECS = {
-    MessageKind.ENCODER_FRAME: _Codec(pb.EncoderFrame, _encoder_frame_message,
-                                      _encoder_frame_value),
+    MessageKind.ENCODER_FRAME: _Codec(
+        pb.EncoderFrame, _encoder_frame_message, _encoder_frame_value
+    ),
     MessageKind.GROUND_TRUTH: _Codec(pb.GroundTruth, _ground_truth_message, _ground_truth_value),
-    MessageKind.TORQUE_COMMAND: _Codec(pb.TorqueCommand, _torque_command_message,
-                                       _torque_command_value),
+    MessageKind.TORQUE_COMMAND: _Codec(
+        pb.TorqueCommand, _torque_command_message, _torque_command_value
+    ),
     MessageKind.TRAJECTORY: _Codec(pb.Trajectory, _trajectory_message, _trajectory_value),
-    MessageKind.ALLOCATOR_STATE: _Codec(pb.AllocatorState, _allocator_state_message,
-                                        _allocator_state_value),
+    MessageKind.ALLOCATOR_STATE: _Codec(
+        pb.AllocatorState, _allocator_state_message, _allocator_state_value
+    ),
     MessageKind.MODE_REQUEST: _Codec(pb.ModeRequest, _mode_request_message, _mode_request_value),
     MessageKind.MODE_REPLY: _Codec(pb.ModeReply, _mode_reply_message, _mode_reply_value),
 }
@@ -472,13 +582,17 @@ def from_message(kind: MessageKind | str, message: Message):
     """
     codec = _codec(kind)
     if type(message) is not codec.type:
-        raise MessageError(f"{kind}: expected a {codec.type.DESCRIPTOR.full_name}. "
-                           f"Got: {type(message).__name__}")
+        raise MessageError(
+            f"{kind}: expected a {codec.type.DESCRIPTOR.full_name}. Got: {type(message).__name__}"
+        )
     version = message.schema_version
     if version not in SUPPORTED_VERSIONS:
-        reason = ("missing (a payload cut short, or another message)" if version == 0 else
-                  f"unsupported version {version}; this reader knows "
-                  f"{', '.join(map(str, SUPPORTED_VERSIONS))}")
+        reason = (
+            "missing (a payload cut short, or another message)"
+            if version == 0
+            else f"unsupported version {version}; this reader knows "
+            f"{', '.join(map(str, SUPPORTED_VERSIONS))}"
+        )
         raise MessageError(f"{kind}: schema_version: {reason}")
     try:
         return codec.from_message(message)
@@ -487,7 +601,9 @@ def from_message(kind: MessageKind | str, message: Message):
     except InputError as exc:  # a library value's own check, e.g. Gains >= 0
         raise MessageError(f"{kind}: {exc}") from None
     except Exception as exc:  # a guard: a reader bug must not escape as another type
-        raise MessageError(f"{kind}: could not read the message ({type(exc).__name__}: {exc})") from exc
+        raise MessageError(
+            f"{kind}: could not read the message ({type(exc).__name__}: {exc})"
+        ) from exc
 
 
 def to_message(kind: MessageKind | str, value) -> Message:
@@ -526,6 +642,7 @@ def decode(kind: MessageKind | str, payload: bytes):
     try:
         message.ParseFromString(bytes(payload))
     except DecodeError as exc:
-        raise MessageError(f"{kind}: truncated or not a {codec.type.DESCRIPTOR.full_name} "
-                           f"({exc})") from None
+        raise MessageError(
+            f"{kind}: truncated or not a {codec.type.DESCRIPTOR.full_name} ({exc})"
+        ) from None
     return from_message(kind, message)

@@ -44,6 +44,19 @@ def vehicle_keys(vehicle: str) -> VehicleKeys:
     if not isinstance(vehicle, str) or not NAME_PATTERN.fullmatch(vehicle):
         raise InputError("vehicle", f"must match {NAME_PATTERN.pattern}. Got: {vehicle!r}")
     prefix = f"pcv/{vehicle}/"
-    return VehicleKeys(*(prefix + name for name in (
-        "encoders", "torques", "trajectory", "state", "mode", "truth",
-        "alive/allocator", "alive/plant", "health")))
+    return VehicleKeys(
+        *(
+            prefix + name
+            for name in (
+                "encoders",
+                "torques",
+                "trajectory",
+                "state",
+                "mode",
+                "truth",
+                "alive/allocator",
+                "alive/plant",
+                "health",
+            )
+        )
+    )

@@ -10,10 +10,10 @@ class MessageKind(StrEnum):
     """A kind of wire message; the value names it in recordings (the schema of a
     topic) and in error messages (``"encoder_frame: positions: ..."``)."""
 
-    ENCODER_FRAME = "encoder_frame"      #: ``pcv.v1.EncoderFrame``, plant -> allocator
-    GROUND_TRUTH = "ground_truth"        #: ``pcv.v1.GroundTruth``, plant -> evaluator
-    TORQUE_COMMAND = "torque_command"    #: ``pcv.v1.TorqueCommand``, allocator -> plant
-    TRAJECTORY = "trajectory"            #: ``pcv.v1.Trajectory``, client -> allocator
+    ENCODER_FRAME = "encoder_frame"  #: ``pcv.v1.EncoderFrame``, plant -> allocator
+    GROUND_TRUTH = "ground_truth"  #: ``pcv.v1.GroundTruth``, plant -> evaluator
+    TORQUE_COMMAND = "torque_command"  #: ``pcv.v1.TorqueCommand``, allocator -> plant
+    TRAJECTORY = "trajectory"  #: ``pcv.v1.Trajectory``, client -> allocator
     ALLOCATOR_STATE = "allocator_state"  #: ``pcv.v1.AllocatorState``, allocator -> clients
-    MODE_REQUEST = "mode_request"        #: ``pcv.v1.ModeRequest``, client -> allocator
-    MODE_REPLY = "mode_reply"            #: ``pcv.v1.ModeReply``, allocator -> client
+    MODE_REQUEST = "mode_request"  #: ``pcv.v1.ModeRequest``, client -> allocator
+    MODE_REPLY = "mode_reply"  #: ``pcv.v1.ModeReply``, allocator -> client

@@ -19,10 +19,23 @@ from allocator.control.trajectory import Trajectory
 from allocator.errors import InputError
 from allocator.validation import NAME_PATTERN
 
-__all__ = ["NAME_PATTERN", "SCHEMA_VERSION", "SUPPORTED_VERSIONS", "MAX_STAMP",
-           "TRAJECTORY_ACTIONS", "TrajectoryAction", "DriverFlags", "EncoderFrame", "GroundTruth",
-           "TorqueCommand", "TrajectoryUpdate", "PeriodTimings", "AllocatorState", "ModeRequest",
-           "ModeReply"]
+__all__ = [
+    "MAX_STAMP",
+    "NAME_PATTERN",
+    "SCHEMA_VERSION",
+    "SUPPORTED_VERSIONS",
+    "TRAJECTORY_ACTIONS",
+    "AllocatorState",
+    "DriverFlags",
+    "EncoderFrame",
+    "GroundTruth",
+    "ModeReply",
+    "ModeRequest",
+    "PeriodTimings",
+    "TorqueCommand",
+    "TrajectoryAction",
+    "TrajectoryUpdate",
+]
 
 SCHEMA_VERSION = 1  #: version written by :func:`encode`
 SUPPORTED_VERSIONS = (1,)  #: versions :func:`decode` accepts
@@ -35,7 +48,7 @@ class TrajectoryAction(StrEnum):
     (``pcv.v1.TrajectoryAction`` on the wire)."""
 
     REPLACE = "replace"  #: drop the current trajectory, follow this one
-    APPEND = "append"    #: chain the segments after the current trajectory's end
+    APPEND = "append"  #: chain the segments after the current trajectory's end
 
 
 TRAJECTORY_ACTIONS = tuple(TrajectoryAction)  #: the actions (:class:`TrajectoryAction` members)
@@ -116,12 +129,20 @@ class TorqueCommand(NamedTuple):
     fallback_reason: str = ""
 
     @classmethod
-    def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: ControllerMode,
-                    period) -> TorqueCommand:
+    def from_period(
+        cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: ControllerMode, period
+    ) -> TorqueCommand:
         """The command of a :class:`~allocator.control.controller.PeriodOutput`."""
         allocation = period.allocation
-        return cls(vehicle, frame_seq, frame_stamp, period.torques, ControllerMode(mode),
-                   allocation.status, allocation.detail)
+        return cls(
+            vehicle,
+            frame_seq,
+            frame_stamp,
+            period.torques,
+            ControllerMode(mode),
+            allocation.status,
+            allocation.detail,
+        )
 
 
 class TrajectoryUpdate(NamedTuple):
@@ -141,11 +162,13 @@ class TrajectoryUpdate(NamedTuple):
     start_stamp: float | None = None
 
     @classmethod
-    def from_trajectory(cls, trajectory: Trajectory,
-                        start_stamp: float | None = None) -> TrajectoryUpdate:
+    def from_trajectory(
+        cls, trajectory: Trajectory, start_stamp: float | None = None
+    ) -> TrajectoryUpdate:
         """An update that replaces the current trajectory with ``trajectory``."""
-        return cls(TrajectoryAction.REPLACE, tuple(trajectory.segments), trajectory.start_pose,
-                   start_stamp)
+        return cls(
+            TrajectoryAction.REPLACE, tuple(trajectory.segments), trajectory.start_pose, start_stamp
+        )
 
     def apply(self, current: Trajectory | None) -> Trajectory:
         """The trajectory to follow after this update.
@@ -210,16 +233,39 @@ class AllocatorState(NamedTuple):
     timings: PeriodTimings
 
     @classmethod
-    def from_period(cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: ControllerMode,
-                    solver: str, period, timings: PeriodTimings | None = None,
-                    tracking_error: float | None = None) -> AllocatorState:
+    def from_period(
+        cls,
+        vehicle: str,
+        frame_seq: int,
+        frame_stamp: float,
+        mode: ControllerMode,
+        solver: str,
+        period,
+        timings: PeriodTimings | None = None,
+        tracking_error: float | None = None,
+    ) -> AllocatorState:
         """The state of a :class:`~allocator.control.controller.PeriodOutput`."""
         estimate, allocation = period.estimate, period.allocation
-        return cls(vehicle, frame_seq, frame_stamp, ControllerMode(mode), solver, period.pose,
-                   period.twist, estimate.slip, estimate.subset, estimate.consensus,
-                   period.control.pose_error,
-                   tracking_error, allocation.status, allocation.detail, allocation.iterations,
-                   allocation.solve_time, allocation.residual, timings or PeriodTimings())
+        return cls(
+            vehicle,
+            frame_seq,
+            frame_stamp,
+            ControllerMode(mode),
+            solver,
+            period.pose,
+            period.twist,
+            estimate.slip,
+            estimate.subset,
+            estimate.consensus,
+            period.control.pose_error,
+            tracking_error,
+            allocation.status,
+            allocation.detail,
+            allocation.iterations,
+            allocation.solve_time,
+            allocation.residual,
+            timings or PeriodTimings(),
+        )
 
 
 class ModeRequest(NamedTuple):
@@ -238,5 +284,3 @@ class ModeReply(NamedTuple):
     mode: ControllerMode
     solver: str
     gains: Gains
-
-

@@ -3,13 +3,21 @@
 import numpy as np
 import pytest
 
-from allocator import (Allocator, AllocatorConfig, InputError, QpWeights, UnknownModeError,
-                       UnknownSolverError, available_backends)
+from allocator import (
+    Allocator,
+    AllocatorConfig,
+    InputError,
+    QpWeights,
+    UnknownModeError,
+    UnknownSolverError,
+    available_backends,
+)
 from allocator.allocation import AllocationQp
 from allocator.allocation.pinv import min_norm_torques, null_space_term
 
-PLAIN = QpWeights(tracking=None, effort=1.0, slip=0.0, smoothing=0.0, friction_faces=0,
-                  torque_limits=False)
+PLAIN = QpWeights(
+    tracking=None, effort=1.0, slip=0.0, smoothing=0.0, friction_faces=0, torque_limits=False
+)
 # backends that solve this small dense QP to high accuracy from qpsolvers
 EXACT = [name for name in ("quadprog", "daqp") if name in available_backends()]
 
@@ -22,6 +30,7 @@ def random_request(rng, scale=1.0):
 
 
 # -- pseudo-inverse ----------------------------------------------------------------
+
 
 def test_pinv_delivers_the_wrench(vehicle, rng):
     alloc = Allocator(vehicle, mode="pinv", config=AllocatorConfig(null_space_gain=(0.0, 0.0)))
@@ -72,6 +81,7 @@ def test_pinv_saturates_uniformly(vehicle):
 
 # -- QP ------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("solver", available_backends())
 def test_plain_qp_equals_min_norm_pinv(vehicle, rng, solver):
     """Identity weights, hard equality, no inequalities: the QP is the pseudo-inverse."""
@@ -80,8 +90,9 @@ def test_plain_qp_equals_min_norm_pinv(vehicle, rng, solver):
         wrench, steer, _ = random_request(rng, 0.2)
         result = alloc.allocate(wrench, steer)
         assert result.status == "optimal", result.detail
-        np.testing.assert_allclose(result.torques, min_norm_torques(vehicle.jacobian(steer), wrench),
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            result.torques, min_norm_torques(vehicle.jacobian(steer), wrench), atol=1e-6
+        )
 
 
 def test_qp_constraints_hold_and_match_an_exact_solver(vehicle, rng):
@@ -93,7 +104,7 @@ def test_qp_constraints_hold_and_match_an_exact_solver(vehicle, rng):
     reference = Allocator(vehicle, mode="qp", solver="quadprog", config=stateless)
     builder = AllocationQp(vehicle, stateless.weights)
     active = 0
-    for k in range(1000):
+    for _ in range(1000):
         wrench, steer, slip = random_request(rng, scale=rng.choice([0.3, 1.0, 4.0]))
         loads = vehicle.normal_load_static * rng.uniform(0.5, 1.5, 4)
         previous = rng.normal(size=8)
@@ -108,8 +119,10 @@ def test_qp_constraints_hold_and_match_an_exact_solver(vehicle, rng):
         gap = problem.objective(ours.torques) - problem.objective(theirs.torques)
         assert abs(gap) <= 1e-6 * max(1.0, abs(problem.objective(theirs.torques)))
         np.testing.assert_allclose(ours.torques, theirs.torques, atol=1e-5)
-        active += bool(np.max(problem.G @ ours.torques - problem.h) > -1e-6
-                       or np.max(np.abs(ours.torques) - vehicle.torque_max) > -1e-6)
+        active += bool(
+            np.max(problem.G @ ours.torques - problem.h) > -1e-6
+            or np.max(np.abs(ours.torques) - vehicle.torque_max) > -1e-6
+        )
     assert active >= 200  # the test exercises the inequalities, not just the cost
 
 
@@ -132,11 +145,11 @@ def test_slip_weighting_moves_torque_off_a_slipping_wheel(vehicle, rng):
         alloc.reset()
         calm = alloc.allocate(wrench, steer)
         slip = np.zeros(8)
-        slip[2 * wheel:2 * wheel + 2] = [0.8, 0.4]
+        slip[2 * wheel : 2 * wheel + 2] = [0.8, 0.4]
         alloc.reset()
         slipping = alloc.allocate(wrench, steer, slip)
-        share = np.linalg.norm(slipping.torques[2 * wheel:2 * wheel + 2])
-        assert share < np.linalg.norm(calm.torques[2 * wheel:2 * wheel + 2])
+        share = np.linalg.norm(slipping.torques[2 * wheel : 2 * wheel + 2])
+        assert share < np.linalg.norm(calm.torques[2 * wheel : 2 * wheel + 2])
         assert slipping.residual < 1e-2 * np.linalg.norm(wrench)  # others take over
 
 
@@ -146,24 +159,34 @@ def test_reset_forgets_torques_and_slip(vehicle, rng):
         used.allocate(*random_request(rng))
     used.reset()
     wrench, steer, _ = random_request(rng)
-    np.testing.assert_array_equal(used.allocate(wrench, steer).torques, fresh.allocate(wrench, steer).torques)
+    np.testing.assert_array_equal(
+        used.allocate(wrench, steer).torques, fresh.allocate(wrench, steer).torques
+    )
 
 
 def test_slip_memory_keeps_a_wheel_unloaded_then_decays(vehicle):
     wrench, steer = np.array([60.0, 20.0, 4.0]), np.array([0.2, -0.1, 0.3, 0.0])
     slip = np.zeros(8)
     slip[0:2] = [1.0, 0.5]
-    remembering = Allocator(vehicle, "qp", config=AllocatorConfig(weights=QpWeights(slip_memory=0.99)))
-    forgetting = Allocator(vehicle, "qp", config=AllocatorConfig(weights=QpWeights(slip_memory=0.0)))
+    remembering = Allocator(
+        vehicle, "qp", config=AllocatorConfig(weights=QpWeights(slip_memory=0.99))
+    )
+    forgetting = Allocator(
+        vehicle, "qp", config=AllocatorConfig(weights=QpWeights(slip_memory=0.0))
+    )
     for alloc in (remembering, forgetting):
         alloc.allocate(wrench, steer, slip)
     share = lambda r: np.linalg.norm(r.torques[:2])  # noqa: E731
     calm = np.zeros(8)
     # the slip is gone from the estimate: without memory the wheel is loaded again at once
-    assert share(remembering.allocate(wrench, steer, calm)) < 0.8 * share(forgetting.allocate(wrench, steer, calm))
+    assert share(remembering.allocate(wrench, steer, calm)) < 0.8 * share(
+        forgetting.allocate(wrench, steer, calm)
+    )
     for _ in range(2000):  # 0.99 ** 2000: the memory has decayed
         late = remembering.allocate(wrench, steer, calm)
-    np.testing.assert_allclose(late.torques, forgetting.allocate(wrench, steer, calm).torques, atol=1e-3)
+    np.testing.assert_allclose(
+        late.torques, forgetting.allocate(wrench, steer, calm).torques, atol=1e-3
+    )
 
 
 def test_infeasible_request_falls_back(vehicle):
@@ -182,8 +205,9 @@ def test_time_budget_overrun_falls_back(vehicle):
     alloc = Allocator(vehicle, mode="qp", config=AllocatorConfig(time_budget=0.0))
     result = alloc.allocate([50.0, 0.0, 0.0], np.zeros(4))
     assert result.status == "fallback_overrun"
-    np.testing.assert_allclose(result.torques, min_norm_torques(vehicle.jacobian(np.zeros(4)),
-                                                                np.array([50.0, 0.0, 0.0])))
+    np.testing.assert_allclose(
+        result.torques, min_norm_torques(vehicle.jacobian(np.zeros(4)), np.array([50.0, 0.0, 0.0]))
+    )
 
 
 def test_result_telemetry(vehicle):

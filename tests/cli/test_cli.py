@@ -7,26 +7,48 @@ import sys
 import pytest
 
 from allocator.cli.main import main
-
 from tests.helpers import ROOT
 
 PAPER = ROOT / "configs" / "paper.toml"
-JSON_KEYS = {"mean_error_m", "rms_error_m", "max_error_m", "final_error_m", "mean_abs_slip",
-             "torque_rms_nm", "solve_us_p50", "solve_us_p99", "fallbacks", "wall_s"}
+JSON_KEYS = {
+    "mean_error_m",
+    "rms_error_m",
+    "max_error_m",
+    "final_error_m",
+    "mean_abs_slip",
+    "torque_rms_nm",
+    "solve_us_p50",
+    "solve_us_p99",
+    "fallbacks",
+    "wall_s",
+}
 
 
 @pytest.mark.dart
 @pytest.mark.slow
 def test_compare_writes_json_table_and_figures(tmp_path, capsys):
     out, report = tmp_path / "out", tmp_path / "report.json"
-    code = main(["compare", str(PAPER), "--modes", "naive,qp", "--duration", "0.3", "--quiet",
-                 "--out", str(out), "--json", str(report)])
+    code = main(
+        [
+            "compare",
+            str(PAPER),
+            "--modes",
+            "naive,qp",
+            "--duration",
+            "0.3",
+            "--quiet",
+            "--out",
+            str(out),
+            "--json",
+            str(report),
+        ]
+    )
     assert code == 0
     payload = json.loads(report.read_text())
     assert payload["transport"] == "inproc" and payload["duration_s"] == 0.3
     assert set(payload["modes"]) == {"naive", "qp"}
     for metrics in payload["modes"].values():
-        assert JSON_KEYS <= set(metrics)
+        assert set(metrics) >= JSON_KEYS
         assert len(metrics["mean_abs_slip"]) == 8 and len(metrics["torque_rms_nm"]) == 8
     assert json.loads((out / "metrics.json").read_text())["modes"].keys() == payload["modes"].keys()
     for name in ("path.png", "slip.png", "error.png", "table.md"):
@@ -37,8 +59,11 @@ def test_compare_writes_json_table_and_figures(tmp_path, capsys):
 
 def test_bad_config_names_key_and_exits_2(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
-    bad.write_text(PAPER.read_text().replace("speed = 0.2", "speed = -0.2")
-                   .replace('vehicle = "vehicles/', f'vehicle = "{ROOT}/configs/vehicles/'))
+    bad.write_text(
+        PAPER.read_text()
+        .replace("speed = 0.2", "speed = -0.2")
+        .replace('vehicle = "vehicles/', f'vehicle = "{ROOT}/configs/vehicles/')
+    )
     assert main(["run", str(bad), "--mode", "qp"]) == 2
     err = capsys.readouterr().err
     assert "trajectory.segments[0].speed" in err and "-0.2" in err and str(bad) in err
@@ -52,8 +77,12 @@ def test_unknown_mode_is_a_usage_error():
 
 def test_console_script_exit_code(tmp_path):
     missing = tmp_path / "missing.toml"
-    result = subprocess.run([sys.executable, "-m", "allocator.cli", "run", str(missing), "--mode", "qp"],
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "allocator.cli", "run", str(missing), "--mode", "qp"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode == 2
     assert "no such file" in result.stderr
 
@@ -63,8 +92,22 @@ def test_health_without_an_allocator_fails_with_exit_code_3():
     from allocator.service.zenoh_config import endpoint, free_port
 
     result = subprocess.run(
-        [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "nobody", "--listen",
-         endpoint(free_port()), "--timeout", "1"], cwd=ROOT, capture_output=True, text=True,
-        timeout=60)
+        [
+            sys.executable,
+            "-m",
+            "allocator.cli",
+            "health",
+            "--vehicle",
+            "nobody",
+            "--listen",
+            endpoint(free_port()),
+            "--timeout",
+            "1",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 3
     assert "no allocator node answers on pcv/nobody/health" in result.stderr

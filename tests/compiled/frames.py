@@ -32,7 +32,7 @@ def synthetic_frames(vehicle, count: int, seed: int = 0, period: float = 0.001):
     phases = rng.uniform(0, TWO_PI, (3, 3))
     amps = np.array([[0.25, 0.1, 0.05], [0.25, 0.1, 0.05], [0.3, 0.15, 0.05]])
     offset = np.zeros(3)
-    slip = np.zeros(N_JOINTS)      # excess rate ratio per joint
+    slip = np.zeros(N_JOINTS)  # excess rate ratio per joint
     slip_left = 0
     spike_joint, t = -1, 0.0
     for k in range(count):
@@ -42,7 +42,11 @@ def synthetic_frames(vehicle, count: int, seed: int = 0, period: float = 0.001):
         if rng.random() < 0.002:  # a new offset, sometimes a stop
             offset = rng.normal(0, [0.15, 0.15, 0.2]) if rng.random() > 0.2 else np.zeros(3)
         stop = np.sin(0.07 * t) > 0.95  # now and then the vehicle stands still
-        nu = 0.0 * offset if stop else offset + (amps * np.sin(TWO_PI * freqs * t + phases)).sum(axis=1)
+        nu = (
+            0.0 * offset
+            if stop
+            else offset + (amps * np.sin(TWO_PI * freqs * t + phases)).sum(axis=1)
+        )
         if slip_left <= 0 and rng.random() < 0.004:  # a slip episode on 1 or 2 joints
             slip[:] = 0.0
             joints = rng.choice(N_JOINTS, size=rng.integers(1, 3), replace=False)

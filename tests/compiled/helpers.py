@@ -28,16 +28,36 @@ class EstimatorBuffers:
         self.info = np.empty(3)
 
     def run(self, estimator, q, qdot, dt, integrate=True) -> int:
-        return estimator.estimate(q, qdot, dt, integrate, self.twist, self.twist_naive, self.pose,
-                                  self.slip, self.subset, self.pred, self.jacobian, self.info)
+        return estimator.estimate(
+            q,
+            qdot,
+            dt,
+            integrate,
+            self.twist,
+            self.twist_naive,
+            self.pose,
+            self.slip,
+            self.subset,
+            self.pred,
+            self.jacobian,
+            self.info,
+        )
 
 
 class EstimatorComparison:
     """Feeds the same frames to the numpy SlipEstimator and the compiled one and keeps
     the worst differences (absolute) and the frames whose chosen subset differs."""
 
-    FIELDS = ("twist", "twist_naive", "slip", "pose", "joint_rate_pred", "jacobian", "variance",
-              "noise_variance")
+    FIELDS = (
+        "twist",
+        "twist_naive",
+        "slip",
+        "pose",
+        "joint_rate_pred",
+        "jacobian",
+        "variance",
+        "noise_variance",
+    )
 
     def __init__(self, numpy_estimator, compiled_estimator):
         self.numpy, self.compiled = numpy_estimator, compiled_estimator
@@ -65,15 +85,22 @@ class EstimatorComparison:
             self.consensus_mismatch.append(k)
         self.sizes[e.subset_size] += 1
         self.failed_consensus += not e.consensus
-        pairs = (("twist", o.twist, e.twist), ("twist_naive", o.twist_naive, e.twist_naive),
-                 ("slip", o.slip, e.slip), ("pose", o.pose, e.pose),
-                 ("joint_rate_pred", o.pred, e.joint_rate_pred), ("jacobian", o.jacobian, e.jacobian))
+        pairs = (
+            ("twist", o.twist, e.twist),
+            ("twist_naive", o.twist_naive, e.twist_naive),
+            ("slip", o.slip, e.slip),
+            ("pose", o.pose, e.pose),
+            ("joint_rate_pred", o.pred, e.joint_rate_pred),
+            ("jacobian", o.jacobian, e.jacobian),
+        )
         for name, mine, ref in pairs:
             diff = float(np.abs(mine - ref).max())
             if not diff <= self.worst[name]:  # NaN sticks
                 self.worst[name] = diff
-        for name, mine, ref in (("variance", o.info[0], e.variance),
-                                ("noise_variance", o.info[1], e.noise_variance)):
+        for name, mine, ref in (
+            ("variance", o.info[0], e.variance),
+            ("noise_variance", o.info[1], e.noise_variance),
+        ):
             diff = abs(mine - ref)
             if not diff <= self.worst[name]:
                 self.worst[name] = diff
@@ -88,7 +115,9 @@ def relative_difference(mine: np.ndarray, theirs: np.ndarray) -> float:
     if mine.shape != theirs.shape:
         return np.inf
     finite = np.isfinite(theirs)
-    if not np.array_equal(finite, np.isfinite(mine)) or not np.array_equal(mine[~finite], theirs[~finite]):
+    if not np.array_equal(finite, np.isfinite(mine)) or not np.array_equal(
+        mine[~finite], theirs[~finite]
+    ):
         return np.inf
     scale = max(1.0, float(np.abs(theirs[finite]).max(initial=0.0)))
     return float(np.abs(mine[finite] - theirs[finite]).max(initial=0.0)) / scale
@@ -104,8 +133,11 @@ def same_types(mine, theirs, path: str = "out") -> list[str]:
             return [f"{path}: {mine.dtype}{mine.shape} != {theirs.dtype}{theirs.shape}"]
         return []
     if isinstance(mine, tuple) and hasattr(mine, "_fields"):
-        return [d for name in mine._fields
-                for d in same_types(getattr(mine, name), getattr(theirs, name), f"{path}.{name}")]
+        return [
+            d
+            for name in mine._fields
+            for d in same_types(getattr(mine, name), getattr(theirs, name), f"{path}.{name}")
+        ]
     return []
 
 
@@ -114,12 +146,16 @@ class PeriodComparison:
     run, and the periods where what must be equal is not (subset, status, ...)."""
 
     ARRAYS: ClassVar[dict] = {
-        "torques": lambda o: o.torques, "pose": lambda o: o.pose, "twist": lambda o: o.twist,
+        "torques": lambda o: o.torques,
+        "pose": lambda o: o.pose,
+        "twist": lambda o: o.twist,
         "estimate.twist": lambda o: o.estimate.twist,
         "estimate.twist_naive": lambda o: o.estimate.twist_naive,
-        "estimate.pose": lambda o: o.estimate.pose, "slip": lambda o: o.estimate.slip,
+        "estimate.pose": lambda o: o.estimate.pose,
+        "slip": lambda o: o.estimate.slip,
         "joint_rate_pred": lambda o: o.estimate.joint_rate_pred,
-        "jacobian": lambda o: o.estimate.jacobian, "wrench": lambda o: o.control.wrench,
+        "jacobian": lambda o: o.estimate.jacobian,
+        "wrench": lambda o: o.control.wrench,
         "feedforward": lambda o: o.control.feedforward,
         "acceleration_body": lambda o: o.control.acceleration_body,
         "pose_error": lambda o: o.control.pose_error,
@@ -127,12 +163,16 @@ class PeriodComparison:
     SCALARS: ClassVar[dict] = {
         "variance": lambda o: o.estimate.variance,
         "noise_variance": lambda o: o.estimate.noise_variance,
-        "residual": lambda o: o.allocation.residual, "violation": lambda o: o.allocation.violation,
+        "residual": lambda o: o.allocation.residual,
+        "violation": lambda o: o.allocation.violation,
     }
     EQUAL: ClassVar[dict] = {
-        "subset": lambda o: o.estimate.subset.tolist(), "consensus": lambda o: o.estimate.consensus,
-        "status": lambda o: o.allocation.status, "mode": lambda o: o.allocation.mode,
-        "backend": lambda o: o.allocation.backend, "iterations": lambda o: o.allocation.iterations,
+        "subset": lambda o: o.estimate.subset.tolist(),
+        "consensus": lambda o: o.estimate.consensus,
+        "status": lambda o: o.allocation.status,
+        "mode": lambda o: o.allocation.mode,
+        "backend": lambda o: o.allocation.backend,
+        "iterations": lambda o: o.allocation.iterations,
         "detail": lambda o: o.allocation.detail,
     }
 
@@ -167,5 +207,9 @@ class PeriodComparison:
         assert self.type_mismatch == [], self.type_mismatch
         assert {k: v[:5] for k, v in self.unequal.items() if v} == {}
         loose = {"variance": variance_tolerance, "noise_variance": variance_tolerance}
-        over = {name: value for name, value in self.worst.items() if not value <= loose.get(name, tolerance)}
+        over = {
+            name: value
+            for name, value in self.worst.items()
+            if not value <= loose.get(name, tolerance)
+        }
         assert over == {}, over

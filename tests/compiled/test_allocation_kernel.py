@@ -105,8 +105,9 @@ def test_qp_arrays_match_numpy_build(vehicle, monkeypatch, name):
             assert len(recorded) == before + 1
             builder.build(jac, wrench, slip, load, prev, ff, H, f, A, bupper, blower, sense)
             ref = recorded[-1]
-            for mine, theirs, label in zip((H, f, A, bupper, blower), ref[:5],
-                                           ("H", "f", "A", "bupper", "blower")):
+            for mine, theirs, label in zip(
+                (H, f, A, bupper, blower), ref[:5], ("H", "f", "A", "bupper", "blower"), strict=True
+            ):
                 worst = max(worst, _close(mine, theirs, label))
             np.testing.assert_array_equal(sense, ref[5])
             assert sense.dtype == ref[5].dtype
@@ -119,18 +120,24 @@ def test_qp_arrays_match_numpy_build(vehicle, monkeypatch, name):
                 np.testing.assert_allclose(torques, result.torques, rtol=0, atol=TORQUE_TOL)
                 solved += 1
                 x = np.asarray(x)
-                rows = A[:builder.inequalities] @ x
-                active += bool(np.any(np.abs(rows - bupper[8:8 + builder.inequalities]) < 1e-7)
-                               or np.any(np.abs(x - bupper[:8]) < 1e-7)
-                               or np.any(np.abs(x - blower[:8]) < 1e-7))
+                rows = A[: builder.inequalities] @ x
+                active += bool(
+                    np.any(np.abs(rows - bupper[8 : 8 + builder.inequalities]) < 1e-7)
+                    or np.any(np.abs(x - bupper[:8]) < 1e-7)
+                    or np.any(np.abs(x - blower[:8]) < 1e-7)
+                )
             else:  # the numpy path fell back: daqp fails the same way on the compiled arrays
-                assert result.status == "fallback_infeasible" and exitflag == -1, \
-                    (result.status, exitflag)
+                assert result.status == "fallback_infeasible" and exitflag == -1, (
+                    result.status,
+                    exitflag,
+                )
                 infeasible += 1
         if weights.slip_memory == 0:  # no memory: the last call's wheel slip
             np.testing.assert_array_equal(builder.sigma, np.zeros(4))
     assert solved + infeasible == 2000
-    assert solved >= (1000 if weights.tracking is None else 1900), solved  # hard: saturated infeasible
+    assert solved >= (1000 if weights.tracking is None else 1900), (
+        solved
+    )  # hard: saturated infeasible
     if weights.friction_faces or weights.torque_limits:
         assert active > 100, active  # constraints were active in many instances
 

@@ -70,19 +70,45 @@ class CompiledChain:
         else:
             twist, pose = est.twist, est.pose
         steer = np.ascontiguousarray(q[1::2])
-        self.law.compute(reference.pose, reference.velocity, reference.acceleration, pose, twist,
-                         steer, qdot, self.wrench, self.ff, self.accel, self.error)
+        self.law.compute(
+            reference.pose,
+            reference.velocity,
+            reference.acceleration,
+            pose,
+            twist,
+            steer,
+            qdot,
+            self.wrench,
+            self.ff,
+            self.accel,
+            self.error,
+        )
         slip = est.slip if self.mode in ("pinv", "qp") else self.zero_slip
         status = "ok"
         if self.mode != "qp":
-            status = "saturated" if self.pinv.allocate(est.jacobian, self.wrench, slip, self.ff,
-                                                       self.torques) else "ok"
+            status = (
+                "saturated"
+                if self.pinv.allocate(est.jacobian, self.wrench, slip, self.ff, self.torques)
+                else "ok"
+            )
         else:
-            self.qp.build(est.jacobian, self.wrench, slip, self.vehicle.normal_load_static,
-                          self.torque_prev, self.ff, self.H, self.f, self.A, self.bupper,
-                          self.blower, self.sense)
-            x, _, exitflag, _ = daqp.solve(self.H, self.f, self.A, self.bupper, self.blower,
-                                           self.sense)
+            self.qp.build(
+                est.jacobian,
+                self.wrench,
+                slip,
+                self.vehicle.normal_load_static,
+                self.torque_prev,
+                self.ff,
+                self.H,
+                self.f,
+                self.A,
+                self.bupper,
+                self.blower,
+                self.sense,
+            )
+            x, _, exitflag, _ = daqp.solve(
+                self.H, self.f, self.A, self.bupper, self.blower, self.sense
+            )
             if exitflag != 1:
                 return "fallback"
             limits = self.vehicle.torque_max
@@ -106,7 +132,9 @@ def _integrate_pose(pose, twist, dt):
 def experiment():
     load_experiment, _ = _experiment_api()
     loaded = load_experiment(ROOT / "configs" / "paper.toml")
-    return dataclasses.replace(loaded, duration=FRAMES_PER_MODE * loaded.plant_config.control_period)
+    return dataclasses.replace(
+        loaded, duration=FRAMES_PER_MODE * loaded.plant_config.control_period
+    )
 
 
 @pytest.mark.parametrize("mode", ["naive", "pd", "pinv", "qp"])
@@ -114,8 +142,9 @@ def test_compiled_chain_reproduces_the_numpy_period(experiment, mode):
     _, run_mode = _experiment_api()
     chain = CompiledChain(experiment, mode)
     period = experiment.plant_config.control_period
-    worst = dict(twist=0.0, twist_naive=0.0, slip=0.0, pose=0.0, wrench=0.0, feedforward=0.0,
-                 torques=0.0)
+    worst = dict(
+        twist=0.0, twist_naive=0.0, slip=0.0, pose=0.0, wrench=0.0, feedforward=0.0, torques=0.0
+    )
     mismatched, frames, slipping = [], [0], [0]
     statuses = {}
 
@@ -128,14 +157,19 @@ def test_compiled_chain_reproduces_the_numpy_period(experiment, mode):
         if not np.array_equal(est.subset, e.subset):
             mismatched.append(k)
         slipping[0] += bool(np.abs(e.slip).max() > 0.2)
-        for key, mine, theirs in (("twist", est.twist, e.twist), ("twist_naive", est.twist_naive,
-                                                                   e.twist_naive),
-                                  ("slip", est.slip, e.slip), ("pose", est.pose, e.pose),
-                                  ("wrench", chain.wrench, out.control.wrench),
-                                  ("feedforward", chain.ff, out.control.feedforward)):
+        for key, mine, theirs in (
+            ("twist", est.twist, e.twist),
+            ("twist_naive", est.twist_naive, e.twist_naive),
+            ("slip", est.slip, e.slip),
+            ("pose", est.pose, e.pose),
+            ("wrench", chain.wrench, out.control.wrench),
+            ("feedforward", chain.ff, out.control.feedforward),
+        ):
             worst[key] = max(worst[key], float(np.abs(mine - theirs).max()))
         if status != "fallback" and not out.allocation.status.is_fallback:
-            worst["torques"] = max(worst["torques"], float(np.abs(chain.torques - out.torques).max()))
+            worst["torques"] = max(
+                worst["torques"], float(np.abs(chain.torques - out.torques).max())
+            )
             assert (status == "saturated") == (out.allocation.status == "saturated"), k
 
     run_mode(experiment, mode, on_step=on_step)

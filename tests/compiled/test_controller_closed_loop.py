@@ -30,12 +30,19 @@ TOL = 1e-9
 def experiment():
     load_experiment, _ = _experiment_api()
     loaded = load_experiment(ROOT / "configs" / "paper.toml")
-    return dataclasses.replace(loaded, duration=FRAMES_PER_MODE * loaded.plant_config.control_period)
+    return dataclasses.replace(
+        loaded, duration=FRAMES_PER_MODE * loaded.plant_config.control_period
+    )
 
 
 def _controller(experiment, mode, backend):
-    return Controller.from_settings(experiment.vehicle, mode, experiment.settings,
-                                    pose=experiment.trajectory.start_pose, backend=backend)
+    return Controller.from_settings(
+        experiment.vehicle,
+        mode,
+        experiment.settings,
+        pose=experiment.trajectory.start_pose,
+        backend=backend,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +56,17 @@ def closed_loop(experiment):
         compiled = _controller(experiment, mode, "compiled")
         comparison, frames = PeriodComparison(), []
 
-        def on_step(k, frame, out, next_frame, truth, compiled=compiled, comparison=comparison,
-                    frames=frames, mode=mode):
+        def on_step(
+            k,
+            frame,
+            out,
+            next_frame,
+            truth,
+            compiled=compiled,
+            comparison=comparison,
+            frames=frames,
+            mode=mode,
+        ):
             reference = experiment.trajectory.reference(k * period)
             mine = compiled.step(frame.positions, frame.rates, period, reference)
             comparison.add(out, mine)
@@ -88,11 +104,17 @@ def _schedule(experiment):
         7200: ("settings", "qp"),
         10000: ("reset", None),
         10100: ("switch", ("pinv", None, settings.allocator, "daqp")),
-        12500: ("switch", ("qp", Gains(), AllocatorConfig(weights=QpWeights(tracking=None)), "daqp")),
+        12500: (
+            "switch",
+            ("qp", Gains(), AllocatorConfig(weights=QpWeights(tracking=None)), "daqp"),
+        ),
         15000: ("reset", None),
         15001: ("settings", "naive"),
         16500: ("settings", "qp"),
-        18800: ("switch", ("qp", None, AllocatorConfig(weights=QpWeights(friction_faces=4)), "daqp")),
+        18800: (
+            "switch",
+            ("qp", None, AllocatorConfig(weights=QpWeights(friction_faces=4)), "daqp"),
+        ),
     }
 
 
@@ -113,7 +135,10 @@ def test_switches_and_resets_mid_stream_agree(closed_loop, experiment):
     frames = [frame for mode in MODES for frame in closed_loop[mode][1]]
     assert len(frames) == 4 * FRAMES_PER_MODE
     period = experiment.plant_config.control_period
-    reference, compiled = _controller(experiment, "qp", "numpy"), _controller(experiment, "qp", "compiled")
+    reference, compiled = (
+        _controller(experiment, "qp", "numpy"),
+        _controller(experiment, "qp", "compiled"),
+    )
     schedule = _schedule(experiment)
     comparison, modes_seen, pose_gap = PeriodComparison(), set(), 0.0
     for k, (q, qdot, ref) in enumerate(frames):
@@ -121,8 +146,11 @@ def test_switches_and_resets_mid_stream_agree(closed_loop, experiment):
             for controller in (reference, compiled):
                 _apply(controller, *schedule[k], experiment)
             assert compiled.mode == reference.mode
-            pose_gap = max(pose_gap, float(np.abs(compiled.estimator.pose - reference.estimator.pose).max()),
-                           float(np.abs(compiled.naive_pose - reference.naive_pose).max()))
+            pose_gap = max(
+                pose_gap,
+                float(np.abs(compiled.estimator.pose - reference.estimator.pose).max()),
+                float(np.abs(compiled.naive_pose - reference.naive_pose).max()),
+            )
         comparison.add(reference.step(q, qdot, period, ref), compiled.step(q, qdot, period, ref))
         modes_seen.add(reference.mode)
     print(comparison.statuses, {k: f"{v:.1e}" for k, v in comparison.worst.items()})

@@ -15,8 +15,8 @@ from allocator.config import Table
 from allocator.control.backend import CONTROLLER_BACKENDS, DEFAULT_BACKEND
 from allocator.control.settings import ControllerSettings, controller_settings_from_table
 from allocator.errors import ConfigError, InputError, PcvError, UnknownModeError, UnknownSolverError
-
 from tests.helpers import bad_inputs
+
 from .helpers import paper_vehicle
 
 STEP_CASES = [c for c in bad_inputs.CASES if getattr(c.call, "steps_a_controller", False)]
@@ -49,15 +49,30 @@ def test_bad_frames_raise_the_same_typed_errors_on_both_backends(case):
 
 CONSTRUCTION = {
     "mode 'mpc'": (lambda v, b: Controller(v, "mpc", backend=b), UnknownModeError),
-    "solver 'cplex'": (lambda v, b: Controller(v, "qp", solver="cplex", backend=b), UnknownSolverError),
-    "daqp setting": (lambda v, b: Controller(v, "qp", allocator=AllocatorConfig(solver_settings={"tol": 1}),
-                                             backend=b), InputError),
+    "solver 'cplex'": (
+        lambda v, b: Controller(v, "qp", solver="cplex", backend=b),
+        UnknownSolverError,
+    ),
+    "daqp setting": (
+        lambda v, b: Controller(
+            v, "qp", allocator=AllocatorConfig(solver_settings={"tol": 1}), backend=b
+        ),
+        InputError,
+    ),
     "pose (2,)": (lambda v, b: Controller(v, "qp", pose=(0.0, 0.0), backend=b), InputError),
-    "pose nan": (lambda v, b: Controller(v, "qp", pose=(0.0, math.nan, 0.0), backend=b), InputError),
+    "pose nan": (
+        lambda v, b: Controller(v, "qp", pose=(0.0, math.nan, 0.0), backend=b),
+        InputError,
+    ),
     "switch 'QP'": (lambda v, b: Controller(v, "pinv", backend=b).switch("QP"), UnknownModeError),
-    "switch solver": (lambda v, b: Controller(v, "pinv", backend=b).switch("qp", solver="nope"),
-                      UnknownSolverError),
-    "reset pose inf": (lambda v, b: Controller(v, "pd", backend=b).reset((math.inf, 0.0, 0.0)), InputError),
+    "switch solver": (
+        lambda v, b: Controller(v, "pinv", backend=b).switch("qp", solver="nope"),
+        UnknownSolverError,
+    ),
+    "reset pose inf": (
+        lambda v, b: Controller(v, "pd", backend=b).reset((math.inf, 0.0, 0.0)),
+        InputError,
+    ),
     "reset pose 'x'": (lambda v, b: Controller(v, "pd", backend=b).reset("x"), InputError),
 }
 
@@ -65,26 +80,37 @@ CONSTRUCTION = {
 @pytest.mark.parametrize("name", CONSTRUCTION)
 def test_bad_settings_raise_the_same_errors_on_both_backends(vehicle, name):
     build, error = CONSTRUCTION[name]
-    raised = {backend: _raised(lambda b=backend: build(vehicle, b)) for backend in CONTROLLER_BACKENDS}
+    raised = {
+        backend: _raised(lambda b=backend: build(vehicle, b)) for backend in CONTROLLER_BACKENDS
+    }
     assert raised["compiled"] == raised["numpy"]
     assert raised["compiled"][0] is error
 
 
 def test_an_unknown_backend_is_named(vehicle):
     for bad in ("cuda", None, ["compiled"]):
-        with pytest.raises(InputError, match=r"^backend: unknown controller backend .*choose one of numpy, "
-                                             r"compiled") as caught:
+        with pytest.raises(
+            InputError,
+            match=r"^backend: unknown controller backend .*choose one of numpy, "
+            r"compiled",
+        ) as caught:
             Controller(vehicle, "qp", backend=bad)
         assert caught.value.argument == "backend"
 
 
 @pytest.mark.parametrize("backend", CONTROLLER_BACKENDS)
 def test_a_rejected_frame_or_switch_leaves_the_controller_as_it_was(vehicle, backend):
-    controller, twin = Controller(vehicle, "qp", backend=backend), Controller(vehicle, "qp", backend=backend)
+    controller, twin = (
+        Controller(vehicle, "qp", backend=backend),
+        Controller(vehicle, "qp", backend=backend),
+    )
     good = (np.zeros(8), np.full(8, 0.1), 1e-3, REST)
     controller.step(*good), twin.step(*good)
-    for bad in ((np.zeros(8), np.full(8, math.nan), 1e-3, REST), (np.zeros(8), np.full(8, 0.1), -1.0, REST),
-                (np.zeros(8), np.full(8, 0.1), 1e-3, (np.zeros(3), np.full(3, math.inf), np.zeros(3)))):
+    for bad in (
+        (np.zeros(8), np.full(8, math.nan), 1e-3, REST),
+        (np.zeros(8), np.full(8, 0.1), -1.0, REST),
+        (np.zeros(8), np.full(8, 0.1), 1e-3, (np.zeros(3), np.full(3, math.inf), np.zeros(3))),
+    ):
         with pytest.raises(InputError):
             controller.step(*bad)
     with pytest.raises(UnknownSolverError):
@@ -95,7 +121,8 @@ def test_a_rejected_frame_or_switch_leaves_the_controller_as_it_was(vehicle, bac
     np.testing.assert_array_equal(controller.estimator.pose, twin.estimator.pose)
 
 
-CONVERTIBLE = {  # accepted by the Python checks after a conversion (the compiled fast path declines)
+# accepted by the Python checks after a conversion (the compiled fast path declines)
+CONVERTIBLE = {
     "lists": lambda q, qdot, dt, r: (q.tolist(), qdot.tolist(), dt, tuple(a.tolist() for a in r)),
     "float32": lambda q, qdot, dt, r: (q.astype(np.float32), qdot.astype(np.float32), dt, r),
     "strided": lambda q, qdot, dt, r: (np.repeat(q, 2)[::2], np.repeat(qdot, 2)[::2], dt, r),
@@ -135,7 +162,11 @@ def test_the_config_key_chooses_the_backend(vehicle):
     for bad in ("cuda", 3, "Compiled"):
         with pytest.raises(ConfigError) as caught:
             settings(backend=bad)
-        assert (caught.value.path, caught.value.key, caught.value.value) == ("exp.toml", "controller.backend", bad)
+        assert (caught.value.path, caught.value.key, caught.value.value) == (
+            "exp.toml",
+            "controller.backend",
+            bad,
+        )
         assert repr(bad) in str(caught.value)
     compiled = settings(backend="compiled")
     assert Controller.from_settings(vehicle, "qp", compiled).backend == "compiled"
@@ -147,7 +178,9 @@ def test_the_config_key_chooses_the_backend(vehicle):
 def test_an_experiment_file_chooses_the_backend(tmp_path):
     from sim.experiment import load_experiment
 
-    text = bad_inputs.EXPERIMENT_TEXT.replace('solver = "daqp"', 'solver = "daqp"\nbackend = "compiled"', 1)
+    text = bad_inputs.EXPERIMENT_TEXT.replace(
+        'solver = "daqp"', 'solver = "daqp"\nbackend = "compiled"', 1
+    )
     path = tmp_path / "exp.toml"
     path.write_text(text)
     assert load_experiment(path).settings.backend == "compiled"
@@ -162,12 +195,23 @@ def test_the_fast_check_takes_only_what_the_python_checks_pass_unchanged():
     q, qdot = np.zeros(8), np.full(8, 0.1)
     assert check.ok(q, qdot, 1e-3, REST)
     assert check.ok(q, np.full(8, MAX_JOINT_RATE), MIN_PERIOD, (np.zeros(3),) * 3)
-    declined = [(q.tolist(), qdot, 1e-3, REST), (q, qdot.astype(np.float32), 1e-3, REST),
-                (np.zeros(16)[::2], qdot, 1e-3, REST), (q, np.full(8, 1.0001e4), 1e-3, REST),
-                (np.full(8, math.inf), qdot, 1e-3, REST), (q, qdot, 1, REST), (q, qdot, True, REST),
-                (q, qdot, 0.0, REST), (q, qdot, 2 * MAX_PERIOD, REST), (q, qdot, math.nan, REST),
-                (q, qdot, 1e-3, None), (q, qdot, 1e-3, REST[:2]), (q, qdot, 1e-3, list(REST)),
-                (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros(3), np.full(3, math.nan))),
-                (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros(4), np.zeros(3))),
-                (np.zeros(8).view(np.recarray), qdot, 1e-3, REST), (None, qdot, 1e-3, REST)]
+    declined = [
+        (q.tolist(), qdot, 1e-3, REST),
+        (q, qdot.astype(np.float32), 1e-3, REST),
+        (np.zeros(16)[::2], qdot, 1e-3, REST),
+        (q, np.full(8, 1.0001e4), 1e-3, REST),
+        (np.full(8, math.inf), qdot, 1e-3, REST),
+        (q, qdot, 1, REST),
+        (q, qdot, True, REST),
+        (q, qdot, 0.0, REST),
+        (q, qdot, 2 * MAX_PERIOD, REST),
+        (q, qdot, math.nan, REST),
+        (q, qdot, 1e-3, None),
+        (q, qdot, 1e-3, REST[:2]),
+        (q, qdot, 1e-3, list(REST)),
+        (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros(3), np.full(3, math.nan))),
+        (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros(4), np.zeros(3))),
+        (np.zeros(8).view(np.recarray), qdot, 1e-3, REST),
+        (None, qdot, 1e-3, REST),
+    ]
     assert [check.ok(*args) for args in declined] == [False] * len(declined)

@@ -19,9 +19,16 @@ TOL = 1e-10  # A [kg, kg m, kg m^2], B [N, N m]: absolute
 def _vehicles():
     paper = paper_vehicle()
     # other geometry and mass distribution: heavy casters, long offset, uneven angles
-    other = dataclasses.replace(paper, caster_offset=0.05, wheel_mass=6.0, steer_link_mass=4.0,
-                                wheel_radius=0.1, caster_distance=0.25, steer_axis_drop=0.12,
-                                caster_angles=tuple(np.radians([30.0, 150.0, 200.0, 300.0])))
+    other = dataclasses.replace(
+        paper,
+        caster_offset=0.05,
+        wheel_mass=6.0,
+        steer_link_mass=4.0,
+        wheel_radius=0.1,
+        caster_distance=0.25,
+        steer_axis_drop=0.12,
+        caster_angles=tuple(np.radians([30.0, 150.0, 200.0, 300.0])),
+    )
     return {"paper": paper, "heavy-casters": other}
 
 
@@ -71,8 +78,9 @@ def test_caster_masses_matter():
 
 
 def _reference(rng):
-    return Reference(rng.uniform(-5, 5, 3) + np.array([0, 0, 0]), rng.normal(0, 0.3, 3),
-                     rng.normal(0, 0.5, 3))
+    return Reference(
+        rng.uniform(-5, 5, 3) + np.array([0, 0, 0]), rng.normal(0, 0.3, 3), rng.normal(0, 0.5, 3)
+    )
 
 
 @pytest.mark.parametrize("friction", [True, False])
@@ -95,11 +103,25 @@ def test_law_matches_numpy(name, friction):
         steer = rng.uniform(-np.pi, np.pi, 4)
         qdot = rng.normal(0, 5.0, 8) * (rng.random(8) > 0.1)  # some joints at rest
         out = law.compute(ref, pose, twist, steer, qdot)
-        compiled.compute(ref.pose, ref.velocity, ref.acceleration, pose, twist, steer, qdot,
-                         wrench, ff, accel, error)
-        for key, mine, theirs in (("wrench", wrench, out.wrench), ("feedforward", ff, out.feedforward),
-                                  ("accel", accel, out.acceleration_body),
-                                  ("error", error, out.pose_error)):
+        compiled.compute(
+            ref.pose,
+            ref.velocity,
+            ref.acceleration,
+            pose,
+            twist,
+            steer,
+            qdot,
+            wrench,
+            ff,
+            accel,
+            error,
+        )
+        for key, mine, theirs in (
+            ("wrench", wrench, out.wrench),
+            ("feedforward", ff, out.feedforward),
+            ("accel", accel, out.acceleration_body),
+            ("error", error, out.pose_error),
+        ):
             worst[key] = max(worst[key], float(np.abs(mine - theirs).max()))
     assert worst["wrench"] <= 1e-9, worst
     assert worst["feedforward"] <= 1e-12 and worst["accel"] <= 1e-12, worst
@@ -113,6 +135,17 @@ def test_law_heading_error_is_wrapped():
     compiled = _core.Law(vehicle)  # default gains, friction compensation on
     wrench, ff, accel, error = np.empty(3), np.empty(8), np.empty(3), np.empty(3)
     z3 = np.zeros(3)
-    compiled.compute(np.array([0, 0, math.pi - 0.1]), z3, z3, np.array([0, 0, -math.pi + 0.1]), z3,
-                     np.zeros(4), np.zeros(8), wrench, ff, accel, error)
+    compiled.compute(
+        np.array([0, 0, math.pi - 0.1]),
+        z3,
+        z3,
+        np.array([0, 0, -math.pi + 0.1]),
+        z3,
+        np.zeros(4),
+        np.zeros(8),
+        wrench,
+        ff,
+        accel,
+        error,
+    )
     assert error[2] == pytest.approx(-0.2, abs=1e-12)

@@ -17,8 +17,8 @@ from allocator import EstimatorConfig, SlipEstimator, _core
 from .frames import synthetic_frames
 from .helpers import EstimatorBuffers, EstimatorComparison, paper_vehicle
 
-TOL = 1e-9             # twist, slip, pose, predicted rates
-VARIANCE_TOL = 1e-14   # [(m/s)^2] absolute, variances are ~1e-8..1e-2
+TOL = 1e-9  # twist, slip, pose, predicted rates
+VARIANCE_TOL = 1e-14  # [(m/s)^2] absolute, variances are ~1e-8..1e-2
 
 
 @pytest.fixture(scope="module")
@@ -32,8 +32,9 @@ def frames(vehicle):
 
 
 def _compare(vehicle, config, q, qdot, dt, pose=(0.3, -0.2, 2.5)):
-    cmp = EstimatorComparison(SlipEstimator(vehicle, config, pose),
-                              _core.Estimator(vehicle, config, pose))
+    cmp = EstimatorComparison(
+        SlipEstimator(vehicle, config, pose), _core.Estimator(vehicle, config, pose)
+    )
     for k in range(len(dt)):
         cmp.step(q[k], qdot[k], float(dt[k]))
     return cmp
@@ -67,12 +68,29 @@ def test_per_frame_estimator_window_1(vehicle, frames):
     assert all(cmp.sizes[m] > 0 for m in range(4, 9)), cmp.sizes
 
 
-@pytest.mark.parametrize("config", [
-    EstimatorConfig(window=3, length_scale=0.5, min_volume=0.2, consensus_factor=2.0,
-                    roll_slip_floor=0.1, steer_slip_floor=1.0, slip_max=3.0, spike_gate=4.0),
-    EstimatorConfig(window=25, roll_angle_noise=1e-4, steer_angle_noise=3e-4,
-                    rate_noise_floor=1e-2, spike_gate=1e6),
-], ids=["window3-tight", "window25-noisy"])
+@pytest.mark.parametrize(
+    "config",
+    [
+        EstimatorConfig(
+            window=3,
+            length_scale=0.5,
+            min_volume=0.2,
+            consensus_factor=2.0,
+            roll_slip_floor=0.1,
+            steer_slip_floor=1.0,
+            slip_max=3.0,
+            spike_gate=4.0,
+        ),
+        EstimatorConfig(
+            window=25,
+            roll_angle_noise=1e-4,
+            steer_angle_noise=3e-4,
+            rate_noise_floor=1e-2,
+            spike_gate=1e6,
+        ),
+    ],
+    ids=["window3-tight", "window25-noisy"],
+)
 def test_other_settings(vehicle, frames, config):
     q, qdot, dt = frames
     cmp = _compare(vehicle, config, q[6000:12000], qdot[6000:12000], dt[6000:12000])
@@ -138,7 +156,10 @@ def test_frames_exercise_the_spike_gate(vehicle, frames):
     """The glitches of the synthetic frames trip the spike gate (so the agreement above
     covers that branch): without the gate the twist differs on those frames."""
     q, qdot, dt = frames
-    gated, ungated = _core.Estimator(vehicle), _core.Estimator(vehicle, EstimatorConfig(spike_gate=1e6))
+    gated, ungated = (
+        _core.Estimator(vehicle),
+        _core.Estimator(vehicle, EstimatorConfig(spike_gate=1e6)),
+    )
     a, b = EstimatorBuffers(), EstimatorBuffers()
     tripped = 0
     for k in range(len(dt)):

@@ -9,8 +9,9 @@ from allocator.estimation.odometry import wrap_angle
 
 @pytest.fixture(scope="module")
 def law(vehicle):
-    return ComputedTorqueLaw(vehicle, Gains(kp=(9.0, 9.0, 9.0), kd=(6.0, 6.0, 6.0)),
-                             friction_compensation=False)
+    return ComputedTorqueLaw(
+        vehicle, Gains(kp=(9.0, 9.0, 9.0), kd=(6.0, 6.0, 6.0)), friction_compensation=False
+    )
 
 
 def test_on_trajectory_the_law_is_pure_feedforward(vehicle, law, rng):
@@ -46,8 +47,13 @@ def test_closed_loop_on_reduced_model_converges(vehicle, law):
         # integrate in the world frame (semi-implicit Euler on the body twist)
         twist = twist + accel * dt
         c, s = np.cos(pose[2]), np.sin(pose[2])
-        pose = pose + np.array([c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], twist[2]]) * dt
-        steer = np.arctan2(twist[1], twist[0]) * np.ones(4) if np.hypot(*twist[:2]) > 1e-6 else steer
+        pose = (
+            pose
+            + np.array([c * twist[0] - s * twist[1], s * twist[0] + c * twist[1], twist[2]]) * dt
+        )
+        steer = (
+            np.arctan2(twist[1], twist[0]) * np.ones(4) if np.hypot(*twist[:2]) > 1e-6 else steer
+        )
     t = steps * dt
     expected = 0.1 * (1 + 3 * t) * np.exp(-3 * t)
     assert abs(pose[0]) == pytest.approx(expected, rel=0.05)
@@ -56,7 +62,9 @@ def test_closed_loop_on_reduced_model_converges(vehicle, law):
 
 def test_friction_compensation_is_joint_feedforward(vehicle):
     with_friction = ComputedTorqueLaw(vehicle)
-    without = ComputedTorqueLaw(vehicle, friction_compensation=False, dynamics=with_friction.dynamics)
+    without = ComputedTorqueLaw(
+        vehicle, friction_compensation=False, dynamics=with_friction.dynamics
+    )
     steer, twist = np.zeros(4), np.array([0.2, 0.0, 0.0])
     rate = vehicle.jacobian(steer) @ twist
     ref = Reference(np.zeros(3), np.zeros(3), np.zeros(3))
@@ -79,7 +87,9 @@ def test_bad_input(vehicle, law):
     with pytest.raises(InputError, match="twist_body"):
         law.compute(ref, np.zeros(3), np.zeros(2), np.zeros(4))
     with pytest.raises(InputError, match="joint_rate"):
-        ComputedTorqueLaw(vehicle, dynamics=law.dynamics).compute(ref, np.zeros(3), np.zeros(3), np.zeros(4))
+        ComputedTorqueLaw(vehicle, dynamics=law.dynamics).compute(
+            ref, np.zeros(3), np.zeros(3), np.zeros(4)
+        )
     with pytest.raises(InputError, match="kp"):
         Gains(kp=(1.0, np.inf, 1.0))
 

@@ -7,12 +7,24 @@ import pytest
 
 from allocator import ConfigError
 from allocator.config import Table
-from allocator.control.trajectory import (Circle, Hold, Line, Sine, Trajectory, Waypoints,
-                                  trajectory_from_table)
+from allocator.control.trajectory import (
+    Circle,
+    Hold,
+    Line,
+    Sine,
+    Trajectory,
+    Waypoints,
+    trajectory_from_table,
+)
 
-SEGMENTS = [Sine(50, 0.2, 0.5, 5.0, 0.3, 2.0), Circle(10, 0.3, 1.0, 0.5, True, 1.0),
-            Circle(10, 0.3, 1.0, 0.5, False, 0.0), Line(5, 0.2, 1.0, 1.0),
-            Waypoints((0.0, 1.0, 3.0), ((0.0, 0.0), (0.2, 0.1), (0.5, 0.6))), Hold(2)]
+SEGMENTS = [
+    Sine(50, 0.2, 0.5, 5.0, 0.3, 2.0),
+    Circle(10, 0.3, 1.0, 0.5, True, 1.0),
+    Circle(10, 0.3, 1.0, 0.5, False, 0.0),
+    Line(5, 0.2, 1.0, 1.0),
+    Waypoints((0.0, 1.0, 3.0), ((0.0, 0.0), (0.2, 0.1), (0.5, 0.6))),
+    Hold(2),
+]
 
 
 @pytest.mark.parametrize("segment", SEGMENTS, ids=lambda s: type(s).__name__)
@@ -29,7 +41,7 @@ def test_circle_radius_and_speed():
     circle = Circle(20.0, 0.3, 1.5, 0.0, True, 0.0)
     for tau in np.linspace(0, 20, 9):
         x, y, vx, vy, ax, ay = circle.evaluate(tau)
-        assert math.hypot(x, y - 1.5) == pytest.approx(1.5)           # left turn: centre at +y
+        assert math.hypot(x, y - 1.5) == pytest.approx(1.5)  # left turn: centre at +y
         assert math.hypot(vx, vy) == pytest.approx(0.3)
         assert math.hypot(ax, ay) == pytest.approx(0.3**2 / 1.5)
 
@@ -41,8 +53,9 @@ def test_segments_chain_continuously_and_hold_at_the_end():
         np.testing.assert_allclose(before.pose, after.pose, atol=1e-6)
     end = trajectory.reference(trajectory.duration + 5.0)
     np.testing.assert_allclose(end.velocity, 0.0)
-    np.testing.assert_allclose(end.pose[:2], trajectory.reference(trajectory.duration - 1e-9).pose[:2],
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        end.pose[:2], trajectory.reference(trajectory.duration - 1e-9).pose[:2], atol=1e-6
+    )
     assert all(trajectory.reference(t).pose[2] == 0.3 for t in (0.0, 40.0, 79.0))
 
 
@@ -54,23 +67,41 @@ def table(segments, start=None):
 
 
 def test_config_builds_segments():
-    built = trajectory_from_table(table([
-        {"kind": "line", "duration": 2.0, "speed": 0.3, "direction_deg": 90.0},
-        {"kind": "hold", "duration": 1.0}], [1.0, 0.0, 90.0]))
+    built = trajectory_from_table(
+        table(
+            [
+                {"kind": "line", "duration": 2.0, "speed": 0.3, "direction_deg": 90.0},
+                {"kind": "hold", "duration": 1.0},
+            ],
+            [1.0, 0.0, 90.0],
+        )
+    )
     assert built.duration == 3.0
     np.testing.assert_allclose(built.reference(2.5).pose, [1.0, 0.6, math.pi / 2], atol=1e-12)
 
 
-@pytest.mark.parametrize("segment, key", [
-    ({"kind": "line", "duration": 2.0, "speed": 5.0}, "trajectory.segments[0].speed"),
-    ({"kind": "spiral", "duration": 2.0}, "trajectory.segments[0].kind"),
-    ({"kind": "sine", "duration": 2.0, "speed": 0.2, "amplitude": 0.1}, "trajectory.segments[0].wavelength"),
-    ({"kind": "line", "duration": -1.0, "speed": 0.2}, "trajectory.segments[0].duration"),
-    ({"kind": "line", "duration": 1.0, "speed": 0.2, "sped": 1}, "trajectory.segments[0].sped"),
-    ({"kind": "waypoints", "points": [[0, 0, 0], [1, 10, 0]]}, "trajectory.segments[0].points"),
-    ({"kind": "circle", "duration": 1e308, "speed": 0.2, "radius": 1.0}, "trajectory.segments[0].duration"),
-    ({"kind": "circle", "duration": 1.0, "speed": 0.2, "radius": 1e-300}, "trajectory.segments[0].radius"),
-])
+@pytest.mark.parametrize(
+    "segment, key",
+    [
+        ({"kind": "line", "duration": 2.0, "speed": 5.0}, "trajectory.segments[0].speed"),
+        ({"kind": "spiral", "duration": 2.0}, "trajectory.segments[0].kind"),
+        (
+            {"kind": "sine", "duration": 2.0, "speed": 0.2, "amplitude": 0.1},
+            "trajectory.segments[0].wavelength",
+        ),
+        ({"kind": "line", "duration": -1.0, "speed": 0.2}, "trajectory.segments[0].duration"),
+        ({"kind": "line", "duration": 1.0, "speed": 0.2, "sped": 1}, "trajectory.segments[0].sped"),
+        ({"kind": "waypoints", "points": [[0, 0, 0], [1, 10, 0]]}, "trajectory.segments[0].points"),
+        (
+            {"kind": "circle", "duration": 1e308, "speed": 0.2, "radius": 1.0},
+            "trajectory.segments[0].duration",
+        ),
+        (
+            {"kind": "circle", "duration": 1.0, "speed": 0.2, "radius": 1e-300},
+            "trajectory.segments[0].radius",
+        ),
+    ],
+)
 def test_bad_segments_name_the_key(segment, key):
     with pytest.raises(ConfigError) as info:
         trajectory_from_table(table([segment]))

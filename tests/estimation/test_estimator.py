@@ -158,14 +158,14 @@ def test_window_detects_a_slip_below_one_count_per_frame(vehicle):
     per_frame = SlipEstimator(vehicle, EstimatorConfig(window=1))
     windowed = SlipEstimator(vehicle, EstimatorConfig(window=10))
     kept = {"per_frame": 0, "windowed": 0}
-    for k, (q, qdot) in enumerate(zip(positions, rates)):
+    for k, (q, qdot) in enumerate(zip(positions, rates, strict=False)):
         frame, window = per_frame.update(q, qdot, DT), windowed.update(q, qdot, DT)
         if k >= 20:
             kept["per_frame"] += frame.subset[0]
             kept["windowed"] += window.subset[0]
             assert window.slip[0] > 0  # the sign of the excess rate
     assert kept["per_frame"] > 150  # frame by frame the slip hides in the noise
-    assert kept["windowed"] < 10    # over the window it is excluded
+    assert kept["windowed"] < 10  # over the window it is excluded
     # and the windowed estimator's pose drifts less (truth: constant twist)
     truth = twist[:2] * 200 * DT
     assert np.linalg.norm(windowed.pose[:2] - truth) < np.linalg.norm(per_frame.pose[:2] - truth)

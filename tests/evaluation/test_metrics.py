@@ -15,9 +15,20 @@ from allocator.evaluation import metrics
 from allocator.evaluation.run_record import RunRecord, record_of_states
 from allocator.wire.values import AllocatorState, PeriodTimings
 
-JSON_KEYS = ["mean_error_m", "rms_error_m", "max_error_m", "final_error_m", "mean_abs_slip",
-             "torque_rms_nm", "solve_us_p50", "solve_us_p99", "fallbacks", "wall_s",
-             "mean_contact_slip_mps", "statuses"]
+JSON_KEYS = [
+    "mean_error_m",
+    "rms_error_m",
+    "max_error_m",
+    "final_error_m",
+    "mean_abs_slip",
+    "torque_rms_nm",
+    "solve_us_p50",
+    "solve_us_p99",
+    "fallbacks",
+    "wall_s",
+    "mean_contact_slip_mps",
+    "statuses",
+]
 
 
 def _record(actual=True) -> RunRecord:
@@ -28,11 +39,19 @@ def _record(actual=True) -> RunRecord:
     torques = np.zeros((3, 8))
     torques[:, 7] = [3.0, 0.0, -3.0]  # RMS sqrt(6)
     return RunRecord(
-        "qp", np.array([1e-3, 2e-3, 3e-3]), desired, np.zeros((3, 3)), slip, torques,
-        np.array([1e-6, 2e-6, 3e-6]), np.ones((3, 8), bool),
-        {"optimal": 1, "fallback_infeasible": 1, "fallback_overrun": 1}, wall=0.5,
+        "qp",
+        np.array([1e-3, 2e-3, 3e-3]),
+        desired,
+        np.zeros((3, 3)),
+        slip,
+        torques,
+        np.array([1e-6, 2e-6, 3e-6]),
+        np.ones((3, 8), bool),
+        {"optimal": 1, "fallback_infeasible": 1, "fallback_overrun": 1},
+        wall=0.5,
         actual=np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 3.0], [0.0, 0.0, 0.0]]) if actual else None,
-        contact_slip=np.array([[0.1, 0, 0, 0], [0.2, 0, 0, 0], [0.3, 0, 0, 0]]) if actual else None)
+        contact_slip=np.array([[0.1, 0, 0, 0], [0.2, 0, 0, 0], [0.3, 0, 0, 0]]) if actual else None,
+    )
 
 
 def test_tracking_error_is_the_planar_distance_of_eq_26():
@@ -72,17 +91,37 @@ def test_contact_slip_speed_per_wheel():
 
 
 def _state(seq: int, pose, pose_error, status="optimal"):
-    return AllocatorState("pcv-1", seq, seq * 1e-3, "qp", "daqp", np.asarray(pose, float),
-                          np.zeros(3), np.full(8, 0.1 * seq), np.ones(8, bool), True,
-                          np.asarray(pose_error, float), None, status, "", 3, 1e-5 * seq, 0.0,
-                          PeriodTimings())
+    return AllocatorState(
+        "pcv-1",
+        seq,
+        seq * 1e-3,
+        "qp",
+        "daqp",
+        np.asarray(pose, float),
+        np.zeros(3),
+        np.full(8, 0.1 * seq),
+        np.ones(8, bool),
+        True,
+        np.asarray(pose_error, float),
+        None,
+        status,
+        "",
+        3,
+        1e-5 * seq,
+        0.0,
+        PeriodTimings(),
+    )
 
 
 def test_record_of_states_takes_desired_as_estimated_plus_pose_error():
-    states = [_state(0, [1.0, 2.0, 0.0], [0.5, -0.5, 0.1]), None,
-              _state(2, [0.0, 0.0, 1.0], [3.0, 4.0, 0.0], "fallback_overrun")]
-    record = record_of_states("qp", np.array([0.0, 1e-3, 2e-3]), states, np.zeros((3, 8)),
-                              actual=np.zeros((3, 3)))
+    states = [
+        _state(0, [1.0, 2.0, 0.0], [0.5, -0.5, 0.1]),
+        None,
+        _state(2, [0.0, 0.0, 1.0], [3.0, 4.0, 0.0], "fallback_overrun"),
+    ]
+    record = record_of_states(
+        "qp", np.array([0.0, 1e-3, 2e-3]), states, np.zeros((3, 8)), actual=np.zeros((3, 3))
+    )
     np.testing.assert_array_equal(record.desired[0], [1.5, 1.5, 0.1])
     assert np.isnan(record.desired[1]).all() and np.isnan(record.slip[1]).all()
     assert np.isnan(record.solve_time[1]) and not record.subset[1].any()
@@ -99,17 +138,27 @@ def test_one_mode_list_parser():
 
 def test_markdown_table_pads_short_rows():
     table = markdown_table([("a", "l"), ("b", "r"), ("c", "r")], [["1", "2", "3"], ["x"]])
-    assert table.splitlines() == ["| a | b | c |", "|---|---:|---:|", "| 1 | 2 | 3 |",
-                                  "| x | | |"]
+    assert table.splitlines() == ["| a | b | c |", "|---|---:|---:|", "| 1 | 2 | 3 |", "| x | | |"]
 
 
-@pytest.mark.parametrize("value, rules, reason", [
-    (True, {}, "a number"), ("1.0", {}, "a number"), ([1.0], {}, "a number"),
-    (math.nan, {}, "finite"), (math.inf, {}, "finite"), (math.nan, {"allow_inf": True}, "a number"),
-    (math.inf, {"allow_inf": True}, None), (np.float32(2.0), {}, None), (np.int64(3), {}, None),
-    (0.0, {"low": 0.0, "strict_low": True}, "> 0.0"), (-1, {"low": 0.0}, ">= 0.0"),
-    (3.0, {"high": 2.0}, "<= 2.0"), (2.0, {"low": 0.0, "high": 2.0}, None),
-])
+@pytest.mark.parametrize(
+    "value, rules, reason",
+    [
+        (True, {}, "a number"),
+        ("1.0", {}, "a number"),
+        ([1.0], {}, "a number"),
+        (math.nan, {}, "finite"),
+        (math.inf, {}, "finite"),
+        (math.nan, {"allow_inf": True}, "a number"),
+        (math.inf, {"allow_inf": True}, None),
+        (np.float32(2.0), {}, None),
+        (np.int64(3), {}, None),
+        (0.0, {"low": 0.0, "strict_low": True}, "> 0.0"),
+        (-1, {"low": 0.0}, ">= 0.0"),
+        (3.0, {"high": 2.0}, "<= 2.0"),
+        (2.0, {"low": 0.0, "high": 2.0}, None),
+    ],
+)
 def test_one_number_rule(value, rules, reason):
     from allocator.validation import number_problem
 

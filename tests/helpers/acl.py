@@ -20,10 +20,10 @@ import numpy as np
 import zenoh
 
 from allocator import wire
-from allocator.service.waits import wait_for_node
-from allocator.wire.keys import vehicle_keys
 from allocator.control.trajectory import Line, Trajectory
+from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import Credentials, loopback_config, read_credentials
+from allocator.wire.keys import vehicle_keys
 
 ROOT = Path(__file__).resolve().parents[2]
 HUB = ROOT / "configs" / "zenoh" / "secure" / "allocator.json5"
@@ -44,8 +44,10 @@ def credentials(user: str) -> Credentials:
 def frame(vehicle: str, seq: int) -> bytes:
     """An encoder frame of a vehicle at rest (zero positions and rates)."""
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return wire.encode("encoder_frame", wire.EncoderFrame(
-        vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))
+    return wire.encode(
+        "encoder_frame",
+        wire.EncoderFrame(vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags),
+    )
 
 
 def trajectory(start: tuple) -> bytes:
@@ -56,8 +58,10 @@ def trajectory(start: tuple) -> bytes:
 
 def forged_torques(vehicle: str, index: int) -> bytes:
     """A well-formed torque command that answers no frame (``FORGED_SEQ + index``)."""
-    return wire.encode("torque_command", wire.TorqueCommand(
-        vehicle, FORGED_SEQ + index, 0.0, np.full(8, 5.0), "pinv", "optimal"))
+    return wire.encode(
+        "torque_command",
+        wire.TorqueCommand(vehicle, FORGED_SEQ + index, 0.0, np.full(8, 5.0), "pinv", "optimal"),
+    )
 
 
 class Party:
@@ -69,18 +73,26 @@ class Party:
     no link (:attr:`linked` False).
     """
 
-    def __init__(self, where: str, vehicle: str, creds: Credentials | None = None,
-                 mode: str = "client"):
+    def __init__(
+        self, where: str, vehicle: str, creds: Credentials | None = None, mode: str = "client"
+    ):
         self.vehicle, self.keys = vehicle, vehicle_keys(vehicle)
-        self.session = zenoh.open(loopback_config(
-            connect=[where], config_file=CLIENT, credentials=creds, overrides={"mode": mode}))
+        self.session = zenoh.open(
+            loopback_config(
+                connect=[where], config_file=CLIENT, credentials=creds, overrides={"mode": mode}
+            )
+        )
         self.torques: queue.SimpleQueue = queue.SimpleQueue()
         self.states: queue.SimpleQueue = queue.SimpleQueue()
         self._declared = [
-            self.session.declare_subscriber(self.keys.torques, lambda s: self.torques.put(
-                wire.decode("torque_command", s.payload.to_bytes()))),
-            self.session.declare_subscriber(self.keys.state, lambda s: self.states.put(
-                wire.decode("allocator_state", s.payload.to_bytes()))),
+            self.session.declare_subscriber(
+                self.keys.torques,
+                lambda s: self.torques.put(wire.decode("torque_command", s.payload.to_bytes())),
+            ),
+            self.session.declare_subscriber(
+                self.keys.state,
+                lambda s: self.states.put(wire.decode("allocator_state", s.payload.to_bytes())),
+            ),
         ]
         self._publishers: dict[str, object] = {}
 
@@ -100,16 +112,19 @@ class Party:
 
     def mode(self, request: wire.ModeRequest, timeout: float = TIMEOUT) -> list:
         """The :class:`~allocator.wire.codec.ModeReply` answers (none if not let through)."""
-        replies = self.session.get(self.keys.mode, timeout=timeout,
-                                   payload=wire.encode("mode_request", request))
-        return [wire.decode("mode_reply", r.ok.payload.to_bytes()) for r in replies
-                if r.ok is not None]
+        replies = self.session.get(
+            self.keys.mode, timeout=timeout, payload=wire.encode("mode_request", request)
+        )
+        return [
+            wire.decode("mode_reply", r.ok.payload.to_bytes()) for r in replies if r.ok is not None
+        ]
 
     def wait_for_allocator(self, timeout: float = 30.0) -> None:
         """Until the allocator's token is seen, it answers a health query and
         subscribes to the frames (a bound against hangs, not a timing requirement)."""
-        wait_for_node(self.session, self.vehicle, timeout, self.publisher(self.keys.encoders),
-                      token=True)
+        wait_for_node(
+            self.session, self.vehicle, timeout, self.publisher(self.keys.encoders), token=True
+        )
 
     def close(self) -> None:
         for item in [*self._publishers.values(), *self._declared]:
@@ -184,8 +199,14 @@ def follows(state: wire.AllocatorState, start: tuple, tol: float = 0.01) -> bool
     return math.hypot(d[0] - start[0], d[1] - start[1]) <= tol
 
 
-def attack(party: Party, count: int, torques: bool = True, trajectories: bool = True,
-           mode_changes: bool = True, barrier_timeout: float = 10.0) -> dict:
+def attack(
+    party: Party,
+    count: int,
+    torques: bool = True,
+    trajectories: bool = True,
+    mode_changes: bool = True,
+    barrier_timeout: float = 10.0,
+) -> dict:
     """Send ``count`` forged torque commands, forged trajectories and mode changes to
     ``naive`` from ``party``; return what was sent and the mode replies it got."""
     sent = {"torques": 0, "trajectories": 0, "mode changes": 0, "mode replies": 0}
@@ -203,6 +224,8 @@ def attack(party: Party, count: int, torques: bool = True, trajectories: bool = 
     # a barrier: a health answer travels after this session's puts, so once it is back
     # the hub has handled them all (for the parties allowed to ask; for the others the
     # caller's fixed settle time is all there is)
-    sent["barrier"] = any(reply.ok is not None for reply in party.session.get(
-        party.keys.health, timeout=barrier_timeout))
+    sent["barrier"] = any(
+        reply.ok is not None
+        for reply in party.session.get(party.keys.health, timeout=barrier_timeout)
+    )
     return sent

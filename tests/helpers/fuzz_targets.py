@@ -30,11 +30,9 @@ import numpy as np
 from google.protobuf.descriptor import FieldDescriptor
 from hypothesis import strategies as st
 
-from allocator import Controller, load_vehicle
-from allocator import wire
+from allocator import Controller, load_vehicle, wire
 from allocator.control.reference import Reference
 from allocator.errors import MessageError, PcvError
-
 from tests.wire.test_messages import SAMPLES, _kind
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -157,18 +155,34 @@ class Crash(AssertionError):
 
 # ---------------------------------------------------------------- message decoders
 
-PAYLOADS = {kind: [wire.encode(kind, value) for sample, value in SAMPLES.items()
-                   if _kind(sample) == kind] for kind in wire.KINDS}
-EXTREME_FLOATS = [math.nan, math.inf, -math.inf, 1.7976931348623157e308, -1e308, 5e-324, -0.0,
-                  0.0, -1.0, 1e6, 2.5, -1e-9, 1e300]
+PAYLOADS = {
+    kind: [wire.encode(kind, value) for sample, value in SAMPLES.items() if _kind(sample) == kind]
+    for kind in wire.KINDS
+}
+EXTREME_FLOATS = [
+    math.nan,
+    math.inf,
+    -math.inf,
+    1.7976931348623157e308,
+    -1e308,
+    5e-324,
+    -0.0,
+    0.0,
+    -1.0,
+    1e6,
+    2.5,
+    -1e-9,
+    1e300,
+]
 EXTREME_INTS = [0, 1, -1, 2**31 - 1, -(2**31), 2**32 - 1, 2**63 - 1, -(2**63), 2**64 - 1]
 
 
 def _byte_mutation(payload: bytes, draw) -> bytes:
     data = bytearray(payload)
     for _ in range(draw(st.integers(1, 4))):
-        op = draw(st.sampled_from(["flip", "set", "insert", "delete", "duplicate", "truncate",
-                                   "splice"]))
+        op = draw(
+            st.sampled_from(["flip", "set", "insert", "delete", "duplicate", "truncate", "splice"])
+        )
         at = draw(st.integers(0, max(0, len(data) - 1)))
         if op == "flip" and data:
             data[at] ^= 1 << draw(st.integers(0, 7))
@@ -177,9 +191,9 @@ def _byte_mutation(payload: bytes, draw) -> bytes:
         elif op == "insert":
             data[at:at] = draw(st.binary(min_size=1, max_size=12))
         elif op == "delete":
-            del data[at:at + draw(st.integers(1, 16))]
+            del data[at : at + draw(st.integers(1, 16))]
         elif op == "duplicate":
-            data[at:at] = data[at:at + draw(st.integers(1, 24))]
+            data[at:at] = data[at : at + draw(st.integers(1, 24))]
         elif op == "truncate":
             del data[at:]
         elif op == "splice":
@@ -230,20 +244,38 @@ def _scalar(field, draw):
     if kind == FieldDescriptor.TYPE_BOOL:
         return draw(st.booleans())
     if kind == FieldDescriptor.TYPE_STRING:
-        return draw(st.sampled_from(["", "qp", "pinv", "x" * 300, "../../etc", "é", "daqp", "a b"])
-                    | st.text(max_size=20))
+        return draw(
+            st.sampled_from(["", "qp", "pinv", "x" * 300, "../../etc", "é", "daqp", "a b"])
+            | st.text(max_size=20)
+        )
     if kind == FieldDescriptor.TYPE_BYTES:
         return draw(st.binary(max_size=20))
     if kind == FieldDescriptor.TYPE_ENUM:
         return draw(st.sampled_from([v.number for v in field.enum_type.values] + [99, -1]))
-    signed = kind in (FieldDescriptor.TYPE_INT32, FieldDescriptor.TYPE_INT64,
-                      FieldDescriptor.TYPE_SINT32, FieldDescriptor.TYPE_SINT64,
-                      FieldDescriptor.TYPE_SFIXED32, FieldDescriptor.TYPE_SFIXED64)
-    bits = 32 if kind in (FieldDescriptor.TYPE_INT32, FieldDescriptor.TYPE_UINT32,
-                          FieldDescriptor.TYPE_SINT32, FieldDescriptor.TYPE_FIXED32,
-                          FieldDescriptor.TYPE_SFIXED32) else 64
+    signed = kind in (
+        FieldDescriptor.TYPE_INT32,
+        FieldDescriptor.TYPE_INT64,
+        FieldDescriptor.TYPE_SINT32,
+        FieldDescriptor.TYPE_SINT64,
+        FieldDescriptor.TYPE_SFIXED32,
+        FieldDescriptor.TYPE_SFIXED64,
+    )
+    bits = (
+        32
+        if kind
+        in (
+            FieldDescriptor.TYPE_INT32,
+            FieldDescriptor.TYPE_UINT32,
+            FieldDescriptor.TYPE_SINT32,
+            FieldDescriptor.TYPE_FIXED32,
+            FieldDescriptor.TYPE_SFIXED32,
+        )
+        else 64
+    )
     low, high = (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1) if signed else (0, 2**bits - 1)
-    return draw(st.sampled_from([v for v in EXTREME_INTS if low <= v <= high]) | st.integers(low, high))
+    return draw(
+        st.sampled_from([v for v in EXTREME_INTS if low <= v <= high]) | st.integers(low, high)
+    )
 
 
 def _set_extreme(holder, field, draw) -> None:
@@ -257,7 +289,9 @@ def _set_extreme(holder, field, draw) -> None:
     if field.is_repeated:
         values = getattr(holder, field.name)
         del values[:]
-        values.extend(_scalar(field, draw) for _ in range(draw(st.sampled_from([0, 1, 3, 4, 7, 8, 9, 40]))))
+        values.extend(
+            _scalar(field, draw) for _ in range(draw(st.sampled_from([0, 1, 3, 4, 7, 8, 9, 40])))
+        )
         return
     setattr(holder, field.name, _scalar(field, draw))
 
@@ -314,9 +348,34 @@ def _check_references(trajectory) -> None:
 
 # ---------------------------------------------------------------- config loader
 
-NUMBER_TOKENS = ["0", "0.0", "-1", "-0.0", "1e308", "-1e308", "1e-320", "nan", "inf", "-inf",
-                 "+inf", "1e6", "8.0", "4", "1.0", "1", "99999999999999999999", "9223372036854775807", "2.5", "1_000",
-                 "0x10", "true", '"1.0"', "[]", "{}", "1979-05-27"]
+NUMBER_TOKENS = [
+    "0",
+    "0.0",
+    "-1",
+    "-0.0",
+    "1e308",
+    "-1e308",
+    "1e-320",
+    "nan",
+    "inf",
+    "-inf",
+    "+inf",
+    "1e6",
+    "8.0",
+    "4",
+    "1.0",
+    "1",
+    "99999999999999999999",
+    "9223372036854775807",
+    "2.5",
+    "1_000",
+    "0x10",
+    "true",
+    '"1.0"',
+    "[]",
+    "{}",
+    "1979-05-27",
+]
 
 
 @st.composite
@@ -325,8 +384,21 @@ def toml_texts(draw, text: str):
     swapped or truncated, characters inserted; returned as bytes (may be invalid UTF-8)."""
     lines = text.splitlines(keepends=True)
     for _ in range(draw(st.integers(1, 4))):
-        op = draw(st.sampled_from(["number", "number", "number", "delete", "duplicate", "swap",
-                                   "insert", "bytes", "truncate"]))
+        op = draw(
+            st.sampled_from(
+                [
+                    "number",
+                    "number",
+                    "number",
+                    "delete",
+                    "duplicate",
+                    "swap",
+                    "insert",
+                    "bytes",
+                    "truncate",
+                ]
+            )
+        )
         at = draw(st.integers(0, len(lines) - 1))
         line = lines[at]
         if op == "number":
@@ -334,8 +406,10 @@ def toml_texts(draw, text: str):
             if tokens:
                 parts = _split(line)
                 parts[draw(st.sampled_from(tokens))] = draw(
-                    st.sampled_from(NUMBER_TOKENS) | st.floats(allow_nan=False).map(repr)
-                    | st.integers(-(2**70), 2**70).map(str))
+                    st.sampled_from(NUMBER_TOKENS)
+                    | st.floats(allow_nan=False).map(repr)
+                    | st.integers(-(2**70), 2**70).map(str)
+                )
                 lines[at] = "".join(parts)
         elif op == "delete":
             del lines[at]
@@ -346,8 +420,16 @@ def toml_texts(draw, text: str):
             lines[at], lines[other] = lines[other], lines[at]
         elif op == "insert":
             cut = draw(st.integers(0, len(line)))
-            lines[at] = line[:cut] + draw(st.text(max_size=6) | st.sampled_from(
-                ["[", "]", "=", '"', "[[trajectory.segments]]\n", "\n[x]\n", "#", "\\"])) + line[cut:]
+            lines[at] = (
+                line[:cut]
+                + draw(
+                    st.text(max_size=6)
+                    | st.sampled_from(
+                        ["[", "]", "=", '"', "[[trajectory.segments]]\n", "\n[x]\n", "#", "\\"]
+                    )
+                )
+                + line[cut:]
+            )
         elif op == "truncate":
             lines = lines[:at]
         if not lines:
@@ -404,12 +486,20 @@ def experiment_target(files: LoaderFiles, raw: bytes) -> str:
         _check_references(experiment.trajectory)
         start = experiment.trajectory.start_pose
         for mode in experiment.modes:
-            controller = Controller.from_settings(experiment.vehicle, mode, experiment.settings,
-                                                  pose=start)
+            controller = Controller.from_settings(
+                experiment.vehicle, mode, experiment.settings, pose=start
+            )
             for k in range(2):
-                _check_safe(controller.step(np.zeros(8), np.full(8, 0.1), 1e-3,
-                                            experiment.trajectory.reference(k * 1e-3)),
-                            experiment.vehicle, "experiment")
+                _check_safe(
+                    controller.step(
+                        np.zeros(8),
+                        np.full(8, 0.1),
+                        1e-3,
+                        experiment.trajectory.reference(k * 1e-3),
+                    ),
+                    experiment.vehicle,
+                    "experiment",
+                )
     except Crash:
         raise
     except Exception as exc:
@@ -429,13 +519,22 @@ def vehicle_target(files: LoaderFiles, raw: bytes) -> str:
         files.vehicle.write_text(VEHICLE_TEXT)  # the experiment target's vehicle
     try:
         jac = vehicle.jacobian(np.array([0.3, -1.0, 2.0, 0.0]))
-        values = np.concatenate([jac.ravel(), vehicle.torque_max, vehicle.normal_load_static,
-                                 vehicle.friction_torque(np.full(8, 0.5))])
+        values = np.concatenate(
+            [
+                jac.ravel(),
+                vehicle.torque_max,
+                vehicle.normal_load_static,
+                vehicle.friction_torque(np.full(8, 0.5)),
+            ]
+        )
         if not np.isfinite(values).all():
             raise Crash("accepted vehicle gives non-finite kinematics, limits or loads")
         vehicle.inertias  # noqa: B018
-        _check_safe(Controller(vehicle, "qp").step(np.zeros(8), np.full(8, 0.1), 1e-3, REST),
-                    vehicle, "vehicle")
+        _check_safe(
+            Controller(vehicle, "qp").step(np.zeros(8), np.full(8, 0.1), 1e-3, REST),
+            vehicle,
+            "vehicle",
+        )
     except Crash:
         raise
     except Exception as exc:

@@ -23,10 +23,15 @@ class PcvProcess:
     """
 
     def __init__(self, *args: str):
-        self._log_file = tempfile.TemporaryFile(mode="w+")
-        self._out_file = tempfile.TemporaryFile(mode="w+")
-        self.process = subprocess.Popen([sys.executable, "-m", "allocator.cli", *args], cwd=ROOT,
-                                        stderr=self._log_file, stdout=self._out_file, text=True)
+        self._log_file = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 (closed by stop)
+        self._out_file = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "allocator.cli", *args],
+            cwd=ROOT,
+            stderr=self._log_file,
+            stdout=self._out_file,
+            text=True,
+        )
         self.log = ""  # stderr (the log), read at stop
         self.out = ""  # stdout, read at stop
 
@@ -44,8 +49,10 @@ class PcvProcess:
         deadline = time.monotonic() + timeout
         while text not in self.read_log():
             if self.process.poll() is not None or time.monotonic() > deadline:
-                raise AssertionError(f"{text!r} not logged (exit code {self.process.poll()}); "
-                                     f"log:\n{self.read_log()[-4000:]}")
+                raise AssertionError(
+                    f"{text!r} not logged (exit code {self.process.poll()}); "
+                    f"log:\n{self.read_log()[-4000:]}"
+                )
             time.sleep(0.05)
 
     def wait(self, timeout: float) -> int:
@@ -55,8 +62,9 @@ class PcvProcess:
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait()
-            raise AssertionError(f"did not exit within {timeout:g} s; log:\n"
-                                 f"{self.read_log()[-4000:]}") from None
+            raise AssertionError(
+                f"did not exit within {timeout:g} s; log:\n{self.read_log()[-4000:]}"
+            ) from None
         finally:
             self.log, self.out = self.read_log(), self._read_out()
         return self.process.returncode
@@ -70,7 +78,9 @@ class PcvProcess:
             self.process.kill()
             self.process.wait()
             self.log, self.out = self.read_log(), self._read_out()
-            raise AssertionError(f"did not stop within 15 s of SIGINT; log:\n{self.log[-4000:]}") from None
+            raise AssertionError(
+                f"did not stop within 15 s of SIGINT; log:\n{self.log[-4000:]}"
+            ) from None
         self.log, self.out = self.read_log(), self._read_out()
         return self.process.returncode
 

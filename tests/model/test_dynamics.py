@@ -56,7 +56,9 @@ def constrained_acceleration(vehicle, dynamics, steer, twist, torques, eps=1e-6)
     v = dynamics.joint_velocity(steer, twist)
     steer_rate = v[dynamics.v_index][1::2]
     G = constraint(steer)
-    G_rate = (constraint(steer + eps * steer_rate) - constraint(steer - eps * steer_rate)) / (2 * eps)
+    G_rate = (constraint(steer + eps * steer_rate) - constraint(steer - eps * steer_rate)) / (
+        2 * eps
+    )
     mass = dynamics.mass_matrix(steer)
     bias = pin.rnea(model, data, q, v, np.zeros(nv))  # h(q, v), gravity off
     force = np.zeros(nv)

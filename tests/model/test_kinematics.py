@@ -18,8 +18,16 @@ def contact_points(vehicle, pose, steer):
 
 
 def test_joint_order():
-    assert JOINT_NAMES == ("roll_1", "steer_1", "roll_2", "steer_2", "roll_3", "steer_3",
-                           "roll_4", "steer_4")
+    assert JOINT_NAMES == (
+        "roll_1",
+        "steer_1",
+        "roll_2",
+        "steer_2",
+        "roll_3",
+        "steer_3",
+        "roll_4",
+        "steer_4",
+    )
 
 
 def test_jacobian_matches_contact_geometry(vehicle, rng):
@@ -37,7 +45,7 @@ def test_jacobian_matches_contact_geometry(vehicle, rng):
         pose_rate = rot @ twist
         forward = contact_points(vehicle, pose + eps * pose_rate, steer + eps * steer_rate)
         backward = contact_points(vehicle, pose - eps * pose_rate, steer - eps * steer_rate)
-        velocity = (forward - backward) / (2 * eps)        # (4, 2) in W
+        velocity = (forward - backward) / (2 * eps)  # (4, 2) in W
         heading_world = psi + steer
         along = velocity[:, 0] * np.cos(heading_world) + velocity[:, 1] * np.sin(heading_world)
         lateral = -velocity[:, 0] * np.sin(heading_world) + velocity[:, 1] * np.cos(heading_world)
@@ -46,13 +54,19 @@ def test_jacobian_matches_contact_geometry(vehicle, rng):
 
 
 def test_casadi_and_numpy_agree(vehicle, rng):
-    sym_jac, sym_djac = derive_jacobian(vehicle.wheel_radius, vehicle.caster_offset,
-                                        vehicle.caster_distance, np.array(vehicle.caster_angles))
+    sym_jac, sym_djac = derive_jacobian(
+        vehicle.wheel_radius,
+        vehicle.caster_offset,
+        vehicle.caster_distance,
+        np.array(vehicle.caster_angles),
+    )
     for _ in range(100):
         steer = rng.uniform(-np.pi, np.pi, 4)
         psi = rng.uniform(-np.pi, np.pi)  # C must not depend on the heading
         jac, djac = vehicle.kinematics.jacobian_and_dsteer(steer)
-        np.testing.assert_allclose(vehicle.jacobian(steer), np.array(sym_jac(steer, psi)), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            vehicle.jacobian(steer), np.array(sym_jac(steer, psi)), rtol=0, atol=1e-12
+        )
         np.testing.assert_allclose(jac, np.array(sym_jac(steer, psi)), rtol=0, atol=1e-12)
         np.testing.assert_allclose(djac, np.array(sym_djac(steer, psi)), rtol=0, atol=1e-12)
 
@@ -64,9 +78,12 @@ def test_jacobian_rate_is_time_derivative(vehicle, rng):
         steer = rng.uniform(-np.pi, np.pi, 4)
         twist = rng.normal(size=3)
         steer_rate = vehicle.jacobian(steer)[1::2] @ twist
-        numeric = (vehicle.jacobian(steer + eps * steer_rate)
-                   - vehicle.jacobian(steer - eps * steer_rate)) / (2 * eps)
-        np.testing.assert_allclose(vehicle.kinematics.jacobian_rate(steer, twist), numeric, atol=1e-6)
+        numeric = (
+            vehicle.jacobian(steer + eps * steer_rate) - vehicle.jacobian(steer - eps * steer_rate)
+        ) / (2 * eps)
+        np.testing.assert_allclose(
+            vehicle.kinematics.jacobian_rate(steer, twist), numeric, atol=1e-6
+        )
 
 
 def test_paper_rows_at_zero_steer(vehicle):

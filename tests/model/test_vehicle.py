@@ -5,9 +5,8 @@ import pinocchio as pin
 import pytest
 
 from allocator import ConfigError, load_vehicle
-
-from tests.helpers import VEHICLE_PATH
 from allocator.model.urdf import vehicle_urdf
+from tests.helpers import VEHICLE_PATH
 
 
 def test_paper_vehicle(vehicle):
@@ -27,14 +26,22 @@ def test_urdf_model_has_the_vehicles_mass_and_joints(vehicle):
     assert model.nv == 11
 
 
-@pytest.mark.parametrize("edit, key", [
-    (("wheel_radius = 0.055", "wheel_radius = -0.055"), "geometry.wheel_radius"),
-    (("wheel_radius = 0.055", "wheel_raduis = 0.055"), "geometry.wheel_raduis"),
-    (("total = 230.0", "total = 10.0"), "mass.total"),
-    (("caster_angles_deg = [45.0, 135.0, 225.0, 315.0]", "caster_angles_deg = [45.0, 135.0]"),
-     "geometry.caster_angles_deg"),
-    (("mu = 0.8", 'mu = "high"'), "contact.mu"),
-])
+@pytest.mark.parametrize(
+    "edit, key",
+    [
+        (("wheel_radius = 0.055", "wheel_radius = -0.055"), "geometry.wheel_radius"),
+        (("wheel_radius = 0.055", "wheel_raduis = 0.055"), "geometry.wheel_raduis"),
+        (("total = 230.0", "total = 10.0"), "mass.total"),
+        (
+            (
+                "caster_angles_deg = [45.0, 135.0, 225.0, 315.0]",
+                "caster_angles_deg = [45.0, 135.0]",
+            ),
+            "geometry.caster_angles_deg",
+        ),
+        (("mu = 0.8", 'mu = "high"'), "contact.mu"),
+    ],
+)
 def test_bad_config_names_file_key_and_value(tmp_path, edit, key):
     text = VEHICLE_PATH.read_text()
     assert edit[0] in text

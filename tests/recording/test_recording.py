@@ -16,18 +16,26 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from allocator import wire
 from allocator.cli.main import main
-from sim.experiment import record_run
 from allocator.recording.reader import read_recording
-from allocator.recording.writer import EXPERIMENT_ATTACHMENT, METADATA_NAME, VEHICLE_ATTACHMENT, RecordingError, RecordingWriter
-from sim.experiment import load_experiment
-
+from allocator.recording.writer import (
+    EXPERIMENT_ATTACHMENT,
+    METADATA_NAME,
+    VEHICLE_ATTACHMENT,
+    RecordingError,
+    RecordingWriter,
+)
+from sim.experiment import load_experiment, record_run
 from tests.helpers import ROOT
 
 PAPER = ROOT / "configs" / "paper.toml"
 DURATION = 0.4  # [s] simulated
-WIRE = {"encoders": "pcv.v1.EncoderFrame", "torques": "pcv.v1.TorqueCommand",
-        "state": "pcv.v1.AllocatorState", "truth": "pcv.v1.GroundTruth",
-        "trajectory": "pcv.v1.Trajectory"}
+WIRE = {
+    "encoders": "pcv.v1.EncoderFrame",
+    "torques": "pcv.v1.TorqueCommand",
+    "state": "pcv.v1.AllocatorState",
+    "truth": "pcv.v1.GroundTruth",
+    "trajectory": "pcv.v1.Trajectory",
+}
 POSES = ("estimated_pose", "desired_pose", "truth_pose")
 
 
@@ -46,12 +54,18 @@ def test_mcap_reader_finds_every_topic_with_schemas_that_decode(recorded):
     with path.open("rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         summary = reader.get_summary()
-        topics = {channel.topic: summary.schemas[channel.schema_id].name
-                  for channel in summary.channels.values()}
-        assert topics == {**{f"pcv/pcv-1/{k}": v for k, v in WIRE.items()},
-                          **{f"pcv/pcv-1/foxglove/{k}": "foxglove.PoseInFrame" for k in POSES}}
-        counts = {summary.channels[c].topic: n
-                  for c, n in summary.statistics.channel_message_counts.items()}
+        topics = {
+            channel.topic: summary.schemas[channel.schema_id].name
+            for channel in summary.channels.values()
+        }
+        assert topics == {
+            **{f"pcv/pcv-1/{k}": v for k, v in WIRE.items()},
+            **{f"pcv/pcv-1/foxglove/{k}": "foxglove.PoseInFrame" for k in POSES},
+        }
+        counts = {
+            summary.channels[c].topic: n
+            for c, n in summary.statistics.channel_message_counts.items()
+        }
         assert counts == {topic: 1 if topic.endswith("trajectory") else steps for topic in topics}
         last: dict[str, int] = {}
         decoded: dict[str, list] = {}
@@ -66,8 +80,9 @@ def test_mcap_reader_finds_every_topic_with_schemas_that_decode(recorded):
     states = decoded["pcv/pcv-1/state"]
     assert np.array_equal([list(m.slip) for m in states], record.slip)
     truths = decoded["pcv/pcv-1/truth"]
-    assert np.array_equal([[m.pose_in_world.x, m.pose_in_world.y] for m in truths],
-                          record.actual[:, :2])
+    assert np.array_equal(
+        [[m.pose_in_world.x, m.pose_in_world.y] for m in truths], record.actual[:, :2]
+    )
     assert last["pcv/pcv-1/torques"] == round(torques[-1].frame_stamp * 1e9)
     assert math.isclose(torques[-1].frame_stamp, record.time[-2], abs_tol=1e-12)
 
@@ -89,8 +104,10 @@ def test_poses_for_the_3d_panel_are_the_estimated_desired_and_true_poses(recorde
         assert math.isclose(q.x**2 + q.y**2 + q.z**2 + q.w**2, 1.0)
     estimated = recording.decode_with_schema(poses["estimated_pose"][k])
     assert math.isclose(estimated.pose.position.x, record.estimated[k, 0], abs_tol=1e-12)
-    assert estimated.timestamp.seconds * 10**9 + estimated.timestamp.nanos == \
-        poses["estimated_pose"][k].log_time
+    assert (
+        estimated.timestamp.seconds * 10**9 + estimated.timestamp.nanos
+        == poses["estimated_pose"][k].log_time
+    )
 
 
 @pytest.mark.dart
@@ -102,19 +119,23 @@ def test_recording_carries_what_a_replay_needs(recorded):
     assert info["mode"] == "qp" and info["source"] == "inproc"
     assert float(info["control_period"]) == experiment.plant_config.control_period
     assert recording.attachments[EXPERIMENT_ATTACHMENT] == PAPER.read_bytes()
-    assert recording.attachments[VEHICLE_ATTACHMENT] == \
-        (ROOT / "configs" / "vehicles" / "paper-4pcv.toml").read_bytes()
+    assert (
+        recording.attachments[VEHICLE_ATTACHMENT]
+        == (ROOT / "configs" / "vehicles" / "paper-4pcv.toml").read_bytes()
+    )
     [update] = recording.values("trajectory")
     assert update.action == "replace" and update.start_stamp == 0.0
-    assert update.apply(None).reference(1.234).pose.tolist() == \
-        experiment.trajectory.reference(1.234).pose.tolist()
+    assert (
+        update.apply(None).reference(1.234).pose.tolist()
+        == experiment.trajectory.reference(1.234).pose.tolist()
+    )
 
 
 def _record_ends(data: bytes) -> list[tuple[int, int]]:
     """(end offset, opcode) of each record of an MCAP file, walked by hand."""
     ends, offset = [], 8  # after the magic
     while offset + 9 <= len(data) - 8:
-        opcode, length = data[offset], int.from_bytes(data[offset + 1:offset + 9], "little")
+        opcode, length = data[offset], int.from_bytes(data[offset + 1 : offset + 9], "little")
         offset += 9 + length
         ends.append((offset, opcode))
     return ends
@@ -138,7 +159,7 @@ def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
         assert recording.messages == full[:complete], cut
         assert not recording.complete
     # every message read from a cut file decodes
-    cut_file.write_bytes(data[:len(data) // 2])
+    cut_file.write_bytes(data[: len(data) // 2])
     for message in read_recording(cut_file).messages:
         if message.kind != "pose":
             message.value()
@@ -148,9 +169,26 @@ def test_a_file_cut_anywhere_reads_back_every_complete_message(recorded):
 def test_a_killed_recorder_leaves_a_readable_file(tmp_path):
     path = tmp_path / "killed.mcap"
     process = subprocess.Popen(
-        [sys.executable, "-m", "allocator.cli", "run", str(PAPER), "--mode", "pinv",
-         "--duration", "60", "--quiet", "--out", str(tmp_path / "out"), "--record", str(path)],
-        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        [
+            sys.executable,
+            "-m",
+            "allocator.cli",
+            "run",
+            str(PAPER),
+            "--mode",
+            "pinv",
+            "--duration",
+            "60",
+            "--quiet",
+            "--out",
+            str(tmp_path / "out"),
+            "--record",
+            str(path),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.monotonic() + 120  # a bound against hangs, not a timing requirement
         while not (path.exists() and path.stat().st_size > 300_000):
@@ -181,15 +219,17 @@ def test_not_an_mcap_file_is_a_recording_error(tmp_path):
 
 
 def test_compressed_recording_reads_back_the_same_messages(tmp_path):
-    frame = wire.EncoderFrame("pcv-1", 0, 0.0, np.zeros(8), np.zeros(8),
-                                  wire.DriverFlags(*(np.zeros(8, bool),) * 3))
+    frame = wire.EncoderFrame(
+        "pcv-1", 0, 0.0, np.zeros(8), np.zeros(8), wire.DriverFlags(*(np.zeros(8, bool),) * 3)
+    )
     paths = []
     for compress in (False, True):
         paths.append(tmp_path / f"c{compress}.mcap")
         with RecordingWriter(paths[-1], "pcv-1", compress=compress) as writer:
             for seq in range(2000):
-                writer.write_value("encoders", frame._replace(seq=seq, stamp=seq * 1e-3),
-                                   seq * 1e-3, seq)
+                writer.write_value(
+                    "encoders", frame._replace(seq=seq, stamp=seq * 1e-3), seq * 1e-3, seq
+                )
     plain, packed = (read_recording(p) for p in paths)
     assert plain.messages == packed.messages and len(plain.messages) == 2000
     assert paths[1].stat().st_size < paths[0].stat().st_size / 3
@@ -215,14 +255,23 @@ def test_plot_of_a_recording_without_truth_names_what_is_missing(tmp_path, capsy
 
 def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
     (tmp_path / "proto").mkdir()
-    command = [sys.executable, "-m", "grpc_tools.protoc", "-I", ".", f"--python_out={tmp_path}",
-               f"--pyi_out={tmp_path}", "proto/foxglove.proto"]  # the proto header's command
+    command = [
+        sys.executable,
+        "-m",
+        "grpc_tools.protoc",
+        "-I",
+        ".",
+        f"--python_out={tmp_path}",
+        f"--pyi_out={tmp_path}",
+        "proto/foxglove.proto",
+    ]  # the proto header's command
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
     assert run.returncode == 0, run.stderr
     for name in ("foxglove_pb2.py", "foxglove_pb2.pyi"):
         assert (tmp_path / "proto" / name).read_text() == (ROOT / "proto" / name).read_text(), (
             f"proto/{name} differs from what grpcio-tools generates from proto/foxglove.proto: "
-            "regenerate it with the proto header's command")
+            "regenerate it with the proto header's command"
+        )
 
 
 @pytest.mark.dart
@@ -231,21 +280,42 @@ def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tm
 def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
     from allocator.recording.replay import replay
     from allocator.service.zenoh_config import endpoint, free_port
-
     from tests.helpers.service import PcvProcess, stopped_at_exit
 
     path = tmp_path / "live.mcap"
     hub, allocator_port = endpoint(free_port()), endpoint(free_port())
     # peers do not forward: the recorder listens, and both nodes connect to it
-    recorder = PcvProcess("-v", "record", str(path), "--vehicle", "pcv-9", "--listen", hub,
-                          "--config", str(PAPER))
+    recorder = PcvProcess(
+        "-v", "record", str(path), "--vehicle", "pcv-9", "--listen", hub, "--config", str(PAPER)
+    )
     with stopped_at_exit(recorder):
         recorder.wait_for_log("recording pcv/pcv-9/**")
-        serve = PcvProcess("-v", "serve", str(PAPER), "--vehicle", "pcv-9", "--mode", "pinv",
-                           "--listen", allocator_port, "--connect", hub)
+        serve = PcvProcess(
+            "-v",
+            "serve",
+            str(PAPER),
+            "--vehicle",
+            "pcv-9",
+            "--mode",
+            "pinv",
+            "--listen",
+            allocator_port,
+            "--connect",
+            hub,
+        )
         with stopped_at_exit(serve):
-            plant = PcvProcess("plant", str(PAPER), "--vehicle", "pcv-9", "--duration", "0.3",
-                               "--connect", allocator_port, "--connect", hub)
+            plant = PcvProcess(
+                "plant",
+                str(PAPER),
+                "--vehicle",
+                "pcv-9",
+                "--duration",
+                "0.3",
+                "--connect",
+                allocator_port,
+                "--connect",
+                hub,
+            )
             assert plant.wait(timeout=120) == 0, plant.log
         assert recorder.stop() == 0, recorder.log
     recording = read_recording(path)
@@ -275,14 +345,22 @@ def test_the_live_recorder_skips_what_it_cannot_write_and_keeps_going(tmp_path):
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    good = [wire.encode("encoder_frame", wire.EncoderFrame(
-        "pcv-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags)) for seq in (0, 2)]
-    huge = wire.to_message("encoder_frame", wire.EncoderFrame(
-        "pcv-1", 1, 1e-3, np.zeros(8), np.zeros(8), flags))
+    good = [
+        wire.encode(
+            "encoder_frame",
+            wire.EncoderFrame("pcv-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags),
+        )
+        for seq in (0, 2)
+    ]
+    huge = wire.to_message(
+        "encoder_frame", wire.EncoderFrame("pcv-1", 1, 1e-3, np.zeros(8), np.zeros(8), flags)
+    )
     huge.stamp = 1e300
     path = tmp_path / "live.mcap"
-    with zenoh.open(loopback_config(listen=[endpoint(free_port())])) as session, \
-            RecordingWriter(path, "pcv-1", {}) as writer:
+    with (
+        zenoh.open(loopback_config(listen=[endpoint(free_port())])) as session,
+        RecordingWriter(path, "pcv-1", {}) as writer,
+    ):
         recorder = ZenohRecorder(session, writer)
         for payload in (good[0], huge.SerializeToString(), good[1]):
             recorder._write("pcv/pcv-1/encoders", payload, 0)  # as run() does per sample
@@ -320,8 +398,14 @@ def test_the_run_record_of_a_recording_without_truth(recorded, tmp_path):
     with RecordingWriter(bare, "pcv-1", {"mode": "qp"}) as writer:
         for message in source.messages:
             if message.suffix != "truth":
-                writer.write_raw(message.suffix, message.kind, message.data, message.log_time,
-                                 message.publish_time, message.sequence)
+                writer.write_raw(
+                    message.suffix,
+                    message.kind,
+                    message.data,
+                    message.log_time,
+                    message.publish_time,
+                    message.sequence,
+                )
     run = record_of_recording(read_recording(bare))
     assert not run.has_truth and run.error is None and run.frames == len(record.time)
     np.testing.assert_array_equal(run.torques, record.torques)

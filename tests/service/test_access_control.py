@@ -22,8 +22,13 @@ import zenoh
 
 from allocator import wire
 from allocator.errors import ConfigError
-from allocator.service.zenoh_config import Credentials, check_endpoint, endpoint, free_port, loopback_config
-
+from allocator.service.zenoh_config import (
+    Credentials,
+    check_endpoint,
+    endpoint,
+    free_port,
+    loopback_config,
+)
 from tests.helpers.acl import (
     CLIENT,
     FORGED_SEQ,
@@ -58,8 +63,9 @@ def test_shipped_secure_configs_stay_on_loopback_and_carry_auth_and_acl():
     assert _json(hub, "access_control/enabled") is True
     assert _json(hub, "access_control/default_permission") == "deny"
     assert _json(hub, "transport/auth/usrpwd/dictionary_file") == str(TEST_CREDENTIALS / "users")
-    client = loopback_config(connect=["tcp/127.0.0.1:7500"], config_file=CLIENT,
-                             credentials=credentials("plant"))
+    client = loopback_config(
+        connect=["tcp/127.0.0.1:7500"], config_file=CLIENT, credentials=credentials("plant")
+    )
     assert _json(client, "mode") == "client" and _json(client, "listen/endpoints") == []
     assert _json(client, "connect/endpoints") == ["tcp/127.0.0.1:7500"]  # replaced the file's
     assert _json(client, "transport/auth/usrpwd/user") == "plant"
@@ -71,17 +77,23 @@ def test_shipped_secure_configs_stay_on_loopback_and_carry_auth_and_acl():
     for path in (HUB, CLIENT):  # no secret in the shipped files
         bare = zenoh.Config.from_file(str(path))
         assert _json(bare, "transport/auth/usrpwd") == {
-            "user": None, "password": None, "dictionary_file": None}
+            "user": None,
+            "password": None,
+            "dictionary_file": None,
+        }
 
 
-@pytest.mark.parametrize("settings", [
-    {"connect": ["tcp/192.168.1.2:7447"]},
-    {"overrides": {"listen/endpoints": ["tcp/0.0.0.0:7447"]}},
-    {"overrides": {"connect/endpoints": ["tls/127.0.0.1:7447"]}},
-    {"overrides": {"scouting/multicast/enabled": True}},
-    {"overrides": {"scouting/gossip/enabled": True}},
-    {"overrides": {"listen/endpoints": [], "connect/endpoints": []}},
-])
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"connect": ["tcp/192.168.1.2:7447"]},
+        {"overrides": {"listen/endpoints": ["tcp/0.0.0.0:7447"]}},
+        {"overrides": {"connect/endpoints": ["tls/127.0.0.1:7447"]}},
+        {"overrides": {"scouting/multicast/enabled": True}},
+        {"overrides": {"scouting/gossip/enabled": True}},
+        {"overrides": {"listen/endpoints": [], "connect/endpoints": []}},
+    ],
+)
 def test_secure_configs_refuse_anything_off_loopback(settings):
     with pytest.raises(ConfigError, match="endpoint|scouting"):
         loopback_config(config_file=HUB, **settings)
@@ -89,16 +101,20 @@ def test_secure_configs_refuse_anything_off_loopback(settings):
 
 def test_bad_config_files_and_credentials_are_config_errors(tmp_path):
     gossip = tmp_path / "gossip.json5"
-    gossip.write_text('{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:7447"] }, '
-                      'scouting: { multicast: { enabled: false }, gossip: { enabled: true } } }')
+    gossip.write_text(
+        '{ mode: "peer", listen: { endpoints: ["tcp/127.0.0.1:7447"] }, '
+        "scouting: { multicast: { enabled: false }, gossip: { enabled: true } } }"
+    )
     with pytest.raises(ConfigError, match="gossip.json5: scouting/gossip/enabled"):
         loopback_config(config_file=gossip)
     (tmp_path / "users").write_text("# TEST ONLY\nplant:pw\n")
-    cases = {"no-password.toml": ('user = "plant"\n', "password: user and password go together"),
-             "colon.toml": ('user = "pl:ant"\npassword = "x"\n', "user: must be non-empty"),
-             "comment.toml": ('dictionary_file = "users"\n', "line 1: must be user:password"),
-             "typo.toml": ('usr = "plant"\n', "usr: unknown key"),
-             "missing.toml": ('dictionary_file = "nope"\n', "dictionary_file: cannot read")}
+    cases = {
+        "no-password.toml": ('user = "plant"\n', "password: user and password go together"),
+        "colon.toml": ('user = "pl:ant"\npassword = "x"\n', "user: must be non-empty"),
+        "comment.toml": ('dictionary_file = "users"\n', "line 1: must be user:password"),
+        "typo.toml": ('usr = "plant"\n', "usr: unknown key"),
+        "missing.toml": ('dictionary_file = "nope"\n', "dictionary_file: cannot read"),
+    }
     for name, (text, message) in cases.items():
         (tmp_path / name).write_text(text)
         with pytest.raises(ConfigError, match=message):
@@ -137,9 +153,21 @@ def _follow_operator(plant: Plant, operator: Party) -> wire.AllocatorState:
 @pytest.mark.zenoh
 def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
     where, vehicle = endpoint(free_port()), "veh-acl"
-    hub = PcvProcess("-v", "serve", PAPER, "--vehicle", vehicle, "--mode", "pinv",
-                     "--zenoh-config", str(HUB), "--zenoh-credentials",
-                     str(TEST_CREDENTIALS / "allocator.toml"), "--listen", where)
+    hub = PcvProcess(
+        "-v",
+        "serve",
+        PAPER,
+        "--vehicle",
+        vehicle,
+        "--mode",
+        "pinv",
+        "--zenoh-config",
+        str(HUB),
+        "--zenoh-credentials",
+        str(TEST_CREDENTIALS / "allocator.toml"),
+        "--listen",
+        where,
+    )
     try:
         with parties(where, vehicle) as (plant, operator, viewer, guest):
             _follow_operator(plant, operator)
@@ -155,17 +183,22 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
             for creds in (None, Credentials("operator", "TEST-ONLY-wrong-password")):
                 with pytest.raises(zenoh.ZError):
                     Party(where, vehicle, creds)
-            intruders = [Party(where, vehicle, creds, mode="peer") for creds in
-                         (None, Credentials("operator", "TEST-ONLY-wrong-password"))]
+            intruders = [
+                Party(where, vehicle, creds, mode="peer")
+                for creds in (None, Credentials("operator", "TEST-ONLY-wrong-password"))
+            ]
             try:
                 assert not any(i.linked for i in intruders)
                 # the barrier query waits long only for those allowed to ask
                 sent = [attack(i, ATTACKS, barrier_timeout=1.0) for i in intruders]
                 # authenticated but not allowed: viewer and guest anything, the
                 # operator torques, the plant trajectories and mode changes
-                sent += [attack(viewer, ATTACKS), attack(guest, ATTACKS, barrier_timeout=1.0),
-                         attack(operator, ATTACKS, trajectories=False, mode_changes=False),
-                         attack(plant, ATTACKS, torques=False)]
+                sent += [
+                    attack(viewer, ATTACKS),
+                    attack(guest, ATTACKS, barrier_timeout=1.0),
+                    attack(operator, ATTACKS, trajectories=False, mode_changes=False),
+                    attack(plant, ATTACKS, torques=False),
+                ]
                 time.sleep(SETTLE)
             finally:
                 for intruder in intruders:
@@ -201,10 +234,16 @@ def test_without_access_control_the_same_attacks_take_effect():
     from allocator.service.node_config import load_node_config
 
     where, vehicle = endpoint(free_port()), "veh-open"
-    conf = loopback_config(listen=[where], config_file=HUB, credentials=credentials("allocator"),
-                           overrides={"access_control/enabled": False})
+    conf = loopback_config(
+        listen=[where],
+        config_file=HUB,
+        credentials=credentials("allocator"),
+        overrides={"access_control/enabled": False},
+    )
     stop = threading.Event()
-    hub = threading.Thread(target=serve, args=(load_node_config(PAPER, vehicle, "pinv"), conf, stop))
+    hub = threading.Thread(
+        target=serve, args=(load_node_config(PAPER, vehicle, "pinv"), conf, stop)
+    )
     hub.start()
     try:
         with parties(where, vehicle) as (plant, operator, viewer, _):

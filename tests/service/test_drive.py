@@ -15,7 +15,6 @@ import pytest
 
 from allocator.service.drive import load_drive_trajectory
 from allocator.service.zenoh_config import endpoint, free_port
-
 from tests.helpers.service import PAPER, Node, PcvProcess, stopped_at_exit
 
 pytestmark = [pytest.mark.zenoh]
@@ -43,13 +42,36 @@ def test_drive_sends_the_trajectory_the_allocator_then_follows(tmp_path):
     allocator, drive_here = endpoint(free_port()), endpoint(free_port())
     serve = Node("veh-d", "--listen", allocator)
     # the client listens too and the plant connects to it, for the truth (peers do not forward)
-    drive = PcvProcess("-v", "drive", PAPER, "--vehicle", "veh-d", "--connect", allocator,
-                       "--listen", drive_here, "--trajectory", str(path), "--json",
-                       str(summary_file))
+    drive = PcvProcess(
+        "-v",
+        "drive",
+        PAPER,
+        "--vehicle",
+        "veh-d",
+        "--connect",
+        allocator,
+        "--listen",
+        drive_here,
+        "--trajectory",
+        str(path),
+        "--json",
+        str(summary_file),
+    )
     with stopped_at_exit(serve, drive):
         drive.wait_for_log("trajectory sent")  # confirmed: in effect from the next frame
-        plant = PcvProcess("-v", "plant", PAPER, "--vehicle", "veh-d", "--connect", allocator,
-                           "--connect", drive_here, "--duration", "0.5")
+        plant = PcvProcess(
+            "-v",
+            "plant",
+            PAPER,
+            "--vehicle",
+            "veh-d",
+            "--connect",
+            allocator,
+            "--connect",
+            drive_here,
+            "--duration",
+            "0.5",
+        )
         with stopped_at_exit(plant):
             assert plant.wait(timeout=120) == 0, plant.log[-4000:]
         assert drive.stop() == 0, drive.log[-4000:]
@@ -78,8 +100,18 @@ def test_drive_ends_after_its_duration_without_a_plant(tmp_path):
     summary_file = tmp_path / "drive.json"
     where = endpoint(free_port())
     serve = Node("veh-e", "--listen", where)
-    drive = PcvProcess("drive", PAPER, "--vehicle", "veh-e", "--connect", where, "--duration",
-                       "0.5", "--json", str(summary_file))
+    drive = PcvProcess(
+        "drive",
+        PAPER,
+        "--vehicle",
+        "veh-e",
+        "--connect",
+        where,
+        "--duration",
+        "0.5",
+        "--json",
+        str(summary_file),
+    )
     with stopped_at_exit(serve, drive):
         assert drive.wait(timeout=60) == 0, drive.log[-4000:]
         assert serve.stop() == 0

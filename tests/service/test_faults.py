@@ -24,7 +24,6 @@ from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
 from sim.experiment import load_experiment
 from sim.plant_node import PlantNode
-
 from tests.helpers.service import PAPER, ROOT, Node, stopped_at_exit
 
 pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
@@ -40,8 +39,10 @@ class RealtimePlant:
 
     def __init__(self, where: str, vehicle: str):
         experiment = load_experiment(PAPER)
-        experiment = dataclasses.replace(experiment, motor_driver=dataclasses.replace(
-            experiment.motor_driver, watchdog_timeout=WATCHDOG))
+        experiment = dataclasses.replace(
+            experiment,
+            motor_driver=dataclasses.replace(experiment.motor_driver, watchdog_timeout=WATCHDOG),
+        )
         self.watchdog = experiment.motor_driver.watchdog_timeout  # [s]
         self.period = experiment.plant_config.control_period  # [s]
         self.applied: list[int] = []
@@ -98,15 +99,21 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
             plant.wait(lambda: plant.commands_since(0) >= 2500, "2500 commands applied")
             first.process.kill()  # SIGKILL: no goodbye, the token times out
             first.process.wait(WAIT)
-            silence = int(round(plant.watchdog / plant.period))  # periods
-            plant.wait(lambda: len(plant.applied) > max(i for i, s in enumerate(plant.applied)
-                                                        if s >= 0) + 3 * silence,
-                       "three watchdog silences without commands")
+            silence = round(plant.watchdog / plant.period)  # periods
+            plant.wait(
+                lambda: (
+                    len(plant.applied)
+                    > max(i for i, s in enumerate(plant.applied) if s >= 0) + 3 * silence
+                ),
+                "three watchdog silences without commands",
+            )
             k_kill = len(plant.applied)
             second = Node("rt-a", "--listen", where)
             with stopped_at_exit(second):
-                plant.wait(lambda: plant.commands_since(k_kill) >= 3000,
-                           "3000 commands from the restarted allocator")
+                plant.wait(
+                    lambda: plant.commands_since(k_kill) >= 3000,
+                    "3000 commands from the restarted allocator",
+                )
                 second.wait_for_log("joined a running plant")
                 plant.stop.set()
                 plant.thread.join(WAIT)
@@ -122,7 +129,7 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     assert resumed_at - killed_at > 3 * silence
 
     # before the kill: commands, no trip
-    assert not tripped[:killed_at + 1].any()
+    assert not tripped[: killed_at + 1].any()
     # the watchdog trips once the silence exceeds the configured timeout (the driver
     # compares the period's start with the last command's arrival), not later ...
     trip = killed_at + int(np.argmax(tripped[killed_at:]))
@@ -148,7 +155,7 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     # was away): at rest after 3 s, near that point, whatever speed it still had (how
     # long the restart took depends on the machine's load). How many periods get a
     # fresh command also depends on the load: bench/bench_realtime.py measures it.
-    assert not tripped[resumed_at + 2:].any()
+    assert not tripped[resumed_at + 2 :].any()
     speed, position = np.array(plant.speed), np.array(plant.position)
     assert speed[killed_at] > 0.1, speed[killed_at]  # m/s: it was moving
     assert speed[-200:].max() < 0.02, speed[-200:].max()  # m/s
@@ -170,7 +177,7 @@ def test_restarted_plant_is_noticed_and_the_allocator_starts_over():
         first = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
         allocator.wait_for_log("plant: lost")
         second = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "restart-a")
-        steps = int(round(0.3 / experiment.plant_config.control_period))
+        steps = round(0.3 / experiment.plant_config.control_period)
         _wait_until_answered(where, "restart-a", 2 * (steps + 1))  # the last frame too
         assert allocator.stop() == 0
     assert "plant restarted" in allocator.log
@@ -195,8 +202,13 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     with stopped_at_exit(allocator), zenoh.open(loopback_config(connect=[where])) as session:
         allocator.wait_for_log("allocator node link-a")
         wait_for_node(session, "link-a")
-        faulty = run_faulty_link(experiment, session, "link-a",
-                                 LinkFaults(drop=0.05, duplicate=0.05, delay=0.05, seed=3), steps)
+        faulty = run_faulty_link(
+            experiment,
+            session,
+            "link-a",
+            LinkFaults(drop=0.05, duplicate=0.05, delay=0.05, seed=3),
+            steps,
+        )
     link, counts = faulty.link, faulty.health["counts"]
     assert min(link["dropped"], link["duplicated"], link["delayed"]) >= 50, link
     assert faulty.answered == link["sent"] + link["duplicated"]
@@ -207,14 +219,18 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     # (issue 14: the sum once missed that category when frame 0 was the duplicated one)
     rejected = {reason: n for reason, n in counts.items() if reason.startswith("encoders: ")}
     assert sum(rejected.values()) == link["duplicated"] + link["delayed"], rejected
-    assert set(rejected) <= {"encoders: duplicate seq", "encoders: stale seq",
-                             "encoders: superseded by a newer frame",
-                             "encoders: restart held for confirmation"}, rejected
+    assert set(rejected) <= {
+        "encoders: duplicate seq",
+        "encoders: stale seq",
+        "encoders: superseded by a newer frame",
+        "encoders: restart held for confirmation",
+    }, rejected
     assert counts.get("encoders: duplicate seq", 0) <= link["duplicated"]
     assert faulty.health["answered"] == faulty.answered
     assert faulty.health["rejected_total"] == link["duplicated"] + link["delayed"]
 
     from allocator.model.vehicle import load_vehicle
+
     applied = faulty.torques[~np.isnan(faulty.torques[:, 0])]
     assert len(applied) == faulty.answered
     limit = load_vehicle(ROOT / "configs" / "vehicles" / "paper-4pcv.toml").torque_max

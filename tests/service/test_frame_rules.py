@@ -10,7 +10,6 @@ from allocator import wire
 from allocator.service.frame_rules import MAX_GAP, FrameHandler
 from allocator.service.health import Health
 from allocator.service.node_config import load_node_config
-
 from tests.helpers import ROOT
 
 PAPER = ROOT / "configs" / "paper.toml"
@@ -24,8 +23,14 @@ def handler():
 
 def frame(seq: int, vehicle: str = "fh-1", stamp: float | None = None, rates=None):
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return wire.EncoderFrame(vehicle, seq, seq * 1e-3 if stamp is None else stamp,
-                                 np.zeros(8), np.zeros(8) if rates is None else rates, flags)
+    return wire.EncoderFrame(
+        vehicle,
+        seq,
+        seq * 1e-3 if stamp is None else stamp,
+        np.zeros(8),
+        np.zeros(8) if rates is None else rates,
+        flags,
+    )
 
 
 def test_frames_in_order_are_answered_and_bad_ones_counted(handler):
@@ -38,8 +43,11 @@ def test_frames_in_order_are_answered_and_bad_ones_counted(handler):
     assert handler.frame(frame(3)) is not None
     assert handler.last_seq == 3
     assert handler.health.rejected() == {
-        "encoders: duplicate seq": 1, "encoders: stale seq": 1,
-        "encoders: stamp not increasing": 1, "encoders: another vehicle": 1}
+        "encoders: duplicate seq": 1,
+        "encoders: stale seq": 1,
+        "encoders: stamp not increasing": 1,
+        "encoders: another vehicle": 1,
+    }
 
 
 def test_a_plant_restart_is_taken_when_its_token_or_its_next_frame_says_so(handler):
@@ -62,8 +70,10 @@ def test_a_plant_restart_is_taken_when_its_token_or_its_next_frame_says_so(handl
     assert handler.last_seq is None
     assert handler.frame(frame(0)) is not None
     assert handler.health.named_counts()["restart: plant restarted"] == 3
-    assert handler.health.rejected() == {"encoders: stale seq": 1,
-                                         "encoders: restart held for confirmation": 1}
+    assert handler.health.rejected() == {
+        "encoders: stale seq": 1,
+        "encoders: restart held for confirmation": 1,
+    }
 
 
 def test_joining_a_running_plant_holds_the_pose_once_the_next_frame_follows(handler):
@@ -101,8 +111,10 @@ def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler
     assert handler.health.named_counts()["encoders: jump held for confirmation"] == 2
 
 
-@pytest.mark.parametrize("glitch", [dict(seq=10 + 10**6), dict(seq=910), dict(seq=11, stamp=1e9),
-                                    dict(seq=11, stamp=0.9)])
+@pytest.mark.parametrize(
+    "glitch",
+    [dict(seq=10 + 10**6), dict(seq=910), dict(seq=11, stamp=1e9), dict(seq=11, stamp=0.9)],
+)
 def test_a_single_frame_far_ahead_is_a_glitch_not_a_lockout(handler, glitch):
     """One decodable frame with a seq or stamp ahead of the last by more than JUMP (a
     glitch; 0.9 s is less than MAX_GAP but more than the drivers' watchdog) is held,

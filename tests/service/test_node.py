@@ -21,10 +21,9 @@ import zenoh
 from allocator import wire
 from allocator.control.reference import Gains
 from allocator.errors import ConfigError
-from allocator.wire.keys import vehicle_keys
 from allocator.service.zenoh_config import check_endpoint, endpoint, free_port, loopback_config
+from allocator.wire.keys import vehicle_keys
 from proto import pcv_pb2
-
 from tests.helpers.service import PAPER, ROOT, nodes
 
 TIMEOUT = 10.0  # [s] for any one expected message
@@ -41,10 +40,12 @@ class Client:
         self.torques: queue.SimpleQueue = queue.SimpleQueue()
         self.states: queue.SimpleQueue = queue.SimpleQueue()
         self._declared = [
-            self.session.declare_subscriber("pcv/*/torques", lambda s: self.torques.put(
-                (str(s.key_expr), s.payload.to_bytes()))),
-            self.session.declare_subscriber("pcv/*/state", lambda s: self.states.put(
-                (str(s.key_expr), s.payload.to_bytes()))),
+            self.session.declare_subscriber(
+                "pcv/*/torques", lambda s: self.torques.put((str(s.key_expr), s.payload.to_bytes()))
+            ),
+            self.session.declare_subscriber(
+                "pcv/*/state", lambda s: self.states.put((str(s.key_expr), s.payload.to_bytes()))
+            ),
         ]
         self._publishers: dict[str, zenoh.Publisher] = {}
 
@@ -58,12 +59,18 @@ class Client:
         publisher = self.publisher(keys.encoders)
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline:
-            alive = [r for r in self.session.liveliness().get(keys.alive_allocator, timeout=1.0)
-                     if r.ok is not None]
+            alive = [
+                r
+                for r in self.session.liveliness().get(keys.alive_allocator, timeout=1.0)
+                if r.ok is not None
+            ]
             # the mode query travels after our subscriber declarations: once it is
             # answered, the node knows where to send its commands and states
-            if alive and publisher.matching_status.matching and self.mode(
-                    vehicle, wire.ModeRequest()).accepted:
+            if (
+                alive
+                and publisher.matching_status.matching
+                and self.mode(vehicle, wire.ModeRequest()).accepted
+            ):
                 return
             time.sleep(0.1)
         raise AssertionError(f"no allocator node for {vehicle}")
@@ -76,8 +83,13 @@ class Client:
         return key, wire.decode(kind, payload)
 
     def mode(self, vehicle: str, request: wire.ModeRequest) -> wire.ModeReply:
-        replies = list(self.session.get(vehicle_keys(vehicle).mode, timeout=TIMEOUT,
-                                        payload=wire.encode("mode_request", request)))
+        replies = list(
+            self.session.get(
+                vehicle_keys(vehicle).mode,
+                timeout=TIMEOUT,
+                payload=wire.encode("mode_request", request),
+            )
+        )
         assert len(replies) == 1 and replies[0].ok is not None
         return wire.decode("mode_reply", replies[0].ok.payload.to_bytes())
 
@@ -98,8 +110,10 @@ def client(*connect: str):
 
 def frame(vehicle: str, seq: int) -> bytes:
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return wire.encode("encoder_frame", wire.EncoderFrame(
-        vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))
+    return wire.encode(
+        "encoder_frame",
+        wire.EncoderFrame(vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags),
+    )
 
 
 def answered_seq(c: Client, vehicle: str) -> int:
@@ -125,9 +139,19 @@ def test_loopback_config_is_peer_on_loopback_without_scouting():
         check_endpoint(endpoints)
 
 
-@pytest.mark.parametrize("bad", ["tcp/0.0.0.0:7447", "tcp/192.168.1.2:7447", "tcp/[::]:7447",
-                                 "tcp/localhost:7447", "udp/127.0.0.1:7447", "tcp/127.0.0.1",
-                                 "tcp/127.0.0.1:70000", "127.0.0.1:7447"])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "tcp/0.0.0.0:7447",
+        "tcp/192.168.1.2:7447",
+        "tcp/[::]:7447",
+        "tcp/localhost:7447",
+        "udp/127.0.0.1:7447",
+        "tcp/127.0.0.1",
+        "tcp/127.0.0.1:70000",
+        "127.0.0.1:7447",
+    ],
+)
 def test_non_loopback_endpoints_are_refused(bad):
     with pytest.raises(ConfigError, match="endpoint"):
         loopback_config(listen=[bad])
@@ -146,10 +170,31 @@ def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
 
     out = tmp_path / "metrics.json"
     result = subprocess.run(
-        [sys.executable, "-m", "allocator.cli", "compare", PAPER, "--transport", "zenoh",
-         "--modes", "pinv,qp", "--jobs", "2", "--duration", "1.0", "--json", str(out),
-         "--out", str(tmp_path / "r"), "--quiet"],
-        cwd=ROOT, capture_output=True, text=True, timeout=180)
+        [
+            sys.executable,
+            "-m",
+            "allocator.cli",
+            "compare",
+            PAPER,
+            "--transport",
+            "zenoh",
+            "--modes",
+            "pinv,qp",
+            "--jobs",
+            "2",
+            "--duration",
+            "1.0",
+            "--json",
+            str(out),
+            "--out",
+            str(tmp_path / "r"),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert result.returncode == 0, result.stderr
     assert "2 mode(s) at a time" in result.stdout
     payload = json.loads(out.read_text())
@@ -177,8 +222,13 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
         good = frame("veh-a", 0)
         wrong_version = pcv_pb2.EncoderFrame.FromString(good)
         wrong_version.schema_version = 2
-        bad = [b"\xff\x00garbage\x13\x37", good[: len(good) // 2], b"",
-               wrong_version.SerializeToString(), frame("veh-b", 5)]
+        bad = [
+            b"\xff\x00garbage\x13\x37",
+            good[: len(good) // 2],
+            b"",
+            wrong_version.SerializeToString(),
+            frame("veh-b", 5),
+        ]
         c.send("veh-a", good)
         assert answered_seq(c, "veh-a") == 0
         for payload in bad:
@@ -197,8 +247,22 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
         assert c.torques.empty()  # nothing answered the rejected payloads
         assert node.process.poll() is None  # still running
         health = subprocess.run(
-            [sys.executable, "-m", "allocator.cli", "health", "--vehicle", "veh-a", "--connect",
-             where, "--json"], cwd=ROOT, capture_output=True, text=True, timeout=60)
+            [
+                sys.executable,
+                "-m",
+                "allocator.cli",
+                "health",
+                "--vehicle",
+                "veh-a",
+                "--connect",
+                where,
+                "--json",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
         assert health.returncode == 0, health.stderr
         report = json.loads(health.stdout)
         assert report["node"] == "allocator" and report["answered"] == 4
@@ -207,8 +271,12 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
         assert node.stop() == 0
     assert "4 frame(s) answered" in node.log
     summary = node.log.splitlines()[-1]
-    for reason, count in (("encoders: bad message", 4), ("encoders: another vehicle", 1),
-                          ("encoders: duplicate seq", 1), ("encoders: stale seq", 1)):
+    for reason, count in (
+        ("encoders: bad message", 4),
+        ("encoders: another vehicle", 1),
+        ("encoders: duplicate seq", 1),
+        ("encoders: stale seq", 1),
+    ):
         assert f"{reason}: {count}" in summary, node.log
     assert "schema_version: unsupported version 2" in node.log
 
@@ -217,8 +285,10 @@ def test_bad_payloads_are_rejected_and_counted_while_good_frames_are_answered():
 @pytest.mark.slow
 def test_two_vehicles_on_one_network_do_not_see_each_others_commands():
     a, b = endpoint(free_port()), endpoint(free_port())
-    with nodes(("veh-a", "--listen", a), ("veh-b", "--listen", b, "--connect", a)), \
-            client(a, b) as c:
+    with (
+        nodes(("veh-a", "--listen", a), ("veh-b", "--listen", b, "--connect", a)),
+        client(a, b) as c,
+    ):
         c.wait_for("veh-a")
         c.wait_for("veh-b")
         for seq in range(3):

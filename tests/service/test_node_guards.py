@@ -14,7 +14,6 @@ from allocator import wire
 from allocator.service.node import AllocatorNode
 from allocator.service.node_config import load_node_config
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-
 from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.zenoh]
@@ -29,8 +28,10 @@ class Sample:
 
 def frame(seq: int) -> bytes:
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
-    return wire.encode("encoder_frame", wire.EncoderFrame(
-        "guard-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags))  # stamps on the seq
+    return wire.encode(
+        "encoder_frame",
+        wire.EncoderFrame("guard-1", seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags),
+    )  # stamps on the seq
 
 
 @pytest.fixture
@@ -49,8 +50,9 @@ def test_an_internal_error_on_one_input_is_counted_and_the_next_is_handled(node)
 
     node.handler.trajectory_update = broken
     now = time.perf_counter()
-    trajectory = wire.encode("trajectory", wire.TrajectoryUpdate.from_trajectory(
-        node.config.trajectory))
+    trajectory = wire.encode(
+        "trajectory", wire.TrajectoryUpdate.from_trajectory(node.config.trajectory)
+    )
     node._handle([("trajectory", Sample(trajectory), now), ("encoders", Sample(frame(0)), now)])
     assert node.health.named_counts()["internal: RuntimeError on trajectory"] == 1
     assert node.answered == 1  # the frame after it was answered
@@ -65,8 +67,9 @@ def test_unsafe_torques_are_replaced_by_zeros(node):
         return out._replace(torques=np.full(8, np.nan))
 
     node.handler.frame = nan_torques
-    subscriber = node.session.declare_subscriber(node.keys.torques,
-                                                 lambda s: sent.append(s.payload.to_bytes()))
+    subscriber = node.session.declare_subscriber(
+        node.keys.torques, lambda s: sent.append(s.payload.to_bytes())
+    )
     node._handle([("encoders", Sample(frame(0)), time.perf_counter())])
     deadline = time.monotonic() + 10.0
     while not sent and time.monotonic() < deadline:
@@ -92,9 +95,12 @@ def test_a_batch_answers_its_newest_good_frame(node):
     node._handle([("encoders", Sample(frame(0)), now), ("encoders", Sample(frame(1)), now)])
     assert node.answered == 1 and node.handler.last_seq == 1
     assert node.handler.trajectory is node.config.trajectory  # followed, not held
-    bad_stamp = wire.encode("encoder_frame", wire.decode(
-        "encoder_frame", frame(3))._replace(stamp=0.0))
+    bad_stamp = wire.encode(
+        "encoder_frame", wire.decode("encoder_frame", frame(3))._replace(stamp=0.0)
+    )
     node._handle([("encoders", Sample(frame(2)), now), ("encoders", Sample(bad_stamp), now)])
     assert node.answered == 2 and node.handler.last_seq == 2  # not nothing: frame 2
-    assert node.health.rejected() == {"encoders: superseded by a newer frame": 1,
-                                      "encoders: stamp not increasing": 1}
+    assert node.health.rejected() == {
+        "encoders: superseded by a newer frame": 1,
+        "encoders: stamp not increasing": 1,
+    }

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from sim.experiment import load_experiment, run_mode
-
 from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.dart, pytest.mark.slow]
@@ -16,7 +15,8 @@ VEHICLE = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
 
 
 def experiment_file(tmp_path, trajectory: str, terrain: str = "", extra: str = "") -> str:
-    text = textwrap.dedent(f"""
+    text = (
+        textwrap.dedent(f"""
         name = "test"
         vehicle = "{VEHICLE}"
         seed = 3
@@ -26,7 +26,10 @@ def experiment_file(tmp_path, trajectory: str, terrain: str = "", extra: str = "
         kd = [4.0, 4.0, 4.0]
         [trajectory]
         start_pose = [0.0, 0.0, 0.0]
-    """) + textwrap.dedent(trajectory) + textwrap.dedent(terrain)
+    """)
+        + textwrap.dedent(trajectory)
+        + textwrap.dedent(terrain)
+    )
     path = tmp_path / "experiment.toml"
     path.write_text(text)
     return str(path)
@@ -48,8 +51,9 @@ LINE_AND_CIRCLE = """
 
 @pytest.fixture(scope="module")
 def good_ground(tmp_path_factory):
-    path = experiment_file(tmp_path_factory.mktemp("good"), LINE_AND_CIRCLE,
-                           '[terrain]\nmodel = "uniform"\nmu = 0.8\n')
+    path = experiment_file(
+        tmp_path_factory.mktemp("good"), LINE_AND_CIRCLE, '[terrain]\nmodel = "uniform"\nmu = 0.8\n'
+    )
     return load_experiment(path)
 
 
@@ -58,9 +62,9 @@ def test_tracks_line_and_circle_on_good_ground(good_ground, mode):
     """Bound: 1 cm on a 0.3 m/s line then circle; no slip is flagged."""
     record = run_mode(good_ground, mode)
     assert record.error.max() < 0.01
-    assert record.subset.all(axis=1).mean() > 0.95       # all 8 joints agree
+    assert record.subset.all(axis=1).mean() > 0.95  # all 8 joints agree
     assert np.percentile(np.abs(record.slip), 99) < 0.05
-    assert record.contact_slip.max() < 0.005              # truth: nobody slips [m/s]
+    assert record.contact_slip.max() < 0.005  # truth: nobody slips [m/s]
     assert all(s in ("ok", "optimal") for s in record.statuses)
 
 

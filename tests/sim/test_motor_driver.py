@@ -20,8 +20,13 @@ STILL = np.zeros(8)
 
 def ideal(**overrides) -> MotorDriver:
     """A driver with no lag, no back-EMF, no friction, unless overridden."""
-    params = dict(current_time_constant=0.0, roll_no_load_speed=math.inf,
-                  steer_no_load_speed=math.inf, friction=False, watchdog_timeout=math.inf)
+    params = dict(
+        current_time_constant=0.0,
+        roll_no_load_speed=math.inf,
+        steer_no_load_speed=math.inf,
+        friction=False,
+        watchdog_timeout=math.inf,
+    )
     return MotorDriver(VEHICLE, MotorDriverConfig(**(params | overrides)))
 
 
@@ -30,8 +35,7 @@ def test_command_saturates_at_the_vehicle_limits():
     command = np.array([50.0, -50.0, 3.0, -3.0, 20.0, -20.0, 0.0, 25.0])
     driver.command(command, 0.0)
     torque = driver.step(STILL, 0.0, DT)
-    np.testing.assert_array_equal(torque, np.clip(command, -VEHICLE.torque_max,
-                                                  VEHICLE.torque_max))
+    np.testing.assert_array_equal(torque, np.clip(command, -VEHICLE.torque_max, VEHICLE.torque_max))
     flags = driver.take_flags()
     np.testing.assert_array_equal(flags.saturated, [1, 1, 0, 0, 0, 0, 0, 1])
     assert not flags.back_emf_limited.any() and not flags.watchdog_tripped.any()
@@ -45,8 +49,7 @@ def test_back_emf_limits_torque_in_the_direction_of_motion_only():
     torque = driver.step(rates, 0.0, DT)
     expected = tau_max * np.array([0.75, 0.75, -1.0, -1.0, 0.0, 0.0, -0.25, -0.5])
     np.testing.assert_allclose(torque, expected, rtol=0, atol=1e-12)
-    np.testing.assert_array_equal(driver.take_flags().back_emf_limited,
-                                  [1, 1, 0, 0, 1, 1, 1, 1])
+    np.testing.assert_array_equal(driver.take_flags().back_emf_limited, [1, 1, 0, 0, 1, 1, 1, 1])
     assert not driver.take_flags().back_emf_limited.any()  # cleared once taken
 
 
@@ -64,8 +67,9 @@ def test_friction_is_the_vehicles_drive_train_friction():
     driver = ideal(friction=True)
     driver.command(np.full(8, 5.0), 0.0)
     rates = np.linspace(-4.0, 4.0, 8)
-    np.testing.assert_allclose(driver.step(rates, 0.0, DT),
-                               5.0 - VEHICLE.friction_torque(rates), rtol=0, atol=1e-15)
+    np.testing.assert_allclose(
+        driver.step(rates, 0.0, DT), 5.0 - VEHICLE.friction_torque(rates), rtol=0, atol=1e-15
+    )
 
 
 def test_watchdog_zeroes_torque_after_silence_and_rearms():
@@ -130,11 +134,13 @@ def test_config_from_dict_defaults_and_errors():
     config = MotorDriverConfig.from_dict({"roll_no_load_speed": 30, "counts_per_rev": 4096})
     assert config.roll_no_load_speed == 30.0 and config.counts_per_rev == 4096
     assert MotorDriverConfig.from_dict(dataclasses.asdict(config)) == config
-    for table, key in [({"current_time_constant": -1.0}, "motor_driver.current_time_constant"),
-                       ({"roll_no_load_speed": 0.0}, "motor_driver.roll_no_load_speed"),
-                       ({"friction": 1}, "motor_driver.friction"),
-                       ({"counts_per_rev": 2.5}, "motor_driver.counts_per_rev"),
-                       ({"watchdog": 0.1}, "motor_driver.watchdog")]:
+    for table, key in [
+        ({"current_time_constant": -1.0}, "motor_driver.current_time_constant"),
+        ({"roll_no_load_speed": 0.0}, "motor_driver.roll_no_load_speed"),
+        ({"friction": 1}, "motor_driver.friction"),
+        ({"counts_per_rev": 2.5}, "motor_driver.counts_per_rev"),
+        ({"watchdog": 0.1}, "motor_driver.watchdog"),
+    ]:
         with pytest.raises(ConfigError) as info:
             MotorDriverConfig.from_dict(table)
         assert info.value.key == key

@@ -9,10 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from allocator.errors import ConfigError, InputError
+from allocator.errors import ConfigError, InputError, PlantError
 from allocator.model.vehicle import load_vehicle
 from sim.dart_plant import DartPlant
-from allocator.errors import PlantError
 from sim.motor_driver import MotorDriverConfig
 from sim.plant import PlantConfig
 from sim.terrain import (
@@ -28,8 +27,12 @@ pytestmark = [pytest.mark.dart]
 VEHICLE = load_vehicle(Path(__file__).parents[2] / "configs/vehicles/paper-4pcv.toml")
 ROLL = slice(0, 8, 2)
 STEER = slice(1, 8, 2)
-IDEAL_DRIVER = MotorDriverConfig(current_time_constant=0.0, roll_no_load_speed=math.inf,
-                                 steer_no_load_speed=math.inf, friction=False)
+IDEAL_DRIVER = MotorDriverConfig(
+    current_time_constant=0.0,
+    roll_no_load_speed=math.inf,
+    steer_no_load_speed=math.inf,
+    friction=False,
+)
 
 
 def roll_torque(value: float) -> np.ndarray:
@@ -109,8 +112,11 @@ def test_encoder_frames_are_quantized_and_sequenced():
         counts = frame.rates / quantum
         np.testing.assert_allclose(counts, np.rint(counts), atol=1e-6)
     truth = plant.truth()
-    np.testing.assert_allclose(frame.positions[STEER], truth.joint_positions[STEER],
-                               atol=math.pi / VEHICLE.counts_per_rev + 1e-12)
+    np.testing.assert_allclose(
+        frame.positions[STEER],
+        truth.joint_positions[STEER],
+        atol=math.pi / VEHICLE.counts_per_rev + 1e-12,
+    )
     assert np.all(np.abs(frame.rates - truth.joint_rates) < 0.2)
     assert plant.observe() is frame
 
@@ -128,8 +134,9 @@ def test_watchdog_trips_when_commands_stop():
 
 def test_low_mu_patch_makes_only_that_wheel_slip():
     wheel_1 = plant_wheel_xy()[0]
-    patch = RectanglePatch.checked(wheel_1[0] - 0.1, wheel_1[0] + 2.0,
-                                   wheel_1[1] - 0.1, wheel_1[1] + 0.1, 0.02)
+    patch = RectanglePatch.checked(
+        wheel_1[0] - 0.1, wheel_1[0] + 2.0, wheel_1[1] - 0.1, wheel_1[1] + 0.1, 0.02
+    )
     plant = DartPlant(VEHICLE, terrain=PatchFriction(1.0, [patch]))
     plant.reset()
     run(plant, roll_torque(5.0), 0.5)
@@ -154,8 +161,10 @@ def test_pose_steering_and_kinematics_agree_with_the_allocator_model():
     truth = plant.truth()
     np.testing.assert_allclose(truth.pose, [1.0, -2.0, 0.7], atol=1e-5)
     np.testing.assert_allclose(frame.positions[STEER], steer, atol=1e-4)
-    wheel_centers = [plant.skeleton.getBodyNode(f"wheel_{i}").getWorldTransform().translation()
-                     for i in range(1, 5)]
+    wheel_centers = [
+        plant.skeleton.getBodyNode(f"wheel_{i}").getWorldTransform().translation()
+        for i in range(1, 5)
+    ]
     np.testing.assert_allclose(truth.contact_points, np.array(wheel_centers)[:, :2], atol=1e-12)
     torque = roll_torque(1.5)
     torque[STEER] = [0.3, -0.3, 0.3, -0.3]
@@ -173,10 +182,12 @@ def test_pose_steering_and_kinematics_agree_with_the_allocator_model():
 
 def test_same_seed_bit_identical_different_seed_differs():
     def final_truth(seed: int):
-        terrain = MinFriction([UniformFriction(0.8),
-                               RandomWheelFriction(1, 0.02, 0.3, correlation_time=0.1)])
-        plant = DartPlant(VEHICLE, motor_driver=MotorDriverConfig(encoder_noise_std=1e-4),
-                          terrain=terrain)
+        terrain = MinFriction(
+            [UniformFriction(0.8), RandomWheelFriction(1, 0.02, 0.3, correlation_time=0.1)]
+        )
+        plant = DartPlant(
+            VEHICLE, motor_driver=MotorDriverConfig(encoder_noise_std=1e-4), terrain=terrain
+        )
         plant.reset(seed)
         torque = roll_torque(6.0)
         torque[STEER] = 0.5
@@ -211,12 +222,15 @@ def test_errors_are_typed_and_named():
 
 
 def test_from_tables_reads_the_three_tables():
-    plant = DartPlant.from_tables(VEHICLE, {
-        "plant": {"control_period": 2e-3, "initial_pose": [0.5, 0.0, 0.0]},
-        "motor_driver": {"roll_no_load_speed": 30.0},
-        "terrain": {"model": "uniform", "mu": 0.5},
-        "trajectory": {"ignored": True},
-    })
+    plant = DartPlant.from_tables(
+        VEHICLE,
+        {
+            "plant": {"control_period": 2e-3, "initial_pose": [0.5, 0.0, 0.0]},
+            "motor_driver": {"roll_no_load_speed": 30.0},
+            "terrain": {"model": "uniform", "mu": 0.5},
+            "trajectory": {"ignored": True},
+        },
+    )
     assert plant.config.substeps == 2
     assert plant.driver.config.roll_no_load_speed == 30.0
     with plant:
@@ -238,6 +252,6 @@ def test_the_documented_paper_config_builds_and_slips_wheel_1():
         mu_1.append(truth.mu[0])
         assert np.all(truth.mu[1:] == 0.8)
     slip_speed = np.array(slip_speed)
-    assert 0.01 <= min(mu_1) and max(mu_1) <= 0.15
+    assert min(mu_1) >= 0.01 and max(mu_1) <= 0.15
     assert slip_speed[:, 0].max() > 0.05  # [m/s] wheel 1 slips when mu_1 N r < 1.5 N m
     assert slip_speed[:, 1:].max() < 1e-3  # the others hold

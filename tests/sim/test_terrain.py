@@ -28,14 +28,21 @@ def test_uniform_gives_mu_to_every_wheel():
 
 
 def test_patches_apply_by_position_and_last_listed_wins():
-    model = PatchFriction(0.9, [
-        RectanglePatch.checked(0.0, 2.0, -1.0, 1.0, 0.3),
-        CirclePatch.checked((1.0, 0.0), 0.5, 0.05),  # inside the rectangle: overrides it
-    ])
-    points = np.array([[1.0, 0.2],    # circle
-                       [1.8, 0.9],    # rectangle only
-                       [2.0, 1.0],    # rectangle corner (bounds inclusive)
-                       [5.0, 0.0]])   # base
+    model = PatchFriction(
+        0.9,
+        [
+            RectanglePatch.checked(0.0, 2.0, -1.0, 1.0, 0.3),
+            CirclePatch.checked((1.0, 0.0), 0.5, 0.05),  # inside the rectangle: overrides it
+        ],
+    )
+    points = np.array(
+        [
+            [1.0, 0.2],  # circle
+            [1.8, 0.9],  # rectangle only
+            [2.0, 1.0],  # rectangle corner (bounds inclusive)
+            [5.0, 0.0],
+        ]
+    )  # base
     np.testing.assert_array_equal(model.mu(0.0, points), [0.05, 0.3, 0.3, 0.9])
     assert model.uses_position
 
@@ -73,9 +80,15 @@ def test_random_wheel_same_seed_same_sequence_any_query_order():
 
 
 def test_scripted_events_step_at_their_times():
-    model = ScriptedFriction([FrictionEvent(2.0, 1, 0.1), FrictionEvent(1.0, 1, 0.5),
-                              FrictionEvent(1.0, 3, 0.2), FrictionEvent(1.0, 3, 0.25)],
-                             initial_mu=0.9)
+    model = ScriptedFriction(
+        [
+            FrictionEvent(2.0, 1, 0.1),
+            FrictionEvent(1.0, 1, 0.5),
+            FrictionEvent(1.0, 3, 0.2),
+            FrictionEvent(1.0, 3, 0.25),
+        ],
+        initial_mu=0.9,
+    )
     np.testing.assert_array_equal(model.mu(0.99, ORIGIN), [0.9, 0.9, 0.9, 0.9])
     np.testing.assert_array_equal(model.mu(1.0, ORIGIN), [0.5, 0.9, 0.25, 0.9])
     np.testing.assert_array_equal(model.mu(5.0, ORIGIN), [0.1, 0.9, 0.25, 0.9])
@@ -91,12 +104,29 @@ def test_from_dict_builds_the_paper_terrain():
     table = {
         "model": "min",
         "models": [
-            {"model": "patches", "base_mu": 0.8, "patches": [
-                {"shape": "rectangle", "x_min": 1.0, "x_max": 2.0, "y_min": -5.0, "y_max": 5.0,
-                 "mu": 0.4},
-                {"shape": "circle", "center": [4.0, 0.0], "radius": 1.0, "mu": 0.3}]},
-            {"model": "random_wheel", "wheel": 1, "mu_low": 0.05, "mu_high": 0.3,
-             "correlation_time": 0.5, "seed": 2},
+            {
+                "model": "patches",
+                "base_mu": 0.8,
+                "patches": [
+                    {
+                        "shape": "rectangle",
+                        "x_min": 1.0,
+                        "x_max": 2.0,
+                        "y_min": -5.0,
+                        "y_max": 5.0,
+                        "mu": 0.4,
+                    },
+                    {"shape": "circle", "center": [4.0, 0.0], "radius": 1.0, "mu": 0.3},
+                ],
+            },
+            {
+                "model": "random_wheel",
+                "wheel": 1,
+                "mu_low": 0.05,
+                "mu_high": 0.3,
+                "correlation_time": 0.5,
+                "seed": 2,
+            },
             {"model": "scripted", "events": [{"time": 10.0, "wheel": 3, "mu": 0.2}]},
             {"model": "uniform", "mu": 1.0},
         ],
@@ -109,32 +139,92 @@ def test_from_dict_builds_the_paper_terrain():
     np.testing.assert_allclose(model.mu(12.0, points), expected, rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("table, key, value", [
-    ({"model": "uniform", "mu": -0.1}, "terrain.mu", -0.1),
-    ({"model": "uniform", "mu": True}, "terrain.mu", True),
-    ({"model": "uniform"}, "terrain.mu", None),
-    ({"model": "uniform", "mu": 1.0, "mu_typo": 2}, "terrain.mu_typo", None),
-    ({"model": "ice"}, "terrain.model", "ice"),
-    ({"model": "random_wheel", "wheel": 5, "mu_low": 0.1, "mu_high": 0.2,
-      "correlation_time": 1.0}, "terrain.wheel", 5),
-    ({"model": "random_wheel", "wheel": 1, "mu_low": 0.3, "mu_high": 0.2,
-      "correlation_time": 1.0}, "terrain.mu_high", 0.2),
-    ({"model": "random_wheel", "wheel": 1, "mu_low": 0.1, "mu_high": 0.2,
-      "correlation_time": 0.0}, "terrain.correlation_time", 0.0),
-    ({"model": "patches", "base_mu": 1.0, "patches": [
-        {"shape": "rectangle", "x_min": 1.0, "x_max": 0.0, "y_min": 0.0, "y_max": 1.0,
-         "mu": 0.1}]}, "terrain.patches[0].x_max", 0.0),
-    ({"model": "patches", "base_mu": 1.0, "patches": [
-        {"shape": "circle", "center": [0.0], "radius": 1.0, "mu": 0.1}]},
-     "terrain.patches[0].center", [0.0]),
-    ({"model": "patches", "base_mu": 1.0, "patches": [{"shape": "hexagon"}]},
-     "terrain.patches[0].shape", "hexagon"),
-    ({"model": "scripted", "events": [{"time": 1.0, "wheel": 0, "mu": 0.1}]},
-     "terrain.events[0].wheel", 0),
-    ({"model": "min", "models": [{"model": "uniform", "mu": float("nan")}]},
-     "terrain.models[0].mu", None),
-    ({"model": "min", "models": []}, "terrain.models", []),
-])
+@pytest.mark.parametrize(
+    "table, key, value",
+    [
+        ({"model": "uniform", "mu": -0.1}, "terrain.mu", -0.1),
+        ({"model": "uniform", "mu": True}, "terrain.mu", True),
+        ({"model": "uniform"}, "terrain.mu", None),
+        ({"model": "uniform", "mu": 1.0, "mu_typo": 2}, "terrain.mu_typo", None),
+        ({"model": "ice"}, "terrain.model", "ice"),
+        (
+            {
+                "model": "random_wheel",
+                "wheel": 5,
+                "mu_low": 0.1,
+                "mu_high": 0.2,
+                "correlation_time": 1.0,
+            },
+            "terrain.wheel",
+            5,
+        ),
+        (
+            {
+                "model": "random_wheel",
+                "wheel": 1,
+                "mu_low": 0.3,
+                "mu_high": 0.2,
+                "correlation_time": 1.0,
+            },
+            "terrain.mu_high",
+            0.2,
+        ),
+        (
+            {
+                "model": "random_wheel",
+                "wheel": 1,
+                "mu_low": 0.1,
+                "mu_high": 0.2,
+                "correlation_time": 0.0,
+            },
+            "terrain.correlation_time",
+            0.0,
+        ),
+        (
+            {
+                "model": "patches",
+                "base_mu": 1.0,
+                "patches": [
+                    {
+                        "shape": "rectangle",
+                        "x_min": 1.0,
+                        "x_max": 0.0,
+                        "y_min": 0.0,
+                        "y_max": 1.0,
+                        "mu": 0.1,
+                    }
+                ],
+            },
+            "terrain.patches[0].x_max",
+            0.0,
+        ),
+        (
+            {
+                "model": "patches",
+                "base_mu": 1.0,
+                "patches": [{"shape": "circle", "center": [0.0], "radius": 1.0, "mu": 0.1}],
+            },
+            "terrain.patches[0].center",
+            [0.0],
+        ),
+        (
+            {"model": "patches", "base_mu": 1.0, "patches": [{"shape": "hexagon"}]},
+            "terrain.patches[0].shape",
+            "hexagon",
+        ),
+        (
+            {"model": "scripted", "events": [{"time": 1.0, "wheel": 0, "mu": 0.1}]},
+            "terrain.events[0].wheel",
+            0,
+        ),
+        (
+            {"model": "min", "models": [{"model": "uniform", "mu": float("nan")}]},
+            "terrain.models[0].mu",
+            None,
+        ),
+        ({"model": "min", "models": []}, "terrain.models", []),
+    ],
+)
 def test_from_dict_errors_name_key_and_value(table, key, value):
     with pytest.raises(ConfigError) as info:
         terrain_from_dict(table)

@@ -13,17 +13,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from allocator import Controller
-from allocator import wire
+from allocator import Controller, wire
 from allocator.allocation import MODES, STATUSES, Allocation, AllocationMode, AllocationStatus
 from allocator.allocation.backends import SolveStatus
 from allocator.cli.main import build_parser
+from allocator.config import Table
 from allocator.control.modes import CONTROLLER_MODES, ControllerMode
 from allocator.control.trajectory import Circle, Turn, trajectory_from_table
-from allocator.config import Table
 from allocator.errors import UnknownModeError
-from allocator.service.health import (REJECTED_KINDS, CounterKey, CounterKind, Health,
-                                      format_health)
+from allocator.service.health import REJECTED_KINDS, CounterKey, CounterKind, Health, format_health
 from allocator.wire import codec
 from allocator.wire.kinds import MessageKind
 from allocator.wire.values import TRAJECTORY_ACTIONS, TrajectoryAction, TrajectoryUpdate
@@ -33,17 +31,43 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # the strings in configs, CLI arguments, recordings and JSON: they must never change
 SERIALIZED = {
-    AllocationStatus: ("optimal", "ok", "saturated", "fallback_infeasible",
-                       "fallback_solver_error", "fallback_overrun"),
+    AllocationStatus: (
+        "optimal",
+        "ok",
+        "saturated",
+        "fallback_infeasible",
+        "fallback_solver_error",
+        "fallback_overrun",
+    ),
     ControllerMode: ("naive", "pd", "pinv", "qp"),
     AllocationMode: ("pinv", "qp"),
     SolveStatus: ("optimal", "infeasible", "error"),
-    MessageKind: ("encoder_frame", "ground_truth", "torque_command", "trajectory",
-                  "allocator_state", "mode_request", "mode_reply"),
+    MessageKind: (
+        "encoder_frame",
+        "ground_truth",
+        "torque_command",
+        "trajectory",
+        "allocator_state",
+        "mode_request",
+        "mode_reply",
+    ),
     TrajectoryAction: ("replace", "append"),
     Turn: ("left", "right"),
-    CounterKind: ("encoders", "trajectory", "mode", "torques", "state", "fallback", "deadline",
-                  "plant", "watchdog", "restart", "glitch", "gap", "internal"),
+    CounterKind: (
+        "encoders",
+        "trajectory",
+        "mode",
+        "torques",
+        "state",
+        "fallback",
+        "deadline",
+        "plant",
+        "watchdog",
+        "restart",
+        "glitch",
+        "gap",
+        "internal",
+    ),
 }
 
 
@@ -59,19 +83,21 @@ def test_each_enum_serializes_to_the_strings_of_before(enum):
 
 
 def test_the_compatibility_tuples_hold_the_members_in_order():
-    assert STATUSES == tuple(AllocationStatus)
-    assert CONTROLLER_MODES == tuple(ControllerMode)
-    assert MODES == tuple(AllocationMode)
-    assert TRAJECTORY_ACTIONS == tuple(TrajectoryAction)
-    assert wire.KINDS == tuple(MessageKind)
+    assert tuple(AllocationStatus) == STATUSES
+    assert tuple(ControllerMode) == CONTROLLER_MODES
+    assert tuple(AllocationMode) == MODES
+    assert tuple(TrajectoryAction) == TRAJECTORY_ACTIONS
+    assert tuple(MessageKind) == wire.KINDS
     assert "qp" in CONTROLLER_MODES and "bogus" not in CONTROLLER_MODES  # plain names work
 
 
 def test_is_fallback_is_true_exactly_for_the_fallback_statuses():
     fallbacks = {status for status in AllocationStatus if status.is_fallback}
-    assert fallbacks == {AllocationStatus.FALLBACK_INFEASIBLE,
-                         AllocationStatus.FALLBACK_SOLVER_ERROR,
-                         AllocationStatus.FALLBACK_OVERRUN}
+    assert fallbacks == {
+        AllocationStatus.FALLBACK_INFEASIBLE,
+        AllocationStatus.FALLBACK_SOLVER_ERROR,
+        AllocationStatus.FALLBACK_OVERRUN,
+    }
     for status in AllocationStatus:
         allocation = Allocation(np.zeros(8), AllocationMode.QP, "daqp", status, 0, 0.0, 0.0, 0.0)
         assert allocation.fallback is status.is_fallback
@@ -106,8 +132,11 @@ def test_the_mapping_to_the_proto_enum_is_total_both_ways(mapping):
 
 def test_every_proto_enum_has_a_library_enum_and_the_mode_is_a_checked_string():
     mapped = {mapping.proto.DESCRIPTOR.name for mapping in codec.ENUMS}
-    assert mapped == set(pb.DESCRIPTOR.enum_types_by_name) == {
-        "AllocationStatus", "TrajectoryAction", "Turn"}
+    assert (
+        mapped
+        == set(pb.DESCRIPTOR.enum_types_by_name)
+        == {"AllocationStatus", "TrajectoryAction", "Turn"}
+    )
     libraries = {mapping.library for mapping in codec.ENUMS}
     assert libraries == {AllocationStatus, TrajectoryAction, Turn}
     # no ControllerMode in the proto: `mode` is a string, named as ControllerMode's values
@@ -150,17 +179,33 @@ def test_decoded_values_carry_members_and_names_are_accepted_on_encode(vehicle):
     assert type(decoded.status) is AllocationStatus and decoded.status == period.allocation.status
     # a value built with plain names encodes to the same bytes as one built with members
     by_name = command._replace(mode="pinv", status=command.status.value)
-    assert wire.encode("torque_command", by_name) == wire.encode(MessageKind.TORQUE_COMMAND,
-                                                                 command)
+    assert wire.encode("torque_command", by_name) == wire.encode(
+        MessageKind.TORQUE_COMMAND, command
+    )
     payload = wire.encode("mode_request", wire.ModeRequest("qp"))
     request = wire.decode(MessageKind.MODE_REQUEST, payload)
     assert request.mode is ControllerMode.QP
 
 
 def test_a_trajectory_action_and_a_turn_survive_the_wire_as_members():
-    trajectory = trajectory_from_table(Table({"start_pose": [0.0, 0.0, 0.0], "segments": [
-        {"kind": "circle", "duration": 2.0, "speed": 0.2, "radius": 1.0, "turn": "right"}]},
-        "test", ""))
+    trajectory = trajectory_from_table(
+        Table(
+            {
+                "start_pose": [0.0, 0.0, 0.0],
+                "segments": [
+                    {
+                        "kind": "circle",
+                        "duration": 2.0,
+                        "speed": 0.2,
+                        "radius": 1.0,
+                        "turn": "right",
+                    }
+                ],
+            },
+            "test",
+            "",
+        )
+    )
     circle = trajectory.segments[0]
     assert isinstance(circle, Circle) and circle.left is False and circle.turn is Turn.RIGHT
     update = TrajectoryUpdate.from_trajectory(trajectory)
@@ -171,7 +216,8 @@ def test_a_trajectory_action_and_a_turn_survive_the_wire_as_members():
     appended = TrajectoryUpdate("append", (Circle(1.0, 0.1, 1.0),))  # a plain name works
     assert appended.apply(trajectory).segments[-1].turn is Turn.LEFT
     assert wire.decode("trajectory", wire.encode("trajectory", appended)).action is (
-        TrajectoryAction.APPEND)
+        TrajectoryAction.APPEND
+    )
 
 
 def controller_reference():
@@ -198,8 +244,9 @@ def test_a_controller_takes_a_mode_by_name_or_member(vehicle):
 def test_an_unknown_mode_is_refused_with_the_same_message(vehicle, bad):
     with pytest.raises(UnknownModeError) as raised:
         Controller(vehicle, mode=bad)
-    assert str(raised.value) == (f"mode: unknown controller mode {bad!r}; "
-                                 "choose one of naive, pd, pinv, qp")
+    assert str(raised.value) == (
+        f"mode: unknown controller mode {bad!r}; choose one of naive, pd, pinv, qp"
+    )
 
 
 def test_the_cli_lists_and_parses_the_plain_mode_names(capsys):
@@ -226,21 +273,43 @@ def test_health_counters_are_structured_and_reported_by_name():
     assert all(type(key.kind) is CounterKind for key in health.counts)
     assert health.rejected() == {"encoders: stale seq": 2, "mode: request refused": 1}
     report = json.loads(json.dumps(health.report(answered=5, mode=ControllerMode.QP)))
-    assert list(report) == ["version", "node", "vehicle", "uptime_s", "counts", "rejected_total",
-                            "answered", "mode"]
-    assert report["counts"] == {"encoders: stale seq": 2, "fallback: fallback_infeasible": 1,
-                                "mode: request refused": 1, "restart: plant restarted": 1}
+    assert list(report) == [
+        "version",
+        "node",
+        "vehicle",
+        "uptime_s",
+        "counts",
+        "rejected_total",
+        "answered",
+        "mode",
+    ]
+    assert report["counts"] == {
+        "encoders: stale seq": 2,
+        "fallback: fallback_infeasible": 1,
+        "mode: request refused": 1,
+        "restart: plant restarted": 1,
+    }
     assert report["rejected_total"] == 3 and report["mode"] == "qp"
     text = format_health(report)
     assert "mode qp," in text and "  fallback: fallback_infeasible: 1" in text
-    assert health.summary() == ("encoders: stale seq: 2, fallback: fallback_infeasible: 1, "
-                                "mode: request refused: 1, restart: plant restarted: 1")
+    assert health.summary() == (
+        "encoders: stale seq: 2, fallback: fallback_infeasible: 1, "
+        "mode: request refused: 1, restart: plant restarted: 1"
+    )
 
 
 def test_the_rejected_kinds_are_the_inputs_of_the_two_nodes():
-    assert {kind for kind in CounterKind if kind.is_rejected_input} == REJECTED_KINDS == {
-        CounterKind.ENCODERS, CounterKind.TRAJECTORY, CounterKind.MODE, CounterKind.TORQUES,
-        CounterKind.STATE}
+    assert (
+        {kind for kind in CounterKind if kind.is_rejected_input}
+        == REJECTED_KINDS
+        == {
+            CounterKind.ENCODERS,
+            CounterKind.TRAJECTORY,
+            CounterKind.MODE,
+            CounterKind.TORQUES,
+            CounterKind.STATE,
+        }
+    )
     keys = wire.vehicle_keys("pcv-1")
     for kind in REJECTED_KINDS:  # named after the key the input arrives on
         assert getattr(keys, kind.value) == f"pcv/pcv-1/{kind}"

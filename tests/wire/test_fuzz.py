@@ -8,11 +8,15 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from allocator import wire
-
 from tests.helpers import fuzz_targets as targets
 
-BUDGET = settings(max_examples=150, deadline=None, derandomize=True, database=None,
-                  suppress_health_check=list(HealthCheck))
+BUDGET = settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=list(HealthCheck),
+)
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")
@@ -61,11 +65,23 @@ def test_the_mutators_reach_both_outcomes(files):
     from hypothesis import find
 
     for kind in ("encoder_frame", "trajectory"):
-        find(targets.payloads(kind), lambda p, k=kind: targets.decode_target(k, p) == "accepted",
-             settings=BUDGET)
-        find(targets.payloads(kind), lambda p, k=kind: targets.decode_target(k, p) == "rejected",
-             settings=BUDGET)
-    find(targets.toml_texts(targets.EXPERIMENT_TEXT),
-         lambda raw: targets.experiment_target(files, raw) == "accepted", settings=BUDGET)
-    find(targets.toml_texts(targets.VEHICLE_TEXT),
-         lambda raw: targets.vehicle_target(files, raw) == "rejected", settings=BUDGET)
+        find(
+            targets.payloads(kind),
+            lambda p, k=kind: targets.decode_target(k, p) == "accepted",
+            settings=BUDGET,
+        )
+        find(
+            targets.payloads(kind),
+            lambda p, k=kind: targets.decode_target(k, p) == "rejected",
+            settings=BUDGET,
+        )
+    find(
+        targets.toml_texts(targets.EXPERIMENT_TEXT),
+        lambda raw: targets.experiment_target(files, raw) == "accepted",
+        settings=BUDGET,
+    )
+    find(
+        targets.toml_texts(targets.VEHICLE_TEXT),
+        lambda raw: targets.vehicle_target(files, raw) == "rejected",
+        settings=BUDGET,
+    )

@@ -17,11 +17,11 @@ from google.protobuf import __version__ as PROTOBUF_VERSION
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from allocator import Controller, Gains
-from allocator import wire
+from allocator import Controller, Gains, wire
 from allocator.allocation import STATUSES, AllocationStatus
-from allocator.control.modes import ControllerMode
 from allocator.config import read_toml
+from allocator.control.modes import ControllerMode
+from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, trajectory_from_table
 from allocator.errors import InputError, MessageError, PcvError
 from allocator.wire.codec import (
     AllocatorState,
@@ -38,7 +38,6 @@ from allocator.wire.codec import (
     from_message,
     to_message,
 )
-from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, trajectory_from_table
 from allocator.wire.values import TrajectoryAction
 from proto import pcv_pb2 as pb
 
@@ -55,28 +54,44 @@ def _grpcio_tools_version() -> str:
     try:
         return importlib.metadata.version("grpcio-tools")
     except importlib.metadata.PackageNotFoundError:
-        pytest.fail("grpcio-tools is not installed; it generates proto/pcv_pb2.py and is in the "
-                    "'test' extra: python3 -m pip install -e '.[test]'")
+        pytest.fail(
+            "grpcio-tools is not installed; it generates proto/pcv_pb2.py and is in the "
+            "'test' extra: python3 -m pip install -e '.[test]'"
+        )
 
 
 def test_generated_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
     tools = _grpcio_tools_version()
     (tmp_path / "proto").mkdir()
-    command = [sys.executable, "-m", "grpc_tools.protoc", "-I", ".", f"--python_out={tmp_path}",
-               f"--pyi_out={tmp_path}", "proto/pcv.proto"]  # the proto header's command
+    command = [
+        sys.executable,
+        "-m",
+        "grpc_tools.protoc",
+        "-I",
+        ".",
+        f"--python_out={tmp_path}",
+        f"--pyi_out={tmp_path}",
+        "proto/pcv.proto",
+    ]  # the proto header's command
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
     assert run.returncode == 0, run.stderr
     for name in GENERATED:
-        fresh, committed = (tmp_path / "proto" / name).read_text(), (ROOT / "proto" / name).read_text()
+        fresh, committed = (
+            (tmp_path / "proto" / name).read_text(),
+            (ROOT / "proto" / name).read_text(),
+        )
         assert fresh == committed, (
             f"proto/{name} differs from what grpcio-tools {tools} generates from proto/pcv.proto: "
             f"regenerate it with the proto header's command, with the grpcio-tools of the "
-            f"'test' extra")
+            f"'test' extra"
+        )
 
 
 def _gencode_version() -> tuple[int, ...]:
     text = (ROOT / "proto" / "pcv_pb2.py").read_text()
-    return tuple(map(int, re.search(r"Protobuf Python Version: (\d+)\.(\d+)\.(\d+)", text).groups()))
+    return tuple(
+        map(int, re.search(r"Protobuf Python Version: (\d+)\.(\d+)\.(\d+)", text).groups())
+    )
 
 
 def test_installed_protobuf_runtime_accepts_the_generated_code():
@@ -91,7 +106,8 @@ def test_pyproject_pins_the_runtime_and_the_generator_to_the_generated_code():
     assert f"protobuf>={major}.{minor}.{patch},<{major + 1}" in project["dependencies"]
     tools = _grpcio_tools_version()
     assert f"grpcio-tools=={tools}" in project["optional-dependencies"]["test"], (
-        f"the 'test' extra must pin the grpcio-tools that generated proto/pcv_pb2.py ({tools})")
+        f"the 'test' extra must pin the grpcio-tools that generated proto/pcv_pb2.py ({tools})"
+    )
 
 
 def test_every_repeated_number_is_packed_and_every_top_level_message_ends_with_its_version():
@@ -110,7 +126,9 @@ def test_every_field_has_a_comment_and_a_row_in_the_contract_doc():
         if re.match(r"\s+(optional |repeated )?[\w.]+ \w+ = \d+;", line):
             assert "//" in line, line
     doc = (ROOT / "docs" / "messages.md").read_text()
-    sections = dict(re.findall(r"^### `(\w+)`\n(.*?)(?=^##)", doc + "\n##", re.MULTILINE | re.DOTALL))
+    sections = dict(
+        re.findall(r"^### `(\w+)`\n(.*?)(?=^##)", doc + "\n##", re.MULTILINE | re.DOTALL)
+    )
     for message in pb.DESCRIPTOR.message_types_by_name.values():
         assert message.name in sections, f"docs/messages.md: no section for {message.name}"
         for field in message.fields:
@@ -118,16 +136,21 @@ def test_every_field_has_a_comment_and_a_row_in_the_contract_doc():
 
 
 def test_the_codec_imports_neither_zenoh_nor_sim():
-    code = ("import sys, allocator.wire.codec; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('zenoh', 'sim')))")
-    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                         check=True)
+    code = (
+        "import sys, allocator.wire.codec; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('zenoh', 'sim')))"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
     assert run.stdout.strip() == "[]"
 
 
 def test_allocation_statuses_and_enum_values_match_one_to_one():
-    names = {name.removeprefix("ALLOCATION_STATUS_").lower()
-             for name in pb.AllocationStatus.DESCRIPTOR.values_by_name} - {"unspecified"}
+    names = {
+        name.removeprefix("ALLOCATION_STATUS_").lower()
+        for name in pb.AllocationStatus.DESCRIPTOR.values_by_name
+    } - {"unspecified"}
     assert names == set(STATUSES)
 
 
@@ -150,31 +173,73 @@ def _sample_values() -> dict[str, object]:
     )
     timings = PeriodTimings(85e-6, 140e-6, 1.02e-3)
     state = AllocatorState(
-        "pcv-1", 4321, 4.321, ControllerMode.QP, "daqp", rng.normal(size=3), rng.normal(size=3),
-        rng.normal(size=8), bools(), True, rng.normal(size=3) * 0.01, 0.0123,
-        AllocationStatus.OPTIMAL, "", 7,
-        42e-6, 1.5e-9, timings)
+        "pcv-1",
+        4321,
+        4.321,
+        ControllerMode.QP,
+        "daqp",
+        rng.normal(size=3),
+        rng.normal(size=3),
+        rng.normal(size=8),
+        bools(),
+        True,
+        rng.normal(size=3) * 0.01,
+        0.0123,
+        AllocationStatus.OPTIMAL,
+        "",
+        7,
+        42e-6,
+        1.5e-9,
+        timings,
+    )
     return {
-        "encoder_frame": EncoderFrame("pcv-1", 17, 0.017, rng.normal(size=8), rng.normal(size=8),
-                                      DriverFlags(bools(), bools(), bools())),
-        "encoder_frame_at_reset": EncoderFrame("pcv-1", 0, 0.0, np.zeros(8), np.zeros(8),
-                                               DriverFlags(*[np.zeros(8, bool)] * 3)),
-        "ground_truth": GroundTruth("pcv-1", 17, 0.017, rng.normal(size=3), rng.normal(size=3),
-                                    rng.normal(size=(4, 2)) * 1e-3, np.array([0.01, 0.8, 0.8, 0.4])),
-        "torque_command": TorqueCommand("pcv-1", 17, 0.017, rng.normal(size=8), ControllerMode.QP,
-                                        AllocationStatus.FALLBACK_OVERRUN, "solve exceeded 300 us"),
-        "trajectory": TrajectoryUpdate(TrajectoryAction.REPLACE, segments,
-                                       np.array([1.0, -2.0, 0.3]), 0.0),
+        "encoder_frame": EncoderFrame(
+            "pcv-1",
+            17,
+            0.017,
+            rng.normal(size=8),
+            rng.normal(size=8),
+            DriverFlags(bools(), bools(), bools()),
+        ),
+        "encoder_frame_at_reset": EncoderFrame(
+            "pcv-1", 0, 0.0, np.zeros(8), np.zeros(8), DriverFlags(*[np.zeros(8, bool)] * 3)
+        ),
+        "ground_truth": GroundTruth(
+            "pcv-1",
+            17,
+            0.017,
+            rng.normal(size=3),
+            rng.normal(size=3),
+            rng.normal(size=(4, 2)) * 1e-3,
+            np.array([0.01, 0.8, 0.8, 0.4]),
+        ),
+        "torque_command": TorqueCommand(
+            "pcv-1",
+            17,
+            0.017,
+            rng.normal(size=8),
+            ControllerMode.QP,
+            AllocationStatus.FALLBACK_OVERRUN,
+            "solve exceeded 300 us",
+        ),
+        "trajectory": TrajectoryUpdate(
+            TrajectoryAction.REPLACE, segments, np.array([1.0, -2.0, 0.3]), 0.0
+        ),
         "trajectory_append": TrajectoryUpdate(TrajectoryAction.APPEND, segments[:2]),
         "allocator_state": state,
         "allocator_state_without_truth": state._replace(
-            tracking_error=None, mode=ControllerMode.PINV, status=AllocationStatus.SATURATED,
-            iterations=0),
-        "mode_request": ModeRequest(ControllerMode.PINV, "osqp",
-                                    Gains((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))),
+            tracking_error=None,
+            mode=ControllerMode.PINV,
+            status=AllocationStatus.SATURATED,
+            iterations=0,
+        ),
+        "mode_request": ModeRequest(
+            ControllerMode.PINV, "osqp", Gains((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+        ),
         "mode_request_query": ModeRequest(),
-        "mode_reply": ModeReply(False, "solver: not installed: 'gurobi'", ControllerMode.QP, "daqp",
-                                Gains()),
+        "mode_reply": ModeReply(
+            False, "solver: not installed: 'gurobi'", ControllerMode.QP, "daqp", Gains()
+        ),
     }
 
 
@@ -228,11 +293,15 @@ def test_decode_accepts_bytearray_and_memoryview():
 
 
 def test_trajectory_from_the_paper_config_survives_the_wire():
-    trajectory = trajectory_from_table(read_toml(ROOT / "configs" / "paper.toml").table("trajectory"))
-    update = decode("trajectory", encode("trajectory", TrajectoryUpdate.from_trajectory(trajectory)))
+    trajectory = trajectory_from_table(
+        read_toml(ROOT / "configs" / "paper.toml").table("trajectory")
+    )
+    update = decode(
+        "trajectory", encode("trajectory", TrajectoryUpdate.from_trajectory(trajectory))
+    )
     received = update.apply(None)
     for t in np.linspace(-1.0, trajectory.duration + 1.0, 97):
-        for got, want in zip(received.reference(t), trajectory.reference(t)):
+        for got, want in zip(received.reference(t), trajectory.reference(t), strict=False):
             np.testing.assert_array_equal(got, want)
 
 
@@ -242,8 +311,9 @@ def test_append_chains_after_the_current_trajectory_and_needs_one():
     chained = append.apply(first)
     assert chained.duration == pytest.approx(first.duration + 12.0)
     np.testing.assert_array_equal(chained.start_pose, first.start_pose)
-    np.testing.assert_allclose(chained.reference(first.duration).pose,
-                               first.reference(first.duration + 1.0).pose)
+    np.testing.assert_allclose(
+        chained.reference(first.duration).pose, first.reference(first.duration + 1.0).pose
+    )
     with pytest.raises(InputError, match="replace first"):
         append.apply(None)
 
@@ -255,8 +325,16 @@ def test_values_of_a_controller_period_survive_the_wire(vehicle):
     q[1::2] = [0.1, -0.2, 0.3, 0.0]
     period = controller.step(q, np.full(8, 0.05), 1e-3, trajectory.reference(1e-3))
     command = TorqueCommand.from_period("pcv-1", 1, 1e-3, "qp", period)
-    state = AllocatorState.from_period("pcv-1", 1, 1e-3, "qp", "daqp", period,
-                                       PeriodTimings(1e-4, 2e-4, 1e-3), tracking_error=0.002)
+    state = AllocatorState.from_period(
+        "pcv-1",
+        1,
+        1e-3,
+        "qp",
+        "daqp",
+        period,
+        PeriodTimings(1e-4, 2e-4, 1e-3),
+        tracking_error=0.002,
+    )
     assert_same(decode("torque_command", encode("torque_command", command)), command)
     assert_same(decode("allocator_state", encode("allocator_state", state)), state)
     assert command.status == state.status == period.allocation.status
@@ -267,7 +345,9 @@ def test_frames_and_truth_of_the_dart_plant_survive_the_wire(vehicle):
     from sim.dart_plant import DartPlant
     from sim.plant import PlantConfig
 
-    with DartPlant(vehicle, PlantConfig(physics_dt=1e-3, control_period=2e-3, settle_time=0.05)) as plant:
+    with DartPlant(
+        vehicle, PlantConfig(physics_dt=1e-3, control_period=2e-3, settle_time=0.05)
+    ) as plant:
         plant.reset(seed=3)
         torque = np.tile([20.0, 0.5], 4)
         for _ in range(20):
@@ -280,8 +360,9 @@ def test_frames_and_truth_of_the_dart_plant_survive_the_wire(vehicle):
         np.testing.assert_array_equal(getattr(received, name), getattr(frame, name))
     for name in DriverFlags._fields:
         np.testing.assert_array_equal(getattr(received.flags, name), getattr(frame.flags, name))
-    sent = GroundTruth("pcv-1", frame.seq, truth.stamp, truth.pose, truth.twist,
-                       truth.contact_slip, truth.mu)
+    sent = GroundTruth(
+        "pcv-1", frame.seq, truth.stamp, truth.pose, truth.twist, truth.contact_slip, truth.mu
+    )
     assert_same(decode("ground_truth", encode("ground_truth", sent)), sent)
 
 
@@ -338,10 +419,13 @@ def test_a_payload_of_another_kind_is_rejected():
                 assert_rejected(kind, payload)
 
 
-@pytest.mark.parametrize("version, reason", [
-    (2, "schema_version: unsupported version 2; this reader knows 1"),
-    (0, "schema_version: missing"),
-])
+@pytest.mark.parametrize(
+    "version, reason",
+    [
+        (2, "schema_version: unsupported version 2; this reader knows 1"),
+        (0, "schema_version: missing"),
+    ],
+)
 @pytest.mark.parametrize("sample", ["encoder_frame", "trajectory", "mode_request_query"])
 def test_wrong_schema_version_is_rejected(sample, version, reason):
     kind = _kind(sample)
@@ -357,6 +441,7 @@ def _set(name, value):
         for part in path:
             target = getattr(target, part)
         setattr(target, last, value)
+
     return edit
 
 
@@ -367,6 +452,7 @@ def _pop(name):
 def _put(name, value, index=0):
     def edit(message):
         getattr(message, name)[index] = value
+
     return edit
 
 
@@ -409,34 +495,76 @@ BAD = [  # sample, edit of its message, the reason that the error must give
     ("torque_command", _set("status", 0), "torque_command: status: missing; must be one of"),
     ("torque_command", _set("status", 42), "torque_command: status: unknown value 42"),
     ("torque_command", _set("mode", "turbo"), "torque_command: mode: must be one of naive, pd"),
-    ("trajectory", _set("action", 0), "trajectory: action: missing; must be one of replace, append"),
+    (
+        "trajectory",
+        _set("action", 0),
+        "trajectory: action: missing; must be one of replace, append",
+    ),
     ("trajectory", _clear("segments"), "trajectory: segments: missing"),
     ("trajectory", _clear("start_pose_in_world"), "trajectory: start_pose_in_world: missing"),
     ("trajectory", _set("start_stamp", -1.0), "trajectory: start_stamp: must be >= 0.0"),
     ("trajectory", lambda m: m.segments.add(), "trajectory: segments[6]: no kind set"),
     ("trajectory", _segment(0, _set("line.speed", 2.5)), "segments[0].speed: must be <= 2.0"),
     ("trajectory", _segment(0, _set("line.duration", 0.0)), "segments[0].duration: must be > 0.0"),
-    ("trajectory", _segment(0, _set("line.direction", math.nan)), "segments[0].line.direction: must be finite"),
-    ("trajectory", _segment(1, _set("sine.wavelength", -1.0)), "segments[1].wavelength: must be >= 0.01"),
+    (
+        "trajectory",
+        _segment(0, _set("line.direction", math.nan)),
+        "segments[0].line.direction: must be finite",
+    ),
+    (
+        "trajectory",
+        _segment(1, _set("sine.wavelength", -1.0)),
+        "segments[1].wavelength: must be >= 0.01",
+    ),
     ("trajectory", _segment(1, _set("sine.ramp", 99.0)), "segments[1].ramp: must be <= 10.0"),
-    ("trajectory", _segment(1, _set("sine.amplitude", math.inf)), "segments[1].amplitude: must be finite"),
+    (
+        "trajectory",
+        _segment(1, _set("sine.amplitude", math.inf)),
+        "segments[1].amplitude: must be finite",
+    ),
     ("trajectory", _segment(2, _set("circle.turn", 0)), "segments[2].circle.turn: missing"),
     ("trajectory", _segment(2, _set("circle.radius", 0.0)), "segments[2].radius: must be >= 0.01"),
-    ("trajectory", _segment(4, lambda s: s.waypoints.x.pop()), "segments[4].waypoints: times, x and y"),
-    ("trajectory", _segment(4, lambda s: s.waypoints.times.__setitem__(2, 0.5)),
-     "segments[4].points: times must start at 0 and increase"),
-    ("trajectory", _segment(4, lambda s: s.waypoints.y.__setitem__(1, 9.0)),
-     "segments[4].points: implies"),
-    ("trajectory", _segment(5, _set("hold.duration", math.nan)), "segments[5].duration: must be finite"),
+    (
+        "trajectory",
+        _segment(4, lambda s: s.waypoints.x.pop()),
+        "segments[4].waypoints: times, x and y",
+    ),
+    (
+        "trajectory",
+        _segment(4, lambda s: s.waypoints.times.__setitem__(2, 0.5)),
+        "segments[4].points: times must start at 0 and increase",
+    ),
+    (
+        "trajectory",
+        _segment(4, lambda s: s.waypoints.y.__setitem__(1, 9.0)),
+        "segments[4].points: implies",
+    ),
+    (
+        "trajectory",
+        _segment(5, _set("hold.duration", math.nan)),
+        "segments[5].duration: must be finite",
+    ),
     ("allocator_state", _pop("slip"), "allocator_state: slip: must have 8 values. Got: 7"),
-    ("allocator_state", _append("subset", True), "allocator_state: subset: must have 8 values. Got: 9"),
+    (
+        "allocator_state",
+        _append("subset", True),
+        "allocator_state: subset: must have 8 values. Got: 9",
+    ),
     ("allocator_state", _clear("timings"), "allocator_state: timings: missing"),
     ("allocator_state", _set("timings.latency", math.nan), "timings.latency: must be finite"),
-    ("allocator_state", _set("tracking_error", math.inf), "allocator_state: tracking_error: must be finite"),
+    (
+        "allocator_state",
+        _set("tracking_error", math.inf),
+        "allocator_state: tracking_error: must be finite",
+    ),
     ("allocator_state", _set("solve_time", -1.0), "allocator_state: solve_time: must be >= 0.0"),
     ("allocator_state", _clear("estimated_twist_in_body"), "estimated_twist_in_body: missing"),
     ("allocator_state", _set("solver", ""), "allocator_state: solver: missing"),
-    ("mode_request", lambda m: m.gains.kp.__setitem__(0, -1.0), "mode_request: kp: gains must be >= 0"),
+    (
+        "mode_request",
+        lambda m: m.gains.kp.__setitem__(0, -1.0),
+        "mode_request: kp: gains must be >= 0",
+    ),
     ("mode_request", lambda m: m.gains.kd.pop(), "mode_request: gains.kd: must have 3 values"),
     ("mode_request", _set("mode", "fast"), "mode_request: mode: must be one of"),
     ("mode_request", _set("solver", "a b"), "mode_request: solver: must match"),
@@ -455,22 +583,57 @@ def test_bad_fields_are_rejected_with_the_field_and_the_reason(sample, edit, rea
         from_message(kind, message)
 
 
-@pytest.mark.parametrize("sample, value, reason", [
-    ("encoder_frame", SAMPLES["encoder_frame"]._replace(positions=np.zeros(7)),
-     "encoder_frame: positions: must have 8 values. Got: 7"),
-    ("encoder_frame", SAMPLES["encoder_frame"]._replace(rates=np.full(8, np.nan)),
-     "encoder_frame: rates: must be finite"),
-    ("encoder_frame", SAMPLES["encoder_frame"]._replace(seq=-1), "encoder_frame: cannot encode"),
-    ("encoder_frame", SAMPLES["encoder_frame"]._replace(flags=None), "encoder_frame: cannot encode"),
-    ("ground_truth", SAMPLES["ground_truth"]._replace(contact_slip=np.zeros((2, 4))),
-     "contact_slip: must have shape (4, 2)"),
-    ("torque_command", SAMPLES["torque_command"]._replace(status="great"),
-     "status: must be one of optimal"),
-    ("trajectory", SAMPLES["trajectory"]._replace(segments=("line",)), "not a trajectory segment"),
-    ("trajectory", SAMPLES["trajectory"]._replace(action="insert"), "action: must be one of"),
-    ("trajectory", SAMPLES["trajectory"]._replace(start_pose=None), "start_pose_in_world: missing"),
-    ("mode_reply", SAMPLES["mode_reply"]._replace(mode="turbo"), "mode_reply: mode: must be one of"),
-])
+@pytest.mark.parametrize(
+    "sample, value, reason",
+    [
+        (
+            "encoder_frame",
+            SAMPLES["encoder_frame"]._replace(positions=np.zeros(7)),
+            "encoder_frame: positions: must have 8 values. Got: 7",
+        ),
+        (
+            "encoder_frame",
+            SAMPLES["encoder_frame"]._replace(rates=np.full(8, np.nan)),
+            "encoder_frame: rates: must be finite",
+        ),
+        (
+            "encoder_frame",
+            SAMPLES["encoder_frame"]._replace(seq=-1),
+            "encoder_frame: cannot encode",
+        ),
+        (
+            "encoder_frame",
+            SAMPLES["encoder_frame"]._replace(flags=None),
+            "encoder_frame: cannot encode",
+        ),
+        (
+            "ground_truth",
+            SAMPLES["ground_truth"]._replace(contact_slip=np.zeros((2, 4))),
+            "contact_slip: must have shape (4, 2)",
+        ),
+        (
+            "torque_command",
+            SAMPLES["torque_command"]._replace(status="great"),
+            "status: must be one of optimal",
+        ),
+        (
+            "trajectory",
+            SAMPLES["trajectory"]._replace(segments=("line",)),
+            "not a trajectory segment",
+        ),
+        ("trajectory", SAMPLES["trajectory"]._replace(action="insert"), "action: must be one of"),
+        (
+            "trajectory",
+            SAMPLES["trajectory"]._replace(start_pose=None),
+            "start_pose_in_world: missing",
+        ),
+        (
+            "mode_reply",
+            SAMPLES["mode_reply"]._replace(mode="turbo"),
+            "mode_reply: mode: must be one of",
+        ),
+    ],
+)
 def test_encode_refuses_what_a_reader_would_reject(sample, value, reason):
     with pytest.raises(MessageError, match=re.escape(reason)):
         encode(_kind(sample), value)
@@ -500,13 +663,17 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 
 
 @settings(max_examples=200, deadline=None)
-@given(seq=st.integers(0, 2**64 - 1), stamp=st.floats(0.0, wire.MAX_STAMP),
-       numbers=st.lists(finite, min_size=16, max_size=16), flags=st.lists(st.booleans(), min_size=24,
-                                                                        max_size=24))
+@given(
+    seq=st.integers(0, 2**64 - 1),
+    stamp=st.floats(0.0, wire.MAX_STAMP),
+    numbers=st.lists(finite, min_size=16, max_size=16),
+    flags=st.lists(st.booleans(), min_size=24, max_size=24),
+)
 def test_any_finite_frame_survives_the_wire_bit_for_bit(seq, stamp, numbers, flags):
     values = np.array(numbers)
-    frame = EncoderFrame("v", seq, stamp, values[:8], values[8:],
-                         DriverFlags(*np.reshape(flags, (3, 8))))
+    frame = EncoderFrame(
+        "v", seq, stamp, values[:8], values[8:], DriverFlags(*np.reshape(flags, (3, 8)))
+    )
     received = decode("encoder_frame", encode("encoder_frame", frame))
     assert (received.seq, received.stamp) == (seq, stamp)
     assert received.positions.tobytes() + received.rates.tobytes() == values.tobytes()
