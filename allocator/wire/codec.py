@@ -39,33 +39,36 @@ This module imports protobuf, numpy and the allocator; never Zenoh.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import replace
-from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
 from google.protobuf.message import DecodeError, Message
 
-from allocator.allocation.result import AllocationStatus
-from allocator.config import Table
-from allocator.control.modes import CONTROLLER_MODES, ControllerMode
-from allocator.control.reference import Gains
-from allocator.control.trajectory import (
-    Circle,
-    Hold,
-    Line,
-    Sine,
-    Turn,
-    Waypoints,
-    trajectory_from_table,
+from allocator.errors import InputError, MessageError
+from allocator.wire.fields import (
+    _STATUS,
+    _bool_list,
+    _bools,
+    _floats,
+    _gains,
+    _gains_message,
+    _list,
+    _mode,
+    _name,
+    _number,
+    _optional_mode,
+    _optional_name,
+    _pose,
+    _pose_message,
+    _present,
+    _stamp,
+    _twist,
+    _twist_message,
 )
-from allocator.errors import ConfigError, InputError, MessageError
-from allocator.validation import NAME_PATTERN, as_float_list, as_number
 from allocator.wire.kinds import MessageKind
+from allocator.wire.trajectory_codec import _trajectory_message, _trajectory_value
 from allocator.wire.values import (
-    MAX_STAMP,
     SCHEMA_VERSION,
     SUPPORTED_VERSIONS,
     AllocatorState,
@@ -76,167 +79,8 @@ from allocator.wire.values import (
     ModeRequest,
     PeriodTimings,
     TorqueCommand,
-    TrajectoryAction,
-    TrajectoryUpdate,
 )
 from proto import pcv_pb2 as pb
-
-# ---------------------------------------------------------------- reading helpers
-# Each raises MessageError("<field>: <reason>"), or the InputError of a shared
-# validator (allocator.validation), same text; from_message prefixes the kind.
-
-
-def _fail(field: str, reason: str) -> MessageError:
-    return MessageError(f"{field}: {reason}")
-
-
-def _present(message: Message, field: str):
-    """The value of a field with presence (message or ``optional`` scalar)."""
-    if not message.HasField(field):
-        raise _fail(field, "missing")
-    return getattr(message, field)
-
-
-def _number(field: str, value: float, low: float | None = None, high: float | None = None) -> float:
-    """A finite scalar field (:func:`allocator.validation.as_number`; its InputError
-    becomes a MessageError in :func:`from_message`)."""
-    return as_number(field, value, low=low, high=high)
-
-
-def _floats(field: str, values, size: int, low: float | None = None) -> np.ndarray:
-    """A repeated double as a finite (size,) array, entries >= ``low`` if set
-    (:func:`allocator.validation.as_float_list`)."""
-    return np.array(as_float_list(field, values[:], size, low))
-
-
-def _bools(field: str, values, size: int) -> np.ndarray:
-    values = values[:]
-    if len(values) != size:
-        raise _fail(field, f"must have {size} values. Got: {len(values)}")
-    return np.array(values, dtype=bool)
-
-
-def _triple(message: Message, field: str, names: tuple[str, str, str]) -> np.ndarray:
-    """A Pose2D or Twist2D field as a finite (3,) array."""
-    value = _present(message, field)
-    return np.array([_number(f"{field}.{name}", getattr(value, name)) for name in names])
-
-
-def _pose(message: Message, field: str) -> np.ndarray:
-    return _triple(message, field, ("x", "y", "psi"))
-
-
-def _twist(message: Message, field: str) -> np.ndarray:
-    return _triple(message, field, ("vx", "vy", "wz"))
-
-
-def _stamp(message: Message, field: str) -> float:
-    stamp = _number(field, _present(message, field), low=0.0)
-    if stamp > MAX_STAMP:  # the bound shown as 1e+10
-        raise _fail(field, f"must be <= {MAX_STAMP:g}. Got: {stamp!r}")
-    return stamp
-
-
-def _name(field: str, value: str, choices: tuple[str, ...] | None = None) -> str:
-    """A non-empty id: one of ``choices``, or matching :data:`NAME_PATTERN`."""
-    if not value:
-        raise _fail(field, "missing")
-    if choices is not None and value not in choices:
-        raise _fail(field, f"must be one of {', '.join(choices)}. Got: {value!r}")
-    if choices is None and not NAME_PATTERN.fullmatch(value):
-        raise _fail(field, f"must match {NAME_PATTERN.pattern}. Got: {value!r}")
-    return value
-
-
-def _optional_name(field: str, value: str, choices: tuple[str, ...] | None = None) -> str | None:
-    return _name(field, value, choices) if value else None
-
-
-def _mode(field: str, value: str) -> ControllerMode:
-    return ControllerMode(_name(field, value, CONTROLLER_MODES))
-
-
-def _optional_mode(field: str, value: str) -> ControllerMode | None:
-    return _mode(field, value) if value else None
-
-
-def _gains(message: Message, field: str) -> Gains:
-    value = _present(message, field)
-    return Gains(_floats(f"{field}.kp", value.kp, 3), _floats(f"{field}.kd", value.kd, 3))
-
-
-class EnumMapping:
-    """A library :class:`~enum.StrEnum` and the protobuf enum it maps to 1:1: member
-    ``NAME`` is proto value ``<prefix>NAME``; ``<prefix>UNSPECIFIED`` (0) has no member.
-
-    Attributes:
-        library: the StrEnum; proto: the protobuf enum's wrapper (``pcv_pb2.<Enum>``).
-        to_proto: member -> proto number; from_proto: proto number -> member.
-
-    Raises:
-        ValueError: the two are not 1:1 (checked when the mapping is built).
-    """
-
-    def __init__(self, library: type[StrEnum], proto, prefix: str):
-        self.library, self.proto, self.prefix = library, proto, prefix
-        names = {f"{prefix}{member.name}" for member in library}
-        mapped = set(proto.keys()) - {f"{prefix}UNSPECIFIED"}
-        if names != mapped:
-            raise ValueError(
-                f"{library.__name__} and {proto.DESCRIPTOR.full_name} differ: "
-                f"{sorted(names ^ mapped)}"
-            )
-        self.to_proto = {member: proto.Value(f"{prefix}{member.name}") for member in library}
-        self.from_proto = {number: member for member, number in self.to_proto.items()}
-
-    def read(self, field: str, number: int) -> StrEnum:
-        if number not in self.from_proto:
-            shown = "missing" if number == 0 else f"unknown value {number}"
-            raise _fail(field, f"{shown}; must be one of {', '.join(self.to_proto)}")
-        return self.from_proto[number]
-
-    def write(self, field: str, member: StrEnum | str) -> int:
-        """The proto number of ``member`` (a member or its value)."""
-        number = self.to_proto.get(member) if isinstance(member, str) else None
-        if number is None:
-            raise ValueError(f"{field}: must be one of {', '.join(self.to_proto)}. Got: {member!r}")
-        return number
-
-
-_STATUS = EnumMapping(AllocationStatus, pb.AllocationStatus, "ALLOCATION_STATUS_")
-_ACTION = EnumMapping(TrajectoryAction, pb.TrajectoryAction, "TRAJECTORY_ACTION_")
-_TURN = EnumMapping(Turn, pb.Turn, "TURN_")
-#: the library enums of the proto's enums (:class:`EnumMapping`); the controller mode is a
-#: string on the wire (:class:`ControllerMode` checks it)
-ENUMS = (_STATUS, _ACTION, _TURN)
-
-
-# ---------------------------------------------------------------- writing helpers
-# They build messages from values and may raise TypeError, ValueError, AttributeError
-# or IndexError on a malformed value; to_message turns those into MessageError.
-
-
-def _list(values) -> list:
-    return np.asarray(values, dtype=float).tolist()
-
-
-def _bool_list(values) -> list:
-    return np.asarray(values, dtype=bool).tolist()
-
-
-def _pose_message(pose) -> pb.Pose2D:
-    x, y, psi = _list(pose)
-    return pb.Pose2D(x=x, y=y, psi=psi)
-
-
-def _twist_message(twist) -> pb.Twist2D:
-    vx, vy, wz = _list(twist)
-    return pb.Twist2D(vx=vx, vy=vy, wz=wz)
-
-
-def _gains_message(gains: Gains) -> pb.Gains:
-    return pb.Gains(kp=_list(gains.kp), kd=_list(gains.kd))
-
 
 # ---------------------------------------------------------------- encoder frame, truth
 
@@ -326,117 +170,6 @@ def _torque_command_value(message: pb.TorqueCommand) -> TorqueCommand:
         _mode("mode", message.mode),
         _STATUS.read("status", message.status),
         message.fallback_reason,
-    )
-
-
-# ---------------------------------------------------------------- trajectory
-
-# segment type -> its field of pcv.v1.Segment
-_SEGMENT_KINDS = {
-    Line: "line",
-    Sine: "sine",
-    Circle: "circle",
-    Waypoints: "waypoints",
-    Hold: "hold",
-}
-
-
-def _segment_message(segment) -> pb.Segment:
-    kind = _SEGMENT_KINDS.get(type(segment))
-    if kind is None:
-        raise TypeError(f"segments: not a trajectory segment: {segment!r}")
-    message = pb.Segment()
-    body = getattr(message, kind)
-    body.SetInParent()
-    if kind == "waypoints":
-        points = np.asarray(segment.points, dtype=float)
-        if points.ndim != 2 or points.shape[1] != 2:
-            raise ValueError(f"waypoints: points must have shape (n, 2). Got: {points.shape}")
-        body.times.extend(_list(segment.times))
-        body.x.extend(points[:, 0].tolist())
-        body.y.extend(points[:, 1].tolist())
-        return message
-    for field in body.DESCRIPTOR.fields:  # the segment's attributes, by name
-        if field.name == "turn":
-            body.turn = _TURN.write("turn", segment.turn)
-        else:
-            setattr(body, field.name, getattr(segment, field.name))
-    return message
-
-
-def _segment_table(field: str, message: pb.Segment) -> dict:
-    """A segment message as a config-file table (``[[trajectory.segments]]``)."""
-    kind = message.WhichOneof("kind")
-    if kind is None:
-        raise _fail(field, f"no kind set; one of {', '.join(_SEGMENT_KINDS.values())}")
-    body = getattr(message, kind)
-    if kind == "waypoints":
-        times, xs, ys = body.times, body.x, body.y
-        if not len(times) == len(xs) == len(ys):
-            raise _fail(
-                f"{field}.waypoints",
-                "times, x and y must have the same length. "
-                f"Got: {len(times)}, {len(xs)}, {len(ys)}",
-            )
-        return {"kind": kind, "points": [list(point) for point in zip(times, xs, ys, strict=False)]}
-    table = {"kind": kind}
-    for descriptor in body.DESCRIPTOR.fields:
-        name, value = descriptor.name, getattr(body, descriptor.name)
-        if name == "turn":
-            table["turn"] = _TURN.read(f"{field}.{kind}.turn", value)
-        elif name == "direction":
-            table["direction_deg"] = math.degrees(_number(f"{field}.{kind}.direction", value))
-        else:
-            table[name] = value
-    return table
-
-
-def _segments(message: pb.Trajectory) -> tuple:
-    """The segments, checked by the config file's rules (allocator.control.trajectory)."""
-    if not message.segments:
-        raise _fail("segments", "missing; at least one segment")
-    tables = [
-        _segment_table(f"segments[{index}]", segment)
-        for index, segment in enumerate(message.segments)
-    ]
-    try:
-        segments = trajectory_from_table(Table({"segments": tables}, "", "")).segments
-    except ConfigError as exc:  # "<path>: <key>: <reason>" -> "<key>: <reason>"
-        raise MessageError(str(exc).removeprefix(f"{exc.path}: ")) from None
-    except (ArithmeticError, ValueError) as exc:  # e.g. math.cos(inf) for extreme parameters
-        raise _fail("segments", f"cannot be evaluated: {exc}") from None
-    # the table carries degrees; keep the exact radians of the message
-    return tuple(
-        replace(segment, direction=getattr(part, part.WhichOneof("kind")).direction)
-        if hasattr(segment, "direction")
-        else segment
-        for segment, part in zip(segments, message.segments, strict=False)
-    )
-
-
-def _trajectory_message(value: TrajectoryUpdate) -> pb.Trajectory:
-    message = pb.Trajectory(
-        action=_ACTION.write("action", value.action),
-        segments=[_segment_message(segment) for segment in value.segments],
-    )
-    if value.start_pose is not None:
-        message.start_pose_in_world.CopyFrom(_pose_message(value.start_pose))
-    if value.start_stamp is not None:
-        message.start_stamp = value.start_stamp
-    return message
-
-
-def _trajectory_value(message: pb.Trajectory) -> TrajectoryUpdate:
-    action = _ACTION.read("action", message.action)
-    segments = _segments(message)
-    has_pose = message.HasField("start_pose_in_world")
-    if action is TrajectoryAction.REPLACE and not has_pose:
-        raise _fail("start_pose_in_world", "missing; required to replace")
-    return TrajectoryUpdate(
-        action,
-        segments,
-        _pose(message, "start_pose_in_world") if has_pose else None,
-        _stamp(message, "start_stamp") if message.HasField("start_stamp") else None,
     )
 
 

@@ -22,7 +22,7 @@ from allocator.control.modes import CONTROLLER_MODES, ControllerMode
 from allocator.control.trajectory import Circle, Turn, trajectory_from_table
 from allocator.errors import UnknownModeError
 from allocator.service.health import REJECTED_KINDS, CounterKey, CounterKind, Health, format_health
-from allocator.wire import codec
+from allocator.wire import codec, fields
 from allocator.wire.kinds import MessageKind
 from allocator.wire.values import TRAJECTORY_ACTIONS, TrajectoryAction, TrajectoryUpdate
 from proto import pcv_pb2 as pb
@@ -108,14 +108,14 @@ def test_is_fallback_is_true_exactly_for_the_fallback_statuses():
 # ---------------------------------------------------------------- proto mapping
 
 
-def _proto_values(mapping: codec.EnumMapping) -> dict[str, int]:
+def _proto_values(mapping: fields.EnumMapping) -> dict[str, int]:
     """The proto enum's names and numbers but *_UNSPECIFIED (which must be 0)."""
     values = dict(mapping.proto.items())
     assert values.pop(f"{mapping.prefix}UNSPECIFIED") == 0
     return values
 
 
-@pytest.mark.parametrize("mapping", codec.ENUMS, ids=lambda m: m.library.__name__)
+@pytest.mark.parametrize("mapping", fields.ENUMS, ids=lambda m: m.library.__name__)
 def test_the_mapping_to_the_proto_enum_is_total_both_ways(mapping):
     proto = _proto_values(mapping)
     # every member has exactly one proto value, and every proto value one member
@@ -131,13 +131,13 @@ def test_the_mapping_to_the_proto_enum_is_total_both_ways(mapping):
 
 
 def test_every_proto_enum_has_a_library_enum_and_the_mode_is_a_checked_string():
-    mapped = {mapping.proto.DESCRIPTOR.name for mapping in codec.ENUMS}
+    mapped = {mapping.proto.DESCRIPTOR.name for mapping in fields.ENUMS}
     assert (
         mapped
         == set(pb.DESCRIPTOR.enum_types_by_name)
         == {"AllocationStatus", "TrajectoryAction", "Turn"}
     )
-    libraries = {mapping.library for mapping in codec.ENUMS}
+    libraries = {mapping.library for mapping in fields.ENUMS}
     assert libraries == {AllocationStatus, TrajectoryAction, Turn}
     # no ControllerMode in the proto: `mode` is a string, named as ControllerMode's values
     for message in (pb.TorqueCommand, pb.AllocatorState, pb.ModeRequest, pb.ModeReply):
@@ -158,9 +158,9 @@ def test_a_mapping_that_is_not_total_is_refused_when_built():
         STRAIGHT = "straight"
 
     with pytest.raises(ValueError, match="ALLOCATION_STATUS_OK"):
-        codec.EnumMapping(Partial, pb.AllocationStatus, "ALLOCATION_STATUS_")
+        fields.EnumMapping(Partial, pb.AllocationStatus, "ALLOCATION_STATUS_")
     with pytest.raises(ValueError, match="TURN_STRAIGHT"):
-        codec.EnumMapping(Extra, pb.Turn, "TURN_")
+        fields.EnumMapping(Extra, pb.Turn, "TURN_")
 
 
 def test_every_message_kind_has_the_codec_of_its_proto_message():

@@ -23,7 +23,7 @@ from allocator.config import read_toml
 from allocator.control.modes import ControllerMode
 from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, trajectory_from_table
 from allocator.errors import InputError, MessageError, PcvError
-from allocator.wire.codec import (
+from allocator.wire import (
     AllocatorState,
     DriverFlags,
     EncoderFrame,
