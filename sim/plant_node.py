@@ -300,10 +300,14 @@ class PlantNode:
 
     def states(self, count: int, stop: threading.Event, timeout: float = COMMAND_TIMEOUT) -> dict:
         """The allocator states received (``record_state``), by frame seq, waiting until
-        frames ``0 .. count - 1`` are in."""
+        frames ``0 .. count - 1`` are in, or until ``timeout`` [s] passes without a new
+        state (the deadline restarts on progress: a long run's backlog is collected
+        whatever its length). O(1) per state (issue 14: it was O(N) per state, so a 100 s
+        run's backlog outlived a fixed deadline)."""
         states: dict[int, wire.AllocatorState] = {}
+        wanted = 0  # distinct seqs in 0 .. count - 1 received
         deadline = time.monotonic() + timeout
-        while not stop.is_set() and time.monotonic() < deadline:
+        while not stop.is_set() and wanted < count and time.monotonic() < deadline:
             try:
                 sample = self._states.get(timeout=POLL_INTERVAL)
             except queue.Empty:
@@ -316,9 +320,10 @@ class PlantNode:
             if state.vehicle != self.vehicle_id:
                 self.health.count(CounterKind.STATE, "another vehicle", state.vehicle)
                 continue
+            if 0 <= state.frame_seq < count and state.frame_seq not in states:
+                wanted += 1
+                deadline = time.monotonic() + timeout
             states[state.frame_seq] = state
-            if all(k in states for k in range(count)):
-                break
         return states
 
     def close(self) -> None:
