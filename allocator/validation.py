@@ -197,6 +197,8 @@ def as_nonnegative(name: str, value) -> float:
 #: below 1 ns or above an hour a frame is garbage, and the estimator's noise model
 #: (which divides by dt^2) would leave the floats.
 MIN_PERIOD, MAX_PERIOD = 1e-9, 3600.0
+#: [s] longest simulated run or ``--duration`` (a run keeps every period in memory)
+MAX_DURATION = 3600.0
 
 
 def as_period(name: str, value) -> float:

@@ -28,7 +28,10 @@ from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.evaluation.metrics import contact_slip_speed
 from allocator.evaluation.run_record import RunRecord
 from allocator.model.vehicle import Vehicle, vehicle_of_experiment
-from allocator.validation import NAME_PATTERN  # an experiment's name: like a vehicle id
+from allocator.validation import (
+    MAX_DURATION,
+    NAME_PATTERN,  # an experiment's name: like a vehicle id
+)
 from sim.motor_driver import MotorDriverConfig
 from sim.plant import PlantConfig
 from sim.terrain import terrain_from_dict
@@ -76,9 +79,6 @@ class Experiment:
 
         terrain = terrain_from_dict(self.terrain) if self.terrain is not None else None
         return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain)
-
-
-MAX_DURATION = 3600.0  #: [s] longest simulated run (the logs hold every period in memory)
 
 
 def load_experiment(path: str | Path) -> Experiment:

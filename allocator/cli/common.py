@@ -1,12 +1,29 @@
-"""What the ``pcv`` commands share: the loopback Zenoh session flags."""
+"""What the ``pcv`` commands share: the loopback Zenoh session flags and the checked
+argument types."""
 
 from __future__ import annotations
 
+import argparse
 import logging
+import math
+
+from allocator.validation import MAX_DURATION
 
 log = logging.getLogger("pcv")
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def duration_seconds(text: str) -> float:
+    """``--duration S``: a finite number of seconds in (0, :data:`MAX_DURATION`]; a bad
+    value is a usage error (exit 2, one line), checked before any work starts."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds. Got: {text!r}") from None
+    if not math.isfinite(value) or not 0.0 < value <= MAX_DURATION:
+        raise argparse.ArgumentTypeError(f"must be > 0 and <= {MAX_DURATION:g} s. Got: {text}")
+    return value
 
 
 def session_config(args, default: str = "listen"):

@@ -15,7 +15,7 @@ import time
 import traceback
 from pathlib import Path
 
-from allocator.cli.common import markdown_table, modes_argument
+from allocator.cli.common import duration_seconds, markdown_table, modes_argument
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, WorkerError
 from allocator.extras import require_extra
@@ -344,7 +344,7 @@ def add_commands(sub) -> None:
         p.add_argument(
             "--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)"
         )
-        p.add_argument("--duration", type=float, help="override the simulated time [s]")
+        p.add_argument("--duration", type=duration_seconds, help="override the simulated time [s]")
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument(
             "--record",

@@ -11,7 +11,13 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from allocator.cli.common import add_zenoh_arguments, markdown_table, parse_modes, session_config
+from allocator.cli.common import (
+    add_zenoh_arguments,
+    duration_seconds,
+    markdown_table,
+    parse_modes,
+    session_config,
+)
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, RecordingError
 from allocator.extras import require_extra
@@ -56,7 +62,9 @@ def _add_record_arguments(parser) -> None:
         help="the experiment file the nodes run, attached so that `pcv replay` needs nothing else",
     )
     parser.add_argument(
-        "--duration", type=float, help="stop after S s of wall time (default: at SIGINT or SIGTERM)"
+        "--duration",
+        type=duration_seconds,
+        help="stop after S s of wall time (default: at SIGINT or SIGTERM)",
     )
     parser.add_argument(
         "--compress",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import logging
 
-from allocator.cli.common import add_zenoh_arguments, session_config
+from allocator.cli.common import add_zenoh_arguments, duration_seconds, session_config
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.extras import require_extra
 
@@ -92,7 +92,7 @@ def add_commands(sub) -> None:
         help="lockstep: wait for the command answering each frame; realtime: "
         "wall-clock rate, last command held",
     )
-    p.add_argument("--duration", type=float, help="override the simulated time [s]")
+    p.add_argument("--duration", type=duration_seconds, help="override the simulated time [s]")
     add_zenoh_arguments(p)
     p.set_defaults(handler=_plant_command)
     p = sub.add_parser(
@@ -106,7 +106,7 @@ def add_commands(sub) -> None:
         help="a TOML file with a [trajectory] table, sent instead of CONFIG's",
     )
     p.add_argument(
-        "--duration", type=float, help="stop after S s of wall time (default: at SIGINT)"
+        "--duration", type=duration_seconds, help="stop after S s of wall time (default: at SIGINT)"
     )
     p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
     add_zenoh_arguments(p)

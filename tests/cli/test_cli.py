@@ -111,3 +111,29 @@ def test_health_without_an_allocator_fails_with_exit_code_3():
     )
     assert result.returncode == 3
     assert "no allocator node answers on pcv/nobody/health" in result.stderr
+
+
+@pytest.mark.parametrize("value", ["-5", "0", "nan", "inf", "1e6", "abc"])
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["compare", str(PAPER)],
+        ["run", str(PAPER), "--mode", "qp"],
+        ["plant", str(PAPER)],
+        ["drive", str(PAPER)],
+        ["record", "never-written.mcap"],
+    ],
+    ids=lambda c: c[0],
+)
+def test_a_bad_duration_is_a_usage_error_before_any_work(
+    command, value, capsys, tmp_path, monkeypatch
+):
+    """Regression (issue 15): --duration -5 ended in a numpy ValueError after the plant
+    was built, 1e6 in a 59.6 GiB allocation; now argparse refuses it with one line."""
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exit_info:
+        main([*command, "--duration", value])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --duration: must be" in err and "Traceback" not in err
+    assert not (tmp_path / "never-written.mcap").exists()
