@@ -31,6 +31,8 @@ again, whose signature may differ from ``args``.
 
 from __future__ import annotations
 
+from typing import Any
+
 #: exit codes of the ``pcv`` command
 EXIT_RUNTIME = 1
 EXIT_USAGE = 2
@@ -57,7 +59,7 @@ class PcvError(Exception):
 
     exit_code: int = EXIT_RUNTIME
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[Any, ...]:
         return _restore, (type(self), self.args), self.__dict__ or None
 
 

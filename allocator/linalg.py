@@ -7,9 +7,10 @@ solving by cofactors in Python floats costs ~3 us.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 
-def solve3(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
+def solve3(matrix: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArray[np.float64] | None:
     """Solve ``matrix x = rhs`` for a 3x3 ``matrix`` (or its 9 row-major entries).
 
     Returns None if the matrix is singular to working precision.
@@ -31,7 +32,7 @@ def solve3(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray | None:
     )
 
 
-def solve_normal(jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+def solve_normal(jac: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(C^T C)^{-1} rhs`` for a full-column-rank C (8, 3); lstsq if it is singular."""
     solution = solve3(jac.T @ jac, rhs)
     if solution is None:

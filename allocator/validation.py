@@ -20,9 +20,11 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.errors import InputError
 
@@ -30,7 +32,7 @@ from allocator.errors import InputError
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")
 
 
-def as_vector(name: str, value, size: int) -> np.ndarray:
+def as_vector(name: str, value: Any, size: int) -> NDArray[np.float64]:
     """Return ``value`` as a finite float64 vector of length ``size``.
 
     Raises:
@@ -152,8 +154,8 @@ def as_numbers(name: str, value: Any, length: int) -> tuple[float, ...]:
 
 
 def as_float_list(
-    name: str, values: list[float], size: int, low: float | None = None
-) -> list[float]:
+    name: str, values: Sequence[float], size: int, low: float | None = None
+) -> Sequence[float]:
     """Return ``values``, a list of floats (e.g. a protobuf repeated double), checked:
     ``size`` entries, finite, each ``>= low`` if set.
 
@@ -183,12 +185,12 @@ def reason_of(exc: InputError) -> str:
     return str(exc)[len(exc.argument) + 2 :]
 
 
-def as_positive(name: str, value) -> float:
+def as_positive(name: str, value: Any) -> float:
     """Return ``value`` as a finite float > 0."""
     return as_number(name, value, low=0.0, strict_low=True, wanted="a positive finite number")
 
 
-def as_nonnegative(name: str, value) -> float:
+def as_nonnegative(name: str, value: Any) -> float:
     """Return ``value`` as a finite float >= 0."""
     return as_number(name, value, low=0.0, wanted="a finite number >= 0")
 
@@ -199,7 +201,7 @@ def as_nonnegative(name: str, value) -> float:
 MIN_PERIOD, MAX_PERIOD = 1e-9, 3600.0
 
 
-def as_period(name: str, value) -> float:
+def as_period(name: str, value: Any) -> float:
     """Return ``value`` as a period [s] in [:data:`MIN_PERIOD`, :data:`MAX_PERIOD`]."""
     number = as_positive(name, value)
     if not MIN_PERIOD <= number <= MAX_PERIOD:
@@ -207,7 +209,9 @@ def as_period(name: str, value) -> float:
     return number
 
 
-def as_bounded_vector(name: str, value, size: int, bound: float, unit: str = "") -> np.ndarray:
+def as_bounded_vector(
+    name: str, value: Any, size: int, bound: float, unit: str = ""
+) -> NDArray[np.float64]:
     """:func:`as_vector` with every ``|entry| <= bound`` (``unit`` for the message)."""
     value = as_vector(name, value, size)
     if not value @ value <= bound * bound and not np.abs(value).max() <= bound:

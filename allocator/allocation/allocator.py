@@ -21,8 +21,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from allocator.allocation.backends import SolveStatus, make_backend
+from allocator.allocation.backends import QpBackend, SolveStatus, make_backend
 from allocator.allocation.pinv import limit_null_step, min_norm_torques, null_space_term, saturate
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
 from allocator.allocation.result import Allocation, AllocationMode, AllocationStatus
@@ -58,7 +59,7 @@ class AllocatorConfig:
     violation_tolerance: float = 1e-4
     solver_settings: dict = field(default_factory=dict)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         gains = as_vector("null_space_gain", self.null_space_gain, 2)
         if np.any(gains < 0):
             raise InputError("null_space_gain", f"must be >= 0. Got: {gains.tolist()}")
@@ -85,7 +86,9 @@ WRENCH_CAP = 1e9
 SLIP_CAP = 1e6
 
 
-def _sanitize(wrench, slip, feedforward):
+def _sanitize(
+    wrench: NDArray[np.float64], slip: NDArray[np.float64], feedforward: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], str]:
     """Bound the unchecked inputs of :meth:`Allocator._allocate`: returns the wrench
     (scaled to :data:`WRENCH_CAP` if larger), the slip (NaN -> 0, clipped to
     :data:`SLIP_CAP`), the feedforward (NaN -> 0; +-inf are clipped to the limits
@@ -152,7 +155,14 @@ class Allocator:
         if self.qp is not None:
             self.qp.reset()
 
-    def allocate(self, wrench, steer, slip=None, normal_load=None, feedforward=None) -> Allocation:
+    def allocate(
+        self,
+        wrench: ArrayLike,
+        steer: ArrayLike,
+        slip: ArrayLike | None = None,
+        normal_load: ArrayLike | None = None,
+        feedforward: ArrayLike | None = None,
+    ) -> Allocation:
         """Motor torques for one period: ``tau = tau_alloc + feedforward`` with
         ``C^T tau_alloc = F`` (as nearly as the mode's constraints allow).
 
@@ -165,22 +175,30 @@ class Allocator:
                 drive-train friction compensation (zeros if None). The motor limits
                 apply to the sum.
         """
-        wrench = as_vector("wrench", wrench, 3)
-        steer = as_vector("steer", steer, 4)
-        slip = np.zeros(N_JOINTS) if slip is None else as_vector("slip", slip, N_JOINTS)
+        wrench_ = as_vector("wrench", wrench, 3)
+        steer_ = as_vector("steer", steer, 4)
+        slip_ = np.zeros(N_JOINTS) if slip is None else as_vector("slip", slip, N_JOINTS)
         if normal_load is None:
-            normal_load = self.vehicle.normal_load_static
+            load = self.vehicle.normal_load_static
         else:
-            normal_load = as_vector("normal_load", normal_load, 4)
-            if np.any(normal_load < 0):
-                raise InputError("normal_load", f"must be >= 0. Got: {normal_load.tolist()}")
+            load = as_vector("normal_load", normal_load, 4)
+            if np.any(load < 0):
+                raise InputError("normal_load", f"must be >= 0. Got: {load.tolist()}")
         if feedforward is None:
-            feedforward = self._no_feedforward
+            feedforward_ = self._no_feedforward
         else:
-            feedforward = as_vector("feedforward", feedforward, N_JOINTS)
-        return self._allocate(wrench, steer, slip, normal_load, None, feedforward)
+            feedforward_ = as_vector("feedforward", feedforward, N_JOINTS)
+        return self._allocate(wrench_, steer_, slip_, load, None, feedforward_)
 
-    def _allocate(self, wrench, steer, slip, normal_load, jac=None, feedforward=None) -> Allocation:
+    def _allocate(
+        self,
+        wrench: NDArray[np.float64],
+        steer: NDArray[np.float64],
+        slip: NDArray[np.float64],
+        normal_load: NDArray[np.float64],
+        jac: NDArray[np.float64] | None = None,
+        feedforward: NDArray[np.float64] | None = None,
+    ) -> Allocation:
         """:meth:`allocate` without input checks; ``jac`` is C at ``steer`` if known.
 
         The arguments come from the control law and the estimator unchecked; values
@@ -213,12 +231,13 @@ class Allocator:
             status = AllocationStatus.SATURATED if scaled else AllocationStatus.OK
             result = self._result(torques, feedforward, jac, wrench, status, 0, start)
         else:
-            problem = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev, feedforward)
-            result = self._solve(problem, jac, wrench, feedforward, start)
+            assert self.qp is not None and self.backend is not None  # the qp mode has both
+            qp = self.qp.build(jac, wrench, slip, normal_load, self.torque_prev, feedforward)
+            result = self._solve(self.backend, qp, jac, wrench, feedforward, start)
         self._remember(result.torques - feedforward)
         return result
 
-    def _remember(self, allocated: np.ndarray) -> None:
+    def _remember(self, allocated: NDArray[np.float64]) -> None:
         """Keep the allocated torques for the smoothing term and the warm start, within
         +-2 limits (a no-op unless the feedforward alone exceeded a limit: then the
         difference is not a torque any motor applied)."""
@@ -226,8 +245,17 @@ class Allocator:
             allocated = np.clip(allocated, -2.0 * self.limits, 2.0 * self.limits)
         self.torque_prev = allocated
 
-    def _solve(self, problem: QpProblem, jac, wrench, feedforward, start) -> Allocation:
-        solution = self.backend.solve(problem, self.torque_prev)
+    def _solve(
+        self,
+        backend: QpBackend,
+        problem: QpProblem,
+        jac: NDArray[np.float64],
+        wrench: NDArray[np.float64],
+        feedforward: NDArray[np.float64],
+        start: float,
+    ) -> Allocation:
+        solution = backend.solve(problem, self.torque_prev)
+        x = solution.x
         fail = None
         if solution.status != SolveStatus.OPTIMAL:
             infeasible = solution.status == SolveStatus.INFEASIBLE
@@ -237,10 +265,10 @@ class Allocator:
                 else AllocationStatus.FALLBACK_SOLVER_ERROR,
                 solution.detail,
             )
-        elif solution.x.shape != (N_JOINTS,) or not math.isfinite(solution.x @ solution.x):
+        elif x is None or x.shape != (N_JOINTS,) or not math.isfinite(x @ x):
             fail = (AllocationStatus.FALLBACK_SOLVER_ERROR, "non-finite solution")
         else:
-            violation = problem.violation(solution.x)
+            violation = problem.violation(x)
             budget = self.config.time_budget
             if violation > self.config.violation_tolerance:
                 fail = (
@@ -251,14 +279,15 @@ class Allocator:
                 fail = (AllocationStatus.FALLBACK_OVERRUN, f"solve exceeded {budget * 1e6:.0f} us")
         if fail is not None:
             status, detail = fail
-            if status is not AllocationStatus.FALLBACK_OVERRUN and hasattr(self.backend, "discard"):
-                self.backend.discard()  # a solved-but-wrong answer: do not warm-start from it
+            if status is not AllocationStatus.FALLBACK_OVERRUN and hasattr(backend, "discard"):
+                backend.discard()  # a solved-but-wrong answer: do not warm-start from it
             torques, _ = saturate(min_norm_torques(jac, wrench), feedforward, self.limits)
             return self._result(
                 torques, feedforward, jac, wrench, status, solution.iterations, start, detail=detail
             )
+        assert x is not None  # no failure: an optimal solution
         # clip: solver tolerance at the bounds
-        torques = np.minimum(np.maximum(solution.x + feedforward, self._minus_limits), self.limits)
+        torques = np.minimum(np.maximum(x + feedforward, self._minus_limits), self.limits)
         return self._result(
             torques,
             feedforward,
@@ -271,7 +300,16 @@ class Allocator:
         )
 
     def _result(
-        self, torques, feedforward, jac, wrench, status, iterations, start, violation=0.0, detail=""
+        self,
+        torques: NDArray[np.float64],
+        feedforward: NDArray[np.float64],
+        jac: NDArray[np.float64],
+        wrench: NDArray[np.float64],
+        status: AllocationStatus,
+        iterations: int,
+        start: float,
+        violation: float = 0.0,
+        detail: str = "",
     ) -> Allocation:
         error = jac.T @ (torques - feedforward) - wrench
         residual = math.sqrt(error @ error)

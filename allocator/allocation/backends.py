@@ -16,10 +16,12 @@ from __future__ import annotations
 
 import inspect
 import time
+from collections.abc import Callable
 from enum import StrEnum
-from typing import ClassVar, NamedTuple
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.allocation.problem import QpProblem
 from allocator.errors import InputError, UnknownSolverError
@@ -37,14 +39,14 @@ class SolveStatus(StrEnum):
 class QpSolution(NamedTuple):
     """Outcome of one solve: ``x`` is None unless status is optimal."""
 
-    x: np.ndarray | None
+    x: NDArray[np.float64] | None
     status: SolveStatus
     iterations: int
     solve_time: float  # [s], the backend call alone
     detail: str = ""
 
 
-def _keyword_names(function, exclude: tuple = ()) -> set[str]:
+def _keyword_names(function: Callable[..., Any], exclude: tuple[str, ...] = ()) -> set[str]:
     """Names of ``function``'s keyword parameters (empty if it has no signature)."""
     try:
         parameters = inspect.signature(function).parameters
@@ -58,7 +60,7 @@ class DaqpBackend:
 
     name = "daqp"
 
-    def __init__(self, **settings):
+    def __init__(self, **settings: Any) -> None:
         import daqp
 
         self._solve = daqp.solve
@@ -70,9 +72,11 @@ class DaqpBackend:
                 f"unknown daqp setting {unknown[0]!r}; known: {', '.join(sorted(known))}",
             )
         self.settings = settings
-        self._key = None
+        self._key: tuple[int, int, int] | None = None
 
-    def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
+    def solve(
+        self, problem: QpProblem, warm_start: NDArray[np.float64] | None = None
+    ) -> QpSolution:
         n_ineq, n_eq = len(problem.h), len(problem.b)
         if n_eq:
             rows = np.ascontiguousarray(np.vstack([problem.G, problem.A]))
@@ -131,14 +135,14 @@ class OsqpBackend:
         warm_starting=True,
     )
 
-    def __init__(self, **settings):
+    def __init__(self, **settings: Any) -> None:
         import osqp
         import scipy.sparse as sparse
 
         self._osqp, self._sparse = osqp, sparse
         self.settings = {**self.DEFAULTS, **settings}
-        self._solver = None
-        self._shape = None
+        self._solver: Any = None  # an osqp.OSQP workspace (osqp is untyped)
+        self._shape: tuple[tuple[int, ...], int] | None = None
         if settings:  # check them now on a 1-variable problem, not at every solve
             one = sparse.csc_matrix(np.ones((1, 1)))
             try:
@@ -149,14 +153,22 @@ class OsqpBackend:
                     "solver_settings", f"osqp rejects {settings!r}: {reason}"
                 ) from None
 
-    def _stack(self, problem: QpProblem):
+    def _stack(
+        self, problem: QpProblem
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         n = len(problem.q)
         matrix = np.vstack([np.eye(n), problem.G, problem.A])
         lower = np.concatenate([problem.lb, np.full(len(problem.h), -np.inf), problem.b])
         upper = np.concatenate([problem.ub, problem.h, problem.b])
         return matrix, lower, upper
 
-    def _setup(self, problem: QpProblem, matrix, lower, upper):
+    def _setup(
+        self,
+        problem: QpProblem,
+        matrix: NDArray[np.float64],
+        lower: NDArray[np.float64],
+        upper: NDArray[np.float64],
+    ) -> None:
         n = len(problem.q)
         rows, cols = np.triu_indices(n)
         # store every upper-triangle entry (explicit zeros too) so the pattern never changes
@@ -182,7 +194,9 @@ class OsqpBackend:
         float) keeps failing on good problems (its duals and step size are spoiled)."""
         self._solver = None
 
-    def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
+    def solve(
+        self, problem: QpProblem, warm_start: NDArray[np.float64] | None = None
+    ) -> QpSolution:
         matrix, lower, upper = self._stack(problem)
         start = time.perf_counter()
         # osqp reads |bounds| >= 1e30 as infinite and rejects (printing from C) a row whose
@@ -236,14 +250,16 @@ class OsqpBackend:
 class QpsolversBackend:
     """Any qpsolvers backend by name, solved cold each call."""
 
-    def __init__(self, name: str, **settings):
+    def __init__(self, name: str, **settings: Any) -> None:
         import qpsolvers
 
         self._qpsolvers = qpsolvers
         self.name = name
         self.settings = settings
 
-    def solve(self, problem: QpProblem, warm_start: np.ndarray | None = None) -> QpSolution:
+    def solve(
+        self, problem: QpProblem, warm_start: NDArray[np.float64] | None = None
+    ) -> QpSolution:
         qp = self._qpsolvers.Problem(
             problem.P,
             problem.q,
@@ -271,7 +287,7 @@ class QpsolversBackend:
         )
 
 
-_NATIVE = {"daqp": DaqpBackend, "osqp": OsqpBackend}
+_NATIVE: dict[str, type[DaqpBackend | OsqpBackend]] = {"daqp": DaqpBackend, "osqp": OsqpBackend}
 
 
 def available_backends() -> list[str]:
@@ -281,7 +297,11 @@ def available_backends() -> list[str]:
     return sorted(set(_NATIVE) | set(qpsolvers.available_solvers))
 
 
-def make_backend(name: str, **settings):
+#: what :func:`make_backend` returns
+QpBackend = DaqpBackend | OsqpBackend | QpsolversBackend
+
+
+def make_backend(name: str, **settings: Any) -> QpBackend:
     """A backend instance for ``name``.
 
     Raises:

@@ -23,16 +23,19 @@ Only joints whose slip ratio exceeds ``SLIPPING`` = 0.05 count.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.linalg import solve_normal
 
 
-def min_norm_torques(jac: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+def min_norm_torques(jac: NDArray[np.float64], wrench: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(C^T)^+ F``: the least-norm tau with ``C^T tau = F``; ``jac`` is C (8, 3)."""
     return jac @ solve_normal(jac, wrench)
 
 
-def null_space_term(jac: np.ndarray, slip: np.ndarray, gain: np.ndarray) -> np.ndarray:
+def null_space_term(
+    jac: NDArray[np.float64], slip: NDArray[np.float64], gain: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """``N K_1 S`` with ``K_1 = -diag(gain)``: (8,) torques [N m] in the null space of C^T.
 
     Args:
@@ -47,7 +50,9 @@ def null_space_term(jac: np.ndarray, slip: np.ndarray, gain: np.ndarray) -> np.n
 SLIPPING = 0.05  # [-] slip ratio above which a joint counts as slipping for the step limit
 
 
-def limit_null_step(base: np.ndarray, step: np.ndarray, slip: np.ndarray) -> np.ndarray:
+def limit_null_step(
+    base: NDArray[np.float64], step: NDArray[np.float64], slip: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Scale ``step`` (in the null space) so that no slipping joint's torque in
     ``base + step`` changes sign: the term may reduce a torque to zero, not reverse it.
     A joint slips if ``|s| > SLIPPING``: estimated slip is never exactly zero, and
@@ -60,8 +65,8 @@ def limit_null_step(base: np.ndarray, step: np.ndarray, slip: np.ndarray) -> np.
 
 
 def saturate(
-    torques: np.ndarray, feedforward: np.ndarray, limits: np.ndarray
-) -> tuple[np.ndarray, bool]:
+    torques: NDArray[np.float64], feedforward: NDArray[np.float64], limits: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], bool]:
     """``alpha * torques + feedforward`` within ``|tau_j| <= limit_j``, with the largest
     ``alpha`` in [0, 1] that fits: the allocated part is scaled uniformly, which keeps
     the direction of the delivered wrench. Returns the torques and whether alpha < 1.

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.errors import InputError
 from allocator.model.kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
@@ -42,16 +43,16 @@ class QpProblem(NamedTuple):
     G (m, n), h (m,), A (k, n), b (k,), lb and ub (n,).
     """
 
-    P: np.ndarray
-    q: np.ndarray
-    G: np.ndarray
-    h: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
+    P: NDArray[np.float64]
+    q: NDArray[np.float64]
+    G: NDArray[np.float64]
+    h: NDArray[np.float64]
+    A: NDArray[np.float64]
+    b: NDArray[np.float64]
+    lb: NDArray[np.float64]
+    ub: NDArray[np.float64]
 
-    def violation(self, x: np.ndarray) -> float:
+    def violation(self, x: NDArray[np.float64]) -> float:
         """Worst constraint violation of ``x`` (>= 0)."""
         worst = max(0.0, (x - self.ub).max(), (self.lb - x).max())
         if len(self.h):
@@ -60,7 +61,7 @@ class QpProblem(NamedTuple):
             worst = max(worst, np.abs(self.A @ x - self.b).max())
         return float(worst)
 
-    def objective(self, x: np.ndarray) -> float:
+    def objective(self, x: NDArray[np.float64]) -> float:
         return float(0.5 * x @ self.P @ x + self.q @ x)
 
 
@@ -90,7 +91,7 @@ class QpWeights:
     torque_limits: bool = True
     slip_memory: float = 0.999
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.tracking is not None:
             as_positive("tracking", self.tracking)
         as_positive("effort", self.effort)
@@ -150,18 +151,18 @@ class AllocationQp:
         """Forget the remembered wheel slip (``slip_memory``)."""
         self._sigma = np.zeros(N_CASTERS)
 
-    def wheel_slip(self, slip: np.ndarray) -> np.ndarray:
+    def wheel_slip(self, slip: NDArray[np.float64]) -> NDArray[np.float64]:
         """(4,) slip magnitude sigma_i of each wheel from the 8 joint slip ratios."""
         return np.hypot(slip[ROLL], slip[STEER])
 
     def build(
         self,
-        jac: np.ndarray,
-        wrench: np.ndarray,
-        slip: np.ndarray,
-        normal_load: np.ndarray,
-        torque_prev: np.ndarray,
-        feedforward: np.ndarray | None = None,
+        jac: NDArray[np.float64],
+        wrench: NDArray[np.float64],
+        slip: NDArray[np.float64],
+        normal_load: NDArray[np.float64],
+        torque_prev: NDArray[np.float64],
+        feedforward: NDArray[np.float64] | None = None,
     ) -> QpProblem:
         """The QP for one period.
 

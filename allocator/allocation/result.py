@@ -6,6 +6,7 @@ from enum import StrEnum
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 
 class AllocationMode(StrEnum):
@@ -64,7 +65,7 @@ class Allocation(NamedTuple):
         detail: a human-readable reason for fallbacks (empty otherwise).
     """
 
-    torques: np.ndarray
+    torques: NDArray[np.float64]
     mode: AllocationMode
     backend: str
     status: AllocationStatus

@@ -17,7 +17,7 @@ CONTROLLER_BACKENDS = (NUMPY, COMPILED)
 DEFAULT_BACKEND = "numpy"
 
 
-def checked_backend(backend) -> str:
+def checked_backend(backend: object) -> str:
     """``backend`` if it is one of :data:`CONTROLLER_BACKENDS`.
 
     Raises:

@@ -30,8 +30,9 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from numpy.typing import NDArray
 
-from allocator import _core
+import allocator._core as _core
 from allocator.allocation import (
     Allocation,
     AllocationMode,
@@ -80,7 +81,7 @@ class CompiledEstimator:
         self.core = _core.Estimator(vehicle, self.config, as_vector("pose", pose, 3))
 
     @property
-    def pose(self) -> np.ndarray:
+    def pose(self) -> NDArray[np.float64]:
         """(3,) the integrated pose (x, y, psi) in W [m, m, rad] (a copy)."""
         return self.core.pose
 
@@ -153,11 +154,11 @@ class CompiledAllocator:
 
     def allocate(
         self,
-        wrench: np.ndarray,
-        slip: np.ndarray,
-        jac: np.ndarray,
-        feedforward: np.ndarray,
-        normal_load: np.ndarray | None = None,
+        wrench: NDArray[np.float64],
+        slip: NDArray[np.float64],
+        jac: NDArray[np.float64],
+        feedforward: NDArray[np.float64],
+        normal_load: NDArray[np.float64] | None = None,
     ) -> Allocation:
         """Motor torques for one period, as ``Allocator._allocate``: wrench F (3,)
         [N, N, N m], slip ratios (8,) [-], C (8, 3), feedforward (8,) [N m] and the wheel
@@ -343,7 +344,9 @@ class CompiledPeriod:
         self._naive, self._uses_slip = mode == NAIVE, mode in (PINV, QP)
         return new_allocator
 
-    def step(self, q, qdot, dt, reference: Reference, naive_pose: np.ndarray) -> PeriodOutput:
+    def step(
+        self, q, qdot, dt, reference: Reference, naive_pose: NDArray[np.float64]
+    ) -> PeriodOutput:
         """:meth:`Controller.step <allocator.control.controller.Controller.step>`;
         ``naive_pose`` (3,) is the naive odometry's pose, advanced in place.
 

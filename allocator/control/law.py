@@ -26,6 +26,7 @@ import math
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.control.reference import Gains, Reference
 from allocator.model.vehicle import Vehicle
@@ -46,10 +47,10 @@ class ControlOutput(NamedTuple):
         pose_error: (3,) X_d - X_hat in W, heading wrapped to (-pi, pi].
     """
 
-    wrench: np.ndarray
-    feedforward: np.ndarray
-    acceleration_body: np.ndarray
-    pose_error: np.ndarray
+    wrench: NDArray[np.float64]
+    feedforward: NDArray[np.float64]
+    acceleration_body: NDArray[np.float64]
+    pose_error: NDArray[np.float64]
 
 
 class ComputedTorqueLaw:
@@ -81,7 +82,12 @@ class ComputedTorqueLaw:
         self.dynamics = dynamics
 
     def compute(
-        self, reference: Reference, pose, twist_body, steer, joint_rate=None
+        self,
+        reference: Reference,
+        pose: ArrayLike,
+        twist_body: ArrayLike,
+        steer: ArrayLike,
+        joint_rate: ArrayLike | None = None,
     ) -> ControlOutput:
         """Desired body wrench from the estimated state.
 
@@ -93,14 +99,24 @@ class ComputedTorqueLaw:
             joint_rate: (8,) measured joint rates [rad/s] for the friction term
                 (required if friction compensation is on).
         """
-        pose = as_vector("pose", pose, 3)
-        twist_body = as_vector("twist_body", twist_body, 3)
-        steer = as_vector("steer", steer, 4)
-        if self.friction_compensation:
-            joint_rate = as_vector("joint_rate", joint_rate, 8)
-        return self._compute(reference, pose, twist_body, steer, joint_rate)
+        # without friction compensation the joint rates are not used
+        rate = as_vector("joint_rate", joint_rate, 8) if self.friction_compensation else np.zeros(8)
+        return self._compute(
+            reference,
+            as_vector("pose", pose, 3),
+            as_vector("twist_body", twist_body, 3),
+            as_vector("steer", steer, 4),
+            rate,
+        )
 
-    def _compute(self, reference: Reference, pose, twist_body, steer, joint_rate) -> ControlOutput:
+    def _compute(
+        self,
+        reference: Reference,
+        pose: NDArray[np.float64],
+        twist_body: NDArray[np.float64],
+        steer: NDArray[np.float64],
+        joint_rate: NDArray[np.float64],
+    ) -> ControlOutput:
         """:meth:`compute` without input checks."""
         # 3-vectors in Python floats: a numpy call per scalar operation costs more here
         x, y, psi = pose.tolist()

@@ -3,9 +3,10 @@ the checks of an encoder frame and its reference, and :class:`PeriodOutput`."""
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.allocation import Allocation
 from allocator.control.law import ControlOutput
@@ -19,7 +20,7 @@ from allocator.validation import as_bounded_vector, as_period, as_vector
 MAX_JOINT_RATE = 1e4
 
 
-def checked_reference(reference) -> Reference:
+def checked_reference(reference: Any) -> Reference:
     """``reference`` as a :class:`Reference` of three finite (3,) float arrays.
 
     Raises:
@@ -39,7 +40,9 @@ def checked_reference(reference) -> Reference:
     )
 
 
-def checked_frame(q, qdot, dt, reference) -> tuple[np.ndarray, np.ndarray, float, Reference]:
+def checked_frame(
+    q: ArrayLike, qdot: ArrayLike, dt: float, reference: object
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float, Reference]:
     """The inputs of :meth:`Controller.step` checked and converted: q (8,) [rad] finite,
     qdot (8,) [rad/s] within +-:data:`MAX_JOINT_RATE`, dt [s] a period
     (:func:`~allocator.validation.as_period`), reference (:func:`checked_reference`).
@@ -67,9 +70,9 @@ class PeriodOutput(NamedTuple):
         allocation: the allocator's result (status, timing, residual).
     """
 
-    torques: np.ndarray
-    pose: np.ndarray
-    twist: np.ndarray
+    torques: NDArray[np.float64]
+    pose: NDArray[np.float64]
+    twist: NDArray[np.float64]
     estimate: Estimate
     control: ControlOutput
     allocation: Allocation

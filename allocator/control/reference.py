@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.errors import InputError
 from allocator.validation import as_vector
@@ -21,10 +22,10 @@ class Gains:
         kd: (3,) [1/s]
     """
 
-    kp: tuple = (4.0, 4.0, 4.0)
-    kd: tuple = (4.0, 4.0, 4.0)
+    kp: tuple[float, ...] = (4.0, 4.0, 4.0)
+    kd: tuple[float, ...] = (4.0, 4.0, 4.0)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("kp", "kd"):
             gains = as_vector(name, getattr(self, name), 3)
             if np.any(gains < 0.0):
@@ -41,6 +42,6 @@ class Reference(NamedTuple):
         acceleration: (3,) Xddot_d [m/s^2, m/s^2, rad/s^2]
     """
 
-    pose: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
+    pose: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    acceleration: NDArray[np.float64]

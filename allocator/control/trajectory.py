@@ -41,10 +41,12 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.config import Table
 from allocator.control.reference import Reference
@@ -81,12 +83,12 @@ def _ramp_acceleration(speed: float, ramp: float) -> float:
     return 1.5 * speed / ramp if ramp > 0.0 else 0.0
 
 
-def _check_profile(segment, duration: bool = True) -> None:
+def _check_profile(segment: Line | Sine | Circle | Hold, duration: bool = True) -> None:
     """The common fields of a timed segment: finite, ``0 < duration <= MAX_DURATION``,
     ``0 <= speed <= MAX_SPEED``, ``0 <= ramp <= duration``, direction finite."""
     if duration:
         as_number("duration", segment.duration, low=0.0, strict_low=True, high=MAX_DURATION)
-    if hasattr(segment, "speed"):
+    if not isinstance(segment, Hold):  # Line, Sine, Circle: a speed profile
         as_number("speed", segment.speed, low=0.0, high=MAX_SPEED)
         as_number("direction", segment.direction)
         as_number("ramp", segment.ramp, low=0.0, high=float(segment.duration))
@@ -122,7 +124,7 @@ class Line:
     direction: float = 0.0  # [rad] in W
     ramp: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _check_profile(self)
         _check_acceleration(_ramp_acceleration(self.speed, self.ramp), 0.0, "ramp", "")
 
@@ -148,7 +150,7 @@ class Sine:
     direction: float = 0.0
     ramp: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _check_profile(self)
         as_number("amplitude", self.amplitude, low=0.0, high=MAX_EXTENT)
         as_number("wavelength", self.wavelength, low=MIN_LENGTH, high=MAX_EXTENT)
@@ -223,7 +225,7 @@ class Circle:
     left: bool = True
     ramp: float = 0.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _check_profile(self)
         as_number("radius", self.radius, low=MIN_LENGTH, high=MAX_EXTENT)
         if not isinstance(self.left, bool | np.bool_):
@@ -273,7 +275,7 @@ class Waypoints:
     times: tuple  # (n,) [s] from 0, increasing
     points: tuple  # (n, 2) [m] relative to the segment start
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         try:
             t = np.asarray(self.times, dtype=float)
             p = np.asarray(self.points, dtype=float)
@@ -308,7 +310,7 @@ class Waypoints:
     def duration(self) -> float:
         return self.times[-1]
 
-    def _slopes(self, t: np.ndarray, p: np.ndarray) -> np.ndarray:
+    def _slopes(self, t: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
         slopes = np.zeros_like(p)
         slopes[1:-1] = (p[2:] - p[:-2]) / (t[2:] - t[:-2])[:, None]
         return slopes
@@ -384,7 +386,7 @@ class Hold:
 
     duration: float
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         _check_profile(self)
 
     def peaks(self) -> tuple[float, float]:
@@ -400,7 +402,9 @@ class Trajectory:
     Before t = 0 and after the end the reference holds still at the end points.
     """
 
-    def __init__(self, segments: list, start_pose=(0.0, 0.0, 0.0)):
+    def __init__(
+        self, segments: Sequence[Segment], start_pose: ArrayLike = (0.0, 0.0, 0.0)
+    ) -> None:
         """Args: segments: 1 to :data:`MAX_SEGMENTS` segments (each checked its limits
         when built); start_pose: (3,) finite (x [m], y [m], psi [rad]).
 
@@ -484,9 +488,11 @@ _KEYS = {
 
 
 SEGMENT_TYPES = (Line, Sine, Circle, Waypoints, Hold)
+#: a trajectory segment, one of :data:`SEGMENT_TYPES`
+Segment = Line | Sine | Circle | Waypoints | Hold
 
 
-def _segment(t: Table):
+def _segment(t: Table) -> Segment:
     """A segment from its table; the segment's own checks (limits) name the key."""
     try:
         return _segment_of_table(t)
@@ -495,7 +501,7 @@ def _segment(t: Table):
         raise t.error(key, str(exc).removeprefix(f"{exc.argument}: "), t.data.get(key)) from None
 
 
-def _segment_of_table(t: Table):
+def _segment_of_table(t: Table) -> Segment:
     kind = t.string("kind", choices=tuple(_KEYS))
     t.reject_unknown(_KEYS[kind])
     if kind == "waypoints":

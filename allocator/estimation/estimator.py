@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.errors import InputError
 from allocator.estimation.odometry import integrate_pose, wrap_angle
@@ -63,7 +64,7 @@ SUBSET_SIZES = SUBSET_MASKS.sum(axis=1)  # (163,)
 MEMBERSHIP = SUBSET_MASKS[:, TRIPLES].all(axis=2).astype(float)  # (163, 56)
 
 
-def _cofactor_gathers() -> np.ndarray:
+def _cofactor_gathers() -> NDArray[np.float64]:
     """Flat indices into a (8, 3) row array giving, per triple, the four factors of
     its cofactor rows: row k of the cofactor matrix is row (k+1) x row (k+2)."""
     nxt1, nxt2 = TRIPLES[:, [1, 2, 0]], TRIPLES[:, [2, 0, 1]]  # (56, 3) row indices
@@ -121,7 +122,7 @@ class EstimatorConfig:
     slip_max: float = 10.0
     spike_gate: float = 8.0
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in (
             "min_volume",
             "consensus_factor",
@@ -157,16 +158,16 @@ class Estimate(NamedTuple):
         jacobian: C (8, 3) at the frame's steering angles.
     """
 
-    twist: np.ndarray
-    twist_naive: np.ndarray
-    pose: np.ndarray
-    slip: np.ndarray
-    subset: np.ndarray
+    twist: NDArray[np.float64]
+    twist_naive: NDArray[np.float64]
+    pose: NDArray[np.float64]
+    slip: NDArray[np.float64]
+    subset: NDArray[np.bool_]
     variance: float
     noise_variance: float
     consensus: bool
-    joint_rate_pred: np.ndarray
-    jacobian: np.ndarray
+    joint_rate_pred: NDArray[np.float64]
+    jacobian: NDArray[np.float64]
 
     @property
     def subset_size(self) -> int:
@@ -184,8 +185,11 @@ class SlipEstimator:
     """
 
     def __init__(
-        self, vehicle: Vehicle, config: EstimatorConfig | None = None, pose=(0.0, 0.0, 0.0)
-    ):
+        self,
+        vehicle: Vehicle,
+        config: EstimatorConfig | None = None,
+        pose: ArrayLike = (0.0, 0.0, 0.0),
+    ) -> None:
         self.vehicle = vehicle
         self.config = config or EstimatorConfig()
         length = self.config.length_scale or vehicle.caster_distance
@@ -197,24 +201,27 @@ class SlipEstimator:
         self._angle_noise = np.empty(N_JOINTS)
         self._angle_noise[ROLL] = self.config.roll_angle_noise or quantization
         self._angle_noise[STEER] = self.config.steer_angle_noise or quantization
-        self._noise_cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+        self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
         self.reset(pose)
 
-    def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
+    def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Restart at ``pose`` (x, y, psi) [m, m, rad] in W, forgetting past frames."""
         self.pose = as_vector("pose", pose, 3).copy()
-        self._positions: deque = deque(maxlen=self.config.window + 1)  # (q, dt) per frame
-        self._jacobians: deque = deque(maxlen=self.config.window)
+        # (q, dt) per frame
+        self._positions: deque[tuple[NDArray[np.float64], float]] = deque(
+            maxlen=self.config.window + 1
+        )
+        self._jacobians: deque[NDArray[np.float64]] = deque(maxlen=self.config.window)
         self._jacobian_sum = np.zeros((N_JOINTS, 3))
         self._span = 0.0  # [s] covered by the window
 
-    def rate_noise(self, span: float) -> np.ndarray:
+    def rate_noise(self, span: float) -> NDArray[np.float64]:
         """(8,) std [rad/s] of a joint rate from two position readings ``span`` [s] apart."""
         return self._noise(span)[0]
 
-    def _noise(self, span: float) -> tuple[np.ndarray, np.ndarray]:
+    def _noise(self, span: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Rate noise std (8,) and the row scale (8, 3) that weights C by it."""
         cached = self._noise_cache.get(span)
         if cached is None:
@@ -225,7 +232,9 @@ class SlipEstimator:
             self._noise_cache[span] = cached
         return cached
 
-    def _windowed(self, q: np.ndarray, jac: np.ndarray, qdot: np.ndarray, dt: float):
+    def _windowed(
+        self, q: NDArray[np.float64], jac: NDArray[np.float64], qdot: NDArray[np.float64], dt: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         """C averaged over the window, rates from the position difference across it,
         and its span [s]; the current frame's own values when the window is 1 or empty."""
         positions, jacobians = self._positions, self._jacobians
@@ -245,7 +254,7 @@ class SlipEstimator:
         change = wrap_angle(q - positions[0][0])  # < pi per window: rates < pi / span
         return self._jacobian_sum / len(jacobians), change / span, span
 
-    def update(self, q, qdot, dt) -> Estimate:
+    def update(self, q: ArrayLike, qdot: ArrayLike, dt: float) -> Estimate:
         """Estimate from one encoder frame and advance the pose by ``dt``.
 
         Args:
@@ -259,7 +268,7 @@ class SlipEstimator:
         return self.estimate(q, qdot, dt, integrate=True)
 
     def estimate(
-        self, q: np.ndarray, qdot: np.ndarray, dt: float, integrate: bool = False
+        self, q: NDArray[np.float64], qdot: NDArray[np.float64], dt: float, integrate: bool = False
     ) -> Estimate:
         """:meth:`update` without input checks; the pose advances by ``dt`` only if
         ``integrate`` (the returned ``pose`` is the current one)."""
@@ -340,9 +349,15 @@ class SlipEstimator:
             jac,
         )
 
-    def _solve(self, normal: np.ndarray, rhs: np.ndarray, rows: np.ndarray, rates: np.ndarray):
+    def _solve(
+        self,
+        normal: NDArray[np.float64],
+        rhs: NDArray[np.float64],
+        rows: NDArray[np.float64],
+        rates: NDArray[np.float64],
+    ) -> NDArray[np.float64]:
         """Twist from normal equations in z; lstsq on all rows if they are singular."""
         twist = solve3(normal, rhs)
         if twist is None:  # rank-deficient rows: a singular configuration
-            twist = np.linalg.lstsq(rows, rates, rcond=None)[0]
+            twist = np.linalg.lstsq(rows, rates, rcond=None)[0].astype(np.float64, copy=False)
         return twist / self._to_scaled

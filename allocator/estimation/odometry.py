@@ -3,16 +3,23 @@
 from __future__ import annotations
 
 import math
+from typing import overload
 
 import numpy as np
+from numpy.typing import NDArray
 
 
-def wrap_angle(angle):
+@overload
+def wrap_angle(angle: float) -> float: ...
+@overload
+def wrap_angle(angle: NDArray[np.float64]) -> NDArray[np.float64]: ...
+def wrap_angle(angle: float | NDArray[np.float64]) -> float | NDArray[np.float64]:
     """Wrap an angle [rad] (float or array) to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+    wrapped: float | NDArray[np.float64] = np.pi - np.mod(np.pi - angle, 2.0 * np.pi)
+    return wrapped
 
 
-def integrate_pose(pose: np.ndarray, twist_body: np.ndarray, dt: float) -> None:
+def integrate_pose(pose: NDArray[np.float64], twist_body: NDArray[np.float64], dt: float) -> None:
     """Advance ``pose`` (x, y, psi) in W [m, m, rad] in place by the body twist
     (vx, vy, wz) held for ``dt`` [s], rotating with the midpoint heading."""
     vx, vy, wz = twist_body.tolist()

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.evaluation.metrics import (
     error_statistics,
@@ -47,19 +48,19 @@ class RunRecord:
     """
 
     mode: str
-    time: np.ndarray
-    desired: np.ndarray
-    estimated: np.ndarray
-    slip: np.ndarray
-    torques: np.ndarray
-    solve_time: np.ndarray
-    subset: np.ndarray
+    time: NDArray[np.float64]
+    desired: NDArray[np.float64]
+    estimated: NDArray[np.float64]
+    slip: NDArray[np.float64]
+    torques: NDArray[np.float64]
+    solve_time: NDArray[np.float64]
+    subset: NDArray[np.bool_]
     statuses: dict
     wall: float | None = None
-    actual: np.ndarray | None = None
-    contact_slip: np.ndarray | None = None
-    step_time: np.ndarray | None = None
-    error: np.ndarray | None = field(init=False, default=None)
+    actual: NDArray[np.float64] | None = None
+    contact_slip: NDArray[np.float64] | None = None
+    step_time: NDArray[np.float64] | None = None
+    error: NDArray[np.float64] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         if self.actual is not None:
@@ -105,13 +106,13 @@ class RunRecord:
 
 def record_of_states(
     mode: str,
-    time: np.ndarray,
+    time: NDArray[np.float64],
     states: Sequence,
-    torques: np.ndarray,
+    torques: NDArray[np.float64],
     *,
-    desired: np.ndarray | None = None,
-    actual: np.ndarray | None = None,
-    contact_slip: np.ndarray | None = None,
+    desired: NDArray[np.float64] | None = None,
+    actual: NDArray[np.float64] | None = None,
+    contact_slip: NDArray[np.float64] | None = None,
     statuses: dict | None = None,
     wall: float | None = None,
 ) -> RunRecord:

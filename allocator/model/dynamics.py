@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import NDArray
 
 from allocator.model.kinematics import JOINT_NAMES, STEER
 from allocator.model.urdf import vehicle_urdf
@@ -54,18 +55,20 @@ class ReducedDynamics:
         self._projection[:3] = np.eye(3)
         self._lower = np.tril(np.ones((self.model.nv, self.model.nv), dtype=bool), -1)
 
-    def configuration(self, steer: np.ndarray) -> np.ndarray:
+    def configuration(self, steer: NDArray[np.float64]) -> NDArray[np.float64]:
         """Pinocchio configuration (nq,): base at the origin, steering angles (4,) [rad],
         wheel angles 0 (the wheels are axisymmetric: their angle does not enter A, B)."""
         q = self._q.copy()
         q[self._steer_q] = np.cos(steer[:, None] - _COS_SIN).ravel()
         return q
 
-    def mass_matrix(self, steer: np.ndarray) -> np.ndarray:
+    def mass_matrix(self, steer: NDArray[np.float64]) -> NDArray[np.float64]:
         """Joint-space mass matrix M(q), (11, 11), symmetric."""
         return self._symmetric(pin.crba(self.model, self.data, self.configuration(steer)))
 
-    def compute(self, steer: np.ndarray, twist_body: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def compute(
+        self, steer: NDArray[np.float64], twist_body: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """A (3, 3) [kg, kg m, kg m^2] and B (3,) [N, N, N m] at the given state.
 
         Args:
@@ -85,11 +88,13 @@ class ReducedDynamics:
         inertia = projection.T @ self._symmetric(pin.crba(self.model, self.data, q)) @ projection
         return inertia, projection.T @ bias
 
-    def _symmetric(self, upper: np.ndarray) -> np.ndarray:
+    def _symmetric(self, upper: NDArray[np.float64]) -> NDArray[np.float64]:
         """Fill the lower triangle of crba's upper-triangular M."""
         return np.where(self._lower, upper.T, upper)
 
-    def joint_velocity(self, steer: np.ndarray, twist_body: np.ndarray) -> np.ndarray:
+    def joint_velocity(
+        self, steer: NDArray[np.float64], twist_body: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """Generalized velocity v = T nu, (11,), consistent with the constraints."""
         jac = self.vehicle.kinematics.jacobian(steer)
         v = np.zeros(self.model.nv)

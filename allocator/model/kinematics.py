@@ -20,6 +20,7 @@ This is ``J = J_h^{-1} J_A`` of eq. (10). Every entry is affine in
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 N_CASTERS = 4
 N_JOINTS = 8
@@ -49,7 +50,7 @@ class CasterKinematics:
         wheel_radius: float,
         caster_offset: float,
         caster_distance: float,
-        caster_angles: np.ndarray,
+        caster_angles: NDArray[np.float64],
     ):
         r, b, h = wheel_radius, caster_offset, caster_distance
         beta = np.asarray(caster_angles, dtype=float)
@@ -66,12 +67,14 @@ class CasterKinematics:
         # (4, 2, 6): rows multiply (cos phi_i, sin phi_i); columns: (roll row, steer row)
         self.coefficients = np.stack([kc.reshape(N_CASTERS, 6), ks.reshape(N_CASTERS, 6)], axis=1)
 
-    def jacobian(self, steer: np.ndarray) -> np.ndarray:
+    def jacobian(self, steer: NDArray[np.float64]) -> NDArray[np.float64]:
         """C(phi), shape (8, 3): joint rates [rad/s] per body twist (vx, vy, wz)."""
         trig = np.cos(steer[:, None, None] - _PHASE[:1])  # (4, 1, 2): cos, sin
         return (trig @ self.coefficients + self.constant).reshape(N_JOINTS, 3)
 
-    def jacobian_and_dsteer(self, steer: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def jacobian_and_dsteer(
+        self, steer: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """C(phi) and the row-wise derivative dC/dphi, both (8, 3).
 
         Row j of dC/dphi is differentiated by its own caster's steering angle.
@@ -80,7 +83,9 @@ class CasterKinematics:
         both = trig @ self.coefficients  # (4, 2, 6)
         return ((both[:, :1] + self.constant).reshape(N_JOINTS, 3), both[:, 1].reshape(N_JOINTS, 3))
 
-    def jacobian_rate(self, steer: np.ndarray, twist_body: np.ndarray) -> np.ndarray:
+    def jacobian_rate(
+        self, steer: NDArray[np.float64], twist_body: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
         """Cdot, shape (8, 3), along the motion ``phidot = C_steer(phi) nu``."""
         jac, djac = self.jacobian_and_dsteer(steer)
         steer_rate = jac[STEER] @ twist_body  # (4,) [rad/s]

@@ -23,6 +23,7 @@ the rows of C; casadi's Jacobian of C with respect to phi gives dC/dphi.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.extras import needs_extra
 
@@ -31,7 +32,10 @@ with needs_extra("test", "allocator.model.kinematics_symbolic (casadi)"):
 
 
 def derive_jacobian(
-    wheel_radius: float, caster_offset: float, caster_distance: float, caster_angles: np.ndarray
+    wheel_radius: float,
+    caster_offset: float,
+    caster_distance: float,
+    caster_angles: NDArray[np.float64],
 ) -> tuple[ca.Function, ca.Function]:
     """Return casadi Functions ``C(phi, psi) -> (8, 3)`` and ``dC(phi, psi) -> (8, 3)``.
 

@@ -7,10 +7,12 @@ URDF that :func:`allocator.model.urdf.vehicle_urdf` generates from it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.config import Table, read_toml
 from allocator.errors import ConfigError, InputError
@@ -116,8 +118,12 @@ class Vehicle:
     gravity: float  # [m/s^2]
     counts_per_rev: int  # encoder counts per joint revolution
     source: str = "<dict>"
+    if TYPE_CHECKING:  # set once in __post_init__; not dataclass fields
+        _kinematics: CasterKinematics = field(init=False)
+        _per_joint: dict[str, NDArray[np.float64]] = field(init=False)
+        _normal_load_static: NDArray[np.float64] = field(init=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name, (low, high) in _FIELD_RANGES.items():
             as_number(name, getattr(self, name), low=low, high=high)
         counts = self.counts_per_rev
@@ -136,7 +142,9 @@ class Vehicle:
             "_kinematics",
             CasterKinematics(self.wheel_radius, self.caster_offset, self.caster_distance, beta),
         )
-        per_joint = {}  # (8,) constants in joint order, computed once
+        per_joint: dict[
+            str, NDArray[np.float64]
+        ] = {}  # (8,) constants in joint order, computed once
         for name, roll, steer in (
             ("torque_max", self.roll_torque_max, self.steer_torque_max),
             ("viscous", self.roll_viscous, self.steer_viscous),
@@ -152,7 +160,7 @@ class Vehicle:
         object.__setattr__(self, "_normal_load_static", loads)
 
     # -- kinematics ---------------------------------------------------------------
-    def jacobian(self, steer) -> np.ndarray:
+    def jacobian(self, steer: ArrayLike) -> NDArray[np.float64]:
         """C(phi) of eq. (13), shape (8, 3): ``qdot = C nu`` (rows in joint order).
 
         Args:
@@ -167,11 +175,11 @@ class Vehicle:
 
     # -- limits, friction, loads ------------------------------------------------------
     @property
-    def torque_max(self) -> np.ndarray:
+    def torque_max(self) -> NDArray[np.float64]:
         """(8,) motor torque limits [N m] in joint order (read-only)."""
         return self._per_joint["torque_max"]
 
-    def friction_torque(self, joint_rate: np.ndarray) -> np.ndarray:
+    def friction_torque(self, joint_rate: NDArray[np.float64]) -> NDArray[np.float64]:
         """Drive-train friction M_f [N m] opposing the joint rates [rad/s], shape (8,).
 
         ``M_f = viscous * qdot + coulomb * tanh(qdot / coulomb_smoothing)``.
@@ -182,7 +190,7 @@ class Vehicle:
         )
 
     @property
-    def normal_load_static(self) -> np.ndarray:
+    def normal_load_static(self) -> NDArray[np.float64]:
         """(4,) static normal load per wheel [N]: an equal share of m g (read-only)."""
         return self._normal_load_static
 
@@ -267,7 +275,16 @@ def vehicle_from_table(root: Table) -> Vehicle:
 
 
 def _vehicle_of(
-    root, geo, mass, motors, fric, contact, enc, angles, offset, wheel_radius
+    root: Table,
+    geo: Table,
+    mass: Table,
+    motors: Table,
+    fric: Table,
+    contact: Table,
+    enc: Table,
+    angles: ArrayLike,
+    offset: float,
+    wheel_radius: float,
 ) -> Vehicle:
     return Vehicle(
         name=root.string("name"),

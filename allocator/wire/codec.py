@@ -40,7 +40,7 @@ This module imports protobuf, numpy and the allocator; never Zenoh.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, Literal, NamedTuple, TypeAlias, cast, overload
 
 import numpy as np
 from google.protobuf.message import DecodeError, Message
@@ -79,6 +79,7 @@ from allocator.wire.values import (
     ModeRequest,
     PeriodTimings,
     TorqueCommand,
+    TrajectoryUpdate,
 )
 from proto import pcv_pb2 as pb
 
@@ -276,12 +277,23 @@ def _mode_reply_value(message: pb.ModeReply) -> ModeReply:
 
 
 class _Codec(NamedTuple):
-    type: type
-    to_message: Callable
-    from_message: Callable
+    type: type[Message]
+    to_message: Callable[[Any], Message]
+    from_message: Callable[[Any], WireValue]
 
 
-_CODECS = {
+#: a library value of a message kind (module docstring's table)
+WireValue: TypeAlias = (
+    EncoderFrame
+    | GroundTruth
+    | TorqueCommand
+    | TrajectoryUpdate
+    | AllocatorState
+    | ModeRequest
+    | ModeReply
+)
+
+_CODECS: dict[MessageKind, _Codec] = {
     MessageKind.ENCODER_FRAME: _Codec(
         pb.EncoderFrame, _encoder_frame_message, _encoder_frame_value
     ),
@@ -301,13 +313,45 @@ KINDS = tuple(_CODECS)
 
 
 def _codec(kind: MessageKind | str) -> _Codec:
-    codec = _CODECS.get(kind) if isinstance(kind, str) else None
+    # a str looks a kind up by value (StrEnum members hash and compare as their value)
+    codec = _CODECS.get(cast(MessageKind, kind)) if isinstance(kind, str) else None
     if codec is None:
         raise MessageError(f"unknown message kind {kind!r}; one of {', '.join(KINDS)}")
     return codec
 
 
-def from_message(kind: MessageKind | str, message: Message):
+# the value type of a literal kind; Any for a kind known only at run time
+@overload
+def from_message(
+    kind: Literal[MessageKind.ENCODER_FRAME, "encoder_frame"], message: Message
+) -> EncoderFrame: ...
+@overload
+def from_message(
+    kind: Literal[MessageKind.GROUND_TRUTH, "ground_truth"], message: Message
+) -> GroundTruth: ...
+@overload
+def from_message(
+    kind: Literal[MessageKind.TORQUE_COMMAND, "torque_command"], message: Message
+) -> TorqueCommand: ...
+@overload
+def from_message(
+    kind: Literal[MessageKind.TRAJECTORY, "trajectory"], message: Message
+) -> TrajectoryUpdate: ...
+@overload
+def from_message(
+    kind: Literal[MessageKind.ALLOCATOR_STATE, "allocator_state"], message: Message
+) -> AllocatorState: ...
+@overload
+def from_message(
+    kind: Literal[MessageKind.MODE_REQUEST, "mode_request"], message: Message
+) -> ModeRequest: ...
+@overload
+def from_message(
+    kind: Literal[MessageKind.MODE_REPLY, "mode_reply"], message: Message
+) -> ModeReply: ...
+@overload
+def from_message(kind: MessageKind | str, message: Message) -> Any: ...
+def from_message(kind: MessageKind | str, message: Message) -> WireValue:
     """The library value of a parsed message, checked (module docstring).
 
     Raises:
@@ -318,7 +362,7 @@ def from_message(kind: MessageKind | str, message: Message):
         raise MessageError(
             f"{kind}: expected a {codec.type.DESCRIPTOR.full_name}. Got: {type(message).__name__}"
         )
-    version = message.schema_version
+    version: int = getattr(message, "schema_version", 0)  # every pcv.v1 message has one
     if version not in SUPPORTED_VERSIONS:
         reason = (
             "missing (a payload cut short, or another message)"
@@ -339,7 +383,7 @@ def from_message(kind: MessageKind | str, message: Message):
         ) from exc
 
 
-def to_message(kind: MessageKind | str, value) -> Message:
+def to_message(kind: MessageKind | str, value: WireValue) -> Message:
     """The message of a library value, checked by the reader's rules.
 
     Raises:
@@ -350,17 +394,45 @@ def to_message(kind: MessageKind | str, value) -> Message:
         message = codec.to_message(value)
     except (TypeError, ValueError, AttributeError, IndexError) as exc:
         raise MessageError(f"{kind}: cannot encode {type(value).__name__}: {exc}") from None
-    message.schema_version = SCHEMA_VERSION
+    message.schema_version = SCHEMA_VERSION  # type: ignore[attr-defined]  # every pcv.v1 message has one
     from_message(kind, message)
     return message
 
 
-def encode(kind: MessageKind | str, value) -> bytes:
+def encode(kind: MessageKind | str, value: WireValue) -> bytes:
     """Serialize a library value (:func:`to_message`) to a payload."""
     return to_message(kind, value).SerializeToString()
 
 
-def decode(kind: MessageKind | str, payload: bytes):
+@overload
+def decode(
+    kind: Literal[MessageKind.ENCODER_FRAME, "encoder_frame"], payload: bytes
+) -> EncoderFrame: ...
+@overload
+def decode(
+    kind: Literal[MessageKind.GROUND_TRUTH, "ground_truth"], payload: bytes
+) -> GroundTruth: ...
+@overload
+def decode(
+    kind: Literal[MessageKind.TORQUE_COMMAND, "torque_command"], payload: bytes
+) -> TorqueCommand: ...
+@overload
+def decode(
+    kind: Literal[MessageKind.TRAJECTORY, "trajectory"], payload: bytes
+) -> TrajectoryUpdate: ...
+@overload
+def decode(
+    kind: Literal[MessageKind.ALLOCATOR_STATE, "allocator_state"], payload: bytes
+) -> AllocatorState: ...
+@overload
+def decode(
+    kind: Literal[MessageKind.MODE_REQUEST, "mode_request"], payload: bytes
+) -> ModeRequest: ...
+@overload
+def decode(kind: Literal[MessageKind.MODE_REPLY, "mode_reply"], payload: bytes) -> ModeReply: ...
+@overload
+def decode(kind: MessageKind | str, payload: bytes) -> Any: ...
+def decode(kind: MessageKind | str, payload: bytes) -> WireValue:
     """The checked library value of a payload.
 
     Raises:

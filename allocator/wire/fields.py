@@ -5,10 +5,14 @@ kind. Names with an underscore are internal to :mod:`allocator.wire`."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from enum import StrEnum
+from typing import Any, Generic, TypeVar, cast
 
 import numpy as np
+from google.protobuf.internal.enum_type_wrapper import EnumTypeWrapper
 from google.protobuf.message import Message
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.allocation.result import AllocationStatus
 from allocator.control.modes import CONTROLLER_MODES, ControllerMode
@@ -33,7 +37,7 @@ def _fail(field: str, reason: str) -> MessageError:
     return MessageError(f"{field}: {reason}")
 
 
-def _present(message: Message, field: str):
+def _present(message: Message, field: str) -> Any:
     """The value of a field with presence (message or ``optional`` scalar)."""
     if not message.HasField(field):
         raise _fail(field, "missing")
@@ -46,30 +50,32 @@ def _number(field: str, value: float, low: float | None = None, high: float | No
     return as_number(field, value, low=low, high=high)
 
 
-def _floats(field: str, values, size: int, low: float | None = None) -> np.ndarray:
+def _floats(
+    field: str, values: Sequence[float], size: int, low: float | None = None
+) -> NDArray[np.float64]:
     """A repeated double as a finite (size,) array, entries >= ``low`` if set
     (:func:`allocator.validation.as_float_list`)."""
-    return np.array(as_float_list(field, values[:], size, low))
+    return np.array(as_float_list(field, values[:], size, low), dtype=np.float64)
 
 
-def _bools(field: str, values, size: int) -> np.ndarray:
+def _bools(field: str, values: Sequence[bool], size: int) -> NDArray[np.bool_]:
     values = values[:]
     if len(values) != size:
         raise _fail(field, f"must have {size} values. Got: {len(values)}")
     return np.array(values, dtype=bool)
 
 
-def _triple(message: Message, field: str, names: tuple[str, str, str]) -> np.ndarray:
+def _triple(message: Message, field: str, names: tuple[str, str, str]) -> NDArray[np.float64]:
     """A Pose2D or Twist2D field as a finite (3,) array."""
     value = _present(message, field)
     return np.array([_number(f"{field}.{name}", getattr(value, name)) for name in names])
 
 
-def _pose(message: Message, field: str) -> np.ndarray:
+def _pose(message: Message, field: str) -> NDArray[np.float64]:
     return _triple(message, field, ("x", "y", "psi"))
 
 
-def _twist(message: Message, field: str) -> np.ndarray:
+def _twist(message: Message, field: str) -> NDArray[np.float64]:
     return _triple(message, field, ("vx", "vy", "wz"))
 
 
@@ -105,10 +111,16 @@ def _optional_mode(field: str, value: str) -> ControllerMode | None:
 
 def _gains(message: Message, field: str) -> Gains:
     value = _present(message, field)
-    return Gains(_floats(f"{field}.kp", value.kp, 3), _floats(f"{field}.kd", value.kd, 3))
+    return Gains(
+        tuple(_floats(f"{field}.kp", value.kp, 3)), tuple(_floats(f"{field}.kd", value.kd, 3))
+    )
 
 
-class EnumMapping:
+_Member = TypeVar("_Member", bound=StrEnum)
+_Number = TypeVar("_Number", bound=int)
+
+
+class EnumMapping(Generic[_Member, _Number]):
     """A library :class:`~enum.StrEnum` and the protobuf enum it maps to 1:1: member
     ``NAME`` is proto value ``<prefix>NAME``; ``<prefix>UNSPECIFIED`` (0) has no member.
 
@@ -120,7 +132,7 @@ class EnumMapping:
         ValueError: the two are not 1:1 (checked when the mapping is built).
     """
 
-    def __init__(self, library: type[StrEnum], proto, prefix: str):
+    def __init__(self, library: type[_Member], proto: EnumTypeWrapper, prefix: str) -> None:
         self.library, self.proto, self.prefix = library, proto, prefix
         names = {f"{prefix}{member.name}" for member in library}
         mapped = set(proto.keys()) - {f"{prefix}UNSPECIFIED"}
@@ -129,26 +141,34 @@ class EnumMapping:
                 f"{library.__name__} and {proto.DESCRIPTOR.full_name} differ: "
                 f"{sorted(names ^ mapped)}"
             )
-        self.to_proto = {member: proto.Value(f"{prefix}{member.name}") for member in library}
+        # the proto's enum class (pcv_pb2.<Enum>, an int) is _Number; Value() is typed int
+        self.to_proto: dict[_Member, _Number] = {
+            member: cast(_Number, proto.Value(f"{prefix}{member.name}")) for member in library
+        }
         self.from_proto = {number: member for member, number in self.to_proto.items()}
 
-    def read(self, field: str, number: int) -> StrEnum:
+    def read(self, field: str, number: int) -> _Member:
         if number not in self.from_proto:
             shown = "missing" if number == 0 else f"unknown value {number}"
             raise _fail(field, f"{shown}; must be one of {', '.join(self.to_proto)}")
         return self.from_proto[number]
 
-    def write(self, field: str, member: StrEnum | str) -> int:
+    def write(self, field: str, member: _Member | str) -> _Number:
         """The proto number of ``member`` (a member or its value)."""
-        number = self.to_proto.get(member) if isinstance(member, str) else None
+        # a str looks a member up by value (StrEnum members hash and compare as their value)
+        number = self.to_proto.get(cast(_Member, member)) if isinstance(member, str) else None
         if number is None:
             raise ValueError(f"{field}: must be one of {', '.join(self.to_proto)}. Got: {member!r}")
         return number
 
 
-_STATUS = EnumMapping(AllocationStatus, pb.AllocationStatus, "ALLOCATION_STATUS_")
-_ACTION = EnumMapping(TrajectoryAction, pb.TrajectoryAction, "TRAJECTORY_ACTION_")
-_TURN = EnumMapping(Turn, pb.Turn, "TURN_")
+_STATUS: EnumMapping[AllocationStatus, pb.AllocationStatus] = EnumMapping(
+    AllocationStatus, pb.AllocationStatus, "ALLOCATION_STATUS_"
+)
+_ACTION: EnumMapping[TrajectoryAction, pb.TrajectoryAction] = EnumMapping(
+    TrajectoryAction, pb.TrajectoryAction, "TRAJECTORY_ACTION_"
+)
+_TURN: EnumMapping[Turn, pb.Turn] = EnumMapping(Turn, pb.Turn, "TURN_")
 #: the library enums of the proto's enums (:class:`EnumMapping`); the controller mode is a
 #: string on the wire (:class:`ControllerMode` checks it)
 ENUMS = (_STATUS, _ACTION, _TURN)
@@ -159,20 +179,22 @@ ENUMS = (_STATUS, _ACTION, _TURN)
 # or IndexError on a malformed value; to_message turns those into MessageError.
 
 
-def _list(values) -> list:
-    return np.asarray(values, dtype=float).tolist()
+def _list(values: ArrayLike) -> list[float]:
+    floats: list[float] = np.asarray(values, dtype=float).tolist()
+    return floats
 
 
-def _bool_list(values) -> list:
-    return np.asarray(values, dtype=bool).tolist()
+def _bool_list(values: ArrayLike) -> list[bool]:
+    bools: list[bool] = np.asarray(values, dtype=bool).tolist()
+    return bools
 
 
-def _pose_message(pose) -> pb.Pose2D:
+def _pose_message(pose: ArrayLike) -> pb.Pose2D:
     x, y, psi = _list(pose)
     return pb.Pose2D(x=x, y=y, psi=psi)
 
 
-def _twist_message(twist) -> pb.Twist2D:
+def _twist_message(twist: ArrayLike) -> pb.Twist2D:
     vx, vy, wz = _list(twist)
     return pb.Twist2D(vx=vx, vy=vy, wz=wz)
 

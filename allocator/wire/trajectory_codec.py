@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -46,7 +47,7 @@ _SEGMENT_KINDS = {
 }
 
 
-def _segment_message(segment) -> pb.Segment:
+def _segment_message(segment: Any) -> pb.Segment:
     kind = _SEGMENT_KINDS.get(type(segment))
     if kind is None:
         raise TypeError(f"segments: not a trajectory segment: {segment!r}")

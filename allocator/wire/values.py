@@ -8,9 +8,10 @@ Numpy arrays, strings and numbers; trajectory segments are
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.allocation.result import AllocationStatus
 from allocator.control.modes import ControllerMode
@@ -18,6 +19,9 @@ from allocator.control.reference import Gains
 from allocator.control.trajectory import Trajectory
 from allocator.errors import InputError
 from allocator.validation import NAME_PATTERN
+
+if TYPE_CHECKING:
+    from allocator.control.period import PeriodOutput
 
 __all__ = [
     "MAX_STAMP",
@@ -58,9 +62,9 @@ class DriverFlags(NamedTuple):
     """Per-joint driver status over one period, each (8,) bool in joint order
     (the fields of :class:`sim.motor_driver.DriverFlags`)."""
 
-    saturated: np.ndarray
-    back_emf_limited: np.ndarray
-    watchdog_tripped: np.ndarray
+    saturated: NDArray[np.bool_]
+    back_emf_limited: NDArray[np.bool_]
+    watchdog_tripped: NDArray[np.bool_]
 
 
 class EncoderFrame(NamedTuple):
@@ -79,8 +83,8 @@ class EncoderFrame(NamedTuple):
     vehicle: str
     seq: int
     stamp: float
-    positions: np.ndarray
-    rates: np.ndarray
+    positions: NDArray[np.float64]
+    rates: NDArray[np.float64]
     flags: DriverFlags
 
 
@@ -101,10 +105,10 @@ class GroundTruth(NamedTuple):
     vehicle: str
     seq: int
     stamp: float
-    pose: np.ndarray
-    twist: np.ndarray
-    contact_slip: np.ndarray
-    mu: np.ndarray
+    pose: NDArray[np.float64]
+    twist: NDArray[np.float64]
+    contact_slip: NDArray[np.float64]
+    mu: NDArray[np.float64]
 
 
 class TorqueCommand(NamedTuple):
@@ -123,14 +127,19 @@ class TorqueCommand(NamedTuple):
     vehicle: str
     frame_seq: int
     frame_stamp: float
-    torques: np.ndarray
+    torques: NDArray[np.float64]
     mode: ControllerMode
     status: AllocationStatus
     fallback_reason: str = ""
 
     @classmethod
     def from_period(
-        cls, vehicle: str, frame_seq: int, frame_stamp: float, mode: ControllerMode, period
+        cls,
+        vehicle: str,
+        frame_seq: int,
+        frame_stamp: float,
+        mode: ControllerMode,
+        period: PeriodOutput,
     ) -> TorqueCommand:
         """The command of a :class:`~allocator.control.controller.PeriodOutput`."""
         allocation = period.allocation
@@ -158,7 +167,7 @@ class TrajectoryUpdate(NamedTuple):
 
     action: TrajectoryAction
     segments: tuple
-    start_pose: np.ndarray | None = None
+    start_pose: NDArray[np.float64] | None = None
     start_stamp: float | None = None
 
     @classmethod
@@ -218,12 +227,12 @@ class AllocatorState(NamedTuple):
     frame_stamp: float
     mode: ControllerMode
     solver: str
-    pose: np.ndarray
-    twist: np.ndarray
-    slip: np.ndarray
-    subset: np.ndarray
+    pose: NDArray[np.float64]
+    twist: NDArray[np.float64]
+    slip: NDArray[np.float64]
+    subset: NDArray[np.bool_]
     consensus: bool
-    pose_error: np.ndarray
+    pose_error: NDArray[np.float64]
     tracking_error: float | None
     status: AllocationStatus
     fallback_reason: str
@@ -240,7 +249,7 @@ class AllocatorState(NamedTuple):
         frame_stamp: float,
         mode: ControllerMode,
         solver: str,
-        period,
+        period: PeriodOutput,
         timings: PeriodTimings | None = None,
         tracking_error: float | None = None,
     ) -> AllocatorState:
