@@ -36,5 +36,5 @@ def solve_normal(jac: NDArray[np.float64], rhs: NDArray[np.float64]) -> NDArray[
     """``(C^T C)^{-1} rhs`` for a full-column-rank C (8, 3); lstsq if it is singular."""
     solution = solve3(jac.T @ jac, rhs)
     if solution is None:
-        return np.linalg.lstsq(jac.T @ jac, rhs, rcond=None)[0]
+        return np.linalg.lstsq(jac.T @ jac, rhs, rcond=None)[0].astype(np.float64, copy=False)
     return solution

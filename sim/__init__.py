@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> type:
     if name == "DartPlant":
         from sim.dart_plant import DartPlant  # without dartpy: MissingExtraError, [sim]
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +24,7 @@ from sim.terrain import FrictionModel, terrain_from_dict
 
 VEHICLE_FILE = Path(__file__).parents[1] / "configs/vehicles/paper-4pcv.toml"
 
-TERRAINS = {
+TERRAINS: dict[str, dict[str, Any]] = {
     "uniform": {"model": "uniform", "mu": 0.8},
     "paper": {
         "model": "min",

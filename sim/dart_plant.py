@@ -23,6 +23,7 @@ import functools
 import math
 import operator
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -85,6 +86,15 @@ class DartPlant(Plant):
         ]
         self._world: dart.simulation.World | None = None
         self._frame: EncoderFrame | None = None
+        # set by reset() (step, observe and truth need a world, hence a reset first)
+        self._step_index: int
+        self._seq: int
+        self._terrain_mu: list[float]
+        self._mu: list[float]
+        self._geometry_cache: tuple[tuple[float, ...], list[Any], list[Any]]
+        self._positions_at: int | None
+        self._velocities_at: int | None
+        self._geometry_at: int | None
         self._forget_state()
 
     @classmethod
@@ -178,7 +188,7 @@ class DartPlant(Plant):
         skel.setPositions(positions)
 
     # -- stepping -------------------------------------------------------------------------
-    def _geometry(self) -> tuple[tuple[float, ...], list, list]:
+    def _geometry(self) -> tuple[tuple[float, ...], list[Any], list[Any]]:
         """Chassis rotation, caster angles and wheel centres of the current state.
 
         Pure Python on the generalized coordinates (cheaper than DART's transforms):
@@ -262,6 +272,7 @@ class DartPlant(Plant):
             torques = self.driver.step_values(self._joint_values(rates), time, self._physics_dt)
             torques.append(0.0)
             skel.setForces(np.array(self._dof_forces(torques)))
+        assert self._world is not None  # built by reset()
         self._world.step()
         self._step_index += 1
 
@@ -288,8 +299,8 @@ class DartPlant(Plant):
         seed = as_integer("seed", seed, low=0)
         self.close()
         self._forget_state()
-        self._terrain_mu: list[float] = []
-        self._mu: list[float] = [math.nan] * N_CASTERS  # in effect (NaN: not set yet)
+        self._terrain_mu = []
+        self._mu = [math.nan] * N_CASTERS  # in effect (NaN: not set yet)
         self._build_world()
         self.terrain.reset(seed)
         self._step_index = -self.config.settle_steps
@@ -323,6 +334,7 @@ class DartPlant(Plant):
     def observe(self) -> EncoderFrame:
         """The latest encoder frame."""
         self._require_world()
+        assert self._frame is not None  # set by reset()
         return self._frame
 
     def truth(self) -> PlantTruth:

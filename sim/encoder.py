@@ -15,8 +15,10 @@ kinematics); rolling encoders are incremental and read 0 at :meth:`Encoder.reset
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.model.kinematics import N_JOINTS, STEER
 from allocator.validation import as_integer, as_number
@@ -63,7 +65,9 @@ class Encoder:
         self._offset, self._last = offset.tolist(), last.tolist()
         return last * self.resolution
 
-    def sample(self, positions) -> tuple[np.ndarray, np.ndarray]:
+    def sample(
+        self, positions: NDArray[np.float64] | Sequence[float]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Read the encoders once (call once per period).
 
         Args:

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +34,9 @@ from allocator.validation import NAME_PATTERN  # an experiment's name: like a ve
 from sim.motor_driver import MotorDriverConfig
 from sim.plant import PlantConfig
 from sim.terrain import terrain_from_dict
+
+if TYPE_CHECKING:
+    from sim.dart_plant import DartPlant
 
 
 @dataclass(frozen=True)
@@ -70,7 +75,7 @@ class Experiment:
         """This experiment with another simulated time [s]."""
         return dataclasses.replace(self, duration=duration)
 
-    def build_plant(self):
+    def build_plant(self) -> DartPlant:
         """A fresh DART plant for this experiment (imports dartpy)."""
         from sim.dart_plant import DartPlant
 
@@ -153,7 +158,12 @@ def load_experiment(path: str | Path) -> Experiment:
     )
 
 
-def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> RunRecord:
+def run_mode(
+    experiment: Experiment,
+    mode: str,
+    progress: Callable[[float], None] | None = None,
+    on_step: Callable[..., None] | None = None,
+) -> RunRecord:
     """Run ``mode`` on the experiment in one process (lockstep).
 
     Args:
@@ -216,7 +226,7 @@ def run_mode(experiment: Experiment, mode: str, progress=None, on_step=None) -> 
         plant.close()
     return RunRecord(
         mode,
-        (np.arange(steps) + 1) * period,
+        np.arange(1, steps + 1, dtype=np.float64) * period,
         log["desired"],
         log["estimated"],
         log["slip"],
@@ -235,7 +245,7 @@ def record_run(
     experiment: Experiment,
     mode: str,
     path: str | Path,
-    progress=None,
+    progress: Callable[[float], None] | None = None,
     compress: bool = False,
     vehicle: str = "pcv-1",
 ) -> RunRecord:

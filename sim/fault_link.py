@@ -15,7 +15,8 @@ from __future__ import annotations
 import contextlib
 import queue
 import time
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -26,6 +27,9 @@ from allocator.service.waits import ask_health, command_answering
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 from sim.experiment import Experiment
+
+if TYPE_CHECKING:
+    import zenoh
 
 ANSWER_TIMEOUT = 10.0  # [s] for the command answering a frame that went through
 
@@ -53,7 +57,7 @@ class FaultyLink:
         counts: ``{"sent", "dropped", "duplicated", "delayed"}`` so far.
     """
 
-    def __init__(self, publish, faults: LinkFaults):
+    def __init__(self, publish: Callable[[bytes], None], faults: LinkFaults) -> None:
         for name in ("drop", "duplicate", "delay"):
             if not 0.0 <= getattr(faults, name) <= 1.0:
                 raise ValueError(f"{name}: must be in [0, 1]. Got: {getattr(faults, name)}")
@@ -122,7 +126,7 @@ class FaultyRun(NamedTuple):
 
 
 def run_faulty_link(
-    experiment: Experiment, session, vehicle: str, faults: LinkFaults, steps: int
+    experiment: Experiment, session: zenoh.Session, vehicle: str, faults: LinkFaults, steps: int
 ) -> FaultyRun:
     """Play ``steps`` periods of ``experiment``'s plant to the allocator node of
     ``vehicle`` (already running, reachable from ``session``) through a faulty link.
@@ -154,7 +158,16 @@ def run_faulty_link(
                 wire.encode(
                     MessageKind.ENCODER_FRAME,
                     wire.EncoderFrame(
-                        vehicle, frame.seq, frame.stamp, frame.positions, frame.rates, frame.flags
+                        vehicle,
+                        frame.seq,
+                        frame.stamp,
+                        frame.positions,
+                        frame.rates,
+                        wire.DriverFlags(
+                            frame.flags.saturated,
+                            frame.flags.back_emf_limited,
+                            frame.flags.watchdog_tripped,
+                        ),
                     ),
                 )
             )

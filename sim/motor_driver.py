@@ -33,10 +33,11 @@ encoders. No DART: usable and testable without it.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from allocator.config import Table
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
@@ -192,7 +193,7 @@ class MotorDriver:
         self._limited = 0
         self._tripped = False
 
-    def command(self, torque, stamp: float) -> None:
+    def command(self, torque: ArrayLike, stamp: float) -> None:
         """Receive a torque command.
 
         Args:
@@ -313,7 +314,7 @@ class _Friction:
         self._smoothing = float(vehicle.coulomb_smoothing)
 
     @classmethod
-    def of(cls, vehicle: Vehicle):
+    def of(cls, vehicle: Vehicle) -> Callable[[list[float]], list[float]]:
         """The cached model if it reproduces ``vehicle.friction_torque`` bit for bit on
         probe rates, else ``vehicle.friction_torque`` itself (a changed friction model
         must still be the one the controller compensates)."""
@@ -337,6 +338,7 @@ class _Friction:
                 return lambda rates: np.asarray(
                     vehicle.friction_torque(np.array(rates)), dtype=float
                 ).tolist()
+        assert model is not None  # else the first probe returned above
         return model
 
     def __call__(self, rates: list[float]) -> list[float]:

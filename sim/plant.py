@@ -11,6 +11,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -96,7 +97,7 @@ class PlantConfig:
     ground_size: float = 200.0
 
     def __post_init__(self) -> None:
-        positive = {"low": 0.0, "strict_low": True}
+        positive: dict[str, Any] = {"low": 0.0, "strict_low": True}
         checked = {
             "physics_dt": as_number("physics_dt", self.physics_dt, **positive),
             "control_period": as_number("control_period", self.control_period, **positive),

@@ -31,6 +31,8 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,6 +47,16 @@ from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 from sim.experiment import Experiment
+from sim.plant import EncoderFrame, PlantTruth
+
+if TYPE_CHECKING:
+    import zenoh
+
+#: ``on_step(k, command, truth)`` of :meth:`PlantNode.run_lockstep`: the command applied
+#: in period k and the truth after it
+LockstepStep = Callable[[int, wire.TorqueCommand, PlantTruth], None]
+#: the same for :meth:`PlantNode.run_realtime`: the command is None if none arrived in time
+RealtimeStep = Callable[[int, wire.TorqueCommand | None, PlantTruth], None]
 
 log = logging.getLogger("pcv.plant")
 
@@ -65,11 +77,11 @@ class PlantNode:
 
     def __init__(
         self,
-        session,
+        session: zenoh.Session,
         experiment: Experiment,
         vehicle_id: str = DEFAULT_VEHICLE,
         record_state: bool = False,
-    ):
+    ) -> None:
         import zenoh
 
         self.session, self.experiment, self.vehicle_id = session, experiment, vehicle_id
@@ -100,7 +112,7 @@ class PlantNode:
         self._truth = declare(session.declare_publisher(self.keys.truth, congestion_control=block))
         declare(session.liveliness().declare_token(self.keys.alive_plant))
 
-    def _reject(self, reason: str, detail) -> None:
+    def _reject(self, reason: str, detail: object) -> None:
         self.health.count(CounterKind.TORQUES, reason, detail)
 
     def wait_for_allocator(self, stop: threading.Event, timeout: float = START_TIMEOUT) -> None:
@@ -120,7 +132,7 @@ class PlantNode:
                 f"no allocator on {self.keys.alive_allocator} within {timeout:g} s"
             ) from None
 
-    def _publish(self, frame):
+    def _publish(self, frame: EncoderFrame) -> PlantTruth:
         """Publish ``frame``, then compute and publish its truth (after: the frame
         is what the allocator waits for); returns the truth."""
         self._encoders.put(
@@ -132,7 +144,11 @@ class PlantNode:
                     frame.stamp,
                     frame.positions,
                     frame.rates,
-                    frame.flags,
+                    wire.DriverFlags(
+                        frame.flags.saturated,
+                        frame.flags.back_emf_limited,
+                        frame.flags.watchdog_tripped,
+                    ),
                 ),
             )
         )
@@ -183,7 +199,9 @@ class PlantNode:
             return None
         raise NodeNotAnswering(f"no command answering frame {seq} within {timeout:g} s")
 
-    def run_lockstep(self, steps: int, stop: threading.Event, on_step=None) -> None:
+    def run_lockstep(
+        self, steps: int, stop: threading.Event, on_step: LockstepStep | None = None
+    ) -> None:
         """Reset, then ``steps`` lockstep periods (fewer if ``stop`` is set);
         ``on_step(k, command, truth)`` after each.
 
@@ -216,7 +234,9 @@ class PlantNode:
             steps / wall if wall > 0 else 0.0,
         )
 
-    def run_realtime(self, steps: int, stop: threading.Event, on_step=None) -> dict:
+    def run_realtime(
+        self, steps: int, stop: threading.Event, on_step: RealtimeStep | None = None
+    ) -> dict[str, Any]:
         """Reset, then ``steps`` periods at wall-clock rate (fewer if ``stop`` is set).
 
         Each period applies the newest command answering a frame not older than the
@@ -286,7 +306,7 @@ class PlantNode:
         log.info("plant %s: realtime %s", self.vehicle_id, counts)
         return counts
 
-    def _accept(self, sample) -> wire.TorqueCommand | None:
+    def _accept(self, sample: zenoh.Sample) -> wire.TorqueCommand | None:
         """The decoded command if it is for this vehicle; else rejected (None)."""
         try:
             command = wire.decode(MessageKind.TORQUE_COMMAND, sample.payload.to_bytes())
@@ -335,7 +355,7 @@ class PlantNode:
 
 def run_plant(
     experiment: Experiment,
-    zenoh_config,
+    zenoh_config: zenoh.Config,
     steps: int | None = None,
     vehicle_id: str = DEFAULT_VEHICLE,
     stop: threading.Event | None = None,
@@ -360,7 +380,10 @@ def _steps(experiment: Experiment) -> int:
 
 
 def record_lockstep(
-    experiment: Experiment, mode: str, zenoh_config, vehicle_id: str = DEFAULT_VEHICLE
+    experiment: Experiment,
+    mode: str,
+    zenoh_config: zenoh.Config,
+    vehicle_id: str = DEFAULT_VEHICLE,
 ) -> RunRecord:
     """One lockstep run over Zenoh against an allocator node running ``mode``, logged
     like :func:`sim.experiment.run_mode` (row k: the command answering frame k, the
@@ -378,7 +401,7 @@ def record_lockstep(
         )
     }
 
-    def on_step(k: int, command, truth) -> None:
+    def on_step(k: int, command: wire.TorqueCommand, truth: PlantTruth) -> None:
         rows["desired"][k] = experiment.trajectory.reference((k + 1) * node.period).pose
         rows["actual"][k] = truth.pose
         rows["contact_slip"][k] = contact_slip_speed(truth.contact_slip)
@@ -396,7 +419,7 @@ def record_lockstep(
         raise PlantError(f"{len(missing)} allocator state(s) missing, first for frame {missing[0]}")
     return record_of_states(
         mode,
-        (np.arange(steps) + 1) * node.period,
+        np.arange(1, steps + 1, dtype=np.float64) * node.period,
         [states[k] for k in range(steps)],
         rows["torques"],
         desired=rows["desired"],

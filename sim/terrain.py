@@ -27,10 +27,12 @@ from __future__ import annotations
 import bisect
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from collections.abc import Callable, Mapping, Sequence
+from types import UnionType
+from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from allocator.config import Table
 from allocator.errors import InputError
@@ -82,7 +84,7 @@ class FrictionModel(ABC):
         points = _NO_POSITIONS if contact_xy is None else np.array(contact_xy, dtype=float)
         return self.evaluate(time, points).tolist()
 
-    def mu(self, time: float, contact_xy) -> np.ndarray:
+    def mu(self, time: float, contact_xy: ArrayLike | None) -> NDArray[np.float64]:
         """Friction coefficients of the four wheels.
 
         Args:
@@ -166,8 +168,9 @@ class CirclePatch(NamedTuple):
     @classmethod
     def checked(cls, center: Sequence[float], radius: float, mu: float) -> CirclePatch:
         """Validated constructor: ``radius > 0``, ``mu >= 0``."""
+        x, y = as_numbers("center", center, 2)
         return cls(
-            as_numbers("center", center, 2),
+            (x, y),
             as_number("radius", radius, low=0.0, strict_low=True),
             _as_mu("mu", mu),
         )
@@ -181,7 +184,9 @@ class CirclePatch(NamedTuple):
 Patch = RectanglePatch | CirclePatch
 
 
-def _checked_items(name: str, items: Sequence, kind: type, kind_name: str) -> tuple:
+def _checked_items(
+    name: str, items: Sequence[Any], kind: type[Any] | UnionType, kind_name: str
+) -> tuple[Any, ...]:
     """Re-validate NamedTuple items through their ``checked`` constructor."""
     checked = []
     for i, item in enumerate(items):
@@ -212,7 +217,8 @@ class PatchFriction(_ValuesModel):
         self.patches = _checked_items(
             "patches", patches, RectanglePatch | CirclePatch, "RectanglePatch or CirclePatch"
         )
-        self._tests_of = None  # the patches as flat tuples, built on first use
+        self._tests_of: tuple[Patch, ...] | None = None  # the patches as flat tuples, on first use
+        self._tests: list[tuple[Any, ...]]
 
     def values(self, time: float, contact_xy: list | None) -> list[float]:
         if self._tests_of is not self.patches:
@@ -225,6 +231,7 @@ class PatchFriction(_ValuesModel):
                     for p in self.patches
                 ],
             )
+        assert contact_xy is not None  # uses_position: the plant passes the contact points
         mu, base = [], self.base_mu
         for x, y in contact_xy:  # a few points and patches: plain Python is fastest
             value = base
@@ -394,7 +401,10 @@ def _tables(table: Table, key: str) -> list[Table]:
     ]
 
 
-_PATCH_SHAPES = {"rectangle": RectanglePatch.checked, "circle": CirclePatch.checked}
+_PATCH_SHAPES: dict[str, Callable[..., Patch]] = {
+    "rectangle": RectanglePatch.checked,
+    "circle": CirclePatch.checked,
+}
 
 
 def _patch_from_table(table: Table) -> Patch:
@@ -417,7 +427,7 @@ def _model_from_table(table: Table) -> FrictionModel:
 
 
 # model name -> (class, {key holding a list of sub-tables: builder of one item})
-_MODELS = {
+_MODELS: dict[str, tuple[type[FrictionModel], dict[str, Callable[[Table], Any]]]] = {
     "uniform": (UniformFriction, {}),
     "patches": (PatchFriction, {"patches": _patch_from_table}),
     "random_wheel": (RandomWheelFriction, {}),

@@ -5,16 +5,24 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import threading
+from typing import TYPE_CHECKING, Any
 
 from allocator.errors import ServiceRunError
+
+if TYPE_CHECKING:
+    import multiprocessing.queues
+
+    from allocator.evaluation.run_record import RunRecord
 
 log = logging.getLogger("pcv.compare")
 
 
 def _zenoh_allocator_process(
-    path: str, mode: str, vehicle: str, listen: str, stop, level: int
+    path: str, mode: str, vehicle: str, listen: str, stop: threading.Event, level: int
 ) -> None:
-    """Child of ``compare --transport zenoh``: the allocator node (session opened here)."""
+    """Child of ``compare --transport zenoh``: the allocator node (session opened here);
+    ``stop`` is a multiprocessing Event (a threading.Event's interface)."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from allocator.service.node import serve
     from allocator.service.node_config import load_node_config
@@ -24,7 +32,13 @@ def _zenoh_allocator_process(
 
 
 def _zenoh_plant_process(
-    path: str, mode: str, duration: float | None, vehicle: str, connect: str, results, level: int
+    path: str,
+    mode: str,
+    duration: float | None,
+    vehicle: str,
+    connect: str,
+    results: multiprocessing.queues.Queue[tuple[str, Any]],
+    level: int,
 ) -> None:
     """Child of ``compare --transport zenoh``: the plant node, lockstep, logging the run."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
@@ -43,7 +57,9 @@ def _zenoh_plant_process(
         results.put(("error", f"{type(exc).__name__}: {exc}"))
 
 
-def run_mode_zenoh(path: str, mode: str, duration: float | None, vehicle: str = "pcv-1"):
+def run_mode_zenoh(
+    path: str, mode: str, duration: float | None, vehicle: str = "pcv-1"
+) -> RunRecord:
     """One mode over Zenoh: allocator and plant nodes as spawned processes on a free
     loopback port, lockstep; returns the plant's
     :class:`~allocator.evaluation.run_record.RunRecord`."""

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import argparse
 import logging
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypeAlias
+
+if TYPE_CHECKING:
+    import zenoh
+
+    #: what ``add_subparsers()`` returns: each command module's ``add_commands`` takes it
+    Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
 
 log = logging.getLogger("pcv")
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
-def session_config(args, default: str = "listen"):
+def session_config(args: argparse.Namespace, default: str = "listen") -> zenoh.Config:
     """The loopback-only Zenoh config of ``--listen`` / ``--connect``; with neither,
     ``default`` ("listen" or "connect") on :data:`DEFAULT_ENDPOINT`."""
     from allocator.service.zenoh_config import loopback_config
@@ -26,7 +35,7 @@ def session_config(args, default: str = "listen"):
     )
 
 
-def add_zenoh_arguments(p, vehicle: str | None = "pcv-1") -> None:
+def add_zenoh_arguments(p: argparse.ArgumentParser, vehicle: str | None = "pcv-1") -> None:
     p.add_argument(
         "--vehicle",
         default=vehicle,
@@ -79,10 +88,8 @@ def parse_modes(text: str, option: str) -> list[str]:
     return modes
 
 
-def modes_argument(option: str):
+def modes_argument(option: str) -> Callable[[str], list[str]]:
     """:func:`parse_modes` as an argparse ``type`` (a bad list is a usage error)."""
-    import argparse
-
     from allocator.errors import UnknownModeError
 
     def parse(text: str) -> list[str]:

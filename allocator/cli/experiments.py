@@ -3,6 +3,7 @@ Zenoh), a table, ``metrics.json`` and the figures."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import logging
 import multiprocessing
@@ -13,21 +14,32 @@ import signal
 import sys
 import time
 import traceback
+from collections.abc import Callable, Sequence
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from allocator.cli.common import markdown_table, modes_argument
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, WorkerError
 from allocator.extras import require_extra
 
+if TYPE_CHECKING:
+    from allocator.cli.common import Subparsers
+    from allocator.evaluation.run_record import RunRecord
+    from sim.experiment import Experiment
+
 log = logging.getLogger("pcv")
 
 PAPER_MEAN_ERROR_CM = {"common PD (paper)": 19.18, "proposed (paper)": 5.24}
 
-_progress = None  # shared progress array in workers
+_progress: Any = None  # shared progress array in workers (a multiprocessing Array)
 
 
-def _run_one(path: str, mode: str, index: int, duration: float | None, record: str | None = None):
+def _run_one(
+    path: str, mode: str, index: int, duration: float | None, record: str | None = None
+) -> RunRecord:
     from sim.experiment import load_experiment, run_mode
 
     experiment = load_experiment(path)
@@ -41,23 +53,26 @@ def _run_one(path: str, mode: str, index: int, duration: float | None, record: s
     if record is not None:  # --record FILE (allocator/recording/run_recorder.py)
         from sim.experiment import record_run
 
-        record = record_run(experiment, mode, record, report)
+        result = record_run(experiment, mode, record, report)
     else:
-        record = run_mode(experiment, mode, report)
+        result = run_mode(experiment, mode, report)
     report(1.0)
-    return record
+    return result
 
 
-def _progress_line(modes, progress, start) -> str:
+def _progress_line(modes: Sequence[str], progress: Sequence[float], start: float) -> str:
     parts = [f"{m} {100 * p:5.1f}%" for m, p in zip(modes, progress, strict=False)]
     return f"\r  {' | '.join(parts)}  [{time.perf_counter() - start:6.1f} s]"
 
 
-def _worker(sender, progress, run_one, task: tuple) -> None:
+def _worker(
+    sender: Connection, progress: Any, run_one: Callable[..., RunRecord], task: tuple[Any, ...]
+) -> None:
     """A spawned worker of :func:`run_modes`: ``run_one(*task)``, its result or its error
     sent to the parent as ``("ok", record)`` or ``("error", exception)``."""
     global _progress
     _progress = progress
+    result: tuple[str, Any]
     try:
         result = ("ok", run_one(*task))
     except BaseException as exc:
@@ -82,7 +97,7 @@ def _portable(exc: BaseException) -> BaseException:
     return exc
 
 
-def _received(mode: str, process, receiver):
+def _received(mode: str, process: BaseProcess, receiver: Connection) -> RunRecord:
     """The record of the worker running ``mode``, once ``receiver`` is readable; its
     error raised here.
 
@@ -127,8 +142,8 @@ def run_modes(
     duration: float | None,
     quiet: bool = False,
     record: str | None = None,
-    run_one=_run_one,
-):
+    run_one: Callable[..., RunRecord] = _run_one,
+) -> list[RunRecord]:
     """Run ``modes`` of the experiment at ``path`` in up to ``jobs`` spawned processes (one
     per mode); return their records, in the order of ``modes``.
 
@@ -160,8 +175,9 @@ def run_modes(
         (i, (path, mode, i, duration, record and str(mode_path(record, mode, modes))))
         for i, mode in enumerate(modes)
     ]
-    running: dict[int, tuple] = {}  # mode index -> (process, receiving end of its pipe)
-    records: list = [None] * len(modes)
+    # mode index -> (process, receiving end of its pipe)
+    running: dict[int, tuple[BaseProcess, Connection]] = {}
+    records: list[Any] = [None] * len(modes)
     try:
         while waiting or running:
             while waiting and len(running) < jobs:
@@ -190,10 +206,10 @@ def run_modes(
             sys.stderr.write("\n")  # the error's line below the bar, not over it
         raise
     finally:
-        for process, receiver in running.values():  # after an error: stop the others
-            process.terminate()
-            process.join()
-            receiver.close()
+        for worker, receiving in running.values():  # after an error: stop the others
+            worker.terminate()
+            worker.join()
+            receiving.close()
     if live:
         sys.stderr.write(_progress_line(modes, [1.0] * len(modes), start) + "\n")
     return records
@@ -213,7 +229,7 @@ _COMPARE_COLUMNS = [
 ]
 
 
-def format_table(records) -> str:
+def format_table(records: Sequence[RunRecord]) -> str:
     """The markdown table of ``pcv compare``: the metrics of each run record
     (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), then the paper's values."""
     rows = []
@@ -238,8 +254,8 @@ def format_table(records) -> str:
 
 
 def _write_outputs(
-    experiment,
-    records,
+    experiment: Experiment,
+    records: list[RunRecord],
     out: Path | None,
     json_file: Path | None,
     wall: float,
@@ -267,7 +283,7 @@ def _write_outputs(
         json_file.write_text(json.dumps(payload, indent=2))
 
 
-def _experiment_command(args) -> int:
+def _experiment_command(args: argparse.Namespace) -> int:
     require_extra("sim", f"pcv {args.command}")
     if args.record:
         require_extra("record", f"pcv {args.command} --record")
@@ -321,7 +337,7 @@ def _experiment_command(args) -> int:
     return 0
 
 
-def add_commands(sub) -> None:
+def add_commands(sub: Subparsers) -> None:
     """``compare`` and ``run``."""
     for name, help_text in (
         ("compare", "run several modes of an experiment and compare them"),

@@ -17,10 +17,15 @@ from allocator.errors import InputError, RecordingError
 from allocator.extras import require_extra
 
 if TYPE_CHECKING:
+    import argparse
+
+    import zenoh
+
+    from allocator.cli.common import Subparsers
     from allocator.recording.replay import ReplayResult
 
 
-def add_commands(sub) -> None:
+def add_commands(sub: Subparsers) -> None:
     """``record``, ``replay`` and ``plot``."""
     p = sub.add_parser("record", help="record a vehicle's Zenoh messages to an MCAP file")
     _add_record_arguments(p)
@@ -47,7 +52,7 @@ def add_commands(sub) -> None:
     _add_plot_arguments(sub.add_parser("plot", help="paper-style figures of a recording (PNG)"))
 
 
-def _add_record_arguments(parser) -> None:
+def _add_record_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pcv record`` (the Zenoh ones are added by the CLI)."""
     parser.add_argument("file", help="the MCAP file to write")
     parser.add_argument(
@@ -65,7 +70,7 @@ def _add_record_arguments(parser) -> None:
     )
 
 
-def _record(args, zenoh_config) -> int:
+def _record(args: argparse.Namespace, zenoh_config: zenoh.Config) -> int:
     """``pcv record``: record until SIGINT/SIGTERM or ``--duration``; print the counts."""
     require_extra("record", "pcv record")
     from allocator.recording.live import record_zenoh
@@ -117,7 +122,7 @@ def replay_table(results: list[ReplayResult]) -> str:
     return markdown_table(_REPLAY_COLUMNS, rows)
 
 
-def _add_replay_arguments(parser) -> None:
+def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pcv replay``."""
     parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
     which = parser.add_mutually_exclusive_group()
@@ -140,7 +145,7 @@ def _add_replay_arguments(parser) -> None:
     parser.add_argument("--json", metavar="FILE", help="write the per-mode summary here")
 
 
-def _replay(args, zenoh_config=None) -> int:
+def _replay(args: argparse.Namespace, zenoh_config: zenoh.Config | None = None) -> int:
     """``pcv replay``: print the table, write ``--out`` and ``--json``. With
     ``zenoh_config`` (``--to-node``), the running node answers instead
     (:mod:`allocator.recording.replay_to_node`; it runs its own mode: ``--mode``, ``--compare``,
@@ -185,7 +190,7 @@ def _replay(args, zenoh_config=None) -> int:
     return 0
 
 
-def _add_plot_arguments(parser) -> None:
+def _add_plot_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pcv plot``."""
     parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
     parser.add_argument(
@@ -194,7 +199,7 @@ def _add_plot_arguments(parser) -> None:
     parser.set_defaults(handler=_plot_command)
 
 
-def _plot_command(args) -> int:
+def _plot_command(args: argparse.Namespace) -> int:
     require_extra("record", "pcv plot")
     require_extra("plot", "pcv plot")
     from allocator.cli.plot import plot_recording

@@ -4,15 +4,21 @@ from __future__ import annotations
 
 import json
 import logging
+from typing import TYPE_CHECKING
 
 from allocator.cli.common import add_zenoh_arguments, session_config
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.extras import require_extra
 
+if TYPE_CHECKING:
+    import argparse
+
+    from allocator.cli.common import Subparsers
+
 log = logging.getLogger("pcv")
 
 
-def _serve_command(args) -> int:
+def _serve_command(args: argparse.Namespace) -> int:
     import threading
 
     from allocator.service.node import serve, stop_on_signals
@@ -26,7 +32,7 @@ def _serve_command(args) -> int:
     return 0
 
 
-def _plant_command(args) -> int:
+def _plant_command(args: argparse.Namespace) -> int:
     import threading
 
     require_extra("sim", "pcv plant")
@@ -47,7 +53,7 @@ def _plant_command(args) -> int:
     return 0
 
 
-def _drive_command(args) -> int:
+def _drive_command(args: argparse.Namespace) -> int:
     import threading
 
     from allocator.service.drive import drive, load_drive_trajectory
@@ -64,7 +70,7 @@ def _drive_command(args) -> int:
     return 0
 
 
-def _health_command(args) -> int:
+def _health_command(args: argparse.Namespace) -> int:
     from allocator.service.health import format_health, query_health
 
     report = query_health(session_config(args, default="connect"), args.vehicle, args.timeout)
@@ -72,7 +78,7 @@ def _health_command(args) -> int:
     return 0
 
 
-def add_commands(sub) -> None:
+def add_commands(sub: Subparsers) -> None:
     """``serve``, ``plant``, ``drive`` and ``health``."""
     p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
     p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")

@@ -27,10 +27,12 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 import allocator._core as _core
 from allocator.allocation import (
@@ -41,6 +43,7 @@ from allocator.allocation import (
     QpProblem,
     make_backend,
 )
+from allocator.allocation.backends import QpBackend
 from allocator.allocation.pinv import min_norm_torques, saturate
 from allocator.control.law import ControlOutput
 from allocator.control.modes import ControllerMode
@@ -74,8 +77,11 @@ class CompiledEstimator:
     """
 
     def __init__(
-        self, vehicle: Vehicle, config: EstimatorConfig | None = None, pose=(0.0, 0.0, 0.0)
-    ):
+        self,
+        vehicle: Vehicle,
+        config: EstimatorConfig | None = None,
+        pose: ArrayLike = (0.0, 0.0, 0.0),
+    ) -> None:
         self.vehicle = vehicle
         self.config = config or EstimatorConfig()
         self.core = _core.Estimator(vehicle, self.config, as_vector("pose", pose, 3))
@@ -85,7 +91,7 @@ class CompiledEstimator:
         """(3,) the integrated pose (x, y, psi) in W [m, m, rad] (a copy)."""
         return self.core.pose
 
-    def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
+    def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Restart at ``pose`` (x, y, psi) [m, m, rad] in W, forgetting past frames.
 
         Raises:
@@ -114,7 +120,7 @@ class CompiledAllocator:
         mode: str,
         solver: str = "daqp",
         config: AllocatorConfig | None = None,
-    ):
+    ) -> None:
         self.vehicle, self.mode = vehicle, AllocationMode(mode)
         self.config = config or AllocatorConfig()
         self.limits = vehicle.torque_max
@@ -126,7 +132,9 @@ class CompiledAllocator:
             np.empty(N_JOINTS),
             np.empty(N_JOINTS),
         )
-        self.qp = self.backend = self._daqp = None
+        self.qp: Any = None  # the _core.QpBuilder of the qp mode (_core has no stub)
+        self.backend: QpBackend | None = None
+        self._daqp: Callable[..., Any] | None = None
         self.solver = "numpy"
         if mode == QP_ALLOCATION:
             self.backend = make_backend(solver, **self.config.solver_settings)  # checks both
@@ -194,7 +202,15 @@ class CompiledAllocator:
             start,
         )
 
-    def _solve(self, jac, wrench, slip, ff, normal_load, start) -> Allocation:
+    def _solve(
+        self,
+        jac: NDArray[np.float64],
+        wrench: NDArray[np.float64],
+        slip: NDArray[np.float64],
+        ff: NDArray[np.float64],
+        normal_load: NDArray[np.float64],
+        start: float,
+    ) -> Allocation:
         H, f, A, upper, lower, sense = (
             self._H,
             self._f,
@@ -209,7 +225,7 @@ class CompiledAllocator:
         x, fail, iterations = self._run_solver()
         violation = 0.0
         if fail is None:
-            if x.shape != (N_JOINTS,):
+            if x is None or x.shape != (N_JOINTS,):
                 fail = (FALLBACK_SOLVER_ERROR, "non-finite solution")
             else:
                 violation = self.qp.violation(x, A, upper, lower)
@@ -221,8 +237,9 @@ class CompiledAllocator:
                 elif budget is not None and time.perf_counter() - start > budget:
                     fail = (FALLBACK_OVERRUN, f"solve exceeded {budget * 1e6:.0f} us")
         if fail is not None:
-            if fail[0] != FALLBACK_OVERRUN and hasattr(self.backend, "discard"):
-                self.backend.discard()  # a solved-but-wrong answer: do not warm-start from it
+            backend = self.backend
+            if fail[0] != FALLBACK_OVERRUN and backend is not None and hasattr(backend, "discard"):
+                backend.discard()  # a solved-but-wrong answer: do not warm-start from it
             torques, _ = saturate(min_norm_torques(jac, wrench), ff, self.limits)
             return self._result(
                 torques, ff, jac, wrench, fail[0], iterations, start, detail=fail[1]
@@ -231,10 +248,13 @@ class CompiledAllocator:
         _core.clip_torques(x, ff, self.limits, torques)  # solver tolerance at the bounds
         return self._result(torques, ff, jac, wrench, OPTIMAL, iterations, start, violation)
 
-    def _run_solver(self):
+    def _run_solver(
+        self,
+    ) -> tuple[NDArray[np.float64] | None, tuple[AllocationStatus, str] | None, int]:
         """The QP's answer x (or None), a failure (status, detail) or None, and the
         solver's iterations; the statuses and details of DaqpBackend and Allocator."""
         if self._daqp is None:
+            assert self.backend is not None  # the qp mode has one
             solution = self.backend.solve(self._problem(), self.torque_prev.copy())
             if solution.status != "optimal":
                 reason = (
@@ -278,7 +298,16 @@ class CompiledAllocator:
         )
 
     def _result(
-        self, torques, ff, jac, wrench, status, iterations, start, violation=0.0, detail=""
+        self,
+        torques: NDArray[np.float64],
+        ff: NDArray[np.float64],
+        jac: NDArray[np.float64],
+        wrench: NDArray[np.float64],
+        status: AllocationStatus,
+        iterations: int,
+        start: float,
+        violation: float = 0.0,
+        detail: str = "",
     ) -> Allocation:
         residual = _core.settle(jac, torques, ff, wrench, self.limits, self.torque_prev)
         if not math.isfinite(residual):  # a feedforward near the largest float: numpy's guard
@@ -315,8 +344,8 @@ class CompiledPeriod:
         vehicle: Vehicle,
         estimator: EstimatorConfig | None = None,
         friction_compensation: bool = True,
-        pose=(0.0, 0.0, 0.0),
-    ):
+        pose: ArrayLike = (0.0, 0.0, 0.0),
+    ) -> None:
         self.vehicle = vehicle
         self.friction_compensation = friction_compensation
         self.estimator = CompiledEstimator(vehicle, estimator, pose)
@@ -345,7 +374,12 @@ class CompiledPeriod:
         return new_allocator
 
     def step(
-        self, q, qdot, dt, reference: Reference, naive_pose: NDArray[np.float64]
+        self,
+        q: ArrayLike,
+        qdot: ArrayLike,
+        dt: float,
+        reference: Reference,
+        naive_pose: NDArray[np.float64],
     ) -> PeriodOutput:
         """:meth:`Controller.step <allocator.control.controller.Controller.step>`;
         ``naive_pose`` (3,) is the naive odometry's pose, advanced in place.

@@ -16,8 +16,10 @@ mode         feedback (twist, pose)             allocation
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from allocator.allocation import AllocationMode, Allocator, AllocatorConfig
 from allocator.control.backend import COMPILED, DEFAULT_BACKEND, checked_backend
@@ -32,6 +34,10 @@ from allocator.estimation.estimator import EstimatorConfig, SlipEstimator
 from allocator.estimation.odometry import integrate_pose
 from allocator.model.kinematics import STEER
 from allocator.model.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from allocator.control.compiled import CompiledAllocator, CompiledEstimator, CompiledPeriod
+    from allocator.control.settings import ControllerSettings
 
 
 class Controller:
@@ -62,8 +68,8 @@ class Controller:
         cls,
         vehicle: Vehicle,
         mode: ControllerMode | str,
-        settings,
-        pose=(0.0, 0.0, 0.0),
+        settings: ControllerSettings,
+        pose: ArrayLike = (0.0, 0.0, 0.0),
         backend: str | None = None,
     ) -> Controller:
         """Build from :class:`~allocator.control.settings.ControllerSettings`; ``backend``
@@ -80,7 +86,7 @@ class Controller:
             backend=settings.backend if backend is None else backend,
         )
 
-    def switch_settings(self, mode: ControllerMode | str, settings) -> None:
+    def switch_settings(self, mode: ControllerMode | str, settings: ControllerSettings) -> None:
         """:meth:`switch` from :class:`~allocator.control.settings.ControllerSettings`."""
         self.switch(mode, settings.gains, settings.allocator, settings.solver)
 
@@ -92,14 +98,16 @@ class Controller:
         estimator: EstimatorConfig | None = None,
         allocator: AllocatorConfig | None = None,
         solver: str = "daqp",
-        pose=(0.0, 0.0, 0.0),
+        pose: ArrayLike = (0.0, 0.0, 0.0),
         friction_compensation: bool = True,
         *,
         backend: str = DEFAULT_BACKEND,
-    ):
+    ) -> None:
         self.vehicle = vehicle
         self.backend = checked_backend(backend)
-        self._compiled = None
+        self._compiled: CompiledPeriod | None = None
+        self.estimator: SlipEstimator | CompiledEstimator
+        self.allocator: Allocator | CompiledAllocator
         if self.backend == COMPILED:  # estimator, law and allocator on allocator._core
             from allocator.control.compiled import CompiledPeriod
 
@@ -146,13 +154,13 @@ class Controller:
         self.allocator, self.mode = new_allocator, mode
         self._uses_slip = mode in (ControllerMode.PINV, ControllerMode.QP)
 
-    def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
+    def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Restart from ``pose`` with no memory of earlier periods."""
         self.estimator.reset(pose)
         self.allocator.reset()
         self.naive_pose = self.estimator.pose.copy()
 
-    def step(self, q, qdot, dt, reference: Reference) -> PeriodOutput:
+    def step(self, q: ArrayLike, qdot: ArrayLike, dt: float, reference: Reference) -> PeriodOutput:
         """Torques for one encoder frame.
 
         Args:
@@ -171,8 +179,11 @@ class Controller:
         if self._compiled is not None:
             return self._compiled.step(q, qdot, dt, reference, self.naive_pose)
         q, qdot, dt, reference = checked_frame(q, qdot, dt, reference)
+        # the numpy backend's parts (the compiled ones returned above); cast: a no-op
+        estimator = cast(SlipEstimator, self.estimator)
+        allocator = cast(Allocator, self.allocator)
         steer = q[STEER]
-        estimate = self.estimator.estimate(q, qdot, dt, integrate=True)
+        estimate = estimator.estimate(q, qdot, dt, integrate=True)
         integrate_pose(self.naive_pose, estimate.twist_naive, dt)  # every period: modes may switch
         if self.mode is ControllerMode.NAIVE:
             twist, pose = estimate.twist_naive, self.naive_pose.copy()
@@ -180,7 +191,7 @@ class Controller:
             twist, pose = estimate.twist, estimate.pose
         control = self.law._compute(reference, pose, twist, steer, qdot)
         slip = estimate.slip if self._uses_slip else self._no_slip
-        allocation = self.allocator._allocate(
+        allocation = allocator._allocate(
             control.wrench,
             steer,
             slip,

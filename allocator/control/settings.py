@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
 from allocator.allocation import AllocatorConfig, QpWeights, available_backends, make_backend
 from allocator.config import Table
@@ -50,11 +51,13 @@ class ControllerSettings:
     backend: str = DEFAULT_BACKEND
 
 
-def _fields_from_table(table: Table, cls, exclude: tuple = ()) -> dict:
+def _fields_from_table(
+    table: Table, cls: type[Any], exclude: tuple[str, ...] = ()
+) -> dict[str, Any]:
     """Keyword arguments for dataclass ``cls`` from ``table``; errors name the key."""
     names = {f.name for f in dataclasses.fields(cls)} - set(exclude)
     table.reject_unknown(names)
-    values = {}
+    values: dict[str, Any] = {}
     for name, value in table.data.items():
         if isinstance(value, list):
             value = tuple(value)
@@ -62,7 +65,12 @@ def _fields_from_table(table: Table, cls, exclude: tuple = ()) -> dict:
     return values
 
 
-def _build(table: Table, cls, exclude: tuple = (), **extra):
+_Config = TypeVar("_Config")
+
+
+def _build(
+    table: Table, cls: type[_Config], exclude: tuple[str, ...] = (), **extra: Any
+) -> _Config:
     values = _fields_from_table(table, cls, exclude)
     try:
         return cls(**values, **extra)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator.evaluation.metrics import error_statistics, mean_abs_slip
 from allocator.evaluation.run_record import RunRecord
@@ -26,6 +27,16 @@ def _decimate(n: int, target: int = 4000) -> slice:
     return slice(None, None, max(1, n // target))
 
 
+def _truth(record: RunRecord) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The record's true pose (n, 3) and E(t) (n,) [m].
+
+    Raises:
+        ValueError: the record has no truth (the callers check that first)."""
+    if record.actual is None or record.error is None:
+        raise ValueError(f"{record.mode}: the record has no truth (actual pose, E(t))")
+    return record.actual, record.error
+
+
 def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]:
     """Write the three figures for ``records`` into ``out``; return their paths.
 
@@ -38,9 +49,10 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     for ax, rec in zip(axes[:, 0], records, strict=False):
         s = _decimate(len(rec.time))
         ax.plot(rec.desired[s, 0], rec.desired[s, 1], "k--", lw=1, label="desired")
-        ax.plot(rec.actual[s, 0], rec.actual[s, 1], lw=1.2, label="actual (truth)")
+        actual, error = _truth(rec)
+        ax.plot(actual[s, 0], actual[s, 1], lw=1.2, label="actual (truth)")
         ax.plot(rec.estimated[s, 0], rec.estimated[s, 1], lw=0.8, alpha=0.7, label="estimated")
-        mean_error = error_statistics(rec.error)["mean_error_m"]
+        mean_error = error_statistics(error)["mean_error_m"]
         ax.set_title(f"{rec.mode}: mean E = {100 * mean_error:.2f} cm", fontsize=9)
         ax.set_ylabel("y [m]")
         ax.set_aspect("equal", adjustable="datalim")
@@ -71,10 +83,9 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for rec in records:
         s = _decimate(len(rec.time))
-        mean_error = error_statistics(rec.error)["mean_error_m"]
-        ax.plot(
-            rec.time[s], 100 * rec.error[s], lw=1, label=f"{rec.mode} ({100 * mean_error:.2f} cm)"
-        )
+        error = _truth(rec)[1]
+        mean_error = error_statistics(error)["mean_error_m"]
+        ax.plot(rec.time[s], 100 * error[s], lw=1, label=f"{rec.mode} ({100 * mean_error:.2f} cm)")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("E(t) [cm]")
     ax.set_title(f"{title}: tracking error (eq. 26)")
@@ -86,21 +97,22 @@ def write_figures(records: list[RunRecord], out: Path, title: str) -> list[Path]
     return paths
 
 
-def write_wheel_slip(record, out: Path, title: str) -> Path:
+def write_wheel_slip(record: RunRecord, out: Path, title: str) -> Path:
     """``wheel_slip.png``: where each wheel slipped. One panel per wheel: the true
     path coloured by that wheel's estimated slip, max(|s_roll|, |s_steer|) [-].
 
     ``record`` needs ``actual`` (N, 3) poses in W and ``slip`` (N, 8) in joint order
     (a :class:`~allocator.evaluation.run_record.RunRecord` with its truth)."""
     out.mkdir(parents=True, exist_ok=True)
-    s = _decimate(len(record.actual))
+    actual = _truth(record)[0]
+    s = _decimate(len(actual))
     slip = np.abs(np.asarray(record.slip)[s]).reshape(-1, 4, 2).max(axis=2)  # (n, wheel)
     top = max(float(slip.max()), 1e-6)
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), layout="constrained")
     for wheel, ax in enumerate(axes.flat):
         points = ax.scatter(
-            record.actual[s, 0],
-            record.actual[s, 1],
+            actual[s, 0],
+            actual[s, 1],
             c=slip[:, wheel],
             s=2,
             cmap="viridis",

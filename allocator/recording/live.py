@@ -10,6 +10,7 @@ import threading
 import time
 from collections import Counter
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from google.protobuf.message import DecodeError
 
@@ -24,6 +25,9 @@ from allocator.recording.writer import (
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from proto import pcv_pb2 as pb
+
+if TYPE_CHECKING:
+    import zenoh
 
 log = logging.getLogger("pcv.record")
 
@@ -74,15 +78,15 @@ class ZenohRecorder:
         skipped: count per reason of samples not written (another key, no stamp).
     """
 
-    def __init__(self, session, writer: RecordingWriter):
+    def __init__(self, session: zenoh.Session, writer: RecordingWriter) -> None:
         self.writer = writer
         self.prefix = writer.topics["encoders"].removesuffix("encoders")
         self.skipped: Counter[str] = Counter()
-        self._inbox: queue.Queue = queue.Queue()
+        self._inbox: queue.Queue[tuple[str, bytes, int]] = queue.Queue()
         self._last_stamp = 0.0
         inbox = self._inbox
 
-        def callback(sample) -> None:  # on a Zenoh thread: enqueue only
+        def callback(sample: zenoh.Sample) -> None:  # on a Zenoh thread: enqueue only
             inbox.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
 
         self._declarations = contextlib.ExitStack()  # undeclared by close()
@@ -141,7 +145,7 @@ class ZenohRecorder:
 def record_zenoh(
     path: str | Path,
     vehicle: str,
-    zenoh_config,
+    zenoh_config: zenoh.Config,
     stop: threading.Event,
     duration: float | None = None,
     config: str | Path | None = None,

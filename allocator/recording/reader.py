@@ -6,8 +6,9 @@ from __future__ import annotations
 import logging
 import struct
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -50,7 +51,7 @@ class RecordedMessage(NamedTuple):
     sequence: int
     data: bytes
 
-    def value(self):
+    def value(self) -> Any:
         """The checked library value (:func:`allocator.wire.codec.decode`).
 
         Raises:
@@ -120,18 +121,23 @@ class Recording:
         """Messages per suffix."""
         return dict(Counter(m.suffix for m in self.messages))
 
-    def decode_with_schema(self, message: RecordedMessage):
+    def decode_with_schema(self, message: RecordedMessage) -> Any:
         """The message decoded with the schema embedded in the file (as a viewer does:
         a class built from the file's descriptors, not ``proto/``)."""
         if not hasattr(self, "_decoders"):
-            self._decoders: dict[str, object] = {}
+            self._decoders: dict[str, Callable[[bytes], Any]] = {}
             self._factory = DecoderFactory()
         decoder = self._decoders.get(message.topic)
         if decoder is None:
             channel = self._channels[message.topic]
-            decoder = self._decoders[message.topic] = self._factory.decoder_for(
+            decoder = self._factory.decoder_for(
                 channel.message_encoding, self._schema_records[message.topic]
             )
+            if decoder is None:  # not a protobuf channel (another tool's file)
+                raise RecordingError(
+                    f"{message.topic}: no decoder for encoding {channel.message_encoding!r}"
+                )
+            self._decoders[message.topic] = decoder
         return decoder(message.data)
 
 

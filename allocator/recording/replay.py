@@ -30,8 +30,10 @@ import dataclasses
 import logging
 import tempfile
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -194,7 +196,7 @@ class ReplayResult:
         }
 
 
-def replay_inputs(recording: Recording, health: Health | None = None):
+def replay_inputs(recording: Recording, health: Health | None = None) -> Iterator[tuple[str, Any]]:
     """The recording's encoder frames and trajectory updates in file order, as
     ``(suffix, value)``; a message that does not decode is counted in ``health`` as
     ``"<suffix>: bad message"`` and skipped."""

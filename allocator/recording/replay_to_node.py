@@ -18,6 +18,7 @@ import logging
 import queue
 import time
 from collections import Counter
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 
+if TYPE_CHECKING:
+    import zenoh
+
 log = logging.getLogger("pcv.replay")
 
 START_TIMEOUT = 30.0  # [s] for the node to answer a health query
@@ -41,7 +45,7 @@ GIVE_UP_AFTER = 3  # consecutive unanswered frames: the node is not answering
 
 def replay_to_node(
     recording: Recording | str,
-    zenoh_config,
+    zenoh_config: zenoh.Config,
     vehicle: str | None = None,
     answer_timeout: float = ANSWER_TIMEOUT,
 ) -> ReplayResult:

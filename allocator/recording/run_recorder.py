@@ -8,8 +8,14 @@ import logging
 import time
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from allocator import wire
+from allocator.control.modes import ControllerMode
+from allocator.control.period import PeriodOutput
 from allocator.evaluation.metrics import tracking_error
 from allocator.recording.writer import RecordingWriter, config_attachments
 
@@ -33,12 +39,12 @@ class RunRecorder:
 
     def __init__(
         self,
-        experiment,
-        mode: str,
+        experiment: Any,  # a sim.experiment.Experiment (this layer does not import sim)
+        mode: ControllerMode | str,
         path: str | Path,
         vehicle: str = "pcv-1",
         compress: bool = False,
-    ):
+    ) -> None:
         attachments, info = config_attachments(experiment.path)
         period = experiment.plant_config.control_period
         info.update(
@@ -57,13 +63,18 @@ class RunRecorder:
                 }
             ),
         )
-        self.vehicle, self.mode, self.solver = vehicle, mode, experiment.settings.solver
+        self.vehicle, self.solver = vehicle, experiment.settings.solver
+        self.mode = ControllerMode(mode)  # the pcv options and configs checked the name
         self.trajectory = experiment.trajectory
         self.writer = RecordingWriter(path, vehicle, info, attachments, compress)
         self.write_time: list[float] = []
-        self._last_truth = None  # (stamp, pose) of the newest truth
+        # (stamp, pose) of the newest truth
+        self._last_truth: tuple[float, NDArray[np.float64]] | None = None
 
-    def __call__(self, k: int, frame, out, next_frame, truth) -> None:
+    def __call__(self, k: int, frame: Any, out: PeriodOutput, next_frame: Any, truth: Any) -> None:
+        """Record period ``k``: ``frame`` fed to the controller, its output ``out``, the
+        plant's ``next_frame`` and the ``truth`` at it (sim.plant.EncoderFrame and
+        PlantTruth: this layer does not import sim)."""
         begin = time.perf_counter()
         write, vehicle = self.writer.write_value, self.vehicle
         if k == 0:

@@ -33,8 +33,12 @@ import logging
 import math
 import tomllib
 from collections import Counter
+from collections.abc import Iterable
 from pathlib import Path
-from typing import IO
+from types import TracebackType
+from typing import IO, Any
+
+from google.protobuf.message import Message
 
 from allocator import wire
 from allocator.errors import RecordingError
@@ -68,7 +72,7 @@ WIRE_TOPICS = {
     "trajectory": MessageKind.TRAJECTORY,
 }
 POSE_TOPICS = ("estimated_pose", "desired_pose", "truth_pose")  #: under ``foxglove/``
-_PROTO_CLASSES = {
+_PROTO_CLASSES: dict[str, type[Message]] = {  # MessageKind members are str
     MessageKind.ENCODER_FRAME: pb.EncoderFrame,
     MessageKind.TORQUE_COMMAND: pb.TorqueCommand,
     MessageKind.ALLOCATOR_STATE: pb.AllocatorState,
@@ -76,7 +80,7 @@ _PROTO_CLASSES = {
     MessageKind.TRAJECTORY: pb.Trajectory,
     "pose": fg.PoseInFrame,
 }
-_STAMP_FIELD = {
+_STAMP_FIELD: dict[str, tuple[str, str]] = {  # MessageKind members are str
     MessageKind.ENCODER_FRAME: ("stamp", "seq"),
     MessageKind.GROUND_TRUTH: ("stamp", "seq"),
     MessageKind.TORQUE_COMMAND: ("frame_stamp", "frame_seq"),
@@ -107,7 +111,7 @@ def _quaternion_z(psi: float) -> tuple[float, float, float, float]:
     return 0.0, 0.0, math.sin(0.5 * psi), math.cos(0.5 * psi)
 
 
-def pose_message(stamp: float, pose) -> fg.PoseInFrame:
+def pose_message(stamp: float, pose: Iterable[float]) -> fg.PoseInFrame:
     """A ``foxglove.PoseInFrame`` in W of a planar pose (x, y, psi) [m, m, rad] at
     plant time ``stamp`` [s]."""
     x, y, psi = (float(v) for v in pose)
@@ -234,20 +238,25 @@ class RecordingWriter:
         )
         self.counts[suffix] += 1
 
-    def write_value(self, suffix: str, value, stamp: float, sequence: int = 0) -> None:
+    def write_value(self, suffix: str, value: Any, stamp: float, sequence: int = 0) -> None:
         """Encode a library value (:func:`allocator.wire.codec.encode`) and write it on a
         wire topic (:data:`WIRE_TOPICS`)."""
         self.write(suffix, wire.encode(WIRE_TOPICS[suffix], value), stamp, sequence)
 
     def write_value_as(
-        self, suffix: str, kind: str, value, stamp: float, sequence: int = 0
+        self, suffix: str, kind: str, value: Any, stamp: float, sequence: int = 0
     ) -> None:
         """Encode a library value of message ``kind`` and write it on any suffix."""
         log_time = nanoseconds(stamp)
         self.write_raw(suffix, kind, wire.encode(kind, value), log_time, log_time, sequence)
 
     def write_pose(
-        self, name: str, stamp: float, pose, sequence: int = 0, publish_time: int | None = None
+        self,
+        name: str,
+        stamp: float,
+        pose: Iterable[float],
+        sequence: int = 0,
+        publish_time: int | None = None,
     ) -> None:
         """Write a planar pose (x, y, psi) in W [m, m, rad] on ``foxglove/<name>``."""
         self.write(
@@ -280,7 +289,12 @@ class RecordingWriter:
     def __enter__(self) -> RecordingWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
         self.close()
 
 

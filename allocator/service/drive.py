@@ -38,10 +38,13 @@ import queue
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import IO, TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from allocator import wire
 from allocator.config import read_toml
@@ -52,6 +55,9 @@ from allocator.service.waits import NodeNotAnswering, wait_for_node
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
+
+if TYPE_CHECKING:
+    import zenoh
 
 log = logging.getLogger("pcv.drive")
 
@@ -121,7 +127,7 @@ class DriveSummary:
             line += (
                 f" from seq {self.first_following_seq} (max deviation {self.max_deviation_m:.2g} m)"
             )
-        if self.errors:
+        if self.errors and self.mean_error_m is not None and self.max_error_m is not None:
             line += (
                 f"; E mean {100 * self.mean_error_m:.2f} cm, max "
                 f"{100 * self.max_error_m:.2f} cm over {self.errors} state(s)"
@@ -133,13 +139,14 @@ class DriveClient:
     """The client on an open Zenoh session: declares on construction,
     :meth:`send` the trajectory, :meth:`stream` the states, :meth:`close`."""
 
-    def __init__(self, session, vehicle_id: str, trajectory: Trajectory):
+    def __init__(self, session: zenoh.Session, vehicle_id: str, trajectory: Trajectory) -> None:
         self.session, self.trajectory = session, trajectory
         self.keys = vehicle_keys(vehicle_id)
         self.summary = DriveSummary(vehicle_id)
-        self._inbox: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
-        self._desired: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
-        self._truth: collections.OrderedDict[int, np.ndarray] = collections.OrderedDict()
+        # not SimpleQueue: see allocator/service/node.py
+        self._inbox: queue.Queue[tuple[str, bytes]] = queue.Queue()
+        self._desired: collections.OrderedDict[int, NDArray[np.float64]] = collections.OrderedDict()
+        self._truth: collections.OrderedDict[int, NDArray[np.float64]] = collections.OrderedDict()
         self._error_sum = 0.0
         self._last: wire.AllocatorState | None = None
         self._last_error: float | None = None
@@ -151,10 +158,10 @@ class DriveClient:
         declare(session.declare_subscriber(self.keys.truth, self._enqueue("truth")))
         self._publisher = declare(session.declare_publisher(self.keys.trajectory))
 
-    def _enqueue(self, kind: str):
+    def _enqueue(self, kind: str) -> Callable[[zenoh.Sample], None]:
         inbox = self._inbox
 
-        def callback(sample) -> None:  # on a Zenoh thread: enqueue only
+        def callback(sample: zenoh.Sample) -> None:  # on a Zenoh thread: enqueue only
             inbox.put((kind, sample.payload.to_bytes()))
 
         return callback
@@ -241,7 +248,7 @@ class DriveClient:
         self,
         stop: threading.Event,
         duration: float | None = None,
-        out=None,
+        out: IO[str] | None = None,
         live: bool | None = None,
         interval: float = 1.0,
     ) -> DriveSummary:
@@ -319,21 +326,27 @@ class DriveClient:
         else:
             self._pair(state.frame_seq, desired=desired)
 
-    def _pair(self, seq: int, desired=None, truth=None) -> None:
+    def _pair(
+        self,
+        seq: int,
+        desired: NDArray[np.float64] | None = None,
+        truth: NDArray[np.float64] | None = None,
+    ) -> None:
         """E from a state's desired pose and the truth of the same frame, whichever
         arrives second."""
+        pose = desired if desired is not None else truth
+        if pose is None:  # neither: nothing to pair
+            return
         mine, other = (
             (self._desired, self._truth) if desired is not None else (self._truth, self._desired)
         )
         partner = other.pop(seq, None)
         if partner is None:
-            mine[seq] = desired if desired is not None else truth
+            mine[seq] = pose
             while len(mine) > PAIRING_WINDOW:
                 mine.popitem(last=False)
             return
-        self._record_error(
-            float(tracking_error(partner, desired if desired is not None else truth))
-        )
+        self._record_error(float(tracking_error(partner, pose)))
 
     def _record_error(self, error: float) -> None:
         s = self.summary
@@ -364,12 +377,12 @@ class DriveClient:
 
 
 def drive(
-    zenoh_config,
+    zenoh_config: zenoh.Config,
     vehicle_id: str,
     trajectory: Trajectory,
     stop: threading.Event | None = None,
     duration: float | None = None,
-    out=None,
+    out: IO[str] | None = None,
     live: bool | None = None,
     json_file: str | Path | None = None,
 ) -> DriveSummary:

@@ -21,6 +21,7 @@ import numpy as np
 from allocator import wire
 from allocator.control.controller import Controller, PeriodOutput
 from allocator.control.reference import Reference
+from allocator.control.trajectory import Trajectory
 from allocator.errors import PcvError
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
@@ -84,7 +85,7 @@ class FrameHandler:
         self._last_stamp = -math.inf
         self._held: wire.EncoderFrame | None = None  # a frame waiting for the next
 
-    def _reject(self, kind: CounterKind, reason: str, detail) -> None:
+    def _reject(self, kind: CounterKind, reason: str, detail: object) -> None:
         self.health.count(kind, reason, detail)
 
     # ------------------------------------------------------------ frames
@@ -101,45 +102,50 @@ class FrameHandler:
         - refused by the controller.
         """
         if frame.vehicle != self.config.vehicle_id:
-            return self._reject(CounterKind.ENCODERS, "another vehicle", frame.vehicle)
+            self._reject(CounterKind.ENCODERS, "another vehicle", frame.vehicle)
+            return None
         held, self._held = self._held, None
         confirmed = held is not None and self._follows(held, frame)
         last = self.last_seq
         if last is not None and frame.seq <= last:
-            if confirmed and self._restarted(held):
+            if confirmed and held is not None and self._restarted(held):
                 self._start_over(f"frame {held.seq} went back, {frame.seq} followed it")
             elif self._restarted(frame) and self._plant_lost:
                 self._start_over(f"frame {frame.seq} (stamp {frame.stamp:g} s) went back")
             elif self._restarted(frame):
                 self._held = frame
-                return self._reject(
+                self._reject(
                     CounterKind.ENCODERS,
                     "restart held for confirmation",
                     f"seq {frame.seq}, stamp {frame.stamp:g} s",
                 )
+                return None
             else:
                 self._held = held  # a stale frame does not decide about a held one
                 reason = "duplicate seq" if frame.seq == last else "stale seq"
-                return self._reject(CounterKind.ENCODERS, reason, f"seq {frame.seq}, last {last}")
+                self._reject(CounterKind.ENCODERS, reason, f"seq {frame.seq}, last {last}")
+                return None
             last = None
         elif last is not None and frame.stamp <= self._last_stamp:
             self._held = held
-            return self._reject(
+            self._reject(
                 CounterKind.ENCODERS,
                 "stamp not increasing",
                 f"stamp {frame.stamp}, last {self._last_stamp}",
             )
+            return None
         if self.jumps(frame) and not confirmed:
             if held is not None:
                 self.health.count(
                     CounterKind.GLITCH, "a held frame not followed, dropped", f"seq {held.seq}"
                 )
             self._held = frame
-            return self._reject(
+            self._reject(
                 CounterKind.ENCODERS,
                 "jump held for confirmation",
                 f"seq {last} -> {frame.seq}, stamp {frame.stamp:g} s",
             )
+            return None
         if held is not None and not confirmed:
             self.health.count(
                 CounterKind.GLITCH, "a held frame not followed, dropped", f"seq {held.seq}"
@@ -151,7 +157,7 @@ class FrameHandler:
         trajectory_start = self.trajectory_start
         if trajectory is not None and trajectory_start is None:
             trajectory_start = frame.stamp  # a replace without a start stamp
-        if silence > MAX_GAP:
+        if silence > MAX_GAP and last is not None:
             self.health.count(
                 CounterKind.GAP,
                 "estimator restarted after a silence",
@@ -170,7 +176,8 @@ class FrameHandler:
                 self._reference(frame, trajectory, trajectory_start),
             )
         except PcvError as exc:
-            return self._reject(CounterKind.ENCODERS, "controller refused the frame", exc)
+            self._reject(CounterKind.ENCODERS, "controller refused the frame", exc)
+            return None
         self.compute = time.perf_counter() - start
         if joined:
             self.health.count(
@@ -205,8 +212,11 @@ class FrameHandler:
     def _restarted(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` goes back as a restarted plant's first frames do: below the last
         answered seq, and seq 0 or a stamp more than ``MAX_GAP`` behind the last."""
-        return frame.seq < self.last_seq and (
-            frame.seq == 0 or frame.stamp < self._last_stamp - MAX_GAP
+        last = self.last_seq
+        return (
+            last is not None
+            and frame.seq < last
+            and (frame.seq == 0 or frame.stamp < self._last_stamp - MAX_GAP)
         )
 
     def _follows(self, held: wire.EncoderFrame, frame: wire.EncoderFrame) -> bool:
@@ -229,9 +239,12 @@ class FrameHandler:
                 f"seq {frame.seq}, newest {newest}",
             )
 
-    def _reference(self, frame: wire.EncoderFrame, trajectory, start: float | None) -> Reference:
+    def _reference(
+        self, frame: wire.EncoderFrame, trajectory: Trajectory | None, start: float | None
+    ) -> Reference:
         if trajectory is None:
             return Reference(self.hold_pose, np.zeros(3), np.zeros(3))
+        assert start is not None  # set with the trajectory (handle)
         now = frame.seq * self.config.period if self.reference_by_seq else frame.stamp
         return trajectory.reference(max(0.0, now - start))
 

@@ -17,7 +17,10 @@ import math
 import time
 from collections import Counter
 from enum import StrEnum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
+
+if TYPE_CHECKING:
+    import zenoh
 
 HEALTH_VERSION = 1  #: the ``version`` of :meth:`Health.report`
 
@@ -109,7 +112,7 @@ class Health:
         """The counts of rejected input, by name (``"<kind>: <reason>"``)."""
         return {key.name: n for key, n in self.counts.items() if key.kind.is_rejected_input}
 
-    def report(self, **extra) -> dict:
+    def report(self, **extra: Any) -> dict[str, Any]:
         """The health JSON object: ``{"version", "node", "vehicle", "uptime_s",
         "counts", "rejected_total", ...extra}`` (``counts`` by name, sorted)."""
         return {
@@ -126,7 +129,7 @@ class Health:
         return ", ".join(f"{k}: {n}" for k, n in self.named_counts().items()) or "none"
 
 
-def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
+def query_health(zenoh_config: zenoh.Config, vehicle: str, timeout: float = 5.0) -> dict[str, Any]:
     """The health report of the allocator node of ``vehicle`` (``pcv health``): opens a
     session, waits for an answer.
 
@@ -137,7 +140,9 @@ def query_health(zenoh_config, vehicle: str, timeout: float = 5.0) -> dict:
     from allocator.service.zenoh_config import open_session
 
     with open_session(zenoh_config) as session:
-        return wait_for_node(session, vehicle, timeout)
+        report = wait_for_node(session, vehicle, timeout)
+        assert report is not None  # no stop event: only an answer or the timeout ends the wait
+        return report
 
 
 def format_health(report: dict) -> str:

@@ -34,10 +34,14 @@ import queue
 import signal
 import threading
 import time
+from collections.abc import Callable
+from types import FrameType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from allocator import wire
+from allocator.control.modes import ControllerMode
 from allocator.control.settings import ControllerSettings
 from allocator.errors import MessageError, PcvError
 from allocator.service.frame_rules import FrameHandler
@@ -46,6 +50,9 @@ from allocator.service.node_config import NodeConfig
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
+
+if TYPE_CHECKING:
+    import zenoh
 
 log = logging.getLogger("pcv.node")
 
@@ -66,7 +73,7 @@ class AllocatorNode:
             duplicate seq"``, ...), fallbacks by status, deadlines, restarts.
     """
 
-    def __init__(self, session, config: NodeConfig):
+    def __init__(self, session: zenoh.Session, config: NodeConfig) -> None:
         import zenoh
 
         self.config = config
@@ -77,7 +84,7 @@ class AllocatorNode:
         self._last_receipt: float | None = None
         # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
         # the main loop stuck now and then (tests/service/test_node.py, ~1 run in 5)
-        self._inbox: queue.Queue = queue.Queue()
+        self._inbox: queue.Queue[tuple[str, Any, float]] = queue.Queue()
         block = zenoh.CongestionControl.BLOCK
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
         declare = self._declarations.enter_context
@@ -102,17 +109,17 @@ class AllocatorNode:
         )
 
     @property
-    def mode(self) -> str:
+    def mode(self) -> ControllerMode:
         return self.handler.mode
 
     @property
     def settings(self) -> ControllerSettings:
         return self.handler.settings
 
-    def _enqueue(self, kind: str):
+    def _enqueue(self, kind: str) -> Callable[[Any], None]:
         inbox = self._inbox
 
-        def callback(item) -> None:  # on a Zenoh thread: enqueue only
+        def callback(item: Any) -> None:  # on a Zenoh thread: enqueue only
             inbox.put((kind, item, time.perf_counter()))
 
         return callback
@@ -160,7 +167,7 @@ class AllocatorNode:
             self._guarded(kind, value)
         self._on_frames(run)
 
-    def _guarded(self, kind: str, value, received: float = 0.0) -> None:
+    def _guarded(self, kind: str, value: Any, received: float = 0.0) -> None:
         """Dispatch one input; an unexpected error is logged and counted, and the
         node goes on (a last line: one item must not stop the node)."""
         try:
@@ -246,7 +253,7 @@ class AllocatorNode:
         )
         self.answered += 1
 
-    def _on_plant_liveliness(self, sample) -> None:
+    def _on_plant_liveliness(self, sample: zenoh.Sample) -> None:
         import zenoh
 
         if sample.kind == zenoh.SampleKind.DELETE:
@@ -254,7 +261,7 @@ class AllocatorNode:
         else:
             self.handler.plant_seen()
 
-    def _on_health_query(self, query) -> None:
+    def _on_health_query(self, query: zenoh.Query) -> None:
         import json
 
         report = self.health.report(
@@ -266,7 +273,7 @@ class AllocatorNode:
         with query:  # the get completes when the query is finalized
             query.reply(self.keys.health, json.dumps(report))
 
-    def _on_mode_query(self, query) -> None:
+    def _on_mode_query(self, query: zenoh.Query) -> None:
         try:
             payload = query.payload
             request = (
@@ -297,7 +304,7 @@ class AllocatorNode:
         )
         self._reply(query, True, "")
 
-    def _reply(self, query, accepted: bool, reason: str) -> None:
+    def _reply(self, query: zenoh.Query, accepted: bool, reason: str) -> None:
         reply = wire.ModeReply(
             accepted, reason, self.mode, self.settings.solver, self.settings.gains
         )
@@ -317,7 +324,7 @@ class AllocatorNode:
 
 def serve(
     config: NodeConfig,
-    zenoh_config,
+    zenoh_config: zenoh.Config,
     stop: threading.Event | None = None,
     max_frames: int | None = None,
 ) -> AllocatorNode:
@@ -338,7 +345,7 @@ def serve(
 def stop_on_signals(stop: threading.Event) -> None:
     """Set ``stop`` on SIGINT and SIGTERM (main thread only)."""
 
-    def handler(signum, _frame) -> None:
+    def handler(signum: int, _frame: FrameType | None) -> None:
         log.info("%s: stopping", signal.Signals(signum).name)
         stop.set()
 

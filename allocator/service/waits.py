@@ -14,16 +14,20 @@ import json
 import queue
 import threading
 import time
+from typing import TYPE_CHECKING, Any
 
 from allocator import wire
 from allocator.errors import MessageError, NodeNotAnswering
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 
+if TYPE_CHECKING:
+    import zenoh
+
 POLL_INTERVAL = 0.1  # [s] between two attempts
 
 
-def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
+def ask_health(session: zenoh.Session, vehicle: str, timeout: float = 1.0) -> dict[str, Any] | None:
     """One health query to the node of ``vehicle``: its report, or None if none
     answered within ``timeout`` [s]."""
     for reply in session.get(vehicle_keys(vehicle).health, timeout=timeout):
@@ -36,13 +40,13 @@ def ask_health(session, vehicle: str, timeout: float = 1.0) -> dict | None:
 
 
 def wait_for_node(
-    session,
+    session: zenoh.Session,
     vehicle: str,
     timeout: float = 30.0,
-    publisher=None,
+    publisher: zenoh.Publisher | None = None,
     stop: threading.Event | None = None,
     token: bool = False,
-) -> dict | None:
+) -> dict[str, Any] | None:
     """Until the node of ``vehicle`` answers a health query (and, if given,
     ``publisher`` has a matching subscriber; with ``token``, its ``alive/allocator``
     liveliness token is seen); returns the report, or None if ``stop`` is set first.
@@ -57,9 +61,9 @@ def wait_for_node(
     keys = vehicle_keys(vehicle)
     deadline = time.monotonic() + timeout
     while stop is None or not stop.is_set():
-        if (publisher is None or publisher.matching_status.matching) and (
-            not token or _token_alive(session, keys.alive_allocator)
-        ):
+        # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
+        matched = publisher is None or publisher.matching_status.matching  # type: ignore[attr-defined]
+        if matched and (not token or _token_alive(session, keys.alive_allocator)):
             report = ask_health(session, vehicle, timeout=min(1.0, timeout))
             if report is not None:
                 return report
@@ -74,11 +78,13 @@ def wait_for_node(
     return None
 
 
-def _token_alive(session, key: str) -> bool:
+def _token_alive(session: zenoh.Session, key: str) -> bool:
     return any(reply.ok is not None for reply in session.liveliness().get(key, timeout=1.0))
 
 
-def command_answering(commands: queue.Queue, seq: int, timeout: float):
+def command_answering(
+    commands: queue.Queue[bytes], seq: int, timeout: float
+) -> tuple[wire.TorqueCommand | None, int]:
     """The :class:`~allocator.wire.codec.TorqueCommand` answering frame ``seq`` from a
     queue of command payloads, and how many other commands came before it; ``(None,
     others)`` after ``timeout`` [s]. Payloads that do not decode count as others."""

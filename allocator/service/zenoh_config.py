@@ -36,8 +36,14 @@ import socket
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from allocator.errors import ConfigError, SessionOpenError
+
+if TYPE_CHECKING:
+    import zenoh
+
+    from allocator.config import Table
 
 LOOPBACK_NETWORK = ipaddress.ip_network("127.0.0.0/8")
 MODES = ("peer", "client", "router")
@@ -92,7 +98,7 @@ def loopback_config(
     config_file: str | Path | None = None,
     credentials: str | Path | Credentials | None = None,
     overrides: Mapping[str, object] | None = None,
-):
+) -> zenoh.Config:
     """A ``zenoh.Config`` on the given loopback endpoints only, without scouting.
 
     Without ``config_file``: a peer on ``listen`` / ``connect``. With it: the json5
@@ -137,7 +143,7 @@ def loopback_config(
     return conf
 
 
-def open_session(conf):
+def open_session(conf: zenoh.Config) -> zenoh.Session:
     """``zenoh.open(conf)``: the open session (a context manager, as zenoh's).
 
     Raises:
@@ -157,7 +163,7 @@ def open_session(conf):
 _SOURCE_LOCATION = re.compile(r"\s*\bat /\S+\.rs:\d+\.?")  # " at /root/.cargo/.../x.rs:447."
 
 
-def _open_error(conf, reason: str) -> SessionOpenError:
+def _open_error(conf: zenoh.Config, reason: str) -> SessionOpenError:
     """The :class:`SessionOpenError` for Zenoh's ``reason`` of not opening ``conf``."""
     reason = _SOURCE_LOCATION.sub("", reason).strip()
     listen, connect = (_endpoint_list(conf, f"{key}/endpoints") for key in ("listen", "connect"))
@@ -182,14 +188,14 @@ def _open_error(conf, reason: str) -> SessionOpenError:
     )
 
 
-def _endpoint_list(conf, key: str) -> list[str]:
+def _endpoint_list(conf: zenoh.Config, key: str) -> list[str]:
     endpoints = _get(conf, key)
     if isinstance(endpoints, dict):  # per-mode lists: {router: [...], peer: [...]}
         endpoints = [e for v in endpoints.values() for e in (v or [])]
     return [e for e in endpoints or [] if isinstance(e, str)]
 
 
-def _from_file(path: str | Path):
+def _from_file(path: str | Path) -> zenoh.Config:
     import zenoh
 
     if not Path(path).is_file():
@@ -200,7 +206,7 @@ def _from_file(path: str | Path):
         raise ConfigError(str(path), "<file>", f"not a valid zenoh json5 config: {exc}") from None
 
 
-def _get(conf, key: str):
+def _get(conf: zenoh.Config, key: str) -> Any:
     import zenoh
 
     try:
@@ -209,7 +215,7 @@ def _get(conf, key: str):
         return None
 
 
-def check_loopback(conf, where: str = "<zenoh>") -> None:
+def check_loopback(conf: zenoh.Config, where: str = "<zenoh>") -> None:
     """Raise unless ``conf`` (a ``zenoh.Config``) stays on the machine: mode peer,
     client or router; every listen and connect endpoint ``tcp/`` on 127.0.0.0/8 and
     at least one; multicast scouting and gossip off; no plugins loaded.
@@ -264,9 +270,9 @@ class Credentials:
     dictionary_file: Path | None = None
     test_only: bool = False
 
-    def usrpwd(self) -> dict:
+    def usrpwd(self) -> dict[str, str | None]:
         """The ``transport/auth/usrpwd`` block."""
-        block = {}
+        block: dict[str, str | None] = {}
         if self.user is not None:
             block.update(user=self.user, password=self.password)
         if self.dictionary_file is not None:
@@ -326,7 +332,7 @@ def read_credentials(path: str | Path) -> Credentials:
     return Credentials(user, password, dictionary_file, test_only)
 
 
-def _check_dictionary(path: Path, table) -> None:
+def _check_dictionary(path: Path, table: Table) -> None:
     """Zenoh accepts only ``user:password`` lines (no comments); say which line is not."""
     try:
         lines = path.read_text().splitlines()
