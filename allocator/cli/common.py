@@ -6,8 +6,16 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypeAlias
 
 from allocator.validation import MAX_DURATION
+
+if TYPE_CHECKING:
+    import zenoh
+
+    #: what ``add_subparsers()`` returns: each command module's ``add_commands`` takes it
+    Subparsers: TypeAlias = argparse._SubParsersAction[argparse.ArgumentParser]
 
 log = logging.getLogger("pcv")
 
@@ -26,7 +34,7 @@ def duration_seconds(text: str) -> float:
     return value
 
 
-def session_config(args, default: str = "listen"):
+def session_config(args: argparse.Namespace, default: str = "listen") -> zenoh.Config:
     """The loopback-only Zenoh config of ``--listen`` / ``--connect``; with neither,
     ``default`` ("listen" or "connect") on :data:`DEFAULT_ENDPOINT`."""
     from allocator.service.zenoh_config import loopback_config
@@ -43,7 +51,7 @@ def session_config(args, default: str = "listen"):
     )
 
 
-def add_zenoh_arguments(p, vehicle: str | None = "pcv-1") -> None:
+def add_zenoh_arguments(p: argparse.ArgumentParser, vehicle: str | None = "pcv-1") -> None:
     p.add_argument(
         "--vehicle",
         default=vehicle,
@@ -96,10 +104,8 @@ def parse_modes(text: str, option: str) -> list[str]:
     return modes
 
 
-def modes_argument(option: str):
+def modes_argument(option: str) -> Callable[[str], list[str]]:
     """:func:`parse_modes` as an argparse ``type`` (a bad list is a usage error)."""
-    import argparse
-
     from allocator.errors import UnknownModeError
 
     def parse(text: str) -> list[str]:
