@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from importlib.metadata import version
 
 from allocator.cli import experiments, recording, service
 from allocator.errors import EXIT_INTERRUPTED, PcvError
@@ -39,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="pcv-allocator: slip-aware torque allocation for 4-powered-caster vehicles",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
+    parser.add_argument(
+        "--version", action="version", version=f"pcv {version('pcv-allocator')}", help="print it"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     experiments.add_commands(sub)
     service.add_commands(sub)

@@ -137,3 +137,12 @@ def test_a_bad_duration_is_a_usage_error_before_any_work(
     err = capsys.readouterr().err
     assert "argument --duration: must be" in err and "Traceback" not in err
     assert not (tmp_path / "never-written.mcap").exists()
+
+
+def test_version_is_the_installed_distributions(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"pcv {version('pcv-allocator')}"
