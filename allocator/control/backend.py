@@ -13,8 +13,9 @@ from allocator.errors import InputError
 NUMPY, COMPILED = "numpy", "compiled"
 CONTROLLER_BACKENDS = (NUMPY, COMPILED)
 
-#: The backend of a Controller, and of a config without ``[controller] backend``.
-DEFAULT_BACKEND = "numpy"
+#: The backend of a Controller, and of a config without ``[controller] backend``: the
+#: compiled kernels (the numpy reference is ~9x slower per period, docs/performance.md).
+DEFAULT_BACKEND = COMPILED
 
 
 def checked_backend(backend: object) -> str:

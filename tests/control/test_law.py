@@ -94,12 +94,13 @@ def test_bad_input(vehicle, law):
         Gains(kp=(1.0, np.inf, 1.0))
 
 
-def test_controller_switch_keeps_the_estimate(vehicle):
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_controller_switch_keeps_the_estimate(vehicle, backend):
     """A mode switch (as the service's mode queryable does) keeps the pose and the naive
-    odometry, so the feedback does not jump."""
+    odometry, so the feedback does not jump; the numpy law keeps its dynamics model."""
     from allocator import Controller, UnknownSolverError
 
-    controller = Controller(vehicle, mode="qp")
+    controller = Controller(vehicle, mode="qp", backend=backend)
     ref = Reference(np.zeros(3), np.array([0.2, 0.0, 0.0]), np.zeros(3))
     steer = np.zeros(4)
     q = np.zeros(8)
@@ -107,12 +108,14 @@ def test_controller_switch_keeps_the_estimate(vehicle):
     for _ in range(200):
         q = q + qdot * 1e-3
         controller.step(q, qdot, 1e-3, ref)
-    dynamics = controller.law.dynamics
+    dynamics = controller.law.dynamics if backend == "numpy" else None
     controller.switch("naive", Gains(kp=(1.0, 1.0, 1.0), kd=(2.0, 2.0, 2.0)))
     out = controller.step(q + qdot * 1e-3, qdot, 1e-3, ref)
     assert out.pose[0] == pytest.approx(0.2 * 0.201, rel=1e-6)  # naive odometry kept running
-    assert controller.law.dynamics is dynamics and controller.allocator.mode == "pinv"
-    assert controller.law.gains.kp == (1.0, 1.0, 1.0)
+    assert controller.allocator.mode == "pinv"
+    if backend == "numpy":
+        assert controller.law.dynamics is dynamics
+        assert controller.law.gains.kp == (1.0, 1.0, 1.0)
     with pytest.raises(UnknownSolverError):
         controller.switch("qp", solver="nosuchsolver")
     assert controller.mode == "naive"  # nothing changed
