@@ -36,6 +36,22 @@ MODES = tuple(AllocationMode)  #: the allocation modes (:class:`AllocationMode` 
 MAX_MU = 10.0  #: [-] largest friction coefficient accepted (rubber on dry concrete is ~1)
 
 
+def delivered_residual(
+    jac: NDArray[np.float64],
+    torques: NDArray[np.float64],
+    feedforward: NDArray[np.float64],
+    wrench: NDArray[np.float64],
+) -> float:
+    """``||C^T (tau - tau_ff) - F||`` [N, N m mixed]: how far the allocated torques are
+    from delivering the wrench; finite even when a feedforward near the largest float
+    overflows the square (then the largest float at most)."""
+    error = jac.T @ (torques - feedforward) - wrench
+    residual = math.sqrt(error @ error)
+    if not math.isfinite(residual):
+        residual = min(math.hypot(*np.nan_to_num(error).tolist()), sys.float_info.max)
+    return residual
+
+
 @dataclass(frozen=True)
 class AllocatorConfig:
     """Options of :class:`Allocator` beyond mode and solver.
@@ -311,10 +327,6 @@ class Allocator:
         violation: float = 0.0,
         detail: str = "",
     ) -> Allocation:
-        error = jac.T @ (torques - feedforward) - wrench
-        residual = math.sqrt(error @ error)
-        if not math.isfinite(residual):  # a feedforward near the largest float: no overflow
-            residual = min(math.hypot(*np.nan_to_num(error).tolist()), sys.float_info.max)
         return Allocation(
             torques,
             self.mode,
@@ -322,7 +334,7 @@ class Allocator:
             status,
             iterations,
             time.perf_counter() - start,
-            residual,
+            delivered_residual(jac, torques, feedforward, wrench),
             violation,
             detail,
         )

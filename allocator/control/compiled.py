@@ -25,7 +25,6 @@ result hands out (a caller may keep a result while later periods run). The rare 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -43,6 +42,7 @@ from allocator.allocation import (
     QpProblem,
     make_backend,
 )
+from allocator.allocation.allocator import delivered_residual
 from allocator.allocation.backends import QpBackend
 from allocator.allocation.pinv import min_norm_torques, saturate
 from allocator.control.law import ControlOutput
@@ -311,10 +311,7 @@ class CompiledAllocator:
     ) -> Allocation:
         residual = _core.settle(jac, torques, ff, wrench, self.limits, self.torque_prev)
         if not math.isfinite(residual):  # a feedforward near the largest float: numpy's guard
-            error = jac.T @ (torques - ff) - wrench
-            residual = math.sqrt(error @ error)
-            if not math.isfinite(residual):
-                residual = min(math.hypot(*np.nan_to_num(error).tolist()), sys.float_info.max)
+            residual = delivered_residual(jac, torques, ff, wrench)
         return Allocation(
             torques,
             self.mode,
