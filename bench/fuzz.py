@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import seed as hypothesis_seed
 
 from allocator import wire
-from tests import fuzz_targets as targets
+from tests.helpers import fuzz_targets as targets
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -34,7 +34,7 @@ import numpy as np
 from allocator import Allocator, Controller, Reference
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import PcvError
-from tests import bad_inputs
+from tests.helpers import bad_inputs
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -8,6 +8,8 @@ import sys
 import grimp
 import pytest
 
+from tests.helpers import ROOT
+
 PACKAGES = ("allocator", "sim", "proto")
 
 
@@ -99,3 +101,16 @@ def test_public_names_load_on_first_use():
         "assert not missing, missing\n"
     )
     subprocess.run([sys.executable, "-c", code], timeout=120, check=True)
+
+
+BENCH = sorted(p.stem for p in (ROOT / "bench").glob("*.py") if p.stem != "__init__")
+
+
+@pytest.mark.parametrize("name", BENCH)
+def test_every_benchmark_imports_as_a_module(name):
+    """The benchmarks run as ``python3 -m bench.NAME`` and import the package and
+    ``tests.helpers``, never via sys.path edits (a moved helper once broke two of them
+    unnoticed: nothing imported them)."""
+    subprocess.run(
+        [sys.executable, "-c", f"import bench.{name}"], cwd=ROOT, timeout=120, check=True
+    )
