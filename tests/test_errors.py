@@ -24,9 +24,10 @@ from pathlib import Path
 import pytest
 
 from allocator import errors
+from tests.helpers import PAPER as PAPER_PATH
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-PAPER = str(ROOT / "configs" / "paper.toml")
+PAPER = str(PAPER_PATH)
 WAIT = 180.0  # [s] generous bound on a subprocess that must end by itself
 
 #: constructor arguments of one instance of each class, as its raisers pass them

@@ -28,9 +28,10 @@ from allocator.cli.main import main
 from allocator.errors import MissingExtraError, PcvError, UnknownSolverError
 from allocator.extras import EXTRA_MODULES, needs_extra, require_extra
 from allocator.service.zenoh_config import endpoint, free_port
+from tests.helpers import PAPER as PAPER_PATH
 from tests.helpers import ROOT
 
-PAPER = str(ROOT / "configs" / "paper.toml")
+PAPER = str(PAPER_PATH)
 VEHICLE = str(ROOT / "configs" / "vehicles" / "paper-4pcv.toml")
 OPTIONAL = sorted(module for modules in EXTRA_MODULES.values() for module in modules)
 INSTALL_TIMEOUT = 1200.0  # [s] a bound against hangs: a cold cache or a compiled backend

@@ -7,9 +7,8 @@ import sys
 import pytest
 
 from allocator.cli.main import main
-from tests.helpers import ROOT
+from tests.helpers import PAPER, ROOT
 
-PAPER = ROOT / "configs" / "paper.toml"
 JSON_KEYS = {
     "mean_error_m",
     "rms_error_m",

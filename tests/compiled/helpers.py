@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
 from allocator import _core, load_vehicle
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 VEHICLE_FILE = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import queue
 import time
-from pathlib import Path
 
 import numpy as np
 import zenoh
@@ -24,8 +23,8 @@ from allocator.control.trajectory import Line, Trajectory
 from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import Credentials, loopback_config, read_credentials
 from allocator.wire.keys import vehicle_keys
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 HUB = ROOT / "configs" / "zenoh" / "secure" / "allocator.json5"
 CLIENT = ROOT / "configs" / "zenoh" / "secure" / "client.json5"
 TEST_CREDENTIALS = ROOT / "configs" / "zenoh" / "test-credentials"

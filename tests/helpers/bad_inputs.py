@@ -41,11 +41,10 @@ from allocator.control.trajectory import (
 )
 from allocator.errors import ConfigError, InputError, UnknownModeError, UnknownSolverError
 from allocator.estimation.estimator import EstimatorConfig
+from tests.helpers import ROOT, VEHICLE_PATH
 
 MAX_SEGMENTS = getattr(trajectory, "MAX_SEGMENTS", 10_000)  # (runs on older trees too)
 
-ROOT = Path(__file__).resolve().parents[2]
-VEHICLE_PATH = ROOT / "configs" / "vehicles" / "paper-4pcv.toml"
 VEHICLE = load_vehicle(VEHICLE_PATH)
 EXPERIMENT_TEXT = (
     (ROOT / "configs" / "paper.toml")

@@ -33,9 +33,9 @@ from hypothesis import strategies as st
 from allocator import Controller, load_vehicle, wire
 from allocator.control.reference import Reference
 from allocator.errors import MessageError, PcvError
+from tests.helpers import ROOT
 from tests.wire.test_messages import SAMPLES, _kind
 
-ROOT = Path(__file__).resolve().parents[2]
 EXPERIMENT_TEXT = (ROOT / "configs" / "paper.toml").read_text()
 VEHICLE_TEXT = (ROOT / "configs" / "vehicles" / "paper-4pcv.toml").read_text()
 GUARD = "could not read the message"

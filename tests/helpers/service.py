@@ -9,10 +9,11 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-PAPER = str(ROOT / "configs" / "paper.toml")
+from tests.helpers import PAPER as PAPER_PATH
+from tests.helpers import ROOT
+
+PAPER = str(PAPER_PATH)
 
 
 class PcvProcess:

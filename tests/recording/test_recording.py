@@ -25,9 +25,8 @@ from allocator.recording.writer import (
     RecordingWriter,
 )
 from sim.experiment import load_experiment, record_run
-from tests.helpers import ROOT
+from tests.helpers import PAPER, ROOT
 
-PAPER = ROOT / "configs" / "paper.toml"
 DURATION = 0.4  # [s] simulated
 WIRE = {
     "encoders": "pcv.v1.EncoderFrame",

@@ -13,11 +13,9 @@ from allocator.recording.reader import read_recording
 from allocator.recording.replay import replay
 from allocator.recording.writer import RecordingError, RecordingWriter
 from sim.experiment import load_experiment, record_run
-from tests.helpers import ROOT
+from tests.helpers import PAPER
 
 pytestmark = [pytest.mark.dart]
-
-PAPER = ROOT / "configs" / "paper.toml"
 
 
 @pytest.fixture(scope="module")

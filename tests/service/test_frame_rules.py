@@ -10,9 +10,7 @@ from allocator import wire
 from allocator.service.frame_rules import MAX_GAP, FrameHandler
 from allocator.service.health import Health
 from allocator.service.node_config import load_node_config
-from tests.helpers import ROOT
-
-PAPER = ROOT / "configs" / "paper.toml"
+from tests.helpers import PAPER
 
 
 @pytest.fixture

@@ -8,7 +8,6 @@ import json
 import logging
 import re
 from enum import StrEnum
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,8 +25,7 @@ from allocator.wire import codec, fields
 from allocator.wire.kinds import MessageKind
 from allocator.wire.values import TRAJECTORY_ACTIONS, TrajectoryAction, TrajectoryUpdate
 from proto import pcv_pb2 as pb
-
-ROOT = Path(__file__).resolve().parents[2]
+from tests.helpers import ROOT
 
 # the strings in configs, CLI arguments, recordings and JSON: they must never change
 SERIALIZED = {

@@ -9,7 +9,6 @@ import re
 import subprocess
 import sys
 import tomllib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -40,8 +39,8 @@ from allocator.wire import (
 )
 from allocator.wire.values import TrajectoryAction
 from proto import pcv_pb2 as pb
+from tests.helpers import ROOT
 
-ROOT = Path(__file__).resolve().parents[2]
 GENERATED = ("pcv_pb2.py", "pcv_pb2.pyi")
 VERSION_LAST = b"\xa0\x06\x01"  # field 100, varint, value 1: every payload's last bytes
 GUARD = "could not read the message"  # from_message's reason for a reader bug
