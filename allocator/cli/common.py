@@ -34,6 +34,17 @@ def duration_seconds(text: str) -> float:
     return value
 
 
+def positive_int(text: str) -> int:
+    """An argument that is a whole number >= 1 (``--jobs N``); else a usage error."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number. Got: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1. Got: {text}")
+    return value
+
+
 def session_config(args: argparse.Namespace, default: str = "listen") -> zenoh.Config:
     """The loopback-only Zenoh config of ``--listen`` / ``--connect``; with neither,
     ``default`` ("listen" or "connect") on :data:`DEFAULT_ENDPOINT`."""
@@ -89,7 +100,8 @@ def parse_modes(text: str, option: str) -> list[str]:
     """The controller modes of a comma-separated list (``--modes``, ``--compare``).
 
     Raises:
-        UnknownModeError: an unknown mode, or none; ``"<option>: unknown mode(s) ..."``.
+        UnknownModeError: an unknown mode, or none; ``"<option>: unknown mode(s) ..."``;
+            a mode given twice, ``"<option>: mode(s) given twice: ..."``.
     """
     from allocator.control.modes import CONTROLLER_MODES
     from allocator.errors import UnknownModeError
@@ -101,6 +113,9 @@ def parse_modes(text: str, option: str) -> list[str]:
             f"{option}: unknown mode(s) {', '.join(bad) or '(none)'}; "
             f"choose from {', '.join(CONTROLLER_MODES)}"
         )
+    twice = sorted({m for m in modes if modes.count(m) > 1})
+    if twice:
+        raise UnknownModeError(f"{option}: mode(s) given twice: {', '.join(twice)}")
     return modes
 
 

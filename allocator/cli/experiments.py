@@ -20,10 +20,12 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from allocator.cli.common import duration_seconds, markdown_table, modes_argument
+from allocator.cli.common import duration_seconds, markdown_table, modes_argument, positive_int
+from allocator.cli.outputs import new_results_folder, output_file, output_folder, results_base
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, WorkerError
 from allocator.extras import require_extra
+from allocator.validation import MAX_DURATION
 
 if TYPE_CHECKING:
     from allocator.cli.common import Subparsers
@@ -283,6 +285,24 @@ def _write_outputs(
         json_file.write_text(json.dumps(payload, indent=2))
 
 
+def _checked_outputs(
+    args: argparse.Namespace, experiment: Experiment, modes: list[str]
+) -> tuple[Path | None, Path | None, Path]:
+    """``--out``, ``--json`` and ``--record`` checked before any work starts
+    (:mod:`allocator.cli.outputs`): the out folder (None: a new
+    ``results/<name>/<timestamp>/`` after the run), the JSON file, the default results
+    base."""
+    force = args.force
+    out = output_folder("--out", args.out, force) if args.out else None
+    json_file = output_file("--json", args.json, force) if args.json else None
+    if args.record:
+        from allocator.recording.run_recorder import mode_path
+
+        for mode in modes:
+            output_file("--record", str(mode_path(args.record, mode, modes)), force)
+    return out, json_file, results_base(experiment.name)
+
+
 def _experiment_command(args: argparse.Namespace) -> int:
     require_extra("sim", f"pcv {args.command}")
     if args.record:
@@ -302,6 +322,7 @@ def _experiment_command(args: argparse.Namespace) -> int:
             "--record: in-process runs only; record a Zenoh session with "
             "`pcv record` (docs/recording.md)"
         )
+    out, json_file, base = _checked_outputs(args, experiment, modes)
     start = time.perf_counter()
     if transport == "zenoh":
         from concurrent.futures import ThreadPoolExecutor
@@ -321,7 +342,7 @@ def _experiment_command(args: argparse.Namespace) -> int:
                 )
             )
     else:
-        jobs = args.jobs or min(len(modes), os.cpu_count() or 1)
+        jobs = getattr(args, "jobs", None) or min(len(modes), os.cpu_count() or 1)
         print(
             f"{experiment.name}: {experiment.duration:g} s simulated, modes {', '.join(modes)}, "
             f"seed {experiment.seed}, {jobs} process(es)"
@@ -330,10 +351,7 @@ def _experiment_command(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - start
     print(format_table(records))
     print(f"wall time {wall:.1f} s")
-    out = Path(args.out) if args.out else Path("results") / experiment.name
-    _write_outputs(
-        experiment, records, out, Path(args.json) if args.json else None, wall, transport
-    )
+    _write_outputs(experiment, records, out or new_results_folder(base), json_file, wall, transport)
     return 0
 
 
@@ -343,30 +361,53 @@ def add_commands(sub: Subparsers) -> None:
         ("compare", "run several modes of an experiment and compare them"),
         ("run", "run one mode of an experiment"),
     ):
-        p = sub.add_parser(name, help=help_text)
+        p = sub.add_parser(name, help=help_text, description=help_text)
         p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
         if name == "compare":
             p.add_argument(
                 "--modes",
                 type=modes_argument("--modes"),
-                help="comma-separated, default: the file's modes",
+                help="comma-separated distinct modes of naive, pd, pinv, qp "
+                "(default: the file's modes)",
             )
         else:
             p.add_argument(
-                "--mode", required=True, choices=[str(mode) for mode in CONTROLLER_MODES]
+                "--mode",
+                required=True,
+                choices=[str(mode) for mode in CONTROLLER_MODES],
+                help='the controller mode to run (docs/experiments.md, "The modes")',
             )
-        p.add_argument("--out", help="results folder (default results/<name>)")
-        p.add_argument("--json", help="also write the metrics JSON here")
         p.add_argument(
-            "--jobs", type=int, help="parallel processes (default: one per mode, up to the cores)"
+            "--out",
+            metavar="DIR",
+            help="results folder, new or empty (default: a new results/<name>/<time>/, "
+            "linked as results/<name>/latest)",
         )
-        p.add_argument("--duration", type=duration_seconds, help="override the simulated time [s]")
+        p.add_argument("--json", metavar="FILE", help="also write the metrics JSON here")
+        p.add_argument(
+            "--force",
+            action="store_true",
+            help="overwrite an existing --json or --record file, or the files in --out",
+        )
+        if name == "compare":
+            p.add_argument(
+                "--jobs",
+                type=positive_int,
+                help="parallel processes (default: one per mode, up to the cores)",
+            )
+        p.add_argument(
+            "--duration",
+            type=duration_seconds,
+            metavar="S",
+            help=f"override the simulated time [s] (at most {MAX_DURATION:g})",
+        )
         p.add_argument("--quiet", action="store_true", help="no progress bar")
         p.add_argument(
             "--record",
             metavar="FILE",
-            help="record each run to an MCAP file "
-            "(compare: FILE-<mode>.mcap per mode; docs/recording.md)",
+            help="record the run to an MCAP file"
+            + (" (FILE-<mode>.mcap per mode; docs/recording.md)" if name == "compare" else "")
+            + (" (docs/recording.md)" if name == "run" else ""),
         )
         if name == "compare":
             p.add_argument(

@@ -18,8 +18,9 @@ from allocator.cli.common import (
     parse_modes,
     session_config,
 )
+from allocator.cli.outputs import output_file, output_folder
 from allocator.control.modes import CONTROLLER_MODES
-from allocator.errors import InputError, RecordingError
+from allocator.errors import InputError
 from allocator.extras import require_extra
 
 if TYPE_CHECKING:
@@ -76,6 +77,7 @@ def _add_record_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="zstd chunks: smaller, but a killed recorder loses the open chunk",
     )
+    parser.add_argument("--force", action="store_true", help="overwrite an existing FILE")
 
 
 def _record(args: argparse.Namespace, zenoh_config: zenoh.Config) -> int:
@@ -84,12 +86,18 @@ def _record(args: argparse.Namespace, zenoh_config: zenoh.Config) -> int:
     from allocator.recording.live import record_zenoh
     from allocator.service.node import stop_on_signals
 
-    if args.duration is not None and not args.duration > 0:
-        raise RecordingError(f"--duration: must be > 0. Got: {args.duration}")
+    path = output_file("FILE", args.file, args.force)
     stop = threading.Event()
     stop_on_signals(stop)
     writer = record_zenoh(
-        args.file, args.vehicle, zenoh_config, stop, args.duration, args.config, args.compress
+        path,
+        args.vehicle,
+        zenoh_config,
+        stop,
+        args.duration,
+        args.config,
+        args.compress,
+        check_arrivals=True,
     )
     counts = ", ".join(f"{suffix} {n}" for suffix, n in sorted(writer.counts.items()))
     print(f"{args.file}: {counts or 'no messages'}")
@@ -151,6 +159,9 @@ def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
         "commands and states beside the recorded ones (MCAP)",
     )
     parser.add_argument("--json", metavar="FILE", help="write the per-mode summary here")
+    parser.add_argument(
+        "--force", action="store_true", help="overwrite an existing --out or --json file"
+    )
 
 
 def _replay(args: argparse.Namespace, zenoh_config: zenoh.Config | None = None) -> int:
@@ -162,6 +173,8 @@ def _replay(args: argparse.Namespace, zenoh_config: zenoh.Config | None = None) 
     from allocator.recording.reader import read_recording, recorded_mode
     from allocator.recording.replay import replay, write_replay
 
+    out = output_file("--out", args.out, args.force) if args.out else None
+    json_file = output_file("--json", args.json, args.force) if args.json else None
     recording = read_recording(args.file)
     if zenoh_config is not None:
         if args.compare or args.mode or args.solver or args.config:
@@ -184,12 +197,11 @@ def _replay(args: argparse.Namespace, zenoh_config: zenoh.Config | None = None) 
         f"recorded mode {recorded_mode(recording) or 'unknown'}"
     )
     print(replay_table(results))
-    if args.out:
-        print(f"wrote {write_replay(recording, results, args.out)}")
-    if args.json:
-        path = Path(args.json)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(
+    if out is not None:
+        print(f"wrote {write_replay(recording, results, out)}")
+    if json_file is not None:
+        json_file.parent.mkdir(parents=True, exist_ok=True)
+        json_file.write_text(
             json.dumps(
                 {"recording": str(args.file), "modes": {r.mode: r.summary() for r in results}},
                 indent=2,
@@ -202,8 +214,11 @@ def _add_plot_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``pcv plot``."""
     parser.add_argument("file", help="a recording (pcv record, pcv run --record)")
     parser.add_argument(
-        "--out", metavar="DIR", help="folder of the PNGs (default: FILE without its suffix)"
+        "--out",
+        metavar="DIR",
+        help="folder of the PNGs, new or empty (default: FILE without its suffix)",
     )
+    parser.add_argument("--force", action="store_true", help="overwrite the PNGs in the folder")
     parser.set_defaults(handler=_plot_command)
 
 
@@ -212,6 +227,7 @@ def _plot_command(args: argparse.Namespace) -> int:
     require_extra("plot", "pcv plot")
     from allocator.cli.plot import plot_recording
 
-    paths = plot_recording(args.file, args.out)
+    out = args.out if args.out is not None else str(Path(args.file).with_suffix(""))
+    paths = plot_recording(args.file, output_folder("--out", out, args.force))
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return 0

@@ -7,6 +7,7 @@ import logging
 from typing import TYPE_CHECKING
 
 from allocator.cli.common import add_zenoh_arguments, duration_seconds, session_config
+from allocator.cli.outputs import output_file
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.extras import require_extra
 
@@ -59,12 +60,13 @@ def _drive_command(args: argparse.Namespace) -> int:
     from allocator.service.drive import drive, load_drive_trajectory
     from allocator.service.node import stop_on_signals
 
+    json_file = output_file("--json", args.json, args.force) if args.json else None
     trajectory = load_drive_trajectory(args.config, args.trajectory)
     zenoh_config = session_config(args, default="connect")
     stop = threading.Event()
     stop_on_signals(stop)
     summary = drive(
-        zenoh_config, args.vehicle, trajectory, stop, args.duration, json_file=args.json
+        zenoh_config, args.vehicle, trajectory, stop, args.duration, json_file=json_file
     )
     print(summary.text())
     return 0
@@ -115,6 +117,7 @@ def add_commands(sub: Subparsers) -> None:
         "--duration", type=duration_seconds, help="stop after S s of wall time (default: at SIGINT)"
     )
     p.add_argument("--json", metavar="FILE", help="write the summary of what was received here")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --json file")
     add_zenoh_arguments(p)
     p.set_defaults(handler=_drive_command)
     p = sub.add_parser(
@@ -123,6 +126,12 @@ def add_commands(sub: Subparsers) -> None:
         "reason, fallbacks, deadlines, watchdog trips, restarts",
     )
     p.add_argument("--json", action="store_true", help="print the JSON report")
-    p.add_argument("--timeout", type=float, default=5.0, help="wait for an answer [s]")
+    p.add_argument(
+        "--timeout",
+        type=duration_seconds,
+        default=5.0,
+        metavar="S",
+        help="wait for an answer [s] (default 5)",
+    )
     add_zenoh_arguments(p)
     p.set_defaults(handler=_health_command)

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 from google.protobuf.message import DecodeError
 
 from allocator import wire
+from allocator.errors import NodeNotAnswering
 from allocator.recording.writer import (
     _PROTO_CLASSES,
     _STAMP_FIELD,
@@ -120,15 +121,24 @@ class ZenohRecorder:
         self.writer.write(suffix, payload, stamp, seq, received)
         _write_derived_poses(self.writer, kind, payload, stamp, seq, received)
 
-    def run(self, stop: threading.Event, duration: float | None = None, poll: float = 0.1) -> None:
-        """Write until ``stop`` is set (or ``duration`` s of wall time passed)."""
+    def run(
+        self,
+        stop: threading.Event,
+        duration: float | None = None,
+        poll: float = 0.1,
+        check: ArrivalCheck | None = None,
+    ) -> None:
+        """Write until ``stop`` is set (or ``duration`` s of wall time passed); ``check``
+        looks at the counts after every poll (and may raise)."""
         deadline = None if duration is None else time.monotonic() + duration
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
             try:
                 self._write(*self._inbox.get(timeout=poll))
+                self._write_queued()
             except queue.Empty:
-                continue
-            self._write_queued()
+                pass
+            if check is not None:
+                check(self.writer.counts, time.monotonic())
 
     def _write_queued(self) -> None:
         """Write every queued sample, then flush."""
@@ -142,6 +152,75 @@ class ZenohRecorder:
         self._write_queued()
 
 
+class ArrivalCheck:
+    """What a live recording is missing, said while it records: the documented failure
+    is a recorder that reaches the allocator node but not the plant (peers do not
+    forward), which records states and commands but no encoder frame and no truth.
+
+    - messages of the vehicle arrive but no encoder frame ``grace`` s after the first:
+      :class:`~allocator.errors.NodeNotAnswering` (the allocator only answers frames,
+      so the plant publishes them where the recorder does not listen);
+    - encoder frames but no ground truth ``grace`` s after the first frame: a warning
+      (a real vehicle has none; ``pcv plot`` needs it);
+    - nothing at all after ``quiet`` s: a warning (once).
+    """
+
+    def __init__(self, prefix: str, grace: float = 3.0, quiet: float = 10.0) -> None:
+        self.prefix, self.grace, self.quiet = prefix, grace, quiet
+        self._start = time.monotonic()
+        self._first: float | None = None  # when the first message of the vehicle arrived
+        self._first_frame: float | None = None
+        self._warned: set[str] = set()
+
+    def __call__(self, counts: Counter[str], now: float) -> None:
+        if counts and self._first is None:
+            self._first = now
+        if counts["encoders"] and self._first_frame is None:
+            self._first_frame = now
+        if self._first is None:
+            if now - self._start >= self.quiet and "quiet" not in self._warned:
+                self._warned.add("quiet")
+                log.warning(
+                    "nothing on %s** after %.0f s: are the nodes running, and does the "
+                    "recorder reach the plant and the allocator (docs/recording.md)?",
+                    self.prefix,
+                    self.quiet,
+                )
+            return
+        if self._first_frame is None and now - self._first >= self.grace:
+            heard = ", ".join(sorted(counts))
+            raise NodeNotAnswering(
+                f"no encoder frames on {self.prefix}encoders ({heard} arrive): the recorder "
+                "does not reach the plant; peers do not forward, so listen and let both "
+                "nodes connect to the recorder (docs/recording.md)"
+            )
+        if (
+            self._first_frame is not None
+            and not counts["truth"]
+            and now - self._first_frame >= self.grace
+            and "truth" not in self._warned
+        ):
+            self._warned.add("truth")
+            log.warning(
+                "no ground truth on %struth: the recording has no true path "
+                "(pcv plot needs it; a real vehicle publishes none)",
+                self.prefix,
+            )
+
+    def final(self, counts: Counter[str]) -> None:
+        """At the end of the recording: nothing usable is an error.
+
+        Raises:
+            NodeNotAnswering: no encoder frame was recorded.
+        """
+        if not counts["encoders"]:
+            heard = ", ".join(sorted(counts)) or "nothing"
+            raise NodeNotAnswering(
+                f"no encoder frames on {self.prefix}encoders (recorded: {heard}): is the "
+                "plant running, and does the recorder reach it (docs/recording.md)?"
+            )
+
+
 def record_zenoh(
     path: str | Path,
     vehicle: str,
@@ -151,11 +230,19 @@ def record_zenoh(
     config: str | Path | None = None,
     compress: bool = False,
     ready: threading.Event | None = None,
+    check_arrivals: bool = False,
 ) -> RecordingWriter:
     """Record ``pcv/<vehicle>/**`` from a live network into ``path`` until ``stop``
     (or ``duration`` s of wall time). ``config``: the experiment file the nodes run,
     attached so that the recording can be replayed without it. ``ready`` is set once
-    subscribed. Returns the closed writer (its ``counts``)."""
+    subscribed. ``check_arrivals``: say what is missing while recording
+    (:class:`ArrivalCheck`). Returns the closed writer (its ``counts``).
+
+    Raises:
+        SessionOpenError: the session cannot be opened (no file is written).
+        NodeNotAnswering: with ``check_arrivals``, no encoder frame arrived (the file
+            is written with what did arrive).
+    """
     attachments, info = config_attachments(config) if config is not None else ({}, {})
     if config is not None:
         from allocator.config import read_toml
@@ -164,19 +251,22 @@ def record_zenoh(
         plant = read_toml(config).table("plant", required=False)
         info["control_period"] = repr(plant.positive("control_period", DEFAULT_CONTROL_PERIOD))
     info.update(source="zenoh", reference_clock="stamp")
-    writer = RecordingWriter(path, vehicle, info, attachments, compress)
-    try:
-        with open_session(zenoh_config) as session:
+    with open_session(zenoh_config) as session:  # before the file: a failure writes nothing
+        writer = RecordingWriter(path, vehicle, info, attachments, compress)
+        try:
             recorder = ZenohRecorder(session, writer)
+            check = ArrivalCheck(recorder.prefix) if check_arrivals else None
             log.info("recording %s** into %s", recorder.prefix, path)
             if ready is not None:
                 ready.set()
             try:
-                recorder.run(stop, duration)
+                recorder.run(stop, duration, check=check)
             finally:
                 recorder.close()
-    finally:
-        writer.close()
+        finally:
+            writer.close()
+        if check is not None:
+            check.final(writer.counts)
     summary = ", ".join(f"{k}: {n}" for k, n in sorted(writer.counts.items())) or "nothing"
     log.info("recorded %s: %s", path, summary)
     if recorder.skipped:

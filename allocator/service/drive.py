@@ -52,7 +52,7 @@ from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.errors import DriveError, MessageError
 from allocator.evaluation.metrics import tracking_error
 from allocator.service.waits import NodeNotAnswering, wait_for_node
-from allocator.service.zenoh_config import open_session
+from allocator.service.zenoh_config import connect_endpoints, open_session
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
 
@@ -397,7 +397,15 @@ def drive(
     with open_session(zenoh_config) as session:
         client = DriveClient(session, vehicle_id, trajectory)
         try:
-            if client.wait_for_allocator(stop) and not stop.is_set():
+            try:
+                found = client.wait_for_allocator(stop)
+            except DriveError as exc:  # the likely cause, where it looked
+                where = ", ".join(connect_endpoints(zenoh_config)) or "its listen endpoint"
+                raise DriveError(
+                    f"{exc}: is `pcv serve --vehicle {vehicle_id}` running, and reachable "
+                    f"on {where}?"
+                ) from None
+            if found and not stop.is_set():
                 client.send()
                 left = (
                     None if duration is None else max(0.0, duration - (time.monotonic() - started))

@@ -188,6 +188,11 @@ def _open_error(conf: zenoh.Config, reason: str) -> SessionOpenError:
     )
 
 
+def connect_endpoints(conf: zenoh.Config) -> list[str]:
+    """The connect endpoints of ``conf`` (for messages naming where a client looked)."""
+    return _endpoint_list(conf, "connect/endpoints")
+
+
 def _endpoint_list(conf: zenoh.Config, key: str) -> list[str]:
     endpoints = _get(conf, key)
     if isinstance(endpoints, dict):  # per-mode lists: {router: [...], peer: [...]}

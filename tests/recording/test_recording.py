@@ -411,3 +411,43 @@ def test_the_run_record_of_a_recording_without_truth(recorded, tmp_path):
     assert run.metrics()["mean_error_m"] is None
     with pytest.raises(RecordingError, match=r"a state \(\d+\) and a truth \(0\)"):
         record_of_recording(read_recording(bare), require_truth=True)
+
+
+def test_the_live_recorder_says_what_is_missing(caplog):
+    """Issue 15: the documented live-record command recorded states but no encoder
+    frame and no truth, silently. States without frames end the recording (exit 3);
+    frames without truth, or nothing at all, are warned about once."""
+    from collections import Counter
+
+    from allocator.errors import NodeNotAnswering
+    from allocator.recording.live import ArrivalCheck
+
+    check = ArrivalCheck("pcv/x/", grace=3.0, quiet=10.0)
+    start = check._start
+    check(Counter(), start + 9.0)
+    assert not caplog.records
+    check(Counter(), start + 10.5)
+    check(Counter(), start + 11.0)
+    assert [r.getMessage() for r in caplog.records] == [
+        "nothing on pcv/x/** after 10 s: are the nodes running, and does the recorder "
+        "reach the plant and the allocator (docs/recording.md)?"
+    ]
+    states = Counter(state=5, torques=5)
+    check(states, start + 12.0)  # the first message: the grace starts
+    check(states, start + 14.9)
+    with pytest.raises(NodeNotAnswering, match=r"no encoder frames on pcv/x/encoders \(state, "):
+        check(states, start + 15.0)
+
+    caplog.clear()
+    check = ArrivalCheck("pcv/x/", grace=3.0)
+    frames = Counter(encoders=3, state=3)
+    check(frames, check._start + 1.0)
+    check(frames, check._start + 4.5)
+    check(frames, check._start + 5.0)
+    assert [r.getMessage() for r in caplog.records] == [
+        "no ground truth on pcv/x/truth: the recording has no true path "
+        "(pcv plot needs it; a real vehicle publishes none)"
+    ]
+    check.final(frames)
+    with pytest.raises(NodeNotAnswering, match="recorded: nothing"):
+        ArrivalCheck("pcv/x/").final(Counter())
