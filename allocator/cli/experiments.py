@@ -34,7 +34,25 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("pcv")
 
-PAPER_MEAN_ERROR_CM = {"common PD (paper)": 19.18, "proposed (paper)": 5.24}
+#: the paper's mean E(t) (Liu, Jia, Xi, section V: figs. 5 and 6, 100 s)
+PAPER_MEAN_ERROR_CM = {"paper: common PD (fig. 5)": 19.18, "paper: proposed (fig. 6)": 5.24}
+#: the experiments that are the paper's scenario (their results sit beside the paper's)
+PAPER_SCENARIOS = ("paper", "paper-per-frame")
+PAPER_DURATION = 100.0  #: [s] the paper's run: 50 s at 0.2 m/s, then 50 s at 0.15 m/s
+
+MODES_LEGEND = (
+    "modes: naive = odometry over all 8 encoders + pseudo-inverse; "
+    "pd = the paper's subset estimator (eq. 18) + pseudo-inverse; "
+    "pinv = subset estimator + pseudo-inverse + null-space slip term (eq. 25, the paper's "
+    "method); qp = subset estimator + slip-weighted QP with friction pyramids (ours); "
+    "all with the same computed-torque PD law (eq. 21-22)"
+)
+PAPER_NOTE = (
+    "paper: the mean E(t) of Liu, Jia and Xi (their plant and terrain, 100 s). Their "
+    '"common PD" is the PD law without their estimator and torque distribution, '
+    "closest to our naive; our pd already feeds back the subset estimator, so it is not "
+    "the paper's common PD"
+)
 
 _progress: Any = None  # shared progress array in workers (a multiprocessing Array)
 
@@ -231,9 +249,17 @@ _COMPARE_COLUMNS = [
 ]
 
 
-def format_table(records: Sequence[RunRecord]) -> str:
+def shows_paper_figures(experiment: Experiment) -> bool:
+    """Whether the table shows the paper's figures: only for the paper's scenario
+    (:data:`PAPER_SCENARIOS`) run for the paper's :data:`PAPER_DURATION`."""
+    return experiment.name in PAPER_SCENARIOS and experiment.duration == PAPER_DURATION
+
+
+def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     """The markdown table of ``pcv compare``: the metrics of each run record
-    (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), then the paper's values."""
+    (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), with ``paper`` the
+    paper's values as rows labelled ``paper: ...``; then the legend of the modes (and
+    with ``paper``, how the paper's rows differ from ours)."""
     rows = []
     for rec in records:
         m = rec.metrics()
@@ -251,8 +277,10 @@ def format_table(records: Sequence[RunRecord]) -> str:
                 f"{m['wall_s']:.1f}",
             ]
         )
-    rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
-    return markdown_table(_COMPARE_COLUMNS, rows)
+    if paper:
+        rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
+    notes = [MODES_LEGEND] + ([PAPER_NOTE] if paper else [])
+    return markdown_table(_COMPARE_COLUMNS, rows) + "\n\n" + "\n\n".join(notes)
 
 
 def _write_outputs(
@@ -276,7 +304,8 @@ def _write_outputs(
 
         out.mkdir(parents=True, exist_ok=True)
         (out / "metrics.json").write_text(json.dumps(payload, indent=2))
-        (out / "table.md").write_text(format_table(records) + "\n")
+        table = format_table(records, shows_paper_figures(experiment))
+        (out / "table.md").write_text(table + "\n")
         for path in write_figures(records, out, experiment.name):
             log.info("wrote %s", path)
         print(f"results in {out}/ (metrics.json, table.md, path.png, slip.png, error.png)")
@@ -349,7 +378,7 @@ def _experiment_command(args: argparse.Namespace) -> int:
         )
         records = run_modes(args.config, modes, jobs, args.duration, args.quiet, args.record)
     wall = time.perf_counter() - start
-    print(format_table(records))
+    print(format_table(records, shows_paper_figures(experiment)))
     print(f"wall time {wall:.1f} s")
     _write_outputs(experiment, records, out or new_results_folder(base), json_file, wall, transport)
     return 0

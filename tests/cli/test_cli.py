@@ -1,5 +1,6 @@
 """The pcv command: comparison outputs and errors."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -53,7 +54,22 @@ def test_compare_writes_json_table_and_figures(tmp_path, capsys):
     for name in ("path.png", "slip.png", "error.png", "table.md"):
         assert (out / name).stat().st_size > 0
     printed = capsys.readouterr().out
-    assert "| qp |" in printed and "19.18" in printed
+    assert "| qp |" in printed and "modes: naive = odometry over all 8 encoders" in printed
+    assert "19.18" not in printed  # 0.3 s: not the paper's 100 s run, no paper figures
+
+
+def test_the_paper_figures_are_shown_for_the_paper_scenario_only():
+    from allocator.cli.experiments import format_table, shows_paper_figures
+    from sim.experiment import load_experiment
+
+    paper = load_experiment(PAPER)
+    assert paper.duration == 100.0 and shows_paper_figures(paper)
+    assert not shows_paper_figures(paper.with_duration(5.0))
+    assert not shows_paper_figures(dataclasses.replace(paper, name="mine"))
+    table = format_table([], paper=True)
+    assert "| paper: common PD (fig. 5) | 19.18 |" in table
+    assert "| paper: proposed (fig. 6) | 5.24 |" in table
+    assert "closest to our naive" in table and "19.18" not in format_table([])
 
 
 def test_bad_config_names_key_and_exits_2(tmp_path, capsys):
