@@ -32,7 +32,22 @@ analytic profile; for ``sine`` a tight upper bound) are at most :data:`MAX_SPEED
 = 2 m/s and :data:`MAX_ACCELERATION` = 4 m/s^2. The heading is held constant, so
 the yaw rate and yaw acceleration are 0 throughout. A segment without a ramp starts
 at its full speed (a velocity step of at most ``MAX_SPEED``, e.g. between the
-paper's two sines), which the PD law absorbs. Errors are
+paper's two sines, whose reference is itself piecewise: "a sine curve ... at 0.2 m/s
+for 50 seconds firstly, and then ... another sine curve with the speed of 0.15 m/s",
+section V), which the PD law absorbs.
+
+Joins and the end (options of :class:`Trajectory`, keys of ``[trajectory]``):
+:meth:`Trajectory.velocity_steps` reports the velocity step at each join. ``blend = T``
+[s] removes them: segment k's reference gets the correction ``-dv g(tau)``, dv its
+step, ``g' = 1 - smoothstep(tau / T)``, so its velocity starts at the previous
+segment's end velocity and reaches its own after T s (the correction's offset
+``-dv T / 2`` carries over to the later segments); the added speed is at most
+``|dv|`` and the added acceleration ``1.5 |dv| / T``, both checked against the limits
+with the segment's peaks. ``stop_ramp = S`` [s] appends a stop: from the end velocity
+v to rest over S s with the same smoothstep (peak deceleration ``1.5 |v| / S``,
+checked), instead of the reference stopping dead at the end. Both default to 0
+(steps and a dead stop, as before); ``pcv drive`` does not carry them over the wire.
+Errors are
 :class:`~allocator.errors.InputError` naming the field (``ConfigError`` naming the
 dotted key from a file).
 """
@@ -396,6 +411,19 @@ class Hold:
         return (0.0,) * 6
 
 
+def _blend(tau: float, length: float) -> tuple[float, float, float]:
+    """g, g' and g'' at ``tau`` of the join blend and the stop ramp: ``g' = 1 -
+    smoothstep(tau / length)``, ``g(0) = 0``; constant ``length / 2`` after ``length``."""
+    if tau >= length:
+        return 0.5 * length, 0.0, 0.0
+    u = tau / length
+    return (
+        tau - length * (u**3 - 0.5 * u**4),
+        1.0 - (3 * u**2 - 2 * u**3),
+        -(6 * u - 6 * u**2) / length,
+    )
+
+
 class Trajectory:
     """Segments chained from ``start_pose`` (x, y, psi) in W; heading constant.
 
@@ -403,13 +431,21 @@ class Trajectory:
     """
 
     def __init__(
-        self, segments: Sequence[Segment], start_pose: ArrayLike = (0.0, 0.0, 0.0)
+        self,
+        segments: Sequence[Segment],
+        start_pose: ArrayLike = (0.0, 0.0, 0.0),
+        blend: float = 0.0,
+        stop_ramp: float = 0.0,
     ) -> None:
         """Args: segments: 1 to :data:`MAX_SEGMENTS` segments (each checked its limits
-        when built); start_pose: (3,) finite (x [m], y [m], psi [rad]).
+        when built); start_pose: (3,) finite (x [m], y [m], psi [rad]); blend: [s] the
+        velocity steps at the joins blended over this time (0: kept); stop_ramp: [s]
+        a stop from the end velocity over this time appended (0: none) (module
+        docstring).
 
         Raises:
-            InputError: naming ``segments[i]`` or ``start_pose``."""
+            InputError: naming ``segments[i]``, ``start_pose``, ``blend`` (longer than
+                a segment it blends, or beyond the limits) or ``stop_ramp``."""
         segments = list(segments) if isinstance(segments, list | tuple) else segments
         if not isinstance(segments, list) or not 1 <= len(segments) <= MAX_SEGMENTS:
             raise InputError(
@@ -426,17 +462,47 @@ class Trajectory:
                 )
         self.segments = segments
         self.start_pose = as_vector("start_pose", start_pose, 3).copy()
+        self.blend = as_number("blend", blend, low=0.0, high=MAX_DURATION)
+        self.stop_ramp = as_number("stop_ramp", stop_ramp, low=0.0, high=MAX_DURATION)
+        #: per segment, the velocity step (dvx, dvy) [m/s] at its start (0 for the first)
+        self.steps = [(0.0, 0.0)] + [
+            _velocity_step(before, after)
+            for before, after in zip(self.segments, self.segments[1:], strict=False)
+        ]
+        if self.blend > 0.0:
+            for index, segment in enumerate(self.segments):
+                _check_blend(index, segment, self.steps[index], self.blend)
         self.starts = [0.0]
         self.origins = [tuple(self.start_pose[:2].tolist())]  # (x, y) where each segment starts
-        for segment in self.segments:
+        for index, segment in enumerate(self.segments):
             x, y = segment.evaluate(segment.duration)[:2]
+            if self.blend > 0.0:
+                (dvx, dvy), shift = self.steps[index], 0.5 * self.blend  # the blend's offset
+                x, y = x - dvx * shift, y - dvy * shift
             self.starts.append(self.starts[-1] + segment.duration)
             self.origins.append((self.origins[-1][0] + x, self.origins[-1][1] + y))
+        last = self.segments[-1]
+        self.end_velocity = tuple(last.evaluate(last.duration)[2:4])  # blends end before
+        if self.stop_ramp > 0.0:
+            deceleration = 1.5 * math.hypot(*self.end_velocity) / self.stop_ramp
+            _check_peak(
+                "stop_ramp",
+                "deceleration",
+                deceleration,
+                MAX_ACCELERATION,
+                "m/s^2",
+                "1.5 end speed / stop_ramp",
+            )
 
     @property
     def duration(self) -> float:
-        """Total duration [s]."""
-        return self.starts[-1]
+        """Total duration [s] (the stop ramp included)."""
+        return self.starts[-1] + self.stop_ramp
+
+    def velocity_steps(self) -> list[float]:
+        """The velocity step [m/s] at the start of each segment after the first (before
+        any blend): the reference's velocity jumps by this much there without one."""
+        return [math.hypot(*step) for step in self.steps[1:]]
 
     def reference(self, t: float) -> Reference:
         """Desired pose, velocity and acceleration in W at time ``t`` [s] (finite).
@@ -448,24 +514,69 @@ class Trajectory:
         elif not math.isfinite(t):
             raise InputError("t", f"must be finite. Got: {t!r}")
         psi = float(self.start_pose[2])
-        if t >= self.duration:
+        if t >= self.starts[-1]:
             x, y = self.origins[-1]
+            if self.stop_ramp > 0.0:  # from the end velocity to rest, then still
+                vx, vy = self.end_velocity
+                g, dg, ddg = _blend(t - self.starts[-1], self.stop_ramp)
+                return Reference(
+                    np.array([x + vx * g, y + vy * g, psi]),
+                    np.array([vx * dg, vy * dg, 0.0]),
+                    np.array([vx * ddg, vy * ddg, 0.0]),
+                )
             return Reference(np.array([x, y, psi]), np.zeros(3), np.zeros(3))
         k = max(0, bisect.bisect_right(self.starts, t) - 1)
-        x, y, vx, vy, ax, ay = self.segments[k].evaluate(max(0.0, t - self.starts[k]))
+        tau = max(0.0, t - self.starts[k])
+        x, y, vx, vy, ax, ay = self.segments[k].evaluate(tau)
+        if self.blend > 0.0:  # the join's velocity step blended (then its offset)
+            (dvx, dvy), (g, dg, ddg) = self.steps[k], _blend(tau, self.blend)
+            x, y, vx, vy = x - dvx * g, y - dvy * g, vx - dvx * dg, vy - dvy * dg
+            ax, ay = ax - dvx * ddg, ay - dvy * ddg
         ox, oy = self.origins[k]
         return Reference(
             np.array([ox + x, oy + y, psi]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0])
         )
 
 
+def _velocity_step(before: Segment, after: Segment) -> tuple[float, float]:
+    """(dvx, dvy) [m/s]: ``after``'s start velocity minus ``before``'s end velocity."""
+    end, start = before.evaluate(before.duration), after.evaluate(0.0)
+    return start[2] - end[2], start[3] - end[3]
+
+
+def _check_blend(index: int, segment: Segment, step: tuple[float, float], blend: float) -> None:
+    """Segment ``index`` blended from its velocity ``step`` over ``blend`` [s] stays within
+    the segment and the limits (its peaks plus the blend's, a bound)."""
+    size = math.hypot(*step)
+    if size == 0.0:
+        return
+    if blend > segment.duration:
+        raise InputError(
+            "blend",
+            f"{blend:g} s is longer than segments[{index}] ({segment.duration:g} s), "
+            "whose velocity step it blends",
+        )
+    speed, acceleration = segment.peaks()
+    detail = f"segments[{index}]'s peak plus its join's blend"
+    _check_peak("blend", "speed", speed + size, MAX_SPEED, "m/s", detail)
+    _check_peak(
+        "blend",
+        "acceleration",
+        acceleration + 1.5 * size / blend,
+        MAX_ACCELERATION,
+        "m/s^2",
+        detail,
+    )
+
+
 def trajectory_from_table(table: Table) -> Trajectory:
     """Build a :class:`Trajectory` from a ``[trajectory]`` config table.
 
-    Keys: ``start_pose = [x, y, psi_deg]`` (default 0s) and ``[[trajectory.segments]]``
-    tables with ``kind`` and the kind's keys (module docstring).
+    Keys: ``start_pose = [x, y, psi_deg]`` (default 0s), ``blend`` and ``stop_ramp``
+    [s] (default 0) and ``[[trajectory.segments]]`` tables with ``kind`` and the kind's
+    keys (module docstring).
     """
-    table.reject_unknown({"start_pose", "segments"})
+    table.reject_unknown({"start_pose", "segments", "blend", "stop_ramp"})
     start = table.numbers("start_pose", 3, [0.0, 0.0, 0.0])
     raw = table.raw("segments")
     if not isinstance(raw, list) or not raw:
@@ -475,7 +586,15 @@ def trajectory_from_table(table: Table) -> Trajectory:
         if not isinstance(data, dict):
             raise table.error(f"segments[{index}]", "must be a table", data)
         segments.append(_segment(Table(data, table.path, f"{table.key('segments')}[{index}].")))
-    return Trajectory(segments, (start[0], start[1], math.radians(start[2])))
+    blend = table.number("blend", 0.0, low=0.0, high=MAX_DURATION)
+    stop_ramp = table.number("stop_ramp", 0.0, low=0.0, high=MAX_DURATION)
+    try:
+        return Trajectory(segments, (start[0], start[1], math.radians(start[2])), blend, stop_ramp)
+    except InputError as exc:
+        if exc.argument not in ("blend", "stop_ramp"):
+            raise
+        message = str(exc).removeprefix(f"{exc.argument}: ")
+        raise table.error(exc.argument, message, table.data.get(exc.argument)) from None
 
 
 _KEYS = {

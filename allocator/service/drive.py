@@ -74,10 +74,16 @@ def load_drive_trajectory(
     """The ``[trajectory]`` table of ``trajectory_file``, else of the experiment file.
 
     Raises:
-        ConfigError: naming the file, the key and the value.
+        ConfigError: naming the file, the key and the value (also ``blend`` and
+            ``stop_ramp``, which the wire message does not carry).
     """
     root = read_toml(trajectory_file if trajectory_file is not None else config)
-    return trajectory_from_table(root.table("trajectory"))
+    table = root.table("trajectory")
+    trajectory = trajectory_from_table(table)
+    for key in ("blend", "stop_ramp"):  # pcv.v1.Trajectory carries segments only
+        if getattr(trajectory, key) > 0.0:
+            raise table.error(key, "is not carried over the wire by pcv drive yet", table.data[key])
+    return trajectory
 
 
 @dataclass

@@ -191,7 +191,12 @@ class TrajectoryUpdate(NamedTuple):
             return Trajectory(list(self.segments), self.start_pose)
         if current is None:
             raise InputError("current", "no trajectory to append to: replace first")
-        return Trajectory([*current.segments, *self.segments], current.start_pose)
+        return Trajectory(
+            [*current.segments, *self.segments],
+            current.start_pose,
+            current.blend,
+            current.stop_ramp,
+        )
 
 
 class PeriodTimings(NamedTuple):

@@ -106,3 +106,78 @@ def test_bad_segments_name_the_key(segment, key):
     with pytest.raises(ConfigError) as info:
         trajectory_from_table(table([segment]))
     assert info.value.key == key
+
+
+def _paper_like(**options):
+    from allocator.control.trajectory import Sine, Trajectory
+
+    return Trajectory(
+        [Sine(50.0, 0.2, 0.5, 5.0, ramp=2.0), Sine(50.0, 0.15, 0.3, 3.0)],
+        (0.0, 0.0, 0.0),
+        **options,
+    )
+
+
+def test_velocity_steps_at_the_joins_are_reported_and_blended():
+    """Issue 15: the paper's two sines join with a velocity step (0.2, 0.12) ->
+    (0.15, 0.094) m/s; ``blend`` removes it within the limits, position continuous."""
+    stepped, blended = _paper_like(), _paper_like(blend=2.0)
+    (step,) = stepped.velocity_steps()
+    k1, k2 = 2 * math.pi / 5.0, 2 * math.pi / 3.0
+    end_vy = 0.5 * k1 * math.cos(k1 * 0.2 * 49.0) * 0.2  # 49 m: 1 m in the ramp, then 48
+    assert end_vy == pytest.approx(0.1217, abs=1e-4)
+    assert step == pytest.approx(math.hypot(0.15 - 0.2, 0.3 * k2 * 0.15 - end_vy))
+    before, after = stepped.reference(50.0 - 1e-9), stepped.reference(50.0)
+    assert np.linalg.norm(after.velocity - before.velocity) == pytest.approx(step, rel=1e-6)
+    before, after = blended.reference(50.0 - 1e-9), blended.reference(50.0)
+    np.testing.assert_allclose(after.velocity, before.velocity, atol=1e-6)
+    np.testing.assert_allclose(after.pose, before.pose, atol=1e-9)
+    # after the blend: the second sine's own velocity, shifted by the blend's offset
+    late_stepped, late_blended = stepped.reference(60.0), blended.reference(60.0)
+    np.testing.assert_allclose(late_blended.velocity, late_stepped.velocity, atol=1e-12)
+    dv = np.array(stepped.steps[1])
+    np.testing.assert_allclose(late_blended.pose[:2], late_stepped.pose[:2] - dv, atol=1e-12)
+    # the blended velocity is the integral of the acceleration, the pose of the velocity
+    ts = np.linspace(50.0, 53.0, 3001)  # in the blend (the acceleration may step at 50 s)
+    refs = [blended.reference(float(t)) for t in ts]
+    v = np.array([r.velocity[:2] for r in refs])
+    a = np.array([r.acceleration[:2] for r in refs])
+    p = np.array([r.pose[:2] for r in refs])
+    dt = ts[1] - ts[0]
+    np.testing.assert_allclose(np.diff(p, axis=0) / dt, (v[1:] + v[:-1]) / 2, atol=1e-5)
+    np.testing.assert_allclose(np.diff(v, axis=0) / dt, (a[1:] + a[:-1]) / 2, atol=1e-4)
+    assert stepped.reference(30.0).pose == pytest.approx(blended.reference(30.0).pose)
+
+
+def test_a_stop_ramp_brings_the_reference_to_rest():
+    plain, stopping = _paper_like(), _paper_like(stop_ramp=2.0)
+    assert stopping.duration == plain.duration + 2.0
+    end = plain.reference(100.0 - 1e-9)
+    assert np.linalg.norm(end.velocity) > 0.1 and not plain.reference(100.0).velocity.any()
+    np.testing.assert_allclose(stopping.reference(100.0).velocity, end.velocity, atol=1e-6)
+    rest = stopping.reference(102.0)
+    assert not rest.velocity.any() and not rest.acceleration.any()
+    np.testing.assert_allclose(
+        rest.pose[:2], plain.reference(100.0).pose[:2] + end.velocity[:2], atol=1e-6
+    )  # travels v S / 2 = v over S = 2 s
+    np.testing.assert_allclose(stopping.reference(500.0).pose, rest.pose)
+
+
+def test_blend_and_stop_ramp_beyond_the_limits_are_refused_naming_the_key(tmp_path):
+    from allocator.config import read_toml
+    from allocator.control.trajectory import trajectory_from_table
+    from allocator.errors import ConfigError, InputError
+
+    with pytest.raises(InputError, match="blend: 60 s is longer than segments\\[1\\]"):
+        _paper_like(blend=60.0)
+    with pytest.raises(InputError, match="stop_ramp: implies a peak deceleration"):
+        _paper_like(stop_ramp=0.01)
+    with pytest.raises(InputError, match="blend: implies a peak acceleration"):
+        _paper_like(blend=0.01)
+    path = tmp_path / "t.toml"
+    path.write_text(
+        "[trajectory]\nstop_ramp = 0.001\n[[trajectory.segments]]\n"
+        'kind = "line"\nduration = 5.0\nspeed = 1.0\nramp = 1.0\n'
+    )
+    with pytest.raises(ConfigError, match="trajectory.stop_ramp: implies a peak deceleration"):
+        trajectory_from_table(read_toml(path).table("trajectory"))
