@@ -1,6 +1,6 @@
-"""The Python client example of docs/service.md ("A Python client") runs as written
-against a running allocator and plant node (on a free loopback port and its own
-vehicle id instead of the example's defaults)."""
+"""The Python client example of docs/service.md ("A Python client") and
+examples/zenoh_client.py run as written against a running allocator and plant node
+(on a free loopback port and its own vehicle id instead of the example's defaults)."""
 
 import re
 import subprocess
@@ -35,6 +35,25 @@ def test_the_documented_client_switches_the_mode_and_reads_states():
             result = subprocess.run(
                 [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120
             )
+            example = subprocess.run(  # examples/zenoh_client.py: the same client
+                [
+                    sys.executable,
+                    str(ROOT / "examples" / "zenoh_client.py"),
+                    "--connect",
+                    where,
+                    "--vehicle",
+                    "docs-1",
+                    "--states",
+                    "3",
+                ],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
+    assert example.returncode == 0, example.stderr
+    assert example.stdout.splitlines()[0] == "accepted qp daqp"
+    assert len([line for line in example.stdout.splitlines() if line.startswith("seq ")]) == 3
     assert result.returncode == 0, result.stderr
     lines = result.stdout.splitlines()
     assert lines[0] == "accepted qp daqp"
