@@ -271,6 +271,26 @@ def test_the_core_install_runs_a_controller_step_without_the_extras(core_venv, t
 
 
 @pytest.mark.slow
+def test_the_install_ships_the_configs_addressable_by_name(core_venv, tmp_path):
+    """Issue 15: `pip install .` shipped no configs/, so `pcv compare configs/paper.toml`
+    worked only in a checkout; the wheel carries them as allocator/configs."""
+    script = (
+        "from allocator.bundled_configs import bundled_experiments, resolve_config\n"
+        "from allocator.config import read_toml\n"
+        "path = resolve_config('paper')\n"
+        "read_toml(path)\n"
+        "print(path)\n"
+        "print(','.join(bundled_experiments()))\n"
+    )
+    result = run([str(core_venv / "python"), "-c", script], tmp_path)
+    assert result.returncode == 0, result.stderr
+    path, names = result.stdout.splitlines()
+    assert Path(path).is_relative_to(core_venv.parent)  # the installed copy
+    assert path.endswith("allocator/configs/paper.toml")
+    assert {"paper", "paper-per-frame"} <= set(names.split(","))
+
+
+@pytest.mark.slow
 @pytest.mark.zenoh
 def test_the_core_install_serves_answers_health_and_stops_at_sigint(core_venv, tmp_path):
     where = endpoint(free_port())

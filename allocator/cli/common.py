@@ -34,6 +34,22 @@ def duration_seconds(text: str) -> float:
     return value
 
 
+def config_argument(text: str) -> str:
+    """``CONFIG``: a path, or the name of a bundled experiment (``paper``;
+    :func:`allocator.bundled_configs.resolve_config`)."""
+    from pathlib import Path
+
+    from allocator.bundled_configs import bundled_experiments, resolve_config
+
+    resolved, path = resolve_config(text), Path(text)
+    if resolved == text and not path.exists() and len(path.parts) == 1 and not path.suffix:
+        raise argparse.ArgumentTypeError(  # a name, neither a file nor a bundled experiment
+            f"no such file or bundled experiment: {text!r} "
+            f"(bundled: {', '.join(bundled_experiments()) or 'none'})"
+        )
+    return resolved
+
+
 def positive_int(text: str) -> int:
     """An argument that is a whole number >= 1 (``--jobs N``); else a usage error."""
     try:

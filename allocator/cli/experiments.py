@@ -20,7 +20,13 @@ from multiprocessing.process import BaseProcess
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from allocator.cli.common import duration_seconds, markdown_table, modes_argument, positive_int
+from allocator.cli.common import (
+    config_argument,
+    duration_seconds,
+    markdown_table,
+    modes_argument,
+    positive_int,
+)
 from allocator.cli.outputs import new_results_folder, output_file, output_folder, results_base
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import InputError, WorkerError
@@ -391,7 +397,11 @@ def add_commands(sub: Subparsers) -> None:
         ("run", "run one mode of an experiment"),
     ):
         p = sub.add_parser(name, help=help_text, description=help_text)
-        p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
+        p.add_argument(
+            "config",
+            type=config_argument,
+            help="experiment file, or a bundled one by name (paper, paper-per-frame)",
+        )
         if name == "compare":
             p.add_argument(
                 "--modes",

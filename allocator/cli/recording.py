@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 
 from allocator.cli.common import (
     add_zenoh_arguments,
+    config_argument,
     duration_seconds,
     markdown_table,
     parse_modes,
@@ -65,7 +66,9 @@ def _add_record_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config",
         metavar="CONFIG",
-        help="the experiment file the nodes run, attached so that `pcv replay` needs nothing else",
+        type=config_argument,
+        help="the experiment file the nodes run (or a bundled name), attached so that "
+        "`pcv replay` needs nothing else",
     )
     parser.add_argument(
         "--duration",
@@ -150,7 +153,10 @@ def _add_replay_arguments(parser: argparse.ArgumentParser) -> None:
     which.add_argument("--compare", metavar="MODES", help="comma-separated modes, e.g. pinv,qp")
     parser.add_argument("--solver", help="QP backend (default: the experiment's)")
     parser.add_argument(
-        "--config", metavar="CONFIG", help="experiment file to use instead of the attached one"
+        "--config",
+        metavar="CONFIG",
+        type=config_argument,
+        help="experiment file (or a bundled name) to use instead of the attached one",
     )
     parser.add_argument(
         "--out",

@@ -6,7 +6,12 @@ import json
 import logging
 from typing import TYPE_CHECKING
 
-from allocator.cli.common import add_zenoh_arguments, duration_seconds, session_config
+from allocator.cli.common import (
+    add_zenoh_arguments,
+    config_argument,
+    duration_seconds,
+    session_config,
+)
 from allocator.cli.outputs import output_file
 from allocator.control.modes import CONTROLLER_MODES
 from allocator.extras import require_extra
@@ -83,7 +88,11 @@ def _health_command(args: argparse.Namespace) -> int:
 def add_commands(sub: Subparsers) -> None:
     """``serve``, ``plant``, ``drive`` and ``health``."""
     p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
-    p.add_argument("config", help="experiment file: vehicle, controller, trajectory, period")
+    p.add_argument(
+        "config",
+        type=config_argument,
+        help="experiment file (or a bundled name: paper): vehicle, controller, trajectory, period",
+    )
     p.add_argument(
         "--mode",
         choices=[str(mode) for mode in CONTROLLER_MODES],
@@ -92,7 +101,9 @@ def add_commands(sub: Subparsers) -> None:
     add_zenoh_arguments(p)
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
-    p.add_argument("config", help="experiment file, e.g. configs/paper.toml")
+    p.add_argument(
+        "config", type=config_argument, help="experiment file, or a bundled one by name (paper)"
+    )
     p.add_argument(
         "--clock",
         choices=("lockstep", "realtime"),
@@ -107,7 +118,11 @@ def add_commands(sub: Subparsers) -> None:
         "drive",
         help="send a trajectory to a running allocator node and stream its state (docs/service.md)",
     )
-    p.add_argument("config", help="experiment file whose [trajectory] is sent")
+    p.add_argument(
+        "config",
+        type=config_argument,
+        help="experiment file (or a bundled name: paper) whose [trajectory] is sent",
+    )
     p.add_argument(
         "--trajectory",
         metavar="FILE",

@@ -4,6 +4,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -161,3 +162,21 @@ def test_version_is_the_installed_distributions(capsys):
         main(["--version"])
     assert exit_info.value.code == 0
     assert capsys.readouterr().out.strip() == f"pcv {version('pcv-allocator')}"
+
+
+def test_a_bundled_experiment_is_addressable_by_name(tmp_path, monkeypatch):
+    from allocator.bundled_configs import bundled_experiments, resolve_config
+
+    monkeypatch.chdir(tmp_path)  # not the checkout: the name, not configs/paper.toml
+    assert {"paper", "paper-per-frame"} <= set(bundled_experiments())
+    assert Path(resolve_config("paper")).read_text() == PAPER.read_text()
+    assert resolve_config("mine.toml") == "mine.toml"  # a path stays a path
+    (tmp_path / "paper").write_text("a file of the user's")
+    assert resolve_config("paper") == "paper"  # an existing file wins
+
+
+def test_an_unknown_experiment_name_is_a_usage_error_naming_the_bundled_ones(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["compare", "papr"])
+    assert exit_info.value.code == 2
+    assert "no such file or bundled experiment: 'papr' (bundled: paper" in capsys.readouterr().err
