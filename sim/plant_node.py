@@ -27,6 +27,7 @@ commands and missed deadlines.
 from __future__ import annotations
 
 import contextlib
+import json
 import logging
 import queue
 import threading
@@ -303,7 +304,7 @@ class PlantNode:
                 counts["missed_deadlines"] += 1
                 self.health.count(CounterKind.DEADLINE, "missed", f"period {k}", logging.INFO)
                 deadline = time.monotonic() + self.period
-        log.info("plant %s: realtime %s", self.vehicle_id, counts)
+        log.info("plant %s: realtime %s", self.vehicle_id, json.dumps(dict(counts)))
         return counts
 
     def _accept(self, sample: zenoh.Sample) -> wire.TorqueCommand | None:

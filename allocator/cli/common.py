@@ -6,12 +6,16 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import signal
+import threading
 from collections.abc import Callable
 from typing import TYPE_CHECKING, TypeAlias
 
 from allocator.validation import MAX_DURATION
 
 if TYPE_CHECKING:
+    from types import FrameType
+
     import zenoh
 
     #: what ``add_subparsers()`` returns: each command module's ``add_commands`` takes it
@@ -59,6 +63,19 @@ def positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1. Got: {text}")
     return value
+
+
+def stop_on_signals(stop: threading.Event, logger: str) -> None:
+    """Set ``stop`` on SIGINT and SIGTERM (main thread only), logging the signal under
+    ``logger``, the command's own (``pcv.plant``, ``pcv.drive``, ``pcv.record``; ``pcv
+    serve`` uses :func:`allocator.service.node.stop_on_signals`, under ``pcv.node``)."""
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        logging.getLogger(logger).info("%s: stopping", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
 
 
 def session_config(args: argparse.Namespace, default: str = "listen") -> zenoh.Config:

@@ -18,6 +18,7 @@ from allocator.cli.common import (
     markdown_table,
     parse_modes,
     session_config,
+    stop_on_signals,
 )
 from allocator.cli.outputs import output_file, output_folder
 from allocator.control.modes import CONTROLLER_MODES
@@ -87,11 +88,10 @@ def _record(args: argparse.Namespace, zenoh_config: zenoh.Config) -> int:
     """``pcv record``: record until SIGINT/SIGTERM or ``--duration``; print the counts."""
     require_extra("record", "pcv record")
     from allocator.recording.live import record_zenoh
-    from allocator.service.node import stop_on_signals
 
     path = output_file("FILE", args.file, args.force)
     stop = threading.Event()
-    stop_on_signals(stop)
+    stop_on_signals(stop, "pcv.record")
     writer = record_zenoh(
         path,
         args.vehicle,

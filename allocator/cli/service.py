@@ -11,6 +11,7 @@ from allocator.cli.common import (
     config_argument,
     duration_seconds,
     session_config,
+    stop_on_signals,
 )
 from allocator.cli.outputs import output_file
 from allocator.control.modes import CONTROLLER_MODES
@@ -42,7 +43,6 @@ def _plant_command(args: argparse.Namespace) -> int:
     import threading
 
     require_extra("sim", "pcv plant")
-    from allocator.service.node import stop_on_signals
     from sim.experiment import load_experiment
     from sim.plant_node import run_plant
 
@@ -51,7 +51,7 @@ def _plant_command(args: argparse.Namespace) -> int:
         experiment = experiment.with_duration(args.duration)
     zenoh_config = session_config(args, default="connect")
     stop = threading.Event()
-    stop_on_signals(stop)
+    stop_on_signals(stop, "pcv.plant")
     frames = run_plant(
         experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop, clock=args.clock
     )
@@ -63,13 +63,12 @@ def _drive_command(args: argparse.Namespace) -> int:
     import threading
 
     from allocator.service.drive import drive, load_drive_trajectory
-    from allocator.service.node import stop_on_signals
 
     json_file = output_file("--json", args.json, args.force) if args.json else None
     trajectory = load_drive_trajectory(args.config, args.trajectory)
     zenoh_config = session_config(args, default="connect")
     stop = threading.Event()
-    stop_on_signals(stop)
+    stop_on_signals(stop, "pcv.drive")
     summary = drive(
         zenoh_config, args.vehicle, trajectory, stop, args.duration, json_file=json_file
     )

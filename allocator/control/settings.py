@@ -90,9 +90,8 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
     try:
         gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
     except InputError as exc:  # e.g. a negative gain: name the key, as for every other value
-        raise table.error(
-            exc.argument, str(exc).removeprefix(f"{exc.argument}: "), table.data.get(exc.argument)
-        ) from None
+        message = str(exc).removeprefix(f"{exc.argument}: ").split(". Got: ")[0]  # value once
+        raise table.error(exc.argument, message, table.data.get(exc.argument)) from None
     solver = table.string("solver", "daqp")
     if solver not in available_backends():
         raise table.error(

@@ -180,3 +180,50 @@ def test_an_unknown_experiment_name_is_a_usage_error_naming_the_bundled_ones(cap
         main(["compare", "papr"])
     assert exit_info.value.code == 2
     assert "no such file or bundled experiment: 'papr' (bundled: paper" in capsys.readouterr().err
+
+
+def test_a_negative_gain_names_its_value_once(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        PAPER.read_text()
+        .replace("kp = [4.0, 4.0, 4.0]", "kp = [-4.0, 4.0, 4.0]")
+        .replace('vehicle = "vehicles/', f'vehicle = "{ROOT}/configs/vehicles/')
+    )
+    assert main(["run", str(bad), "--mode", "qp"]) == 2
+    err = capsys.readouterr().err
+    assert err == f"pcv: error: {bad}: controller.kp: gains must be >= 0 (got [-4.0, 4.0, 4.0])\n"
+
+
+def test_every_option_of_every_command_has_a_help_line():
+    import argparse
+
+    from allocator.cli.main import build_parser
+
+    (commands,) = [a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)]
+    missing = [
+        f"{name} {action.option_strings or action.dest}"
+        for name, parser in commands.choices.items()
+        for action in parser._actions
+        if not action.help
+    ]
+    assert missing == []
+
+
+def test_the_signal_line_is_logged_under_the_commands_logger(caplog, monkeypatch):
+    import signal
+    import threading
+
+    from allocator.cli.common import stop_on_signals
+
+    handlers = {}
+    monkeypatch.setattr(
+        signal, "signal", lambda signum, handler: handlers.update({signum: handler})
+    )
+    stop = threading.Event()
+    stop_on_signals(stop, "pcv.plant")
+    with caplog.at_level("INFO"):
+        handlers[signal.SIGTERM](signal.SIGTERM, None)
+    assert stop.is_set()
+    assert [(r.name, r.getMessage()) for r in caplog.records] == [
+        ("pcv.plant", "SIGTERM: stopping")
+    ]
