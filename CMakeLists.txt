@@ -29,3 +29,12 @@ target_include_directories(_core PRIVATE src/core)
 target_compile_options(_core PRIVATE -O3 -fno-fast-math -ffp-contract=off -Wall -Wextra)
 
 install(TARGETS _core LIBRARY DESTINATION allocator)
+
+# The plant's compiled backend: sim._plant (C++17, nanobind, src/plant/), bit-identical
+# to the Python reference in sim/: no fast-math, no FMA contraction, and sin/cos not
+# treated as builtins (GCC would otherwise fuse them into one sincos call).
+nanobind_add_module(_plant NB_STATIC NOMINSIZE src/plant/module.cpp)
+target_include_directories(_plant PRIVATE src/plant)
+target_compile_options(_plant PRIVATE -O2 -fno-fast-math -ffp-contract=off
+  -fno-builtin-sin -fno-builtin-cos -fno-builtin-sincos -Wall -Wextra)
+install(TARGETS _plant LIBRARY DESTINATION sim)

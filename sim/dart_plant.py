@@ -37,7 +37,15 @@ from allocator.validation import as_integer
 from sim.checks import as_table
 from sim.encoder import Encoder
 from sim.motor_driver import MotorDriver, MotorDriverConfig
-from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
+from sim.plant import (
+    COMPILED,
+    DEFAULT_PLANT_BACKEND,
+    EncoderFrame,
+    Plant,
+    PlantConfig,
+    PlantTruth,
+    checked_plant_backend,
+)
 from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
 
 with needs_extra("sim", "sim.dart_plant (the DART plant)"):
@@ -52,6 +60,12 @@ class DartPlant(Plant):
         config: simulation parameters.
         motor_driver: driver and encoder parameters.
         terrain: friction model (default: uniform ``vehicle.mu``).
+        backend: ``"compiled"`` (drivers, encoders and truth in C++,
+            :mod:`sim.compiled_plant`) or ``"python"`` (the reference); their outputs
+            are bit-identical.
+
+    Raises:
+        InputError: an unknown backend.
     """
 
     def __init__(
@@ -60,13 +74,21 @@ class DartPlant(Plant):
         config: PlantConfig | None = None,
         motor_driver: MotorDriverConfig | None = None,
         terrain: FrictionModel | None = None,
+        backend: str = DEFAULT_PLANT_BACKEND,
     ):
         self.vehicle = vehicle
         self.config = config or PlantConfig()
         self.terrain = terrain or UniformFriction(vehicle.mu)
-        self.driver = MotorDriver(vehicle, motor_driver)
+        self.backend = checked_plant_backend(backend)
+        self._compiled = self.backend == COMPILED
+        driver_class, encoder_class = MotorDriver, Encoder
+        if self._compiled:
+            from sim.compiled_plant import CompiledEncoder, CompiledMotorDriver
+
+            driver_class, encoder_class = CompiledMotorDriver, CompiledEncoder
+        self.driver = driver_class(vehicle, motor_driver)
         driver_config = self.driver.config
-        self.encoder = Encoder(
+        self.encoder = encoder_class(
             driver_config.counts_per_rev or vehicle.counts_per_rev,
             self.config.control_period,
             driver_config.encoder_noise_std,
@@ -93,6 +115,8 @@ class DartPlant(Plant):
         self._mu: list[float]
         self._geometry_cache: tuple[tuple[float, ...], list[Any], list[Any]]
         self._positions_at: int | None
+        self._q_array: np.ndarray  # the compiled backend's copies of the state
+        self._qdot_array: np.ndarray
         self._velocities_at: int | None
         self._geometry_at: int | None
         self._forget_state()
@@ -175,6 +199,8 @@ class DartPlant(Plant):
         ]
         self._wheel_friction = [_collision_dynamics(wheel) for wheel in self._wheels]
         self._world, self._skel = world, skel
+        if self._compiled:
+            self._build_kernels()
 
         x, y, psi = config.initial_pose
         positions = np.zeros(skel.getNumDofs())
@@ -186,6 +212,20 @@ class DartPlant(Plant):
         )
         positions[self._steer_dofs] = config.initial_steer
         skel.setPositions(positions)
+
+    def _build_kernels(self) -> None:
+        """The compiled backend's calls on DART's dof order (after ``_build_world``)."""
+        from sim.compiled_plant import CompiledEncoder, CompiledMotorDriver, CompiledTruth
+
+        assert isinstance(self.driver, CompiledMotorDriver)
+        assert isinstance(self.encoder, CompiledEncoder)
+        n_dofs = self._skel.getNumDofs()
+        self._drive = self.driver.map_dofs(self._dofs.tolist(), n_dofs, self._physics_dt)
+        self.encoder.map_dofs(self._dofs.tolist(), n_dofs)
+        self._truth_kernel = CompiledTruth(
+            self._caster_axes, self._caster_offset, self._wheel_radius, self._dofs.tolist(), n_dofs
+        )
+        self._forces = np.zeros(n_dofs)  # DART's dof order; setForces copies it
 
     # -- stepping -------------------------------------------------------------------------
     def _geometry(self) -> tuple[tuple[float, ...], list[Any], list[Any]]:
@@ -260,13 +300,7 @@ class DartPlant(Plant):
         else:
             mu = terrain.values(time, None)
         if mu != self._terrain_mu:  # setting the same friction again is wasted time
-            self._terrain_mu = mu
-            ground, current = self._ground_mu, self._mu
-            for i, value in enumerate(mu):
-                value = value if value < ground else ground
-                if value != current[i]:
-                    current[i] = value
-                    self._wheel_friction[i].setFrictionCoeff(value)
+            self._set_mu(mu)
         if with_drivers:
             rates = self._velocities()
             torques = self.driver.step_values(self._joint_values(rates), time, self._physics_dt)
@@ -275,6 +309,16 @@ class DartPlant(Plant):
         assert self._world is not None  # built by reset()
         self._world.step()
         self._step_index += 1
+
+    def _set_mu(self, mu: list[float]) -> None:
+        """Set the wheels' friction to the terrain's ``mu`` (capped by the ground's)."""
+        self._terrain_mu = mu
+        ground, current = self._ground_mu, self._mu
+        for i, value in enumerate(mu):
+            value = value if value < ground else ground
+            if value != current[i]:
+                current[i] = value
+                self._wheel_friction[i].setFrictionCoeff(value)
 
     def _sample_encoders(self) -> EncoderFrame:
         q = self._q = self._skel.getPositions().tolist()  # kept for truth() and the terrain
@@ -287,6 +331,78 @@ class DartPlant(Plant):
             self._seq, self._step_index * self._physics_dt, angles, rates, self.driver.take_flags()
         )
         return self._frame
+
+    # The compiled backend's versions of the three above: the same DART calls, with the
+    # arithmetic in sim._plant and the state kept as DART's arrays.
+    def _position_array(self) -> np.ndarray:
+        if self._positions_at != self._step_index:
+            self._q_array = self._skel.getPositions()
+            self._positions_at = self._step_index
+        return self._q_array
+
+    def _velocity_array(self) -> np.ndarray:
+        if self._velocities_at != self._step_index:
+            self._qdot_array = self._skel.getVelocities()
+            self._velocities_at = self._step_index
+        return self._qdot_array
+
+    def _physics_step_compiled(self, with_drivers: bool) -> None:
+        terrain = self.terrain
+        time = self._step_index * self._physics_dt
+        if terrain.uses_position:
+            mu = terrain.values(time, self._truth_kernel.contact_points(self._position_array()))
+        else:
+            mu = terrain.values(time, None)
+        if mu != self._terrain_mu:
+            self._set_mu(mu)
+        if with_drivers:
+            self._drive(self._velocity_array(), time, self._forces)
+            self._skel.setForces(self._forces)
+        assert self._world is not None  # built by reset()
+        self._world.step()
+        self._step_index += 1
+
+    def _sample_encoders_compiled(self) -> EncoderFrame:
+        from sim.compiled_plant import finite_state
+
+        q = self._q_array = self._skel.getPositions()  # kept for truth() and the terrain
+        self._positions_at = self._step_index
+        if not finite_state(q):
+            raise PlantError(
+                f"simulation diverged at t = {self.time:.4f} s: non-finite state {q.tolist()}"
+            )
+        angles, rates = self.encoder.sample_dofs(q)  # type: ignore[attr-defined]
+        self._seq += 1
+        self._frame = EncoderFrame(
+            self._seq, self._step_index * self._physics_dt, angles, rates, self.driver.take_flags()
+        )
+        return self._frame
+
+    def _truth_compiled(self) -> PlantTruth:
+        wheel = self._wheel_velocity
+        array = np.empty(42)
+        self._truth_kernel.values(
+            self._position_array(),
+            self._velocity_array(),
+            self._chassis_velocity(),
+            wheel[0](),
+            wheel[1](),
+            wheel[2](),
+            wheel[3](),
+            self._mu,
+            array,
+        )
+        pairs = array.reshape(-1, 2)
+        return PlantTruth(
+            self._step_index * self._physics_dt,
+            array[0:3],
+            array[3:6],
+            pairs[3:7],
+            array[14:18],
+            pairs[9:13],
+            array[26:34],
+            array[34:42],
+        )
 
     def reset(self, seed: int = 0) -> EncoderFrame:
         """Build a fresh world, spawn the vehicle, settle it with zero torques for
@@ -304,8 +420,9 @@ class DartPlant(Plant):
         self._build_world()
         self.terrain.reset(seed)
         self._step_index = -self.config.settle_steps
+        physics_step = self._physics_step_compiled if self._compiled else self._physics_step
         for _ in range(self.config.settle_steps):
-            self._physics_step(with_drivers=False)
+            physics_step(False)
         self.driver.reset(stamp=0.0)
         angles = self.encoder.reset(self._skel.getPositions()[self._dofs], seed=seed)
         self._seq = 0
@@ -327,6 +444,10 @@ class DartPlant(Plant):
             self._require_world()
         if torque_cmd is not None:
             self.driver.command(torque_cmd, self._step_index * self._physics_dt)
+        if self._compiled:
+            for _ in range(self._substeps):
+                self._physics_step_compiled(True)
+            return self._sample_encoders_compiled()
         for _ in range(self._substeps):
             self._physics_step(True)
         return self._sample_encoders()
@@ -342,6 +463,8 @@ class DartPlant(Plant):
         (evaluation only)."""
         if self._world is None:
             self._require_world()
+        if self._compiled:
+            return self._truth_compiled()
         q = self._positions()
         rotation, steer, centers = self._geometry()
         r00, r01, _, r10, r11, _ = rotation

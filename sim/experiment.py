@@ -35,7 +35,7 @@ from allocator.validation import (
     NAME_PATTERN,  # an experiment's name: like a vehicle id
 )
 from sim.motor_driver import MotorDriverConfig
-from sim.plant import PlantConfig
+from sim.plant import DEFAULT_PLANT_BACKEND, PlantConfig
 from sim.terrain import terrain_from_dict
 
 if TYPE_CHECKING:
@@ -78,12 +78,13 @@ class Experiment:
         """This experiment with another simulated time [s]."""
         return dataclasses.replace(self, duration=duration)
 
-    def build_plant(self) -> DartPlant:
-        """A fresh DART plant for this experiment (imports dartpy)."""
+    def build_plant(self, backend: str = DEFAULT_PLANT_BACKEND) -> DartPlant:
+        """A fresh DART plant for this experiment (imports dartpy), on the plant
+        ``backend`` (``compiled`` or ``python``; bit-identical outputs)."""
         from sim.dart_plant import DartPlant
 
         terrain = terrain_from_dict(self.terrain) if self.terrain is not None else None
-        return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain)
+        return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain, backend)
 
 
 def load_experiment(path: str | Path) -> Experiment:

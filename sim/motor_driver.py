@@ -284,15 +284,24 @@ class MotorDriver:
 
         The returned arrays are read-only and may be shared between frames.
         """
-        key = (self._saturated, self._limited, self._tripped)
-        flags = _FLAG_SETS.get(key)
-        if flags is None:  # immutable, so one instance per combination serves every period
-            flags = DriverFlags(_FLAGS[key[0]], _FLAGS[key[1]], _ALL_TRUE if key[2] else _ALL_FALSE)
-            if len(_FLAG_SETS) < 4096:  # a few combinations occur; bound the rest
-                _FLAG_SETS[key] = flags
+        flags = driver_flags(self._saturated, self._limited, self._tripped)
         self._limited = 0
         self._tripped = False
         return flags
+
+
+def driver_flags(saturated: int, limited: int, tripped: bool) -> DriverFlags:
+    """The (shared, read-only) flags of the bit masks ``saturated`` and ``limited`` (bit j:
+    joint j) and of ``tripped`` (every joint)."""
+    key = (saturated, limited, tripped)
+    flags = _FLAG_SETS.get(key)
+    if flags is None:  # immutable, so one instance per combination serves every period
+        flags = DriverFlags(
+            _FLAGS[saturated], _FLAGS[limited], _ALL_TRUE if tripped else _ALL_FALSE
+        )
+        if len(_FLAG_SETS) < 4096:  # a few combinations occur; bound the rest
+            _FLAG_SETS[key] = flags
+    return flags
 
 
 _ZERO = [0.0] * N_JOINTS

@@ -21,6 +21,28 @@ from allocator.validation import as_number, as_numbers
 from sim.checks import as_table, build_from_table
 from sim.motor_driver import DriverFlags
 
+#: How a :class:`~sim.dart_plant.DartPlant` computes the work around DART's step:
+#: ``python`` (the readable reference: sim/motor_driver.py, sim/encoder.py and the
+#: plant's own geometry and truth) or ``compiled`` (the same formulas in C++,
+#: :mod:`sim.compiled_plant`, bit-identical outputs).
+PYTHON, COMPILED = "python", "compiled"
+PLANT_BACKENDS = (PYTHON, COMPILED)
+DEFAULT_PLANT_BACKEND = COMPILED
+
+
+def checked_plant_backend(backend: object) -> str:
+    """``backend`` if it is one of :data:`PLANT_BACKENDS`.
+
+    Raises:
+        InputError: naming ``backend`` and the choices.
+    """
+    if not isinstance(backend, str) or backend not in PLANT_BACKENDS:
+        raise InputError(
+            "backend",
+            f"unknown plant backend {backend!r}; choose one of {', '.join(PLANT_BACKENDS)}",
+        )
+    return backend
+
 
 @dataclass(frozen=True)
 class EncoderFrame:
