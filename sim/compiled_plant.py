@@ -30,6 +30,8 @@ from allocator.validation import as_vector
 from sim.encoder import Encoder
 from sim.motor_driver import DriverFlags, MotorDriver, MotorDriverConfig, _Friction, driver_flags
 
+_FLOAT64 = np.dtype(np.float64)
+
 #: Size of the truth kernel's output: the :class:`~sim.plant.PlantTruth` fields in order.
 TRUTH_SIZE = 42
 
@@ -72,7 +74,16 @@ class CompiledMotorDriver(MotorDriver):
             kernel.reset(float(stamp))
 
     def command(self, torque: ArrayLike, stamp: float) -> None:
-        self._kernel.command(as_vector("torque", torque, N_JOINTS), float(stamp))
+        # the kernel checks a float64 array itself (shape, finite); anything else, or a
+        # refused array, goes through the reference's conversion and errors
+        if (
+            type(torque) is np.ndarray
+            and torque.dtype == _FLOAT64
+            and self._kernel.command(torque, stamp)
+        ):
+            return
+        if not self._kernel.command(as_vector("torque", torque, N_JOINTS), stamp):
+            raise AssertionError("as_vector returned a vector the kernel refused")
 
     def _set_dt(self, dt: float) -> None:
         if dt != self._dt:

@@ -86,9 +86,15 @@ class Drivers {
 
   void reset(double stamp) { d_.reset(stamp); }
   void set_alpha(double alpha) { d_.alpha = alpha; }
-  void command(In torque, double stamp) {
-    check_size(torque, "torque", plant::kJoints);
-    d_.set_command(torque.data(), stamp);
+  // MotorDriver.command on a checked (8,) vector; false (nothing done) if ``torque`` has
+  // another shape or a non-finite entry (the caller's checks then raise the error).
+  bool command(nb::ndarray<const double, nb::c_contig, nb::device::cpu> torque, double stamp) {
+    if (torque.ndim() != 1 || torque.shape(0) != plant::kJoints) return false;
+    const double* values = torque.data();
+    for (int j = 0; j < plant::kJoints; ++j)
+      if (!std::isfinite(values[j])) return false;
+    d_.set_command(values, stamp);
+    return true;
   }
 
   // MotorDriver.step_values on joint-order rates (8,): the applied torques (8,).
