@@ -48,23 +48,23 @@ from google.protobuf.message import DecodeError, Message
 from allocator.errors import InputError, MessageError
 from allocator.wire.fields import (
     _STATUS,
-    _bool_list,
     _bools,
+    _checked_bools,
+    _checked_floats,
+    _checked_pose,
+    _checked_twist,
     _floats,
     _gains,
     _gains_message,
-    _list,
     _mode,
     _name,
     _number,
     _optional_mode,
     _optional_name,
     _pose,
-    _pose_message,
     _present,
     _stamp,
     _twist,
-    _twist_message,
 )
 from allocator.wire.kinds import MessageKind
 from allocator.wire.trajectory_codec import _trajectory_message, _trajectory_value
@@ -86,18 +86,27 @@ from proto import pcv_pb2 as pb
 # ---------------------------------------------------------------- encoder frame, truth
 
 
+#: (field, name in errors) of the DriverFlags message's fields
+_FLAG_FIELDS = tuple((name, f"flags.{name}") for name in DriverFlags._fields)
+
+
 def _encoder_frame_message(value: EncoderFrame) -> pb.EncoderFrame:
-    flags = pb.DriverFlags(
-        **{name: _bool_list(getattr(value.flags, name)) for name in DriverFlags._fields}
-    )
-    return pb.EncoderFrame(
+    flags = value.flags
+    message = pb.EncoderFrame(
         vehicle=value.vehicle,
         seq=value.seq,
         stamp=value.stamp,
-        positions=_list(value.positions),
-        rates=_list(value.rates),
-        flags=flags,
+        positions=_checked_floats("positions", value.positions, 8),
+        rates=_checked_floats("rates", value.rates, 8),
+        flags=pb.DriverFlags(
+            saturated=_checked_bools("flags.saturated", flags.saturated, 8),
+            back_emf_limited=_checked_bools("flags.back_emf_limited", flags.back_emf_limited, 8),
+            watchdog_tripped=_checked_bools("flags.watchdog_tripped", flags.watchdog_tripped, 8),
+        ),
     )
+    _name("vehicle", message.vehicle)
+    _stamp(message, "stamp")
+    return message
 
 
 def _encoder_frame_value(message: pb.EncoderFrame) -> EncoderFrame:
@@ -108,9 +117,7 @@ def _encoder_frame_value(message: pb.EncoderFrame) -> EncoderFrame:
         _stamp(message, "stamp"),
         _floats("positions", message.positions, 8),
         _floats("rates", message.rates, 8),
-        DriverFlags(
-            *(_bools(f"flags.{name}", getattr(flags, name), 8) for name in DriverFlags._fields)
-        ),
+        DriverFlags(*(_bools(label, getattr(flags, name), 8) for name, label in _FLAG_FIELDS)),
     )
 
 
@@ -118,16 +125,21 @@ def _ground_truth_message(value: GroundTruth) -> pb.GroundTruth:
     contact_slip = np.asarray(value.contact_slip, dtype=float)
     if contact_slip.shape != (4, 2):
         raise ValueError(f"contact_slip: must have shape (4, 2). Got: {contact_slip.shape}")
-    return pb.GroundTruth(
+    message = pb.GroundTruth(
         vehicle=value.vehicle,
         seq=value.seq,
         stamp=value.stamp,
-        pose_in_world=_pose_message(value.pose),
-        twist_in_body=_twist_message(value.twist),
-        contact_slip_longitudinal=contact_slip[:, 0].tolist(),
-        contact_slip_lateral=contact_slip[:, 1].tolist(),
-        mu=_list(value.mu),
+        pose_in_world=_checked_pose("pose_in_world", value.pose),
+        twist_in_body=_checked_twist("twist_in_body", value.twist),
+        contact_slip_longitudinal=_checked_floats(
+            "contact_slip_longitudinal", contact_slip[:, 0], 4
+        ),
+        contact_slip_lateral=_checked_floats("contact_slip_lateral", contact_slip[:, 1], 4),
+        mu=_checked_floats("mu", value.mu, 4, low=0.0),
     )
+    _name("vehicle", message.vehicle)
+    _stamp(message, "stamp")
+    return message
 
 
 def _ground_truth_value(message: pb.GroundTruth) -> GroundTruth:
@@ -151,15 +163,19 @@ def _ground_truth_value(message: pb.GroundTruth) -> GroundTruth:
 
 
 def _torque_command_message(value: TorqueCommand) -> pb.TorqueCommand:
-    return pb.TorqueCommand(
+    message = pb.TorqueCommand(
         vehicle=value.vehicle,
         frame_seq=value.frame_seq,
         frame_stamp=value.frame_stamp,
-        torques=_list(value.torques),
+        torques=_checked_floats("torques", value.torques, 8),
         mode=value.mode,
         status=_STATUS.write("status", value.status),
         fallback_reason=value.fallback_reason,
     )
+    _name("vehicle", message.vehicle)
+    _stamp(message, "frame_stamp")
+    _mode("mode", message.mode)
+    return message
 
 
 def _torque_command_value(message: pb.TorqueCommand) -> TorqueCommand:
@@ -177,28 +193,47 @@ def _torque_command_value(message: pb.TorqueCommand) -> TorqueCommand:
 # ---------------------------------------------------------------- allocator state
 
 
+#: (field, name in errors) of the PeriodTimings message's fields
+_TIMING_FIELDS = tuple((name, f"timings.{name}") for name in PeriodTimings._fields)
+
+
 def _allocator_state_message(value: AllocatorState) -> pb.AllocatorState:
+    timings = value.timings
     message = pb.AllocatorState(
         vehicle=value.vehicle,
         frame_seq=value.frame_seq,
         frame_stamp=value.frame_stamp,
         mode=value.mode,
         solver=value.solver,
-        estimated_pose_in_world=_pose_message(value.pose),
-        estimated_twist_in_body=_twist_message(value.twist),
-        slip=_list(value.slip),
-        subset=_bool_list(value.subset),
+        estimated_pose_in_world=_checked_pose("estimated_pose_in_world", value.pose),
+        estimated_twist_in_body=_checked_twist("estimated_twist_in_body", value.twist),
+        slip=_checked_floats("slip", value.slip, 8),
+        subset=_checked_bools("subset", value.subset, 8),
         consensus=bool(value.consensus),
-        pose_error_in_world=_pose_message(value.pose_error),
+        pose_error_in_world=_checked_pose("pose_error_in_world", value.pose_error),
         status=_STATUS.write("status", value.status),
         fallback_reason=value.fallback_reason,
         iterations=value.iterations,
         solve_time=value.solve_time,
         residual=value.residual,
-        timings=pb.PeriodTimings(**value.timings._asdict()),
+        timings=pb.PeriodTimings(
+            compute=timings.compute,
+            latency=timings.latency,
+            frame_interval=timings.frame_interval,
+        ),
     )
     if value.tracking_error is not None:
         message.tracking_error = value.tracking_error
+        _number("tracking_error", message.tracking_error, low=0.0)
+    _name("vehicle", message.vehicle)
+    _stamp(message, "frame_stamp")
+    _mode("mode", message.mode)
+    _name("solver", message.solver)
+    _number("solve_time", message.solve_time, low=0.0)
+    _number("residual", message.residual, low=0.0)
+    written = message.timings
+    for name, label in _TIMING_FIELDS:
+        _number(label, getattr(written, name), low=0.0)
     return message
 
 
@@ -227,10 +262,7 @@ def _allocator_state_value(message: pb.AllocatorState) -> AllocatorState:
         _number("solve_time", message.solve_time, low=0.0),
         _number("residual", message.residual, low=0.0),
         PeriodTimings(
-            *(
-                _number(f"timings.{name}", getattr(timings, name), low=0.0)
-                for name in PeriodTimings._fields
-            )
+            *(_number(label, getattr(timings, name), low=0.0) for name, label in _TIMING_FIELDS)
         ),
     )
 
@@ -280,6 +312,9 @@ class _Codec(NamedTuple):
     type: type[Message]
     to_message: Callable[[Any], Message]
     from_message: Callable[[Any], WireValue]
+    #: ``to_message`` checks what it writes by the reader's rules (the per-period kinds:
+    #: cheaper than re-reading the message); otherwise :func:`to_message` re-reads it
+    checks_written: bool = False
 
 
 #: a library value of a message kind (module docstring's table)
@@ -295,15 +330,17 @@ WireValue: TypeAlias = (
 
 _CODECS: dict[MessageKind, _Codec] = {
     MessageKind.ENCODER_FRAME: _Codec(
-        pb.EncoderFrame, _encoder_frame_message, _encoder_frame_value
+        pb.EncoderFrame, _encoder_frame_message, _encoder_frame_value, checks_written=True
     ),
-    MessageKind.GROUND_TRUTH: _Codec(pb.GroundTruth, _ground_truth_message, _ground_truth_value),
+    MessageKind.GROUND_TRUTH: _Codec(
+        pb.GroundTruth, _ground_truth_message, _ground_truth_value, checks_written=True
+    ),
     MessageKind.TORQUE_COMMAND: _Codec(
-        pb.TorqueCommand, _torque_command_message, _torque_command_value
+        pb.TorqueCommand, _torque_command_message, _torque_command_value, checks_written=True
     ),
     MessageKind.TRAJECTORY: _Codec(pb.Trajectory, _trajectory_message, _trajectory_value),
     MessageKind.ALLOCATOR_STATE: _Codec(
-        pb.AllocatorState, _allocator_state_message, _allocator_state_value
+        pb.AllocatorState, _allocator_state_message, _allocator_state_value, checks_written=True
     ),
     MessageKind.MODE_REQUEST: _Codec(pb.ModeRequest, _mode_request_message, _mode_request_value),
     MessageKind.MODE_REPLY: _Codec(pb.ModeReply, _mode_reply_message, _mode_reply_value),
@@ -392,10 +429,13 @@ def to_message(kind: MessageKind | str, value: WireValue) -> Message:
     codec = _codec(kind)
     try:
         message = codec.to_message(value)
+    except (MessageError, InputError) as exc:  # a written value the reader would reject
+        raise MessageError(f"{kind}: {exc}") from None
     except (TypeError, ValueError, AttributeError, IndexError) as exc:
         raise MessageError(f"{kind}: cannot encode {type(value).__name__}: {exc}") from None
     message.schema_version = SCHEMA_VERSION  # type: ignore[attr-defined]  # every pcv.v1 message has one
-    from_message(kind, message)
+    if not codec.checks_written:
+        from_message(kind, message)
     return message
 
 

@@ -5,6 +5,7 @@ kind. Names with an underscore are internal to :mod:`allocator.wire`."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from enum import StrEnum
 from typing import Any, Generic, TypeVar, cast
@@ -46,7 +47,15 @@ def _present(message: Message, field: str) -> Any:
 
 def _number(field: str, value: float, low: float | None = None, high: float | None = None) -> float:
     """A finite scalar field (:func:`allocator.validation.as_number`; its InputError
-    becomes a MessageError in :func:`from_message`)."""
+    becomes a MessageError in :func:`from_message`). A float within the bounds (every
+    valid double field) passes on a fast path with the same verdict."""
+    if (
+        type(value) is float
+        and math.isfinite(value)
+        and (low is None or value >= low)
+        and (high is None or value <= high)
+    ):
+        return value
     return as_number(field, value, low=low, high=high)
 
 
@@ -59,10 +68,14 @@ def _floats(
 
 
 def _bools(field: str, values: Sequence[bool], size: int) -> NDArray[np.bool_]:
-    values = values[:]
+    return np.array(_sized(field, values[:], size), dtype=bool)
+
+
+def _sized(field: str, values: list[Any], size: int) -> list[Any]:
+    """``values`` if it has ``size`` entries."""
     if len(values) != size:
         raise _fail(field, f"must have {size} values. Got: {len(values)}")
-    return np.array(values, dtype=bool)
+    return values
 
 
 def _triple(message: Message, field: str, names: tuple[str, str, str]) -> NDArray[np.float64]:
@@ -80,7 +93,12 @@ def _twist(message: Message, field: str) -> NDArray[np.float64]:
 
 
 def _stamp(message: Message, field: str) -> float:
-    stamp = _number(field, _present(message, field), low=0.0)
+    return _stamp_value(field, _present(message, field))
+
+
+def _stamp_value(field: str, value: float) -> float:
+    """A stamp [s]: finite, in [0, :data:`MAX_STAMP`]."""
+    stamp = _number(field, value, low=0.0)
     if stamp > MAX_STAMP:  # the bound shown as 1e+10
         raise _fail(field, f"must be <= {MAX_STAMP:g}. Got: {stamp!r}")
     return stamp
@@ -194,9 +212,42 @@ def _pose_message(pose: ArrayLike) -> pb.Pose2D:
     return pb.Pose2D(x=x, y=y, psi=psi)
 
 
-def _twist_message(twist: ArrayLike) -> pb.Twist2D:
+# ---------------------------------------------------------------- checked writing helpers
+# The writers of the per-period kinds check what they write by the reader's rules,
+# on the very numbers that go into the message (protobuf stores doubles, bools and
+# strings exactly), instead of re-reading the message: each raises the reader's
+# MessageError or InputError, same text. tests/wire/test_messages.py holds that the
+# verdicts are the reader's.
+
+
+def _checked_floats(
+    field: str, values: ArrayLike, size: int, low: float | None = None
+) -> list[float]:
+    """``values`` as a list for a repeated double, checked as :func:`_floats` reads it."""
+    floats = _list(values)
+    as_float_list(field, floats, size, low)
+    return floats
+
+
+def _checked_bools(field: str, values: ArrayLike, size: int) -> list[bool]:
+    """``values`` as a list for a repeated bool, checked as :func:`_bools` reads it."""
+    return _sized(field, _bool_list(values), size)
+
+
+def _checked_pose(field: str, pose: ArrayLike) -> pb.Pose2D:
+    """A Pose2D message, checked as :func:`_pose` reads it."""
+    x, y, psi = _list(pose)
+    return pb.Pose2D(
+        x=_number(f"{field}.x", x), y=_number(f"{field}.y", y), psi=_number(f"{field}.psi", psi)
+    )
+
+
+def _checked_twist(field: str, twist: ArrayLike) -> pb.Twist2D:
+    """A Twist2D message, checked as :func:`_twist` reads it."""
     vx, vy, wz = _list(twist)
-    return pb.Twist2D(vx=vx, vy=vy, wz=wz)
+    return pb.Twist2D(
+        vx=_number(f"{field}.vx", vx), vy=_number(f"{field}.vy", vy), wz=_number(f"{field}.wz", wz)
+    )
 
 
 def _gains_message(gains: Gains) -> pb.Gains:
