@@ -5,7 +5,9 @@ A counter is a :class:`CounterKey`: a :class:`CounterKind` (what it counts) and 
 reason, named ``"<kind>: <reason>"`` in the report and the log (``"encoders: stale
 seq"``, ``"fallback: fallback_infeasible"``). :meth:`Health.count` logs the first ten
 occurrences of a counter and then each tenfold (100th, 1000th, ...), so a flood of bad
-input cannot flood the log; the counts themselves are exact.
+input cannot flood the log; the counts themselves are exact. Counting and reporting
+are thread-safe (a node counts on its control loop and answers health queries on
+another thread).
 :meth:`Health.report` is the JSON object served on ``pcv/<vehicle>/health``
 (docs/service.md) and printed by ``pcv health``.
 """
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 import time
 from collections import Counter
 from enum import StrEnum
@@ -73,8 +76,10 @@ class CounterKey(NamedTuple):
         return f"{self.kind}: {self.reason}"
 
 
-def _worth_logging(count: int) -> bool:
-    return count <= 10 or 10 ** round(math.log10(count)) == count
+def _worth_logging(before: int, after: int) -> bool:
+    """The count went from ``before`` to ``after`` past one of the first ten or a power
+    of ten (100, 1000, ...)."""
+    return before < 10 or math.floor(math.log10(after)) > math.floor(math.log10(before))
 
 
 class Health:
@@ -90,27 +95,38 @@ class Health:
         self.node, self.vehicle, self._log = node, vehicle, logger
         self.counts: Counter[CounterKey] = Counter()
         self.started = time.time()
+        self._lock = threading.Lock()
 
     def count(
-        self, kind: CounterKind, reason: str, detail: object = "", level: int = logging.WARNING
+        self,
+        kind: CounterKind,
+        reason: str,
+        detail: object = "",
+        level: int = logging.WARNING,
+        times: int = 1,
     ) -> int:
-        """Add one to the counter ``(kind, reason)``; log it (throttled, see the module
-        docstring). Returns the count so far."""
+        """Add ``times`` (one) to the counter ``(kind, reason)``; log it (throttled, see
+        the module docstring). Returns the count so far."""
         key = CounterKey(CounterKind(kind), reason)
-        self.counts[key] += 1
-        n = self.counts[key]
-        if _worth_logging(n):
+        with self._lock:
+            before = self.counts[key]
+            n = self.counts[key] = before + times
+        if _worth_logging(before, n):
             verb = "rejected " if key.kind.is_rejected_input else ""
             self._log.log(level, "%s%s (%s); %d so far", verb, key.name, detail, n)
         return n
 
+    def _snapshot(self) -> dict[CounterKey, int]:
+        with self._lock:
+            return dict(self.counts)
+
     def named_counts(self) -> dict[str, int]:
         """The counts by name (``"<kind>: <reason>"``), sorted by name."""
-        return dict(sorted((key.name, n) for key, n in self.counts.items()))
+        return dict(sorted((key.name, n) for key, n in self._snapshot().items()))
 
     def rejected(self) -> dict[str, int]:
         """The counts of rejected input, by name (``"<kind>: <reason>"``)."""
-        return {key.name: n for key, n in self.counts.items() if key.kind.is_rejected_input}
+        return {key.name: n for key, n in self._snapshot().items() if key.kind.is_rejected_input}
 
     def report(self, **extra: Any) -> dict[str, Any]:
         """The health JSON object: ``{"version", "node", "vehicle", "uptime_s",

@@ -19,9 +19,21 @@ rejected: logged with its reason, counted in :attr:`AllocatorNode.health`, never
 acted on. The rules, restarts included, are :class:`~allocator.service.frame_rules.FrameHandler`'s
 (docs/service.md, "What the allocator node does").
 
-Zenoh callbacks only put the sample or query into a queue; the main loop decodes,
-steps the controller and publishes. SIGINT or SIGTERM stops the loop; the node then
-undeclares everything and closes its session.
+The control loop comes first (issue 14): encoder frames wait in a bounded inbox of
+their own (:data:`FRAME_INBOX` frames, a Zenoh ring channel: when it is full the
+oldest frame is dropped, the newest wins), which the loop (:meth:`AllocatorNode.run`)
+reads directly, without a Python thread in between. Each time it wakes it takes
+every frame waiting, rejects before decoding what the first bytes already tell (a
+payload over the frame size limit; another vehicle's id,
+:func:`~allocator.wire.header.frame_vehicle`), and passes at most
+:data:`FRAME_BUDGET` frames, the newest by seq, to the frame rules (the rest are
+counted, ``"encoders: over the input budget"``): a flood costs the loop a few
+microseconds per frame and cannot delay the frame it answers by more than one drain.
+Trajectory updates, mode requests, health queries and the plant's token are served on
+Zenoh's callback threads, each its own path: health answers during a flood, and what
+changes the node's state (trajectory, mode, token) takes a lock it shares with the
+loop, so it takes effect between two frames. SIGINT or SIGTERM stops the loop; the
+node then undeclares everything and closes its session.
 
 This module never imports ``sim`` (the plant side) or dartpy.
 """
@@ -30,7 +42,6 @@ from __future__ import annotations
 
 import contextlib
 import logging
-import queue
 import signal
 import threading
 import time
@@ -49,6 +60,8 @@ from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
+from allocator.wire.codec import MAX_PAYLOAD_BYTES
+from allocator.wire.header import frame_header, frame_vehicle
 from allocator.wire.keys import vehicle_keys
 
 if TYPE_CHECKING:
@@ -56,7 +69,13 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("pcv.node")
 
-POLL_INTERVAL = 0.1  # [s] longest wait of the main loop before it checks for a stop
+POLL_INTERVAL = 0.1  # [s] how often the loop's watcher checks for a stop
+#: frames the encoder inbox holds; when it is full, the oldest is dropped (Zenoh's ring
+#: channel: not counted, an arrival the loop never saw)
+FRAME_INBOX = 4096
+#: frames of one wake-up that go through the frame rules, the newest by seq; the others
+#: are counted (``"encoders: over the input budget"``) and dropped
+FRAME_BUDGET = 16
 
 
 class AllocatorNode:
@@ -82,18 +101,37 @@ class AllocatorNode:
         self.health = Health("allocator", config.vehicle_id, log)
         self.handler = FrameHandler(config, self.health)
         self._last_receipt: float | None = None
-        # queue.Queue, not SimpleQueue: a SIGINT during SimpleQueue.get(timeout) left
-        # the main loop stuck now and then (tests/service/test_node.py, ~1 run in 5)
-        self._inbox: queue.Queue[tuple[str, Any, float]] = queue.Queue()
+        self._torque_max = config.vehicle.torque_max
+        vehicle = config.vehicle_id.encode()
+        self._vehicle = vehicle
+        self._frame_start = b"\x0a" + bytes([len(vehicle)]) + vehicle  # how its frames begin
+        self._max_frame = MAX_PAYLOAD_BYTES[MessageKind.ENCODER_FRAME]
+        # the handler's state is the loop's and the input threads': one at a time
+        self._lock = threading.Lock()
         block = zenoh.CongestionControl.BLOCK
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
         declare = self._declarations.enter_context
-        declare(session.declare_subscriber(self.keys.encoders, self._enqueue("encoders")))
-        declare(session.declare_subscriber(self.keys.trajectory, self._enqueue("trajectory")))
-        declare(session.declare_queryable(self.keys.mode, self._enqueue("mode")))
-        declare(session.declare_queryable(self.keys.health, self._enqueue("health")))
+        self._frame_subscriber = session.declare_subscriber(
+            self.keys.encoders, zenoh.handlers.RingChannel(FRAME_INBOX)
+        )
+        self._inbox = self._frame_subscriber.handler
+        self._inbox_closed, self._inbox_lock = False, threading.Lock()
+        self._declarations.callback(self._close_inbox)
         declare(
-            session.liveliness().declare_subscriber(self.keys.alive_plant, self._enqueue("plant"))
+            session.declare_subscriber(
+                self.keys.trajectory, self._guard("trajectory", self._on_trajectory)
+            )
+        )
+        declare(session.declare_queryable(self.keys.mode, self._guard("mode", self._on_mode_query)))
+        declare(
+            session.declare_queryable(
+                self.keys.health, self._guard("health", self._on_health_query)
+            )
+        )
+        declare(
+            session.liveliness().declare_subscriber(
+                self.keys.alive_plant, self._guard("plant", self._on_plant_liveliness)
+            )
         )
         self._torques = declare(
             session.declare_publisher(self.keys.torques, congestion_control=block, express=True)
@@ -116,82 +154,137 @@ class AllocatorNode:
     def settings(self) -> ControllerSettings:
         return self.handler.settings
 
-    def _enqueue(self, kind: str) -> Callable[[Any], None]:
-        inbox = self._inbox
+    def _guard(self, kind: str, handle: Callable[[Any], None]) -> Callable[[Any], None]:
+        """``handle`` as a Zenoh callback: an unexpected error is logged and counted, and
+        the node goes on (a last line: one input must not stop the node)."""
 
-        def callback(item: Any) -> None:  # on a Zenoh thread: enqueue only
-            inbox.put((kind, item, time.perf_counter()))
+        def callback(item: Any) -> None:
+            try:
+                handle(item)
+            except Exception as exc:
+                self._internal_error(kind, exc)
 
         return callback
 
-    # ------------------------------------------------------------ main loop
+    def _internal_error(self, kind: str, exc: Exception) -> None:
+        log.exception("internal error on %s", kind)
+        self.health.count(
+            CounterKind.INTERNAL, f"{type(exc).__name__} on {kind}", exc, logging.ERROR
+        )
+
+    # ------------------------------------------------------------ control loop
 
     def run(self, stop: threading.Event, max_frames: int | None = None) -> None:
-        """Serve until ``stop`` is set (or ``max_frames`` frames are answered)."""
-        while not stop.is_set() and (max_frames is None or self.answered < max_frames):
-            try:
-                batch = [self._inbox.get(timeout=POLL_INTERVAL)]
-            except queue.Empty:
-                continue
-            while True:
-                try:
-                    batch.append(self._inbox.get_nowait())
-                except queue.Empty:
-                    break
-            self._handle(batch)
+        """Serve until ``stop`` is set (or ``max_frames`` frames are answered).
 
-    def _handle(self, batch: list) -> None:
-        """Handle a batch in arrival order; consecutive frames together
-        (:meth:`_on_frames`: of several in sequence only the newest is answered)."""
-        decoded = []
-        for kind, item, received in batch:
-            if kind in ("mode", "health", "plant"):
-                decoded.append((kind, item, received))
-                continue
-            try:
-                message = (
-                    MessageKind.ENCODER_FRAME if kind == "encoders" else MessageKind.TRAJECTORY
-                )
-                value = wire.decode(message, item.payload.to_bytes())
-            except MessageError as exc:
-                self.health.count(CounterKind(kind), "bad message", exc)
-                continue
-            decoded.append((kind, value, received))
-        run: list = []  # consecutive frames: answered together (:meth:`_on_frames`)
-        for kind, value, received in decoded:
-            if kind == "encoders":
-                run.append((value, received))
-                continue
-            self._on_frames(run)
-            run = []
-            self._guarded(kind, value)
-        self._on_frames(run)
+        Blocks in the frame inbox; a watcher thread closes the inbox when ``stop`` is
+        set (within :data:`POLL_INTERVAL`), which ends the wait."""
+        import zenoh
 
-    def _guarded(self, kind: str, value: Any, received: float = 0.0) -> None:
-        """Dispatch one input; an unexpected error is logged and counted, and the
-        node goes on (a last line: one item must not stop the node)."""
+        done = threading.Event()
+        watcher = threading.Thread(
+            target=self._close_on_stop, args=(stop, done), name="pcv-node-stop", daemon=True
+        )
+        watcher.start()
+        inbox = self._inbox
         try:
-            if kind == "encoders":
-                self._on_frame(value, received)
-            elif kind == "trajectory":
-                self.handler.trajectory_update(value)
-            elif kind == "mode":
-                self._on_mode_query(value)
-            elif kind == "health":
-                self._on_health_query(value)
-            else:
-                self._on_plant_liveliness(value)
-        except Exception as exc:
-            log.exception("internal error on %s", kind)
-            self.health.count(
-                CounterKind.INTERNAL, f"{type(exc).__name__} on {kind}", exc, logging.ERROR
+            while not stop.is_set() and (max_frames is None or self.answered < max_frames):
+                try:
+                    samples = [inbox.recv()]
+                    while len(samples) < FRAME_INBOX and (sample := inbox.try_recv()) is not None:
+                        samples.append(sample)
+                except zenoh.ZError:  # the inbox was closed
+                    break
+                self._on_samples(samples)
+        finally:
+            done.set()
+            watcher.join()
+
+    def _close_on_stop(self, stop: threading.Event, done: threading.Event) -> None:
+        while not done.is_set():
+            if stop.wait(POLL_INTERVAL):
+                self._close_inbox()
+                return
+
+    def _close_inbox(self) -> None:
+        """Undeclare the frame subscriber: a wait in the inbox ends (idempotent)."""
+        import zenoh
+
+        with self._inbox_lock:
+            if not self._inbox_closed:
+                self._inbox_closed = True
+                with contextlib.suppress(zenoh.ZError):
+                    self._frame_subscriber.undeclare()
+
+    def _on_samples(self, samples: list) -> None:
+        """The frames of one wake-up of the loop (module docstring): rejections before
+        decoding, then at most :data:`FRAME_BUDGET` frames, the newest by seq, through
+        :meth:`_on_frames`."""
+        received = time.perf_counter()
+        count = self.health.count
+        start, own, limit = self._frame_start, self._vehicle, self._max_frame
+        payloads = []
+        for sample in samples:
+            zbytes = sample.payload
+            size = len(zbytes)
+            if size > limit:  # before copying it
+                count(
+                    CounterKind.ENCODERS,
+                    "bad message",
+                    f"encoder_frame: payload of {size} bytes, at most {limit}",
+                )
+                continue
+            payload = zbytes.to_bytes()
+            if not payload.startswith(start):
+                vehicle = frame_vehicle(payload)
+                if vehicle is not None and vehicle != own:
+                    shown = vehicle.decode("utf-8", "replace")
+                    count(CounterKind.ENCODERS, "another vehicle", shown)
+                    continue
+            payloads.append(payload)
+        if len(payloads) > FRAME_BUDGET:
+            payloads.sort(key=_newest_first)
+            count(
+                CounterKind.ENCODERS,
+                "over the input budget",
+                f"{len(payloads) - FRAME_BUDGET} of {len(payloads)} frames, the newest "
+                f"{FRAME_BUDGET} taken",
+                times=len(payloads) - FRAME_BUDGET,
             )
+            del payloads[FRAME_BUDGET:]
+        frames = []
+        decoded: dict[bytes, wire.EncoderFrame | MessageError] = {}  # copies decoded once
+        for payload in payloads:
+            value = decoded.get(payload)
+            if value is None:
+                try:
+                    value = wire.decode(MessageKind.ENCODER_FRAME, payload)
+                except MessageError as exc:
+                    value = exc
+                decoded[payload] = value
+            if isinstance(value, MessageError):
+                count(CounterKind.ENCODERS, "bad message", value)
+            else:
+                frames.append((value, received))
+        if not frames:
+            return
+        with self._lock:
+            if len(frames) == 1:
+                self._guarded_frame(*frames[0])
+            else:
+                self._on_frames(frames)
+
+    def _guarded_frame(self, frame: wire.EncoderFrame, received: float) -> None:
+        try:
+            self._on_frame(frame, received)
+        except Exception as exc:
+            self._internal_error("encoders", exc)
 
     def _on_frames(self, run: list) -> None:
-        """Frames queued together: of those in sequence, the newest the handler takes
-        is answered and the others are counted as superseded (the node fell behind);
-        the rest (other vehicles, stale, jumps to confirm) go through the handler in
-        seq order."""
+        """Frames that arrived together: of those in sequence, the newest the handler
+        takes is answered and the others are counted as superseded (the node fell
+        behind); the rest (stale, jumps to confirm) go through the handler in seq
+        order."""
         handler = self.handler
         in_sequence = sorted(
             (item for item in run if handler.in_sequence(item[0])),
@@ -202,7 +295,7 @@ class AllocatorNode:
         for frame, received in in_sequence:
             if answered is None:
                 before = self.answered
-                self._guarded("encoders", frame, received)
+                self._guarded_frame(frame, received)
                 if self.answered > before:
                     answered = frame.seq
             else:
@@ -212,16 +305,17 @@ class AllocatorNode:
         for frame, received in sorted(
             (item for item in run if id(item) not in taken), key=lambda item: item[0].seq
         ):
-            self._guarded("encoders", frame, received)
+            self._guarded_frame(frame, received)
 
     # ------------------------------------------------------------ handlers
 
     def _on_frame(self, frame: wire.EncoderFrame, received: float) -> None:
+        """The frame rules and the controller; the command first, then the state."""
         out = self.handler.frame(frame)
         if out is None:
             return
-        torques, limit = out.torques, self.config.vehicle.torque_max
-        if not (np.isfinite(torques).all() and (np.abs(torques) <= limit).all()):
+        torques = out.torques
+        if not (np.abs(torques) <= self._torque_max).all():  # false for NaN too
             # never happens by construction (tests/allocation/test_safety.py); a last line anyway
             self.health.count(
                 CounterKind.INTERNAL, "unsafe torques, zeros sent", torques, logging.ERROR
@@ -235,6 +329,7 @@ class AllocatorNode:
             )
         )
         latency = time.perf_counter() - received
+        self.answered += 1
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received
         self._state.put(
@@ -251,15 +346,27 @@ class AllocatorNode:
                 ),
             )
         )
-        self.answered += 1
+
+    # ------------------------------------------------------------ the other inputs
+    # On Zenoh's callback threads; what changes the handler's state takes the lock.
+
+    def _on_trajectory(self, sample: zenoh.Sample) -> None:
+        try:
+            update = wire.decode(MessageKind.TRAJECTORY, sample.payload.to_bytes())
+        except MessageError as exc:
+            self.health.count(CounterKind.TRAJECTORY, "bad message", exc)
+            return
+        with self._lock:
+            self.handler.trajectory_update(update)
 
     def _on_plant_liveliness(self, sample: zenoh.Sample) -> None:
         import zenoh
 
-        if sample.kind == zenoh.SampleKind.DELETE:
-            self.handler.plant_lost()
-        else:
-            self.handler.plant_seen()
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self.handler.plant_lost()
+            else:
+                self.handler.plant_seen()
 
     def _on_health_query(self, query: zenoh.Query) -> None:
         import json
@@ -289,7 +396,8 @@ class AllocatorNode:
             self._reply(query, True, "")
             return
         try:
-            self.handler.switch(request)
+            with self._lock:
+                self.handler.switch(request)
         except PcvError as exc:
             self.health.count(CounterKind.MODE, "request refused", exc)
             self._reply(query, False, str(exc))
@@ -320,6 +428,12 @@ class AllocatorNode:
             self.answered,
             self.health.summary(),
         )
+
+
+def _newest_first(payload: bytes) -> tuple[bool, int]:
+    """Sort key: frames by seq, newest first; frames without a readable header last."""
+    header = frame_header(payload)
+    return (True, 0) if header is None else (False, -header.seq)
 
 
 def serve(

@@ -347,6 +347,20 @@ _CODECS: dict[MessageKind, _Codec] = {
 }
 #: the message kinds (:class:`MessageKind` members), in the order of the module docstring's table
 KINDS = tuple(_CODECS)
+#: [bytes] the largest payload :func:`decode` reads, per kind: several times the largest
+#: valid message of the fixed-size kinds (an encoder frame is at most ~260 B; a
+#: command's or state's fallback reason and a reply's reason are short texts), and
+#: room for 10,000-point waypoint segments in a trajectory. Larger is rejected before
+#: parsing.
+MAX_PAYLOAD_BYTES: dict[MessageKind, int] = {
+    MessageKind.ENCODER_FRAME: 1024,
+    MessageKind.GROUND_TRUTH: 1024,
+    MessageKind.TORQUE_COMMAND: 64 * 1024,
+    MessageKind.TRAJECTORY: 16 * 1024 * 1024,
+    MessageKind.ALLOCATOR_STATE: 64 * 1024,
+    MessageKind.MODE_REQUEST: 64 * 1024,
+    MessageKind.MODE_REPLY: 64 * 1024,
+}
 
 
 def _codec(kind: MessageKind | str) -> _Codec:
@@ -476,13 +490,16 @@ def decode(kind: MessageKind | str, payload: bytes) -> WireValue:
     """The checked library value of a payload.
 
     Raises:
-        MessageError: and nothing else: unknown kind, not bytes, truncated or garbage
-            bytes, wrong schema version, missing fields, wrong sizes, non-finite or
-            out-of-range values.
+        MessageError: and nothing else: unknown kind, not bytes, a payload over
+            :data:`MAX_PAYLOAD_BYTES`, truncated or garbage bytes, wrong schema version,
+            missing fields, wrong sizes, non-finite or out-of-range values.
     """
     codec = _codec(kind)
     if not isinstance(payload, bytes | bytearray | memoryview):
         raise MessageError(f"{kind}: payload must be bytes. Got: {type(payload).__name__}")
+    limit = MAX_PAYLOAD_BYTES[cast(MessageKind, kind)]
+    if len(payload) > limit:
+        raise MessageError(f"{kind}: payload of {len(payload)} bytes, at most {limit}")
     message = codec.type()
     try:
         message.ParseFromString(bytes(payload))

@@ -63,16 +63,22 @@ def _floats(
     field: str, values: Sequence[float], size: int, low: float | None = None
 ) -> NDArray[np.float64]:
     """A repeated double as a finite (size,) array, entries >= ``low`` if set
-    (:func:`allocator.validation.as_float_list`)."""
-    return np.array(as_float_list(field, values[:], size, low), dtype=np.float64)
+    (:func:`allocator.validation.as_float_list`); its length checked before it is copied."""
+    return np.array(
+        as_float_list(field, _sized(field, values, size)[:], size, low), dtype=np.float64
+    )
 
 
 def _bools(field: str, values: Sequence[bool], size: int) -> NDArray[np.bool_]:
-    return np.array(_sized(field, values[:], size), dtype=bool)
+    return np.array(_sized(field, values, size)[:], dtype=bool)
 
 
-def _sized(field: str, values: list[Any], size: int) -> list[Any]:
-    """``values`` if it has ``size`` entries."""
+_Values = TypeVar("_Values", bound=Sequence[Any])
+
+
+def _sized(field: str, values: _Values, size: int) -> _Values:
+    """``values`` if it has ``size`` entries (a repeated field's length, known before
+    its entries are copied)."""
     if len(values) != size:
         raise _fail(field, f"must have {size} values. Got: {len(values)}")
     return values
