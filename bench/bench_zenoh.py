@@ -7,13 +7,16 @@
 
 (a) a bare Zenoh ping-pong between this process and a spawned echo process on a free
     loopback port: a payload of an encoder frame's encoded size, paced at ``--rate``,
-    ``--samples`` round trips after a warm-up. Both sides receive the way the nodes do
-    (callback -> ``queue.Queue`` -> main thread) and publish with congestion control
-    BLOCK, express.
+    ``--samples`` round trips after a warm-up. Each side receives the way its node
+    does: the echo as the allocator node (its loop blocked in a ring channel's
+    ``recv()``), this side as the plant node (callback -> ``queue.Queue`` -> main
+    thread); both publish with congestion control BLOCK, express.
 (b) the lockstep step over Zenoh: an allocator node (``pcv serve``'s code) in a spawned
     process, the plant node (``pcv plant --clock lockstep``'s code) here, ``--duration``
     simulated seconds of ``--mode``; one sample per period, from one frame published to
     the next (wait for the command, plant step, truth, publish): steps - 1 samples.
+    The allocator's split rows (b2, b3) are its states' timings: (b2) from the frame taken
+    out of its inbox to the command published.
 (c) the same controller + plant loop in this process (as ``sim.experiment.run_mode``):
     ``Controller.step``, ``plant.step``, ``plant.truth`` per period.
 
@@ -60,25 +63,29 @@ def frame_payload_size() -> int:
 
 
 def _echo(listen: str, stop) -> None:
-    """The pong process: echo every ping (callback -> queue -> main thread -> put)."""
+    """The pong process: echo every ping as the allocator node receives its frames (ring
+    channel -> the main thread's ``recv()``; a watcher closes it on ``stop``)."""
     import zenoh
 
+    from allocator.service.node import FRAME_INBOX
     from allocator.service.zenoh_config import loopback_config
 
-    inbox: queue.Queue = queue.Queue()
     with zenoh.open(loopback_config(listen=[listen])) as session:
-        sub = session.declare_subscriber(PING, lambda s: inbox.put(s.payload.to_bytes()))
+        sub = session.declare_subscriber(PING, zenoh.handlers.RingChannel(FRAME_INBOX))
+        inbox = sub.handler
         pub = session.declare_publisher(
             PONG, congestion_control=zenoh.CongestionControl.BLOCK, express=True
         )
-        while not stop.is_set():
+        watcher = threading.Thread(target=lambda: stop.wait() and sub.undeclare(), daemon=True)
+        watcher.start()
+        while True:
             try:
-                payload = inbox.get(timeout=0.1)
-            except queue.Empty:
-                continue
+                payload = inbox.recv().payload.to_bytes()
+            except zenoh.ZError:  # closed: stopped
+                break
             pub.put(payload)
+        watcher.join()
         pub.undeclare()
-        sub.undeclare()
 
 
 def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
@@ -254,7 +261,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{us(round_trip, 50):.0f} | {us(round_trip, 99):.0f} | {1e6 * round_trip.mean():.0f} |"
     )
     print(
-        f"| (b2) allocator: frame received -> command published | {us(latency, 50):.0f} | "
+        f"| (b2) allocator: frame taken from its inbox -> command published | "
+        f"{us(latency, 50):.0f} | "
         f"{us(latency, 99):.0f} | {1e6 * latency.mean():.0f} |"
     )
     print(
