@@ -8,7 +8,7 @@
 (a) a bare Zenoh ping-pong between this process and a spawned echo process on a free
     loopback port: a payload of an encoder frame's encoded size, paced at ``--rate``,
     ``--samples`` round trips after a warm-up. Each side receives the way its node
-    does: the echo as the allocator node (its loop blocked in a ring channel's
+    does: the echo as the allocator node (its loop blocked in a FIFO channel's
     ``recv()``), this side as the plant node (callback -> ``queue.Queue`` -> main
     thread); both publish with congestion control BLOCK, express.
 (b) the lockstep step over Zenoh: an allocator node (``pcv serve``'s code) in a spawned
@@ -63,7 +63,7 @@ def frame_payload_size() -> int:
 
 
 def _echo(listen: str, stop) -> None:
-    """The pong process: echo every ping as the allocator node receives its frames (ring
+    """The pong process: echo every ping as the allocator node receives its frames (FIFO
     channel -> the main thread's ``recv()``; a watcher closes it on ``stop``)."""
     import zenoh
 
@@ -71,7 +71,7 @@ def _echo(listen: str, stop) -> None:
     from allocator.service.zenoh_config import loopback_config
 
     with zenoh.open(loopback_config(listen=[listen])) as session:
-        sub = session.declare_subscriber(PING, zenoh.handlers.RingChannel(FRAME_INBOX))
+        sub = session.declare_subscriber(PING, zenoh.handlers.FifoChannel(FRAME_INBOX))
         inbox = sub.handler
         pub = session.declare_publisher(
             PONG, congestion_control=zenoh.CongestionControl.BLOCK, express=True

@@ -20,15 +20,17 @@ acted on. The rules, restarts included, are :class:`~allocator.service.frame_rul
 (docs/service.md, "What the allocator node does").
 
 The control loop comes first (issue 14): encoder frames wait in a bounded inbox of
-their own (:data:`FRAME_INBOX` frames, a Zenoh ring channel: when it is full the
-oldest frame is dropped, the newest wins), which the loop (:meth:`AllocatorNode.run`)
-reads directly, without a Python thread in between. Each time it wakes it takes
-every frame waiting, rejects before decoding what the first bytes already tell (a
+their own (:data:`FRAME_INBOX` frames, a Zenoh FIFO channel: when it is full, Zenoh
+waits before it delivers more, so a flood slows its sender down and nothing is
+dropped unseen), which the loop (:meth:`AllocatorNode.run`) reads directly, without a
+Python thread in between. Each time it wakes it takes every frame waiting (at most
+:data:`FRAME_INBOX`), rejects before decoding what the first bytes already tell (a
 payload over the frame size limit; another vehicle's id,
 :func:`~allocator.wire.header.frame_vehicle`), and passes at most
-:data:`FRAME_BUDGET` frames, the newest by seq, to the frame rules (the rest are
-counted, ``"encoders: over the input budget"``): a flood costs the loop a few
-microseconds per frame and cannot delay the frame it answers by more than one drain.
+:data:`FRAME_BUDGET` frames, the newest by seq, to the frame rules: the newest frame
+wins, the others are counted (``"encoders: over the input budget"``). A flood costs
+the loop a few microseconds per frame, and a frame waits behind at most one inbox of
+them.
 Trajectory updates, mode requests, health queries and the plant's token are served on
 Zenoh's callback threads, each its own path: health answers during a flood, and what
 changes the node's state (trajectory, mode, token) takes a lock it shares with the
@@ -70,9 +72,9 @@ if TYPE_CHECKING:
 log = logging.getLogger("pcv.node")
 
 POLL_INTERVAL = 0.1  # [s] how often the loop's watcher checks for a stop
-#: frames the encoder inbox holds; when it is full, the oldest is dropped (Zenoh's ring
-#: channel: not counted, an arrival the loop never saw)
-FRAME_INBOX = 4096
+#: frames the encoder inbox holds (when it is full, Zenoh waits before delivering more);
+#: also the most frames one wake-up of the loop looks at
+FRAME_INBOX = 256
 #: frames of one wake-up that go through the frame rules, the newest by seq; the others
 #: are counted (``"encoders: over the input budget"``) and dropped
 FRAME_BUDGET = 16
@@ -112,7 +114,7 @@ class AllocatorNode:
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
         declare = self._declarations.enter_context
         self._frame_subscriber = session.declare_subscriber(
-            self.keys.encoders, zenoh.handlers.RingChannel(FRAME_INBOX)
+            self.keys.encoders, zenoh.handlers.FifoChannel(FRAME_INBOX)
         )
         self._inbox = self._frame_subscriber.handler
         self._inbox_closed, self._inbox_lock = False, threading.Lock()
