@@ -143,11 +143,13 @@ def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
 
 
 def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "bench-1"):
-    """A lockstep run over Zenoh (allocator spawned, plant here): per-period wall
-    times [s] from one published frame to the next, the allocator's time from a
-    frame's receipt (its Zenoh callback) to its command published and its controller
-    step [s] (from the states' timings), and the plant's time from a frame published
-    to the command answering it dequeued [s]."""
+    """A lockstep run over Zenoh (allocator spawned, plant here), per period [s]:
+    ``period`` from one published frame to the next; the allocator's ``latency`` from
+    a frame taken out of its inbox to its command published and its ``compute``, the
+    controller step (from the states' timings); the plant's ``round_trip`` from a frame
+    published to the command answering it dequeued (decoded), its ``decode`` of that
+    command, ``step`` (drivers and DART), ``frame_out`` (the next frame encoded and
+    published) and ``truth_out`` (the truth read, encoded and published after it)."""
     import zenoh
 
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
@@ -169,21 +171,38 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
     marks = np.empty(steps)
     sent = np.empty(steps)  # frame k published
     answered = np.empty(steps)  # command answering frame k dequeued by the plant
+    decode, step_start, step_end, next_sent = (np.empty(steps) for _ in range(4))
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
             node = PlantNode(session, experiment, vehicle, record_state=True)
-            wait = node._command_for
+            wait, accept, plant_step = node._command_for, node._accept, node.plant.step
+            last_decode = [0.0]
+
+            def timed_accept(sample):
+                start = time.perf_counter()
+                command = accept(sample)
+                last_decode[0] = time.perf_counter() - start
+                return command
 
             def command_for(seq, stop, timeout):
                 sent[seq] = node.frame_sent
                 command = wait(seq, stop, timeout)
                 answered[seq] = time.perf_counter()
+                decode[seq] = last_decode[0]
                 return command
 
-            node._command_for = command_for
+            def timed_step(torques):
+                k = node.frames - 1  # the period of frame k
+                step_start[k] = time.perf_counter()
+                frame = plant_step(torques)
+                step_end[k] = time.perf_counter()
+                return frame
+
+            node._command_for, node._accept, node.plant.step = command_for, timed_accept, timed_step
 
             def on_step(k, _command, _truth) -> None:
                 marks[k] = time.perf_counter()  # frame k + 1 and its truth just published
+                next_sent[k] = node.frame_sent
 
             try:
                 node.run_lockstep(steps, threading.Event(), on_step)
@@ -197,12 +216,16 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
             allocator.terminate()
             allocator.join(5.0)
     timings = [states[k].timings for k in range(1, steps) if k in states]
-    return (
-        np.diff(marks),
-        np.array([t.latency for t in timings]),
-        np.array([t.compute for t in timings]),
-        (answered - sent)[1:],
-    )
+    return {
+        "period": np.diff(marks),
+        "latency": np.array([t.latency for t in timings]),
+        "compute": np.array([t.compute for t in timings]),
+        "round_trip": (answered - sent)[1:],
+        "decode": decode[1:],
+        "step": (step_end - step_start)[1:],
+        "frame_out": (next_sent - step_end)[1:],
+        "truth_out": (marks - next_sent)[1:],
+    }
 
 
 def lockstep_inproc(config: str, mode: str, duration: float) -> np.ndarray:
@@ -225,11 +248,17 @@ def main(argv: list[str] | None = None) -> int:
 
     size = frame_payload_size()
     rtt = ping_pong(args.samples, args.rate, size)
-    zen, latency, compute, round_trip = lockstep_zenoh(args.config, args.mode, args.duration)
+    run = lockstep_zenoh(args.config, args.mode, args.duration)
     inproc = lockstep_inproc(args.config, args.mode, args.duration)
+    zen = run["period"]
 
     def us(values, q) -> float:
         return 1e6 * float(np.percentile(values, q))
+
+    def row(what: str, values: np.ndarray) -> None:
+        print(
+            f"| {what} | {us(values, 50):.0f} | {us(values, 99):.0f} | {1e6 * values.mean():.0f} |"
+        )
 
     ping = us(rtt, 50)
     overhead_median = us(zen, 50) - us(inproc, 50)
@@ -244,31 +273,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     print("| quantity | median [us] | p99 [us] | mean [us] |")
     print("|---|---:|---:|---:|")
-    print(
-        f"| (a) Zenoh ping-pong round trip | {ping:.0f} | {us(rtt, 99):.0f} | "
-        f"{1e6 * rtt.mean():.0f} |"
-    )
-    print(
-        f"| (b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s) | {us(zen, 50):.0f} | "
-        f"{us(zen, 99):.0f} | {1e6 * zen.mean():.0f} |"
-    )
-    print(
-        f"| (c) same step in process ({1 / inproc.mean():.0f} steps/s) | {us(inproc, 50):.0f} | "
-        f"{us(inproc, 99):.0f} | {1e6 * inproc.mean():.0f} |"
-    )
-    print(
-        f"| (b1) plant: frame published -> the command answering it dequeued | "
-        f"{us(round_trip, 50):.0f} | {us(round_trip, 99):.0f} | {1e6 * round_trip.mean():.0f} |"
-    )
-    print(
-        f"| (b2) allocator: frame taken from its inbox -> command published | "
-        f"{us(latency, 50):.0f} | "
-        f"{us(latency, 99):.0f} | {1e6 * latency.mean():.0f} |"
-    )
-    print(
-        f"| (b3) of which the controller step | {us(compute, 50):.0f} | {us(compute, 99):.0f} | "
-        f"{1e6 * compute.mean():.0f} |"
-    )
+    row("(a) Zenoh ping-pong round trip", rtt)
+    row(f"(b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s)", zen)
+    row(f"(c) same step in process ({1 / inproc.mean():.0f} steps/s)", inproc)
+    row("(b1) plant: frame published -> the command answering it decoded", run["round_trip"])
+    row("(b2) allocator: frame taken from its inbox -> command published", run["latency"])
+    row("(b3) of which the controller step", run["compute"])
+    row("(b2) - (b3) allocator's message handling", run["latency"] - run["compute"])
+    row("(b4) plant: the command decoded", run["decode"])
+    row("(b5) plant: step (drivers, DART)", run["step"])
+    row("(b6) plant: the next frame encoded and published", run["frame_out"])
+    row("(b7) plant: the truth read, encoded and published (after the frame)", run["truth_out"])
     print(f"| overhead per step (b) - (c) | {overhead_median:.0f} | | {overhead_mean:.0f} |")
     print(
         f"| overhead / ping-pong median (target <= 1.5) | {overhead_median / ping:.2f} | | "

@@ -134,7 +134,8 @@ class PlantNode:
 
     def _publish(self, frame: EncoderFrame) -> PlantTruth:
         """Publish ``frame``, then compute and publish its truth (after: the frame
-        is what the allocator waits for); returns the truth."""
+        is what the allocator waits for; encoded only when someone subscribes to it);
+        returns the truth."""
         self._encoders.put(
             wire.encode(
                 MessageKind.ENCODER_FRAME,
@@ -154,20 +155,22 @@ class PlantNode:
         )
         self.frame_sent = time.perf_counter()
         truth = self.plant.truth()
-        self._truth.put(
-            wire.encode(
-                MessageKind.GROUND_TRUTH,
-                wire.GroundTruth(
-                    self.vehicle_id,
-                    frame.seq,
-                    frame.stamp,
-                    truth.pose,
-                    truth.twist,
-                    truth.contact_slip,
-                    truth.mu,
-                ),
+        # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
+        if self._truth.matching_status.matching:  # type: ignore[attr-defined]
+            self._truth.put(  # (nobody subscribes: nothing to encode, it would go nowhere)
+                wire.encode(
+                    MessageKind.GROUND_TRUTH,
+                    wire.GroundTruth(
+                        self.vehicle_id,
+                        frame.seq,
+                        frame.stamp,
+                        truth.pose,
+                        truth.twist,
+                        truth.contact_slip,
+                        truth.mu,
+                    ),
+                )
             )
-        )
         self.frames += 1
         tripped = bool(frame.flags.watchdog_tripped.any())
         if tripped and not self._tripped:

@@ -334,6 +334,9 @@ class AllocatorNode:
         self.answered += 1
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received
+        # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
+        if not self._state.matching_status.matching:  # type: ignore[attr-defined]
+            return  # nobody subscribes to the state: nothing to encode (it would go nowhere)
         self._state.put(
             wire.encode(
                 MessageKind.ALLOCATOR_STATE,
