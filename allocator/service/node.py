@@ -31,10 +31,11 @@ payload over the frame size limit; another vehicle's id,
 wins, the others are counted (``"encoders: over the input budget"``). A flood costs
 the loop a few microseconds per frame, and a frame waits behind at most one inbox of
 them.
-Trajectory updates, mode requests, health queries and the plant's token are served on
-Zenoh's callback threads, each its own path: health answers during a flood, and what
-changes the node's state (trajectory, mode, token) takes a lock it shares with the
-loop, so it takes effect between two frames. SIGINT or SIGTERM stops the loop; the
+Trajectory updates, mode requests and the plant's token go through a bounded inbox of
+their own (:data:`INPUT_INBOX`, in arrival order, served by a second thread); what
+they change takes a lock the loop holds while it handles a frame, so it takes effect
+between two frames. Health queries are answered on a thread of their own, whatever
+the loop and the inputs are doing (during a flood too). SIGINT or SIGTERM stops the loop; the
 node then undeclares everything and closes its session.
 
 This module never imports ``sim`` (the plant side) or dartpy.
@@ -44,6 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import signal
 import threading
 import time
@@ -78,6 +80,8 @@ FRAME_INBOX = 256
 #: frames of one wake-up that go through the frame rules, the newest by seq; the others
 #: are counted (``"encoders: over the input budget"``) and dropped
 FRAME_BUDGET = 16
+#: trajectory updates, mode queries and plant token events waiting (beyond: dropped, counted)
+INPUT_INBOX = 64
 
 
 class AllocatorNode:
@@ -119,20 +123,20 @@ class AllocatorNode:
         self._inbox = self._frame_subscriber.handler
         self._inbox_closed, self._inbox_lock = False, threading.Lock()
         self._declarations.callback(self._close_inbox)
+        # trajectory, mode and the plant's token: one bounded inbox, in arrival order (a
+        # client's trajectory, then its mode query, are applied in that order); the
+        # callbacks run on Zenoh's receiving thread and only enqueue
+        self._inputs: queue.Queue[tuple[str, Any]] = queue.Queue(maxsize=INPUT_INBOX)
+        declare(session.declare_subscriber(self.keys.trajectory, self._enqueue("trajectory")))
+        declare(session.declare_queryable(self.keys.mode, self._enqueue("mode")))
         declare(
-            session.declare_subscriber(
-                self.keys.trajectory, self._guard("trajectory", self._on_trajectory)
-            )
+            session.liveliness().declare_subscriber(self.keys.alive_plant, self._enqueue("plant"))
         )
-        declare(session.declare_queryable(self.keys.mode, self._guard("mode", self._on_mode_query)))
+        # health on a thread of its own (Zenoh's callback thread): it answers whatever
+        # the loop and the other inputs are doing
         declare(
             session.declare_queryable(
                 self.keys.health, self._guard("health", self._on_health_query)
-            )
-        )
-        declare(
-            session.liveliness().declare_subscriber(
-                self.keys.alive_plant, self._guard("plant", self._on_plant_liveliness)
             )
         )
         self._torques = declare(
@@ -155,6 +159,22 @@ class AllocatorNode:
     @property
     def settings(self) -> ControllerSettings:
         return self.handler.settings
+
+    def _enqueue(self, kind: str) -> zenoh.handlers.Callback[Any]:
+        """A callback that puts the sample or query in the inputs' inbox; when it is full,
+        the item is counted (``"<kind>: inbox full, dropped"``) and dropped (a dropped
+        query completes its ``get`` without a reply)."""
+        import zenoh
+
+        inputs, count, counted = self._inputs, self.health.count, CounterKind(kind)
+
+        def callback(item: Any) -> None:  # on Zenoh's receiving thread: enqueue only
+            try:
+                inputs.put_nowait((kind, item))
+            except queue.Full:
+                count(counted, "inbox full, dropped", f"{INPUT_INBOX} waiting")
+
+        return zenoh.handlers.Callback(callback, indirect=False)
 
     def _guard(self, kind: str, handle: Callable[[Any], None]) -> Callable[[Any], None]:
         """``handle`` as a Zenoh callback: an unexpected error is logged and counted, and
@@ -179,15 +199,16 @@ class AllocatorNode:
     def run(self, stop: threading.Event, max_frames: int | None = None) -> None:
         """Serve until ``stop`` is set (or ``max_frames`` frames are answered).
 
-        Blocks in the frame inbox; a watcher thread closes the inbox when ``stop`` is
-        set (within :data:`POLL_INTERVAL`), which ends the wait."""
+        The loop blocks in the frame inbox; a second thread serves the other inputs
+        (:meth:`_serve_inputs`) and closes the frame inbox when ``stop`` is set (within
+        :data:`POLL_INTERVAL`), which ends the loop's wait."""
         import zenoh
 
         done = threading.Event()
-        watcher = threading.Thread(
-            target=self._close_on_stop, args=(stop, done), name="pcv-node-stop", daemon=True
+        inputs = threading.Thread(
+            target=self._serve_inputs, args=(stop, done), name="pcv-node-inputs", daemon=True
         )
-        watcher.start()
+        inputs.start()
         inbox = self._inbox
         try:
             while not stop.is_set() and (max_frames is None or self.answered < max_frames):
@@ -200,13 +221,29 @@ class AllocatorNode:
                 self._on_samples(samples)
         finally:
             done.set()
-            watcher.join()
+            inputs.join()
 
-    def _close_on_stop(self, stop: threading.Event, done: threading.Event) -> None:
+    def _serve_inputs(self, stop: threading.Event, done: threading.Event) -> None:
+        """Trajectory updates, mode queries and the plant's token, in arrival order, until
+        the loop is done; on ``stop``, close the frame inbox."""
+        handlers: dict[str, Callable[[Any], None]] = {
+            "trajectory": self._on_trajectory,
+            "mode": self._on_mode_query,
+            "plant": self._on_plant_liveliness,
+        }
         while not done.is_set():
-            if stop.wait(POLL_INTERVAL):
+            if stop.is_set():
                 self._close_inbox()
                 return
+            try:
+                kind, item = self._inputs.get(timeout=POLL_INTERVAL)
+            except queue.Empty:
+                continue
+            try:
+                handlers[kind](item)
+            except Exception as exc:
+                self._internal_error(kind, exc)
+            del item  # a query completes its get once dropped
 
     def _close_inbox(self) -> None:
         """Undeclare the frame subscriber: a wait in the inbox ends (idempotent)."""
@@ -353,7 +390,8 @@ class AllocatorNode:
         )
 
     # ------------------------------------------------------------ the other inputs
-    # On Zenoh's callback threads; what changes the handler's state takes the lock.
+    # On the inputs' thread (health: on Zenoh's callback thread); what changes the
+    # handler's state takes the lock it shares with the control loop.
 
     def _on_trajectory(self, sample: zenoh.Sample) -> None:
         try:
