@@ -18,6 +18,7 @@ Used by ``tests/service/test_flood.py`` (bounded) and ``python -m bench.bench_fl
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import logging
 import multiprocessing
@@ -144,7 +145,7 @@ def run_flood(
     import zenoh
 
     from allocator.errors import PcvError
-    from allocator.service.waits import ask_health
+    from allocator.service.waits import ask_health, wait_for_node
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from sim.experiment import load_experiment
     from sim.plant_node import PlantNode, _steps
@@ -236,9 +237,10 @@ def run_flood(
                 stop_plant.set()
                 warm.set()
                 conductor.join(60.0)
-                report = ask_health(session, vehicle, timeout=5.0)
-                if report is not None:
-                    result.counts, result.answered = report["counts"], report["answered"]
+                with contextlib.suppress(PcvError):  # the node's counters, however loaded
+                    report = wait_for_node(session, vehicle, timeout=30.0)
+                    if report is not None:
+                        result.counts, result.answered = report["counts"], report["answered"]
                 node.close()
     finally:
         stop_allocator.set()
