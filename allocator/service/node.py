@@ -463,7 +463,9 @@ class AllocatorNode:
             query.reply(self.keys.mode, wire.encode(MessageKind.MODE_REPLY, reply))
 
     def close(self) -> None:
-        """Undeclare the token, publishers, subscribers and queryables (idempotent)."""
+        """Undeclare the token, publishers, subscribers and queryables (idempotent); the
+        frame inbox first (a full inbox holds Zenoh's receiving thread)."""
+        self._close_inbox()
         self._declarations.close()
         log.info(
             "allocator node %s stopped: %d frame(s) answered; counts: %s",
