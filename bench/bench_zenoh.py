@@ -10,7 +10,9 @@
     ``--samples`` round trips after a warm-up. Each side receives the way its node
     does: the echo as the allocator node (its loop blocked in a FIFO channel's
     ``recv()``), this side as the plant node (callback -> ``queue.Queue`` -> main
-    thread); both publish with congestion control BLOCK, express.
+    thread); both publish with congestion control BLOCK, express. (a') the same with
+    the echo receiving through a callback and a queue, as the allocator node did before
+    issue 14 (the baseline of earlier figures).
 (b) the lockstep step over Zenoh: an allocator node (``pcv serve``'s code) in a spawned
     process, the plant node (``pcv plant --clock lockstep``'s code) here, ``--duration``
     simulated seconds of ``--mode``; one sample per period, from one frame published to
@@ -62,7 +64,7 @@ def frame_payload_size() -> int:
     )
 
 
-def _echo(listen: str, stop) -> None:
+def _echo(listen: str, stop, channel: bool = True) -> None:
     """The pong process: echo every ping as the allocator node receives its frames (FIFO
     channel -> the main thread's ``recv()``; a watcher closes it on ``stop``)."""
     import zenoh
@@ -71,6 +73,9 @@ def _echo(listen: str, stop) -> None:
     from allocator.service.zenoh_config import loopback_config
 
     with zenoh.open(loopback_config(listen=[listen])) as session:
+        if not channel:  # as the node received before issue 14: callback -> queue -> main
+            _echo_callback(session, stop)
+            return
         sub = session.declare_subscriber(PING, zenoh.handlers.FifoChannel(FRAME_INBOX))
         inbox = sub.handler
         pub = session.declare_publisher(
@@ -88,8 +93,28 @@ def _echo(listen: str, stop) -> None:
         pub.undeclare()
 
 
-def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
-    """Round-trip times [s] of ``samples`` paced pings to a spawned echo process."""
+def _echo_callback(session, stop) -> None:
+    import zenoh
+
+    inbox: queue.Queue = queue.Queue()
+    sub = session.declare_subscriber(PING, lambda s: inbox.put(s.payload.to_bytes()))
+    pub = session.declare_publisher(
+        PONG, congestion_control=zenoh.CongestionControl.BLOCK, express=True
+    )
+    while not stop.is_set():
+        try:
+            payload = inbox.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        pub.put(payload)
+    pub.undeclare()
+    sub.undeclare()
+
+
+def ping_pong(samples: int, rate: float, size: int, channel: bool = True) -> np.ndarray:
+    """Round-trip times [s] of ``samples`` paced pings to a spawned echo process
+    (``channel``: the echo receives as the allocator node does; else through a callback
+    and a queue, as both nodes did before issue 14)."""
     import zenoh
 
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
@@ -97,7 +122,7 @@ def ping_pong(samples: int, rate: float, size: int) -> np.ndarray:
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
     stop = context.Event()
-    echo = context.Process(target=_echo, args=(where, stop), name="pong")
+    echo = context.Process(target=_echo, args=(where, stop, channel), name="pong")
     echo.start()
     inbox: queue.Queue = queue.Queue()
     rtts = np.empty(samples)
@@ -248,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
 
     size = frame_payload_size()
     rtt = ping_pong(args.samples, args.rate, size)
+    rtt_callback = ping_pong(args.samples, args.rate, size, channel=False)
     run = lockstep_zenoh(args.config, args.mode, args.duration)
     inproc = lockstep_inproc(args.config, args.mode, args.duration)
     zen = run["period"]
@@ -274,6 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| quantity | median [us] | p99 [us] | mean [us] |")
     print("|---|---:|---:|---:|")
     row("(a) Zenoh ping-pong round trip", rtt)
+    row("(a') the same, the echo receiving through a callback and a queue", rtt_callback)
     row(f"(b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s)", zen)
     row(f"(c) same step in process ({1 / inproc.mean():.0f} steps/s)", inproc)
     row("(b1) plant: frame published -> the command answering it decoded", run["round_trip"])
@@ -288,6 +315,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"| overhead / ping-pong median (target <= 1.5) | {overhead_median / ping:.2f} | | "
         f"{overhead_mean / ping:.2f} |"
+    )
+    print(
+        f"| overhead / (a') median | {overhead_median / us(rtt_callback, 50):.2f} | | "
+        f"{overhead_mean / (1e6 * rtt_callback.mean()):.2f} |"
     )
     return 0
 
