@@ -6,6 +6,7 @@ codec and the Zenoh service). The rest comes with an extra::
     [sim]     dartpy                    the DART plant: pcv compare, run, plant
     [plot]    matplotlib                figures: pcv compare, pcv plot
     [record]  mcap, mcap-protobuf       recordings: pcv record, replay, plot, --record
+    [campaign] ray, pyarrow             experiment campaigns: pcv campaign
     [test]    casadi, quadprog, ...     the symbolic kinematics, the reference QP solver
 
 A module that imports an optional dependency does it inside :func:`needs_extra`, a
@@ -27,6 +28,7 @@ EXTRA_MODULES: dict[str, tuple[str, ...]] = {
     "sim": ("dartpy",),
     "plot": ("matplotlib",),
     "record": ("mcap", "mcap_protobuf"),
+    "campaign": ("ray", "pyarrow"),
     "test": ("casadi", "quadprog"),
 }
 

@@ -92,7 +92,19 @@ def load_experiment(path: str | Path) -> Experiment:
     Raises:
         ConfigError: naming the file, the dotted key and the bad value.
     """
-    root = read_toml(path)
+    return experiment_from_table(read_toml(path))
+
+
+def experiment_from_table(root: Table) -> Experiment:
+    """Validate an experiment file's parsed root table (:func:`load_experiment`; a
+    campaign's runs are its experiment files with some keys replaced,
+    :mod:`sim.campaign.spec`). Relative paths in it (the vehicle) are relative to
+    ``root.path``.
+
+    Raises:
+        ConfigError: naming the file, the dotted key and the bad value.
+    """
+    path = root.path
     root.reject_unknown(
         {
             "name",

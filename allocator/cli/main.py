@@ -13,6 +13,8 @@ of this package (:mod:`.experiments`, :mod:`.service`, :mod:`.recording`).
     pcv record FILE [--vehicle ID] [--connect tcp/127.0.0.1:PORT] [--config CONFIG]
     pcv replay FILE [--mode MODE | --compare pinv,qp] [--out FILE] [--json FILE]
     pcv plot FILE [--out DIR]
+    pcv campaign FILE [--out DIR] [--resume] [--cpus N] [--address ADDR] [--timeout S]
+    pcv campaign report TABLE [--out DIR]
 
 Exit codes: 0 success; a :class:`~allocator.errors.PcvError` ends the command with one
 line ``pcv: error: <message>`` on stderr and its class's ``exit_code`` (2 a bad argument
@@ -30,7 +32,7 @@ import logging
 import sys
 from importlib.metadata import version
 
-from allocator.cli import experiments, recording, service
+from allocator.cli import campaign, experiments, recording, service
 from allocator.errors import EXIT_INTERRUPTED, PcvError
 
 
@@ -45,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     experiments.add_commands(sub)
+    campaign.add_commands(sub)
     service.add_commands(sub)
     recording.add_commands(sub)
     return parser
