@@ -85,7 +85,7 @@ def summary_markdown(rows: Rows) -> str:
         f"({_seed_list(seeds)}); {', '.join(f'{d:g}' for d in durations)} s simulated"
         + (
             "; parameters "
-            + "; ".join(f"{k} in {[_value(v) for v in vs]}" for k, vs in axes.items())
+            + "; ".join(f"{k} = {', '.join(_value(v) for v in vs)}" for k, vs in axes.items())
             if axes
             else ""
         )
@@ -342,6 +342,8 @@ def sweep_figure(rows: Rows, axis: str, path: Path) -> Path:
             low = np.array([100 * s.low for s in stats])
             high = np.array([100 * s.high for s in stats])
             ax.fill_between(x, low, high, alpha=0.2)
+        if numeric and min(values) > 0 and max(values) >= 10 * min(values):
+            ax.set_xscale("log")
         if not numeric:
             ax.set_xticks(np.arange(len(values)), [_value(v) for v in values], fontsize=8)
         ax.set_xlabel(axis)

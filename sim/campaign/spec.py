@@ -392,7 +392,7 @@ def _experiment_with(root: Table, data: Table, parameters: Mapping[str, Any]) ->
         error = ConfigError(
             root.path,
             f"parameters.axes.{axis}",
-            f"{exc.key}: {reason} (in {data.path})",
+            f"as {exc.key} of {data.path}: {reason}",
         )
         error.value = parameters[axis]
         raise error from None

@@ -96,7 +96,8 @@ def result_row(
     error_detail: str | None = None,
     worker: str = "",
 ) -> dict[str, Any]:
-    """The row of one run: its identity, its metrics (a finished run) or its error."""
+    """The row of one run: its identity, its metrics (a finished run) or its error
+    (``statuses`` a dict here; the table stores it as JSON)."""
     if status not in STATUSES:
         raise InputError("status", f"must be one of {', '.join(STATUSES)}. Got: {status!r}")
     row: dict[str, Any] = {
@@ -115,8 +116,7 @@ def result_row(
         "finished_at": datetime.datetime.now(datetime.UTC),
     }
     for column in METRIC_COLUMNS:
-        value = None if metrics is None else metrics.get(column)
-        row[column] = json.dumps(value, sort_keys=True) if column == "statuses" else value
+        row[column] = None if metrics is None else metrics.get(column)
     return row
 
 
@@ -141,7 +141,10 @@ class RunTable:
         self.folder.mkdir(parents=True, exist_ok=True)
         final = self.folder / f"{row['run_id']}{_SUFFIX}"
         partial = self.folder / f".{row['run_id']}{_SUFFIX}.{os.getpid()}.tmp"
-        pq.write_table(pa.Table.from_pylist([dict(row)], schema=SCHEMA), partial)
+        stored = dict(row)
+        if stored.get("statuses") is not None:
+            stored["statuses"] = json.dumps(stored["statuses"], sort_keys=True)
+        pq.write_table(pa.Table.from_pylist([stored], schema=SCHEMA), partial)
         os.replace(partial, final)
         return final
 
