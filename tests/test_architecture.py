@@ -8,7 +8,7 @@ import sys
 import grimp
 import pytest
 
-from tests.helpers import ROOT
+from tests.helpers import PAPER, ROOT
 
 PACKAGES = ("allocator", "sim", "proto")
 
@@ -77,7 +77,10 @@ def test_cycle_finder_finds_a_planted_cycle():
         ("allocator.wire", ("pinocchio", "daqp", "zenoh", "mcap", "matplotlib", "dartpy", "sim")),
         ("allocator.errors", ("pinocchio", "numpy")),
         ("allocator.model.vehicle", ("pinocchio", "daqp", "google.protobuf")),
-        ("allocator.service.node", ("mcap", "matplotlib", "dartpy", "sim")),
+        ("allocator.service.node", ("mcap", "matplotlib", "dartpy", "sim", "ray", "pyarrow")),
+        ("allocator.cli.main", ("ray", "pyarrow", "sim", "dartpy")),
+        ("sim.experiment", ("ray", "pyarrow")),
+        ("sim.campaign.tasks", ("ray",)),  # the engine imports ray when it starts, not before
     ],
 )
 def test_importing_a_layer_loads_only_what_it_needs(module, absent):
@@ -86,6 +89,22 @@ def test_importing_a_layer_loads_only_what_it_needs(module, absent):
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
     ).stdout.strip()
     assert out == "", f"import {module} loaded {out}"
+
+
+@pytest.mark.dart
+def test_pcv_compare_never_imports_ray(tmp_path):
+    """Ray is the campaign's engine only (pyproject's import contract, here at run time)."""
+    code = (
+        "import sys\n"
+        "from allocator.cli.main import main\n"
+        f"code = main(['compare', {str(PAPER)!r}, '--modes', 'qp', '--duration', '0.01', "
+        f"'--jobs', '1', '--quiet', '--out', {str(tmp_path)!r}])\n"
+        "print(code, ','.join(m for m in ('ray', 'pyarrow') if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    ).stdout
+    assert out.splitlines()[-1] == "0 ", out
 
 
 def test_public_names_load_on_first_use():

@@ -33,6 +33,7 @@ from tests.helpers import ROOT
 
 PAPER = str(PAPER_PATH)
 VEHICLE = str(ROOT / "configs" / "vehicles" / "paper-4pcv.toml")
+SUITE = str(ROOT / "configs" / "campaigns" / "paper-seeds.toml")
 OPTIONAL = sorted(module for modules in EXTRA_MODULES.values() for module in modules)
 INSTALL_TIMEOUT = 1200.0  # [s] a bound against hangs: a cold cache or a compiled backend
 COMMAND_TIMEOUT = 120.0  # [s] one pcv command or script in the fresh venv
@@ -69,6 +70,11 @@ def hide(monkeypatch, *tops: str) -> None:
         (["replay", "x.mcap"], ["mcap_protobuf"], "pcv replay", "record"),
         (["plot", "x.mcap"], ["mcap"], "pcv plot", "record"),
         (["plot", "x.mcap"], ["matplotlib"], "pcv plot", "plot"),
+        (["campaign", SUITE], ["ray"], "pcv campaign", "campaign"),
+        (["campaign", SUITE], ["pyarrow"], "pcv campaign", "campaign"),
+        (["campaign", SUITE], ["dartpy"], "pcv campaign", "sim"),
+        (["campaign", "report", "runs"], ["pyarrow"], "pcv campaign report", "campaign"),
+        (["campaign", "report", "runs"], ["matplotlib"], "pcv campaign report", "plot"),
     ],
 )
 def test_a_command_without_its_extra_exits_2_with_one_line_naming_it(
@@ -117,6 +123,8 @@ def test_a_run_without_the_record_extra_runs(monkeypatch, tmp_path):
         ("allocator.recording.reader", "mcap", "record"),
         ("allocator.recording.writer", "mcap_protobuf", "record"),
         ("allocator.model.kinematics_symbolic", "casadi", "test"),
+        ("sim.campaign.table", "pyarrow", "campaign"),
+        ("sim.campaign.report", "matplotlib", "plot"),
     ],
 )
 def test_a_module_without_its_extra_raises_a_missing_extra_error(
@@ -317,6 +325,8 @@ def test_the_core_install_names_the_extra_of_each_command(core_venv, tmp_path):
         (["record", "x.mcap"], "pcv record", "record"),
         (["replay", "x.mcap"], "pcv replay", "record"),
         (["plot", "x.mcap"], "pcv plot", "record"),
+        (["campaign", SUITE], "pcv campaign", "sim"),
+        (["campaign", "report", "runs"], "pcv campaign report", "campaign"),
     ]:
         result = run([str(core_venv / "pcv"), *argv], tmp_path)
         assert (result.returncode, result.stderr, result.stdout) == (

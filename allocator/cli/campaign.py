@@ -46,6 +46,8 @@ def _run_command(args: argparse.Namespace) -> int:
     if args.address and args.cpus:
         raise InputError("--cpus", "sets the local Ray's CPUs; a cluster (--address) has its own")
     require_extra("sim", "pcv campaign")
+    with needs_extra("campaign", "pcv campaign"):
+        import pyarrow  # noqa: F401  (the table; ray is checked once the engine is set up)
     from sim.campaign.tasks import RayEngine  # (ray itself is imported in engine.start)
 
     address = args.address or os.environ.get("RAY_ADDRESS") or None
