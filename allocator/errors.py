@@ -19,10 +19,12 @@ Each class carries the exit code of the ``pcv`` command that ends with it
     +-- PlantError          RuntimeError    1     e.g. the simulation diverged
     +-- ServiceRunError     RuntimeError    1     a run over Zenoh failed
     +-- WorkerError         RuntimeError    1     a worker process ended without a result
+    +-- RunTimeoutError     TimeoutError    1     a campaign's run went past its wall-time budget
     +-- NodeNotAnswering    TimeoutError    3     no node answered in time
     |   +-- DriveError                            ``pcv drive``: no answer, no confirmation
     |   `-- ReplayClientError                     ``pcv replay --to-node``: frames unanswered
-    `-- SessionOpenError    ConnectionError 3     a Zenoh session cannot connect or listen
+    +-- SessionOpenError    ConnectionError 3     a Zenoh session cannot connect or listen
+    `-- EngineError         ConnectionError 3     ``pcv campaign``: Ray cannot be started or joined
 
 Every error pickles (a ``pcv compare`` worker's error reaches the parent intact):
 it is restored from its message and attributes, without calling ``__init__``
@@ -133,6 +135,11 @@ class WorkerError(PcvError, RuntimeError):
     or failed with an error that could not be sent back to the parent."""
 
 
+class RunTimeoutError(PcvError, TimeoutError):
+    """A campaign's run used up its wall time (``pcv campaign``'s ``timeout``); the run
+    becomes a ``timeout`` row of the table (:mod:`sim.campaign.tasks`)."""
+
+
 class NodeNotAnswering(PcvError, TimeoutError):
     """No allocator node answered within the time allowed."""
 
@@ -179,3 +186,10 @@ class MissingExtraError(PcvError, ImportError):
         super().__init__(
             f"{needed_by} needs the [{extra}] extra: pip install 'pcv-allocator[{extra}]'"
         )
+
+
+class EngineError(PcvError, ConnectionError):
+    """``pcv campaign``'s engine: a local Ray that cannot start or would listen beyond
+    loopback, or a Ray cluster that cannot be joined (:mod:`sim.campaign.tasks`)."""
+
+    exit_code = EXIT_UNREACHABLE

@@ -50,6 +50,8 @@ ARGUMENTS = {
         ("tcp/127.0.0.1:9",),
     ),
     errors.MissingExtraError: ("pcv compare", "sim"),
+    errors.RunTimeoutError: ("the run took more than 600 s",),
+    errors.EngineError: ("cannot start the Ray cluster at 10.0.0.1:6379: no such cluster",),
 }
 #: the documented exit codes (docs/api.md, "Errors and exit codes")
 EXIT_CODES = {
@@ -68,6 +70,8 @@ EXIT_CODES = {
     errors.ReplayClientError: 3,
     errors.SessionOpenError: 3,
     errors.MissingExtraError: 2,
+    errors.RunTimeoutError: 1,
+    errors.EngineError: 3,
 }
 #: the builtin each class also is
 BUILTINS = {
@@ -85,6 +89,8 @@ BUILTINS = {
     errors.ReplayClientError: TimeoutError,
     errors.SessionOpenError: ConnectionError,
     errors.MissingExtraError: ImportError,
+    errors.RunTimeoutError: TimeoutError,
+    errors.EngineError: ConnectionError,
 }
 ATTRIBUTES = {
     errors.InputError: ("argument",),

@@ -23,7 +23,7 @@ from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 from typing import Any
 
-from allocator.errors import PcvError
+from allocator.errors import EngineError, RunTimeoutError
 from allocator.extras import needs_extra
 from sim.campaign.progress import CampaignProgress
 from sim.campaign.spec import RunSpec
@@ -36,6 +36,8 @@ log = logging.getLogger("pcv.campaign")
 #: binds every server (GCS, raylet, object manager, workers) to 127.0.0.1 only
 LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
 LOOPBACK = "127.0.0.1"
+#: the local Ray's workers' niceness (Ray's default is 15)
+WORKER_NICENESS = 0
 #: seconds between two reads of the cluster's CPUs (it may grow or shrink)
 CAPACITY_REFRESH = 5.0
 #: a task still running this long after its own timeout is killed from the driver [s]
@@ -43,14 +45,6 @@ HARD_TIMEOUT_GRACE = 30.0
 
 #: the function a worker runs: ``task(campaign, spec, timeout)`` -> the run's row
 Task = Callable[[str, RunSpec, float], dict[str, Any]]
-
-
-class EngineError(PcvError, RuntimeError):
-    """Ray cannot be started or joined, or would listen beyond loopback."""
-
-
-class _RunTimedOut(Exception):
-    """Raised inside a run that has used up its wall-time budget."""
 
 
 def worker_name() -> str:
@@ -76,18 +70,12 @@ def run_spec(campaign: str, spec: RunSpec, timeout: float) -> dict[str, Any]:
 
     def check_budget(fraction: float) -> None:
         if time.perf_counter() > deadline:
-            raise _RunTimedOut
+            raise RunTimeoutError(f"timeout: the run took more than {timeout:g} s")
 
     try:
         record = run_mode(spec.experiment, spec.mode, progress=check_budget)
-    except _RunTimedOut:
-        return result_row(
-            campaign,
-            spec,
-            status="timeout",
-            error=f"timeout: the run took more than {timeout:g} s",
-            worker=worker,
-        )
+    except RunTimeoutError as exc:
+        return result_row(campaign, spec, status="timeout", error=str(exc), worker=worker)
     except Exception as exc:
         return result_row(
             campaign,
@@ -161,6 +149,9 @@ class RayEngine:
                     include_dashboard=False,
                     log_to_driver=False,
                     logging_level=level,
+                    # Ray nices its workers to 15 by default: a run would then get less
+                    # of a shared machine than the same run under `pcv run`
+                    _system_config={"worker_niceness": WORKER_NICENESS},
                 )
             else:
                 ray.init(address=self.address, log_to_driver=False, logging_level=level)
