@@ -5,7 +5,6 @@ and their report (docs/campaigns.md)."""
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -43,15 +42,15 @@ def _seconds(text: str) -> float:
 def _run_command(args: argparse.Namespace) -> int:
     if args.table is not None:
         raise InputError("TABLE", "only `pcv campaign report TABLE` takes a second argument")
-    if args.address and args.cpus:
+    if args.address not in (None, "local") and args.cpus:
         raise InputError("--cpus", "sets the local Ray's CPUs; a cluster (--address) has its own")
     require_extra("sim", "pcv campaign")
     with needs_extra("campaign", "pcv campaign"):
         import pyarrow  # noqa: F401  (the table; ray is checked once the engine is set up)
     from sim.campaign.tasks import RayEngine  # (ray itself is imported in engine.start)
 
-    address = args.address or os.environ.get("RAY_ADDRESS") or None
-    engine = RayEngine(address, args.cpus, args.verbose)  # before ray is imported: loopback
+    engine = RayEngine(args.address, args.cpus, args.verbose)  # before ray's import: loopback
+    address = engine.address
     require_extra("campaign", "pcv campaign")
     require_extra("plot", "pcv campaign")  # the report at the end
     from sim.campaign.progress import CampaignProgress, format_seconds
@@ -151,18 +150,24 @@ def add_commands(sub: Subparsers) -> None:
         help="`report` only: the table (its runs/ folder, its results folder or a .parquet file)",
     )
     p.add_argument(
-        "--out", help="results folder (default results/campaigns/<name>; report: beside the table)"
+        "--out",
+        metavar="DIR",
+        help="results folder (default results/campaigns/<name>; report: beside the table)",
     )
     p.add_argument("--resume", action="store_true", help="skip the runs already in the table")
-    p.add_argument("--cpus", type=_cpus, help="CPUs of the local Ray (default: the machine's)")
+    p.add_argument(
+        "--cpus", type=_cpus, metavar="N", help="CPUs of the local Ray (default: the machine's)"
+    )
     p.add_argument(
         "--address",
+        metavar="ADDR",
         help="run on an existing Ray cluster, e.g. HEAD:6379 "
         "(default: $RAY_ADDRESS, else a local Ray)",
     )
     p.add_argument(
         "--timeout",
         type=_seconds,
+        metavar="S",
         help="wall time allowed per run [s] (default: the file's, else 1800)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress")

@@ -93,7 +93,8 @@ class RayEngine:
 
     Args:
         address: a running cluster's address (``HEAD:6379``, ``ray://...``); default
-            ``RAY_ADDRESS``, and without it an embedded local Ray on loopback.
+            ``RAY_ADDRESS``, and without it (or ``local``) an embedded local Ray on
+            loopback.
         cpus: the local Ray's CPUs (default: the machine's); ignored with an address.
         verbose: let Ray log its INFO lines.
 
@@ -104,7 +105,8 @@ class RayEngine:
     """
 
     def __init__(self, address: str | None = None, cpus: int | None = None, verbose: bool = False):
-        self.address = address or os.environ.get("RAY_ADDRESS") or None
+        address = address or os.environ.get("RAY_ADDRESS") or None
+        self.address = None if address == "local" else address
         self.cpus = cpus
         self.verbose = verbose
         self._owned = False
