@@ -42,10 +42,14 @@ with needs_extra("plot", "sim.campaign.report (the figures)"):
 Rows = Sequence[Mapping[str, Any]]
 #: at most this many failed runs are listed in the report
 LISTED_FAILURES = 20
+#: the error figure goes to a log scale when the largest mean is this many times the smallest
+LOG_SPAN = 30.0
 
 
 def _cm(x: float) -> str:
-    return "–" if math.isnan(x) else f"{100 * x:.2f}"
+    """``x`` [m] in cm with 3 decimals (a tenth of a millimetre): the modes that use the
+    subset estimator differ by hundredths of a cm."""
+    return "–" if math.isnan(x) else f"{100 * x:.3f}"
 
 
 def _table(columns: list[tuple[str, str]], rows: list[list[str]]) -> str:
@@ -228,24 +232,19 @@ def _slug(key: str) -> str:
 
 
 def error_figure(rows: Rows, path: Path) -> Path:
-    """Mean E per group and mode: bars at the mean, the 95 % interval as error bars,
-    each seed's run as a dot."""
+    """Mean E per group and mode: a marker at the mean with the 95 % interval as error
+    bars, each seed's run as a small dot; a log scale when the means span more than
+    :data:`LOG_SPAN` (the naive mode's tens of cm beside the others' tenths)."""
     summaries = {(s.scenario, s.parameters, s.mode): s for s in summarize(rows)}
     labels = groups(rows)
     modes = modes_of(rows)
+    means = [100 * s.value.mean for s in summaries.values() if s.value.n]
+    log = bool(means) and min(means) > 0 and max(means) > LOG_SPAN * min(means)
     width = 0.8 / len(modes)
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 + 1.3 * len(labels) * len(modes) * 0.5), 4.2))
+    fig, ax = plt.subplots(figsize=(max(6.0, 2.0 + 1.1 * len(labels) * len(modes) * 0.5), 4.2))
     for j, mode in enumerate(modes):
+        color = f"C{j}"
         x = np.arange(len(labels)) + (j - (len(modes) - 1) / 2) * width
-        means, lows, highs = [], [], []
-        for group in labels:
-            s = summaries.get((*group, mode))
-            v = s.value if s is not None else mean_interval([])
-            means.append(100 * v.mean)
-            lows.append(100 * (v.mean - v.low) if v.n > 1 else 0.0)
-            highs.append(100 * (v.high - v.mean) if v.n > 1 else 0.0)
-        bars = ax.bar(x, means, width * 0.9, label=mode, alpha=0.75)
-        ax.errorbar(x, means, yerr=[lows, highs], fmt="none", ecolor="k", capsize=3, lw=1)
         for xi, group in zip(x, labels, strict=True):
             seeds = [
                 100 * r["mean_error_m"]
@@ -254,24 +253,40 @@ def error_figure(rows: Rows, path: Path) -> Path:
                 and r["mode"] == mode
                 and r["status"] == "ok"
             ]
-            ax.scatter(
-                np.full(len(seeds), xi),
-                seeds,
-                s=8,
-                color=bars.patches[0].get_facecolor(),
-                edgecolor="k",
-                linewidth=0.4,
+            jitter = np.linspace(-0.25, 0.25, len(seeds)) * width if len(seeds) > 1 else 0.0
+            ax.scatter(xi + jitter, seeds, s=9, color=color, alpha=0.45, linewidth=0, zorder=2)
+            s = summaries.get((*group, mode))
+            if s is None or s.value.n == 0:
+                continue
+            v = s.value
+            mean = 100 * v.mean
+            low, high = (100 * (v.mean - v.low), 100 * (v.high - v.mean)) if v.n > 1 else (0, 0)
+            if log:
+                low = min(low, 0.95 * mean)  # a t interval may reach below 0
+            ax.errorbar(
+                xi,
+                mean,
+                yerr=[[low], [high]],
+                fmt="o",
+                color=color,
+                ms=6,
+                capsize=4,
+                lw=1.3,
                 zorder=3,
+                label=mode if group == labels[0] else None,
             )
+    if log:
+        ax.set_yscale("log")
     ax.set_xticks(np.arange(len(labels)), [group_label(*g) for g in labels], fontsize=8)
-    ax.set_ylabel("mean E [cm]")
+    ax.set_xlim(-0.6, len(labels) - 0.4)
+    ax.set_ylabel("mean E [cm]" + (" (log scale)" if log else ""))
     ax.set_title(
-        f"{rows[0].get('campaign') or 'campaign'}: mean tracking error (eq. 26), "
-        "95 % interval over seeds; dots: seeds",
+        f"{rows[0].get('campaign') or 'campaign'}: mean tracking error (eq. 26) per mode\n"
+        "95 % interval over seeds; a dot per seed",
         fontsize=10,
     )
     ax.legend(fontsize=8)
-    ax.grid(axis="y", alpha=0.3)
+    ax.grid(axis="y", alpha=0.3, which="both")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
