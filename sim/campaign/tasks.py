@@ -196,7 +196,8 @@ class RayEngine:
         the next run at once and a run's time in flight is about its run time. A task
         that raises, whose worker dies, or that outlives its own timeout by
         :data:`HARD_TIMEOUT_GRACE` (killed) yields an error or timeout row. Leaving
-        the iteration early (an error, Ctrl-C) cancels the tasks in flight.
+        the iteration early (an error, Ctrl-C) cancels the tasks in flight on a
+        cluster; a local Ray's are ended by its shutdown.
 
         Args:
             task: what a worker runs (default :func:`run_spec`); shipped by value or
@@ -236,8 +237,12 @@ class RayEngine:
                 if not ready:
                     yield {}  # a heartbeat: the caller may redraw its progress
         finally:
-            for ref in pending:
-                ray.cancel(ref, force=True)
+            # Leaving early (Ctrl-C, an error): a local Ray's shutdown ends its workers; on
+            # a cluster the tasks are cancelled (not forced: force-cancelling a task whose
+            # reply is on its way can abort the driver inside Ray, 2.60's task_manager.cc)
+            if pending and not self.local:
+                for ref in pending:
+                    ray.cancel(ref, force=False)
 
     @staticmethod
     def _row_of(ref: Any, campaign: str, spec: RunSpec) -> dict[str, Any]:
