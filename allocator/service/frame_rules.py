@@ -38,6 +38,14 @@ JUMP = 0.05
 #: window and the slip memory span the silence); and a plant whose clock is past this
 #: at the node's first frame was running before it: the node holds the vehicle
 MAX_GAP = 1.0
+#: [s] + [-] how far a frame's stamp step may be from its seq step times the period:
+#: ``|dstamp - dseq * period| <= JUMP + CLOCK_RATE_TOLERANCE * max(dstamp, dseq * period)``.
+#: A plant counts seq per control period from 0 at reset and stamps its clock from 0
+#: (proto/pcv.proto), so both steps are the same time; JUMP covers the jitter of a
+#: plant clock, 1 % a plant clock running off the nominal period over a long silence.
+#: A frame beyond it is rejected (``seq jump disagrees with its stamp jump``): a burst
+#: of frames far ahead in seq with small stamp steps cannot take the node over.
+CLOCK_RATE_TOLERANCE = 0.01
 
 
 class FrameHandler:
@@ -71,6 +79,7 @@ class FrameHandler:
         self.compute = 0.0
         self._watchdog_seen = False
         self._plant_lost = False  # its token went away since the last frame
+        self._plant_token_seen = False  # a plant's token has come or gone since the start
         self.restart()
 
     def restart(self) -> None:
@@ -96,6 +105,9 @@ class FrameHandler:
 
         - another vehicle; a seq not above the last answered one or a stamp not above
           its stamp (duplicate, stale, out of order);
+        - a frame whose seq step and stamp step are not the same time
+          (:meth:`agrees`: a burst far ahead in seq with small stamp steps would lock
+          the real plant out, issue 14);
         - a frame that jumps (:meth:`jumps`: more than ``JUMP`` ahead, the first frame
           of a node joining a running plant, or a restarted plant's frame when its
           token did not go away) is held until the next frame follows it;
@@ -132,6 +144,15 @@ class FrameHandler:
                 CounterKind.ENCODERS,
                 "stamp not increasing",
                 f"stamp {frame.stamp}, last {self._last_stamp}",
+            )
+            return None
+        if last is not None and not self.agrees(frame):
+            self._held = held  # nor does a frame that cannot be the plant's
+            self._reject(
+                CounterKind.ENCODERS,
+                "seq jump disagrees with its stamp jump",
+                f"seq {last} -> {frame.seq} ({(frame.seq - last) * self.config.period:g} s), "
+                f"stamp {self._last_stamp:g} -> {frame.stamp:g} s",
             )
             return None
         if self.jumps(frame) and not confirmed:
@@ -199,6 +220,17 @@ class FrameHandler:
         if last is None:
             return frame.seq > limit or frame.stamp > JUMP
         return frame.seq - last > limit or frame.stamp - self._last_stamp > JUMP
+
+    def agrees(self, frame: wire.EncoderFrame) -> bool:
+        """``frame``'s seq step from the last answered frame, times the period, is its
+        stamp step within ``JUMP + CLOCK_RATE_TOLERANCE * step`` (True with no last
+        frame). Every frame within ``JUMP`` in both agrees."""
+        last = self.last_seq
+        if last is None:
+            return True
+        by_seq = (frame.seq - last) * self.config.period
+        by_stamp = frame.stamp - self._last_stamp
+        return abs(by_stamp - by_seq) <= JUMP + CLOCK_RATE_TOLERANCE * max(by_seq, by_stamp)
 
     def in_sequence(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` would be taken at once (newer than the last, not a jump)."""
@@ -309,11 +341,20 @@ class FrameHandler:
         (:meth:`plant_seen`, or a frame that goes back as a restarted plant's do)."""
         self.health.count(CounterKind.PLANT, "lost", self.config.vehicle_id, logging.INFO)
         self._plant_lost = self.last_seq is not None
+        self._plant_token_seen = True
 
     def plant_seen(self) -> None:
-        """A plant declared its token."""
+        """A plant declared its token: after a token loss, or as the first token since
+        the node started, the plant starts a run and the node starts over (frames
+        before a first token, e.g. one forged frame to an idle node, are not its:
+        kept, they made the plant's frame 0 a restart held for confirmation and the
+        lockstep plant failed there, issue 14). A node that joined a running plant
+        saw no token declared (no history), so its frames are kept."""
+        first, self._plant_token_seen = not self._plant_token_seen, True
         if self._plant_lost:
             self._start_over("a plant declared its token again")
+        elif first and (self.last_seq is not None or self._held is not None):
+            self._start_over("the first plant declared its token: earlier frames not its")
 
     def _start_over(self, why: str) -> None:
         log.info(

@@ -116,14 +116,97 @@ def test_frames_after_a_long_silence_are_answered_from_the_pose_estimate(handler
 def test_a_single_frame_far_ahead_is_a_glitch_not_a_lockout(handler, glitch):
     """One decodable frame with a seq or stamp ahead of the last by more than JUMP (a
     glitch; 0.9 s is less than MAX_GAP but more than the drivers' watchdog) is held,
-    then dropped when the next frames continue the old sequence."""
+    then dropped when the next frames continue the old sequence; one whose stamp step
+    is not its seq step (the last two) is rejected at once."""
     for seq in range(10):
         assert handler.frame(frame(seq)) is not None
     assert handler.frame(frame(glitch["seq"], stamp=glitch.get("stamp"))) is None
     for seq in range(10, 20):
         assert handler.frame(frame(seq)) is not None, seq
     assert handler.last_seq == 19
-    assert handler.health.named_counts()["glitch: a held frame not followed, dropped"] == 1
+    counts = handler.health.named_counts()
+    dropped = counts.get("glitch: a held frame not followed, dropped", 0)
+    disagreeing = counts.get("encoders: seq jump disagrees with its stamp jump", 0)
+    assert (dropped, disagreeing) == ((1, 0) if "stamp" not in glitch else (0, 1))
+
+
+def _run(handler, seqs, offset: float = 0.0) -> list:
+    """The frames of ``seqs`` (stamp seq * 1 ms + ``offset``) that were answered."""
+    return [seq for seq in seqs if handler.frame(frame(seq, stamp=seq * 1e-3 + offset))]
+
+
+@pytest.mark.parametrize("ahead", [10_000, 10**9])
+def test_regression_a_burst_far_ahead_in_seq_with_stamps_half_a_second_ahead_locked_the_plant_out(
+    handler, ahead
+):
+    """Issue 14: 20 consecutive frames far ahead in seq with stamps only 0.5 s ahead
+    followed each other, so the second confirmed the first, and every real frame
+    after them was stale. A seq step must be its stamp step (CLOCK_RATE_TOLERANCE):
+    all 20 are rejected and the real plant goes on."""
+    assert _run(handler, range(100)) == list(range(100))
+    for k in range(20):
+        forged = frame(99 + ahead + k, stamp=0.099 + 0.5 + k * 1e-3)
+        assert handler.frame(forged) is None
+    assert _run(handler, range(100, 200)) == list(range(100, 200))
+    counts = handler.health.named_counts()
+    assert counts["encoders: seq jump disagrees with its stamp jump"] == 20
+    assert "restart: plant restarted" not in counts
+
+
+def test_a_stamp_jump_without_its_seq_jump_is_rejected(handler):
+    """The converse: one period in seq, 100 s in stamp (the real frames after it would
+    all have a stamp not increasing)."""
+    assert _run(handler, range(10)) == list(range(10))
+    assert handler.frame(frame(10, stamp=100.0)) is None
+    assert handler.frame(frame(11, stamp=100.001)) is None
+    assert _run(handler, range(10, 20)) == list(range(10, 20))
+    counts = handler.health.named_counts()
+    assert counts["encoders: seq jump disagrees with its stamp jump"] == 2
+
+
+@pytest.mark.parametrize("ahead", [0.5, 0.9, 10.0])
+def test_a_burst_whose_seq_and_stamp_agree_holds_the_plant_off_for_at_most_its_jump(handler, ahead):
+    """A burst that keeps seq and stamp together is taken (it is what a plant after a
+    silence sends), but cannot lock the plant out: within MAX_GAP the real frames are
+    answered again once they pass it; beyond MAX_GAP they go back more than a second
+    and the node starts over with them (holding the vehicle, it joined a running
+    plant)."""
+    period = handler.config.period
+    assert _run(handler, range(1500)) == list(range(1500))
+    jump = round(ahead / period)
+    for k in range(20):
+        handler.frame(frame(1499 + jump + k))
+    real = range(1500, 1500 + jump + 100)
+    answered = _run(handler, real)
+    assert answered[-1] == real[-1]
+    assert answered == list(range(answered[0], real[-1] + 1))  # from then on, all
+    if ahead < MAX_GAP:
+        assert answered[0] == 1499 + jump + 20  # the first after the burst's last
+    else:
+        assert answered[0] == 1501  # frame 1500 held as a restart, 1501 confirmed it
+        assert handler.health.named_counts()["restart: joined a running plant"] == 1
+
+
+def test_regression_one_forged_frame_to_an_idle_node_made_the_next_plant_fail_at_frame_0(
+    handler,
+):
+    """Issue 14: a forged frame (seq 3) to an idle node was taken; the real plant's
+    frame 0 then went back as a restart, held for confirmation, and a lockstep plant
+    waits for frame 0's answer. A first plant token starts the node over."""
+    assert handler.frame(frame(3)) is not None
+    handler.plant_seen()  # the real plant declares its token, then runs from frame 0
+    assert _run(handler, range(5)) == list(range(5))
+    assert handler.trajectory is handler.config.trajectory
+    assert handler.health.named_counts()["restart: plant restarted"] == 1
+    handler.plant_seen()  # a token event again, without a loss: no restart
+    assert _run(handler, range(5, 10)) == list(range(5, 10))
+    assert handler.health.named_counts()["restart: plant restarted"] == 1
+
+
+def test_a_first_token_before_any_frame_changes_nothing(handler):
+    handler.plant_seen()  # no frame yet: nothing to clear
+    assert "restart: plant restarted" not in handler.health.named_counts()
+    assert _run(handler, range(3)) == list(range(3))
 
 
 def test_a_first_frame_far_ahead_does_not_lock_the_node_out(handler):
