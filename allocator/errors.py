@@ -27,6 +27,10 @@ Each class carries the exit code of the ``pcv`` command that ends with it
 Every error pickles (a ``pcv compare`` worker's error reaches the parent intact):
 it is restored from its message and attributes, without calling ``__init__``
 again, whose signature may differ from ``args``.
+
+Values formatted into an error message or a log line go through :func:`shown` (a
+repr) or :func:`shown_text` (a str): at most :data:`MAX_SHOWN` characters, so a
+5 MB vehicle id or a 200 MB list costs a line, not megabytes of log (issue 14).
 """
 
 from __future__ import annotations
@@ -38,6 +42,37 @@ EXIT_RUNTIME = 1
 EXIT_USAGE = 2
 EXIT_UNREACHABLE = 3
 EXIT_INTERRUPTED = 130
+
+#: [characters] longest value shown in an error message or a log line (:func:`shown`)
+MAX_SHOWN = 200
+#: [entries] of a list, tuple or set shown before :func:`shown` cuts it
+_MAX_ENTRIES = 32
+
+
+def shown_text(text: str, limit: int = MAX_SHOWN) -> str:
+    """``text`` itself if it has at most ``limit`` characters, else its first ``limit``
+    characters and ``"... (<n> chars)"``."""
+    if len(text) <= limit:
+        return text
+    return f"{text[:limit]}... ({len(text)} chars)"
+
+
+def shown(value: object, limit: int = MAX_SHOWN) -> str:
+    """``repr(value)`` for an error message or a log, at most ``limit`` characters
+    (plus the length note of :func:`shown_text`). Identical to ``repr`` for values
+    whose repr is short; a long str, bytes or sequence is cut before it is formatted
+    (the repr of a 200 MB list is never built)."""
+    if isinstance(value, str | bytes | bytearray) and len(value) > limit:
+        unit = "chars" if isinstance(value, str) else "bytes"
+        return f"{value[:limit]!r}... ({len(value)} {unit})"
+    if isinstance(value, list | tuple) and len(value) > _MAX_ENTRIES:
+        head = ", ".join(shown(item, limit) for item in value[:_MAX_ENTRIES])
+        return shown_text(f"[{head}, ...] ({len(value)} entries)", limit)
+    try:
+        text = repr(value)
+    except Exception as exc:  # a broken __repr__ must not hide the error being reported
+        text = f"<{type(value).__name__}: repr failed: {type(exc).__name__}>"
+    return shown_text(text, limit)
 
 
 def _restore(cls: type, args: tuple) -> PcvError:
@@ -90,8 +125,8 @@ class ConfigError(PcvError, ValueError):
 
     def __init__(self, path: str, key: str, message: str, value: object = None):
         self.path, self.key, self.value = path, key, value
-        shown = "" if value is None else f" (got {value!r})"
-        super().__init__(f"{path}: {key}: {message}{shown}")
+        got = "" if value is None else f" (got {shown(value)})"
+        super().__init__(f"{path}: {key}: {message}{got}")
 
 
 class UnknownModeError(PcvError, ValueError):

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from allocator.errors import InputError
+from allocator.errors import InputError, shown
 
 #: vehicle ids, experiment and solver names
 NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]{1,64}")
@@ -118,7 +118,7 @@ def as_number(
     """
     reason = number_problem(value, low=low, high=high, strict_low=strict_low, allow_inf=allow_inf)
     if reason is not None:
-        raise InputError(name, f"must be {wanted or reason}. Got: {value!r}")
+        raise InputError(name, f"must be {wanted or reason}. Got: {shown(value)}")
     return float(value)
 
 
@@ -130,7 +130,7 @@ def as_integer(name: str, value: Any, *, low: int | None = None, high: int | Non
     """
     reason = integer_problem(value, low=low, high=high)
     if reason is not None:
-        raise InputError(name, f"must be {reason}. Got: {value!r}")
+        raise InputError(name, f"must be {reason}. Got: {shown(value)}")
     return int(value)
 
 
@@ -142,14 +142,14 @@ def as_wheel(name: str, value: Any) -> int:
 def as_flag(name: str, value: Any) -> bool:
     """Return ``value`` if it is a bool, else raise :class:`InputError`."""
     if not isinstance(value, bool):
-        raise InputError(name, f"must be true or false. Got: {value!r}")
+        raise InputError(name, f"must be true or false. Got: {shown(value)}")
     return value
 
 
 def as_numbers(name: str, value: Any, length: int) -> tuple[float, ...]:
     """Return ``value`` as a tuple of ``length`` finite floats (``name[i]`` names an entry)."""
     if isinstance(value, str | bytes) or not hasattr(value, "__len__") or len(value) != length:
-        raise InputError(name, f"must be a sequence of {length} numbers. Got: {value!r}")
+        raise InputError(name, f"must be a sequence of {length} numbers. Got: {shown(value)}")
     return tuple(as_number(f"{name}[{i}]", v) for i, v in enumerate(value))
 
 
@@ -185,6 +185,15 @@ def reason_of(exc: InputError) -> str:
     return str(exc)[len(exc.argument) + 2 :]
 
 
+def check_at_most(name: str, value: float, high: float, unit: str = "") -> float:
+    """Return ``value`` if it is at most ``high`` (the documented upper end of a gain or
+    weight: ``unit`` for the message), else raise :class:`InputError` "<name>: must be
+    <= <high>. Got: <value>"."""
+    if not value <= high:
+        raise InputError(name, f"must be <= {high:g}{unit}. Got: {shown(value)}")
+    return value
+
+
 def as_positive(name: str, value: Any) -> float:
     """Return ``value`` as a finite float > 0."""
     return as_number(name, value, low=0.0, strict_low=True, wanted="a positive finite number")
@@ -207,7 +216,7 @@ def as_period(name: str, value: Any) -> float:
     """Return ``value`` as a period [s] in [:data:`MIN_PERIOD`, :data:`MAX_PERIOD`]."""
     number = as_positive(name, value)
     if not MIN_PERIOD <= number <= MAX_PERIOD:
-        raise InputError(name, f"must be in [{MIN_PERIOD}, {MAX_PERIOD}] s. Got: {value!r}")
+        raise InputError(name, f"must be in [{MIN_PERIOD}, {MAX_PERIOD}] s. Got: {shown(value)}")
     return number
 
 

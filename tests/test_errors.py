@@ -461,3 +461,40 @@ def test_docs_table_lists_every_class_with_its_base_and_exit_code():
     assert rows == {
         cls.__name__: (BUILTINS.get(cls, Exception).__name__, EXIT_CODES[cls]) for cls in CLASSES
     }
+
+
+def test_regression_whole_values_in_error_messages_made_megabytes_of_log(caplog):
+    """Issue 14: ten 5 MB vehicle ids made 50 MB of log (the whole value in the
+    message, logged untruncated). Values in messages and logs are cut to MAX_SHOWN
+    characters with their length; short values read as before (their repr)."""
+    import logging
+
+    import numpy as np
+
+    from allocator import wire
+    from allocator.errors import MAX_SHOWN, ConfigError, MessageError, shown, shown_text
+    from allocator.service.health import CounterKind, Health
+
+    assert shown("pcv-1") == "'pcv-1'" and shown([1.0, 2.0]) == "[1.0, 2.0]"
+    assert shown_text("short") == "short"
+    huge = "v" * 5_000_000
+    assert len(shown(huge)) < MAX_SHOWN + 40 and shown(huge).endswith("(5000000 chars)")
+    assert shown(list(range(10**6))).endswith("(1000000 entries)")
+    assert len(shown(list(range(10**6)))) < MAX_SHOWN + 40
+    assert len(str(ConfigError("exp.toml", "name", "bad", huge))) < MAX_SHOWN + 80
+    flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    payload = wire.encode(
+        "encoder_frame", wire.EncoderFrame("ok", 0, 0.0, np.zeros(8), np.zeros(8), flags)
+    )
+    from proto import pcv_pb2
+
+    message = pcv_pb2.EncoderFrame.FromString(payload)
+    message.vehicle = huge
+    with pytest.raises(MessageError) as caught:
+        wire.decode("encoder_frame", message.SerializeToString())
+    assert "vehicle: must match" in str(caught.value) and len(str(caught.value)) < 500
+    health = Health("allocator", "pcv-1", logging.getLogger("test.shown"))
+    with caplog.at_level(logging.WARNING, logger="test.shown"):
+        for _ in range(10):
+            health.count(CounterKind.ENCODERS, "bad message", huge)
+    assert sum(len(r.getMessage()) for r in caplog.records) < 10 * 500

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from allocator.allocation.problem import QpProblem
-from allocator.errors import InputError, UnknownSolverError
+from allocator.errors import InputError, UnknownSolverError, shown
 from allocator.extras import extra_of
 
 
@@ -69,7 +69,7 @@ class DaqpBackend:
         if unknown:
             raise InputError(
                 "solver_settings",
-                f"unknown daqp setting {unknown[0]!r}; known: {', '.join(sorted(known))}",
+                f"unknown daqp setting {shown(unknown[0])}; known: {', '.join(sorted(known))}",
             )
         self.settings = settings
         self._key: tuple[int, int, int] | None = None
@@ -150,7 +150,7 @@ class OsqpBackend:
             except Exception as exc:  # unknown names and bad values alike
                 reason = str(exc) if len(str(exc)) > 3 else f"a bad value (osqp setup error {exc})"
                 raise InputError(
-                    "solver_settings", f"osqp rejects {settings!r}: {reason}"
+                    "solver_settings", f"osqp rejects {shown(settings)}: {reason}"
                 ) from None
 
     def _stack(
@@ -310,7 +310,7 @@ def make_backend(name: str, **settings: Any) -> QpBackend:
     if not isinstance(name, str):
         raise UnknownSolverError(
             f"solver: must be a backend name; available: "
-            f"{', '.join(available_backends())}. Got: {name!r}"
+            f"{', '.join(available_backends())}. Got: {shown(name)}"
         )
     if name in _NATIVE:
         return _NATIVE[name](**settings)
@@ -324,5 +324,6 @@ def make_backend(name: str, **settings: Any) -> QpBackend:
     if extra is not None:  # e.g. quadprog, the tests' reference solver
         hint = f" (in the [{extra}] extra: pip install 'pcv-allocator[{extra}]')"
     raise UnknownSolverError(
-        f"solver: unknown QP backend {name!r}{hint}; available: {', '.join(available_backends())}"
+        f"solver: unknown QP backend {shown(name)}{hint}; "
+        f"available: {', '.join(available_backends())}"
     )

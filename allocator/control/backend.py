@@ -8,7 +8,7 @@
 
 from __future__ import annotations
 
-from allocator.errors import InputError
+from allocator.errors import InputError, shown
 
 NUMPY, COMPILED = "numpy", "compiled"
 CONTROLLER_BACKENDS = (NUMPY, COMPILED)
@@ -27,7 +27,7 @@ def checked_backend(backend: object) -> str:
     if not isinstance(backend, str) or backend not in CONTROLLER_BACKENDS:
         raise InputError(
             "backend",
-            f"unknown controller backend {backend!r}; choose one of "
+            f"unknown controller backend {shown(backend)}; choose one of "
             f"{', '.join(CONTROLLER_BACKENDS)}",
         )
     return backend

@@ -29,7 +29,7 @@ from allocator.control.period import MAX_JOINT_RATE as MAX_JOINT_RATE  # re-expo
 from allocator.control.period import PeriodOutput as PeriodOutput  # re-exported (API)
 from allocator.control.period import checked_frame
 from allocator.control.period import checked_reference as checked_reference  # re-exported
-from allocator.errors import UnknownModeError
+from allocator.errors import UnknownModeError, shown
 from allocator.estimation.estimator import EstimatorConfig, SlipEstimator
 from allocator.estimation.odometry import integrate_pose
 from allocator.model.kinematics import STEER
@@ -137,7 +137,7 @@ class Controller:
         if mode not in CONTROLLER_MODES:
             choices = ", ".join(CONTROLLER_MODES)
             raise UnknownModeError(
-                f"mode: unknown controller mode {mode!r}; choose one of {choices}"
+                f"mode: unknown controller mode {shown(mode)}; choose one of {choices}"
             )
         mode = ControllerMode(mode)
         if self._compiled is not None:

@@ -42,7 +42,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
@@ -50,7 +50,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from allocator.config import Table
 from allocator.control.reference import Reference
-from allocator.errors import InputError
+from allocator.errors import InputError, shown
 from allocator.validation import as_number, as_vector
 
 MAX_SPEED = 2.0  # [m/s] the vehicle's limit: faster trajectories are rejected
@@ -229,7 +229,7 @@ class Circle:
         _check_profile(self)
         as_number("radius", self.radius, low=MIN_LENGTH, high=MAX_EXTENT)
         if not isinstance(self.left, bool | np.bool_):
-            raise InputError("left", f"must be true or false. Got: {self.left!r}")
+            raise InputError("left", f"must be true or false. Got: {shown(self.left)}")
         _check_acceleration(
             _ramp_acceleration(self.speed, self.ramp),
             self.speed**2 / self.radius,
@@ -270,12 +270,27 @@ class Circle:
 @dataclass(frozen=True)
 class Waypoints:
     """Cubic Hermite through timed points; ``times`` [s] from 0, increasing,
-    ``points`` [m] relative to the segment start."""
+    ``points`` [m] relative to the segment start; 2 to :data:`MAX_WAYPOINTS` of them.
+
+    The curve's arrays (times, points, slopes) are built once, when the segment is
+    checked: :meth:`evaluate` only looks the interval up (issue 14: rebuilding them
+    on every call raised a 10 000-point trajectory's period from 0.52 to 3.18 ms).
+    """
 
     times: tuple  # (n,) [s] from 0, increasing
     points: tuple  # (n, 2) [m] relative to the segment start
+    #: the curve, precomputed: times (n,), points (n, 2), slopes (n, 2) [m/s]
+    _curve: tuple = field(init=False, repr=False, compare=False)
+    #: the same as lists: times, x, y, x slopes, y slopes
+    _lists: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if hasattr(self.times, "__len__") and len(self.times) > MAX_WAYPOINTS:
+            raise InputError(  # before anything is copied
+                "points",
+                f"must be 2 to {MAX_WAYPOINTS} points (n, 2) with n times. "
+                f"Got: {len(self.times)} times",
+            )
         try:
             t = np.asarray(self.times, dtype=float)
             p = np.asarray(self.points, dtype=float)
@@ -300,6 +315,13 @@ class Waypoints:
                 "times must start at 0 and increase (at most "
                 f"{MAX_DURATION:g} s); values finite, within {MAX_EXTENT:g} m",
             )
+        t.flags.writeable = p.flags.writeable = False
+        slopes = self._slopes(t, p)
+        slopes.flags.writeable = False
+        object.__setattr__(self, "_curve", (t, p, slopes))
+        object.__setattr__(  # the same numbers as lists, for evaluate
+            self, "_lists", (t.tolist(), *p.T.tolist(), *slopes.T.tolist())
+        )
         speed, acceleration = self.peaks()
         _check_peak("points", "speed", speed, MAX_SPEED, "m/s", "the Hermite curve")
         _check_peak(
@@ -320,9 +342,8 @@ class Waypoints:
         interval the velocity is ``a u^2 + b u + c`` (u in [0, 1]), whose norm peaks at
         an end or at a real root in [0, 1] of the cubic ``d|v|^2/du = 0``; the
         acceleration is linear in u, so it peaks at an end."""
-        t, p = np.asarray(self.times, dtype=float), np.asarray(self.points, dtype=float)
+        t, p, slopes = self._curve
         h = np.diff(t)[:, None]  # (n-1, 1)
-        slopes = self._slopes(t, p)
         p0, p1, m0, m1 = p[:-1], p[1:], slopes[:-1] * h, slopes[1:] * h
         a = (6 * p0 + 3 * m0 - 6 * p1 + 3 * m1) / h
         b = (-6 * p0 - 4 * m0 + 6 * p1 - 2 * m1) / h
@@ -354,12 +375,13 @@ class Waypoints:
         )
 
     def evaluate(self, tau: float) -> tuple:
-        t, p = np.asarray(self.times), np.asarray(self.points)
-        slopes = self._slopes(t, p)
-        i = int(np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 2))
-        h = t[i + 1] - t[i]
-        u = (tau - t[i]) / h
-        p0, p1, m0, m1 = p[i], p[i + 1], slopes[i] * h, slopes[i + 1] * h
+        """Position offset, velocity and acceleration at ``tau`` [s] (the interval by
+        bisection, then the Hermite basis on Python floats: the same operations as
+        on the arrays, a tenth of the time)."""
+        times, px, py, sx, sy = self._lists
+        i = min(max(bisect.bisect_right(times, tau) - 1, 0), len(times) - 2)
+        h = times[i + 1] - times[i]
+        u = (tau - times[i]) / h
         h00, h10, h01, h11 = (
             2 * u**3 - 3 * u**2 + 1,
             u**3 - 2 * u**2 + u,
@@ -373,11 +395,18 @@ class Waypoints:
             3 * u**2 - 2 * u,
         )
         s00, s10, s01, s11 = 12 * u - 6, 6 * u - 4, -12 * u + 6, 6 * u - 2
-        position = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
-        velocity = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) / h
-        accel = (s00 * p0 + s10 * m0 + s01 * p1 + s11 * m1) / h**2
-        position = position - p[0]
-        return (*position.tolist(), *velocity.tolist(), *accel.tolist())
+        out = []
+        for p, slope in ((px, sx), (py, sy)):
+            p0, p1, m0, m1 = p[i], p[i + 1], slope[i] * h, slope[i + 1] * h
+            out.append(
+                (
+                    h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1 - p[0],
+                    (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) / h,
+                    (s00 * p0 + s10 * m0 + s01 * p1 + s11 * m1) / h**2,
+                )
+            )
+        (x, vx, ax), (y, vy, ay) = out
+        return x, y, vx, vy, ax, ay
 
 
 @dataclass(frozen=True)
@@ -415,7 +444,7 @@ class Trajectory:
             raise InputError(
                 "segments",
                 f"a trajectory needs 1 to {MAX_SEGMENTS} segments. "
-                f"Got: {len(segments) if isinstance(segments, list) else segments!r}",
+                f"Got: {shown(len(segments) if isinstance(segments, list) else segments)}",
             )
         for index, segment in enumerate(segments):
             if type(segment) not in SEGMENT_TYPES:
@@ -446,7 +475,7 @@ class Trajectory:
         if type(t) is not float:
             t = as_number("t", t)
         elif not math.isfinite(t):
-            raise InputError("t", f"must be finite. Got: {t!r}")
+            raise InputError("t", f"must be finite. Got: {shown(t)}")
         psi = float(self.start_pose[2])
         if t >= self.duration:
             x, y = self.origins[-1]
@@ -512,6 +541,8 @@ def _segment_of_table(t: Table) -> Segment:
             or not all(isinstance(p, list) and len(p) == 3 for p in points)
         ):
             raise t.error("points", "must be a list of at least two [t, x, y] entries", points)
+        if len(points) > MAX_WAYPOINTS:
+            raise t.error("points", f"at most {MAX_WAYPOINTS} points. Got: {len(points)}")
         try:
             array = np.array(points, dtype=float)
         except (TypeError, ValueError, OverflowError):

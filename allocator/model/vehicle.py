@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from allocator.config import Table, read_toml
-from allocator.errors import ConfigError, InputError
+from allocator.errors import ConfigError, InputError, shown
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER, CasterKinematics
 from allocator.validation import as_number, as_vector
 
@@ -134,7 +134,7 @@ class Vehicle:
         ):
             raise InputError(
                 "counts_per_rev",
-                f"must be an integer in [1, {MAX_COUNTS_PER_REV}]. Got: {counts!r}",
+                f"must be an integer in [1, {MAX_COUNTS_PER_REV}]. Got: {shown(counts)}",
             )
         beta = as_vector("caster_angles", self.caster_angles, 4)
         object.__setattr__(

@@ -19,6 +19,8 @@ from collections import Counter
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from allocator.errors import shown_text
+
 if TYPE_CHECKING:
     import zenoh
 
@@ -101,7 +103,8 @@ class Health:
         n = self.counts[key]
         if _worth_logging(n):
             verb = "rejected " if key.kind.is_rejected_input else ""
-            self._log.log(level, "%s%s (%s); %d so far", verb, key.name, detail, n)
+            shown = shown_text(str(detail))  # a 5 MB value costs a line of log, not 5 MB
+            self._log.log(level, "%s%s (%s); %d so far", verb, key.name, shown, n)
         return n
 
     def named_counts(self) -> dict[str, int]:

@@ -13,7 +13,7 @@ from allocator.control.settings import (
     match_encoder_noise,
 )
 from allocator.control.trajectory import Trajectory, trajectory_from_table
-from allocator.errors import UnknownModeError
+from allocator.errors import UnknownModeError, shown
 from allocator.model.vehicle import Vehicle, vehicle_of_experiment
 from allocator.wire.keys import vehicle_keys
 
@@ -77,7 +77,7 @@ def load_node_config(
         mode = modes[0]
     if mode not in CONTROLLER_MODES:
         raise UnknownModeError(
-            f"--mode: unknown mode {mode!r}; choose one of {', '.join(CONTROLLER_MODES)}"
+            f"--mode: unknown mode {shown(mode)}; choose one of {', '.join(CONTROLLER_MODES)}"
         )
     mode = ControllerMode(mode)
     period = root.table("plant", required=False).positive("control_period", DEFAULT_CONTROL_PERIOD)

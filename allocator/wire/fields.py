@@ -20,7 +20,7 @@ from allocator.control.reference import Gains
 from allocator.control.trajectory import (
     Turn,
 )
-from allocator.errors import MessageError
+from allocator.errors import MessageError, shown
 from allocator.validation import NAME_PATTERN, as_float_list, as_number
 from allocator.wire.values import (
     MAX_STAMP,
@@ -82,7 +82,7 @@ def _twist(message: Message, field: str) -> NDArray[np.float64]:
 def _stamp(message: Message, field: str) -> float:
     stamp = _number(field, _present(message, field), low=0.0)
     if stamp > MAX_STAMP:  # the bound shown as 1e+10
-        raise _fail(field, f"must be <= {MAX_STAMP:g}. Got: {stamp!r}")
+        raise _fail(field, f"must be <= {MAX_STAMP:g}. Got: {shown(stamp)}")
     return stamp
 
 
@@ -91,9 +91,9 @@ def _name(field: str, value: str, choices: tuple[str, ...] | None = None) -> str
     if not value:
         raise _fail(field, "missing")
     if choices is not None and value not in choices:
-        raise _fail(field, f"must be one of {', '.join(choices)}. Got: {value!r}")
+        raise _fail(field, f"must be one of {', '.join(choices)}. Got: {shown(value)}")
     if choices is None and not NAME_PATTERN.fullmatch(value):
-        raise _fail(field, f"must match {NAME_PATTERN.pattern}. Got: {value!r}")
+        raise _fail(field, f"must match {NAME_PATTERN.pattern}. Got: {shown(value)}")
     return value
 
 
@@ -158,7 +158,9 @@ class EnumMapping(Generic[_Member, _Number]):
         # a str looks a member up by value (StrEnum members hash and compare as their value)
         number = self.to_proto.get(cast(_Member, member)) if isinstance(member, str) else None
         if number is None:
-            raise ValueError(f"{field}: must be one of {', '.join(self.to_proto)}. Got: {member!r}")
+            raise ValueError(
+                f"{field}: must be one of {', '.join(self.to_proto)}. Got: {shown(member)}"
+            )
         return number
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-from allocator.errors import InputError
+from allocator.errors import InputError, shown
 from allocator.validation import NAME_PATTERN
 
 
@@ -42,7 +42,7 @@ def vehicle_keys(vehicle: str) -> VehicleKeys:
         InputError: ``vehicle`` does not match ``[A-Za-z0-9_.-]{1,64}``.
     """
     if not isinstance(vehicle, str) or not NAME_PATTERN.fullmatch(vehicle):
-        raise InputError("vehicle", f"must match {NAME_PATTERN.pattern}. Got: {vehicle!r}")
+        raise InputError("vehicle", f"must match {NAME_PATTERN.pattern}. Got: {shown(vehicle)}")
     prefix = f"pcv/{vehicle}/"
     return VehicleKeys(
         *(

@@ -11,6 +11,8 @@ import numpy as np
 
 from allocator.config import Table
 from allocator.control.trajectory import (
+    MAX_SEGMENTS,
+    MAX_WAYPOINTS,
     Circle,
     Hold,
     Line,
@@ -18,7 +20,7 @@ from allocator.control.trajectory import (
     Waypoints,
     trajectory_from_table,
 )
-from allocator.errors import ConfigError, MessageError
+from allocator.errors import ConfigError, MessageError, shown
 from allocator.wire.fields import (
     _ACTION,
     _TURN,
@@ -50,7 +52,7 @@ _SEGMENT_KINDS = {
 def _segment_message(segment: Any) -> pb.Segment:
     kind = _SEGMENT_KINDS.get(type(segment))
     if kind is None:
-        raise TypeError(f"segments: not a trajectory segment: {segment!r}")
+        raise TypeError(f"segments: not a trajectory segment: {shown(segment)}")
     message = pb.Segment()
     body = getattr(message, kind)
     body.SetInParent()
@@ -78,6 +80,11 @@ def _segment_table(field: str, message: pb.Segment) -> dict:
     body = getattr(message, kind)
     if kind == "waypoints":
         times, xs, ys = body.times, body.x, body.y
+        if max(len(times), len(xs), len(ys)) > MAX_WAYPOINTS:  # before anything is copied
+            raise _fail(
+                f"{field}.waypoints",
+                f"at most {MAX_WAYPOINTS} points. Got: {max(len(times), len(xs), len(ys))}",
+            )
         if not len(times) == len(xs) == len(ys):
             raise _fail(
                 f"{field}.waypoints",
@@ -101,6 +108,8 @@ def _segments(message: pb.Trajectory) -> tuple:
     """The segments, checked by the config file's rules (allocator.control.trajectory)."""
     if not message.segments:
         raise _fail("segments", "missing; at least one segment")
+    if len(message.segments) > MAX_SEGMENTS:  # before any is read
+        raise _fail("segments", f"at most {MAX_SEGMENTS}. Got: {len(message.segments)}")
     tables = [
         _segment_table(f"segments[{index}]", segment)
         for index, segment in enumerate(message.segments)

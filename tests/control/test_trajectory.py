@@ -106,3 +106,52 @@ def test_bad_segments_name_the_key(segment, key):
     with pytest.raises(ConfigError) as info:
         trajectory_from_table(table([segment]))
     assert info.value.key == key
+
+
+def _long_waypoints(points: int) -> Waypoints:
+    t = np.arange(points) * 0.5
+    xy = np.stack([0.1 * t, 0.2 * np.sin(0.2 * t)], axis=1)
+    return Waypoints(tuple(t.tolist()), tuple(map(tuple, xy.tolist())))
+
+
+def test_regression_waypoints_were_rebuilt_on_every_evaluation(monkeypatch):
+    """Issue 14: every ``evaluate`` rebuilt the arrays and slopes from the tuples (a
+    10 000-point trajectory raised a period from 0.52 to 3.18 ms; bench/waypoints.py).
+    They are built once with the segment: evaluating builds nothing, the cached arrays
+    stay the same objects, and the values are those of the old per-call rebuild."""
+    from bench.waypoints import evaluate_rebuilding
+
+    segment = _long_waypoints(2000)
+    curve, lists = segment._curve, segment._lists
+    calls = []
+    monkeypatch.setattr(Waypoints, "_slopes", lambda *a: calls.append(a) or np.zeros(0))
+    monkeypatch.setattr(np, "asarray", lambda *a, **k: calls.append(a))  # nor any conversion
+    taus = np.random.default_rng(4).uniform(0.0, segment.duration, 500).tolist()
+    values = [segment.evaluate(tau) for tau in [0.0, *taus, segment.duration]]
+    assert calls == []
+    assert segment._curve is curve and segment._lists is lists
+    assert all(a is b for a, b in zip(segment._curve, curve, strict=True))
+    monkeypatch.undo()
+    expected = [evaluate_rebuilding(segment, tau) for tau in [0.0, *taus, segment.duration]]
+    assert values == expected  # bit for bit
+
+
+def test_waypoints_are_capped_before_anything_is_copied():
+    """At most MAX_WAYPOINTS points, checked on the length alone (a sequence that
+    claims 10**9 entries is never iterated), from code, a file and the wire."""
+    from allocator.control.trajectory import MAX_WAYPOINTS
+    from allocator.errors import InputError
+
+    class Huge:
+        def __len__(self):
+            return 10**9
+
+        def __iter__(self):
+            raise AssertionError("iterated")
+
+    with pytest.raises(InputError, match=f"points: must be 2 to {MAX_WAYPOINTS} points"):
+        Waypoints(Huge(), Huge())
+    Waypoints((0.0, *range(1, MAX_WAYPOINTS)), ((0.0, 0.0),) * MAX_WAYPOINTS)  # the cap itself
+    points = [[float(k), 0.0, 0.0] for k in range(MAX_WAYPOINTS + 1)]
+    with pytest.raises(ConfigError, match=f"at most {MAX_WAYPOINTS} points. Got: 10001"):
+        trajectory_from_table(table([{"kind": "waypoints", "points": points}]))

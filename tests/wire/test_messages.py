@@ -540,6 +540,16 @@ BAD = [  # sample, edit of its message, the reason that the error must give
     ),
     (
         "trajectory",
+        _segment(4, lambda s: s.waypoints.times.extend([1.0] * 10_000)),
+        "segments[4].waypoints: at most 10000 points. Got: 10004",
+    ),
+    (
+        "trajectory",
+        lambda m: [m.segments.add().hold.SetInParent() for _ in range(10_000)],
+        "trajectory: segments: at most 10000. Got: 10006",
+    ),
+    (
+        "trajectory",
         _segment(5, _set("hold.duration", math.nan)),
         "segments[5].duration: must be finite",
     ),
@@ -565,6 +575,16 @@ BAD = [  # sample, edit of its message, the reason that the error must give
         "mode_request: kp: gains must be >= 0",
     ),
     ("mode_request", lambda m: m.gains.kd.pop(), "mode_request: gains.kd: must have 3 values"),
+    (
+        "mode_request",
+        lambda m: m.gains.kp.__setitem__(1, 1e5),
+        "mode_request: kp: gains must be <= 10000",
+    ),
+    (
+        "mode_request",
+        lambda m: m.gains.kd.__setitem__(2, 0.0),
+        "mode_request: kd: must be > 0 on every axis with kp > 0",
+    ),
     ("mode_request", _set("mode", "fast"), "mode_request: mode: must be one of"),
     ("mode_request", _set("solver", "a b"), "mode_request: solver: must match"),
     ("mode_reply", _clear("gains"), "mode_reply: gains: missing"),
