@@ -105,6 +105,7 @@ def load_experiment(path: str | Path) -> Experiment:
             "plant",
             "motor_driver",
             "terrain",
+            "service",  # the allocator node's (allocator/service/node_config.py)
         }
     )
     vehicle = vehicle_of_experiment(root)

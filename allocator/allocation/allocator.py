@@ -27,10 +27,10 @@ from allocator.allocation.backends import QpBackend, SolveStatus, make_backend
 from allocator.allocation.pinv import limit_null_step, min_norm_torques, null_space_term, saturate
 from allocator.allocation.problem import AllocationQp, QpProblem, QpWeights
 from allocator.allocation.result import Allocation, AllocationMode, AllocationStatus
-from allocator.errors import InputError, UnknownModeError
+from allocator.errors import InputError, UnknownModeError, shown
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
-from allocator.validation import as_nonnegative, as_number, as_vector
+from allocator.validation import as_nonnegative, as_number, as_vector, check_at_most
 
 MODES = tuple(AllocationMode)  #: the allocation modes (:class:`AllocationMode` members)
 MAX_MU = 10.0  #: [-] largest friction coefficient accepted (rubber on dry concrete is ~1)
@@ -52,19 +52,26 @@ def delivered_residual(
     return residual
 
 
+#: [N m per unit slip] largest null-space gain: the slip ratio is clipped to 10 by the
+#: estimator, so this already asks far beyond any motor's limit
+MAX_NULL_SPACE_GAIN = 1e3
+
+
 @dataclass(frozen=True)
 class AllocatorConfig:
     """Options of :class:`Allocator` beyond mode and solver.
 
     Attributes:
         null_space_gain: (k_roll, k_steer) of ``K_1 = -diag(k)`` in the pinv mode
-            [N m per unit slip]; (0, 0) is the plain pseudo-inverse.
+            [N m per unit slip], each in [0, :data:`MAX_NULL_SPACE_GAIN`]; (0, 0) is
+            the plain pseudo-inverse.
         weights: QP weights and constraint options.
         mu: nominal friction coefficient for the cones, in (0, :data:`MAX_MU`]; None ->
             the vehicle's.
-        time_budget: QP solve-time budget [s]; None disables the overrun check
-            (deterministic experiments).
-        violation_tolerance: constraint violation accepted from a solver [N, N m].
+        time_budget: QP solve-time budget [s], at most 1; None disables the overrun
+            check (deterministic experiments).
+        violation_tolerance: constraint violation accepted from a solver [N, N m],
+            at most 1.
         solver_settings: passed to the backend (e.g. ``{"eps_abs": 1e-8}`` for osqp).
     """
 
@@ -79,19 +86,27 @@ class AllocatorConfig:
         gains = as_vector("null_space_gain", self.null_space_gain, 2)
         if np.any(gains < 0):
             raise InputError("null_space_gain", f"must be >= 0. Got: {gains.tolist()}")
+        if np.any(gains > MAX_NULL_SPACE_GAIN):
+            raise InputError(
+                "null_space_gain", f"must be <= {MAX_NULL_SPACE_GAIN:g}. Got: {gains.tolist()}"
+            )
         if not isinstance(self.weights, QpWeights):
-            raise InputError("weights", f"must be a QpWeights. Got: {self.weights!r}")
+            raise InputError("weights", f"must be a QpWeights. Got: {shown(self.weights)}")
         if self.mu is not None:
             as_number("mu", self.mu, low=0.0, strict_low=True, high=MAX_MU)
         if self.time_budget is not None:
-            as_nonnegative("time_budget", self.time_budget)
-        as_nonnegative("violation_tolerance", self.violation_tolerance)
+            check_at_most("time_budget", as_nonnegative("time_budget", self.time_budget), 1.0, " s")
+        check_at_most(
+            "violation_tolerance",
+            as_nonnegative("violation_tolerance", self.violation_tolerance),
+            1.0,
+        )
         if not isinstance(self.solver_settings, Mapping) or not all(
             isinstance(key, str) for key in self.solver_settings
         ):
             raise InputError(
                 "solver_settings",
-                f"must be a table of setting names to values. Got: {self.solver_settings!r}",
+                f"must be a table of setting names to values. Got: {shown(self.solver_settings)}",
             )
 
 
@@ -147,7 +162,7 @@ class Allocator:
     ):
         if not isinstance(mode, str) or mode not in MODES:
             raise UnknownModeError(
-                f"mode: unknown allocation mode {mode!r}; choose one of {', '.join(MODES)}"
+                f"mode: unknown allocation mode {shown(mode)}; choose one of {', '.join(MODES)}"
             )
         self.vehicle = vehicle
         self.mode = mode = AllocationMode(mode)

@@ -30,10 +30,10 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from allocator.errors import InputError
+from allocator.errors import InputError, shown
 from allocator.model.kinematics import CASTER_OF_JOINT, N_CASTERS, N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
-from allocator.validation import as_flag, as_nonnegative, as_positive
+from allocator.validation import as_flag, as_nonnegative, as_positive, check_at_most
 
 
 class QpProblem(NamedTuple):
@@ -65,9 +65,18 @@ class QpProblem(NamedTuple):
         return float(0.5 * x @ self.P @ x + self.q @ x)
 
 
+#: upper ends of the QP weights (:class:`QpWeights`), in their units
+WEIGHT_RANGES = {"tracking": 1e6, "effort": 1e6, "slip": 1e4, "smoothing": 1e6, "mu_slip": 100.0}
+
+
 @dataclass(frozen=True)
 class QpWeights:
     """Weights and constraint options of the allocation QP.
+
+    Ranges (issue 14; from a file, in code): ``tracking`` and ``effort`` in (0, 1e6],
+    ``slip`` in [0, 1e4], ``smoothing`` in [0, 1e6], ``mu_slip`` in [0, 100]
+    (:data:`WEIGHT_RANGES`), ``slip_memory`` in [0, 1): beyond them the QP's cost
+    spans more than 12 orders of magnitude and the solvers lose their accuracy.
 
     Attributes:
         tracking: w_t [1/N^2]; None makes ``C^T tau = F`` a hard equality.
@@ -93,15 +102,19 @@ class QpWeights:
 
     def __post_init__(self) -> None:
         if self.tracking is not None:
-            as_positive("tracking", self.tracking)
-        as_positive("effort", self.effort)
+            check_at_most(
+                "tracking", as_positive("tracking", self.tracking), WEIGHT_RANGES["tracking"]
+            )
+        check_at_most("effort", as_positive("effort", self.effort), WEIGHT_RANGES["effort"])
         for name in ("slip", "smoothing", "mu_slip", "slip_memory"):
-            as_nonnegative(name, getattr(self, name))
+            value = as_nonnegative(name, getattr(self, name))
+            if name in WEIGHT_RANGES:
+                check_at_most(name, value, WEIGHT_RANGES[name])
         if self.slip_memory >= 1.0:
-            raise InputError("slip_memory", f"must be < 1. Got: {self.slip_memory!r}")
+            raise InputError("slip_memory", f"must be < 1. Got: {shown(self.slip_memory)}")
         if type(self.friction_faces) is not int or self.friction_faces not in (0, 4, 8, 16):
             raise InputError(
-                "friction_faces", f"must be 0, 4, 8 or 16. Got: {self.friction_faces!r}"
+                "friction_faces", f"must be 0, 4, 8 or 16. Got: {shown(self.friction_faces)}"
             )
         as_flag("torque_limits", self.torque_limits)
 

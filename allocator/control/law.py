@@ -18,6 +18,15 @@ gives each motor exactly its own friction. The difference matters on a wheel tha
 the allocator unloads: with the task-space term it is left braking against its
 own drive train and locks on low friction; with the joint term it rolls freely.
 The same compensation serves every mode.
+
+Bounded position feedback (issue 14: a reference 50 m away drove the vehicle at
+2.61 m/s, above its 2 m/s limit): ``u`` tracks the velocity
+``v_c = \\dot X_d + K_D^{-1} K_P e`` (``u = \\ddot X_d + K_D (v_c - \\dot{\\hat X})``), so
+where ``|v_c|`` (x, y together) would exceed :data:`MAX_COMMANDED_SPEED`, or the yaw
+part :data:`MAX_COMMANDED_YAW_RATE`, the position error e fed back is scaled by the
+``s`` in [0, 1) that puts ``v_c`` on the bound: a far reference is approached at the
+vehicle's speed limit, whatever the gains. ``pose_error`` stays the unscaled error.
+On an ordinary run the bound is never reached and the arithmetic is the same.
 """
 
 from __future__ import annotations
@@ -29,11 +38,41 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from allocator.control.reference import Gains, Reference
+from allocator.control.trajectory import MAX_SPEED
 from allocator.model.vehicle import Vehicle
 from allocator.validation import as_vector
 
 if TYPE_CHECKING:
     from allocator.model.dynamics import ReducedDynamics
+
+#: [m/s] largest speed the position feedback commands, ``|v_c|`` (the trajectories' limit)
+MAX_COMMANDED_SPEED = MAX_SPEED
+#: [rad/s] largest yaw rate it commands (trajectories hold the heading: yaw rate 0)
+MAX_COMMANDED_YAW_RATE = 2.0
+
+
+def feedback_scale(velocity: tuple[float, ...], feedback: tuple[float, ...], bound: float) -> float:
+    """The largest ``s`` in [0, 1] with ``|velocity + s feedback| <= bound``: 1 if it
+    already holds, 0 if ``|velocity| >= bound``, else the root of the quadratic (on
+    the feedback's direction, so an error of 1e300 m gives the same direction).
+
+    Args:
+        velocity: the reference velocity ``Xdot_d`` (entries of one bound).
+        feedback: the position feedback's velocity ``K_D^-1 K_P e``, same entries.
+        bound: the speed bound [m/s or rad/s].
+    """
+    limit = bound * bound
+    if sum((v + f) * (v + f) for v, f in zip(velocity, feedback, strict=True)) <= limit:
+        return 1.0
+    aa = sum(v * v for v in velocity)
+    peak = max(abs(f) for f in feedback)
+    if aa >= limit or not peak > 0.0:
+        return 0.0
+    unit = [f / peak for f in feedback]  # entries in [-1, 1]: no overflow below
+    norm = math.sqrt(sum(u * u for u in unit))
+    along = sum(v * u for v, u in zip(velocity, unit, strict=True)) / norm
+    reach = math.sqrt(max(0.0, along * along - (aa - limit))) - along  # [m/s] on the bound
+    return min(1.0, max(0.0, reach / (peak * norm)))
 
 
 class ControlOutput(NamedTuple):
@@ -73,6 +112,10 @@ class ComputedTorqueLaw:
     ):
         self.vehicle = vehicle
         self.gains = gains or Gains()
+        # Python floats: the same arithmetic as numpy's float64, and an overflow of
+        # an absurd error is inf, not a warning
+        self._kp = tuple(float(k) for k in self.gains.kp)
+        self._kd = tuple(float(k) for k in self.gains.kd)
         self.friction_compensation = friction_compensation
         self._no_feedforward = np.zeros(8)
         if dynamics is None:  # pinocchio is loaded here, not by importing ControlOutput
@@ -124,12 +167,22 @@ class ComputedTorqueLaw:
         xd, yd, psid = reference.pose.tolist()
         vxd, vyd, wzd = reference.velocity.tolist()
         axd, ayd, alphad = reference.acceleration.tolist()
-        (kpx, kpy, kpz), (kdx, kdy, kdz) = self.gains.kp, self.gains.kd
+        (kpx, kpy, kpz), (kdx, kdy, kdz) = self._kp, self._kd
         cos, sin = math.cos(psi), math.sin(psi)
         error = (xd - x, yd - y, math.pi - (math.pi - (psid - psi)) % (2.0 * math.pi))  # wrap_angle
-        ux = axd + kdx * (vxd - (cos * vx - sin * vy)) + kpx * error[0]
-        uy = ayd + kdy * (vyd - (sin * vx + cos * vy)) + kpy * error[1]
-        uz = alphad + kdz * (wzd - wz) + kpz * error[2]
+        ex, ey, ez = error
+        # the velocity the position feedback commands, bounded (module docstring)
+        fx = kpx / kdx * ex if kdx > 0.0 else 0.0  # kd = 0 only where kp = 0 (Gains)
+        fy = kpy / kdy * ey if kdy > 0.0 else 0.0
+        fz = kpz / kdz * ez if kdz > 0.0 else 0.0
+        if (vxd + fx) * (vxd + fx) + (vyd + fy) * (vyd + fy) > MAX_COMMANDED_SPEED**2:
+            scale = feedback_scale((vxd, vyd), (fx, fy), MAX_COMMANDED_SPEED)
+            ex, ey = scale * ex, scale * ey
+        if abs(wzd + fz) > MAX_COMMANDED_YAW_RATE:
+            ez = feedback_scale((wzd,), (fz,), MAX_COMMANDED_YAW_RATE) * ez
+        ux = axd + kdx * (vxd - (cos * vx - sin * vy)) + kpx * ex
+        uy = ayd + kdy * (vyd - (sin * vx + cos * vy)) + kpy * ey
+        uz = alphad + kdz * (wzd - wz) + kpz * ez
         accel_body = np.array([cos * ux + sin * uy + wz * vy, -sin * ux + cos * uy - wz * vx, uz])
         pose_error = np.array(error)
         inertia, bias = self.dynamics.compute(steer, twist_body)

@@ -47,12 +47,12 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from allocator.errors import InputError
+from allocator.errors import InputError, shown
 from allocator.estimation.odometry import integrate_pose, wrap_angle
 from allocator.linalg import solve3
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
-from allocator.validation import as_period, as_positive, as_vector
+from allocator.validation import as_period, as_positive, as_vector, check_at_most
 
 TRIPLES = np.array(list(itertools.combinations(range(N_JOINTS), 3)))  # (56, 3)
 SUBSETS = [s for m in range(N_JOINTS, 3, -1) for s in itertools.combinations(range(N_JOINTS), m)]
@@ -87,6 +87,23 @@ _TIER_FAILED = np.where(SUBSET_SIZES == 4, 10.0, 100.0)
 _SELECT = np.stack([SUBSET_MASKS, np.ones_like(SUBSET_MASKS)], axis=1).astype(float)  # (163, 2, 8)
 
 
+#: [frames] longest estimator window (10 s at 1 kHz; the paper's is 1, ours 10)
+MAX_WINDOW = 10_000
+#: upper ends of :class:`EstimatorConfig`'s numbers, in their units: far beyond any
+#: sensible value, below the ones that overflow the noise model
+ESTIMATOR_RANGES = {
+    "consensus_factor": 1e3,  # [-]
+    "rate_noise_floor": 1e2,  # [rad/s]
+    "roll_slip_floor": 1e3,  # [rad/s]
+    "steer_slip_floor": 1e3,  # [rad/s]
+    "slip_max": 1e3,  # [-]
+    "spike_gate": 1e9,  # [-]
+    "length_scale": 1e2,  # [m]
+    "roll_angle_noise": 1.0,  # [rad]
+    "steer_angle_noise": 1.0,  # [rad]
+}
+
+
 @dataclass(frozen=True)
 class EstimatorConfig:
     """Settings of :class:`SlipEstimator` (units in brackets).
@@ -108,6 +125,10 @@ class EstimatorConfig:
             subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
             twist is the window's instead (an encoder glitch: the windowed subset
             test cannot see a one-frame rate spike) [-]; ``inf`` disables the gate.
+
+    Ranges (issue 14; from a file, in code): every number finite and > 0, at most
+    :data:`ESTIMATOR_RANGES` (``window`` at most :data:`MAX_WINDOW` frames: it sizes
+    the estimator's buffers), ``min_volume < 1``.
     """
 
     length_scale: float | None = None
@@ -132,12 +153,15 @@ class EstimatorConfig:
             "slip_max",
             "spike_gate",
         ):
-            as_positive(name, getattr(self, name))
+            value = as_positive(name, getattr(self, name))
+            if name in ESTIMATOR_RANGES:
+                check_at_most(name, value, ESTIMATOR_RANGES[name])
         if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
-            raise InputError("window", f"must be an integer >= 1. Got: {self.window!r}")
+            raise InputError("window", f"must be an integer >= 1. Got: {shown(self.window)}")
+        check_at_most("window", self.window, MAX_WINDOW)
         for name in ("length_scale", "roll_angle_noise", "steer_angle_noise"):
             if getattr(self, name) is not None:
-                as_positive(name, getattr(self, name))
+                check_at_most(name, as_positive(name, getattr(self, name)), ESTIMATOR_RANGES[name])
         if self.min_volume >= 1.0:
             raise InputError("min_volume", f"must be < 1. Got: {self.min_volume}")
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from allocator import wire
 from allocator.control.controller import Controller, PeriodOutput
+from allocator.control.modes import ControllerMode
 from allocator.control.reference import Reference
 from allocator.control.trajectory import Trajectory
 from allocator.errors import PcvError
@@ -301,12 +302,21 @@ class FrameHandler:
     # ------------------------------------------------------------ other inputs
 
     def trajectory_update(self, update: wire.TrajectoryUpdate) -> bool:
-        """Apply a replace or append; False (counted) if it cannot be applied."""
+        """Apply a replace or append; False (counted) if it cannot be applied, or if a
+        replace starts farther than ``max_start_distance`` (or ``max_start_heading``)
+        from the pose the law feeds back (issue 14: a trajectory 50 m away passed
+        every check and drove the vehicle there at its top speed). An append
+        continues the current trajectory, which passed this check."""
         try:
             trajectory = update.apply(self.trajectory)
         except PcvError as exc:
             self._reject(CounterKind.TRAJECTORY, "cannot apply", exc)
             return False
+        if update.action == wire.TrajectoryAction.REPLACE:
+            far = self._start_too_far(trajectory.start_pose)
+            if far:
+                self._reject(CounterKind.TRAJECTORY, "start too far from the pose estimate", far)
+                return False
         if update.action == wire.TrajectoryAction.REPLACE:
             self.trajectory_start = update.start_stamp  # None: the next frame's stamp
         self.trajectory = trajectory
@@ -317,6 +327,27 @@ class FrameHandler:
             trajectory.duration,
         )
         return True
+
+    def _start_too_far(self, start: np.ndarray) -> str:
+        """Why a trajectory starting at ``start`` (x, y, psi) is too far from the pose
+        fed back to the law ("" if it is not)."""
+        controller = self.controller
+        pose = (
+            controller.naive_pose
+            if self.mode is ControllerMode.NAIVE
+            else controller.estimator.pose
+        )
+        distance = math.hypot(start[0] - pose[0], start[1] - pose[1])
+        heading = abs(math.remainder(start[2] - pose[2], 2.0 * math.pi))
+        limit, turn = self.config.max_start_distance, self.config.max_start_heading
+        if not distance <= limit:
+            return f"start {distance:.3g} m from the pose estimate, at most {limit:g} m"
+        if not heading <= turn:
+            return (
+                f"start heading {math.degrees(heading):.3g} deg from the estimate's, "
+                f"at most {math.degrees(turn):g} deg"
+            )
+        return ""
 
     def switch(self, request: wire.ModeRequest) -> None:
         """Switch to the requested mode, solver and gains, all or nothing, from the

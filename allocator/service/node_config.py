@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,6 +20,14 @@ from allocator.wire.keys import vehicle_keys
 
 DEFAULT_VEHICLE = "pcv-1"
 DEFAULT_CONTROL_PERIOD = 1e-3  # [s], the plant's default ``[plant] control_period``
+#: [m] default ``[service] max_start_distance``: farthest a replacing trajectory may
+#: start from the pose estimate (the vehicle's own length scale: a step the law takes
+#: in about a second at the default gains, within the commanded-speed bound)
+DEFAULT_MAX_START_DISTANCE = 2.0
+#: [deg] default ``[service] max_start_heading_deg``: the same for the heading
+DEFAULT_MAX_START_HEADING_DEG = 45.0
+#: [m] and [deg]: the largest values the two keys take (a bound is a bound)
+MAX_START_DISTANCE, MAX_START_HEADING_DEG = 100.0, 180.0
 
 
 @dataclass(frozen=True)
@@ -35,6 +44,9 @@ class NodeConfig:
         trajectory: initial trajectory (t = 0 at plant stamp 0), or None to hold
             the start pose until a trajectory arrives.
         start_pose: (x, y, psi) the estimator starts from [m, m, rad].
+        max_start_distance: [m] a replacing trajectory whose start is farther than
+            this from the pose estimate is rejected (``[service]``, issue 14).
+        max_start_heading: [rad] the same for its start heading.
     """
 
     vehicle_id: str
@@ -44,6 +56,8 @@ class NodeConfig:
     period: float = DEFAULT_CONTROL_PERIOD
     trajectory: Trajectory | None = None
     start_pose: tuple = (0.0, 0.0, 0.0)
+    max_start_distance: float = DEFAULT_MAX_START_DISTANCE
+    max_start_heading: float = math.radians(DEFAULT_MAX_START_HEADING_DEG)
 
 
 def load_node_config(
@@ -52,9 +66,11 @@ def load_node_config(
     """A :class:`NodeConfig` from an experiment file (docs/experiments.md).
 
     Reads ``vehicle``, ``[controller]``, ``[trajectory]``, ``[plant] control_period``,
-    and the encoder model of ``[motor_driver]`` (``counts_per_rev``,
+    the encoder model of ``[motor_driver]`` (``counts_per_rev``,
     ``encoder_noise_std``) to match the estimator's angle noise as
-    ``sim.experiment`` does. ``mode`` defaults to the file's first mode.
+    ``sim.experiment`` does, and ``[service]``: ``max_start_distance`` [m] in
+    (0, :data:`MAX_START_DISTANCE`] and ``max_start_heading_deg`` in (0,
+    :data:`MAX_START_HEADING_DEG`]. ``mode`` defaults to the file's first mode.
 
     Raises:
         ConfigError: naming the file, the key and the value.
@@ -83,4 +99,30 @@ def load_node_config(
     period = root.table("plant", required=False).positive("control_period", DEFAULT_CONTROL_PERIOD)
     vehicle_keys(vehicle_id)  # checks the id
     start = tuple(trajectory.start_pose) if trajectory is not None else (0.0, 0.0, 0.0)
-    return NodeConfig(vehicle_id, vehicle, settings, mode, period, trajectory, start)
+    service = root.table("service", required=False)
+    service.reject_unknown({"max_start_distance", "max_start_heading_deg"})
+    distance = service.number(
+        "max_start_distance",
+        DEFAULT_MAX_START_DISTANCE,
+        low=0.0,
+        strict_low=True,
+        high=MAX_START_DISTANCE,
+    )
+    heading = service.number(
+        "max_start_heading_deg",
+        DEFAULT_MAX_START_HEADING_DEG,
+        low=0.0,
+        strict_low=True,
+        high=MAX_START_HEADING_DEG,
+    )
+    return NodeConfig(
+        vehicle_id,
+        vehicle,
+        settings,
+        mode,
+        period,
+        trajectory,
+        start,
+        distance,
+        math.radians(heading),
+    )

@@ -12,8 +12,35 @@ namespace pcv {
 namespace {
 constexpr double kPi = 3.141592653589793;
 constexpr double kHalfPi = kPi / 2;  // == np.pi / 2
+// allocator/control/law.py: MAX_COMMANDED_SPEED [m/s], MAX_COMMANDED_YAW_RATE [rad/s]
+constexpr double kMaxCommandedSpeed = 2.0;
+constexpr double kMaxCommandedYawRate = 2.0;
 
 inline double dot3(const double* a, const double* b) { return (a[0] * b[0] + a[1] * b[1]) + a[2] * b[2]; }
+
+// law.py feedback_scale: the largest s in [0, 1] with |velocity + s feedback| <= bound
+// (the same operations in the same order)
+double feedback_scale(const double* velocity, const double* feedback, int n, double bound) {
+  const double limit = bound * bound;
+  double reached = 0.0, aa = 0.0, peak = 0.0;
+  for (int k = 0; k < n; ++k) {
+    reached += (velocity[k] + feedback[k]) * (velocity[k] + feedback[k]);
+    aa += velocity[k] * velocity[k];
+    peak = std::max(peak, std::fabs(feedback[k]));
+  }
+  if (reached <= limit) return 1.0;
+  if (aa >= limit || !(peak > 0.0)) return 0.0;
+  double uu = 0.0, vu = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double u = feedback[k] / peak;
+    uu += u * u;
+    vu += velocity[k] * u;
+  }
+  const double norm = std::sqrt(uu);
+  const double along = vu / norm;
+  const double reach = std::sqrt(std::max(0.0, along * along - (aa - limit))) - along;
+  return std::min(1.0, std::max(0.0, reach / (peak * norm)));
+}
 }  // namespace
 
 Kinematics::Kinematics(const VehicleParams& v) {
@@ -165,9 +192,21 @@ void Law::compute(const double* ref_pose, const double* ref_velocity, const doub
     mod = std::copysign(0.0, two_pi);
   }
   const double error[3] = {ref_pose[0] - x, ref_pose[1] - y, kPi - mod};
-  const double ux = ref_acceleration[0] + kd_[0] * (ref_velocity[0] - (c * vx - s * vy)) + kp_[0] * error[0];
-  const double uy = ref_acceleration[1] + kd_[1] * (ref_velocity[1] - (s * vx + c * vy)) + kp_[1] * error[1];
-  const double uz = ref_acceleration[2] + kd_[2] * (ref_velocity[2] - wz) + kp_[2] * error[2];
+  // the velocity the position feedback commands, bounded (law.py's module docstring)
+  double fed[3] = {error[0], error[1], error[2]};
+  double f[3];
+  for (int a = 0; a < 3; ++a) f[a] = kd_[a] > 0.0 ? kp_[a] / kd_[a] * error[a] : 0.0;
+  const double cx = ref_velocity[0] + f[0], cy = ref_velocity[1] + f[1];
+  if (cx * cx + cy * cy > kMaxCommandedSpeed * kMaxCommandedSpeed) {
+    const double scale = feedback_scale(ref_velocity, f, 2, kMaxCommandedSpeed);
+    fed[0] = scale * error[0];
+    fed[1] = scale * error[1];
+  }
+  if (std::fabs(ref_velocity[2] + f[2]) > kMaxCommandedYawRate)
+    fed[2] = feedback_scale(ref_velocity + 2, f + 2, 1, kMaxCommandedYawRate) * error[2];
+  const double ux = ref_acceleration[0] + kd_[0] * (ref_velocity[0] - (c * vx - s * vy)) + kp_[0] * fed[0];
+  const double uy = ref_acceleration[1] + kd_[1] * (ref_velocity[1] - (s * vx + c * vy)) + kp_[1] * fed[1];
+  const double uz = ref_acceleration[2] + kd_[2] * (ref_velocity[2] - wz) + kp_[2] * fed[2];
   const double accel[3] = {c * ux + s * uy + wz * vy, -s * ux + c * uy - wz * vx, uz};
   double A[9], B[3];
   dyn_.compute(steer, twist, A, B);

@@ -1,5 +1,7 @@
 """Computed-torque PD law (eq. 21-22)."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -119,3 +121,72 @@ def test_controller_switch_keeps_the_estimate(vehicle, backend):
     with pytest.raises(UnknownSolverError):
         controller.switch("qp", solver="nosuchsolver")
     assert controller.mode == "naive"  # nothing changed
+
+
+@pytest.mark.parametrize("gains", [Gains(), Gains(kp=(100.0,) * 3, kd=(10.0,) * 3)])
+@pytest.mark.parametrize("distance", [50.0, 1e300])
+def test_regression_a_reference_50_m_away_commanded_more_than_the_speed_limit(
+    vehicle, gains, distance
+):
+    """Issue 14: the PD error was unbounded, so a reference 50 m (or 1e300 m) away made
+    the law drive the vehicle at 2.61 m/s (the motors' limit, not the 2 m/s of the
+    trajectories). The position feedback's velocity K_D^-1 K_P e is now bounded: on
+    the reduced model the vehicle approaches the far reference at MAX_COMMANDED_SPEED
+    and no faster, in the reference's direction."""
+    from allocator.control.law import MAX_COMMANDED_SPEED
+
+    law = ComputedTorqueLaw(vehicle, gains, friction_compensation=False)
+    ref = Reference(np.array([distance * 0.6, distance * 0.8, 0.0]), np.zeros(3), np.zeros(3))
+    pose, twist, steer, dt = np.zeros(3), np.zeros(3), np.zeros(4), 1e-3
+    speeds = []
+    for _ in range(5000):
+        out = law.compute(ref, pose, twist, steer)
+        inertia, bias = law.dynamics.compute(steer, twist)
+        twist = twist + np.linalg.solve(inertia, out.wrench - bias) * dt
+        pose = pose + twist * dt  # heading stays 0: body frame = world frame
+        speeds.append(float(np.hypot(*twist[:2])))
+    assert max(speeds) <= MAX_COMMANDED_SPEED * (1 + 1e-9)
+    assert speeds[-1] == pytest.approx(MAX_COMMANDED_SPEED, rel=1e-3)  # it does approach
+    np.testing.assert_allclose(twist[:2] / speeds[-1], [0.6, 0.8], atol=1e-9)
+    assert np.isfinite(out.pose_error).all() and out.pose_error[0] > 0  # reported unscaled
+
+
+def test_the_feedback_bound_leaves_an_ordinary_error_alone(vehicle, law, monkeypatch):
+    """Below the bound the law is eq. (21) as before, bit for bit (the same output
+    with the bound removed)."""
+    from allocator.control import law as law_module
+
+    ref = Reference(np.array([0.05, -0.02, 0.01]), np.array([0.3, 0.1, 0.0]), np.zeros(3))
+    args = (ref, np.zeros(3), np.array([0.25, 0.05, 0.0]), np.zeros(4))
+    bounded = law.compute(*args)
+    monkeypatch.setattr(law_module, "MAX_COMMANDED_SPEED", math.inf)
+    monkeypatch.setattr(law_module, "MAX_COMMANDED_YAW_RATE", math.inf)
+    unbounded = law.compute(*args)
+    for mine, theirs in zip(bounded, unbounded, strict=True):
+        np.testing.assert_array_equal(mine, theirs)
+
+
+def test_feedback_scale_puts_the_commanded_velocity_on_the_bound():
+    from allocator.control.law import feedback_scale
+
+    assert feedback_scale((0.1, 0.0), (0.5, 0.0), 2.0) == 1.0
+    assert feedback_scale((2.0, 0.0), (1.0, 1.0), 2.0) == 0.0  # the reference alone is at it
+    s = feedback_scale((1.0, 0.0), (0.0, 10.0), 2.0)
+    assert math.hypot(1.0, 10.0 * s) == pytest.approx(2.0)
+    s = feedback_scale((0.0,), (-1e300,), 2.0)
+    assert s * 1e300 == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (dict(kp=(1e5, 4.0, 4.0)), "kp: gains must be <= 10000"),
+        (dict(kp=(1e150, 4.0, 4.0)), "kp: gains must be <= 10000"),
+        (dict(kd=(4.0, 101.0, 4.0)), "kd: gains must be <= 100"),
+        (dict(kd=(4.0, 0.0, 4.0)), "kd: must be > 0 on every axis with kp > 0"),
+    ],
+)
+def test_gains_out_of_their_range_are_rejected(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        Gains(**kwargs)
+    Gains(kp=(0.0, 4.0, 1e4), kd=(0.0, 100.0, 4.0))  # the bounds themselves, kp = kd = 0

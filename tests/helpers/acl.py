@@ -32,7 +32,7 @@ TIMEOUT = 10.0  # [s] bound on any one expected message
 
 FORGED_SEQ = 900_000  # frame_seq of forged torque commands: no plant frame has it
 GOOD_START = (1.0, 0.0, 0.0)  # the operator's trajectory starts (and is held) here
-FORGED_START = (0.0, 5.0, 0.0)  # a forged trajectory's start pose
+FORGED_START = (0.0, 1.5, 0.0)  # a forged trajectory's start pose (within max_start_distance)
 
 
 def credentials(user: str) -> Credentials:

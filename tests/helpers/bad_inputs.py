@@ -248,6 +248,14 @@ for mu in (0.0, -0.5, 11.0):
     case(K, f"mu {mu:g}", lambda m=mu: AllocatorConfig(mu=m))
 case(K, "null_space_gain -1", lambda: AllocatorConfig(null_space_gain=(-1.0, 0.1)))
 case(K, "kp -1", lambda: Gains(kp=(-1.0, 4.0, 4.0)))
+case(K, "kp 1e300", lambda: Gains(kp=(1e300, 4.0, 4.0)), names="kp")  # issue 14
+case(K, "kd 1e5", lambda: Gains(kd=(4.0, 1e5, 4.0)), names="kd")
+case(K, "kd 0 with kp 4", lambda: Gains(kd=(4.0, 0.0, 4.0)), names="kd")
+case(K, "tracking 1e300", lambda: QpWeights(tracking=1e300))
+case(K, "smoothing 1e12", lambda: QpWeights(smoothing=1e12))
+case(K, "null_space_gain 1e9", lambda: AllocatorConfig(null_space_gain=(1e9, 0.1)))
+case(K, "window 10**9", lambda: EstimatorConfig(window=10**9))
+case(K, "spike_gate 1e300", lambda: EstimatorConfig(spike_gate=1e300))
 case(K, "time_budget -1", lambda: AllocatorConfig(time_budget=-1.0))
 case(K, "violation_tolerance -1", lambda: AllocatorConfig(violation_tolerance=-1.0))
 case(K, "slip_memory 1", lambda: QpWeights(slip_memory=1.0))
@@ -282,6 +290,12 @@ case(
     names="points",
 )
 case(K, "points 1 point", lambda: Waypoints((0.0,), ((0, 0),)), names="points")
+case(
+    K,
+    "points too many",
+    lambda: Waypoints(tuple(map(float, range(10_001))), ((0.0, 0.0),) * 10_001),
+    names="points",
+)
 case(K, "segments none", lambda: Trajectory([]), names="segments")
 case(K, "segments too many", lambda: Trajectory([Hold(1.0)] * (MAX_SEGMENTS + 1)), names="segments")
 
@@ -610,6 +624,27 @@ case(
     experiment_file("kp = [4.0, 4.0, 4.0]", "kp = [-4.0, 4.0, 4.0]"),
     ConfigError,
     "kp",
+)
+case(
+    K,
+    "kp 1e300",
+    experiment_file("kp = [4.0, 4.0, 4.0]", "kp = [1e300, 4.0, 4.0]"),
+    ConfigError,
+    "controller.kp",
+)
+case(
+    K,
+    "qp tracking 1e300",
+    experiment_file(append="\n[controller.qp]\ntracking = 1e300\n"),
+    ConfigError,
+    "controller.qp.tracking",
+)
+case(
+    K,
+    "estimator window 10**9",
+    experiment_file(append="\n[controller.estimator]\nwindow = 1000000000\n"),
+    ConfigError,
+    "controller.estimator.window",
 )
 case(
     K,

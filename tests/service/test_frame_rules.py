@@ -225,3 +225,53 @@ def test_a_refused_frame_changes_nothing(handler):
     assert handler.trajectory_start is None and handler.last_seq is None
     assert "restart: joined a running plant" not in handler.health.named_counts()
     assert handler.health.rejected() == {"encoders: controller refused the frame": 1}
+
+
+@pytest.mark.parametrize(
+    ("start", "reason"),
+    [
+        ((50.0, 0.0, 0.0), "50 m from the pose estimate"),
+        ((1e300, 0.0, 0.0), "1e+300 m from the pose estimate"),
+        ((0.5, 0.5, 1.6), "start heading 91.7 deg"),
+    ],
+)
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # 1e300^2 checked
+def test_regression_a_trajectory_starting_50_m_away_drove_the_vehicle_there(
+    handler, start, reason, caplog
+):
+    """Issue 14: a trajectory that passed every check but started 50 m (or 1e300 m)
+    away drove the vehicle at 2.61 m/s for over 10 s. A replace must start within
+    ``[service] max_start_distance`` (2 m) and ``max_start_heading_deg`` (45 deg) of
+    the pose estimate; an append continues the trajectory in effect."""
+    from allocator.control.trajectory import Line, Trajectory
+
+    assert _run(handler, range(10)) == list(range(10))
+    line = [Line(duration=2.0, speed=0.1, direction=0.0, ramp=1.0)]
+    far = wire.TrajectoryUpdate.from_trajectory(Trajectory(line, start))
+    before = handler.trajectory
+    assert handler.trajectory_update(far) is False and handler.trajectory is before
+    counts = handler.health.named_counts()
+    assert counts == {"trajectory: start too far from the pose estimate": 1}
+    assert reason in caplog.text
+    near = wire.TrajectoryUpdate.from_trajectory(Trajectory(line, (1.2, -1.5, -0.7)))
+    assert handler.trajectory_update(near) is True
+    append = wire.TrajectoryUpdate(wire.TrajectoryAction.APPEND, tuple(line))
+    assert handler.trajectory_update(append) is True
+    assert handler.trajectory.duration == 4.0
+
+
+def test_the_start_distance_is_configured_in_the_service_table(tmp_path):
+    from allocator.errors import ConfigError
+    from allocator.service.node_config import MAX_START_DISTANCE
+
+    text = PAPER.read_text().replace('"vehicles/', f'"{PAPER.parent}/vehicles/')
+    path = tmp_path / "exp.toml"
+    path.write_text(text + "\n[service]\nmax_start_distance = 0.5\nmax_start_heading_deg = 10.0\n")
+    config = load_node_config(path, "fh-1", "pinv")
+    assert config.max_start_distance == 0.5 and config.max_start_heading == pytest.approx(
+        0.1745, abs=1e-4
+    )
+    for bad in ("max_start_distance = 0.0", f"max_start_distance = {2 * MAX_START_DISTANCE}"):
+        path.write_text(text + f"\n[service]\n{bad}\n")
+        with pytest.raises(ConfigError, match="service.max_start_distance: must be"):
+            load_node_config(path, "fh-1", "pinv")
