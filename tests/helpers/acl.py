@@ -40,12 +40,14 @@ def credentials(user: str) -> Credentials:
     return read_credentials(TEST_CREDENTIALS / f"{user}.toml")
 
 
-def frame(vehicle: str, seq: int) -> bytes:
-    """An encoder frame of a vehicle at rest (zero positions and rates)."""
+def frame(vehicle: str, seq: int, stamp: float | None = None) -> bytes:
+    """An encoder frame of a vehicle at rest (zero positions and rates), stamped
+    ``seq`` ms unless ``stamp`` [s] is given."""
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    stamp = seq * 1e-3 if stamp is None else stamp
     return wire.encode(
         "encoder_frame",
-        wire.EncoderFrame(vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags),
+        wire.EncoderFrame(vehicle, seq, stamp, np.zeros(8), np.zeros(8), flags),
     )
 
 

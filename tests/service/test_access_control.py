@@ -41,6 +41,7 @@ from tests.helpers.acl import (
     attack,
     credentials,
     follows,
+    frame,
     open_plant,
     trajectory,
 )
@@ -224,6 +225,49 @@ def test_unauthenticated_and_unauthorized_sessions_have_no_effect():
             hub.stop()
     assert hub.log.count("trajectory replace") == 1, hub.log  # the operator's only
     assert "mode naive" not in hub.log
+
+
+@pytest.mark.zenoh
+def test_regression_a_burst_far_ahead_through_the_secured_hub_locked_the_plant_out():
+    """Issue 14: with the plant's own credentials (the access control lets its frames
+    through), 20 consecutive frames far ahead in seq with stamps 0.5 s ahead locked
+    the running plant out for good. The frame rules reject them (a seq step must be
+    its stamp step): every real frame after the burst is answered."""
+    where, vehicle = endpoint(free_port()), "veh-lock"
+    hub = PcvProcess(
+        "-v",
+        "serve",
+        PAPER,
+        "--vehicle",
+        vehicle,
+        "--zenoh-config",
+        str(HUB),
+        "--zenoh-credentials",
+        str(TEST_CREDENTIALS / "allocator.toml"),
+        "--listen",
+        where,
+    )
+    try:
+        plant = open_plant(where, vehicle)
+        try:
+            for _ in range(50):
+                plant.step()
+            stamp = plant.seq * 1e-3
+            for k in range(20):
+                forged = frame(vehicle, plant.seq + 10_000 + k, stamp + 0.5 + k * 1e-3)
+                plant.put(plant.keys.encoders, forged)
+            states = [plant.step() for _ in range(50)]  # each waits for its own answer
+            assert [s.frame_seq for s in states] == list(range(50, 100))
+            replies = plant.session.get(plant.keys.health, timeout=10.0)
+            health = json.loads(next(r.ok for r in replies if r.ok).payload.to_string())
+        finally:
+            plant.close()
+        assert health["counts"]["encoders: seq jump disagrees with its stamp jump"] == 20
+        assert health["answered"] == 100
+        assert hub.stop() == 0
+    finally:
+        if hub.process.poll() is None:
+            hub.stop()
 
 
 @pytest.mark.zenoh

@@ -188,6 +188,32 @@ def test_restarted_plant_is_noticed_and_the_allocator_starts_over():
     assert "stale seq" not in allocator.log  # frame 0 of the second plant was accepted
 
 
+def test_regression_one_forged_frame_to_an_idle_node_made_the_next_plant_fail_at_frame_0():
+    """Issue 14: one forged frame (seq 3) sent to an idle node was answered; the real
+    lockstep plant's frame 0 then looked like a restart held for confirmation, and
+    the plant gave up waiting for its answer. The plant's first token starts the node
+    over: the run is answered from frame 0, exactly as on a node that saw nothing."""
+    from sim.plant_node import record_lockstep
+    from tests.helpers.acl import frame
+
+    experiment = dataclasses.replace(load_experiment(PAPER), duration=0.2)
+    where = endpoint(free_port())
+    allocator = Node("idle-a", "--listen", where)
+    with stopped_at_exit(allocator):
+        allocator.wait_for_log("allocator node idle-a")
+        with zenoh.open(loopback_config(connect=[where])) as session:
+            wait_for_node(session, "idle-a")
+            session.put("pcv/idle-a/encoders", frame("idle-a", 3))
+            _wait_until_answered(where, "idle-a", 1)  # the forged frame was taken
+        run = record_lockstep(experiment, "pinv", loopback_config(connect=[where]), "idle-a")
+        steps = round(0.2 / experiment.plant_config.control_period)
+        _wait_until_answered(where, "idle-a", 1 + steps + 1)
+        assert allocator.stop() == 0
+    assert run.torques.shape == (steps, 8) and np.isfinite(run.torques).all()
+    assert "the first plant declared its token" in allocator.log
+    assert "restart held for confirmation" not in allocator.log
+
+
 def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered():
     """Frames dropped, duplicated and reordered on the link: the allocator answers
     each frame that arrives in order exactly once, rejects duplicates and older
