@@ -317,7 +317,6 @@ class FrameHandler:
             if far:
                 self._reject(CounterKind.TRAJECTORY, "start too far from the pose estimate", far)
                 return False
-        if update.action == wire.TrajectoryAction.REPLACE:
             self.trajectory_start = update.start_stamp  # None: the next frame's stamp
         self.trajectory = trajectory
         log.info(
