@@ -118,6 +118,7 @@ def experiment_from_table(root: Table) -> Experiment:
             "plant",
             "motor_driver",
             "terrain",
+            "service",  # the allocator node's (allocator/service/node_config.py)
         }
     )
     vehicle = vehicle_of_experiment(root)

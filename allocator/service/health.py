@@ -22,6 +22,8 @@ from collections import Counter
 from enum import StrEnum
 from typing import TYPE_CHECKING, Any, NamedTuple
 
+from allocator.errors import shown_text
+
 if TYPE_CHECKING:
     import zenoh
 
@@ -113,7 +115,8 @@ class Health:
             n = self.counts[key] = before + times
         if _worth_logging(before, n):
             verb = "rejected " if key.kind.is_rejected_input else ""
-            self._log.log(level, "%s%s (%s); %d so far", verb, key.name, detail, n)
+            shown = shown_text(str(detail))  # a 5 MB value costs a line of log, not 5 MB
+            self._log.log(level, "%s%s (%s); %d so far", verb, key.name, shown, n)
         return n
 
     def _snapshot(self) -> dict[CounterKey, int]:

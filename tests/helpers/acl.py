@@ -32,7 +32,7 @@ TIMEOUT = 10.0  # [s] bound on any one expected message
 
 FORGED_SEQ = 900_000  # frame_seq of forged torque commands: no plant frame has it
 GOOD_START = (1.0, 0.0, 0.0)  # the operator's trajectory starts (and is held) here
-FORGED_START = (0.0, 5.0, 0.0)  # a forged trajectory's start pose
+FORGED_START = (0.0, 1.5, 0.0)  # a forged trajectory's start pose (within max_start_distance)
 
 
 def credentials(user: str) -> Credentials:
@@ -40,12 +40,14 @@ def credentials(user: str) -> Credentials:
     return read_credentials(TEST_CREDENTIALS / f"{user}.toml")
 
 
-def frame(vehicle: str, seq: int) -> bytes:
-    """An encoder frame of a vehicle at rest (zero positions and rates)."""
+def frame(vehicle: str, seq: int, stamp: float | None = None) -> bytes:
+    """An encoder frame of a vehicle at rest (zero positions and rates), stamped
+    ``seq`` ms unless ``stamp`` [s] is given."""
     flags = wire.DriverFlags(*(np.zeros(8, dtype=bool),) * 3)
+    stamp = seq * 1e-3 if stamp is None else stamp
     return wire.encode(
         "encoder_frame",
-        wire.EncoderFrame(vehicle, seq, seq * 1e-3, np.zeros(8), np.zeros(8), flags),
+        wire.EncoderFrame(vehicle, seq, stamp, np.zeros(8), np.zeros(8), flags),
     )
 
 
