@@ -226,12 +226,25 @@ class FrameHandler:
         """``frame``'s seq step from the last answered frame, times the period, is its
         stamp step within ``JUMP + CLOCK_RATE_TOLERANCE * step`` (True with no last
         frame). Every frame within ``JUMP`` in both agrees."""
+        return self._agrees(frame.seq, frame.stamp)
+
+    def _agrees(self, seq: int, stamp: float) -> bool:
         last = self.last_seq
         if last is None:
             return True
-        by_seq = (frame.seq - last) * self.config.period
-        by_stamp = frame.stamp - self._last_stamp
+        by_seq = (seq - last) * self.config.period
+        by_stamp = stamp - self._last_stamp
         return abs(by_stamp - by_seq) <= JUMP + CLOCK_RATE_TOLERANCE * max(by_seq, by_stamp)
+
+    def follows_on(self, seq: int, stamp: float) -> bool:
+        """A frame with ``seq`` and ``stamp`` [s] (read from its header, not yet decoded)
+        is newer than the last answered one and its seq step agrees with its stamp
+        step: the frames the input budget keeps first (a burst of forged frames far
+        ahead cannot crowd the plant's own frame out)."""
+        last = self.last_seq
+        return last is None or (
+            seq > last and stamp > self._last_stamp and self._agrees(seq, stamp)
+        )
 
     def in_sequence(self, frame: wire.EncoderFrame) -> bool:
         """``frame`` would be taken at once (newer than the last, not a jump)."""

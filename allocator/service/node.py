@@ -27,8 +27,9 @@ Python thread in between. Each time it wakes it takes every frame waiting (at mo
 :data:`FRAME_INBOX`), rejects before decoding what the first bytes already tell (a
 payload over the frame size limit; another vehicle's id,
 :func:`~allocator.wire.header.frame_vehicle`), and passes at most
-:data:`FRAME_BUDGET` frames, the newest by seq, to the frame rules: the newest frame
-wins, the others are counted (``"encoders: over the input budget"``). A flood costs
+:data:`FRAME_BUDGET` frames to the frame rules, first those that follow on from the
+last answered frame (newer, seq step agreeing with stamp step, read from the header),
+then the rest, each newest first by seq: the newest frame wins, the others are counted (``"encoders: over the input budget"``). A flood costs
 the loop a few microseconds per frame, and a frame waits behind at most one inbox of
 them.
 Trajectory updates, mode requests and the plant's token go through a bounded inbox of
@@ -44,6 +45,7 @@ This module never imports ``sim`` (the plant side) or dartpy.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import queue
 import signal
@@ -77,7 +79,7 @@ POLL_INTERVAL = 0.1  # [s] how often the loop's watcher checks for a stop
 #: frames the encoder inbox holds (when it is full, Zenoh waits before delivering more);
 #: also the most frames one wake-up of the loop looks at
 FRAME_INBOX = 256
-#: frames of one wake-up that go through the frame rules, the newest by seq; the others
+#: frames of one wake-up that go through the frame rules (node docstring: which); the others
 #: are counted (``"encoders: over the input budget"``) and dropped
 FRAME_BUDGET = 16
 #: trajectory updates, mode queries and plant token events waiting (beyond: dropped, counted)
@@ -257,7 +259,7 @@ class AllocatorNode:
 
     def _on_samples(self, samples: list) -> None:
         """The frames of one wake-up of the loop (module docstring): rejections before
-        decoding, then at most :data:`FRAME_BUDGET` frames, the newest by seq, through
+        decoding, then at most :data:`FRAME_BUDGET` frames (:func:`_budget_order`) through
         :meth:`_on_frames`."""
         received = time.perf_counter()
         count = self.health.count
@@ -282,7 +284,9 @@ class AllocatorNode:
                     continue
             payloads.append(payload)
         if len(payloads) > FRAME_BUDGET:
-            payloads.sort(key=_newest_first)
+            with self._lock:
+                follows_on = self.handler.follows_on
+            payloads.sort(key=functools.partial(_budget_order, follows_on))
             count(
                 CounterKind.ENCODERS,
                 "over the input budget",
@@ -475,10 +479,16 @@ class AllocatorNode:
         )
 
 
-def _newest_first(payload: bytes) -> tuple[bool, int]:
-    """Sort key: frames by seq, newest first; frames without a readable header last."""
+def _budget_order(
+    follows_on: Callable[[int, float], bool], payload: bytes
+) -> tuple[int, int]:
+    """Sort key of the input budget: first the frames the rules would take at once
+    (``follows_on``: newer than the last answered, seq step agreeing with stamp step),
+    then the others, each newest first by seq; frames without a readable header last."""
     header = frame_header(payload)
-    return (True, 0) if header is None else (False, -header.seq)
+    if header is None:
+        return (2, 0)
+    return (0 if follows_on(header.seq, header.stamp) else 1, -header.seq)
 
 
 def serve(
