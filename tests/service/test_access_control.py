@@ -262,8 +262,12 @@ def test_regression_a_burst_far_ahead_through_the_secured_hub_locked_the_plant_o
             health = json.loads(next(r.ok for r in replies if r.ok).payload.to_string())
         finally:
             plant.close()
-        assert health["counts"]["encoders: seq jump disagrees with its stamp jump"] == 20
-        assert health["answered"] == 100
+        counts = health["counts"]
+        # each forged frame rejected by the stamp rule, or, when the burst arrived in one
+        # wake-up of the loop, left over the input budget behind the plant's own frame
+        rejected = counts.get("encoders: seq jump disagrees with its stamp jump", 0)
+        assert rejected + counts.get("encoders: over the input budget", 0) == 20
+        assert rejected > 0 and health["answered"] == 100
         assert hub.stop() == 0
     finally:
         if hub.process.poll() is None:
