@@ -495,10 +495,13 @@ def test_regression_whole_values_in_error_messages_made_megabytes_of_log(caplog)
     from proto import pcv_pb2
 
     message = pcv_pb2.EncoderFrame.FromString(payload)
-    message.vehicle = huge
+    message.vehicle = "v" * 900  # under the frame size cap (1 KiB), over MAX_SHOWN
     with pytest.raises(MessageError) as caught:
         wire.decode("encoder_frame", message.SerializeToString())
     assert "vehicle: must match" in str(caught.value) and len(str(caught.value)) < 500
+    message.vehicle = huge  # over the cap: refused by its size, before it is parsed
+    with pytest.raises(MessageError, match="payload of 5000183 bytes, at most 1024"):
+        wire.decode("encoder_frame", message.SerializeToString())
     health = Health("allocator", "pcv-1", logging.getLogger("test.shown"))
     with caplog.at_level(logging.WARNING, logger="test.shown"):
         for _ in range(10):
