@@ -296,3 +296,20 @@ void QpBuilder::build(const double* jac, const double* wrench, const double* sli
 }
 
 }  // namespace pcv
+
+namespace pcv {
+
+bool saturated_min_norm(const double* jac, const double* wrench, const double* feedforward,
+                        const double* limits, double* torques) {
+  double x[3], base[kJoints];
+  solve_normal(jac, wrench, x);
+  apply(jac, x, base);
+  return saturate(base, feedforward, limits, torques);
+}
+
+bool saturated_feedforward(const double* feedforward, const double* limits, double* torques) {
+  const double zeros[kJoints] = {0};
+  return saturate(zeros, feedforward, limits, torques);
+}
+
+}  // namespace pcv

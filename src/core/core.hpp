@@ -11,6 +11,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 namespace pcv {
@@ -246,5 +247,149 @@ class QpBuilder {
   double upper_[kJoints];
   double sigma_[kCasters];
 };
+
+// -- the fused period (period.cpp, qp_daqp.cpp) -------------------------------------------
+
+// The allocation QP in daqp's dense layout (what QpBuilder::build fills), in arrays owned by
+// the caller: H (n x n), f (n), A (rows x n), bupper, blower, sense (bounds = n + rows).
+struct QpArrays {
+  double *H = nullptr, *f = nullptr, *A = nullptr, *bupper = nullptr, *blower = nullptr;
+  int32_t* sense = nullptr;
+  int n = kJoints, rows = 0, bounds = kJoints, equalities = 0;
+};
+
+// How a QP solve ended: allocator.allocation.backends.SolveStatus.
+enum class SolveKind { kOptimal, kInfeasible, kError };
+
+struct SolveOutcome {
+  SolveKind kind = SolveKind::kError;
+  int iterations = -1;
+  int exitflag = 0;       // daqp's exit flag, if the solver reports one (has_exitflag)
+  bool has_exitflag = false;
+  bool has_x = false;     // x (n) written: optimal only (its values are still checked)
+};
+
+// A QP solver of the allocation: daqp's C library (DaqpSolver) or, through the bindings, a
+// Python backend. solve() must not throw; it leaves qp's arrays unchanged.
+class QpSolver {
+ public:
+  virtual ~QpSolver() = default;
+  virtual SolveOutcome solve(const QpArrays& qp, double* x) = 0;
+  // a solved-but-wrong answer was rejected: do not warm-start from it (OsqpBackend.discard)
+  virtual void discard() {}
+};
+
+// daqp_quadprog (daqp's C API) on the builder's arrays, as daqp.solve(H, f, A, bupper,
+// blower, sense, **settings) calls it: a fresh setup and solve per call, the active set
+// written into a copy of sense (daqp's Python API writes into the caller's). Exit flag 1 is
+// optimal, -1 infeasible, anything else an error (DaqpBackend's mapping).
+class DaqpSolver : public QpSolver {
+ public:
+  DaqpSolver();  // daqp's default settings (those of daqp.solve's keywords)
+  ~DaqpSolver() override;
+  DaqpSolver(const DaqpSolver&) = delete;
+  DaqpSolver& operator=(const DaqpSolver&) = delete;
+  // A daqp.solve keyword setting (primal_tol, iter_limit, ...): false if `name` is not a
+  // field of daqp's settings or an integer field gets a non-integer value (the caller
+  // then uses daqp's Python API, which raises or converts as daqp does).
+  bool set(const char* name, double value, bool integer);
+  SolveOutcome solve(const QpArrays& qp, double* x) override;
+
+ private:
+  struct Settings;
+  Settings* settings_;
+  std::vector<int> sense_;
+  std::vector<double> lam_;
+};
+
+// AllocationStatus members, in the order of the bindings' table.
+enum class AllocationCode { kOptimal, kOk, kSaturated, kInfeasible, kSolverError, kOverrun };
+// What Allocation.detail says (the bindings format the text as allocator/ does).
+enum class DetailCode { kNone, kNonFiniteWrench, kNonFiniteSolution, kViolation, kOverrun,
+                        kExitflag, kSolver };
+
+struct AllocationResult {
+  AllocationCode status = AllocationCode::kOk;
+  DetailCode detail = DetailCode::kNone;
+  int iterations = 0;
+  int exitflag = 0;           // kExitflag's
+  double solve_time = 0.0;    // [s]
+  double residual = 0.0;      // ||C^T (tau - tau_ff) - F||, finite
+  double violation = 0.0;     // of an optimal answer, else 0
+  double detail_value = 0.0;  // kViolation: the violation; kOverrun: the budget [s]
+  double wrench[3] = {0, 0, 0};  // kNonFiniteWrench: the wrench as given
+};
+
+struct AllocatorOptions {
+  bool qp = false;
+  bool time_budget = false;       // check the overrun
+  double budget = 0.0;            // [s]
+  double violation_tolerance = 0.0;
+};
+
+// Allocator._allocate of allocator/allocation/allocator.py on the kernels: the inputs
+// bounded (sanitize), then the pinv path (Pinv), or the QP build, its solve and the numpy
+// path's checks (solver status, non-finite answer, constraint violation, time budget) with
+// the saturated pseudo-inverse as the fallback, the clip, the residual and the memory of
+// the allocated torques. torque_prev (8) and the QP arrays are the caller's.
+class Allocator {
+ public:
+  Allocator(const VehicleParams& v, const Pinv& pinv, const QpBuilder* qp, const AllocatorOptions& o,
+            const QpArrays& arrays, double* torque_prev, double* x);
+  void set_solver(QpSolver* solver) { solver_ = solver; }  // not owned; nullptr: no QP solve
+  void reset();
+  void allocate(const double* jac, const double* wrench, const double* slip,
+                const double* feedforward, const double* normal_load, double* torques,
+                AllocationResult& out);
+  const QpArrays& arrays() const { return arrays_; }
+  const QpBuilder* qp() const { return qp_ ? &*qp_ : nullptr; }
+  const double* normal_load_static() const { return v_.normal_load_static.data(); }
+
+ private:
+  void settle(const double* jac, const double* torques, const double* ff, const double* wrench,
+              AllocationResult& out) const;
+  VehicleParams v_;
+  Pinv pinv_;
+  std::optional<QpBuilder> qp_;  // the qp mode's
+  AllocatorOptions options_;
+  QpArrays arrays_;
+  double* torque_prev_;
+  double* x_;
+  QpSolver* solver_ = nullptr;
+};
+
+// One Controller.step on the kernels: estimator update, the naive odometry, the law and
+// the allocation, writing into the caller's buffers. The estimator carries over mode
+// switches (it is the caller's); law and allocator are the mode's.
+struct PeriodBuffers {
+  EstimateOut estimate;
+  LawOut law;
+  double* torques;     // (8)
+  double* naive_copy;  // (3) the naive mode's pose output (a copy of the naive pose)
+};
+
+class Period {
+ public:
+  Period(Estimator* estimator, const Law* law, Allocator* allocator, bool naive, bool uses_slip)
+      : estimator_(estimator), law_(law), allocator_(allocator), naive_(naive), uses_slip_(uses_slip) {}
+  // q, qdot (8), dt [s], the reference pose, velocity, acceleration (3 each) in W; the naive
+  // odometry's pose (3) is advanced in place. Inputs are not checked.
+  void step(const double* q, const double* qdot, double dt, const double* ref_pose,
+            const double* ref_velocity, const double* ref_acceleration, double* naive_pose,
+            PeriodBuffers& out, AllocationResult& allocation);
+  bool naive() const { return naive_; }
+
+ private:
+  Estimator* estimator_;
+  const Law* law_;
+  Allocator* allocator_;
+  bool naive_, uses_slip_;
+};
+
+// pinv.min_norm_torques then pinv.saturate: the fallback of a failed QP (and, with zero
+// torques, of a non-finite wrench); returns whether the allocated part was scaled.
+bool saturated_min_norm(const double* jac, const double* wrench, const double* feedforward,
+                        const double* limits, double* torques);
+bool saturated_feedforward(const double* feedforward, const double* limits, double* torques);
 
 }  // namespace pcv

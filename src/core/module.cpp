@@ -15,6 +15,7 @@
 #include <limits>
 #include <string>
 
+#include "bindings.hpp"
 #include "core.hpp"
 
 namespace nb = nanobind;
@@ -57,6 +58,8 @@ T* data(A& a, const char* name, std::initializer_list<size_t> shape) {
 double number(nb::handle obj, const char* name) { return nb::cast<double>(obj.attr(name)); }
 double item(nb::handle seq, size_t i) { return nb::cast<double>(seq[i]); }
 
+}  // namespace
+
 pcv::VehicleParams vehicle_params(nb::handle v) {
   pcv::VehicleParams p;
   p.wheel_radius = number(v, "wheel_radius");
@@ -90,6 +93,8 @@ pcv::VehicleParams vehicle_params(nb::handle v) {
   for (int i = 0; i < pcv::kCasters; ++i) p.normal_load_static[i] = item(loads, i);
   return p;
 }
+
+namespace {
 
 // the package's public default of a settings class, e.g. allocator.EstimatorConfig()
 nb::object default_of(nb::handle given, const char* cls) {
@@ -161,11 +166,6 @@ struct FrameCheck {
   }
 };
 
-struct PyEstimator : pcv::Estimator {
-  PyEstimator(const pcv::VehicleParams& v, const pcv::EstimatorParams& e, const double* pose)
-      : pcv::Estimator(v, e, pose) {}
-};
-
 void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in, nb::handle pose_in) {
   const pcv::VehicleParams v = vehicle_params(vehicle);
   nb::object config = default_of(config_in, "EstimatorConfig");
@@ -190,10 +190,6 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   pose_of(pose_in, pose);
   new (self) PyEstimator(v, e, pose);
 }
-
-struct PyLaw : pcv::Law {
-  using pcv::Law::Law;
-};
 
 void make_law(PyLaw* self, nb::handle vehicle, nb::handle gains_in, bool friction_compensation) {
   const pcv::VehicleParams v = vehicle_params(vehicle);
@@ -236,6 +232,8 @@ NB_MODULE(_core, m) {
       "reduced dynamics in closed form, the computed-torque law, the pinv allocation and the "
       "QP build. The numpy implementation is the reference (tests/compiled/). Kernels write "
       "into preallocated float64 arrays.";
+
+  bind_period(m);  // the fused period (period_bindings.cpp)
 
   nb::class_<FrameCheck>(m, "FrameCheck",
                          "The fast path of Controller.step's input checks (no conversion, no error).")

@@ -132,8 +132,11 @@ def _integrate_pose(pose, twist, dt):
 def experiment():
     load_experiment, _ = _experiment_api()
     loaded = load_experiment(ROOT / "configs" / "paper.toml")
+    # run_mode's Controller is the numpy reference (the default backend is the compiled one)
     return dataclasses.replace(
-        loaded, duration=FRAMES_PER_MODE * loaded.plant_config.control_period
+        loaded,
+        duration=FRAMES_PER_MODE * loaded.plant_config.control_period,
+        settings=dataclasses.replace(loaded.settings, backend="numpy"),
     )
 
 
