@@ -8,6 +8,10 @@ Prints two markdown tables:
   on a 3-vector, measured in the same run (docs/performance.md). The backends and the
   unit are measured in alternating blocks of frames, so that a change of machine load
   affects all of them alike;
+* the compiled qp/daqp period by stage: ``_core.Period.step_profiled`` (the clock read
+  inside the C++ call between the input checks, estimator, law, allocation (of it daqp's
+  C solve) and the result objects) on the same frames, and the whole ``Controller.step``
+  (the rest is Python and the call into C++), p50 and p99 [us] and p50 in numpy-op units;
 * cold start per backend: a fresh ``python -c`` doing ``import allocator``, loading the
   vehicle, building a Controller and its first ``step`` [s], timed inside the process
   (from before the import) and as the whole process (interpreter start included); the
@@ -83,6 +87,38 @@ def step_times(mode: str, data, reference) -> tuple[dict[str, np.ndarray], np.nd
     return {b: t[WARMUP:] * 1e6 for b, t in times.items()}, unit_times[WARMUP:] * 1e6
 
 
+STAGES = (
+    "input checks",
+    "estimator",
+    "law",
+    "allocation (QP build, solve, checks)",
+    "  of it daqp's C solve",
+    "result objects",
+)
+
+
+def stage_times(data, reference) -> dict[str, np.ndarray]:
+    """Per-call times [us] of the compiled qp/daqp period's stages (``step_profiled``, one
+    controller) and of ``Controller.step`` (another, on the same frames), the first WARMUP
+    frames dropped."""
+    profiled, plain = (
+        Controller(load_vehicle(VEHICLE), "qp", backend="compiled") for _ in range(2)
+    )
+    core = profiled._compiled.core  # the _core.Period of the mode
+    stages = np.empty((len(data), len(STAGES)))
+    whole = np.empty(len(data))
+    clock = time.perf_counter
+    for i, (q, qdot) in enumerate(data):
+        _, seconds = core.step_profiled(q, qdot, DT, reference, profiled.naive_pose)
+        stages[i] = seconds
+        start = clock()
+        plain.step(q, qdot, DT, reference)
+        whole[i] = clock() - start
+    rows = {name: stages[WARMUP:, k] * 1e6 for k, name in enumerate(STAGES)}
+    rows["Controller.step (the whole period)"] = whole[WARMUP:] * 1e6
+    return rows
+
+
 def cold_start(backend: str, starts: int) -> tuple[float, float]:
     """Median in-process and whole-process seconds of a fresh process's first step."""
     code = COLD_START.format(vehicle=str(VEHICLE), backend=backend)
@@ -133,6 +169,17 @@ def main() -> None:
             f"| {name} | {p50n:.1f} | {p99n:.1f} | {p50c:.1f} | {p99c:.1f} | {p50c / p50n:.3f} "
             f"| {p99c / p99n:.3f} | {p50n / unit:.0f} | {p50c / unit:.0f} | {p99c / unit:.0f} |"
         )
+    print()
+    unit = rows[0][2]  # the qp run's
+    print(
+        "# compiled qp/daqp period by stage (`_core.Period.step_profiled` on the same frames; "
+        "the whole `Controller.step` minus the stages is Python and the call into C++)"
+    )
+    print("| stage | p50 [us] | p99 [us] | p50 [ops] |")
+    print("|---|---:|---:|---:|")
+    for name, t in stage_times(data, reference).items():
+        p50, p99 = float(np.percentile(t, 50)), float(np.percentile(t, 99))
+        print(f"| {name} | {p50:.2f} | {p99:.2f} | {p50 / unit:.1f} |")
     print()
     print(
         f"# cold start: a fresh process, `import allocator` + vehicle + Controller(qp) + the first "

@@ -171,16 +171,19 @@ class CompiledAllocator:
                 np.empty(bounds, dtype=np.int32),
                 np.empty(N_JOINTS),
             )
-            self._inequalities, self._equalities = builder.inequalities, builder.equalities
+            # the solver functions hold the arrays and the backend, not self: the C++
+            # allocator holds them, and a cycle through it would never be collected
             if solver != "daqp":
-                solve, discard = self._solve_backend, getattr(self.backend, "discard", None)
+                solve = _backend_solver(
+                    self.backend, self.arrays, self.torque_prev, builder.inequalities
+                )
+                discard = getattr(self.backend, "discard", None)
             elif daqp_solve is not None or not _core.daqp_takes(dict(settings)):
                 if daqp_solve is None:
                     import daqp
 
                     daqp_solve = daqp.solve
-                self._daqp_solve = daqp_solve
-                solve = self._solve_daqp_python
+                solve = _daqp_python_solver(daqp_solve, self.arrays, dict(settings))
         self.core = _core.Allocator(
             vehicle,
             _core.Pinv(vehicle, self.config.null_space_gain),
@@ -215,13 +218,21 @@ class CompiledAllocator:
         allocation: Allocation = self.core.allocate(jac, wrench, slip, feedforward, normal_load)
         return allocation
 
-    def _solve_daqp_python(self) -> tuple[int, int, str]:
-        """daqp's Python API on the shared arrays: DaqpBackend's statuses and details."""
-        assert self.arrays is not None  # the qp mode's
-        H, f, A, upper, lower, sense, _ = self.arrays
+
+Arrays = tuple[NDArray[Any], ...]
+
+
+def _daqp_python_solver(
+    daqp_solve: Callable[..., Any], arrays: Arrays, settings: dict[str, Any]
+) -> Callable[[], tuple[int, int, str]]:
+    """daqp's Python API (or a stand-in) on the shared arrays (H, f, A, bupper, blower,
+    sense, x), with DaqpBackend's statuses and details."""
+    H, f, A, upper, lower, sense, x = arrays
+
+    def solve() -> tuple[int, int, str]:
         try:
-            solution, _, exitflag, info = self._daqp_solve(
-                H, f, A, upper, lower, sense.copy(), **self.config.solver_settings
+            solution, _, exitflag, info = daqp_solve(
+                H, f, A, upper, lower, sense.copy(), **settings
             )
         except Exception as exc:  # e.g. a setting of the wrong type: a status, not a raise
             return ERROR_ANSWER, -1, f"daqp: {exc}"
@@ -229,49 +240,55 @@ class CompiledAllocator:
         if exitflag != 1:
             kind = INFEASIBLE_ANSWER if exitflag == -1 else ERROR_ANSWER
             return kind, iterations, f"daqp exitflag {exitflag}"
-        return self._answer(solution, iterations)
+        return _answer(solution, iterations, x)
 
-    def _solve_backend(self) -> tuple[int, int, str]:
-        """Another QP backend on the shared arrays, as a :class:`QpProblem`."""
-        assert self.backend is not None  # the qp mode's
-        solution = self.backend.solve(self._problem(), self.torque_prev.copy())
-        if solution.status != SolveStatus.OPTIMAL:
-            infeasible = solution.status == SolveStatus.INFEASIBLE
-            kind = INFEASIBLE_ANSWER if infeasible else ERROR_ANSWER
-            return kind, solution.iterations, solution.detail
-        return self._answer(solution.x, solution.iterations)
+    return solve
 
-    def _answer(self, solution: Any, iterations: int) -> tuple[int, int, str]:
-        """An optimal answer: written into x if it is an (8,) vector."""
-        assert self.arrays is not None
-        if solution is None:
-            return NO_SOLUTION_ANSWER, iterations, ""
-        solution = np.asarray(solution, dtype=float)
-        if solution.shape != (N_JOINTS,):
-            return NO_SOLUTION_ANSWER, iterations, ""
-        self.arrays[6][:] = solution
-        return OPTIMAL_ANSWER, iterations, ""
 
-    def _problem(self) -> QpProblem:
-        """The built QP as a :class:`QpProblem` (copies: the arrays are refilled)."""
-        assert self.arrays is not None
-        H, f, A, upper, lower, _, _ = self.arrays
-        n, rows, eq = N_JOINTS, self._inequalities, self._equalities
-        return QpProblem(
+def _backend_solver(
+    backend: QpBackend, arrays: Arrays, torque_prev: NDArray[np.float64], inequalities: int
+) -> Callable[[], tuple[int, int, str]]:
+    """Another QP backend on the shared arrays, as a :class:`QpProblem` (copies: the arrays
+    are refilled), warm-started from the previous torques."""
+    H, f, A, upper, lower, _, x = arrays
+    n, rows = N_JOINTS, inequalities
+
+    def solve() -> tuple[int, int, str]:
+        problem = QpProblem(
             H.copy(),
             f.copy(),
             A[:rows].copy(),
             upper[n : n + rows].copy(),
-            A[rows : rows + eq].copy(),
-            upper[n + rows : n + rows + eq].copy(),
+            A[rows:].copy(),
+            upper[n + rows :].copy(),
             lower[:n].copy(),
             upper[:n].copy(),
         )
+        solution = backend.solve(problem, torque_prev.copy())
+        if solution.status != SolveStatus.OPTIMAL:
+            infeasible = solution.status == SolveStatus.INFEASIBLE
+            kind = INFEASIBLE_ANSWER if infeasible else ERROR_ANSWER
+            return kind, solution.iterations, solution.detail
+        return _answer(solution.x, solution.iterations, x)
+
+    return solve
+
+
+def _answer(solution: Any, iterations: int, x: NDArray[np.float64]) -> tuple[int, int, str]:
+    """An optimal answer: written into x if it is an (8,) vector."""
+    if solution is None:
+        return NO_SOLUTION_ANSWER, iterations, ""
+    solution = np.asarray(solution, dtype=float)
+    if solution.shape != (N_JOINTS,):
+        return NO_SOLUTION_ANSWER, iterations, ""
+    x[:] = solution
+    return OPTIMAL_ANSWER, iterations, ""
 
 
 class CompiledPeriod:
     """What a compiled :class:`~allocator.control.controller.Controller` runs: the
-    estimator, the law and the allocator of the current mode as one ``_core.Period``.
+    estimator, the law and the allocator of the current mode as one ``_core.Period``
+    (``core``; its ``step_profiled`` times the stages, bench/bench_controller.py).
 
     Args:
         vehicle: the vehicle description.
@@ -317,7 +334,8 @@ class CompiledPeriod:
             MIN_PERIOD,
             MAX_PERIOD,
         )
-        self.allocator, self.mode, self._step = new_allocator, mode, period.step
+        self.allocator, self.mode, self.core = new_allocator, mode, period
+        self._step = period.step
         return new_allocator
 
     def step(

@@ -318,6 +318,7 @@ struct AllocationResult {
   double violation = 0.0;     // of an optimal answer, else 0
   double detail_value = 0.0;  // kViolation: the violation; kOverrun: the budget [s]
   double wrench[3] = {0, 0, 0};  // kNonFiniteWrench: the wrench as given
+  double solver_time = 0.0;   // [s] the QP solver's call alone, if profiled
 };
 
 struct AllocatorOptions {
@@ -338,9 +339,10 @@ class Allocator {
             const QpArrays& arrays, double* torque_prev, double* x);
   void set_solver(QpSolver* solver) { solver_ = solver; }  // not owned; nullptr: no QP solve
   void reset();
+  // profile: also time the solver's call (out.solver_time)
   void allocate(const double* jac, const double* wrench, const double* slip,
                 const double* feedforward, const double* normal_load, double* torques,
-                AllocationResult& out);
+                AllocationResult& out, bool profile = false);
   const QpArrays& arrays() const { return arrays_; }
   const QpBuilder* qp() const { return qp_ ? &*qp_ : nullptr; }
   const double* normal_load_static() const { return v_.normal_load_static.data(); }
@@ -373,10 +375,11 @@ class Period {
   Period(Estimator* estimator, const Law* law, Allocator* allocator, bool naive, bool uses_slip)
       : estimator_(estimator), law_(law), allocator_(allocator), naive_(naive), uses_slip_(uses_slip) {}
   // q, qdot (8), dt [s], the reference pose, velocity, acceleration (3 each) in W; the naive
-  // odometry's pose (3) is advanced in place. Inputs are not checked.
+  // odometry's pose (3) is advanced in place. Inputs are not checked. stamps (if given):
+  // the clock [s] after the estimator, the law and the allocation (bench/bench_controller.py).
   void step(const double* q, const double* qdot, double dt, const double* ref_pose,
             const double* ref_velocity, const double* ref_acceleration, double* naive_pose,
-            PeriodBuffers& out, AllocationResult& allocation);
+            PeriodBuffers& out, AllocationResult& allocation, double* stamps = nullptr);
   bool naive() const { return naive_; }
 
  private:
@@ -385,6 +388,9 @@ class Period {
   Allocator* allocator_;
   bool naive_, uses_slip_;
 };
+
+// time.perf_counter's clock (CLOCK_MONOTONIC) [s]
+double seconds();
 
 // pinv.min_norm_torques then pinv.saturate: the fallback of a failed QP (and, with zero
 // torques, of a non-finite wrench); returns whether the allocated part was scaled.

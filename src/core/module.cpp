@@ -130,42 +130,6 @@ nb::object new_array(std::initializer_list<size_t> shape, const double* values) 
                   nb::rv_policy::move);
 }
 
-// The fast path of Controller.step's input checks: true only for inputs that the Python
-// checks (allocator.validation) accept unchanged: numpy float64 arrays (exactly
-// numpy.ndarray) of the right shape, C-contiguous, every entry finite (and within +-max_rate for qdot), dt a float
-// within [min_period, max_period], reference a tuple of three (3,) such arrays that
-// unpacks as a tuple. Anything else returns false: the caller then runs the Python checks,
-// which raise the typed errors (or convert, e.g. a list).
-struct FrameCheck {
-  double max_rate, min_period, max_period;
-  nb::object ndarray = nb::module_::import_("numpy").attr("ndarray");
-
-  FrameCheck(double rate, double low, double high) : max_rate(rate), min_period(low), max_period(high) {}
-
-  bool vector_ok(nb::handle h, size_t n, double bound) const {
-    In a;
-    if (Py_TYPE(h.ptr()) != reinterpret_cast<PyTypeObject*>(ndarray.ptr())) return false;  // type(x) is ndarray
-    if (!nb::try_cast(h, a, false) || a.ndim() != 1 || a.shape(0) != n) return false;
-    const double* d = a.data();
-    for (size_t k = 0; k < n; ++k)
-      if (!(std::abs(d[k]) <= bound)) return false;  // also NaN and +-inf
-    return true;
-  }
-
-  bool ok(nb::handle q, nb::handle qdot, nb::handle dt, nb::handle reference) const {
-    if (!PyFloat_Check(dt.ptr())) return false;
-    const double period = PyFloat_AS_DOUBLE(dt.ptr());
-    if (!(min_period <= period && period <= max_period)) return false;
-    PyObject* ref = reference.ptr();
-    if (!PyTuple_Check(ref) || PyTuple_GET_SIZE(ref) != 3 || Py_TYPE(ref)->tp_iter != PyTuple_Type.tp_iter)
-      return false;
-    constexpr double finite = std::numeric_limits<double>::max();
-    return vector_ok(q, 8, finite) && vector_ok(qdot, 8, max_rate) &&
-           vector_ok(PyTuple_GET_ITEM(ref, 0), 3, finite) && vector_ok(PyTuple_GET_ITEM(ref, 1), 3, finite) &&
-           vector_ok(PyTuple_GET_ITEM(ref, 2), 3, finite);
-  }
-};
-
 void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in, nb::handle pose_in) {
   const pcv::VehicleParams v = vehicle_params(vehicle);
   nb::object config = default_of(config_in, "EstimatorConfig");
@@ -223,7 +187,8 @@ void make_qp(pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights_in, nb
 }  // namespace
 
 NB_MODULE(_core, m) {
-  // Kernels hold no Python references (FrameCheck holds numpy.ndarray, a type); instances
+  // Kernels hold no Python references of their own (the fused period's hold the kernels and
+  // arrays they were built of, _core.Allocator its Python solver if any); instances
   // still referenced from module globals when the interpreter exits (a test module's cached
   // controller) are not leaks of ours: do not report them.
   nb::set_leak_warnings(false);
@@ -234,14 +199,6 @@ NB_MODULE(_core, m) {
       "into preallocated float64 arrays.";
 
   bind_period(m);  // the fused period (period_bindings.cpp)
-
-  nb::class_<FrameCheck>(m, "FrameCheck",
-                         "The fast path of Controller.step's input checks (no conversion, no error).")
-      .def(nb::init<double, double, double>(), "max_rate"_a, "min_period"_a, "max_period"_a)
-      .def("ok", &FrameCheck::ok, "q"_a.none(), "qdot"_a.none(), "dt"_a.none(), "reference"_a.none(),
-           "True if q (8,), qdot (8,) within +-max_rate, dt a float in [min_period, max_period] "
-           "and reference (three (3,)) are finite float64 arrays the Python checks accept "
-           "unchanged; False means: run the Python checks.");
 
   m.def("integrate_pose",
         [](Out pose, In twist, double dt) {

@@ -10,11 +10,12 @@
 #include "core.hpp"
 
 namespace pcv {
-namespace {
 
-double seconds() {  // time.perf_counter: CLOCK_MONOTONIC
+double seconds() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
+
+namespace {
 
 inline double nan_to_num(double x) {
   if (std::isnan(x)) return 0.0;
@@ -54,7 +55,7 @@ void Allocator::settle(const double* jac, const double* torques, const double* f
 
 void Allocator::allocate(const double* jac, const double* wrench_in, const double* slip_in,
                          const double* feedforward_in, const double* normal_load, double* torques,
-                         AllocationResult& out) {
+                         AllocationResult& out, bool profile) {
   const double start = seconds();
   out = AllocationResult();
   const double* limits = v_.torque_max.data();
@@ -73,7 +74,9 @@ void Allocator::allocate(const double* jac, const double* wrench_in, const doubl
     const QpArrays& a = arrays_;
     qp_->build(jac, wrench, slip, normal_load, torque_prev_, ff, a.H, a.f, a.A, a.bupper, a.blower, a.sense);
     SolveOutcome solved;
+    const double solver_start = profile ? seconds() : 0.0;
     if (solver_) solved = solver_->solve(a, x_);
+    if (profile) out.solver_time = seconds() - solver_start;
     bool fail = true;
     out.iterations = solved.iterations;
     if (solved.kind != SolveKind::kOptimal) {
@@ -115,9 +118,10 @@ void Allocator::allocate(const double* jac, const double* wrench_in, const doubl
 
 void Period::step(const double* q, const double* qdot, double dt, const double* ref_pose,
                   const double* ref_velocity, const double* ref_acceleration, double* naive_pose,
-                  PeriodBuffers& out, AllocationResult& allocation) {
+                  PeriodBuffers& out, AllocationResult& allocation, double* stamps) {
   EstimateOut& e = out.estimate;
   estimator_->estimate(q, qdot, dt, true, e);
+  if (stamps) stamps[0] = seconds();
   integrate_pose(naive_pose, e.twist_naive, dt);  // every period: modes may switch
   const double* twist = e.twist;
   const double* pose = e.pose;
@@ -128,9 +132,11 @@ void Period::step(const double* q, const double* qdot, double dt, const double* 
   }
   const double steer[kCasters] = {q[1], q[3], q[5], q[7]};
   law_->compute(ref_pose, ref_velocity, ref_acceleration, pose, twist, steer, qdot, out.law);
+  if (stamps) stamps[1] = seconds();
   static const double kNoSlip[kJoints] = {0, 0, 0, 0, 0, 0, 0, 0};
   allocator_->allocate(e.jacobian, out.law.wrench, uses_slip_ ? e.slip : kNoSlip, out.law.feedforward,
-                       allocator_->normal_load_static(), out.torques, allocation);
+                       allocator_->normal_load_static(), out.torques, allocation, stamps != nullptr);
+  if (stamps) stamps[2] = seconds();
 }
 
 }  // namespace pcv

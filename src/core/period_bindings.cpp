@@ -324,9 +324,32 @@ struct PyPeriod {
   double max_rate, min_period, max_period;
 
   // Controller.step's fast path: None (nothing changed) unless every input is what the
-  // Python checks accept unchanged (FrameCheck's rule); else the PeriodOutput.
+  // Python checks (allocator.validation) accept unchanged: q, qdot exactly numpy.ndarray,
+  // float64 in native order, C-contiguous, shape (8,), finite (qdot within +-max_rate); dt
+  // a float in [min_period, max_period]; reference a tuple (or a tuple subclass that unpacks
+  // as one) of three such (3,) arrays. Else the PeriodOutput.
   nb::object step(nb::handle q_in, nb::handle qdot_in, nb::handle dt_in, nb::handle reference,
                   nb::handle naive_pose_in) {
+    return run(q_in, qdot_in, dt_in, reference, naive_pose_in, nullptr);
+  }
+
+  // step() with the clock read between its stages: (PeriodOutput or None, (checks,
+  // estimator, law, allocation, of it the QP solver's call, result) [s])
+  nb::object profiled(nb::handle q_in, nb::handle qdot_in, nb::handle dt_in, nb::handle reference,
+                      nb::handle naive_pose_in) {
+    double stamps[6] = {pcv::seconds(), 0, 0, 0, 0, 0};
+    nb::object out = run(q_in, qdot_in, dt_in, reference, naive_pose_in, stamps);
+    const double end = pcv::seconds();
+    if (out.is_none()) return nb::make_tuple(out, nb::none());
+    return nb::make_tuple(out, nb::make_tuple(stamps[1] - stamps[0], stamps[2] - stamps[1],
+                                              stamps[3] - stamps[2], stamps[4] - stamps[3], stamps[5],
+                                              end - stamps[4]));
+  }
+
+  // stamps: [0] the start; written: [1] after the checks, [2] estimator, [3] law, [4] allocation,
+  // [5] the solver's time
+  nb::object run(nb::handle q_in, nb::handle qdot_in, nb::handle dt_in, nb::handle reference,
+                 nb::handle naive_pose_in, double* stamps) {
     if (!PyFloat_Check(dt_in.ptr())) return nb::none();
     const double dt = PyFloat_AS_DOUBLE(dt_in.ptr());
     if (!(min_period <= dt && dt <= max_period)) return nb::none();
@@ -341,6 +364,7 @@ struct PyPeriod {
     const double* ref_acceleration = ref_velocity ? bounded(PyTuple_GET_ITEM(ref, 2), 3, finite) : nullptr;
     if (!ref_acceleration) return nb::none();
     double* naive_pose = writeable(naive_pose_in, "naive_pose", 3);
+    if (stamps) stamps[1] = pcv::seconds();
 
     const Results& res = registered();
     Ref twist(new_array(3)), twist_naive(new_array(3)), pose(new_array(3)), slip(new_array(8)),
@@ -364,7 +388,9 @@ struct PyPeriod {
     out.torques = torques.data();
     out.naive_copy = naive_copy.data();
     pcv::AllocationResult allocation;
-    core->step(q, qdot, dt, ref_pose, ref_velocity, ref_acceleration, naive_pose, out, allocation);
+    core->step(q, qdot, dt, ref_pose, ref_velocity, ref_acceleration, naive_pose, out, allocation,
+               stamps ? stamps + 2 : nullptr);
+    if (stamps) stamps[5] = allocation.solver_time;
     allocator->python.raise_pending();
 
     PyObject* twist_out = naive ? twist_naive.p : twist.p;  // the law's feedback
@@ -492,5 +518,9 @@ void bind_period(nb::module_& m) {
            "naive_pose"_a.none(),
            "Controller.step(q, qdot, dt, reference) advancing naive_pose (3,) in place: the "
            "PeriodOutput, or None if an input is not what the Python checks accept unchanged "
-           "(then nothing has changed).");
+           "(then nothing has changed).")
+      .def("step_profiled", &PyPeriod::profiled, "q"_a.none(), "qdot"_a.none(), "dt"_a.none(),
+           "reference"_a.none(), "naive_pose"_a.none(),
+           "step() timing its stages: (PeriodOutput or None, None or the seconds of (checks, "
+           "estimator, law, allocation, of it the QP solver's call, result objects)).");
 }

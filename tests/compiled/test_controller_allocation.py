@@ -389,3 +389,23 @@ _RESULT_ARRAYS = {
     "wrench": lambda o: o.control.wrench,
     "pose_error": lambda o: o.control.pose_error,
 }
+
+
+@pytest.mark.parametrize(
+    "solver, settings", [("daqp", {}), ("daqp", {"presolve": True}), ("osqp", {})]
+)
+def test_a_dropped_allocator_is_freed(vehicle, solver, settings):
+    """The C++ allocator holds its Python solver (if any), which must not hold the
+    CompiledAllocator: a cycle through a C++ object would never be collected."""
+    import gc
+    import weakref
+
+    config = AllocatorConfig(solver_settings=settings)
+    allocator = CompiledAllocator(vehicle, "qp", solver, config)
+    allocator.allocate(
+        np.array([50.0, 10.0, 2.0]), np.zeros(8), vehicle.jacobian(np.zeros(4)), np.zeros(8)
+    )
+    dropped = weakref.ref(allocator)
+    del allocator
+    gc.collect()
+    assert dropped() is None

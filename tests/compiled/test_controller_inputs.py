@@ -186,21 +186,34 @@ def test_an_experiment_file_chooses_the_backend(tmp_path):
     assert load_experiment(path).settings.backend == "compiled"
 
 
-def test_the_fast_check_takes_only_what_the_python_checks_pass_unchanged():
-    from allocator import _core
+def test_the_fast_path_takes_only_what_the_python_checks_pass_unchanged(vehicle):
+    """_core.Period.step declines (None, nothing changed) whatever the Python checks would
+    convert or reject; then Controller.step runs them."""
     from allocator.control.period import MAX_JOINT_RATE
     from allocator.validation import MAX_PERIOD, MIN_PERIOD
 
-    check = _core.FrameCheck(MAX_JOINT_RATE, MIN_PERIOD, MAX_PERIOD)
+    controller = Controller(vehicle, "qp", backend="compiled")
+    period, naive_pose = controller._compiled.core, controller.naive_pose
+
+    def takes(*args):
+        return period.step(*args, naive_pose) is not None
+
     q, qdot = np.zeros(8), np.full(8, 0.1)
-    assert check.ok(q, qdot, 1e-3, REST)
-    assert check.ok(q, np.full(8, MAX_JOINT_RATE), MIN_PERIOD, (np.zeros(3),) * 3)
+    assert takes(q, qdot, 1e-3, REST)
+    assert takes(q, np.full(8, MAX_JOINT_RATE), MIN_PERIOD, (np.zeros(3),) * 3)
+    frames, pose, naive = (
+        controller.estimator.core.frames,
+        controller.estimator.pose,
+        naive_pose.copy(),
+    )
     declined = [
         (q.tolist(), qdot, 1e-3, REST),
         (q, qdot.astype(np.float32), 1e-3, REST),
+        (q, qdot.astype(">f8"), 1e-3, REST),
         (np.zeros(16)[::2], qdot, 1e-3, REST),
         (q, np.full(8, 1.0001e4), 1e-3, REST),
         (np.full(8, math.inf), qdot, 1e-3, REST),
+        (q, np.full(8, math.nan), 1e-3, REST),
         (q, qdot, 1, REST),
         (q, qdot, True, REST),
         (q, qdot, 0.0, REST),
@@ -211,7 +224,13 @@ def test_the_fast_check_takes_only_what_the_python_checks_pass_unchanged():
         (q, qdot, 1e-3, list(REST)),
         (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros(3), np.full(3, math.nan))),
         (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros(4), np.zeros(3))),
+        (q, qdot, 1e-3, Reference(np.zeros(3), np.zeros((3, 1)), np.zeros(3))),
         (np.zeros(8).view(np.recarray), qdot, 1e-3, REST),
         (None, qdot, 1e-3, REST),
     ]
-    assert [check.ok(*args) for args in declined] == [False] * len(declined)
+    assert [takes(*args) for args in declined] == [False] * len(declined)
+    assert controller.estimator.core.frames == frames
+    np.testing.assert_array_equal(controller.estimator.pose, pose)
+    np.testing.assert_array_equal(naive_pose, naive)
+    with pytest.raises(TypeError, match="^naive_pose: must be a writeable"):
+        period.step(q, qdot, 1e-3, REST, naive_pose.astype(np.float32))
