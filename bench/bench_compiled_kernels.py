@@ -13,9 +13,9 @@ replaces, on the same inputs back to back, and the ratios compiled / numpy:
 * QP build: ``AllocationQp.build`` vs ``_core.QpBuilder.build`` (which also lays out
   daqp's arrays); QP build + ``daqp.solve``: the numpy build + ``DaqpBackend.solve`` vs the
   compiled build + ``daqp.solve`` on its arrays;
-* a control period, qp/daqp: ``Controller.step`` vs the compiled kernels chained from
-  Python (estimator, law, QP build, daqp, clip), for orientation only: the Controller
-  does not use the kernels yet.
+* a control period, qp/daqp: the numpy ``Controller.step`` vs the compiled kernels chained
+  from Python (estimator, law, QP build, daqp, clip), for orientation only: the compiled
+  Controller runs them as one C++ call (bench/bench_controller.py).
 
     python -m bench.bench_compiled_kernels [--samples 5000]
 
@@ -231,7 +231,7 @@ def main() -> None:
         daqp.solve(H, f, Aq, bu, bl, sense)
 
     estimator.reset()
-    controller = Controller(vehicle, mode="qp", solver="daqp")
+    controller = Controller(vehicle, mode="qp", solver="daqp", backend="numpy")
     period = CompiledPeriod(vehicle, ref)
     unit = np.ones(3)
     frame_args = [(q, qdot) for q, qdot in data]

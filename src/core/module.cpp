@@ -195,8 +195,9 @@ NB_MODULE(_core, m) {
   m.doc() =
       "Compiled control core of pcv-allocator (C++17, nanobind): the estimator update, the "
       "reduced dynamics in closed form, the computed-torque law, the pinv allocation and the "
-      "QP build. The numpy implementation is the reference (tests/compiled/). Kernels write "
-      "into preallocated float64 arrays.";
+      "QP build; and the fused period (Allocator, Period: one call per Controller.step, the QP "
+      "solved by daqp's C library). The numpy implementation is the reference "
+      "(tests/compiled/). Kernels write into preallocated float64 arrays.";
 
   bind_period(m);  // the fused period (period_bindings.cpp)
 
