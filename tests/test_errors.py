@@ -495,7 +495,7 @@ def test_regression_whole_values_in_error_messages_made_megabytes_of_log(caplog)
     from proto import pcv_pb2
 
     message = pcv_pb2.EncoderFrame.FromString(payload)
-    message.vehicle = "v" * 900  # under the frame size cap (1 KiB), over MAX_SHOWN
+    message.vehicle = "v" * 700  # the frame under its size cap (1 KiB), the id over MAX_SHOWN
     with pytest.raises(MessageError) as caught:
         wire.decode("encoder_frame", message.SerializeToString())
     assert "vehicle: must match" in str(caught.value) and len(str(caught.value)) < 500
