@@ -53,6 +53,10 @@ MODES_LEGEND = (
     "method); qp = subset estimator + slip-weighted QP with friction pyramids (ours); "
     "all with the same computed-torque PD law (eq. 21-22)"
 )
+WHEELS_LEGEND = (
+    "wheel k: the estimator's mean abs slip ratio of roll_k and steer_k [-]; the true "
+    "mean contact slip speed of wheel k [mm/s]"
+)
 PAPER_NOTE = (
     "paper: the mean E(t) of Liu, Jia and Xi (their plant and terrain, 100 s). Their "
     '"common PD" is the PD law without their estimator and torque distribution, '
@@ -247,8 +251,7 @@ _COMPARE_COLUMNS = [
     ("RMS E [cm]", "r"),
     ("max E [cm]", "r"),
     ("final E [cm]", "r"),
-    ("wheel 1 mean abs slip (roll, steer)", "r"),
-    ("wheel 1 contact slip [mm/s]", "r"),
+    *[(f"wheel {wheel}", "r") for wheel in range(1, 5)],
     ("alloc p50 / p99 [us]", "r"),
     ("fallbacks", "r"),
     ("wall [s]", "r"),
@@ -261,11 +264,21 @@ def shows_paper_figures(experiment: Experiment) -> bool:
     return experiment.name in PAPER_SCENARIOS and experiment.duration == PAPER_DURATION
 
 
+def _wheel_cell(wheel: dict[str, Any]) -> str:
+    """A wheel's cell of the table (:data:`WHEELS_LEGEND`): ``roll, steer; contact``
+    (mean |s| [-]; true mean contact slip speed [mm/s], ``-`` without truth)."""
+    contact = wheel["mean_contact_slip_mps"]
+    speed = "-" if contact is None else f"{1000 * contact:.1f}"
+    return f"{wheel['mean_abs_slip_roll']:.3f}, {wheel['mean_abs_slip_steer']:.3f}; {speed}"
+
+
 def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     """The markdown table of ``pcv compare``: the metrics of each run record
-    (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), with ``paper`` the
-    paper's values as rows labelled ``paper: ...``; then the legend of the modes (and
-    with ``paper``, how the paper's rows differ from ours)."""
+    (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), every wheel's slip in
+    its own column (a slip of wheel 3 shows in wheel 3's), with ``paper`` the
+    paper's values as rows labelled ``paper: ...``; then the legend of the wheel
+    columns and of the modes (and with ``paper``, how the paper's rows differ from
+    ours)."""
     rows = []
     for rec in records:
         m = rec.metrics()
@@ -276,8 +289,7 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
                 f"{100 * m['rms_error_m']:.2f}",
                 f"{100 * m['max_error_m']:.2f}",
                 f"{100 * m['final_error_m']:.2f}",
-                f"{m['mean_abs_slip'][0]:.3f}, {m['mean_abs_slip'][1]:.3f}",
-                f"{1000 * m['mean_contact_slip_mps'][0]:.1f}",
+                *[_wheel_cell(wheel) for wheel in m["wheels"].values()],
                 f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f}",
                 f"{m['fallbacks']}",
                 f"{m['wall_s']:.1f}",
@@ -285,7 +297,7 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
         )
     if paper:
         rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
-    notes = [MODES_LEGEND] + ([PAPER_NOTE] if paper else [])
+    notes = [WHEELS_LEGEND, MODES_LEGEND] + ([PAPER_NOTE] if paper else [])
     return markdown_table(_COMPARE_COLUMNS, rows) + "\n\n" + "\n\n".join(notes)
 
 

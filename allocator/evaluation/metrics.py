@@ -1,5 +1,6 @@
 """Metrics of a run: the tracking error E(t) (eq. 26) and its statistics, slip
-statistics, torque RMS, solve-time percentiles and fallback counts.
+statistics (per joint and per wheel), torque RMS, solve-time percentiles and fallback
+counts.
 
 One implementation for every source of a :class:`~allocator.evaluation.run_record.RunRecord`
 (an in-process run, a Zenoh run, a recording, a replay) and for the figures.
@@ -22,6 +23,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from allocator.allocation.result import AllocationStatus
+from allocator.model.kinematics import N_CASTERS
+
+#: true contact slip speed above which a wheel counts as slipping in a period [m/s]
+SLIPPING_CONTACT_SPEED = 0.01
 
 
 def tracking_error(
@@ -75,3 +80,58 @@ def solve_time_percentiles_us(solve_time: NDArray[np.float64]) -> tuple[float, f
 def fallback_count(statuses: Mapping[str, int]) -> int:
     """How many periods fell back (status -> count; ``fallback_*`` statuses)."""
     return int(sum(n for status, n in statuses.items() if AllocationStatus(status).is_fallback))
+
+
+def wheel_metrics(
+    slip: NDArray[np.float64],
+    torques: NDArray[np.float64],
+    subset: NDArray[np.bool_],
+    contact_slip: NDArray[np.float64] | None = None,
+) -> dict[str, dict[str, float | None]]:
+    """The per-wheel entries of a run: wheel ``"1"`` .. ``"4"`` -> its metrics.
+
+    Wheel i has the joints roll_i and steer_i (joint indices 2i - 2 and 2i - 1). For each:
+
+    * ``mean_abs_slip_roll``, ``mean_abs_slip_steer`` [-]: the estimated slip ratio's
+      mean |s|, the same numbers as :func:`mean_abs_slip` at those joints;
+    * ``max_abs_slip_roll``, ``max_abs_slip_steer`` [-]: its largest |s| (at most the
+      estimator's clip, ``EstimatorConfig.slip_max``);
+    * ``left_out_roll``, ``left_out_steer`` [-]: the fraction of periods in which the
+      joint was not in the estimator's subset (eq. 18);
+    * ``torque_rms_nm_roll``, ``torque_rms_nm_steer`` [N m]: as :func:`torque_rms`;
+    * ``mean_contact_slip_mps``, ``max_contact_slip_mps`` [m/s]: the true contact slip
+      speed's mean and maximum; ``slipping_fraction`` [-]: the fraction of periods in
+      which it exceeds :data:`SLIPPING_CONTACT_SPEED`. None without truth.
+
+    Args:
+        slip: (N, 8) estimated slip ratios [-], joint order.
+        torques: (N, 8) commands [N m].
+        subset: (N, 8) joints used by the estimator.
+        contact_slip: (N, 4) true contact slip speed per wheel [m/s], or None.
+    """
+    mean_slip = mean_abs_slip(slip)
+    max_slip = np.abs(slip).max(axis=0).tolist()
+    left_out = (~np.asarray(subset, dtype=bool)).mean(axis=0).tolist()
+    rms = torque_rms(torques).tolist()
+    if contact_slip is not None:
+        contact_slip = np.asarray(contact_slip)
+        mean_contact = contact_slip.mean(axis=0).tolist()
+        max_contact = contact_slip.max(axis=0).tolist()
+        slipping = (contact_slip > SLIPPING_CONTACT_SPEED).mean(axis=0).tolist()
+    wheels: dict[str, dict[str, float | None]] = {}
+    for wheel in range(N_CASTERS):
+        roll, steer = 2 * wheel, 2 * wheel + 1
+        wheels[str(wheel + 1)] = {
+            "mean_abs_slip_roll": mean_slip[roll],
+            "mean_abs_slip_steer": mean_slip[steer],
+            "max_abs_slip_roll": max_slip[roll],
+            "max_abs_slip_steer": max_slip[steer],
+            "left_out_roll": left_out[roll],
+            "left_out_steer": left_out[steer],
+            "torque_rms_nm_roll": rms[roll],
+            "torque_rms_nm_steer": rms[steer],
+            "mean_contact_slip_mps": None if contact_slip is None else mean_contact[wheel],
+            "max_contact_slip_mps": None if contact_slip is None else max_contact[wheel],
+            "slipping_fraction": None if contact_slip is None else slipping[wheel],
+        }
+    return wheels

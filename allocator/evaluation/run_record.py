@@ -22,6 +22,7 @@ from allocator.evaluation.metrics import (
     solve_time_percentiles_us,
     torque_rms,
     tracking_error,
+    wheel_metrics,
 )
 
 
@@ -81,6 +82,8 @@ class RunRecord:
 
         A record without truth (a real vehicle's recording) has None for the E and
         contact-slip entries; one without a wall time has None for ``wall_s``.
+        ``wheels`` holds each wheel's entries (:func:`~allocator.evaluation.metrics.wheel_metrics`),
+        the keys before it are the per-joint and per-run ones of the first schema.
         """
         error = self.error
         p50, p99 = solve_time_percentiles_us(self.solve_time)
@@ -101,6 +104,7 @@ class RunRecord:
                 None if self.contact_slip is None else self.contact_slip.mean(axis=0).tolist()
             ),
             "statuses": dict(self.statuses),
+            "wheels": wheel_metrics(self.slip, self.torques, self.subset, self.contact_slip),
         }
 
 

@@ -51,6 +51,10 @@ def test_compare_writes_json_table_and_figures(tmp_path, capsys):
     for metrics in payload["modes"].values():
         assert set(metrics) >= JSON_KEYS
         assert len(metrics["mean_abs_slip"]) == 8 and len(metrics["torque_rms_nm"]) == 8
+        assert list(metrics["wheels"]) == ["1", "2", "3", "4"]
+        for i, wheel in enumerate(metrics["wheels"].values()):
+            assert wheel["mean_abs_slip_steer"] == metrics["mean_abs_slip"][2 * i + 1]
+            assert wheel["mean_contact_slip_mps"] == metrics["mean_contact_slip_mps"][i]
     assert json.loads((out / "metrics.json").read_text())["modes"].keys() == payload["modes"].keys()
     for name in ("path.png", "slip.png", "error.png", "table.md"):
         assert (out / name).stat().st_size > 0
@@ -71,6 +75,23 @@ def test_the_paper_figures_are_shown_for_the_paper_scenario_only():
     assert "| paper: common PD (fig. 5) | 19.18 |" in table
     assert "| paper: proposed (fig. 6) | 5.24 |" in table
     assert "closest to our naive" in table and "19.18" not in format_table([])
+
+
+def test_the_table_shows_a_slip_of_wheel_3_in_wheel_3s_column():
+    """Regression (issue 13 item 8): the table showed wheel 1 only."""
+    from allocator.cli.experiments import WHEELS_LEGEND, format_table
+    from tests.helpers.records import slipping_record
+
+    table = format_table([slipping_record("pinv", wheel=3)])
+    header, _, row = table.splitlines()[:3]
+    cells = dict(zip(header.strip("|").split(" | "), row.strip("|").split(" | "), strict=True))
+    assert [f"wheel {k}" in cells for k in range(1, 5)] == [True] * 4
+    roll, steer_contact = cells["wheel 3"].split(", ")
+    steer, contact = steer_contact.split("; ")
+    assert float(roll) > 1.0 and float(steer) == 0.101 and float(contact) > 30.0  # [mm/s]
+    for k in (1, 2, 4):
+        assert cells[f"wheel {k}"].strip() == "0.001, 0.001; 0.0"
+    assert WHEELS_LEGEND in table
 
 
 def test_bad_config_names_key_and_exits_2(tmp_path, capsys):

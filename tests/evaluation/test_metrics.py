@@ -14,6 +14,7 @@ from allocator.errors import ConfigError, InputError, UnknownModeError
 from allocator.evaluation import metrics
 from allocator.evaluation.run_record import RunRecord, record_of_states
 from allocator.wire.values import AllocatorState, PeriodTimings
+from tests.helpers.records import slipping_record
 
 JSON_KEYS = [
     "mean_error_m",
@@ -28,6 +29,20 @@ JSON_KEYS = [
     "wall_s",
     "mean_contact_slip_mps",
     "statuses",
+    "wheels",  # the per-wheel entries, after the first schema's keys
+]
+WHEEL_KEYS = [
+    "mean_abs_slip_roll",
+    "mean_abs_slip_steer",
+    "max_abs_slip_roll",
+    "max_abs_slip_steer",
+    "left_out_roll",
+    "left_out_steer",
+    "torque_rms_nm_roll",
+    "torque_rms_nm_steer",
+    "mean_contact_slip_mps",
+    "max_contact_slip_mps",
+    "slipping_fraction",
 ]
 
 
@@ -83,6 +98,49 @@ def test_a_record_without_truth_has_no_error_metrics():
     assert list(m) == JSON_KEYS
     assert m["mean_error_m"] is None and m["mean_contact_slip_mps"] is None
     assert m["fallbacks"] == 2
+    for wheel in m["wheels"].values():
+        assert wheel["mean_contact_slip_mps"] is None and wheel["slipping_fraction"] is None
+        assert wheel["max_contact_slip_mps"] is None and wheel["mean_abs_slip_roll"] is not None
+
+
+@pytest.mark.parametrize("slipping", [1, 3])
+def test_a_slip_on_one_wheel_shows_in_that_wheels_entry_only(slipping):
+    """Regression (issue 13 item 8): only wheel 1 was reported, so a slip on wheel 3
+    was invisible."""
+    record = slipping_record(wheel=slipping)
+    m = record.metrics()
+    assert list(m["wheels"]) == ["1", "2", "3", "4"]
+    for name, wheel in m["wheels"].items():
+        assert list(wheel) == WHEEL_KEYS
+        if int(name) == slipping:
+            assert wheel["max_abs_slip_roll"] == 10.0 and wheel["max_abs_slip_steer"] == 0.5
+            assert wheel["mean_contact_slip_mps"] > 0.03 and wheel["max_contact_slip_mps"] == 0.2
+            assert 0.19 < wheel["slipping_fraction"] < 0.21
+            assert 0.19 < wheel["left_out_roll"] == wheel["left_out_steer"] < 0.21
+        else:
+            assert wheel["max_abs_slip_roll"] == wheel["max_abs_slip_steer"] == 1e-3
+            assert wheel["slipping_fraction"] == 0.0 and wheel["left_out_roll"] == 0.0
+
+
+def test_the_wheel_entries_are_the_per_joint_keys_to_the_bit():
+    """The per-wheel keys repeat the first schema's per-joint and per-wheel values
+    (roll_i at joint 2i - 2, steer_i at 2i - 1), not a second computation of them."""
+    m = slipping_record(wheel=2).metrics()
+    for i, wheel in enumerate(m["wheels"].values()):
+        assert wheel["mean_abs_slip_roll"] == m["mean_abs_slip"][2 * i]
+        assert wheel["mean_abs_slip_steer"] == m["mean_abs_slip"][2 * i + 1]
+        assert wheel["torque_rms_nm_roll"] == m["torque_rms_nm"][2 * i]
+        assert wheel["torque_rms_nm_steer"] == m["torque_rms_nm"][2 * i + 1]
+        assert wheel["mean_contact_slip_mps"] == m["mean_contact_slip_mps"][i]
+
+
+def test_slipping_fraction_counts_periods_above_the_threshold():
+    contact = np.array([[0.0, 0.02, 0.0, 0.0], [0.011, 0.02, 0.0, 0.0], [0.01, 0.0, 0.0, 0.0]])
+    wheels = metrics.wheel_metrics(
+        np.zeros((3, 8)), np.zeros((3, 8)), np.ones((3, 8), bool), contact
+    )
+    assert metrics.SLIPPING_CONTACT_SPEED == 0.01  # strictly above it slips
+    assert [w["slipping_fraction"] for w in wheels.values()] == [1 / 3, 2 / 3, 0.0, 0.0]
 
 
 def test_contact_slip_speed_per_wheel():
