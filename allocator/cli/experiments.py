@@ -324,7 +324,8 @@ def _write_outputs(
         (out / "metrics.json").write_text(json.dumps(payload, indent=2))
         table = format_table(records, shows_paper_figures(experiment))
         (out / "table.md").write_text(table + "\n")
-        for path in write_figures(records, out, experiment.name):
+        slip_max = experiment.settings.estimator.slip_max
+        for path in write_figures(records, out, experiment.name, slip_max):
             log.info("wrote %s", path)
         print(f"results in {out}/ (metrics.json, table.md, path.png, slip.png, error.png)")
     if json_file is not None:
