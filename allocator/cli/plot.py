@@ -7,7 +7,7 @@
 From the recorded ``state`` (estimated pose, pose error, slip ratios) and ``truth``
 (true pose, contact slip) of the same frames it writes, with
 :func:`allocator.plot.figures.write_figures`, ``path.png`` (the whole path, then the true
-position's error along and across it and the estimate's distance from the truth),
+position's error along and across it and the estimate's error across it),
 ``slip.png`` (every wheel's slip ratios) and ``error.png`` (E(t), eq. 26, log scale), and
 with :func:`allocator.plot.figures.write_wheel_slip` ``wheel_slip.png``: per wheel, a time
 strip of its estimated slip and of its true contact slip, and the places on the true

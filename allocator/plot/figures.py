@@ -3,9 +3,12 @@ errors differ by millimetres can be told apart and every wheel is shown.
 
 * ``path.png``: the whole path (the desired one and every mode's true one, figs. 5a,
   6a), then per mode the position error of the true pose against the desired one in
-  the path's frame (along and across the path [mm]) and how far the estimate is from
-  the truth. The residual panels share one y-scale; a mode whose residuals are over
-  :data:`OWN_SCALE_RATIO` times the others' gets its own, said in its title.
+  the path's frame (along and across the path [mm]) and the truth's distance from the
+  estimate across the path (the dead-reckoning drift, which the controller cannot
+  see: where it overlays the error, the error is the drift). The residual panels
+  share one y-scale (the most modes whose residuals are within a factor
+  :data:`OWN_SCALE_RATIO` of each other); another mode gets its own, said in red in
+  its title.
 * ``slip.png``: the estimated slip ratios of every wheel (roll and steer) over time, a
   panel per mode and wheel (figs. 5b, 6b), all on one symmetric-log y-scale with the
   estimator's clip (``EstimatorConfig.slip_max``) drawn and said.
@@ -41,7 +44,7 @@ with needs_extra("plot", "allocator.plot (the figures)"):
 
 #: the estimator's default clip of the slip ratios [-] (each figure takes the run's)
 DEFAULT_SLIP_MAX = EstimatorConfig.slip_max
-#: a mode whose residuals exceed the others' by this factor gets its own y-scale [-]
+#: panels of ``path.png`` whose residuals are within this factor share a y-scale [-]
 OWN_SCALE_RATIO = 10.0
 #: below this E [m] the log axes of ``error.png`` stop (10 um)
 ERROR_FLOOR = 1e-5
@@ -88,19 +91,22 @@ def _save(fig: Any, path: Path) -> Path:
 
 
 def path_frame_error(
-    desired: NDArray[np.float64], actual: NDArray[np.float64]
+    desired: NDArray[np.float64], actual: NDArray[np.float64], of: NDArray[np.float64] | None = None
 ) -> NDArray[np.float64]:
-    """(N, 2) position error of ``actual`` against ``desired`` in the desired path's
-    frame [m]: along the direction of travel and across it (positive to the left).
+    """(N, 2) position error of ``actual`` against ``of`` (default ``desired``) in the
+    desired path's frame [m]: along the direction of travel and across it (positive
+    to the left).
 
     The direction is that of the desired positions' finite differences; where the
     reference stands still the last direction is kept (world x before any motion).
 
     Args:
-        desired: (N, >= 2) desired positions in W [m].
-        actual: (N, >= 2) true positions in W [m].
+        desired: (N, >= 2) desired positions in W [m], which set the frame.
+        actual: (N, >= 2) positions in W [m] (the true ones, or the estimated ones).
+        of: (N, >= 2) the positions ``actual`` is measured from, in W [m].
     """
     desired, actual = np.asarray(desired)[:, :2], np.asarray(actual)[:, :2]
+    origin = desired if of is None else np.asarray(of)[:, :2]
     step = np.gradient(desired, axis=0) if len(desired) > 1 else np.zeros_like(desired)
     length = np.hypot(step[:, 0], step[:, 1])
     moving = length > 1e-12
@@ -108,22 +114,24 @@ def path_frame_error(
     tangent = np.tile([1.0, 0.0], (len(desired), 1))
     known = index >= 0
     tangent[known] = step[index[known]] / length[index[known], None]
-    delta = actual - desired
+    delta = actual - origin
     along = (delta * tangent).sum(axis=1)
     across = tangent[:, 0] * delta[:, 1] - tangent[:, 1] * delta[:, 0]
     return np.column_stack([along, across])
 
 
 def shared_scale_groups(spans: list[float], ratio: float = OWN_SCALE_RATIO) -> list[bool]:
-    """Which panels share the common y-scale: those whose span is at most ``ratio``
-    times the median span (at least one panel shares it)."""
+    """Which panels share the common y-scale: the largest set of panels whose spans lie
+    within a factor ``ratio`` of each other (of equal sets, the one of smaller spans);
+    the others get their own scale."""
     if not spans:
         return []
-    median = float(np.median(spans))
-    shared = [span <= ratio * max(median, 1e-12) for span in spans]
-    if not any(shared):
-        shared[int(np.argmin(spans))] = True
-    return shared
+    floor = 1e-12
+    low = [max(span, floor) for span in spans]
+    counts = [sum(base <= span <= ratio * base for span in low) for base in low]
+    best = max(counts)
+    base = min(b for b, count in zip(low, counts, strict=True) if count == best)
+    return [base <= span <= ratio * base for span in low]
 
 
 def _path_figure(records: list[RunRecord], out: Path, title: str) -> Path:
@@ -147,7 +155,9 @@ def _path_figure(records: list[RunRecord], out: Path, title: str) -> Path:
             label=f"{rec.mode} ({100 * mean_error:.2f} cm)",
         )
         residuals.append(1000 * path_frame_error(rec.desired, actual))  # [mm]
-        drifts.append(1000 * np.hypot(*(rec.estimated[:, :2] - actual[:, :2]).T))  # [mm]
+        # across only: along the path, a record's estimate may lag its truth by a
+        # period (in process: the pose fed back vs the truth after the step), v dt
+        drifts.append(1000 * path_frame_error(rec.desired, actual, of=rec.estimated)[:, 1])
     whole.set_aspect("equal", adjustable="datalim")
     whole.set_xlabel("x [m]")
     whole.set_ylabel("y [m]")
@@ -170,7 +180,9 @@ def _path_figure(records: list[RunRecord], out: Path, title: str) -> Path:
         ax.plot(rec.time[s], residuals[index][s, 1], lw=1.3, color=colour)
         ax.plot(rec.time[s], residuals[index][s, 0], lw=1.0, color=colour, ls="--")
         ax.plot(rec.time[s], drifts[index][s], lw=0.9, color="k", ls=":")
-        scale = "" if shared[index] else f"; own y-scale, {spans[index] / limit:.0f}x the others'"
+        scale = (
+            "" if shared[index] else f"; own y-scale, {spans[index] / limit:.2g}x the shared one"
+        )
         ax.set_title(
             f"{rec.mode}: true position - desired [mm], mean E {100 * _truth(rec)[1].mean():.2f} cm"
             + scale,
@@ -185,7 +197,9 @@ def _path_figure(records: list[RunRecord], out: Path, title: str) -> Path:
     proxies = [
         Line2D([], [], color="0.3", lw=1.3, label="across the path (left +)"),
         Line2D([], [], color="0.3", lw=1.0, ls="--", label="along the path (ahead +)"),
-        Line2D([], [], color="k", lw=0.9, ls=":", label="|estimated - true position|"),
+        Line2D(
+            [], [], color="k", lw=0.9, ls=":", label="true - estimated position, across (the drift)"
+        ),
     ]
     fig.legend(handles=proxies, fontsize=8, loc="outside lower center", ncol=3)
     axes[-1].set_xlabel("t [s]")

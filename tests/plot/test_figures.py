@@ -78,7 +78,7 @@ def test_error_png_is_log_scale(drawn):
 
 def test_path_png_shares_a_scale_except_for_an_outlier(drawn):
     _whole, naive, pinv, qp = drawn["path.png"].axes
-    assert pinv.get_ylim() == qp.get_ylim() and pinv.get_ylim()[1] == pytest.approx(2.16)
+    assert pinv.get_ylim() == qp.get_ylim() and 1.9 < pinv.get_ylim()[1] < 2.2  # [mm]: qp 2 mm
     assert naive.get_ylim()[1] > 250  # [mm]: its own scale, said in its title
     assert "own y-scale" in naive.get_title() and "own y-scale" not in qp.get_title()
 
@@ -114,4 +114,8 @@ def test_path_frame_error_along_and_across_the_direction_of_travel():
 def test_shared_scale_groups():
     assert figures.shared_scale_groups([550.0, 11.0, 10.0, 10.5]) == [False, True, True, True]
     assert figures.shared_scale_groups([1.0, 2.0, 5.0]) == [True] * 3
+    # the 10 s paper run: naive 24.5 mm, pd 4.7, pinv and qp 0.5: pd, pinv, qp compared
+    assert figures.shared_scale_groups([24.5, 4.7, 0.5, 0.55]) == [False, True, True, True]
+    assert figures.shared_scale_groups([100.0, 1.0]) == [False, True]  # a tie: the smaller
+    assert figures.shared_scale_groups([0.0, 0.0, 3.0]) == [True, True, False]
     assert figures.shared_scale_groups([]) == []
