@@ -11,7 +11,7 @@ Columns (:data:`SCHEMA`): the run's identity (``campaign``, ``run_id``, ``scenar
 ``config``, ``seed``, ``mode``, ``duration_s``, ``parameters`` as JSON), its outcome
 (``status`` ``ok`` / ``error`` / ``timeout``, ``error`` one line, ``error_detail`` the
 traceback), every metric of ``pcv compare --json`` (:data:`METRIC_COLUMNS`, None in a
-failed run's row; ``statuses`` as JSON), ``worker`` (host:pid) and ``finished_at``.
+failed run's row; ``statuses`` and the per-wheel ``wheels`` as JSON), ``worker`` (host:pid) and ``finished_at``.
 """
 
 from __future__ import annotations
@@ -45,7 +45,10 @@ METRIC_COLUMNS = (
     "wall_s",
     "mean_contact_slip_mps",
     "statuses",
+    "wheels",
 )
+#: the metrics stored as JSON text (nested dicts)
+_JSON_COLUMNS = ("statuses", "wheels")
 #: the metrics that depend on the run's inputs only (not on the machine's timing):
 #: a run repeated anywhere gives them bit-identical
 DETERMINISTIC_METRICS = tuple(
@@ -79,6 +82,7 @@ SCHEMA = pa.schema(
         ("wall_s", pa.float64()),
         ("mean_contact_slip_mps", _FLOATS),
         ("statuses", pa.string()),
+        ("wheels", pa.string()),
         ("worker", pa.string()),
         ("finished_at", pa.timestamp("ms", tz="UTC")),
     ]
@@ -97,7 +101,7 @@ def result_row(
     worker: str = "",
 ) -> dict[str, Any]:
     """The row of one run: its identity, its metrics (a finished run) or its error
-    (``statuses`` a dict here; the table stores it as JSON)."""
+    (``statuses`` and ``wheels`` dicts here; the table stores them as JSON)."""
     if status not in STATUSES:
         raise InputError("status", f"must be one of {', '.join(STATUSES)}. Got: {status!r}")
     row: dict[str, Any] = {
@@ -142,8 +146,9 @@ class RunTable:
         final = self.folder / f"{row['run_id']}{_SUFFIX}"
         partial = self.folder / f".{row['run_id']}{_SUFFIX}.{os.getpid()}.tmp"
         stored = dict(row)
-        if stored.get("statuses") is not None:
-            stored["statuses"] = json.dumps(stored["statuses"], sort_keys=True)
+        for column in _JSON_COLUMNS:
+            if stored.get(column) is not None:
+                stored[column] = json.dumps(stored[column], sort_keys=True)
         pq.write_table(pa.Table.from_pylist([stored], schema=SCHEMA), partial)
         os.replace(partial, final)
         return final
@@ -164,7 +169,8 @@ def table_folder(path: str | Path) -> Path:
 
 def read_rows(path: str | Path) -> list[dict[str, Any]]:
     """The rows of a table: a folder of part files (or a results folder holding
-    ``runs/``), or one Parquet file; ``statuses`` decoded from JSON.
+    ``runs/``), or one Parquet file; ``statuses`` and ``wheels`` decoded from JSON (None
+    in a table written before a column existed).
 
     Raises:
         InputError: nothing there, or a file that is not a results table.
@@ -195,7 +201,8 @@ def read_rows(path: str | Path) -> list[dict[str, Any]]:
         raise InputError("TABLE", f"{path}: not a campaign table (no {', '.join(missing)} column)")
     rows = table.to_pylist()
     for row in rows:
-        if isinstance(row.get("statuses"), str):
-            row["statuses"] = json.loads(row["statuses"])
+        for column in _JSON_COLUMNS:
+            if isinstance(row.get(column), str):
+                row[column] = json.loads(row[column])
     rows.sort(key=lambda r: (r["scenario"], r.get("parameters") or "", r["seed"], r["mode"]))
     return rows
