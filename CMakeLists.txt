@@ -95,6 +95,8 @@ target_include_directories(_core PRIVATE "${PCV_NUMPY_INCLUDE}")
 # -- end of the fused period's block --------------------------------------------------------
 
 install(TARGETS _core LIBRARY DESTINATION allocator)
+# the bundled configs (allocator/bundled_configs.py): the repository's configs/ as allocator/configs
+install(DIRECTORY configs/ DESTINATION allocator/configs)
 
 # The plant's compiled backend: sim._plant (C++17, nanobind, src/plant/), bit-identical
 # to the Python reference in sim/: no fast-math, no FMA contraction, and sin/cos not

@@ -2,7 +2,7 @@
 the bundled ``paper.toml`` wherever pcv-allocator is installed; a path still works.
 
 The repository's ``configs/`` folder ships in the wheel as ``allocator/configs``
-(``[tool.scikit-build] wheel.packages`` in pyproject.toml); in a checkout (and an
+(an ``install(DIRECTORY ...)`` in CMakeLists.txt); in a checkout (and an
 editable install) it is the ``configs/`` beside the ``allocator`` package.
 """
 

@@ -29,8 +29,8 @@ payload over the frame size limit; another vehicle's id,
 :func:`~allocator.wire.header.frame_vehicle`), and passes at most
 :data:`FRAME_BUDGET` frames to the frame rules, first those that follow on from the
 last answered frame (newer, seq step agreeing with stamp step, read from the header),
-then the rest, each newest first by seq: the newest frame wins, the others are counted (``"encoders: over the input budget"``). A flood costs
-the loop a few microseconds per frame, and a frame waits behind at most one inbox of
+then the rest, each newest first by seq: the newest frame wins, the others are
+counted (``"encoders: over the input budget"``). A flood costs the loop a few microseconds per frame, and a frame waits behind at most one inbox of
 them.
 Trajectory updates, mode requests and the plant's token go through a bounded inbox of
 their own (:data:`INPUT_INBOX`, in arrival order, served by a second thread); what
@@ -479,9 +479,7 @@ class AllocatorNode:
         )
 
 
-def _budget_order(
-    follows_on: Callable[[int, float], bool], payload: bytes
-) -> tuple[int, int]:
+def _budget_order(follows_on: Callable[[int, float], bool], payload: bytes) -> tuple[int, int]:
     """Sort key of the input budget: first the frames the rules would take at once
     (``follows_on``: newer than the last answered, seq step agreeing with stamp step),
     then the others, each newest first by seq; frames without a readable header last."""

@@ -11,7 +11,8 @@ Columns (:data:`SCHEMA`): the run's identity (``campaign``, ``run_id``, ``scenar
 ``config``, ``seed``, ``mode``, ``duration_s``, ``parameters`` as JSON), its outcome
 (``status`` ``ok`` / ``error`` / ``timeout``, ``error`` one line, ``error_detail`` the
 traceback), every metric of ``pcv compare --json`` (:data:`METRIC_COLUMNS`, None in a
-failed run's row; ``statuses`` and the per-wheel ``wheels`` as JSON), ``worker`` (host:pid) and ``finished_at``.
+failed run's row; ``statuses`` and the per-wheel ``wheels`` as JSON), ``worker``
+(host:pid) and ``finished_at``.
 """
 
 from __future__ import annotations
