@@ -63,6 +63,7 @@ class AllocatorConfig:
 
     Attributes:
         null_space_gain: (k_roll, k_steer) of ``K_1 = -diag(k)`` in the pinv mode
+            and in the qp mode's null-space reference (``null_space_reference``)
             [N m per unit slip], each in [0, :data:`MAX_NULL_SPACE_GAIN`]; (0, 0) is
             the plain pseudo-inverse.
         weights: QP weights and constraint options.
@@ -172,7 +173,11 @@ class Allocator:
         self._gain[ROLL], self._gain[STEER] = self.config.null_space_gain
         self._null_space = bool(self._gain.any())
         uses_qp = mode is AllocationMode.QP
-        self.qp = AllocationQp(vehicle, self.config.weights, self.config.mu) if uses_qp else None
+        self.qp = (
+            AllocationQp(vehicle, self.config.weights, self.config.mu, self.config.null_space_gain)
+            if uses_qp
+            else None
+        )
         self.backend = make_backend(solver, **self.config.solver_settings) if uses_qp else None
         self.solver = solver if uses_qp else "numpy"
         self._no_feedforward = np.zeros(N_JOINTS)

@@ -3,7 +3,8 @@
 .. math::
 
     \\min_\\tau \\; & (C^T\\tau - F)^T W (C^T\\tau - F)
-        + \\sum_j w_j(s)\\, \\tau_j^2 + \\rho \\|\\tau - \\tau_{prev}\\|^2 \\\\
+        + \\sum_j w_j(s)\\, \\tau_j^2 + \\rho \\|\\tau - \\tau_{prev}\\|^2
+        + \\rho_r \\|\\tau - K_1 S\\|^2 \\\\
     \\text{s.t.} \\; & n_k^T f_i \\le \\mu_i(s) N_i \\cos(\\pi / n_f)
         \\quad k = 1..n_f, \\; i = 1..4 \\quad \\text{(friction pyramid)} \\\\
     & |\\tau_j + \\tau_{ff,j}| \\le \\tau_{max,j} \\quad \\text{(motor limits)} \\\\
@@ -19,6 +20,12 @@ so it never allows more than ``mu N``. Slip raises the wheel's effort weight,
 ``mu_i = mu / (1 + k_mu sigma_i)``, with ``sigma_i = hypot(s_roll_i, s_steer_i)``.
 
 ``W = w_t diag(1, 1, 1 / L^2)`` compares the yaw moment with forces through L = h.
+
+The null-space reference ``rho_r ||tau - tau_ref||^2``, ``tau_ref = K_1 S`` with
+``K_1 = -diag(k)`` the null-space gain of eq. (24-25), makes the paper's law a mode of
+this QP: with the hard equality, no other cost and no inequalities, the minimizer of
+``||tau - tau_ref||^2`` on ``C^T tau = F`` is ``(C^T)^+ F + N K_1 S`` exactly
+(:data:`PAPER_LAW`; the closed form's step limit is not part of it).
 The QP is returned as a value (:class:`QpProblem`) in the ``1/2 x'Px + q'x`` form.
 """
 
@@ -66,7 +73,14 @@ class QpProblem(NamedTuple):
 
 
 #: upper ends of the QP weights (:class:`QpWeights`), in their units
-WEIGHT_RANGES = {"tracking": 1e6, "effort": 1e6, "slip": 1e4, "smoothing": 1e6, "mu_slip": 100.0}
+WEIGHT_RANGES = {
+    "tracking": 1e6,
+    "effort": 1e6,
+    "slip": 1e4,
+    "smoothing": 1e6,
+    "mu_slip": 100.0,
+    "null_space_reference": 1e6,
+}
 
 
 @dataclass(frozen=True)
@@ -74,9 +88,11 @@ class QpWeights:
     """Weights and constraint options of the allocation QP.
 
     Ranges (issue 14; from a file, in code): ``tracking`` and ``effort`` in (0, 1e6],
-    ``slip`` in [0, 1e4], ``smoothing`` in [0, 1e6], ``mu_slip`` in [0, 100]
-    (:data:`WEIGHT_RANGES`), ``slip_memory`` in [0, 1): beyond them the QP's cost
-    spans more than 12 orders of magnitude and the solvers lose their accuracy.
+    ``slip`` in [0, 1e4], ``smoothing`` and ``null_space_reference`` in [0, 1e6],
+    ``mu_slip`` in [0, 100] (:data:`WEIGHT_RANGES`), ``slip_memory`` in [0, 1): beyond
+    them the QP's cost spans more than 12 orders of magnitude and the solvers lose
+    their accuracy. ``effort`` may be 0 if ``null_space_reference`` > 0 (the cost stays
+    strictly convex), as in :data:`PAPER_LAW`.
 
     Attributes:
         tracking: w_t [1/N^2]; None makes ``C^T tau = F`` a hard equality.
@@ -89,6 +105,9 @@ class QpWeights:
         slip_memory: per-call retention r of each wheel's slip magnitude,
             ``sigma_i <- max(sigma_now, r sigma_i)`` in [0, 1): a wheel that slipped
             stays unloaded while its slip decays (0.999 ~ 1 s at 1 kHz); 0: none.
+        null_space_reference: rho_r, weight of ``||tau - K_1 S||^2`` [1/(N m)^2], the
+            pull toward the paper's null-space torques (eq. 24-25; ``K_1`` from the
+            allocator's ``null_space_gain``); 0: off.
     """
 
     tracking: float | None = 100.0
@@ -99,14 +118,17 @@ class QpWeights:
     mu_slip: float = 1.0
     torque_limits: bool = True
     slip_memory: float = 0.999
+    null_space_reference: float = 0.0
 
     def __post_init__(self) -> None:
         if self.tracking is not None:
             check_at_most(
                 "tracking", as_positive("tracking", self.tracking), WEIGHT_RANGES["tracking"]
             )
-        check_at_most("effort", as_positive("effort", self.effort), WEIGHT_RANGES["effort"])
-        for name in ("slip", "smoothing", "mu_slip", "slip_memory"):
+        reference = as_nonnegative("null_space_reference", self.null_space_reference)
+        effort = (as_nonnegative if reference else as_positive)("effort", self.effort)
+        check_at_most("effort", effort, WEIGHT_RANGES["effort"])
+        for name in ("slip", "smoothing", "mu_slip", "slip_memory", "null_space_reference"):
             value = as_nonnegative(name, getattr(self, name))
             if name in WEIGHT_RANGES:
                 check_at_most(name, value, WEIGHT_RANGES[name])
@@ -119,6 +141,34 @@ class QpWeights:
         as_flag("torque_limits", self.torque_limits)
 
 
+#: The paper's law (eq. 19, 24, 25) as a parameter set of the QP: hard equality, the
+#: null-space reference alone, no inequalities. Its solution is ``(C^T)^+ F + N K_1 S``
+#: (the closed form without its step limit and saturation).
+PAPER_LAW = QpWeights(
+    tracking=None,
+    effort=0.0,
+    slip=0.0,
+    smoothing=0.0,
+    friction_faces=0,
+    mu_slip=0.0,
+    torque_limits=False,
+    slip_memory=0.0,
+    null_space_reference=1.0,
+)
+
+#: [1/(N m)^2] rho_r of the ``qp_reference`` parameter set
+REFERENCE_WEIGHT = 1.0
+
+#: The allocation modes as named parameter sets of the one QP (docs/allocation.md):
+#: ``pinv`` the paper's law (the pinv mode runs its closed form, the fast path),
+#: ``qp`` the default weights, ``qp_reference`` those with the null-space reference on.
+PARAMETER_SETS = {
+    "pinv": PAPER_LAW,
+    "qp": QpWeights(),
+    "qp_reference": QpWeights(null_space_reference=REFERENCE_WEIGHT),
+}
+
+
 class AllocationQp:
     """Builds the allocation QP for one vehicle; the fixed parts are computed once.
 
@@ -126,12 +176,23 @@ class AllocationQp:
         vehicle: the vehicle description.
         weights: cost weights and constraint options.
         mu: nominal friction coefficient [-]; None -> ``vehicle.mu``.
+        null_space_gain: (k_roll, k_steer) of ``K_1 = -diag(k)`` [N m per unit slip]
+            for the null-space reference (the allocator's ``null_space_gain``).
     """
 
-    def __init__(self, vehicle: Vehicle, weights: QpWeights, mu: float | None = None):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        weights: QpWeights,
+        mu: float | None = None,
+        null_space_gain: tuple[float, float] = (1.0, 0.1),
+    ):
         self.vehicle = vehicle
         self.weights = weights
         self.mu = vehicle.mu if mu is None else mu
+        self._reference_gain = np.empty(N_JOINTS)  # rho_r k per joint
+        self._reference_gain[ROLL], self._reference_gain[STEER] = null_space_gain
+        self._reference_gain *= weights.null_space_reference
         length = vehicle.caster_distance
         self._tracking = (
             None
@@ -185,6 +246,7 @@ class AllocationQp:
             slip: (8,) joint slip ratios [-].
             normal_load: (4,) wheel normal loads N_i [N].
             torque_prev: (8,) previous allocated torques [N m] for the smoothing term.
+                (The null-space reference ``tau_ref = K_1 S`` comes from ``slip``.)
             feedforward: (8,) torques [N m] added to the allocated ones after the
                 solve (drive-train friction compensation); the motor limits apply
                 to the sum, so the bounds on tau shift by it.
@@ -194,15 +256,19 @@ class AllocationQp:
         if w.slip_memory:
             sigma = self._sigma = np.maximum(sigma, w.slip_memory * self._sigma)
         effort = 2.0 * (w.effort * (1.0 + w.slip * sigma)[CASTER_OF_JOINT] + w.smoothing)
+        pull = w.smoothing * torque_prev  # the linear part of the quadratic pulls
+        if w.null_space_reference:  # rho_r ||tau - K_1 S||^2, K_1 = -diag(k)
+            effort = effort + 2.0 * w.null_space_reference
+            pull = pull - self._reference_gain * slip
         if self._tracking is None:
             P = np.diag(effort)
-            q = (-2.0 * w.smoothing) * torque_prev
+            q = -2.0 * pull
             A, b = jac.T.copy(), wrench.copy()
         else:
             weighted = jac * self._tracking  # C W, (8, 3)
             P = 2.0 * (weighted @ jac.T)
             P.ravel()[:: N_JOINTS + 1] += effort  # the diagonal
-            q = -2.0 * (weighted @ wrench + w.smoothing * torque_prev)
+            q = -2.0 * (weighted @ wrench + pull)
             A, b = self._no_equality, self._no_rows
         if self._faces:
             h = ((self.mu * self._cone_scale) * normal_load / (1.0 + w.mu_slip * sigma))[

@@ -160,7 +160,9 @@ class CompiledAllocator:
         if self.mode == QP_ALLOCATION:
             self.backend = make_backend(solver, **settings)  # checks both
             self.solver = solver
-            builder = _core.QpBuilder(vehicle, self.config.weights, self.config.mu)
+            builder = _core.QpBuilder(
+                vehicle, self.config.weights, self.config.mu, self.config.null_space_gain
+            )
             rows, bounds = builder.rows, builder.bounds
             self.arrays = (
                 np.empty((N_JOINTS, N_JOINTS)),

@@ -195,6 +195,8 @@ QpBuilder::QpBuilder(const VehicleParams& v, const QpWeightsParams& w) : w_(w) {
   tracking_[0] = w.tracking * 1.0;
   tracking_[1] = w.tracking * 1.0;
   tracking_[2] = w.tracking * (1.0 / (length * length));
+  for (int j = 0; j < kJoints; ++j)
+    reference_gain_[j] = (j % 2 == 0 ? w.gain_roll : w.gain_steer) * w.null_space_reference;
   G_.assign(static_cast<size_t>(n_ineq_) * kJoints, 0.0);
   if (faces_) {
     for (int k = 0; k < faces_; ++k) {
@@ -252,14 +254,22 @@ void QpBuilder::build(const double* jac, const double* wrench, const double* sli
   if (w_.slip_memory != 0.0) {
     for (int i = 0; i < kCasters; ++i) sigma[i] = sigma_[i] = np_max(sigma[i], w_.slip_memory * sigma_[i]);
   }
-  double effort[kJoints];
-  for (int j = 0; j < kJoints; ++j)
+  double effort[kJoints], pull[kJoints];  // pull: the linear part of the quadratic pulls
+  for (int j = 0; j < kJoints; ++j) {
     effort[j] = 2.0 * (w_.effort * (1.0 + w_.slip * sigma[j / 2]) + w_.smoothing);
+    pull[j] = w_.smoothing * torque_prev[j];
+  }
+  if (w_.null_space_reference != 0.0) {  // rho_r ||tau - K_1 S||^2, K_1 = -diag(k)
+    for (int j = 0; j < kJoints; ++j) {
+      effort[j] = effort[j] + 2.0 * w_.null_space_reference;
+      pull[j] = pull[j] - reference_gain_[j] * slip[j];
+    }
+  }
   if (w_.hard_equality) {
     for (int k = 0; k < kJoints * kJoints; ++k) H[k] = 0.0;
     for (int j = 0; j < kJoints; ++j) {
       H[j * kJoints + j] = effort[j];
-      f[j] = (-2.0 * w_.smoothing) * torque_prev[j];
+      f[j] = -2.0 * pull[j];
     }
   } else {
     double weighted[24];
@@ -268,7 +278,7 @@ void QpBuilder::build(const double* jac, const double* wrench, const double* sli
     for (int i = 0; i < kJoints; ++i) {
       for (int j = 0; j < kJoints; ++j) H[i * kJoints + j] = 2.0 * dot(weighted + 3 * i, jac + 3 * j, 3);
       H[i * kJoints + i] += effort[i];
-      f[i] = -2.0 * (dot(weighted + 3 * i, wrench, 3) + w_.smoothing * torque_prev[i]);
+      f[i] = -2.0 * (dot(weighted + 3 * i, wrench, 3) + pull[i]);
     }
   }
   // rows of A: the pyramids, then C^T if the tracking is a hard equality

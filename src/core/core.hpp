@@ -217,6 +217,8 @@ struct QpWeightsParams {
   bool torque_limits = true;
   double slip_memory = 0.999;
   double mu = 0.8;
+  double null_space_reference = 0.0;        // rho_r of ||tau - K_1 S||^2
+  double gain_roll = 1.0, gain_steer = 0.1;  // K_1 = -diag(k) [N m per unit slip]
 };
 
 // AllocationQp.build followed by DaqpBackend's array preparation: fills H (8x8), f (8),
@@ -242,6 +244,7 @@ class QpBuilder {
   QpWeightsParams w_;
   int faces_, n_ineq_, n_eq_;
   double tracking_[3];
+  double reference_gain_[kJoints];  // rho_r k_j
   double cone_scale_;
   std::vector<double> G_;  // (4 faces, 8)
   double upper_[kJoints];

@@ -166,7 +166,8 @@ void make_law(PyLaw* self, nb::handle vehicle, nb::handle gains_in, bool frictio
   new (self) PyLaw(v, kp, kd, friction_compensation);
 }
 
-void make_qp(pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights_in, nb::handle mu) {
+void make_qp(pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights_in, nb::handle mu,
+             nb::handle gain) {
   const pcv::VehicleParams v = vehicle_params(vehicle);
   nb::object w = default_of(weights_in, "QpWeights");
   pcv::QpWeightsParams p;
@@ -181,6 +182,12 @@ void make_qp(pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights_in, nb
   p.torque_limits = nb::cast<bool>(w.attr("torque_limits"));
   p.slip_memory = number(w, "slip_memory");
   p.mu = mu.is_none() ? v.mu : nb::cast<double>(mu);
+  p.null_space_reference = number(w, "null_space_reference");
+  if (!gain.is_none()) {  // else AllocatorConfig's default null_space_gain
+    if (nb::len(gain) != 2) throw nb::value_error("null_space_gain: must have 2 entries");
+    p.gain_roll = item(gain, 0);
+    p.gain_steer = item(gain, 1);
+  }
   new (self) pcv::QpBuilder(v, p);
 }
 
@@ -395,10 +402,10 @@ NB_MODULE(_core, m) {
   nb::class_<pcv::QpBuilder>(m, "QpBuilder",
                              "The allocation QP in daqp's dense form, filled in place.")
       .def("__init__",
-           [](pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights, nb::handle mu) {
-             make_qp(self, vehicle, weights, mu);
-           },
-           "vehicle"_a, "weights"_a = nb::none(), "mu"_a = nb::none())
+           [](pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights, nb::handle mu,
+              nb::handle null_space_gain) { make_qp(self, vehicle, weights, mu, null_space_gain); },
+           "vehicle"_a, "weights"_a = nb::none(), "mu"_a = nb::none(),
+           "null_space_gain"_a = nb::none())
       .def_prop_ro("rows", &pcv::QpBuilder::rows, "Rows of A: pyramid faces, then 3 equalities if hard.")
       .def_prop_ro("bounds", &pcv::QpBuilder::bounds, "Entries of bupper, blower, sense: 8 + rows.")
       .def_prop_ro("inequalities", &pcv::QpBuilder::inequalities)

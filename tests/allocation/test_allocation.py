@@ -12,7 +12,7 @@ from allocator import (
     UnknownSolverError,
     available_backends,
 )
-from allocator.allocation import AllocationQp
+from allocator.allocation import PAPER_LAW, AllocationQp
 from allocator.allocation.pinv import min_norm_torques, null_space_term
 
 PLAIN = QpWeights(
@@ -93,6 +93,107 @@ def test_plain_qp_equals_min_norm_pinv(vehicle, rng, solver):
         np.testing.assert_allclose(
             result.torques, min_norm_torques(vehicle.jacobian(steer), wrench), atol=1e-6
         )
+
+
+#: [N m] how close each backend's paper-law QP comes to the closed form, 1e-9 unless
+#: listed; measured worst over 200 requests: daqp, quadprog 3e-15; osqp (eps 1e-9, no
+#: polishing) 6e-10, bounded with a margin
+PAPER_LAW_TOL = {"osqp": 1e-8}
+
+
+def paper_law_requests(vehicle, rng, count):
+    """(wrench, steer, slip, closed form) with the closed form within the motor limits."""
+    gain = np.tile([1.0, 0.1], 4)  # AllocatorConfig's null_space_gain
+    while count:
+        wrench, steer, _ = random_request(rng, 0.2)
+        slip = rng.normal(size=8) * rng.choice([0.05, 0.5, 3.0])
+        jac = vehicle.jacobian(steer)
+        law = min_norm_torques(jac, wrench) + null_space_term(jac, slip, gain)
+        if np.all(np.abs(law) < vehicle.torque_max):
+            count -= 1
+            yield wrench, steer, slip, law
+
+
+@pytest.mark.parametrize("solver", available_backends())
+def test_paper_law_is_an_exact_mode_of_the_qp(vehicle, rng, solver):
+    """Hard equality, the null-space reference alone, no inequalities (PAPER_LAW): the QP's
+    answer is the paper's law (C^T)^+ F + N K_1 S (eq. 19, 24, 25), slip of every size."""
+    alloc = Allocator(vehicle, mode="qp", solver=solver, config=AllocatorConfig(weights=PAPER_LAW))
+    tolerance = PAPER_LAW_TOL.get(solver, 1e-9)
+    worst = 0.0
+    for wrench, steer, slip, law in paper_law_requests(vehicle, rng, 50):
+        result = alloc.allocate(wrench, steer, slip)
+        assert result.status == "optimal", result.detail
+        worst = max(worst, float(np.abs(result.torques - law).max()))
+    assert worst <= tolerance, (solver, worst)
+
+
+def test_paper_law_follows_the_null_space_gain(vehicle, rng):
+    """K_1 is the allocator's null_space_gain; (0, 0) leaves the pseudo-inverse."""
+    gain = (2.0, 0.3)
+    config = AllocatorConfig(null_space_gain=gain, weights=PAPER_LAW)
+    alloc = Allocator(vehicle, "qp", config=config)
+    no_gain = AllocatorConfig(null_space_gain=(0.0, 0.0), weights=PAPER_LAW)
+    plain = Allocator(vehicle, "qp", config=no_gain)
+    for _ in range(20):
+        wrench, steer, _ = random_request(rng, 0.1)
+        slip = rng.normal(size=8) * 0.2
+        jac = vehicle.jacobian(steer)
+        law = min_norm_torques(jac, wrench) + null_space_term(jac, slip, np.tile(gain, 4))
+        np.testing.assert_allclose(alloc.allocate(wrench, steer, slip).torques, law, atol=1e-9)
+        np.testing.assert_allclose(
+            plain.allocate(wrench, steer, slip).torques, min_norm_torques(jac, wrench), atol=1e-9
+        )
+
+
+def test_null_space_reference_off_leaves_the_qp_unchanged(vehicle, rng):
+    """The default weight 0 builds the same QP bit for bit (pcv compare stays identical)."""
+    off = AllocationQp(vehicle, QpWeights(null_space_reference=0.0), None, (3.0, 1.0))
+    default = AllocationQp(vehicle, QpWeights())
+    for _ in range(20):
+        wrench, steer, slip = random_request(rng)
+        jac, previous = vehicle.jacobian(steer), rng.normal(size=8)
+        loads = vehicle.normal_load_static
+        for mine, theirs in zip(
+            off.build(jac, wrench, slip, loads, previous),
+            default.build(jac, wrench, slip, loads, previous),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(mine, theirs)
+
+
+def test_null_space_reference_pulls_a_slipping_joint_against_its_slip(vehicle, rng):
+    """Without inequalities the reference pulls a slipping joint's torque toward K_1 S,
+    against its slip (the change is a PSD projection of the pull), the wrench tracked."""
+    weights = QpWeights(null_space_reference=1.0, friction_faces=0, torque_limits=False)
+    with_reference = Allocator(vehicle, "qp", config=AllocatorConfig(weights=weights))
+    # the same cost without K_1 S (its quadratic part): the pull alone differs
+    without = Allocator(
+        vehicle, "qp", config=AllocatorConfig(null_space_gain=(0.0, 0.0), weights=weights)
+    )
+    lowered = 0
+    for _ in range(100):
+        wrench, steer, _ = random_request(rng, 0.2)
+        with_reference.reset(), without.reset()
+        plain = min_norm_torques(vehicle.jacobian(steer), wrench)
+        joint = 2 * rng.integers(4)
+        slip = np.zeros(8)
+        slip[joint] = 0.3 * np.sign(plain[joint])
+        ours = with_reference.allocate(wrench, steer, slip)
+        theirs = without.allocate(wrench, steer, slip)
+        assert ours.residual < 1e-2 * np.linalg.norm(wrench)
+        lowered += (ours.torques[joint] - theirs.torques[joint]) * slip[joint] < 0.0
+    assert lowered == 100
+
+
+def test_effort_may_be_zero_only_with_the_reference():
+    QpWeights(effort=0.0, null_space_reference=1.0)
+    with pytest.raises(InputError, match="effort"):
+        QpWeights(effort=0.0)
+    with pytest.raises(InputError, match="null_space_reference"):
+        QpWeights(null_space_reference=-1.0)
+    with pytest.raises(InputError, match="null_space_reference"):
+        QpWeights(null_space_reference=1e7)
 
 
 def test_qp_constraints_hold_and_match_an_exact_solver(vehicle, rng):

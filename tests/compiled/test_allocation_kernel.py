@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from allocator import Allocator, AllocatorConfig, QpWeights, _core
+from allocator.allocation import PAPER_LAW
 
 from .helpers import paper_vehicle
 
@@ -56,6 +57,8 @@ WEIGHTS = {
     "4-faces-no-memory": QpWeights(friction_faces=4, slip_memory=0.0, smoothing=0.0),
     "16-faces-no-limits": QpWeights(friction_faces=16, torque_limits=False, slip=5.0, mu_slip=3.0),
     "no-cones": QpWeights(friction_faces=0, effort=0.5, tracking=10.0),
+    "paper-law": PAPER_LAW,
+    "null-space-reference": QpWeights(null_space_reference=2.5),
 }
 
 

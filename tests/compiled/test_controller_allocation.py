@@ -26,6 +26,8 @@ import numpy as np
 import pytest
 
 from allocator import Allocator, AllocatorConfig, Controller, QpWeights, Reference
+from allocator.allocation import PAPER_LAW
+from allocator.allocation.pinv import min_norm_torques, null_space_term
 from allocator.control.compiled import CompiledAllocator
 
 from .helpers import paper_vehicle, relative_difference
@@ -106,8 +108,13 @@ def _random_request(rng, scale):  # tests/allocation/test_allocation.py's
 
 @pytest.mark.parametrize(
     "weights",
-    [QpWeights(slip_memory=0.0), QpWeights(), QpWeights(tracking=None)],
-    ids=["stateless", "default", "hard-equality"],
+    [
+        QpWeights(slip_memory=0.0),
+        QpWeights(),
+        QpWeights(tracking=None),
+        QpWeights(null_space_reference=1.0),
+    ],
+    ids=["stateless", "default", "hard-equality", "null-space-reference"],
 )
 def test_the_1000_instance_qp_gives_daqp_the_same_problem(vehicle, monkeypatch, weights):
     rng = np.random.default_rng(20261213)
@@ -284,6 +291,33 @@ def test_other_qp_backends_get_the_same_problem(vehicle):
         ours, theirs = _allocate_both(vehicle, numpy_side, compiled_side, wrench, steer, slip)
         assert (theirs.status, theirs.backend) == (ours.status, "quadprog")
         np.testing.assert_allclose(theirs.torques, ours.torques, rtol=0, atol=1e-7)
+
+
+@pytest.mark.parametrize("path", ["daqp-c", "daqp-python", "quadprog"])
+def test_paper_law_is_an_exact_mode_of_the_compiled_qp(vehicle, path):
+    """The compiled QP with PAPER_LAW (and a non-default K_1) solves to the paper's law
+    (C^T)^+ F + N K_1 S to 1e-9: daqp's C library, daqp's Python API on the compiled
+    arrays, and another backend on them."""
+    rng = np.random.default_rng(11)
+    gain = (2.0, 0.3)
+    config = AllocatorConfig(null_space_gain=gain, weights=PAPER_LAW)
+    solver = "quadprog" if path == "quadprog" else "daqp"
+    compiled_side = CompiledAllocator(
+        vehicle, "qp", solver, config, daqp_solve=daqp.solve if path == "daqp-python" else None
+    )
+    worst, count = 0.0, 0
+    while count < 50:
+        wrench, steer, _ = _random_request(rng, 0.2)
+        slip = rng.normal(size=8) * rng.choice([0.05, 0.5, 3.0])
+        jac = vehicle.jacobian(steer)
+        law = min_norm_torques(jac, wrench) + null_space_term(jac, slip, np.tile(gain, 4))
+        if np.any(np.abs(law) >= vehicle.torque_max):
+            continue
+        count += 1
+        result = compiled_side.allocate(wrench, slip, jac, np.zeros(8))
+        assert result.status == "optimal", result.detail
+        worst = max(worst, float(np.abs(result.torques - law).max()))
+    assert worst <= TOL, worst
 
 
 def test_controller_fallbacks_are_reported_alike(vehicle):
