@@ -55,7 +55,8 @@ MODES_LEGEND = (
 )
 WHEELS_LEGEND = (
     "wheel k: the estimator's mean abs slip ratio of roll_k and steer_k [-]; the true "
-    "mean contact slip speed of wheel k [mm/s]"
+    "mean contact slip speed of wheel k [mm/s]; slip excited: the periods in which some "
+    "wheel's true contact slip exceeds 1 cm/s [%]"
 )
 PAPER_NOTE = (
     "paper: the mean E(t) of Liu, Jia and Xi (their plant and terrain, 100 s). Their "
@@ -252,6 +253,7 @@ _COMPARE_COLUMNS = [
     ("max E [cm]", "r"),
     ("final E [cm]", "r"),
     *[(f"wheel {wheel}", "r") for wheel in range(1, 5)],
+    ("slip excited [%]", "r"),
     ("alloc p50 / p99 [us]", "r"),
     ("fallbacks", "r"),
     ("wall [s]", "r"),
@@ -272,6 +274,11 @@ def _wheel_cell(wheel: dict[str, Any]) -> str:
     return f"{wheel['mean_abs_slip_roll']:.3f}, {wheel['mean_abs_slip_steer']:.3f}; {speed}"
 
 
+def _percent(fraction: float | None) -> str:
+    """A fraction [-] as a percentage cell, ``-`` when unknown (no truth)."""
+    return "-" if fraction is None else f"{100 * fraction:.1f}"
+
+
 def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     """The markdown table of ``pcv compare``: the metrics of each run record
     (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), every wheel's slip in
@@ -290,6 +297,7 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
                 f"{100 * m['max_error_m']:.2f}",
                 f"{100 * m['final_error_m']:.2f}",
                 *[_wheel_cell(wheel) for wheel in m["wheels"].values()],
+                _percent(m["slip_excited_fraction"]),
                 f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f}",
                 f"{m['fallbacks']}",
                 f"{m['wall_s']:.1f}",

@@ -52,6 +52,17 @@ def contact_slip_speed(contact_slip: NDArray[np.float64]) -> NDArray[np.float64]
     return np.hypot(contact_slip[..., 0], contact_slip[..., 1])
 
 
+def slip_excited_fraction(contact_slip: NDArray[np.float64]) -> float:
+    """The fraction of periods [-] in which some wheel's true contact slip speed exceeds
+    :data:`SLIPPING_CONTACT_SPEED`: how much of a run excites slip at all (a scenario
+    that does not, tests nothing; docs/experiments.md, "The scenario suite").
+
+    Args:
+        contact_slip: (N, 4) true contact slip speed per wheel [m/s], N >= 1.
+    """
+    return float((np.asarray(contact_slip) > SLIPPING_CONTACT_SPEED).any(axis=1).mean())
+
+
 def error_statistics(error: NDArray[np.float64]) -> dict[str, float]:
     """Mean, RMS, maximum and final E [m] of an (N,) tracking error, N >= 1."""
     return {

@@ -19,6 +19,7 @@ from allocator.evaluation.metrics import (
     error_statistics,
     fallback_count,
     mean_abs_slip,
+    slip_excited_fraction,
     solve_time_percentiles_us,
     torque_rms,
     tracking_error,
@@ -83,7 +84,9 @@ class RunRecord:
         A record without truth (a real vehicle's recording) has None for the E and
         contact-slip entries; one without a wall time has None for ``wall_s``.
         ``wheels`` holds each wheel's entries (:func:`~allocator.evaluation.metrics.wheel_metrics`),
-        the keys before it are the per-joint and per-run ones of the first schema.
+        ``slip_excited_fraction`` the fraction of periods with some wheel slipping
+        (:func:`~allocator.evaluation.metrics.slip_excited_fraction`, None without truth);
+        the keys before ``wheels`` are the per-joint and per-run ones of the first schema.
         """
         error = self.error
         p50, p99 = solve_time_percentiles_us(self.solve_time)
@@ -105,6 +108,9 @@ class RunRecord:
             ),
             "statuses": dict(self.statuses),
             "wheels": wheel_metrics(self.slip, self.torques, self.subset, self.contact_slip),
+            "slip_excited_fraction": (
+                None if self.contact_slip is None else slip_excited_fraction(self.contact_slip)
+            ),
         }
 
 

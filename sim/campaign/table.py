@@ -46,6 +46,7 @@ METRIC_COLUMNS = (
     "mean_contact_slip_mps",
     "statuses",
     "wheels",
+    "slip_excited_fraction",
 )
 #: the metrics stored as JSON text (nested dicts)
 _JSON_COLUMNS = ("statuses", "wheels")
@@ -83,6 +84,7 @@ SCHEMA = pa.schema(
         ("mean_contact_slip_mps", _FLOATS),
         ("statuses", pa.string()),
         ("wheels", pa.string()),
+        ("slip_excited_fraction", pa.float64()),
         ("worker", pa.string()),
         ("finished_at", pa.timestamp("ms", tz="UTC")),
     ]

@@ -30,6 +30,7 @@ JSON_KEYS = [
     "mean_contact_slip_mps",
     "statuses",
     "wheels",  # the per-wheel entries, after the first schema's keys
+    "slip_excited_fraction",
 ]
 WHEEL_KEYS = [
     "mean_abs_slip_roll",
@@ -235,3 +236,19 @@ def test_the_api_config_and_codec_word_a_bad_number_alike():
         Table({"speed": math.inf}, "f.toml", "t.").number("speed")
     with pytest.raises(ConfigError, match="must be an integer"):
         Table({"seed": 1.5}, "f.toml", "").integer("seed")
+
+
+def test_the_slip_excited_fraction_counts_periods_with_any_wheel_slipping():
+    """Issue 13 item 6: a period counts once however many wheels slip in it, and only
+    above 1 cm/s of true contact slip."""
+    from allocator.evaluation.metrics import slip_excited_fraction
+
+    contact = np.zeros((10, 4))
+    contact[0, 0] = contact[0, 3] = 0.02  # two wheels, one period
+    contact[1, 2] = 0.011
+    contact[2, 1] = 0.01  # not above the threshold
+    assert slip_excited_fraction(contact) == pytest.approx(0.2)
+    record = slipping_record(wheel=3)
+    m = record.metrics()
+    assert m["slip_excited_fraction"] == pytest.approx(m["wheels"]["3"]["slipping_fraction"])
+    assert _record(actual=False).metrics()["slip_excited_fraction"] is None
