@@ -22,19 +22,31 @@ def configs_folder() -> Path | None:
     return None
 
 
+#: the bundled folders of experiment files addressable as ``FOLDER/NAME``
+EXPERIMENT_FOLDERS = ("scenarios",)
+
+
 def bundled_experiments() -> list[str]:
-    """The names of the bundled experiment files (``paper``, ...), sorted."""
+    """The names of the bundled experiment files (``paper``, ...; the scenario suite's
+    as ``scenarios/NAME``), sorted."""
     folder = configs_folder()
-    return sorted(p.stem for p in folder.glob("*.toml")) if folder is not None else []
+    if folder is None:
+        return []
+    names = [p.stem for p in folder.glob("*.toml")]
+    for sub in EXPERIMENT_FOLDERS:
+        names += [f"{sub}/{p.stem}" for p in (folder / sub).glob("*.toml")]
+    return sorted(names)
 
 
 def resolve_config(text: str) -> str:
     """The experiment file of a ``CONFIG`` argument: ``text`` itself if it is an existing
     path or looks like one (a folder or a suffix in it); else the bundled experiment
-    of that name (``paper`` -> ``.../configs/paper.toml``); else ``text`` unchanged, for
-    the loader to report as a missing file."""
+    of that name (``paper`` -> ``.../configs/paper.toml``; a scenario of the suite as
+    ``scenarios/one-wheel-ice-1``); else ``text`` unchanged, for the loader to report
+    as a missing file."""
     path = Path(text)
-    if path.exists() or path.suffix or len(path.parts) != 1:
+    bundled_folder = len(path.parts) == 2 and path.parts[0] in EXPERIMENT_FOLDERS
+    if path.exists() or path.suffix or (len(path.parts) != 1 and not bundled_folder):
         return text
     folder = configs_folder()
     if folder is not None and (folder / f"{text}.toml").is_file():

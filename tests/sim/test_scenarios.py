@@ -1,0 +1,63 @@
+"""The scenario suite (configs/scenarios/, docs/experiments.md, issue 13 item 6): every
+scenario loads and validates, is addressable by name, and excites slip: more than 1 %
+of its periods have some wheel's true contact slip above 1 cm/s (a scenario that does
+not, tests nothing). Each runs in the qp mode over its first seconds only (the slip
+of each begins there), so the whole suite is about a minute on 2 cores."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from allocator.bundled_configs import configs_folder, resolve_config
+from sim.experiment import load_experiment, run_mode
+
+SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
+#: scenario -> simulated time [s] of the test run (its first seconds)
+TEST_DURATION = {
+    "one-wheel-ice-1": 6.0,
+    "one-wheel-ice-3": 6.0,
+    "two-adjacent-wheels": 4.0,
+    "two-diagonal-wheels": 4.0,
+    "all-low-mu-stop-go": 8.0,
+    "ice-strip-accel-turn": 4.0,
+    "rotating-translation": 8.0,
+    "paper-4096": 30.0,
+    "paper-1024": 6.0,
+    "mu-drop-in-turn": 7.0,
+}
+
+
+def test_the_suite_has_its_scenarios():
+    assert sorted(p.stem for p in SCENARIOS.glob("*.toml")) == sorted(TEST_DURATION)
+    assert len(TEST_DURATION) >= 10
+
+
+@pytest.mark.parametrize("name", sorted(TEST_DURATION))
+def test_a_scenario_loads_validates_and_is_addressable_by_name(name):
+    experiment = load_experiment(SCENARIOS / f"{name}.toml")
+    assert experiment.name == name and experiment.modes == ("naive", "pd", "pinv", "qp")
+    folder = configs_folder()
+    assert folder is not None
+    assert Path(resolve_config(f"scenarios/{name}")) == folder / "scenarios" / f"{name}.toml"
+
+
+def test_the_paper_scenarios_differ_from_the_paper_only_in_the_encoders():
+    paper = tomllib.loads((SCENARIOS.parent / "paper.toml").read_text())
+    del paper["name"], paper["vehicle"]
+    for counts in (4096, 1024):
+        scenario = tomllib.loads((SCENARIOS / f"paper-{counts}.toml").read_text())
+        assert scenario["motor_driver"].pop("counts_per_rev") == counts
+        del scenario["name"], scenario["vehicle"]
+        assert scenario == paper
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(TEST_DURATION))
+def test_a_scenario_excites_slip(name):
+    experiment = load_experiment(SCENARIOS / f"{name}.toml").with_duration(TEST_DURATION[name])
+    metrics = run_mode(experiment, "qp").metrics()
+    assert metrics["slip_excited_fraction"] > 0.01
+    assert metrics["fallbacks"] == 0
