@@ -61,3 +61,12 @@ def test_a_scenario_excites_slip(name):
     metrics = run_mode(experiment, "qp").metrics()
     assert metrics["slip_excited_fraction"] > 0.01
     assert metrics["fallbacks"] == 0
+
+
+def test_the_suite_campaign_runs_every_scenario():
+    pytest.importorskip("pyarrow")
+    from sim.campaign.spec import load_campaign
+
+    campaign = load_campaign(SCENARIOS.parent / "campaigns" / "suite.toml")
+    assert sorted(Path(p).stem for p in campaign.experiments) == sorted(TEST_DURATION)
+    assert campaign.seeds == (0, 1, 2, 3, 4)
