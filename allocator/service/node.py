@@ -30,8 +30,8 @@ payload over the frame size limit; another vehicle's id,
 :data:`FRAME_BUDGET` frames to the frame rules, first those that follow on from the
 last answered frame (newer, seq step agreeing with stamp step, read from the header),
 then the rest, each newest first by seq: the newest frame wins, the others are
-counted (``"encoders: over the input budget"``). A flood costs the loop a few microseconds per frame, and a frame waits behind at most one inbox of
-them.
+counted (``"encoders: over the input budget"``). A flood costs the loop a few
+microseconds per frame, and a frame waits behind at most one inbox of them.
 Trajectory updates, mode requests and the plant's token go through a bounded inbox of
 their own (:data:`INPUT_INBOX`, in arrival order, served by a second thread); what
 they change takes a lock the loop holds while it handles a frame, so it takes effect
