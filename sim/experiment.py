@@ -35,6 +35,7 @@ from allocator.validation import (
     NAME_PATTERN,  # an experiment's name: like a vehicle id
 )
 from sim.motor_driver import MotorDriverConfig
+from sim.oracle import ORACLE, SIM_MODES, OracleController
 from sim.plant import DEFAULT_PLANT_BACKEND, PlantConfig
 from sim.terrain import terrain_from_dict
 
@@ -127,11 +128,11 @@ def experiment_from_table(root: Table) -> Experiment:
     if (
         not isinstance(modes, list)
         or not modes
-        or any(m not in CONTROLLER_MODES for m in modes)
+        or any(m not in SIM_MODES for m in modes)
         or len(set(modes)) != len(modes)
     ):
         raise root.error(
-            "modes", f"must be a list of distinct modes among {', '.join(CONTROLLER_MODES)}", modes
+            "modes", f"must be a list of distinct modes among {', '.join(SIM_MODES)}", modes
         )
     duration = root.number(
         "duration", trajectory.duration, low=0.0, strict_low=True, high=MAX_DURATION
@@ -178,7 +179,8 @@ def run_mode(
     progress: Callable[[float], None] | None = None,
     on_step: Callable[..., None] | None = None,
 ) -> RunRecord:
-    """Run ``mode`` on the experiment in one process (lockstep).
+    """Run ``mode`` on the experiment in one process (lockstep); ``oracle``
+    (:mod:`sim.oracle`) is fed the plant's truth instead of the encoder frame.
 
     Args:
         progress: optional callable ``progress(fraction)`` called about 100 times.
@@ -193,9 +195,13 @@ def run_mode(
     try:
         frame = plant.reset(experiment.seed)
         period = plant.config.control_period
-        controller = Controller.from_settings(
-            experiment.vehicle, mode, experiment.settings, pose=experiment.trajectory.start_pose
-        )
+        controller: Controller | OracleController
+        if mode == ORACLE:
+            controller = OracleController(experiment.vehicle, experiment.settings, plant.truth)
+        else:
+            controller = Controller.from_settings(
+                experiment.vehicle, mode, experiment.settings, pose=experiment.trajectory.start_pose
+            )
         steps = round(experiment.duration / period)
         log = {
             key: np.empty((steps, *shape))

@@ -129,8 +129,9 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, vehicle: str | None = "pcv-1
     )
 
 
-def parse_modes(text: str, option: str) -> list[str]:
-    """The controller modes of a comma-separated list (``--modes``, ``--compare``).
+def parse_modes(text: str, option: str, simulation: bool = False) -> list[str]:
+    """The controller modes of a comma-separated list (``--modes``, ``--compare``);
+    with ``simulation``, also the simulation-only ``oracle`` (:mod:`sim.oracle`).
 
     Raises:
         UnknownModeError: an unknown mode, or none; ``"<option>: unknown mode(s) ..."``;
@@ -139,12 +140,17 @@ def parse_modes(text: str, option: str) -> list[str]:
     from allocator.control.modes import CONTROLLER_MODES
     from allocator.errors import UnknownModeError
 
+    known: tuple[str, ...] = tuple(CONTROLLER_MODES)
+    if simulation:
+        from sim.oracle import SIM_MODES
+
+        known = SIM_MODES
     modes = [m.strip() for m in text.split(",") if m.strip()]
-    bad = [m for m in modes if m not in CONTROLLER_MODES]
+    bad = [m for m in modes if m not in known]
     if bad or not modes:
         raise UnknownModeError(
             f"{option}: unknown mode(s) {', '.join(bad) or '(none)'}; "
-            f"choose from {', '.join(CONTROLLER_MODES)}"
+            f"choose from {', '.join(known)}"
         )
     twice = sorted({m for m in modes if modes.count(m) > 1})
     if twice:
@@ -152,13 +158,13 @@ def parse_modes(text: str, option: str) -> list[str]:
     return modes
 
 
-def modes_argument(option: str) -> Callable[[str], list[str]]:
+def modes_argument(option: str, simulation: bool = False) -> Callable[[str], list[str]]:
     """:func:`parse_modes` as an argparse ``type`` (a bad list is a usage error)."""
     from allocator.errors import UnknownModeError
 
     def parse(text: str) -> list[str]:
         try:
-            return parse_modes(text, option)
+            return parse_modes(text, option, simulation)
         except UnknownModeError as exc:
             raise argparse.ArgumentTypeError(str(exc).removeprefix(f"{option}: ")) from None
 

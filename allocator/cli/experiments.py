@@ -53,6 +53,13 @@ MODES_LEGEND = (
     "method); qp = subset estimator + slip-weighted QP with friction pyramids (ours); "
     "all with the same computed-torque PD law (eq. 21-22)"
 )
+#: the simulation-only oracle's name in tables (:mod:`sim.oracle`): the bound, not a mode
+ORACLE_LABEL = "oracle (bound)"
+ORACLE_LEGEND = (
+    "oracle (bound) = the qp mode's law and QP fed the plant's true pose, twist, slip "
+    "and per-wheel mu (simulation only): the bound no encoder-only mode can beat, "
+    "not a product mode"
+)
 WHEELS_LEGEND = (
     "wheel k: the estimator's mean abs slip ratio of roll_k and steer_k [-]; the true "
     "mean contact slip speed of wheel k [mm/s]; slip excited: the periods in which some "
@@ -291,7 +298,7 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
         m = rec.metrics()
         rows.append(
             [
-                rec.mode,
+                ORACLE_LABEL if rec.mode == "oracle" else rec.mode,
                 f"{100 * m['mean_error_m']:.2f}",
                 f"{100 * m['rms_error_m']:.2f}",
                 f"{100 * m['max_error_m']:.2f}",
@@ -305,7 +312,9 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
         )
     if paper:
         rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
-    notes = [WHEELS_LEGEND, MODES_LEGEND] + ([PAPER_NOTE] if paper else [])
+    notes = [WHEELS_LEGEND, MODES_LEGEND]
+    notes += [ORACLE_LEGEND] if any(rec.mode == "oracle" for rec in records) else []
+    notes += [PAPER_NOTE] if paper else []
     return markdown_table(_COMPARE_COLUMNS, rows) + "\n\n" + "\n\n".join(notes)
 
 
@@ -426,16 +435,17 @@ def add_commands(sub: Subparsers) -> None:
         if name == "compare":
             p.add_argument(
                 "--modes",
-                type=modes_argument("--modes"),
-                help="comma-separated distinct modes of naive, pd, pinv, qp "
-                "(default: the file's modes)",
+                type=modes_argument("--modes", simulation=True),
+                help="comma-separated distinct modes of naive, pd, pinv, qp, and oracle "
+                "(the bound: the qp mode on the plant's truth) (default: the file's modes)",
             )
         else:
             p.add_argument(
                 "--mode",
                 required=True,
-                choices=[str(mode) for mode in CONTROLLER_MODES],
-                help='the controller mode to run (docs/experiments.md, "The modes")',
+                choices=[*(str(mode) for mode in CONTROLLER_MODES), "oracle"],
+                help="the controller mode to run, or oracle, the bound (docs/experiments.md, "
+                '"The modes")',
             )
         p.add_argument(
             "--out",

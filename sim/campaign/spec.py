@@ -40,10 +40,10 @@ from typing import Any
 import numpy as np
 
 from allocator.config import Table, read_toml
-from allocator.control.modes import CONTROLLER_MODES
 from allocator.errors import ConfigError
 from allocator.validation import MAX_DURATION, NAME_PATTERN
 from sim.experiment import Experiment, experiment_from_table
+from sim.oracle import SIM_MODES
 
 #: per-run timeout when the file sets none [s]
 DEFAULT_TIMEOUT = 1800.0
@@ -281,11 +281,11 @@ def _modes(root: Table) -> tuple[str, ...] | None:
     if (
         not isinstance(modes, list)
         or not modes
-        or any(m not in CONTROLLER_MODES for m in modes)
+        or any(m not in SIM_MODES for m in modes)
         or len(set(modes)) != len(modes)
     ):
         raise root.error(
-            "modes", f"must be a list of distinct modes among {', '.join(CONTROLLER_MODES)}", modes
+            "modes", f"must be a list of distinct modes among {', '.join(SIM_MODES)}", modes
         )
     return tuple(modes)
 
