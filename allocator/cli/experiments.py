@@ -387,6 +387,13 @@ def _experiment_command(args: argparse.Namespace) -> int:
             "--record: in-process runs only; record a Zenoh session with "
             "`pcv record` (docs/recording.md)"
         )
+    if "oracle" in modes and (args.record or transport == "zenoh"):
+        from allocator.errors import UnknownModeError
+
+        raise UnknownModeError(
+            "oracle: the bound runs in-process on the plant's truth only, without "
+            "--record or --transport zenoh (it is not a mode of the allocator node)"
+        )
     out, json_file, base = _checked_outputs(args, experiment, modes)
     start = time.perf_counter()
     if transport == "zenoh":
