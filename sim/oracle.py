@@ -42,6 +42,8 @@ from sim.plant import PlantTruth
 ORACLE = "oracle"
 #: the modes a simulation runs: the controller's, then the oracle (the bound)
 SIM_MODES = (*(str(mode) for mode in CONTROLLER_MODES), ORACLE)
+#: the oracle's row in every table (``pcv compare``'s, a campaign report's): the bound
+ORACLE_LABEL = "oracle (bound)"
 
 
 class OracleController:

@@ -53,8 +53,7 @@ MODES_LEGEND = (
     "method); qp = subset estimator + slip-weighted QP with friction pyramids (ours); "
     "all with the same computed-torque PD law (eq. 21-22)"
 )
-#: the simulation-only oracle's name in tables (:mod:`sim.oracle`): the bound, not a mode
-ORACLE_LABEL = "oracle (bound)"
+#: the legend line of the simulation-only oracle (:mod:`sim.oracle`), when it ran
 ORACLE_LEGEND = (
     "oracle (bound) = the qp mode's law and QP fed the plant's true pose, twist, slip "
     "and per-wheel mu (simulation only): the bound no encoder-only mode can beat, "
@@ -293,12 +292,14 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     paper's values as rows labelled ``paper: ...``; then the legend of the wheel
     columns and of the modes (and with ``paper``, how the paper's rows differ from
     ours)."""
+    from sim.oracle import ORACLE, ORACLE_LABEL
+
     rows = []
     for rec in records:
         m = rec.metrics()
         rows.append(
             [
-                ORACLE_LABEL if rec.mode == "oracle" else rec.mode,
+                ORACLE_LABEL if rec.mode == ORACLE else rec.mode,
                 f"{100 * m['mean_error_m']:.2f}",
                 f"{100 * m['rms_error_m']:.2f}",
                 f"{100 * m['max_error_m']:.2f}",
@@ -313,7 +314,7 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     if paper:
         rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
     notes = [WHEELS_LEGEND, MODES_LEGEND]
-    notes += [ORACLE_LEGEND] if any(rec.mode == "oracle" for rec in records) else []
+    notes += [ORACLE_LEGEND] if any(rec.mode == ORACLE for rec in records) else []
     notes += [PAPER_NOTE] if paper else []
     return markdown_table(_COMPARE_COLUMNS, rows) + "\n\n" + "\n\n".join(notes)
 

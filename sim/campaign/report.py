@@ -32,6 +32,7 @@ from sim.campaign.stats import (
     paired_differences,
     summarize,
 )
+from sim.oracle import ORACLE, ORACLE_LABEL
 
 with needs_extra("plot", "sim.campaign.report (the figures)"):
     import matplotlib
@@ -116,7 +117,7 @@ def summary_markdown(rows: Rows) -> str:
             [
                 [
                     group_label(s.scenario, s.parameters),
-                    s.mode,
+                    ORACLE_LABEL if s.mode == ORACLE else s.mode,
                     f"{s.value.n}",
                     _cm(s.value.mean),
                     f"{_cm(s.value.low)} – {_cm(s.value.high)}",
@@ -128,6 +129,7 @@ def summary_markdown(rows: Rows) -> str:
         )
     )
     lines += _seed_notes(summaries)
+    lines += _bound_section(summaries)
     paired = paired_differences(rows)
     if paired:
         lines += [
@@ -175,6 +177,41 @@ def summary_markdown(rows: Rows) -> str:
                 f"- and {len(failures) - LISTED_FAILURES} more (the table's `error` column)"
             )
     return "\n".join(lines) + "\n"
+
+
+def _bound_section(summaries: list[ModeSummary]) -> list[str]:
+    """Each mode's mean E over the oracle's (the bound, :mod:`sim.oracle`) per scenario,
+    when the campaign ran the oracle; none otherwise."""
+    bounds = {(s.scenario, s.parameters): s.value.mean for s in summaries if s.mode == ORACLE}
+    cells = [
+        [
+            group_label(s.scenario, s.parameters),
+            s.mode,
+            _ratio(s.value.mean, bounds[(s.scenario, s.parameters)]),
+        ]
+        for s in summaries
+        if s.mode != ORACLE and (s.scenario, s.parameters) in bounds
+    ]
+    if not cells:
+        return []
+    return [
+        "",
+        "## Against the oracle bound",
+        "",
+        f"Each mode's mean E over the {ORACLE_LABEL}'s, on the same scenario and seeds: the "
+        "oracle is the qp mode's law and QP fed the plant's true pose, twist, slip and "
+        "per-wheel mu (simulation only), the bound no encoder-only mode can beat, not a "
+        "product mode.",
+        "",
+        _table([("scenario", "l"), ("mode", "l"), ("mean E / oracle's", "r")], cells),
+    ]
+
+
+def _ratio(value: float, bound: float) -> str:
+    """``value / bound`` with 2 decimals, ``–`` when either is unknown or the bound is 0."""
+    if math.isnan(value) or math.isnan(bound) or bound == 0.0:
+        return "–"
+    return f"{value / bound:.2f}"
 
 
 def _seed_list(seeds: list[int]) -> str:

@@ -248,3 +248,14 @@ def test_the_signal_line_is_logged_under_the_commands_logger(caplog, monkeypatch
     assert [(r.name, r.getMessage()) for r in caplog.records] == [
         ("pcv.plant", "SIGTERM: stopping")
     ]
+
+
+def test_the_table_labels_the_oracle_the_bound():
+    from allocator.cli.experiments import MODES_LEGEND, ORACLE_LEGEND, format_table
+    from tests.helpers.records import slipping_record
+
+    plain = format_table([slipping_record("qp")])
+    assert MODES_LEGEND in plain and ORACLE_LEGEND not in plain
+    table = format_table([slipping_record("qp"), slipping_record("oracle")])
+    assert table.splitlines()[3].startswith("| oracle (bound) |")
+    assert ORACLE_LEGEND in table and "the bound" in ORACLE_LEGEND

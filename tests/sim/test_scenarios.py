@@ -70,3 +70,5 @@ def test_the_suite_campaign_runs_every_scenario():
     campaign = load_campaign(SCENARIOS.parent / "campaigns" / "suite.toml")
     assert sorted(Path(p).stem for p in campaign.experiments) == sorted(TEST_DURATION)
     assert campaign.seeds == (0, 1, 2, 3, 4)
+    # the four modes and the oracle, the bound each scenario is read against
+    assert campaign.modes == ("naive", "pd", "pinv", "qp", "oracle")

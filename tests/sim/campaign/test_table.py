@@ -154,3 +154,12 @@ def test_a_sweep_has_its_figure(tmp_path):
     paths = write_report(rows, tmp_path)
     assert "sweep-controller.qp.slip.png" in [p.name for p in paths]
     assert "controller.qp.slip = 5, 20, 80" in (tmp_path / "report.md").read_text()
+
+
+def test_the_oracle_is_the_bound_of_its_scenario():
+    rows = rows_of({"paper": {"pinv": [0.06, 0.06], "qp": [0.04, 0.05], "oracle": [0.02, 0.025]}})
+    text = summary_markdown(rows)
+    assert "| paper | oracle (bound) | 2 |" in text
+    assert "## Against the oracle bound" in text
+    assert "| paper | qp | 2.00 |" in text and "| paper | pinv | 2.67 |" in text
+    assert "against the oracle" not in summary_markdown(rows_of({"paper": {"qp": [0.04]}})).lower()
