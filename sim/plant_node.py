@@ -64,6 +64,9 @@ log = logging.getLogger("pcv.plant")
 START_TIMEOUT = 30.0  # [s] wait for the allocator to appear
 COMMAND_TIMEOUT = 10.0  # [s] wait for one command in lockstep
 POLL_INTERVAL = 0.1  # [s]
+#: [s] the last part of a wait for a period boundary spent spinning on the clock (a sleep
+#: overshoots by ~60-100 us)
+SPIN = 150e-6
 
 
 class PlantNode:
@@ -133,27 +136,29 @@ class PlantNode:
                 f"no allocator on {self.keys.alive_allocator} within {timeout:g} s"
             ) from None
 
-    def _publish(self, frame: EncoderFrame) -> PlantTruth:
-        """Publish ``frame``, then compute and publish its truth (after: the frame
-        is what the allocator waits for; encoded only when someone subscribes to it);
-        returns the truth."""
-        self._encoders.put(
-            wire.encode(
-                MessageKind.ENCODER_FRAME,
-                wire.EncoderFrame(
-                    self.vehicle_id,
-                    frame.seq,
-                    frame.stamp,
-                    frame.positions,
-                    frame.rates,
-                    wire.DriverFlags(
-                        frame.flags.saturated,
-                        frame.flags.back_emf_limited,
-                        frame.flags.watchdog_tripped,
-                    ),
+    def _frame_payload(self, frame: EncoderFrame) -> bytes:
+        """``frame`` encoded for the wire."""
+        return wire.encode(
+            MessageKind.ENCODER_FRAME,
+            wire.EncoderFrame(
+                self.vehicle_id,
+                frame.seq,
+                frame.stamp,
+                frame.positions,
+                frame.rates,
+                wire.DriverFlags(
+                    frame.flags.saturated,
+                    frame.flags.back_emf_limited,
+                    frame.flags.watchdog_tripped,
                 ),
-            )
+            ),
         )
+
+    def _publish(self, frame: EncoderFrame, payload: bytes | None = None) -> PlantTruth:
+        """Publish ``frame`` (``payload``: its encoding, if already made), then compute
+        and publish its truth (after: the frame is what the allocator waits for;
+        encoded only when someone subscribes to it); returns the truth."""
+        self._encoders.put(self._frame_payload(frame) if payload is None else payload)
         self.frame_sent = time.perf_counter()
         truth = self.plant.truth()
         # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
@@ -243,17 +248,23 @@ class PlantNode:
     ) -> dict[str, Any]:
         """Reset, then ``steps`` periods at wall-clock rate (fewer if ``stop`` is set).
 
-        Each period applies the newest command answering a frame not older than the
-        last applied one; with none, the drivers hold the last command and their
-        watchdog acts on silence. ``on_step(k, command, truth)`` after each period
-        (``command`` None when none was applied).
+        Frame k goes out at the period boundary k (frame 0 at the start). Until the next
+        boundary the node takes the newest command answering a frame not older than the
+        last applied one; as soon as the command answering frame k itself arrives (none
+        can be newer), it applies it and steps the plant, encodes frame k + 1 and holds
+        it until the boundary (a sleep, then a short spin: :data:`SPIN`). With no such
+        command by the boundary, it steps on what it has (the drivers hold the last
+        command and their watchdog acts on silence) and publishes at once. The plant's
+        step and the frame's encoding are thus off the allocator's budget when it answers
+        in time: the whole period is its. ``on_step(k, command, truth)`` after each
+        period (``command`` None when none was applied).
 
         Returns:
             ``{"periods", "on_time", "late", "held", "missed_deadlines"}``: periods
             run; periods whose applied command answered the frame just published
-            (it arrived before the next step); periods that applied a command
+            (it arrived before the next boundary); periods that applied a command
             answering an older frame; periods without a new command; periods that
-            started late by more than one period (the schedule is then re-based).
+            ended late by more than one period (the schedule is then re-based).
         """
         self.wait_for_allocator(stop)
         counts = {"periods": 0, "on_time": 0, "late": 0, "held": 0, "missed_deadlines": 0}
@@ -266,39 +277,16 @@ class PlantNode:
         for k in range(steps):
             if stop.is_set():
                 break
-            command = None
-            queued = self._commands.qsize()  # read even when late, but no more than these
-            while True:  # then wait for more until the deadline
-                left = deadline - time.monotonic()
-                if left <= 0 and queued <= 0:
-                    break
-                queued -= 1
-                try:
-                    sample = (
-                        self._commands.get(timeout=left)
-                        if left > 0
-                        else self._commands.get_nowait()
-                    )
-                except queue.Empty:
-                    break
-                candidate = self._accept(sample)
-                if candidate is None:
-                    continue
-                newest = applied if command is None else command.frame_seq
-                if newest < candidate.frame_seq <= frame.seq:
-                    command = candidate
-                else:
-                    self._reject(
-                        "stale or future frame_seq",
-                        f"frame_seq {candidate.frame_seq}, newest {newest}, current {frame.seq}",
-                    )
+            command = self._newest_command(frame.seq, applied, deadline)
             if command is None:
                 counts["held"] += 1
             else:
                 applied = command.frame_seq
                 counts["on_time" if applied == frame.seq else "late"] += 1
             frame = self.plant.step(None if command is None else command.torques)
-            truth = self._publish(frame)
+            payload = self._frame_payload(frame)
+            _wait_until(deadline)
+            truth = self._publish(frame, payload)
             counts["periods"] += 1
             if on_step is not None:
                 on_step(k, command, truth)
@@ -309,6 +297,41 @@ class PlantNode:
                 deadline = time.monotonic() + self.period
         log.info("plant %s: realtime %s", self.vehicle_id, json.dumps(dict(counts)))
         return counts
+
+    def _newest_command(
+        self, seq: int, applied: int, deadline: float
+    ) -> wire.TorqueCommand | None:
+        """The newest command answering a frame in ``applied + 1 .. seq`` received by
+        ``deadline`` (monotonic [s]), returned as soon as the one answering ``seq``
+        arrives; the others are rejected. Past the deadline, the commands already
+        waiting are still read (no more). None if there is none."""
+        command = None
+        queued = self._commands.qsize()  # read even when late, but no more than these
+        while True:  # then wait for more until the deadline
+            left = deadline - time.monotonic()
+            if left <= 0 and queued <= 0:
+                break
+            queued -= 1
+            try:
+                sample = (
+                    self._commands.get(timeout=left) if left > 0 else self._commands.get_nowait()
+                )
+            except queue.Empty:
+                break
+            candidate = self._accept(sample)
+            if candidate is None:
+                continue
+            newest = applied if command is None else command.frame_seq
+            if newest < candidate.frame_seq <= seq:
+                command = candidate
+                if candidate.frame_seq == seq:
+                    break  # none can be newer
+            else:
+                self._reject(
+                    "stale or future frame_seq",
+                    f"frame_seq {candidate.frame_seq}, newest {newest}, current {seq}",
+                )
+        return command
 
     def _accept(self, sample: zenoh.Sample) -> wire.TorqueCommand | None:
         """The decoded command if it is for this vehicle; else rejected (None)."""
@@ -382,6 +405,15 @@ def run_plant(
         finally:
             node.close()
     return node.frames
+
+
+def _wait_until(deadline: float) -> None:
+    """Return at ``deadline`` (monotonic [s]): sleep to :data:`SPIN` before it, then spin."""
+    left = deadline - time.monotonic() - SPIN
+    if left > 0:
+        time.sleep(left)
+    while time.monotonic() < deadline:
+        pass
 
 
 def _steps(experiment: Experiment) -> int:
