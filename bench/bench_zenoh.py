@@ -4,6 +4,7 @@
 
     python -m bench.bench_zenoh [--config configs/paper.toml] [--mode pinv]
                                 [--duration 3] [--samples 2000] [--rate 1000]
+                                [--cpus PLANT,ALLOCATOR]
 
 (a) a bare Zenoh ping-pong between this process and a spawned echo process on a free
     loopback port: a payload of an encoder frame's encoded size, paced at ``--rate``,
@@ -22,6 +23,8 @@
 (c) the same controller + plant loop in this process (as ``sim.experiment.run_mode``):
     ``Controller.step``, ``plant.step``, ``plant.truth`` per period.
 
+``--cpus 0,1`` pins this process (ping, plant) to CPU 0 and the spawned one (echo,
+allocator) to CPU 1 (``pcv plant`` / ``pcv serve`` ``--cpu``), for every row but (c).
 Prints a markdown table; the per-step overhead is (b) - (c), as a ratio to the
 ping-pong median (issue 4's target: <= 1.5x). Every session is loopback-only
 (``allocator.service.zenoh_config.loopback_config``).
@@ -33,6 +36,7 @@ import argparse
 import dataclasses
 import logging
 import multiprocessing
+import os
 import platform
 import queue
 import sys
@@ -64,12 +68,15 @@ def frame_payload_size() -> int:
     )
 
 
-def _echo(listen: str, stop, channel: bool = True) -> None:
+def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> None:
     """The pong process: echo every ping as the allocator node receives its frames (FIFO
     channel -> the main thread's ``recv()``; a watcher closes it on ``stop``)."""
     import zenoh
 
     from allocator.service.node import FRAME_INBOX
+    from allocator.service.process_tuning import tune_process
+
+    tune_process(cpu)
     from allocator.service.zenoh_config import loopback_config
 
     with zenoh.open(loopback_config(listen=[listen])) as session:
@@ -111,7 +118,9 @@ def _echo_callback(session, stop) -> None:
     sub.undeclare()
 
 
-def ping_pong(samples: int, rate: float, size: int, channel: bool = True) -> np.ndarray:
+def ping_pong(
+    samples: int, rate: float, size: int, channel: bool = True, cpu: int | None = None
+) -> np.ndarray:
     """Round-trip times [s] of ``samples`` paced pings to a spawned echo process
     (``channel``: the echo receives as the allocator node does; else through a callback
     and a queue, as both nodes did before issue 14)."""
@@ -122,7 +131,7 @@ def ping_pong(samples: int, rate: float, size: int, channel: bool = True) -> np.
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
     stop = context.Event()
-    echo = context.Process(target=_echo, args=(where, stop, channel), name="pong")
+    echo = context.Process(target=_echo, args=(where, stop, channel, cpu), name="pong")
     echo.start()
     inbox: queue.Queue = queue.Queue()
     rtts = np.empty(samples)
@@ -167,7 +176,9 @@ def ping_pong(samples: int, rate: float, size: int, channel: bool = True) -> np.
     return rtts
 
 
-def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "bench-1"):
+def lockstep_zenoh(
+    config: str, mode: str, duration: float, vehicle: str = "bench-1", cpu: int | None = None
+):
     """A lockstep run over Zenoh (allocator spawned, plant here), per period [s]:
     ``period`` from one published frame to the next; the allocator's ``latency`` from
     a frame taken out of its inbox to its command published and its ``compute``, the
@@ -190,7 +201,7 @@ def lockstep_zenoh(config: str, mode: str, duration: float, vehicle: str = "benc
     allocator = context.Process(
         target=_zenoh_allocator_process,
         name="allocator",
-        args=(config, mode, vehicle, where, stop_allocator, logging.WARNING),
+        args=(config, mode, vehicle, where, stop_allocator, logging.WARNING, cpu),
     )
     allocator.start()
     marks = np.empty(steps)
@@ -269,12 +280,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=3.0, help="simulated s for (b), (c)")
     parser.add_argument("--samples", type=int, default=2000, help="ping-pong round trips")
     parser.add_argument("--rate", type=float, default=1000.0, help="ping rate [Hz]")
+    parser.add_argument(
+        "--cpus", metavar="PLANT,ALLOCATOR", help="pin this process and the spawned one"
+    )
     args = parser.parse_args(argv)
+    from allocator.service.process_tuning import tune_process
+    from bench.bench_realtime import parse_cpus
 
+    cpus = parse_cpus(parser, args.cpus)
+    other = None if cpus is None else cpus[1]
     size = frame_payload_size()
-    rtt = ping_pong(args.samples, args.rate, size)
-    rtt_callback = ping_pong(args.samples, args.rate, size, channel=False)
-    run = lockstep_zenoh(args.config, args.mode, args.duration)
+    affinity = os.sched_getaffinity(0)
+    try:
+        tune_process(None if cpus is None else cpus[0])
+        rtt = ping_pong(args.samples, args.rate, size, cpu=other)
+        rtt_callback = ping_pong(args.samples, args.rate, size, channel=False, cpu=other)
+        run = lockstep_zenoh(args.config, args.mode, args.duration, cpu=other)
+    finally:
+        os.sched_setaffinity(0, affinity)
     inproc = lockstep_inproc(args.config, args.mode, args.duration)
     zen = run["period"]
 
@@ -295,7 +318,8 @@ def main(argv: list[str] | None = None) -> int:
         f"# Zenoh {importlib.metadata.version('eclipse-zenoh')}, Python "
         f"{platform.python_version()}, {platform.machine()}; payload {size} B; "
         f"ping-pong {args.samples} samples at {args.rate:g} Hz; lockstep {args.mode}, "
-        f"{args.duration:g} s simulated ({len(zen)} periods)"
+        f"{args.duration:g} s simulated ({len(zen)} periods); CPUs (plant, allocator) "
+        f"{cpus or 'not pinned'}; load average {os.getloadavg()[0]:.2f} at the end"
     )
     print("| quantity | median [us] | p99 [us] | mean [us] |")
     print("|---|---:|---:|---:|")

@@ -43,6 +43,7 @@ from allocator.evaluation.metrics import contact_slip_speed
 from allocator.evaluation.run_record import RunRecord, record_of_states
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import DEFAULT_VEHICLE
+from allocator.service.process_tuning import freeze_gc, tune_process
 from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
@@ -298,9 +299,7 @@ class PlantNode:
         log.info("plant %s: realtime %s", self.vehicle_id, json.dumps(dict(counts)))
         return counts
 
-    def _newest_command(
-        self, seq: int, applied: int, deadline: float
-    ) -> wire.TorqueCommand | None:
+    def _newest_command(self, seq: int, applied: int, deadline: float) -> wire.TorqueCommand | None:
         """The newest command answering a frame in ``applied + 1 .. seq`` received by
         ``deadline`` (monotonic [s]), returned as soon as the one answering ``seq``
         arrives; the others are rejected. Past the deadline, the commands already
@@ -392,14 +391,21 @@ def run_plant(
     vehicle_id: str = DEFAULT_VEHICLE,
     stop: threading.Event | None = None,
     clock: str = "lockstep",
+    *,
+    cpu: int | None = None,
+    realtime: bool = False,
 ) -> int:
     """``pcv plant``: open a session, run ``steps`` periods (default: the experiment's
-    duration) on ``clock`` (``lockstep`` or ``realtime``), close. Returns the number
-    of frames published."""
+    duration) on ``clock`` (``lockstep`` or ``realtime``), close. ``cpu``, ``realtime``:
+    ``--cpu N --realtime`` (:func:`~allocator.service.process_tuning.tune_process`,
+    before the session opens); the start-up heap is frozen out of the garbage
+    collector's reach before the loop. Returns the number of frames published."""
     stop = stop or threading.Event()
     steps = steps if steps is not None else _steps(experiment)
+    tune_process(cpu, realtime)
     with open_session(zenoh_config) as session:
         node = PlantNode(session, experiment, vehicle_id)
+        freeze_gc()
         try:
             (node.run_realtime if clock == "realtime" else node.run_lockstep)(steps, stop)
         finally:

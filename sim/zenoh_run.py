@@ -19,16 +19,23 @@ log = logging.getLogger("pcv.compare")
 
 
 def _zenoh_allocator_process(
-    path: str, mode: str, vehicle: str, listen: str, stop: threading.Event, level: int
+    path: str,
+    mode: str,
+    vehicle: str,
+    listen: str,
+    stop: threading.Event,
+    level: int,
+    cpu: int | None = None,
 ) -> None:
     """Child of ``compare --transport zenoh``: the allocator node (session opened here);
-    ``stop`` is a multiprocessing Event (a threading.Event's interface)."""
+    ``stop`` is a multiprocessing Event (a threading.Event's interface); ``cpu``: pinned
+    there (``pcv serve --cpu``)."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from allocator.service.node import serve
     from allocator.service.node_config import load_node_config
     from allocator.service.zenoh_config import loopback_config
 
-    serve(load_node_config(path, vehicle, mode), loopback_config(listen=[listen]), stop)
+    serve(load_node_config(path, vehicle, mode), loopback_config(listen=[listen]), stop, cpu=cpu)
 
 
 def _zenoh_plant_process(

@@ -35,7 +35,7 @@ def _serve_command(args: argparse.Namespace) -> int:
     zenoh_config = session_config(args)
     stop = threading.Event()
     stop_on_signals(stop)
-    serve(config, zenoh_config, stop)
+    serve(config, zenoh_config, stop, cpu=args.cpu, realtime=args.realtime)
     return 0
 
 
@@ -53,7 +53,13 @@ def _plant_command(args: argparse.Namespace) -> int:
     stop = threading.Event()
     stop_on_signals(stop, "pcv.plant")
     frames = run_plant(
-        experiment, zenoh_config, vehicle_id=args.vehicle, stop=stop, clock=args.clock
+        experiment,
+        zenoh_config,
+        vehicle_id=args.vehicle,
+        stop=stop,
+        clock=args.clock,
+        cpu=args.cpu,
+        realtime=args.realtime,
     )
     log.info("plant %s: %d frame(s) published", args.vehicle, frames)
     return 0
@@ -84,6 +90,23 @@ def _health_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_tuning_arguments(p: argparse.ArgumentParser) -> None:
+    """``--cpu N`` and ``--realtime`` (:mod:`allocator.service.process_tuning`)."""
+    p.add_argument(
+        "--cpu",
+        type=int,
+        metavar="N",
+        help="pin the node (and Zenoh's threads) to CPU N; give the plant and the "
+        "allocator different ones (docs/performance.md, Realtime)",
+    )
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="ask for SCHED_FIFO priority (needs CAP_SYS_NICE; a warning and ordinary "
+        "scheduling otherwise)",
+    )
+
+
 def add_commands(sub: Subparsers) -> None:
     """``serve``, ``plant``, ``drive`` and ``health``."""
     p = sub.add_parser("serve", help="the allocator node over Zenoh (docs/service.md)")
@@ -98,6 +121,7 @@ def add_commands(sub: Subparsers) -> None:
         help="initial mode (default: the file's first)",
     )
     add_zenoh_arguments(p)
+    _add_tuning_arguments(p)
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
     p.add_argument(
@@ -112,6 +136,7 @@ def add_commands(sub: Subparsers) -> None:
     )
     p.add_argument("--duration", type=duration_seconds, help="override the simulated time [s]")
     add_zenoh_arguments(p)
+    _add_tuning_arguments(p)
     p.set_defaults(handler=_plant_command)
     p = sub.add_parser(
         "drive",

@@ -29,9 +29,9 @@ payload over the frame size limit; another vehicle's id,
 :func:`~allocator.wire.header.frame_vehicle`), and passes at most
 :data:`FRAME_BUDGET` frames to the frame rules, first those that follow on from the
 last answered frame (newer, seq step agreeing with stamp step, read from the header),
-then the rest, each newest first by seq: the newest frame wins, the others are counted (``"encoders: over the input budget"``). A flood costs
-the loop a few microseconds per frame, and a frame waits behind at most one inbox of
-them.
+then the rest, each newest first by seq: the newest frame wins, the others are counted
+(``"encoders: over the input budget"``). A flood costs the loop a few microseconds per
+frame, and a frame waits behind at most one inbox of them.
 Trajectory updates, mode requests and the plant's token go through a bounded inbox of
 their own (:data:`INPUT_INBOX`, in arrival order, served by a second thread); what
 they change takes a lock the loop holds while it handles a frame, so it takes effect
@@ -64,6 +64,7 @@ from allocator.errors import MessageError, PcvError
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
+from allocator.service.process_tuning import freeze_gc, tune_process
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.codec import MAX_PAYLOAD_BYTES
@@ -479,9 +480,7 @@ class AllocatorNode:
         )
 
 
-def _budget_order(
-    follows_on: Callable[[int, float], bool], payload: bytes
-) -> tuple[int, int]:
+def _budget_order(follows_on: Callable[[int, float], bool], payload: bytes) -> tuple[int, int]:
     """Sort key of the input budget: first the frames the rules would take at once
     (``follows_on``: newer than the last answered, seq step agreeing with stamp step),
     then the others, each newest first by seq; frames without a readable header last."""
@@ -496,14 +495,24 @@ def serve(
     zenoh_config: zenoh.Config,
     stop: threading.Event | None = None,
     max_frames: int | None = None,
+    *,
+    cpu: int | None = None,
+    realtime: bool = False,
 ) -> AllocatorNode:
     """Open a session, run the node until ``stop`` is set, then undeclare and close.
+
+    ``cpu``, ``realtime``: ``pcv serve --cpu N --realtime``
+    (:func:`~allocator.service.process_tuning.tune_process`, before the session opens).
+    The start-up heap is frozen out of the garbage collector's reach before the loop
+    (:func:`~allocator.service.process_tuning.freeze_gc`).
 
     Returns the (closed) node, for its counters.
     """
     stop = stop or threading.Event()
+    tune_process(cpu, realtime)
     with open_session(zenoh_config) as session:
         node = AllocatorNode(session, config)
+        freeze_gc()
         try:
             node.run(stop, max_frames)
         finally:

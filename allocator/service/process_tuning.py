@@ -26,12 +26,15 @@ def pin_to_cpu(cpu: int) -> None:
     """Run this process (and the threads it starts from now on) on CPU ``cpu`` only.
 
     Raises:
-        InputError: ``cpu`` is not one of the CPUs this process may use.
+        InputError: ``cpu`` is not a CPU of this machine this process may run on.
     """
-    allowed = sorted(os.sched_getaffinity(0))
-    if cpu not in allowed:
-        raise InputError(f"--cpu {cpu}: not one of this process's CPUs {allowed}")
-    os.sched_setaffinity(0, {cpu})
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except (OSError, ValueError, OverflowError):
+        online = os.cpu_count() or 1
+        raise InputError(
+            "--cpu", f"{cpu} is not a CPU this process may use (0..{online - 1})"
+        ) from None
 
 
 def request_realtime_priority(priority: int = REALTIME_PRIORITY) -> bool:

@@ -248,3 +248,13 @@ def test_the_signal_line_is_logged_under_the_commands_logger(caplog, monkeypatch
     assert [(r.name, r.getMessage()) for r in caplog.records] == [
         ("pcv.plant", "SIGTERM: stopping")
     ]
+
+
+def test_serve_and_plant_take_cpu_and_realtime():
+    from allocator.cli.main import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["serve", "paper", "--cpu", "1", "--realtime"])
+    assert (args.cpu, args.realtime) == (1, True)
+    args = parser.parse_args(["plant", "paper"])
+    assert (args.cpu, args.realtime) == (None, False)

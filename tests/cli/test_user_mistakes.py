@@ -36,6 +36,8 @@ MISTAKES = [
     ("unknown-mode", ["compare", P, "--modes", "naive,lqr"], 2, "unknown mode(s) lqr"),
     ("jobs-zero", ["compare", P, "--jobs", "0"], 2, "--jobs: must be at least 1"),
     ("health-timeout", ["health", "--timeout", "-1"], 2, "--timeout: must be"),
+    ("serve-no-such-cpu", ["serve", P, "--cpu", "4096"], 2, "--cpu: 4096 is not a CPU"),
+    ("plant-no-such-cpu", ["plant", P, "--cpu", "4096"], 2, "--cpu: 4096 is not a CPU"),
     (
         "out-is-a-file",
         ["run", P, "--mode", "qp", "--duration", "1", "--out", "README.md"],
