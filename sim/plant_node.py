@@ -4,6 +4,7 @@
 
     pcv plant CONFIG [--vehicle ID] [--clock lockstep|realtime] [--duration S]
                      [--listen tcp/127.0.0.1:PORT] [--connect tcp/127.0.0.1:PORT]
+                     [--cpu N] [--realtime]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node publishes ``encoders``
 (:class:`~allocator.wire.codec.EncoderFrame`) and ``truth``
@@ -18,10 +19,14 @@ truth. Commands that do not decode, name another vehicle or answer another frame
 are rejected (logged with the reason, counted) and never applied. The run is
 deterministic: the same as :func:`sim.experiment.run_mode` in one process.
 
-Clock ``realtime``: one period per ``control_period`` of wall-clock time, the
-newest command applied, the last one held by the drivers when none arrived
-(their watchdog acts on silence); :meth:`PlantNode.run_realtime` counts on-time
-commands and missed deadlines.
+Clock ``realtime``: one frame per ``control_period`` of wall-clock time, published at
+the period boundary; the newest command applied, stepped as soon as the one answering
+the frame just published arrives (the next frame then waits, encoded, for its
+boundary), the last one held by the drivers when none arrived (their watchdog acts on
+silence); :meth:`PlantNode.run_realtime` counts on-time commands and missed deadlines.
+
+``pcv plant --cpu N`` pins the node to CPU N and ``--realtime`` asks for SCHED_FIFO
+(:mod:`allocator.service.process_tuning`; docs/performance.md, "Realtime over Zenoh").
 """
 
 from __future__ import annotations

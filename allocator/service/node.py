@@ -3,7 +3,7 @@
 ::
 
     pcv serve CONFIG [--vehicle ID] [--mode MODE] [--listen tcp/127.0.0.1:PORT]
-                     [--connect tcp/127.0.0.1:PORT]
+                     [--connect tcp/127.0.0.1:PORT] [--cpu N] [--realtime]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node subscribes to
 ``encoders`` (:class:`~allocator.wire.codec.EncoderFrame`) and ``trajectory``
