@@ -3,7 +3,7 @@
 ::
 
     pcv serve CONFIG [--vehicle ID] [--mode MODE] [--listen tcp/127.0.0.1:PORT]
-                     [--connect tcp/127.0.0.1:PORT]
+                     [--connect tcp/127.0.0.1:PORT] [--cpu N] [--realtime]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node subscribes to
 ``encoders`` (:class:`~allocator.wire.codec.EncoderFrame`) and ``trajectory``
@@ -64,6 +64,7 @@ from allocator.errors import MessageError, PcvError
 from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
+from allocator.service.process_tuning import freeze_gc, tune_process
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.codec import MAX_PAYLOAD_BYTES
@@ -494,14 +495,24 @@ def serve(
     zenoh_config: zenoh.Config,
     stop: threading.Event | None = None,
     max_frames: int | None = None,
+    *,
+    cpu: int | None = None,
+    realtime: bool = False,
 ) -> AllocatorNode:
     """Open a session, run the node until ``stop`` is set, then undeclare and close.
+
+    ``cpu``, ``realtime``: ``pcv serve --cpu N --realtime``
+    (:func:`~allocator.service.process_tuning.tune_process`, before the session opens).
+    The start-up heap is frozen out of the garbage collector's reach before the loop
+    (:func:`~allocator.service.process_tuning.freeze_gc`).
 
     Returns the (closed) node, for its counters.
     """
     stop = stop or threading.Event()
+    tune_process(cpu, realtime)
     with open_session(zenoh_config) as session:
         node = AllocatorNode(session, config)
+        freeze_gc()
         try:
             node.run(stop, max_frames)
         finally:

@@ -259,3 +259,13 @@ def test_the_table_labels_the_oracle_the_bound():
     table = format_table([slipping_record("qp"), slipping_record("oracle")])
     assert table.splitlines()[3].startswith("| oracle (bound) |")
     assert ORACLE_LEGEND in table and "the bound" in ORACLE_LEGEND
+
+
+def test_serve_and_plant_take_cpu_and_realtime():
+    from allocator.cli.main import build_parser
+
+    parser = build_parser()
+    args = parser.parse_args(["serve", "paper", "--cpu", "1", "--realtime"])
+    assert (args.cpu, args.realtime) == (1, True)
+    args = parser.parse_args(["plant", "paper"])
+    assert (args.cpu, args.realtime) == (None, False)

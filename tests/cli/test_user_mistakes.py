@@ -50,6 +50,8 @@ MISTAKES = [
         "oracle: the bound runs in-process",
     ),
     ("health-timeout", ["health", "--timeout", "-1"], 2, "--timeout: must be"),
+    ("serve-no-such-cpu", ["serve", P, "--cpu", "4096"], 2, "--cpu: 4096 is not a CPU"),
+    ("plant-no-such-cpu", ["plant", P, "--cpu", "4096"], 2, "--cpu: 4096 is not a CPU"),
     (
         "out-is-a-file",
         ["run", P, "--mode", "qp", "--duration", "1", "--out", "README.md"],
