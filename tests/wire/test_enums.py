@@ -249,10 +249,15 @@ def test_an_unknown_mode_is_refused_with_the_same_message(vehicle, bad):
 
 def test_the_cli_lists_and_parses_the_plain_mode_names(capsys):
     parser = build_parser()
-    with pytest.raises(SystemExit):
-        parser.parse_args(["run", "configs/paper.toml", "--mode", "bogus"])
+    with pytest.raises(SystemExit):  # the service: the product's modes
+        parser.parse_args(["serve", "configs/paper.toml", "--mode", "bogus"])
     error = capsys.readouterr().err
     assert "(choose from 'naive', 'pd', 'pinv', 'qp')" in error and "ControllerMode" not in error
+    with pytest.raises(SystemExit):  # a simulation also takes the oracle bound
+        parser.parse_args(["run", "configs/paper.toml", "--mode", "bogus"])
+    error = capsys.readouterr().err
+    assert "(choose from 'naive', 'pd', 'pinv', 'qp', 'oracle')" in error
+    assert "ControllerMode" not in error
     assert parser.parse_args(["run", "configs/paper.toml", "--mode", "pd"]).mode == "pd"
 
 
