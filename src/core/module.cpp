@@ -193,6 +193,34 @@ void make_qp(pcv::QpBuilder* self, nb::handle vehicle, nb::handle weights_in, nb
 
 }  // namespace
 
+// Law.compute / Law.compute_at: the arguments checked in order, the steering angles given
+// (4,) or taken from the joint positions q (8,: steer_k = q[2k+1])
+void law_compute(const PyLaw& self, In ref_pose, In ref_velocity, In ref_acceleration, In pose,
+                 In twist, In steer_or_q, bool from_q, In joint_rate, Out wrench, Out feedforward,
+                 Out acceleration, Out pose_error) {
+  pcv::LawOut out;
+  const double* rp = data<const double>(ref_pose, "ref_pose", {3});
+  const double* rv = data<const double>(ref_velocity, "ref_velocity", {3});
+  const double* ra = data<const double>(ref_acceleration, "ref_acceleration", {3});
+  const double* p = data<const double>(pose, "pose", {3});
+  const double* t = data<const double>(twist, "twist", {3});
+  double steer_of_q[pcv::kCasters];
+  const double* steer;
+  if (from_q) {
+    const double* q = data<const double>(steer_or_q, "q", {8});
+    for (int k = 0; k < pcv::kCasters; ++k) steer_of_q[k] = q[2 * k + 1];
+    steer = steer_of_q;
+  } else {
+    steer = data<const double>(steer_or_q, "steer", {4});
+  }
+  const double* jr = data<const double>(joint_rate, "joint_rate", {8});
+  out.wrench = data<double>(wrench, "wrench", {3});
+  out.feedforward = data<double>(feedforward, "feedforward", {8});
+  out.acceleration = data<double>(acceleration, "acceleration", {3});
+  out.pose_error = data<double>(pose_error, "pose_error", {3});
+  self.compute(rp, rv, ra, p, t, steer, jr, out);
+}
+
 NB_MODULE(_core, m) {
   // Kernels hold no Python references of their own (the fused period's hold the kernels and
   // arrays they were built of, _core.Allocator its Python solver if any); instances
@@ -335,19 +363,8 @@ NB_MODULE(_core, m) {
       .def("compute",
            [](const PyLaw& self, In ref_pose, In ref_velocity, In ref_acceleration, In pose, In twist,
               In steer, In joint_rate, Out wrench, Out feedforward, Out acceleration, Out pose_error) {
-             pcv::LawOut out;
-             const double* rp = data<const double>(ref_pose, "ref_pose", {3});
-             const double* rv = data<const double>(ref_velocity, "ref_velocity", {3});
-             const double* ra = data<const double>(ref_acceleration, "ref_acceleration", {3});
-             const double* p = data<const double>(pose, "pose", {3});
-             const double* t = data<const double>(twist, "twist", {3});
-             const double* s = data<const double>(steer, "steer", {4});
-             const double* jr = data<const double>(joint_rate, "joint_rate", {8});
-             out.wrench = data<double>(wrench, "wrench", {3});
-             out.feedforward = data<double>(feedforward, "feedforward", {8});
-             out.acceleration = data<double>(acceleration, "acceleration", {3});
-             out.pose_error = data<double>(pose_error, "pose_error", {3});
-             self.compute(rp, rv, ra, p, t, s, jr, out);
+             law_compute(self, ref_pose, ref_velocity, ref_acceleration, pose, twist, steer, false,
+                         joint_rate, wrench, feedforward, acceleration, pose_error);
            },
            "ref_pose"_a, "ref_velocity"_a, "ref_acceleration"_a, "pose"_a, "twist"_a, "steer"_a,
            "joint_rate"_a, "wrench"_a.noconvert(), "feedforward"_a.noconvert(),
@@ -357,20 +374,8 @@ NB_MODULE(_core, m) {
       .def("compute_at",
            [](const PyLaw& self, In ref_pose, In ref_velocity, In ref_acceleration, In pose, In twist,
               In q, In joint_rate, Out wrench, Out feedforward, Out acceleration, Out pose_error) {
-             pcv::LawOut out;
-             const double* rp = data<const double>(ref_pose, "ref_pose", {3});
-             const double* rv = data<const double>(ref_velocity, "ref_velocity", {3});
-             const double* ra = data<const double>(ref_acceleration, "ref_acceleration", {3});
-             const double* p = data<const double>(pose, "pose", {3});
-             const double* t = data<const double>(twist, "twist", {3});
-             const double* qp = data<const double>(q, "q", {8});
-             const double steer[pcv::kCasters] = {qp[1], qp[3], qp[5], qp[7]};
-             const double* jr = data<const double>(joint_rate, "joint_rate", {8});
-             out.wrench = data<double>(wrench, "wrench", {3});
-             out.feedforward = data<double>(feedforward, "feedforward", {8});
-             out.acceleration = data<double>(acceleration, "acceleration", {3});
-             out.pose_error = data<double>(pose_error, "pose_error", {3});
-             self.compute(rp, rv, ra, p, t, steer, jr, out);
+             law_compute(self, ref_pose, ref_velocity, ref_acceleration, pose, twist, q, true,
+                         joint_rate, wrench, feedforward, acceleration, pose_error);
            },
            "ref_pose"_a, "ref_velocity"_a, "ref_acceleration"_a, "pose"_a, "twist"_a, "q"_a,
            "joint_rate"_a, "wrench"_a.noconvert(), "feedforward"_a.noconvert(),
