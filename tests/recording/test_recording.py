@@ -25,7 +25,7 @@ from allocator.recording.writer import (
     RecordingWriter,
 )
 from sim.experiment import load_experiment, record_run
-from tests.helpers import PAPER, ROOT
+from tests.helpers import PAPER, ROOT, protoc
 
 DURATION = 0.4  # [s] simulated
 WIRE = {
@@ -253,21 +253,9 @@ def test_plot_of_a_recording_without_truth_names_what_is_missing(tmp_path, capsy
 
 
 def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
-    (tmp_path / "proto").mkdir()
-    command = [
-        sys.executable,
-        "-m",
-        "grpc_tools.protoc",
-        "-I",
-        ".",
-        f"--python_out={tmp_path}",
-        f"--pyi_out={tmp_path}",
-        "proto/foxglove.proto",
-    ]  # the proto header's command
-    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
-    assert run.returncode == 0, run.stderr
+    fresh_folder = protoc("proto/foxglove.proto", tmp_path)
     for name in ("foxglove_pb2.py", "foxglove_pb2.pyi"):
-        assert (tmp_path / "proto" / name).read_text() == (ROOT / "proto" / name).read_text(), (
+        assert (fresh_folder / name).read_text() == (ROOT / "proto" / name).read_text(), (
             f"proto/{name} differs from what grpcio-tools generates from proto/foxglove.proto: "
             "regenerate it with the proto header's command"
         )

@@ -39,7 +39,7 @@ from allocator.wire import (
 )
 from allocator.wire.values import TrajectoryAction
 from proto import pcv_pb2 as pb
-from tests.helpers import ROOT
+from tests.helpers import ROOT, protoc
 
 GENERATED = ("pcv_pb2.py", "pcv_pb2.pyi")
 VERSION_LAST = b"\xa0\x06\x01"  # field 100, varint, value 1: every payload's last bytes
@@ -61,22 +61,10 @@ def _grpcio_tools_version() -> str:
 
 def test_generated_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
     tools = _grpcio_tools_version()
-    (tmp_path / "proto").mkdir()
-    command = [
-        sys.executable,
-        "-m",
-        "grpc_tools.protoc",
-        "-I",
-        ".",
-        f"--python_out={tmp_path}",
-        f"--pyi_out={tmp_path}",
-        "proto/pcv.proto",
-    ]  # the proto header's command
-    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
-    assert run.returncode == 0, run.stderr
+    fresh_folder = protoc("proto/pcv.proto", tmp_path)
     for name in GENERATED:
         fresh, committed = (
-            (tmp_path / "proto" / name).read_text(),
+            (fresh_folder / name).read_text(),
             (ROOT / "proto" / name).read_text(),
         )
         assert fresh == committed, (
