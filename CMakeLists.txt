@@ -98,11 +98,11 @@ install(TARGETS _core LIBRARY DESTINATION allocator)
 # the bundled configs (allocator/bundled_configs.py): the repository's configs/ as allocator/configs
 install(DIRECTORY configs/ DESTINATION allocator/configs)
 
-# The plant's compiled backend: sim._plant (C++17, nanobind, src/plant/), bit-identical
-# to the Python reference in sim/: no fast-math, no FMA contraction, and sin/cos not
+# The plant's compiled backend: pcv_sim._plant (C++17, nanobind, src/plant/), bit-identical
+# to the Python reference in pcv_sim/: no fast-math, no FMA contraction, and sin/cos not
 # treated as builtins (GCC would otherwise fuse them into one sincos call).
 nanobind_add_module(_plant NB_STATIC NOMINSIZE src/plant/module.cpp)
 target_include_directories(_plant PRIVATE src/plant)
 target_compile_options(_plant PRIVATE -O2 -fno-fast-math -ffp-contract=off
   -fno-builtin-sin -fno-builtin-cos -fno-builtin-sincos -Wall -Wextra)
-install(TARGETS _plant LIBRARY DESTINATION sim)
+install(TARGETS _plant LIBRARY DESTINATION pcv_sim)

@@ -1,4 +1,4 @@
-"""Exception tree of pcv-allocator (and of its test bench, ``sim``).
+"""Exception tree of pcv-allocator (and of its test bench, ``pcv_sim``).
 
 Every error raised by the project derives from :class:`PcvError`, and also from
 the builtin it specializes (``ValueError``, ``RuntimeError``, ``TimeoutError``,
@@ -158,7 +158,7 @@ class RecordingError(PcvError, ValueError):
 
 class PlantError(PcvError, RuntimeError):
     """The plant cannot do what was asked: not reset yet, already closed, or the
-    simulated state became non-finite (raised by ``sim``)."""
+    simulated state became non-finite (raised by ``pcv_sim``)."""
 
 
 class ServiceRunError(PcvError, RuntimeError):
@@ -172,7 +172,7 @@ class WorkerError(PcvError, RuntimeError):
 
 class RunTimeoutError(PcvError, TimeoutError):
     """A campaign's run used up its wall time (``pcv campaign``'s ``timeout``); the run
-    becomes a ``timeout`` row of the table (:mod:`sim.campaign.tasks`)."""
+    becomes a ``timeout`` row of the table (:mod:`pcv_sim.campaign.tasks`)."""
 
 
 class NodeNotAnswering(PcvError, TimeoutError):
@@ -225,6 +225,6 @@ class MissingExtraError(PcvError, ImportError):
 
 class EngineError(PcvError, ConnectionError):
     """``pcv campaign``'s engine: a local Ray that cannot start or would listen beyond
-    loopback, or a Ray cluster that cannot be joined (:mod:`sim.campaign.tasks`)."""
+    loopback, or a Ray cluster that cannot be joined (:mod:`pcv_sim.campaign.tasks`)."""
 
     exit_code = EXIT_UNREACHABLE

@@ -47,7 +47,7 @@ def needs_extra(extra: str, needed_by: str) -> Iterator[None]:
 
     ::
 
-        with needs_extra("sim", "sim.dart_plant"):
+        with needs_extra("sim", "pcv_sim.dart_plant"):
             import dartpy as dart
     """
     modules = EXTRA_MODULES[extra]

@@ -1,5 +1,5 @@
 """The validation of numbers, vectors and config values: one set of rules for the
-public API, the plant side (``sim/``), the config files (:class:`allocator.config.Table`)
+public API, the plant side (``pcv_sim/``), the config files (:class:`allocator.config.Table`)
 and the wire codec (:mod:`allocator.wire.codec`).
 
 A number is a real number (not a bool, a string or bytes; anything ``float()``

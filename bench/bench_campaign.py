@@ -1,4 +1,4 @@
-"""What a campaign on Ray buys on one machine (sim/campaign/tasks.py).
+"""What a campaign on Ray buys on one machine (pcv_sim/campaign/tasks.py).
 
 ::
 
@@ -8,7 +8,7 @@ The same runs (the paper's scenario, ``--seeds`` seeds x modes pinv and qp: 8 ru
 ``--duration`` simulated seconds, >= 5 s of wall time each at the default) twice, in
 this one run of the benchmark:
 
-(a) serially in this process (:func:`sim.campaign.tasks.run_spec` one after the other;
+(a) serially in this process (:func:`pcv_sim.campaign.tasks.run_spec` one after the other;
     dartpy and the controller's modules imported before the clock starts);
 (b) as a campaign on a local Ray with ``--cpus`` workers (:class:`RayEngine`), rows
     written to a Parquet table as in ``pcv campaign``: the wall time of the runs alone
@@ -29,9 +29,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from sim.campaign.spec import load_campaign
-from sim.campaign.table import DETERMINISTIC_METRICS, RunTable
-from sim.campaign.tasks import RayEngine, run_spec
+from pcv_sim.campaign.spec import load_campaign
+from pcv_sim.campaign.table import DETERMINISTIC_METRICS, RunTable
+from pcv_sim.campaign.tasks import RayEngine, run_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -74,8 +74,8 @@ def run(
 
     from allocator.service.process_tuning import freeze_gc, tune_process
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-    from sim.experiment import load_experiment
-    from sim.plant_node import PlantNode
+    from pcv_sim.experiment import load_experiment
+    from pcv_sim.plant_node import PlantNode
 
     experiment = load_experiment(config)
     steps = round(duration / period)

@@ -5,7 +5,7 @@
     python -m bench.bench_recording [--config configs/paper.toml] [--mode pinv] [--duration 10]
 
 (a) Recording overhead: ``--duration`` simulated seconds of ``--mode`` in process
-    (``sim.experiment.run_mode``) with a :class:`~allocator.recording.run_recorder.RunRecorder` as
+    (``pcv_sim.experiment.run_mode``) with a :class:`~allocator.recording.run_recorder.RunRecorder` as
     its ``on_step`` hook, once per file layout (one record per message, the default,
     and zstd chunks, ``--compress``). Per control period, the recorder's own wall time
     (encode and check 5 messages and 3 poses, write, flush) against the unrecorded
@@ -32,7 +32,7 @@ import numpy as np
 from allocator.recording.reader import read_recording
 from allocator.recording.replay import replay
 from allocator.recording.run_recorder import RunRecorder
-from sim.experiment import load_experiment, run_mode
+from pcv_sim.experiment import load_experiment, run_mode
 
 ROOT = Path(__file__).resolve().parents[1]
 

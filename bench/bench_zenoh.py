@@ -20,7 +20,7 @@
     the next (wait for the command, plant step, truth, publish): steps - 1 samples.
     The allocator's split rows (b2, b3) are its states' timings: (b2) from the frame taken
     out of its inbox to the command published.
-(c) the same controller + plant loop in this process (as ``sim.experiment.run_mode``):
+(c) the same controller + plant loop in this process (as ``pcv_sim.experiment.run_mode``):
     ``Controller.step``, ``plant.step``, ``plant.truth`` per period.
 
 ``--cpus 0,1`` pins this process (ping, plant) to CPU 0 and the spawned one (echo,
@@ -189,9 +189,9 @@ def lockstep_zenoh(
     import zenoh
 
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-    from sim.experiment import load_experiment
-    from sim.plant_node import PlantNode, _steps
-    from sim.zenoh_run import _zenoh_allocator_process
+    from pcv_sim.experiment import load_experiment
+    from pcv_sim.plant_node import PlantNode, _steps
+    from pcv_sim.zenoh_run import _zenoh_allocator_process
 
     experiment = dataclasses.replace(load_experiment(config), duration=duration)
     steps = _steps(experiment)
@@ -267,7 +267,7 @@ def lockstep_zenoh(
 def lockstep_inproc(config: str, mode: str, duration: float) -> np.ndarray:
     """Per-period wall times [s] of the same loop in this process (``run_mode``'s
     loop body: controller step, plant step, truth, next reference; logging excluded)."""
-    from sim.experiment import load_experiment, run_mode
+    from pcv_sim.experiment import load_experiment, run_mode
 
     experiment = dataclasses.replace(load_experiment(config), duration=duration)
     return run_mode(experiment, mode).step_time

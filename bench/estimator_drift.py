@@ -16,7 +16,7 @@ from multiprocessing import get_context
 
 import numpy as np
 
-from sim.experiment import load_experiment, run_mode
+from pcv_sim.experiment import load_experiment, run_mode
 
 
 def analyse(args: tuple) -> dict:

@@ -6,7 +6,7 @@
 
 (a) Link faults: for each seed, a ``pcv serve`` node (mode qp) in a spawned process and
     the experiment's DART plant here, ``--duration`` simulated seconds through
-    :class:`sim.fault_link.FaultyLink` (5 % of the frames dropped, 5 % duplicated,
+    :class:`pcv_sim.fault_link.FaultyLink` (5 % of the frames dropped, 5 % duplicated,
     5 % delayed behind the next one). Counts the faults injected, the frames answered
     (each frame that went through in order must be, exactly once), commands that
     answered nothing waited for, rejections the allocator's health reports, torque
@@ -43,9 +43,9 @@ def link_faults(config: str, duration: float, seed: int) -> dict:
 
     from allocator.service.waits import wait_for_node
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-    from sim.experiment import load_experiment
-    from sim.fault_link import LinkFaults, run_faulty_link
-    from sim.zenoh_run import _zenoh_allocator_process
+    from pcv_sim.experiment import load_experiment
+    from pcv_sim.fault_link import LinkFaults, run_faulty_link
+    from pcv_sim.zenoh_run import _zenoh_allocator_process
 
     experiment = dataclasses.replace(load_experiment(config), duration=duration)
     steps = round(duration / experiment.plant_config.control_period)
@@ -86,7 +86,7 @@ def encoder_glitches(config: str, duration: float, seed: int) -> dict:
     from allocator.control.controller import Controller
     from allocator.estimation.odometry import integrate_pose
     from allocator.service.node_config import load_node_config
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     experiment = load_experiment(config)
     node = load_node_config(config, mode="qp")

@@ -10,7 +10,7 @@ import pytest
 
 from tests.helpers import PAPER, ROOT
 
-PACKAGES = ("allocator", "sim", "proto")
+PACKAGES = ("allocator", "pcv_sim", "pcv_proto")
 
 
 def strongly_connected(graph: grimp.ImportGraph, modules: set[str]) -> list[list[str]]:
@@ -74,13 +74,16 @@ def test_cycle_finder_finds_a_planted_cycle():
 @pytest.mark.parametrize(
     "module, absent",
     [
-        ("allocator.wire", ("pinocchio", "daqp", "zenoh", "mcap", "matplotlib", "dartpy", "sim")),
+        (
+            "allocator.wire",
+            ("pinocchio", "daqp", "zenoh", "mcap", "matplotlib", "dartpy", "pcv_sim"),
+        ),
         ("allocator.errors", ("pinocchio", "numpy")),
         ("allocator.model.vehicle", ("pinocchio", "daqp", "google.protobuf")),
-        ("allocator.service.node", ("mcap", "matplotlib", "dartpy", "sim", "ray", "pyarrow")),
-        ("allocator.cli.main", ("ray", "pyarrow", "sim", "dartpy")),
-        ("sim.experiment", ("ray", "pyarrow")),
-        ("sim.campaign.tasks", ("ray",)),  # the engine imports ray when it starts, not before
+        ("allocator.service.node", ("mcap", "matplotlib", "dartpy", "pcv_sim", "ray", "pyarrow")),
+        ("allocator.cli.main", ("ray", "pyarrow", "pcv_sim", "dartpy")),
+        ("pcv_sim.experiment", ("ray", "pyarrow")),
+        ("pcv_sim.campaign.tasks", ("ray",)),  # the engine imports ray when it starts, not before
     ],
 )
 def test_importing_a_layer_loads_only_what_it_needs(module, absent):

@@ -28,8 +28,9 @@ def test_the_documented_client_switches_the_mode_and_reads_states():
     serve = Node("docs-1", "--listen", where)
     with stopped_at_exit(serve):
         serve.wait_for_log("allocator node docs-1")
+        # long enough for both clients on a loaded machine: stopped when they are done
         plant = PcvProcess(
-            "plant", PAPER, "--vehicle", "docs-1", "--connect", where, "--duration", "20"
+            "plant", PAPER, "--vehicle", "docs-1", "--connect", where, "--duration", "600"
         )
         with stopped_at_exit(plant):
             result = subprocess.run(

@@ -78,7 +78,7 @@ def test_the_library_api_example_estimates_the_slip_and_allocates(tmp_path):
 
 
 def test_the_custom_scenario_and_vehicle_load():
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     experiment = load_experiment(EXAMPLES / "custom-scenario.toml")
     assert experiment.vehicle.name == "custom-4pcv" and experiment.vehicle.total_mass == 120.0

@@ -175,7 +175,7 @@ def test_class_has_its_exit_code_and_builtin(cls):
 def test_old_import_names_still_work():
     from allocator.recording.replay_to_node import ReplayClientError
     from allocator.service.waits import NodeNotAnswering
-    from sim import PlantError
+    from pcv_sim import PlantError
 
     assert (NodeNotAnswering, ReplayClientError, PlantError) == (
         errors.NodeNotAnswering,
@@ -492,7 +492,7 @@ def test_regression_whole_values_in_error_messages_made_megabytes_of_log(caplog)
     payload = wire.encode(
         "encoder_frame", wire.EncoderFrame("ok", 0, 0.0, np.zeros(8), np.zeros(8), flags)
     )
-    from proto import pcv_pb2
+    from pcv_proto import pcv_pb2
 
     message = pcv_pb2.EncoderFrame.FromString(payload)
     message.vehicle = "v" * 700  # the frame under its size cap (1 KiB), the id over MAX_SHOWN

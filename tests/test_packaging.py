@@ -118,13 +118,13 @@ def test_a_run_without_the_record_extra_runs(monkeypatch, tmp_path):
 @pytest.mark.parametrize(
     "module, hidden, extra",
     [
-        ("sim.dart_plant", "dartpy", "sim"),
+        ("pcv_sim.dart_plant", "dartpy", "sim"),
         ("allocator.plot.figures", "matplotlib", "plot"),
         ("allocator.recording.reader", "mcap", "record"),
         ("allocator.recording.writer", "mcap_protobuf", "record"),
         ("allocator.model.kinematics_symbolic", "casadi", "test"),
-        ("sim.campaign.table", "pyarrow", "campaign"),
-        ("sim.campaign.report", "matplotlib", "plot"),
+        ("pcv_sim.campaign.table", "pyarrow", "campaign"),
+        ("pcv_sim.campaign.report", "matplotlib", "plot"),
     ],
 )
 def test_a_module_without_its_extra_raises_a_missing_extra_error(
@@ -276,6 +276,21 @@ def test_the_core_install_runs_a_controller_step_without_the_extras(core_venv, t
     torques = np.array(report["torques"])
     assert torques.shape == (8,) and np.all(np.isfinite(torques)) and np.any(torques != 0.0)
     assert report["status"] == "optimal"
+
+
+@pytest.mark.slow
+def test_the_install_adds_only_top_level_packages_named_for_the_product(core_venv, tmp_path):
+    """Issue 15: the wheel installed generic top-level packages ``sim`` and ``proto`` into
+    site-packages, where they could shadow a user's own modules."""
+    script = (
+        "import importlib.metadata as md\n"
+        "tops = {t for t, dists in md.packages_distributions().items() if 'pcv-allocator' in dists"
+        " and not t.startswith('_')}\n"
+        "print(','.join(sorted(tops)))\n"
+    )
+    result = run([str(core_venv / "python"), "-c", script], tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["allocator,pcv_proto,pcv_sim"]
 
 
 @pytest.mark.slow

@@ -79,7 +79,7 @@ def test_waypoint_peaks_bound_the_curve():
 
 
 def test_the_paper_configs_are_within_the_limits():
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     for name in ("paper", "paper-per-frame"):
         experiment = load_experiment(bad_inputs.ROOT / "configs" / f"{name}.toml")

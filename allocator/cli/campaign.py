@@ -1,5 +1,5 @@
 """``pcv campaign FILE`` and ``pcv campaign report TABLE``: experiment campaigns on Ray
-(scenarios x seeds x modes x parameters, :mod:`sim.campaign`), their Parquet table
+(scenarios x seeds x modes x parameters, :mod:`pcv_sim.campaign`), their Parquet table
 and their report (docs/campaigns.md)."""
 
 from __future__ import annotations
@@ -47,16 +47,16 @@ def _run_command(args: argparse.Namespace) -> int:
     require_extra("sim", "pcv campaign")
     with needs_extra("campaign", "pcv campaign"):
         import pyarrow  # noqa: F401  (the table; ray is checked once the engine is set up)
-    from sim.campaign.tasks import RayEngine  # (ray itself is imported in engine.start)
+    from pcv_sim.campaign.tasks import RayEngine  # (ray itself is imported in engine.start)
 
     engine = RayEngine(args.address, args.cpus, args.verbose)  # before ray's import: loopback
     address = engine.address
     require_extra("campaign", "pcv campaign")
     require_extra("plot", "pcv campaign")  # the report at the end
-    from sim.campaign.progress import CampaignProgress, format_seconds
-    from sim.campaign.report import summary_markdown, write_report
-    from sim.campaign.spec import load_campaign, runs_left
-    from sim.campaign.table import RunTable
+    from pcv_sim.campaign.progress import CampaignProgress, format_seconds
+    from pcv_sim.campaign.report import summary_markdown, write_report
+    from pcv_sim.campaign.spec import load_campaign, runs_left
+    from pcv_sim.campaign.table import RunTable
 
     campaign = load_campaign(args.file)  # every run validated before Ray starts
     out = Path(args.out) if args.out else RESULTS / campaign.name
@@ -108,8 +108,8 @@ def _report_command(args: argparse.Namespace) -> int:
     with needs_extra("campaign", "pcv campaign report"):
         import pyarrow  # noqa: F401
     require_extra("plot", "pcv campaign report")
-    from sim.campaign.report import summary_markdown, write_report
-    from sim.campaign.table import read_rows, table_folder
+    from pcv_sim.campaign.report import summary_markdown, write_report
+    from pcv_sim.campaign.table import read_rows, table_folder
 
     folder = table_folder(args.table)
     rows = read_rows(folder)

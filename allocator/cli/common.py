@@ -131,7 +131,7 @@ def add_zenoh_arguments(p: argparse.ArgumentParser, vehicle: str | None = "pcv-1
 
 def parse_modes(text: str, option: str, simulation: bool = False) -> list[str]:
     """The controller modes of a comma-separated list (``--modes``, ``--compare``);
-    with ``simulation``, also the simulation-only ``oracle`` (:mod:`sim.oracle`).
+    with ``simulation``, also the simulation-only ``oracle`` (:mod:`pcv_sim.oracle`).
 
     Raises:
         UnknownModeError: an unknown mode, or none; ``"<option>: unknown mode(s) ..."``;
@@ -142,7 +142,7 @@ def parse_modes(text: str, option: str, simulation: bool = False) -> list[str]:
 
     known: tuple[str, ...] = tuple(CONTROLLER_MODES)
     if simulation:
-        from sim.oracle import SIM_MODES
+        from pcv_sim.oracle import SIM_MODES
 
         known = SIM_MODES
     modes = [m.strip() for m in text.split(",") if m.strip()]

@@ -36,7 +36,7 @@ from allocator.validation import MAX_DURATION
 if TYPE_CHECKING:
     from allocator.cli.common import Subparsers
     from allocator.evaluation.run_record import RunRecord
-    from sim.experiment import Experiment
+    from pcv_sim.experiment import Experiment
 
 log = logging.getLogger("pcv")
 
@@ -53,7 +53,7 @@ MODES_LEGEND = (
     "method); qp = subset estimator + slip-weighted QP with friction pyramids (ours); "
     "all with the same computed-torque PD law (eq. 21-22)"
 )
-#: the legend line of the simulation-only oracle (:mod:`sim.oracle`), when it ran
+#: the legend line of the simulation-only oracle (:mod:`pcv_sim.oracle`), when it ran
 ORACLE_LEGEND = (
     "oracle (bound) = the qp mode's law and QP fed the plant's true pose, twist, slip "
     "and per-wheel mu (simulation only): the bound no encoder-only mode can beat, "
@@ -77,7 +77,7 @@ _progress: Any = None  # shared progress array in workers (a multiprocessing Arr
 def _run_one(
     path: str, mode: str, index: int, duration: float | None, record: str | None = None
 ) -> RunRecord:
-    from sim.experiment import load_experiment, run_mode
+    from pcv_sim.experiment import load_experiment, run_mode
 
     experiment = load_experiment(path)
     if duration is not None:
@@ -88,7 +88,7 @@ def _run_one(
             _progress[index] = fraction
 
     if record is not None:  # --record FILE (allocator/recording/run_recorder.py)
-        from sim.experiment import record_run
+        from pcv_sim.experiment import record_run
 
         result = record_run(experiment, mode, record, report)
     else:
@@ -292,7 +292,7 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     paper's values as rows labelled ``paper: ...``; then the legend of the wheel
     columns and of the modes (and with ``paper``, how the paper's rows differ from
     ours)."""
-    from sim.oracle import ORACLE, ORACLE_LABEL
+    from pcv_sim.oracle import ORACLE, ORACLE_LABEL
 
     rows = []
     for rec in records:
@@ -374,7 +374,7 @@ def _experiment_command(args: argparse.Namespace) -> int:
     if args.record:
         require_extra("record", f"pcv {args.command} --record")
     require_extra("plot", f"pcv {args.command}")  # the figures in --out (default results/NAME)
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     experiment = load_experiment(args.config)  # validate before forking workers
     if args.duration is not None:
@@ -400,7 +400,7 @@ def _experiment_command(args: argparse.Namespace) -> int:
     if transport == "zenoh":
         from concurrent.futures import ThreadPoolExecutor
 
-        from sim.zenoh_run import run_mode_zenoh
+        from pcv_sim.zenoh_run import run_mode_zenoh
 
         jobs = args.jobs or 1
         print(

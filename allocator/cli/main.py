@@ -22,7 +22,7 @@ or config, 1 a runtime failure, 3 a node or hub that cannot be reached); 130 whe
 interrupted (Ctrl-C); argparse's usage errors exit 2 (docs/api.md, "Errors and exit
 codes").
 
-This is the only package of ``allocator`` that may import ``sim`` (lazily, in a command).
+This is the only package of ``allocator`` that may import ``pcv_sim`` (lazily, in a command).
 """
 
 from __future__ import annotations

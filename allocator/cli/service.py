@@ -43,8 +43,8 @@ def _plant_command(args: argparse.Namespace) -> int:
     import threading
 
     require_extra("sim", "pcv plant")
-    from sim.experiment import load_experiment
-    from sim.plant_node import run_plant
+    from pcv_sim.experiment import load_experiment
+    from pcv_sim.plant_node import run_plant
 
     experiment = load_experiment(args.config)
     if args.duration is not None:

@@ -1,8 +1,9 @@
 """The record of one closed-loop run: the one time-series type of every source.
 
-Built by :func:`sim.experiment.run_mode` (in process), :func:`sim.plant_node.record_lockstep`
-(over Zenoh), :func:`allocator.recording.reader.record_of_recording` (a recording) and
-the replays (:mod:`allocator.recording.replay`); read by the metrics
+Built by :func:`pcv_sim.experiment.run_mode` (in process),
+:func:`pcv_sim.plant_node.record_lockstep` (over Zenoh),
+:func:`allocator.recording.reader.record_of_recording` (a recording) and the
+replays (:mod:`allocator.recording.replay`); read by the metrics
 (:mod:`allocator.evaluation.metrics`) and the figures (:mod:`allocator.plot.figures`).
 """
 

@@ -1,7 +1,7 @@
 """The vehicle description: geometry, masses, motor limits and drive-train friction.
 
 One file in ``configs/vehicles/`` describes a vehicle once; the controller's model
-(pinocchio, :mod:`allocator.model.dynamics`) and the plant (DART, ``sim/``) both read the
+(pinocchio, :mod:`allocator.model.dynamics`) and the plant (DART, ``pcv_sim/``) both read the
 URDF that :func:`allocator.model.urdf.vehicle_urdf` generates from it.
 """
 

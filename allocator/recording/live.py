@@ -25,7 +25,7 @@ from allocator.recording.writer import (
 )
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 
 if TYPE_CHECKING:
     import zenoh

@@ -123,7 +123,7 @@ class Recording:
 
     def decode_with_schema(self, message: RecordedMessage) -> Any:
         """The message decoded with the schema embedded in the file (as a viewer does:
-        a class built from the file's descriptors, not ``proto/``)."""
+        a class built from the file's descriptors, not ``pcv_proto/``)."""
         if not hasattr(self, "_decoders"):
             self._decoders: dict[str, Callable[[bytes], Any]] = {}
             self._factory = DecoderFactory()

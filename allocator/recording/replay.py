@@ -17,11 +17,11 @@ The controller is rebuilt from the recording: the attached experiment and vehicl
 files (:mod:`allocator.recording.writer`) or ``config``, its ``[controller]`` settings, the
 ``[trajectory]`` the node starts with and ``[plant] control_period``. The reference
 time is ``seq * period`` for an in-process recording (``reference_clock = "seq"``,
-as :func:`sim.experiment.run_mode` computes it) and the frame stamp for a Zenoh one
+as :func:`pcv_sim.experiment.run_mode` computes it) and the frame stamp for a Zenoh one
 (as the node does). A replay of an in-process recording in its own mode gives its
 torques back to rounding (tests/recording/test_replay.py checks 1e-9 N m).
 
-This module never imports ``sim`` or dartpy.
+This module never imports ``pcv_sim`` or dartpy.
 """
 
 from __future__ import annotations

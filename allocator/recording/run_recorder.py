@@ -1,5 +1,5 @@
 """Records an in-process run, period by period (the ``on_step`` hook of
-:func:`sim.experiment.run_mode`)."""
+:func:`pcv_sim.experiment.run_mode`)."""
 
 from __future__ import annotations
 
@@ -23,14 +23,14 @@ log = logging.getLogger("pcv.record")
 
 
 class RunRecorder:
-    """Records an in-process run: the ``on_step`` hook of :func:`sim.experiment.run_mode`.
+    """Records an in-process run: the ``on_step`` hook of :func:`pcv_sim.experiment.run_mode`.
 
     Per control period it writes the frame fed to the controller, the command and
     state answering it, the truth of the next frame and the three poses, then
     flushes. :attr:`write_time` holds the wall time of each call [s].
 
     Args:
-        experiment: a :class:`sim.experiment.Experiment` (only its attributes are used).
+        experiment: a :class:`pcv_sim.experiment.Experiment` (only its attributes are used).
         mode: the controller mode of the run.
         path: the MCAP file.
         vehicle: vehicle id of the topics.
@@ -39,7 +39,7 @@ class RunRecorder:
 
     def __init__(
         self,
-        experiment: Any,  # a sim.experiment.Experiment (this layer does not import sim)
+        experiment: Any,  # a pcv_sim.experiment.Experiment (this layer does not import pcv_sim)
         mode: ControllerMode | str,
         path: str | Path,
         vehicle: str = "pcv-1",
@@ -73,8 +73,8 @@ class RunRecorder:
 
     def __call__(self, k: int, frame: Any, out: PeriodOutput, next_frame: Any, truth: Any) -> None:
         """Record period ``k``: ``frame`` fed to the controller, its output ``out``, the
-        plant's ``next_frame`` and the ``truth`` at it (sim.plant.EncoderFrame and
-        PlantTruth: this layer does not import sim)."""
+        plant's ``next_frame`` and the ``truth`` at it (pcv_sim.plant.EncoderFrame and
+        PlantTruth: this layer does not import pcv_sim)."""
         begin = time.perf_counter()
         write, vehicle = self.writer.write_value, self.vehicle
         if k == 0:

@@ -23,7 +23,7 @@ a file whose complete records :func:`read_recording` reads back (``truncated`` i
 then True). ``compress=True`` writes zstd chunks of :data:`CHUNK_SIZE` instead:
 smaller files, but a kill loses the chunk being built.
 
-This module imports the allocator, protobuf and mcap; never ``sim`` or dartpy
+This module imports the allocator, protobuf and mcap; never ``pcv_sim`` or dartpy
 (the Zenoh recorder imports zenoh when it runs).
 """
 
@@ -45,8 +45,8 @@ from allocator.errors import RecordingError
 from allocator.extras import needs_extra
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
-from proto import foxglove_pb2 as fg
-from proto import pcv_pb2 as pb
+from pcv_proto import foxglove_pb2 as fg
+from pcv_proto import pcv_pb2 as pb
 
 with needs_extra("record", "allocator.recording (MCAP recordings)"):
     from mcap.writer import CompressionType

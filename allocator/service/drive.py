@@ -24,7 +24,7 @@ too, or let it connect here: peers do not forward), else ``n/a``. It stops at th
 of ``duration`` or on SIGINT/SIGTERM, undeclares, closes its session and prints a
 summary (:class:`DriveSummary`).
 
-This module never imports ``sim`` (the plant side) or dartpy.
+This module never imports ``pcv_sim`` (the plant side) or dartpy.
 """
 
 from __future__ import annotations

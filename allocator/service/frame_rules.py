@@ -42,7 +42,7 @@ MAX_GAP = 1.0
 #: [s] + [-] how far a frame's stamp step may be from its seq step times the period:
 #: ``|dstamp - dseq * period| <= JUMP + CLOCK_RATE_TOLERANCE * max(dstamp, dseq * period)``.
 #: A plant counts seq per control period from 0 at reset and stamps its clock from 0
-#: (proto/pcv.proto), so both steps are the same time; JUMP covers the jitter of a
+#: (pcv_proto/pcv.proto), so both steps are the same time; JUMP covers the jitter of a
 #: plant clock, 1 % a plant clock running off the nominal period over a long silence.
 #: A frame beyond it is rejected (``seq jump disagrees with its stamp jump``): a burst
 #: of frames far ahead in seq with small stamp steps cannot take the node over.

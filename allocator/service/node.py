@@ -39,7 +39,7 @@ between two frames. Health queries are answered on a thread of their own, whatev
 the loop and the inputs are doing (during a flood too). SIGINT or SIGTERM stops the loop; the
 node then undeclares everything and closes its session.
 
-This module never imports ``sim`` (the plant side) or dartpy.
+This module never imports ``pcv_sim`` (the plant side) or dartpy.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ def load_node_config(
     Reads ``vehicle``, ``[controller]``, ``[trajectory]``, ``[plant] control_period``,
     the encoder model of ``[motor_driver]`` (``counts_per_rev``,
     ``encoder_noise_std``) to match the estimator's angle noise as
-    ``sim.experiment`` does, and ``[service]``: ``max_start_distance`` [m] in
+    ``pcv_sim.experiment`` does, and ``[service]``: ``max_start_distance`` [m] in
     (0, :data:`MAX_START_DISTANCE`] and ``max_start_heading_deg`` in (0,
     :data:`MAX_START_HEADING_DEG`]. ``mode`` defaults to the file's first mode.
 

@@ -1,5 +1,5 @@
 """The wire contract in Python: value types (:mod:`.values`) <-> protobuf messages of
-``proto/pcv.proto`` (:mod:`.codec`), and the key expressions (:mod:`.keys`).
+``pcv_proto/pcv.proto`` (:mod:`.codec`), and the key expressions (:mod:`.keys`).
 
     from allocator import wire
     payload = wire.encode(wire.MessageKind.ENCODER_FRAME, frame)

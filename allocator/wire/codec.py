@@ -1,4 +1,4 @@
-"""Conversion between the wire messages of ``proto/pcv.proto`` and the library's values.
+"""Conversion between the wire messages of ``pcv_proto/pcv.proto`` and the library's values.
 
 Each message kind has a value type here, a NamedTuple of numpy arrays, strings
 and numbers (trajectory segments are :mod:`allocator.control.trajectory` values, gains
@@ -81,7 +81,7 @@ from allocator.wire.values import (
     TorqueCommand,
     TrajectoryUpdate,
 )
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 
 # ---------------------------------------------------------------- encoder frame, truth
 

@@ -27,7 +27,7 @@ from allocator.wire.values import (
     MAX_STAMP,
     TrajectoryAction,
 )
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 
 # ---------------------------------------------------------------- reading helpers
 # Each raises MessageError("<field>: <reason>"), or the InputError of a shared

@@ -1,5 +1,5 @@
 """The message kinds of the wire contract: one per top-level message of
-``proto/pcv.proto`` (the table of :mod:`allocator.wire.codec`)."""
+``pcv_proto/pcv.proto`` (the table of :mod:`allocator.wire.codec`)."""
 
 from __future__ import annotations
 

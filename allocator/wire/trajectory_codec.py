@@ -35,7 +35,7 @@ from allocator.wire.values import (
     TrajectoryAction,
     TrajectoryUpdate,
 )
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 
 # ---------------------------------------------------------------- trajectory
 

@@ -1,4 +1,4 @@
-"""The wire's value types: one NamedTuple per message kind of ``proto/pcv.proto``.
+"""The wire's value types: one NamedTuple per message kind of ``pcv_proto/pcv.proto``.
 
 Numpy arrays, strings and numbers; trajectory segments are
 :mod:`allocator.control.trajectory` values and gains :class:`~allocator.control.law.Gains`.
@@ -60,7 +60,7 @@ TRAJECTORY_ACTIONS = tuple(TrajectoryAction)  #: the actions (:class:`Trajectory
 
 class DriverFlags(NamedTuple):
     """Per-joint driver status over one period, each (8,) bool in joint order
-    (the fields of :class:`sim.motor_driver.DriverFlags`)."""
+    (the fields of :class:`pcv_sim.motor_driver.DriverFlags`)."""
 
     saturated: NDArray[np.bool_]
     back_emf_limited: NDArray[np.bool_]
@@ -68,7 +68,7 @@ class DriverFlags(NamedTuple):
 
 
 class EncoderFrame(NamedTuple):
-    """One period's encoder readings (the fields of :class:`sim.plant.EncoderFrame`
+    """One period's encoder readings (the fields of :class:`pcv_sim.plant.EncoderFrame`
     and the vehicle id).
 
     Attributes:
@@ -89,7 +89,7 @@ class EncoderFrame(NamedTuple):
 
 
 class GroundTruth(NamedTuple):
-    """The plant's truth (the fields of :class:`sim.plant.PlantTruth` that go on the wire).
+    """The plant's truth (the fields of :class:`pcv_sim.plant.PlantTruth` that go on the wire).
 
     Attributes:
         vehicle: vehicle id.

@@ -1,9 +1,9 @@
-// sim._plant: nanobind bindings of the plant kernels (plant.hpp).
+// pcv_sim._plant: nanobind bindings of the plant kernels (plant.hpp).
 //
 // Arrays in are float64 (converted if needed); arrays out are preallocated by the
 // caller (C-contiguous float64, writable): no allocation per call on the hot paths.
 // Shapes are checked (ValueError naming the argument); values are not (the Python
-// wrappers in sim/compiled_plant.py check what the reference checks).
+// wrappers in pcv_sim/compiled_plant.py check what the reference checks).
 //
 // Two results must be Python's own to stay bit-identical to the reference, so the
 // kernels call them back: numpy's tanh (the drive-train friction, on an (8,) array
@@ -296,8 +296,8 @@ bool finite_state(In q) {
 
 NB_MODULE(_plant, m) {
   m.doc() = "The plant's per-step arithmetic (motor drivers, encoders, truth) in C++: "
-            "bit-identical to the Python reference (sim/motor_driver.py, sim/encoder.py, "
-            "sim/dart_plant.py).";
+            "bit-identical to the Python reference (pcv_sim/motor_driver.py, pcv_sim/encoder.py, "
+            "pcv_sim/dart_plant.py).";
 
   nb::class_<Drivers>(m, "Drivers")
       .def(nb::init<std::array<double, 8>, std::array<double, 8>, double, nb::object, nb::object>(),

@@ -1,7 +1,7 @@
-// sim._plant: the plant's per-step arithmetic in C++ (motor drivers, encoders, contact
-// geometry and ground truth), the "compiled" backend of sim.dart_plant.DartPlant.
+// pcv_sim._plant: the plant's per-step arithmetic in C++ (motor drivers, encoders, contact
+// geometry and ground truth), the "compiled" backend of pcv_sim.dart_plant.DartPlant.
 //
-// The Python classes (sim/motor_driver.py, sim/encoder.py, DartPlant._geometry and
+// The Python classes (pcv_sim/motor_driver.py, pcv_sim/encoder.py, DartPlant._geometry and
 // DartPlant.truth) are the reference; these kernels evaluate the same scalar formulas
 // in the same order, so that every output is bit-identical to theirs (not merely equal
 // to round-off): the build has no fast-math, no FMA contraction and no builtin math
@@ -20,7 +20,7 @@ constexpr int kJoints = 8;   // roll_1, steer_1, ..., roll_4, steer_4
 constexpr int kCasters = 4;
 constexpr int kTruthSize = 42;  // pose 3, twist 3, slip 4x2, mu 4, points 4x2, q 8, qdot 8
 
-// The eight motor drivers (sim/motor_driver.py: watchdog, saturation, current lag,
+// The eight motor drivers (pcv_sim/motor_driver.py: watchdog, saturation, current lag,
 // back-EMF envelope, drive-train friction). Joint order throughout.
 struct Drivers {
   double torque_max[kJoints];
@@ -108,7 +108,7 @@ struct Friction {
   }
 };
 
-// The eight encoders (sim/encoder.py): counts n = rint(q / dq) - offset, readings n dq,
+// The eight encoders (pcv_sim/encoder.py): counts n = rint(q / dq) - offset, readings n dq,
 // rates (n - n_last) dq / period. rint (half to even, the sign of a zero kept) is what
 // Encoder.sample's ``round(x) or copysign(0.0, x)`` computes, and np.rint for
 // non-finite angles.

@@ -8,8 +8,8 @@ import sys
 import pytest
 
 from allocator.cli.main import main
-from sim.campaign.spec import load_campaign
-from sim.campaign.table import RunTable, result_row
+from pcv_sim.campaign.spec import load_campaign
+from pcv_sim.campaign.table import RunTable, result_row
 from tests.helpers import ROOT
 from tests.helpers.campaign import write_campaign
 

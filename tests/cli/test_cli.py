@@ -65,7 +65,7 @@ def test_compare_writes_json_table_and_figures(tmp_path, capsys):
 
 def test_the_paper_figures_are_shown_for_the_paper_scenario_only():
     from allocator.cli.experiments import format_table, shows_paper_figures
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     paper = load_experiment(PAPER)
     assert paper.duration == 100.0 and shows_paper_figures(paper)

@@ -35,7 +35,7 @@ MISTAKES = [
     ("modes-twice", ["compare", P, "--modes", "pinv,pinv"], 2, "mode(s) given twice: pinv"),
     ("unknown-mode", ["compare", P, "--modes", "naive,lqr"], 2, "unknown mode(s) lqr"),
     ("jobs-zero", ["compare", P, "--jobs", "0"], 2, "--jobs: must be at least 1"),
-    # the oracle (sim/oracle.py) is the bound of a simulation, never a mode of the node
+    # the oracle (pcv_sim/oracle.py) is the bound of a simulation, never a mode of the node
     ("serve-oracle", ["serve", P, "--mode", "oracle"], 2, "invalid choice: 'oracle'"),
     (
         "oracle-over-zenoh",

@@ -26,15 +26,15 @@ TOL = 1e-9
 
 
 def _experiment_api():
-    """load_experiment and run_mode of the sim package (the module may move)."""
-    for name in ("sim.experiment", "sim.experiments", "sim.experiments.experiment"):
+    """load_experiment and run_mode of the pcv_sim package (the module may move)."""
+    for name in ("pcv_sim.experiment", "pcv_sim.experiments", "pcv_sim.experiments.experiment"):
         try:
             module = importlib.import_module(name)
         except ImportError:
             continue
         if hasattr(module, "load_experiment") and hasattr(module, "run_mode"):
             return module.load_experiment, module.run_mode
-    raise ImportError("sim: no module with load_experiment and run_mode")
+    raise ImportError("pcv_sim: no module with load_experiment and run_mode")
 
 
 class CompiledChain:

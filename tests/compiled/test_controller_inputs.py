@@ -176,7 +176,7 @@ def test_the_config_key_chooses_the_backend(vehicle):
 
 
 def test_an_experiment_file_chooses_the_backend(tmp_path):
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     text = bad_inputs.EXPERIMENT_TEXT.replace(
         'solver = "daqp"', 'solver = "daqp"\nbackend = "compiled"', 1

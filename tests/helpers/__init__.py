@@ -10,13 +10,13 @@ PAPER = ROOT / "configs" / "paper.toml"  #: the paper's experiment
 
 
 def protoc(proto: str, out: Path) -> Path:
-    """Run the pinned protoc (grpcio-tools) on ``proto`` (e.g. ``"proto/pcv.proto"``) as
+    """Run the pinned protoc (grpcio-tools) on ``proto`` (e.g. ``"pcv_proto/pcv.proto"``) as
     the proto header's command does, into ``out``; returns the folder of the generated
-    files (``out / "proto"``). Fails the test with protoc's stderr."""
+    files (``out / "pcv_proto"``). Fails the test with protoc's stderr."""
     import subprocess
     import sys
 
-    (out / "proto").mkdir(exist_ok=True)
+    (out / "pcv_proto").mkdir(exist_ok=True)
     command = [
         sys.executable,
         "-m",
@@ -29,4 +29,4 @@ def protoc(proto: str, out: Path) -> Path:
     ]  # the proto header's command
     run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, check=False)
     assert run.returncode == 0, run.stderr
-    return out / "proto"
+    return out / "pcv_proto"

@@ -158,7 +158,7 @@ def experiment_file(
     """load_experiment on the paper's file with ``old`` replaced by ``new`` (or raw bytes)."""
 
     def call():
-        from sim.experiment import load_experiment
+        from pcv_sim.experiment import load_experiment
 
         if raw is not None:
             return load_experiment(_write(raw, "exp.toml"))
@@ -438,7 +438,7 @@ case(
 
 def _wire_trajectory(segment):
     from allocator import wire
-    from proto import pcv_pb2 as pb
+    from pcv_proto import pcv_pb2 as pb
 
     def call():
         message = pb.Trajectory(
@@ -451,7 +451,7 @@ def _wire_trajectory(segment):
 
 
 def _wire_circle():
-    from proto import pcv_pb2 as pb
+    from pcv_proto import pcv_pb2 as pb
 
     return pb.Segment(
         circle=pb.CircleSegment(duration=2.0, speed=1.5, radius=0.2, turn=pb.TURN_LEFT)
@@ -459,7 +459,7 @@ def _wire_circle():
 
 
 def _wire_line():
-    from proto import pcv_pb2 as pb
+    from pcv_proto import pcv_pb2 as pb
 
     return pb.Segment(line=pb.LineSegment(duration=2.0, speed=1.0, ramp=0.05))
 

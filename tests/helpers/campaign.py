@@ -1,4 +1,4 @@
-"""Small campaigns for the tests of :mod:`sim.campaign` and ``pcv campaign``: the
+"""Small campaigns for the tests of :mod:`pcv_sim.campaign` and ``pcv campaign``: the
 paper's scenario and a flat copy of it (uniform ground, no encoder noise: nothing the
 seed drives), a few seeds, two modes, a second or two simulated."""
 

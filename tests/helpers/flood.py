@@ -147,9 +147,9 @@ def run_flood(
     from allocator.errors import PcvError
     from allocator.service.waits import ask_health, wait_for_node
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-    from sim.experiment import load_experiment
-    from sim.plant_node import PlantNode, _steps
-    from sim.zenoh_run import _zenoh_allocator_process
+    from pcv_sim.experiment import load_experiment
+    from pcv_sim.plant_node import PlantNode, _steps
+    from pcv_sim.zenoh_run import _zenoh_allocator_process
 
     result = FloodResult(kind)
     experiment = load_experiment(config)

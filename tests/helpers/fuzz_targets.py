@@ -473,7 +473,7 @@ def _check_safe(out, vehicle, what: str) -> None:
 
 
 def experiment_target(files: LoaderFiles, raw: bytes) -> str:
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     files.experiment.write_bytes(raw)
     try:

@@ -24,7 +24,7 @@ from allocator.recording.writer import (
     RecordingError,
     RecordingWriter,
 )
-from sim.experiment import load_experiment, record_run
+from pcv_sim.experiment import load_experiment, record_run
 from tests.helpers import PAPER, ROOT, protoc
 
 DURATION = 0.4  # [s] simulated
@@ -253,10 +253,11 @@ def test_plot_of_a_recording_without_truth_names_what_is_missing(tmp_path, capsy
 
 
 def test_generated_foxglove_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
-    fresh_folder = protoc("proto/foxglove.proto", tmp_path)
+    fresh_folder = protoc("pcv_proto/foxglove.proto", tmp_path)
     for name in ("foxglove_pb2.py", "foxglove_pb2.pyi"):
-        assert (fresh_folder / name).read_text() == (ROOT / "proto" / name).read_text(), (
-            f"proto/{name} differs from what grpcio-tools generates from proto/foxglove.proto: "
+        assert (fresh_folder / name).read_text() == (ROOT / "pcv_proto" / name).read_text(), (
+            f"pcv_proto/{name} differs from what grpcio-tools generates from "
+            f"pcv_proto/foxglove.proto: "
             "regenerate it with the proto header's command"
         )
 

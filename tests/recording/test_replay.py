@@ -12,7 +12,7 @@ from allocator.cli.main import main
 from allocator.recording.reader import read_recording
 from allocator.recording.replay import replay
 from allocator.recording.writer import RecordingError, RecordingWriter
-from sim.experiment import load_experiment, record_run
+from pcv_sim.experiment import load_experiment, record_run
 from tests.helpers import PAPER
 
 pytestmark = [pytest.mark.dart]

@@ -22,8 +22,8 @@ import zenoh
 
 from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-from sim.experiment import load_experiment
-from sim.plant_node import PlantNode
+from pcv_sim.experiment import load_experiment
+from pcv_sim.plant_node import PlantNode
 from tests.helpers.service import PAPER, ROOT, Node, stopped_at_exit
 
 pytestmark = [pytest.mark.dart, pytest.mark.zenoh, pytest.mark.slow]
@@ -167,7 +167,7 @@ def test_restarted_plant_is_noticed_and_the_allocator_starts_over():
     """Two lockstep runs of the same experiment against one allocator process: the
     allocator sees the first plant's token go, resets, and answers the second plant
     from frame 0 exactly as it answered the first (same seed: the same torques)."""
-    from sim.plant_node import record_lockstep
+    from pcv_sim.plant_node import record_lockstep
 
     experiment = dataclasses.replace(load_experiment(PAPER), duration=0.3)
     where = endpoint(free_port())
@@ -193,7 +193,7 @@ def test_regression_one_forged_frame_to_an_idle_node_made_the_next_plant_fail_at
     lockstep plant's frame 0 then looked like a restart held for confirmation, and
     the plant gave up waiting for its answer. The plant's first token starts the node
     over: the run is answered from frame 0, exactly as on a node that saw nothing."""
-    from sim.plant_node import record_lockstep
+    from pcv_sim.plant_node import record_lockstep
     from tests.helpers.acl import frame
 
     experiment = dataclasses.replace(load_experiment(PAPER), duration=0.2)
@@ -219,7 +219,7 @@ def test_link_faults_are_rejected_counted_and_every_accepted_frame_is_answered()
     each frame that arrives in order exactly once, rejects duplicates and older
     frames with the reason (its health counters say how many), commands only safe
     torques, and the vehicle keeps tracking."""
-    from sim.fault_link import LinkFaults, run_faulty_link
+    from pcv_sim.fault_link import LinkFaults, run_faulty_link
 
     experiment = dataclasses.replace(load_experiment(PAPER), duration=2.0)
     steps = 2000

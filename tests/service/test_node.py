@@ -23,7 +23,7 @@ from allocator.control.reference import Gains
 from allocator.errors import ConfigError
 from allocator.service.zenoh_config import check_endpoint, endpoint, free_port, loopback_config
 from allocator.wire.keys import vehicle_keys
-from proto import pcv_pb2
+from pcv_proto import pcv_pb2
 from tests.helpers.service import PAPER, ROOT, nodes
 
 TIMEOUT = 10.0  # [s] for any one expected message
@@ -166,7 +166,7 @@ def test_non_loopback_endpoints_are_refused(bad):
 @pytest.mark.zenoh
 @pytest.mark.slow
 def test_lockstep_over_zenoh_equals_in_process_with_modes_in_parallel(tmp_path):
-    from sim.experiment import load_experiment, run_mode
+    from pcv_sim.experiment import load_experiment, run_mode
 
     out = tmp_path / "metrics.json"
     result = subprocess.run(

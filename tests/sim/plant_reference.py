@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from allocator.model.vehicle import Vehicle, load_vehicle
-from sim.motor_driver import MotorDriverConfig
-from sim.plant import PlantConfig
-from sim.terrain import terrain_from_dict
+from pcv_sim.motor_driver import MotorDriverConfig
+from pcv_sim.plant import PlantConfig
+from pcv_sim.terrain import terrain_from_dict
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "configs" / "paper.toml"
@@ -140,7 +140,7 @@ CASES: dict[str, dict[str, Any]] = {
 def record_commands(periods: int = PERIODS) -> np.ndarray:
     """(periods, 8) torque commands of the paper's closed loop, mode qp [N m]."""
     from allocator.control.controller import Controller
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     experiment = load_experiment(PAPER)
     plant = experiment.build_plant()
@@ -163,8 +163,8 @@ def record_commands(periods: int = PERIODS) -> np.ndarray:
 def build_plant(case: Mapping[str, Any], backend: str | None = None) -> Any:
     """The case's plant (``backend`` None: the installed code's default, which is the
     only choice of a plant that has no ``backend`` argument)."""
-    from sim.dart_plant import DartPlant
-    from sim.experiment import load_experiment
+    from pcv_sim.dart_plant import DartPlant
+    from pcv_sim.experiment import load_experiment
 
     kwargs = {} if backend is None else {"backend": backend}
     if case.get("experiment"):
@@ -266,7 +266,7 @@ def main(argv: list[str] | None = None) -> int:
         table = {name: digests(outputs(case, commands)) for name, case in CASES.items()}
         args.write.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(args.write, commands=commands, digests=json.dumps(table, indent=1))
-        from sim import dart_plant
+        from pcv_sim import dart_plant
 
         has_backend = "backend" in inspect.signature(dart_plant.DartPlant).parameters
         print(

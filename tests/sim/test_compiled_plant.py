@@ -1,4 +1,4 @@
-"""The plant's compiled backend (sim._plant) is bit-identical to the Python reference:
+"""The plant's compiled backend (pcv_sim._plant) is bit-identical to the Python reference:
 the whole plant on recorded closed-loop commands for every case of
 tests/sim/plant_reference.py (both backends against the digests the plant's first,
 pure Python implementation wrote), and the drivers and encoders alone on random inputs
@@ -11,10 +11,10 @@ import pytest
 
 from allocator.errors import InputError, PlantError
 from allocator.model.vehicle import load_vehicle
-from sim.compiled_plant import CompiledEncoder, CompiledMotorDriver
-from sim.encoder import Encoder
-from sim.motor_driver import MotorDriver, MotorDriverConfig
-from sim.plant import PLANT_BACKENDS
+from pcv_sim.compiled_plant import CompiledEncoder, CompiledMotorDriver
+from pcv_sim.encoder import Encoder
+from pcv_sim.motor_driver import MotorDriver, MotorDriverConfig
+from pcv_sim.plant import PLANT_BACKENDS
 from tests.helpers import VEHICLE_PATH
 from tests.sim.plant_reference import CASES, digests, lossy, outputs, read_reference
 
@@ -42,7 +42,7 @@ def test_both_backends_reproduce_the_reference_outputs_bit_for_bit(name):
 
 @pytest.mark.dart
 def test_an_unknown_backend_is_a_named_input_error():
-    from sim.dart_plant import DartPlant
+    from pcv_sim.dart_plant import DartPlant
 
     with pytest.raises(InputError, match="backend") as info:
         DartPlant(VEHICLE, backend="fortran")
@@ -52,7 +52,7 @@ def test_an_unknown_backend_is_a_named_input_error():
 @pytest.mark.dart
 @pytest.mark.parametrize("backend", PLANT_BACKENDS)
 def test_a_diverged_state_is_a_plant_error_on_both_backends(backend):
-    from sim.dart_plant import DartPlant
+    from pcv_sim.dart_plant import DartPlant
 
     plant = DartPlant(VEHICLE, backend=backend)
     plant.reset()

@@ -6,7 +6,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from sim.experiment import load_experiment, run_mode
+from pcv_sim.experiment import load_experiment, run_mode
 from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.dart, pytest.mark.slow]

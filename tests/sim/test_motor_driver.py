@@ -10,8 +10,8 @@ import pytest
 
 from allocator.errors import ConfigError, InputError
 from allocator.model.vehicle import load_vehicle
-from sim.encoder import Encoder
-from sim.motor_driver import MotorDriver, MotorDriverConfig
+from pcv_sim.encoder import Encoder
+from pcv_sim.motor_driver import MotorDriver, MotorDriverConfig
 
 VEHICLE = load_vehicle(Path(__file__).parents[2] / "configs/vehicles/paper-4pcv.toml")
 DT = 1e-3  # [s]

@@ -1,4 +1,4 @@
-"""The oracle reference mode (sim/oracle.py, issue 13 item 7): the qp mode's law and QP
+"""The oracle reference mode (pcv_sim/oracle.py, issue 13 item 7): the qp mode's law and QP
 fed the plant's truth. On a slip-exciting scenario it runs, its error is finite, the
 pose it feeds back is the truth, and its pyramids carry the true per-wheel mu."""
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from allocator.errors import ConfigError
-from sim.experiment import experiment_from_table, load_experiment, run_mode
-from sim.oracle import ORACLE, SIM_MODES
+from pcv_sim.experiment import experiment_from_table, load_experiment, run_mode
+from pcv_sim.oracle import ORACLE, SIM_MODES
 
 SCENARIO = Path(__file__).resolve().parents[2] / "configs" / "scenarios" / "one-wheel-ice-1.toml"
 

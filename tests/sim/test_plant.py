@@ -11,10 +11,10 @@ import pytest
 
 from allocator.errors import ConfigError, InputError, PlantError
 from allocator.model.vehicle import load_vehicle
-from sim.dart_plant import DartPlant
-from sim.motor_driver import MotorDriverConfig
-from sim.plant import PlantConfig
-from sim.terrain import (
+from pcv_sim.dart_plant import DartPlant
+from pcv_sim.motor_driver import MotorDriverConfig
+from pcv_sim.plant import PlantConfig
+from pcv_sim.terrain import (
     MinFriction,
     PatchFriction,
     RandomWheelFriction,

@@ -1,4 +1,4 @@
-"""The plant node's collection of the allocator's states (sim/plant_node.py), without a
+"""The plant node's collection of the allocator's states (pcv_sim/plant_node.py), without a
 network: the states a lockstep run recorded are read off its queue."""
 
 import logging
@@ -9,7 +9,7 @@ import types
 
 from allocator import wire
 from allocator.service.health import Health
-from sim.plant_node import PlantNode
+from pcv_sim.plant_node import PlantNode
 from tests.wire.test_messages import SAMPLES
 
 

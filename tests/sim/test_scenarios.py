@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from allocator.bundled_configs import configs_folder, resolve_config
-from sim.experiment import load_experiment, run_mode
+from pcv_sim.experiment import load_experiment, run_mode
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 #: scenario -> simulated time [s] of the test run (its first seconds)
@@ -65,7 +65,7 @@ def test_a_scenario_excites_slip(name):
 
 def test_the_suite_campaign_runs_every_scenario():
     pytest.importorskip("pyarrow")
-    from sim.campaign.spec import load_campaign
+    from pcv_sim.campaign.spec import load_campaign
 
     campaign = load_campaign(SCENARIOS.parent / "campaigns" / "suite.toml")
     assert sorted(Path(p).stem for p in campaign.experiments) == sorted(TEST_DURATION)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from allocator.errors import ConfigError, InputError
-from sim.terrain import (
+from pcv_sim.terrain import (
     CirclePatch,
     FrictionEvent,
     MinFriction,

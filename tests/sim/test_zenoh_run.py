@@ -1,4 +1,4 @@
-"""``pcv compare --transport zenoh`` (sim/zenoh_run.py) on a long run: the same
+"""``pcv compare --transport zenoh`` (pcv_sim/zenoh_run.py) on a long run: the same
 metrics as in process, to the bit, on a quiet machine and beside two processes that
 burn a CPU each (issue 14 item 1).
 

@@ -24,7 +24,7 @@ from allocator.service.health import REJECTED_KINDS, CounterKey, CounterKind, He
 from allocator.wire import codec, fields
 from allocator.wire.kinds import MessageKind
 from allocator.wire.values import TRAJECTORY_ACTIONS, TrajectoryAction, TrajectoryUpdate
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 from tests.helpers import ROOT
 
 # the strings in configs, CLI arguments, recordings and JSON: they must never change
@@ -141,7 +141,7 @@ def test_every_proto_enum_has_a_library_enum_and_the_mode_is_a_checked_string():
     for message in (pb.TorqueCommand, pb.AllocatorState, pb.ModeRequest, pb.ModeReply):
         field = message.DESCRIPTOR.fields_by_name["mode"]
         assert field.type == field.TYPE_STRING
-    proto = (ROOT / "proto/pcv.proto").read_text()
+    proto = (ROOT / "pcv_proto/pcv.proto").read_text()
     comments = re.findall(r"mode = \d+;.*?((?:\w+ \| )+\w+)", proto)
     assert len(comments) == 3 and set(comments) == {" | ".join(ControllerMode)}
 

@@ -1,4 +1,4 @@
-"""The wire contract (proto/pcv.proto) and its codec (allocator.wire.codec): generated
+"""The wire contract (pcv_proto/pcv.proto) and its codec (allocator.wire.codec): generated
 code in sync and on a matching runtime, round trips of every message, and a decoder
 that answers truncated, garbage, wrong-version, wrong-size and non-finite payloads
 with a MessageError naming the reason."""
@@ -38,7 +38,7 @@ from allocator.wire import (
     to_message,
 )
 from allocator.wire.values import TrajectoryAction
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 from tests.helpers import ROOT, protoc
 
 GENERATED = ("pcv_pb2.py", "pcv_pb2.pyi")
@@ -54,28 +54,29 @@ def _grpcio_tools_version() -> str:
         return importlib.metadata.version("grpcio-tools")
     except importlib.metadata.PackageNotFoundError:
         pytest.fail(
-            "grpcio-tools is not installed; it generates proto/pcv_pb2.py and is in the "
+            "grpcio-tools is not installed; it generates pcv_proto/pcv_pb2.py and is in the "
             "'test' extra: python3 -m pip install -e '.[test]'"
         )
 
 
 def test_generated_code_is_what_the_pinned_protoc_makes_of_the_proto(tmp_path):
     tools = _grpcio_tools_version()
-    fresh_folder = protoc("proto/pcv.proto", tmp_path)
+    fresh_folder = protoc("pcv_proto/pcv.proto", tmp_path)
     for name in GENERATED:
         fresh, committed = (
             (fresh_folder / name).read_text(),
-            (ROOT / "proto" / name).read_text(),
+            (ROOT / "pcv_proto" / name).read_text(),
         )
         assert fresh == committed, (
-            f"proto/{name} differs from what grpcio-tools {tools} generates from proto/pcv.proto: "
+            f"pcv_proto/{name} differs from what grpcio-tools {tools} generates from "
+            f"pcv_proto/pcv.proto: "
             f"regenerate it with the proto header's command, with the grpcio-tools of the "
             f"'test' extra"
         )
 
 
 def _gencode_version() -> tuple[int, ...]:
-    text = (ROOT / "proto" / "pcv_pb2.py").read_text()
+    text = (ROOT / "pcv_proto" / "pcv_pb2.py").read_text()
     return tuple(
         map(int, re.search(r"Protobuf Python Version: (\d+)\.(\d+)\.(\d+)", text).groups())
     )
@@ -93,7 +94,7 @@ def test_pyproject_pins_the_runtime_and_the_generator_to_the_generated_code():
     assert f"protobuf>={major}.{minor}.{patch},<{major + 1}" in project["dependencies"]
     tools = _grpcio_tools_version()
     assert f"grpcio-tools=={tools}" in project["optional-dependencies"]["test"], (
-        f"the 'test' extra must pin the grpcio-tools that generated proto/pcv_pb2.py ({tools})"
+        f"the 'test' extra must pin the grpcio-tools that generated pcv_proto/pcv_pb2.py ({tools})"
     )
 
 
@@ -108,7 +109,7 @@ def test_every_repeated_number_is_packed_and_every_top_level_message_ends_with_i
 
 
 def test_every_field_has_a_comment_and_a_row_in_the_contract_doc():
-    proto = (ROOT / "proto" / "pcv.proto").read_text()
+    proto = (ROOT / "pcv_proto" / "pcv.proto").read_text()
     for line in proto.splitlines():
         if re.match(r"\s+(optional |repeated )?[\w.]+ \w+ = \d+;", line):
             assert "//" in line, line
@@ -329,8 +330,8 @@ def test_values_of_a_controller_period_survive_the_wire(vehicle):
 
 @pytest.mark.dart
 def test_frames_and_truth_of_the_dart_plant_survive_the_wire(vehicle):
-    from sim.dart_plant import DartPlant
-    from sim.plant import PlantConfig
+    from pcv_sim.dart_plant import DartPlant
+    from pcv_sim.plant import PlantConfig
 
     with DartPlant(
         vehicle, PlantConfig(physics_dt=1e-3, control_period=2e-3, settle_time=0.05)

@@ -25,7 +25,7 @@ from allocator.wire import (
 )
 from allocator.wire.codec import _CODECS
 from allocator.wire.fields import _STATUS
-from proto import pcv_pb2 as pb
+from pcv_proto import pcv_pb2 as pb
 
 BAD_FLOATS = [math.nan, math.inf, -math.inf, -1.0, 1e300, -0.0]
 finite = st.floats(-1e6, 1e6, allow_nan=False)

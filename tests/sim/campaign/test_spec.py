@@ -1,4 +1,4 @@
-"""Campaign files into run specs (sim/campaign/spec.py): every run validated before any
+"""Campaign files into run specs (pcv_sim/campaign/spec.py): every run validated before any
 starts, bad values named with the file, the key and the value."""
 
 import re
@@ -6,7 +6,7 @@ import re
 import pytest
 
 from allocator.errors import ConfigError
-from sim.campaign.spec import load_campaign, runs_left
+from pcv_sim.campaign.spec import load_campaign, runs_left
 from tests.helpers import PAPER, ROOT
 from tests.helpers.campaign import flat_experiment, write_campaign
 

@@ -1,4 +1,4 @@
-"""The results table (sim/campaign/table.py), its statistics (stats.py) and the report
+"""The results table (pcv_sim/campaign/table.py), its statistics (stats.py) and the report
 (report.py), on rows made here: no Ray, no simulation."""
 
 import json
@@ -10,10 +10,10 @@ from scipy import stats as scipy_stats
 
 from allocator.errors import InputError
 from allocator.evaluation.run_record import RunRecord
-from sim.campaign.report import summary_markdown, write_report
-from sim.campaign.spec import load_campaign
-from sim.campaign.stats import mean_interval, paired_differences, summarize
-from sim.campaign.table import METRIC_COLUMNS, SCHEMA, RunTable, read_rows, result_row
+from pcv_sim.campaign.report import summary_markdown, write_report
+from pcv_sim.campaign.spec import load_campaign
+from pcv_sim.campaign.stats import mean_interval, paired_differences, summarize
+from pcv_sim.campaign.table import METRIC_COLUMNS, SCHEMA, RunTable, read_rows, result_row
 from tests.helpers.campaign import write_campaign
 
 

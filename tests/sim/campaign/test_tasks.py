@@ -1,4 +1,4 @@
-"""Campaigns on a local Ray (sim/campaign/tasks.py, ``pcv campaign``): every run is a
+"""Campaigns on a local Ray (pcv_sim/campaign/tasks.py, ``pcv campaign``): every run is a
 row, a run gives the same metrics on any worker, failures are rows, and a campaign
 killed midway resumes. One local Ray (2 CPUs, loopback) for the module; the small
 campaign is 2 scenarios x 2 seeds x 2 modes x 1 s simulated."""
@@ -14,9 +14,9 @@ import pytest
 
 from allocator.cli.main import main
 from allocator.errors import PlantError
-from sim.campaign.spec import load_campaign
-from sim.campaign.table import DETERMINISTIC_METRICS, RunTable
-from sim.campaign.tasks import LOOPBACK, RayEngine, run_spec
+from pcv_sim.campaign.spec import load_campaign
+from pcv_sim.campaign.table import DETERMINISTIC_METRICS, RunTable
+from pcv_sim.campaign.tasks import LOOPBACK, RayEngine, run_spec
 from tests.helpers import ROOT
 from tests.helpers.campaign import write_campaign
 

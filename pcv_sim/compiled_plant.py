@@ -1,7 +1,7 @@
-"""The plant's ``compiled`` backend: motor drivers, encoders and truth on ``sim._plant`` (C++).
+"""The plant's ``compiled`` backend: motor drivers, encoders and truth on ``pcv_sim._plant`` (C++).
 
-The Python classes are the reference (:class:`~sim.motor_driver.MotorDriver`,
-:class:`~sim.encoder.Encoder`, ``DartPlant._geometry`` and ``DartPlant.truth``); the
+The Python classes are the reference (:class:`~pcv_sim.motor_driver.MotorDriver`,
+:class:`~pcv_sim.encoder.Encoder`, ``DartPlant._geometry`` and ``DartPlant.truth``); the
 kernels evaluate the same scalar formulas in the same order, so every output is
 bit-identical to theirs (tests/sim/test_compiled_plant.py), not merely equal to
 round-off. Two results the C library would compute differently are Python's own,
@@ -23,16 +23,22 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-import sim._plant as _plant
+import pcv_sim._plant as _plant
 from allocator.model.kinematics import N_JOINTS
 from allocator.model.vehicle import Vehicle
 from allocator.validation import as_vector
-from sim.encoder import Encoder
-from sim.motor_driver import DriverFlags, MotorDriver, MotorDriverConfig, _Friction, driver_flags
+from pcv_sim.encoder import Encoder
+from pcv_sim.motor_driver import (
+    DriverFlags,
+    MotorDriver,
+    MotorDriverConfig,
+    _Friction,
+    driver_flags,
+)
 
 _FLOAT64 = np.dtype(np.float64)
 
-#: Size of the truth kernel's output: the :class:`~sim.plant.PlantTruth` fields in order.
+#: Size of the truth kernel's output: the :class:`~pcv_sim.plant.PlantTruth` fields in order.
 TRUTH_SIZE = 42
 
 #: The divergence test of the plant's state: sum(q_k^2) finite, summed in order.
@@ -40,7 +46,7 @@ finite_state: Callable[[NDArray[np.float64]], bool] = _plant.finite_state
 
 
 class CompiledMotorDriver(MotorDriver):
-    """:class:`~sim.motor_driver.MotorDriver` on the ``sim._plant.Drivers`` kernel.
+    """:class:`~pcv_sim.motor_driver.MotorDriver` on the ``pcv_sim._plant.Drivers`` kernel.
 
     The drive-train friction is the cached model's coefficients with numpy's tanh, or
     (a vehicle whose ``friction_torque`` differs from the cached model) that method,
@@ -119,7 +125,7 @@ class CompiledMotorDriver(MotorDriver):
 
 
 class CompiledEncoder(Encoder):
-    """:class:`~sim.encoder.Encoder` on the ``sim._plant.Encoders`` kernel (the noise is
+    """:class:`~pcv_sim.encoder.Encoder` on the ``pcv_sim._plant.Encoders`` kernel (the noise is
     drawn in Python, from the same generator in the same order)."""
 
     def reset(self, positions: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -154,7 +160,7 @@ class CompiledEncoder(Encoder):
 
 
 class CompiledTruth:
-    """The plant's contact geometry and ground truth on the ``sim._plant.Vehicle`` kernel.
+    """The plant's contact geometry and ground truth on the ``pcv_sim._plant.Vehicle`` kernel.
 
     Args:
         caster_axes: per caster, the wheel axle below the steering axis (x, y, z) in L [m].

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from allocator.extras import needs_extra
-from sim.campaign.stats import (
+from pcv_sim.campaign.stats import (
     ModeSummary,
     PairedDifference,
     axis_values,
@@ -32,9 +32,9 @@ from sim.campaign.stats import (
     paired_differences,
     summarize,
 )
-from sim.oracle import ORACLE, ORACLE_LABEL
+from pcv_sim.oracle import ORACLE, ORACLE_LABEL
 
-with needs_extra("plot", "sim.campaign.report (the figures)"):
+with needs_extra("plot", "pcv_sim.campaign.report (the figures)"):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,7 +180,7 @@ def summary_markdown(rows: Rows) -> str:
 
 
 def _bound_section(summaries: list[ModeSummary]) -> list[str]:
-    """Each mode's mean E over the oracle's (the bound, :mod:`sim.oracle`) per scenario,
+    """Each mode's mean E over the oracle's (the bound, :mod:`pcv_sim.oracle`) per scenario,
     when the campaign ran the oracle; none otherwise."""
     bounds = {(s.scenario, s.parameters): s.value.mean for s in summaries if s.mode == ORACLE}
     cells = [

@@ -26,7 +26,7 @@ from allocator.evaluation.metrics import tracking_error
 from allocator.service.waits import ask_health, command_answering
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
-from sim.experiment import Experiment
+from pcv_sim.experiment import Experiment
 
 if TYPE_CHECKING:
     import zenoh

@@ -1,4 +1,5 @@
-"""Time the plant: ``python -m sim.benchmark [--steps N] [--terrain NAME ...] [--closed-loop S]``.
+"""Time the plant: ``python -m pcv_sim.benchmark [--steps N] [--terrain NAME ...]
+[--closed-loop S]``.
 
 Prints, per terrain and plant backend (``python``: the reference, ``compiled``: C++;
 bit-identical outputs), in one run, the mean wall time per control period [us] of:
@@ -33,9 +34,9 @@ from typing import Any
 import numpy as np
 
 from allocator.model.vehicle import load_vehicle
-from sim.dart_plant import DartPlant
-from sim.plant import PLANT_BACKENDS
-from sim.terrain import FrictionModel, terrain_from_dict
+from pcv_sim.dart_plant import DartPlant
+from pcv_sim.plant import PLANT_BACKENDS
+from pcv_sim.terrain import FrictionModel, terrain_from_dict
 
 ROOT = Path(__file__).parents[1]
 VEHICLE_FILE = ROOT / "configs/vehicles/paper-4pcv.toml"
@@ -151,7 +152,7 @@ def closed_loop(seconds: float, backend: str) -> dict[str, float]:
     """Mean plant period (``step`` + ``truth``) and its part in ``world.step`` [us] in the
     closed loop of configs/paper.toml, mode qp."""
     from allocator.control.controller import Controller
-    from sim.experiment import load_experiment
+    from pcv_sim.experiment import load_experiment
 
     experiment = load_experiment(PAPER_EXPERIMENT).with_duration(seconds)
     plant = experiment.build_plant(backend)

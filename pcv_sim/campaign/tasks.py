@@ -8,7 +8,7 @@ Local by default: :class:`RayEngine` starts an embedded Ray bound to 127.0.0.1 o
 (every Ray process listens on loopback; no dashboard), with ``cpus`` CPUs, and stops
 it at the end. With an address (``--address`` or ``RAY_ADDRESS``) it joins that
 cluster instead and leaves it running. Tasks are shipped by value (the validated
-:class:`~sim.experiment.Experiment` of each run), so a worker needs the package
+:class:`~pcv_sim.experiment.Experiment` of each run), so a worker needs the package
 installed but no checkout and no config file.
 """
 
@@ -25,10 +25,10 @@ from typing import Any
 
 from allocator.errors import EngineError, RunTimeoutError
 from allocator.extras import needs_extra
-from sim.campaign.progress import CampaignProgress
-from sim.campaign.spec import RunSpec
-from sim.campaign.table import RunTable, result_row
-from sim.experiment import run_mode
+from pcv_sim.campaign.progress import CampaignProgress
+from pcv_sim.campaign.spec import RunSpec
+from pcv_sim.campaign.table import RunTable, result_row
+from pcv_sim.experiment import run_mode
 
 log = logging.getLogger("pcv.campaign")
 
@@ -63,7 +63,7 @@ def run_spec(campaign: str, spec: RunSpec, timeout: float) -> dict[str, Any]:
 
     A failed run never raises: an exception (e.g. a diverged simulation) is an
     ``error`` row, a run past ``timeout`` seconds of wall time a ``timeout`` row (the
-    run checks its budget about 100 times, :func:`sim.experiment.run_mode`'s progress).
+    run checks its budget about 100 times, :func:`pcv_sim.experiment.run_mode`'s progress).
     """
     worker = worker_name()
     deadline = time.perf_counter() + timeout

@@ -25,7 +25,7 @@ roll_4, steer_4]``, torques in N m, rates in rad/s), in order:
    ``M_f`` = :meth:`allocator.model.vehicle.Vehicle.friction_torque`, the same model
    the controller compensates (``friction = false`` turns it off).
 
-The encoder side (quantization, noise) is :mod:`sim.encoder`; its parameters
+The encoder side (quantization, noise) is :mod:`pcv_sim.encoder`; its parameters
 live in the same ``[motor_driver]`` table because the driver board reads the
 encoders. No DART: usable and testable without it.
 """
@@ -43,7 +43,7 @@ from allocator.config import Table
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
 from allocator.validation import as_flag, as_integer, as_number, as_vector
-from sim.checks import as_table, build_from_table
+from pcv_sim.checks import as_table, build_from_table
 
 
 def _flag_arrays() -> tuple[np.ndarray, ...]:

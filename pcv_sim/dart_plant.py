@@ -8,10 +8,10 @@ the two bodies in contact, so setting each wheel's friction every physics step
 from the terrain model sets the contact's friction. Self-collision and
 deactivation (sleeping) are off.
 
-Each control period: the command goes to the :class:`~sim.motor_driver.MotorDriver`;
+Each control period: the command goes to the :class:`~pcv_sim.motor_driver.MotorDriver`;
 then for each physics step the terrain sets the wheels' mu at their contact
 points, the drivers turn the command into joint torques from the true joint
-rates, and DART steps; finally the :class:`~sim.encoder.Encoder` is sampled.
+rates, and DART steps; finally the :class:`~pcv_sim.encoder.Encoder` is sampled.
 Time runs from ``-settle_time`` (spawn, wheels ``spawn_clearance`` above the
 ground, zero torques) to 0 (reset returns frame 0), then ``control_period`` per
 step. Runs are deterministic: same configuration and seed, bit-identical results.
@@ -34,10 +34,10 @@ from allocator.model.kinematics import JOINT_NAMES, N_CASTERS, N_JOINTS, STEER
 from allocator.model.urdf import vehicle_urdf
 from allocator.model.vehicle import Vehicle
 from allocator.validation import as_integer
-from sim.checks import as_table
-from sim.encoder import Encoder
-from sim.motor_driver import MotorDriver, MotorDriverConfig
-from sim.plant import (
+from pcv_sim.checks import as_table
+from pcv_sim.encoder import Encoder
+from pcv_sim.motor_driver import MotorDriver, MotorDriverConfig
+from pcv_sim.plant import (
     COMPILED,
     DEFAULT_PLANT_BACKEND,
     EncoderFrame,
@@ -46,9 +46,9 @@ from sim.plant import (
     PlantTruth,
     checked_plant_backend,
 )
-from sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
+from pcv_sim.terrain import FrictionModel, UniformFriction, terrain_from_dict
 
-with needs_extra("sim", "sim.dart_plant (the DART plant)"):
+with needs_extra("sim", "pcv_sim.dart_plant (the DART plant)"):
     import dartpy as dart
 
 
@@ -61,7 +61,7 @@ class DartPlant(Plant):
         motor_driver: driver and encoder parameters.
         terrain: friction model (default: uniform ``vehicle.mu``).
         backend: ``"compiled"`` (drivers, encoders and truth in C++,
-            :mod:`sim.compiled_plant`) or ``"python"`` (the reference); their outputs
+            :mod:`pcv_sim.compiled_plant`) or ``"python"`` (the reference); their outputs
             are bit-identical.
 
     Raises:
@@ -83,7 +83,7 @@ class DartPlant(Plant):
         self._compiled = self.backend == COMPILED
         driver_class, encoder_class = MotorDriver, Encoder
         if self._compiled:
-            from sim.compiled_plant import CompiledEncoder, CompiledMotorDriver
+            from pcv_sim.compiled_plant import CompiledEncoder, CompiledMotorDriver
 
             driver_class, encoder_class = CompiledMotorDriver, CompiledEncoder
         self.driver = driver_class(vehicle, motor_driver)
@@ -215,7 +215,7 @@ class DartPlant(Plant):
 
     def _build_kernels(self) -> None:
         """The compiled backend's calls on DART's dof order (after ``_build_world``)."""
-        from sim.compiled_plant import CompiledEncoder, CompiledMotorDriver, CompiledTruth
+        from pcv_sim.compiled_plant import CompiledEncoder, CompiledMotorDriver, CompiledTruth
 
         assert isinstance(self.driver, CompiledMotorDriver)
         assert isinstance(self.encoder, CompiledEncoder)
@@ -333,7 +333,7 @@ class DartPlant(Plant):
         return self._frame
 
     # The compiled backend's versions of the three above: the same DART calls, with the
-    # arithmetic in sim._plant and the state kept as DART's arrays.
+    # arithmetic in pcv_sim._plant and the state kept as DART's arrays.
     def _position_array(self) -> np.ndarray:
         if self._positions_at != self._step_index:
             self._q_array = self._skel.getPositions()
@@ -363,7 +363,7 @@ class DartPlant(Plant):
         self._step_index += 1
 
     def _sample_encoders_compiled(self) -> EncoderFrame:
-        from sim.compiled_plant import finite_state
+        from pcv_sim.compiled_plant import finite_state
 
         q = self._q_array = self._skel.getPositions()  # kept for truth() and the terrain
         self._positions_at = self._step_index

@@ -1,6 +1,6 @@
 """The bridge from the plant side's argument checks to config errors.
 
-Every constructor in ``sim/`` validates its own arguments with
+Every constructor in ``pcv_sim/`` validates its own arguments with
 :mod:`allocator.validation` and raises :class:`~allocator.errors.InputError` naming
 the argument. Config tables use the same names as the arguments, so
 :func:`build_from_table` turns such an error into a

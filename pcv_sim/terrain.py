@@ -37,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 from allocator.config import Table
 from allocator.errors import InputError
 from allocator.validation import as_integer, as_number, as_numbers, as_wheel, renamed
-from sim.checks import as_table, build_from_table
+from pcv_sim.checks import as_table, build_from_table
 
 N_WHEELS = 4
 UNCONSTRAINED = math.inf  # mu of a wheel a model says nothing about

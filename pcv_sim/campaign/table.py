@@ -1,7 +1,7 @@
 """A campaign's results table: one Parquet row per run, written as each run ends.
 
 The table is a folder of part files, one per run, ``<run_id>.parquet`` (the id of
-:attr:`sim.campaign.spec.RunSpec.run_id`), each written to a hidden temporary file
+:attr:`pcv_sim.campaign.spec.RunSpec.run_id`), each written to a hidden temporary file
 and renamed into place: a campaign killed at any moment leaves only whole rows, and
 ``--resume`` reads the finished runs' ids from the file names. A folder of Parquet
 files is itself a Parquet dataset (``pyarrow.dataset.dataset(folder)``, pandas'
@@ -26,9 +26,9 @@ from typing import Any
 
 from allocator.errors import InputError
 from allocator.extras import needs_extra
-from sim.campaign.spec import RunSpec
+from pcv_sim.campaign.spec import RunSpec
 
-with needs_extra("campaign", "sim.campaign.table (the results table)"):
+with needs_extra("campaign", "pcv_sim.campaign.table (the results table)"):
     import pyarrow as pa
     import pyarrow.parquet as pq
 

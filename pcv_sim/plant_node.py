@@ -17,7 +17,7 @@ answering the last frame (``frame_seq`` equal to its seq), applies it for one
 control period through the motor drivers, and publishes the next frame and its
 truth. Commands that do not decode, name another vehicle or answer another frame
 are rejected (logged with the reason, counted) and never applied. The run is
-deterministic: the same as :func:`sim.experiment.run_mode` in one process.
+deterministic: the same as :func:`pcv_sim.experiment.run_mode` in one process.
 
 Clock ``realtime``: one frame per ``control_period`` of wall-clock time, published at
 the period boundary; the newest command applied, stepped as soon as the one answering
@@ -53,8 +53,8 @@ from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.keys import vehicle_keys
-from sim.experiment import Experiment
-from sim.plant import EncoderFrame, PlantTruth
+from pcv_sim.experiment import Experiment
+from pcv_sim.plant import EncoderFrame, PlantTruth
 
 if TYPE_CHECKING:
     import zenoh
@@ -438,7 +438,7 @@ def record_lockstep(
     vehicle_id: str = DEFAULT_VEHICLE,
 ) -> RunRecord:
     """One lockstep run over Zenoh against an allocator node running ``mode``, logged
-    like :func:`sim.experiment.run_mode` (row k: the command answering frame k, the
+    like :func:`pcv_sim.experiment.run_mode` (row k: the command answering frame k, the
     truth after it, the allocator's state of frame k)."""
     start_wall = time.perf_counter()
     stop = threading.Event()

@@ -18,13 +18,13 @@ import numpy as np
 from allocator.config import Table
 from allocator.errors import InputError
 from allocator.validation import as_number, as_numbers
-from sim.checks import as_table, build_from_table
-from sim.motor_driver import DriverFlags
+from pcv_sim.checks import as_table, build_from_table
+from pcv_sim.motor_driver import DriverFlags
 
-#: How a :class:`~sim.dart_plant.DartPlant` computes the work around DART's step:
-#: ``python`` (the readable reference: sim/motor_driver.py, sim/encoder.py and the
+#: How a :class:`~pcv_sim.dart_plant.DartPlant` computes the work around DART's step:
+#: ``python`` (the readable reference: pcv_sim/motor_driver.py, pcv_sim/encoder.py and the
 #: plant's own geometry and truth) or ``compiled`` (the same formulas in C++,
-#: :mod:`sim.compiled_plant`, bit-identical outputs).
+#: :mod:`pcv_sim.compiled_plant`, bit-identical outputs).
 PYTHON, COMPILED = "python", "compiled"
 PLANT_BACKENDS = (PYTHON, COMPILED)
 DEFAULT_PLANT_BACKEND = COMPILED

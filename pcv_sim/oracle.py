@@ -1,7 +1,7 @@
 """The ``oracle`` reference mode (simulation only): the qp mode's law and QP fed with
 the plant's truth instead of the encoder-only estimate.
 
-Each period the oracle takes from :meth:`sim.dart_plant.DartPlant.truth`, at the
+Each period the oracle takes from :meth:`pcv_sim.dart_plant.DartPlant.truth`, at the
 encoder frame the controller is given:
 
 * the pose X and body twist nu fed back to the law (eq. 21-22), in place of the
@@ -36,7 +36,7 @@ from allocator.control.settings import ControllerSettings
 from allocator.estimation.estimator import Estimate
 from allocator.model.kinematics import ROLL, STEER
 from allocator.model.vehicle import Vehicle
-from sim.plant import PlantTruth
+from pcv_sim.plant import PlantTruth
 
 #: the oracle's mode name (``--modes ...,oracle``, an experiment's or campaign's ``modes``)
 ORACLE = "oracle"

@@ -19,7 +19,7 @@ its dotted key::
 
 Every run is validated here, before any run starts: a parameter value is written
 into the experiment file's table at its key and the result goes through
-:func:`sim.experiment.experiment_from_table`, so a bad value fails as it would in the
+:func:`pcv_sim.experiment.experiment_from_table`, so a bad value fails as it would in the
 experiment file, named with the campaign file and the axis.
 """
 
@@ -42,8 +42,8 @@ import numpy as np
 from allocator.config import Table, read_toml
 from allocator.errors import ConfigError
 from allocator.validation import MAX_DURATION, NAME_PATTERN
-from sim.experiment import Experiment, experiment_from_table
-from sim.oracle import SIM_MODES
+from pcv_sim.experiment import Experiment, experiment_from_table
+from pcv_sim.oracle import SIM_MODES
 
 #: per-run timeout when the file sets none [s]
 DEFAULT_TIMEOUT = 1800.0
@@ -61,7 +61,7 @@ class RunSpec:
     Attributes:
         scenario: the experiment's name.
         config: the experiment file.
-        seed: the run's seed (terrain and encoder noise, :meth:`sim.plant.Plant.reset`).
+        seed: the run's seed (terrain and encoder noise, :meth:`pcv_sim.plant.Plant.reset`).
         mode: the controller mode.
         parameters: dotted key -> value, the parameter set (empty without axes).
         experiment: the validated experiment with the seed, the duration and the

@@ -34,13 +34,13 @@ from allocator.validation import (
     MAX_DURATION,
     NAME_PATTERN,  # an experiment's name: like a vehicle id
 )
-from sim.motor_driver import MotorDriverConfig
-from sim.oracle import ORACLE, SIM_MODES, OracleController
-from sim.plant import DEFAULT_PLANT_BACKEND, PlantConfig
-from sim.terrain import terrain_from_dict
+from pcv_sim.motor_driver import MotorDriverConfig
+from pcv_sim.oracle import ORACLE, SIM_MODES, OracleController
+from pcv_sim.plant import DEFAULT_PLANT_BACKEND, PlantConfig
+from pcv_sim.terrain import terrain_from_dict
 
 if TYPE_CHECKING:
-    from sim.dart_plant import DartPlant
+    from pcv_sim.dart_plant import DartPlant
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ class Experiment:
     def build_plant(self, backend: str = DEFAULT_PLANT_BACKEND) -> DartPlant:
         """A fresh DART plant for this experiment (imports dartpy), on the plant
         ``backend`` (``compiled`` or ``python``; bit-identical outputs)."""
-        from sim.dart_plant import DartPlant
+        from pcv_sim.dart_plant import DartPlant
 
         terrain = terrain_from_dict(self.terrain) if self.terrain is not None else None
         return DartPlant(self.vehicle, self.plant_config, self.motor_driver, terrain, backend)
@@ -100,7 +100,7 @@ def load_experiment(path: str | Path) -> Experiment:
 def experiment_from_table(root: Table) -> Experiment:
     """Validate an experiment file's parsed root table (:func:`load_experiment`; a
     campaign's runs are its experiment files with some keys replaced,
-    :mod:`sim.campaign.spec`). Relative paths in it (the vehicle) are relative to
+    :mod:`pcv_sim.campaign.spec`). Relative paths in it (the vehicle) are relative to
     ``root.path``.
 
     Raises:
@@ -180,7 +180,7 @@ def run_mode(
     on_step: Callable[..., None] | None = None,
 ) -> RunRecord:
     """Run ``mode`` on the experiment in one process (lockstep); ``oracle``
-    (:mod:`sim.oracle`) is fed the plant's truth instead of the encoder frame.
+    (:mod:`pcv_sim.oracle`) is fed the plant's truth instead of the encoder frame.
 
     Args:
         progress: optional callable ``progress(fraction)`` called about 100 times.

@@ -50,8 +50,8 @@ def _zenoh_plant_process(
     """Child of ``compare --transport zenoh``: the plant node, lockstep, logging the run."""
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s")
     from allocator.service.zenoh_config import loopback_config
-    from sim.experiment import load_experiment
-    from sim.plant_node import record_lockstep
+    from pcv_sim.experiment import load_experiment
+    from pcv_sim.plant_node import record_lockstep
 
     try:
         experiment = load_experiment(path)

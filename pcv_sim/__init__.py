@@ -6,10 +6,10 @@ else is numpy.
 """
 
 from allocator.errors import PlantError
-from sim.encoder import Encoder
-from sim.motor_driver import DriverFlags, MotorDriver, MotorDriverConfig
-from sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
-from sim.terrain import (
+from pcv_sim.encoder import Encoder
+from pcv_sim.motor_driver import DriverFlags, MotorDriver, MotorDriverConfig
+from pcv_sim.plant import EncoderFrame, Plant, PlantConfig, PlantTruth
+from pcv_sim.terrain import (
     CirclePatch,
     FrictionEvent,
     FrictionModel,
@@ -48,7 +48,7 @@ __all__ = [
 
 def __getattr__(name: str) -> type:
     if name == "DartPlant":
-        from sim.dart_plant import DartPlant  # without dartpy: MissingExtraError, [sim]
+        from pcv_sim.dart_plant import DartPlant  # without dartpy: MissingExtraError, [sim]
 
         return DartPlant
-    raise AttributeError(f"module 'sim' has no attribute {name!r}")
+    raise AttributeError(f"module 'pcv_sim' has no attribute {name!r}")
