@@ -200,19 +200,53 @@ class HoldSegment(_message.Message):
     duration: float
     def __init__(self, duration: _Optional[float] = ...) -> None: ...
 
+class YawRateHeading(_message.Message):
+    __slots__ = ("rate", "ramp")
+    RATE_FIELD_NUMBER: _ClassVar[int]
+    RAMP_FIELD_NUMBER: _ClassVar[int]
+    rate: float
+    ramp: float
+    def __init__(self, rate: _Optional[float] = ..., ramp: _Optional[float] = ...) -> None: ...
+
+class HeadingWaypoints(_message.Message):
+    __slots__ = ("times", "headings")
+    TIMES_FIELD_NUMBER: _ClassVar[int]
+    HEADINGS_FIELD_NUMBER: _ClassVar[int]
+    times: _containers.RepeatedScalarFieldContainer[float]
+    headings: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, times: _Optional[_Iterable[float]] = ..., headings: _Optional[_Iterable[float]] = ...) -> None: ...
+
+class TangentHeading(_message.Message):
+    __slots__ = ("offset",)
+    OFFSET_FIELD_NUMBER: _ClassVar[int]
+    offset: float
+    def __init__(self, offset: _Optional[float] = ...) -> None: ...
+
+class HeadingProfile(_message.Message):
+    __slots__ = ("rate", "waypoints", "tangent")
+    RATE_FIELD_NUMBER: _ClassVar[int]
+    WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
+    TANGENT_FIELD_NUMBER: _ClassVar[int]
+    rate: YawRateHeading
+    waypoints: HeadingWaypoints
+    tangent: TangentHeading
+    def __init__(self, rate: _Optional[_Union[YawRateHeading, _Mapping]] = ..., waypoints: _Optional[_Union[HeadingWaypoints, _Mapping]] = ..., tangent: _Optional[_Union[TangentHeading, _Mapping]] = ...) -> None: ...
+
 class Segment(_message.Message):
-    __slots__ = ("line", "sine", "circle", "waypoints", "hold")
+    __slots__ = ("line", "sine", "circle", "waypoints", "hold", "heading")
     LINE_FIELD_NUMBER: _ClassVar[int]
     SINE_FIELD_NUMBER: _ClassVar[int]
     CIRCLE_FIELD_NUMBER: _ClassVar[int]
     WAYPOINTS_FIELD_NUMBER: _ClassVar[int]
     HOLD_FIELD_NUMBER: _ClassVar[int]
+    HEADING_FIELD_NUMBER: _ClassVar[int]
     line: LineSegment
     sine: SineSegment
     circle: CircleSegment
     waypoints: WaypointsSegment
     hold: HoldSegment
-    def __init__(self, line: _Optional[_Union[LineSegment, _Mapping]] = ..., sine: _Optional[_Union[SineSegment, _Mapping]] = ..., circle: _Optional[_Union[CircleSegment, _Mapping]] = ..., waypoints: _Optional[_Union[WaypointsSegment, _Mapping]] = ..., hold: _Optional[_Union[HoldSegment, _Mapping]] = ...) -> None: ...
+    heading: HeadingProfile
+    def __init__(self, line: _Optional[_Union[LineSegment, _Mapping]] = ..., sine: _Optional[_Union[SineSegment, _Mapping]] = ..., circle: _Optional[_Union[CircleSegment, _Mapping]] = ..., waypoints: _Optional[_Union[WaypointsSegment, _Mapping]] = ..., hold: _Optional[_Union[HoldSegment, _Mapping]] = ..., heading: _Optional[_Union[HeadingProfile, _Mapping]] = ...) -> None: ...
 
 class Trajectory(_message.Message):
     __slots__ = ("action", "segments", "start_pose_in_world", "start_stamp", "schema_version")

@@ -1,11 +1,14 @@
-"""Desired trajectories: timed segments chained end to end, heading held constant.
+"""Desired trajectories: timed segments chained end to end, with a heading profile each.
 
 Every segment gives, at local time ``tau`` in ``[0, duration]``, the position offset
 from its own start, the velocity and the acceleration in the world frame W
 (analytically; no numerical differentiation) as six floats
 ``(x, y, vx, vy, ax, ay)`` [m, m/s, m/s^2]. A :class:`Trajectory` chains them
-from a start pose: each segment starts where the previous one ended. The heading
-stays at the start pose's heading throughout, as in the paper's scenario.
+from a start pose: each segment starts where the previous one ended, in position and
+in heading. Each segment takes an optional ``heading`` profile
+(:mod:`allocator.control.heading`: a constant yaw rate, heading waypoints, or the
+heading tangent to the path); without one the heading is held, as in the paper's
+scenario.
 
 Segment kinds (``kind`` key in a config file):
 
@@ -29,23 +32,29 @@ followed blindly. Every segment checks itself when it is built (in code, from a
 config file or from a wire message): its parameters are finite and in range, and its
 peak speed and peak acceleration over the whole segment (computed from the
 analytic profile; for ``sine`` a tight upper bound) are at most :data:`MAX_SPEED`
-= 2 m/s and :data:`MAX_ACCELERATION` = 4 m/s^2. The heading is held constant, so
-the yaw rate and yaw acceleration are 0 throughout. A segment without a ramp starts
+= 2 m/s and :data:`MAX_ACCELERATION` = 4 m/s^2, and its heading profile's peak yaw
+rate and yaw acceleration at most :data:`~allocator.control.heading.MAX_YAW_RATE` =
+3 rad/s and :data:`~allocator.control.heading.MAX_YAW_ACCELERATION` = 8 rad/s^2.
+A segment without a ramp starts
 at its full speed (a velocity step of at most ``MAX_SPEED``, e.g. between the
 paper's two sines, whose reference is itself piecewise: "a sine curve ... at 0.2 m/s
 for 50 seconds firstly, and then ... another sine curve with the speed of 0.15 m/s",
 section V), which the PD law absorbs.
 
 Joins and the end (options of :class:`Trajectory`, keys of ``[trajectory]``):
-:meth:`Trajectory.velocity_steps` reports the velocity step at each join. ``blend = T``
+:meth:`Trajectory.velocity_steps` reports the velocity step at each join,
+:meth:`Trajectory.yaw_rate_steps` the yaw rate step. ``blend = T``
 [s] removes them: segment k's reference gets the correction ``-dv g(tau)``, dv its
 step, ``g' = 1 - smoothstep(tau / T)``, so its velocity starts at the previous
 segment's end velocity and reaches its own after T s (the correction's offset
 ``-dv T / 2`` carries over to the later segments); the added speed is at most
 ``|dv|`` and the added acceleration ``1.5 |dv| / T``, both checked against the limits
-with the segment's peaks. ``stop_ramp = S`` [s] appends a stop: from the end velocity
-v to rest over S s with the same smoothstep (peak deceleration ``1.5 |v| / S``,
-checked), instead of the reference stopping dead at the end. Both default to 0
+with the segment's peaks; the yaw rate step ``dw`` the same way (heading offset ``-dw
+T / 2``, added yaw rate ``|dw|`` and yaw acceleration ``1.5 |dw| / T``, checked).
+The heading itself never steps: a tangent heading must start at the heading before
+it (checked). ``stop_ramp = S`` [s] appends a stop: from the end velocity v and yaw
+rate w to rest over S s with the same smoothstep (peak decelerations ``1.5 |v| / S``
+and ``1.5 |w| / S``, checked), instead of the reference stopping dead at the end. Both default to 0
 (steps and a dead stop, as before); ``pcv drive`` does not carry them over the wire.
 Errors are
 :class:`~allocator.errors.InputError` naming the field (``ConfigError`` naming the
@@ -59,11 +68,24 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from allocator.config import Table
+from allocator.control.heading import (
+    MAX_HEADING_POINTS,
+    MAX_YAW_ACCELERATION,
+    TANGENT_TOLERANCE,
+    Heading,
+    HeadingWaypoints,
+    Tangent,
+    YawRate,
+    check_heading,
+    check_yaw_peaks,
+    wrap,
+)
 from allocator.control.reference import Reference
 from allocator.errors import InputError, shown
 from allocator.validation import as_number, as_vector
@@ -138,10 +160,19 @@ class Line:
     speed: float
     direction: float = 0.0  # [rad] in W
     ramp: float = 0.0
+    heading: Heading | None = None  # None: the heading is held (allocator.control.heading)
 
     def __post_init__(self) -> None:
         _check_profile(self)
         _check_acceleration(_ramp_acceleration(self.speed, self.ramp), 0.0, "ramp", "")
+        check_heading(self, self.heading)
+
+    def travel_direction(self, tau: float) -> tuple[float, float, float]:
+        """Direction of travel [rad] in W, its rate and acceleration: constant."""
+        return self.direction, 0.0, 0.0
+
+    def travel_direction_peaks(self) -> tuple[float, float]:
+        return 0.0, 0.0
 
     def peaks(self) -> tuple[float, float]:
         """Peak speed [m/s] and peak acceleration [m/s^2] over the segment."""
@@ -164,6 +195,7 @@ class Sine:
     wavelength: float
     direction: float = 0.0
     ramp: float = 0.0
+    heading: Heading | None = None
 
     def __post_init__(self) -> None:
         _check_profile(self)
@@ -186,6 +218,41 @@ class Sine:
             "amplitude",
             "lateral: amplitude (2 pi / wavelength)^2 speed^2",
         )
+        check_heading(self, self.heading)
+
+    def travel_direction(self, tau: float) -> tuple[float, float, float]:
+        """Direction of travel [rad] in W, its rate [rad/s] and acceleration [rad/s^2]:
+        ``theta = direction + atan(g cos(k s))`` (g = amplitude k), with ``theta' =
+        -g k sin / (1 + g^2 cos^2)`` and ``theta'' = -g k^2 cos (1 + 2 g^2 - g^2 cos^2) /
+        (1 + g^2 cos^2)^2`` along s, so rate ``theta' v`` and acceleration ``theta'' v^2
+        + theta' a``."""
+        s, v, a = _progress(tau, self.speed, self.ramp)
+        k, g = self._k(), self._slope()
+        cos, sin = math.cos(k * s), math.sin(k * s)
+        q = 1.0 + g * g * cos * cos
+        first = -g * k * sin / q
+        second = -g * k * k * cos * (1.0 + 2.0 * g * g - g * g * cos * cos) / (q * q)
+        return self.direction + math.atan(g * cos), first * v, second * v * v + first * a
+
+    def travel_direction_peaks(self) -> tuple[float, float]:
+        """Peak turn rate [rad/s] (``g k speed``, at the zero crossings) and a bound of
+        the peak turn acceleration [rad/s^2] (``max|theta''| speed^2 + g k 1.5 speed /
+        ramp``, exact without a ramp; ``max|theta''|`` at a root of its derivative in
+        ``x = cos^2``: ``g^4 x^2 - 6 g^2 (1 + g^2) x + 1 + 2 g^2 = 0``, or at cos = 1)."""
+        k, g = self._k(), self._slope()
+        if g == 0.0:
+            return 0.0, 0.0
+        candidates = [1.0]
+        b, disc = 3.0 * (1.0 + g * g), 9.0 * (1.0 + g * g) ** 2 - (1.0 + 2.0 * g * g)
+        for x in ((b - math.sqrt(disc)) / (g * g), (b + math.sqrt(disc)) / (g * g)):
+            if 0.0 <= x <= 1.0:
+                candidates.append(math.sqrt(x))
+        curvature = max(
+            g * k * k * c * (1.0 + 2.0 * g * g - g * g * c * c) / (1.0 + g * g * c * c) ** 2
+            for c in candidates
+        )
+        ramp = _ramp_acceleration(self.speed, self.ramp)
+        return g * k * self.speed, curvature * self.speed**2 + g * k * ramp
 
     def _k(self) -> float:
         return 2.0 * math.pi / self.wavelength
@@ -239,6 +306,7 @@ class Circle:
     direction: float = 0.0
     left: bool = True
     ramp: float = 0.0
+    heading: Heading | None = None
 
     def __post_init__(self) -> None:
         _check_profile(self)
@@ -251,6 +319,21 @@ class Circle:
             "radius",
             "centripetal: speed^2 / radius",
         )
+        check_heading(self, self.heading)
+
+    def travel_direction(self, tau: float) -> tuple[float, float, float]:
+        """Direction of travel [rad] in W, its rate ``+-v / radius`` [rad/s] and
+        acceleration ``+-a / radius`` [rad/s^2]."""
+        s, v, a = _progress(tau, self.speed, self.ramp)
+        turn = 1.0 if self.left else -1.0
+        return (
+            self.direction + turn * s / self.radius,
+            turn * v / self.radius,
+            turn * a / self.radius,
+        )
+
+    def travel_direction_peaks(self) -> tuple[float, float]:
+        return self.speed / self.radius, _ramp_acceleration(self.speed, self.ramp) / self.radius
 
     @property
     def turn(self) -> Turn:
@@ -294,6 +377,7 @@ class Waypoints:
 
     times: tuple  # (n,) [s] from 0, increasing
     points: tuple  # (n, 2) [m] relative to the segment start
+    heading: Heading | None = None  # rate or waypoints (a tangent needs a direction at rest)
     #: the curve, precomputed: times (n,), points (n, 2), slopes (n, 2) [m/s]
     _curve: tuple = field(init=False, repr=False, compare=False)
     #: the same as lists: times, x, y, x slopes, y slopes
@@ -342,6 +426,7 @@ class Waypoints:
         _check_peak(
             "points", "acceleration", acceleration, MAX_ACCELERATION, "m/s^2", "the Hermite curve"
         )
+        check_heading(self, self.heading)
 
     @property
     def duration(self) -> float:
@@ -426,12 +511,15 @@ class Waypoints:
 
 @dataclass(frozen=True)
 class Hold:
-    """Stand still for ``duration`` [s]."""
+    """Stand still for ``duration`` [s] (turning on the spot with a rate or waypoints
+    heading)."""
 
     duration: float
+    heading: Heading | None = None
 
     def __post_init__(self) -> None:
         _check_profile(self)
+        check_heading(self, self.heading)
 
     def peaks(self) -> tuple[float, float]:
         return 0.0, 0.0
@@ -454,7 +542,7 @@ def _blend(tau: float, length: float) -> tuple[float, float, float]:
 
 
 class Trajectory:
-    """Segments chained from ``start_pose`` (x, y, psi) in W; heading constant.
+    """Segments chained from ``start_pose`` (x, y, psi) in W, in position and heading.
 
     Before t = 0 and after the end the reference holds still at the end points.
     """
@@ -473,8 +561,10 @@ class Trajectory:
         docstring).
 
         Raises:
-            InputError: naming ``segments[i]``, ``start_pose``, ``blend`` (longer than
-                a segment it blends, or beyond the limits) or ``stop_ramp``."""
+            InputError: naming ``segments[i]``, ``segments[i].heading`` (a tangent
+                heading that does not start at the heading before it), ``start_pose``,
+                ``blend`` (longer than a segment it blends, or beyond the limits) or
+                ``stop_ramp``."""
         segments = list(segments) if isinstance(segments, list | tuple) else segments
         if not isinstance(segments, list) or not 1 <= len(segments) <= MAX_SEGMENTS:
             raise InputError(
@@ -498,9 +588,25 @@ class Trajectory:
             _velocity_step(before, after)
             for before, after in zip(self.segments, self.segments[1:], strict=False)
         ]
+        #: per segment, the yaw rate step [rad/s] at its start (0 for the first)
+        self.yaw_steps = [0.0] + [
+            _heading_at(after, 0.0)[1] - _heading_at(before, before.duration)[1]
+            for before, after in zip(self.segments, self.segments[1:], strict=False)
+        ]
         if self.blend > 0.0:
             for index, segment in enumerate(self.segments):
-                _check_blend(index, segment, self.steps[index], self.blend)
+                _check_blend(index, segment, self.steps[index], self.yaw_steps[index], self.blend)
+        #: the heading [rad] in W at each segment's start (and the end), unwrapped
+        self.headings = [float(self.start_pose[2])]
+        nominal = self.headings[0]  # the same without the blends' offsets
+        for index, segment in enumerate(self.segments):
+            if isinstance(segment.heading, Tangent):
+                _check_tangent_start(index, segment, segment.heading, nominal)
+            change = _heading_at(segment, segment.duration)[0]
+            if self.blend > 0.0:
+                change -= self.yaw_steps[index] * 0.5 * self.blend  # the blend's offset
+            nominal += _heading_at(segment, segment.duration)[0]
+            self.headings.append(self.headings[-1] + change if change else self.headings[-1])
         self.starts = [0.0]
         self.origins = [tuple(self.start_pose[:2].tolist())]  # (x, y) where each segment starts
         for index, segment in enumerate(self.segments):
@@ -512,6 +618,7 @@ class Trajectory:
             self.origins.append((self.origins[-1][0] + x, self.origins[-1][1] + y))
         last = self.segments[-1]
         self.end_velocity = tuple(last.evaluate(last.duration)[2:4])  # blends end before
+        self.end_yaw_rate = _heading_at(last, last.duration)[1]  # [rad/s]
         if self.stop_ramp > 0.0:
             deceleration = 1.5 * math.hypot(*self.end_velocity) / self.stop_ramp
             _check_peak(
@@ -522,6 +629,13 @@ class Trajectory:
                 "m/s^2",
                 "1.5 end speed / stop_ramp",
             )
+            if 1.5 * abs(self.end_yaw_rate) / self.stop_ramp > MAX_YAW_ACCELERATION:
+                check_yaw_peaks(
+                    "stop_ramp",
+                    0.0,
+                    1.5 * abs(self.end_yaw_rate) / self.stop_ramp,
+                    "1.5 end yaw rate / stop_ramp",
+                )
 
     @property
     def duration(self) -> float:
@@ -533,6 +647,11 @@ class Trajectory:
         any blend): the reference's velocity jumps by this much there without one."""
         return [math.hypot(*step) for step in self.steps[1:]]
 
+    def yaw_rate_steps(self) -> list[float]:
+        """The yaw rate step [rad/s] at the start of each segment after the first (before
+        any blend), signed: the reference's yaw rate jumps by this much there without one."""
+        return self.yaw_steps[1:]
+
     def reference(self, t: float) -> Reference:
         """Desired pose, velocity and acceleration in W at time ``t`` [s] (finite).
 
@@ -542,12 +661,18 @@ class Trajectory:
             t = as_number("t", t)
         elif not math.isfinite(t):
             raise InputError("t", f"must be finite. Got: {shown(t)}")
-        psi = float(self.start_pose[2])
         if t >= self.starts[-1]:
             x, y = self.origins[-1]
+            psi = self.headings[-1]
             if self.stop_ramp > 0.0:  # from the end velocity to rest, then still
-                vx, vy = self.end_velocity
+                (vx, vy), w = self.end_velocity, self.end_yaw_rate
                 g, dg, ddg = _blend(t - self.starts[-1], self.stop_ramp)
+                if w != 0.0:  # the yaw rate stops with the same ramp
+                    return Reference(
+                        np.array([x + vx * g, y + vy * g, psi + w * g]),
+                        np.array([vx * dg, vy * dg, w * dg]),
+                        np.array([vx * ddg, vy * ddg, w * ddg]),
+                    )
                 return Reference(
                     np.array([x + vx * g, y + vy * g, psi]),
                     np.array([vx * dg, vy * dg, 0.0]),
@@ -556,14 +681,22 @@ class Trajectory:
             return Reference(np.array([x, y, psi]), np.zeros(3), np.zeros(3))
         k = max(0, bisect.bisect_right(self.starts, t) - 1)
         tau = max(0.0, t - self.starts[k])
-        x, y, vx, vy, ax, ay = self.segments[k].evaluate(tau)
+        segment = self.segments[k]
+        x, y, vx, vy, ax, ay = segment.evaluate(tau)
+        psi, w, alpha = self.headings[k], 0.0, 0.0
+        if segment.heading is not None:
+            dpsi, w, alpha = segment.heading.evaluate(tau, segment)
+            psi += dpsi
         if self.blend > 0.0:  # the join's velocity step blended (then its offset)
             (dvx, dvy), (g, dg, ddg) = self.steps[k], _blend(tau, self.blend)
             x, y, vx, vy = x - dvx * g, y - dvy * g, vx - dvx * dg, vy - dvy * dg
             ax, ay = ax - dvx * ddg, ay - dvy * ddg
+            dw = self.yaw_steps[k]
+            if dw != 0.0:  # and its yaw rate step
+                psi, w, alpha = psi - dw * g, w - dw * dg, alpha - dw * ddg
         ox, oy = self.origins[k]
         return Reference(
-            np.array([ox + x, oy + y, psi]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0])
+            np.array([ox + x, oy + y, psi]), np.array([vx, vy, w]), np.array([ax, ay, alpha])
         )
 
 
@@ -573,20 +706,65 @@ def _velocity_step(before: Segment, after: Segment) -> tuple[float, float]:
     return start[2] - end[2], start[3] - end[3]
 
 
-def _check_blend(index: int, segment: Segment, step: tuple[float, float], blend: float) -> None:
-    """Segment ``index`` blended from its velocity ``step`` over ``blend`` [s] stays within
-    the segment and the limits (its peaks plus the blend's, a bound)."""
+def _heading_at(segment: Segment, tau: float) -> tuple[float, float, float]:
+    """Heading offset [rad], yaw rate [rad/s] and yaw acceleration [rad/s^2] of
+    ``segment`` at ``tau`` (zeros without a heading profile)."""
+    if segment.heading is None:
+        return 0.0, 0.0, 0.0
+    return segment.heading.evaluate(tau, segment)  # type: ignore[arg-type]
+
+
+def tangent_anchor(segments: Sequence[Segment]) -> float:
+    """The start heading [rad] at which the first tangent heading of ``segments`` starts
+    on its path (0 without one): the chain's own consistency can be checked from there
+    before its real start heading is known (segments appended over the wire)."""
+    change = 0.0
+    for segment in segments:
+        if isinstance(segment.heading, Tangent):
+            return segment.heading.start_heading(segment) - change  # type: ignore[arg-type]
+        change += _heading_at(segment, segment.duration)[0]
+    return 0.0
+
+
+def _check_tangent_start(index: int, segment: Segment, tangent: Tangent, heading: float) -> None:
+    """``segment``'s ``tangent`` heading starts within :data:`TANGENT_TOLERANCE` of
+    ``heading`` [rad]."""
+    start = tangent.start_heading(segment)  # type: ignore[arg-type]
+    if abs(wrap(start - heading)) > TANGENT_TOLERANCE:
+        before = "the start pose's psi" if index == 0 else f"segments[{index - 1}]'s end"
+        raise InputError(
+            f"segments[{index}].heading",
+            f"a tangent heading starts at {math.degrees(wrap(start)):.6g} deg, but the "
+            f"heading there ({before}) is {math.degrees(wrap(heading)):.6g} deg; make them "
+            f"agree within {TANGENT_TOLERANCE:g} rad (the offset, or the heading before)",
+        )
+
+
+def _check_blend(
+    index: int, segment: Segment, step: tuple[float, float], yaw_step: float, blend: float
+) -> None:
+    """Segment ``index`` blended from its velocity ``step`` and ``yaw_step`` over ``blend``
+    [s] stays within the segment and the limits (its peaks plus the blend's, a bound)."""
     size = math.hypot(*step)
-    if size == 0.0:
+    if size == 0.0 and yaw_step == 0.0:
         return
     if blend > segment.duration:
         raise InputError(
             "blend",
             f"{blend:g} s is longer than segments[{index}] ({segment.duration:g} s), "
-            "whose velocity step it blends",
+            f"whose {'velocity' if size else 'yaw rate'} step it blends",
         )
-    speed, acceleration = segment.peaks()
     detail = f"segments[{index}]'s peak plus its join's blend"
+    if yaw_step != 0.0:
+        rate, acceleration = (
+            (0.0, 0.0) if segment.heading is None else segment.heading.peaks(segment)  # type: ignore[arg-type]
+        )
+        check_yaw_peaks(
+            "blend", rate + abs(yaw_step), acceleration + 1.5 * abs(yaw_step) / blend, detail
+        )
+    if size == 0.0:
+        return
+    speed, acceleration = segment.peaks()
     _check_peak("blend", "speed", speed + size, MAX_SPEED, "m/s", detail)
     _check_peak(
         "blend",
@@ -607,6 +785,22 @@ def trajectory_from_table(table: Table) -> Trajectory:
     """
     table.reject_unknown({"start_pose", "segments", "blend", "stop_ramp"})
     start = table.numbers("start_pose", 3, [0.0, 0.0, 0.0])
+    segments = segments_from_table(table)
+    blend = table.number("blend", 0.0, low=0.0, high=MAX_DURATION)
+    stop_ramp = table.number("stop_ramp", 0.0, low=0.0, high=MAX_DURATION)
+    try:
+        return Trajectory(segments, (start[0], start[1], math.radians(start[2])), blend, stop_ramp)
+    except InputError as exc:
+        heading = exc.argument.startswith("segments[") and exc.argument.endswith("].heading")
+        if exc.argument not in ("blend", "stop_ramp") and not heading:
+            raise
+        message = str(exc).removeprefix(f"{exc.argument}: ")
+        raise table.error(exc.argument, message, table.data.get(exc.argument)) from None
+
+
+def segments_from_table(table: Table) -> list[Segment]:
+    """The segments of a ``[trajectory]`` table's ``segments`` list, each checked on its
+    own (its limits), not yet chained."""
     raw = table.raw("segments")
     if not isinstance(raw, list) or not raw:
         raise table.error("segments", "must be a non-empty list of tables", raw)
@@ -615,23 +809,37 @@ def trajectory_from_table(table: Table) -> Trajectory:
         if not isinstance(data, dict):
             raise table.error(f"segments[{index}]", "must be a table", data)
         segments.append(_segment(Table(data, table.path, f"{table.key('segments')}[{index}].")))
-    blend = table.number("blend", 0.0, low=0.0, high=MAX_DURATION)
-    stop_ramp = table.number("stop_ramp", 0.0, low=0.0, high=MAX_DURATION)
-    try:
-        return Trajectory(segments, (start[0], start[1], math.radians(start[2])), blend, stop_ramp)
-    except InputError as exc:
-        if exc.argument not in ("blend", "stop_ramp"):
-            raise
-        message = str(exc).removeprefix(f"{exc.argument}: ")
-        raise table.error(exc.argument, message, table.data.get(exc.argument)) from None
+    return segments
 
 
 _KEYS = {
-    "line": {"kind", "duration", "speed", "direction_deg", "ramp"},
-    "sine": {"kind", "duration", "speed", "amplitude", "wavelength", "direction_deg", "ramp"},
-    "circle": {"kind", "duration", "speed", "radius", "direction_deg", "turn", "ramp"},
+    "line": {"kind", "duration", "speed", "direction_deg", "ramp", "heading"},
+    "sine": {
+        "kind",
+        "duration",
+        "speed",
+        "amplitude",
+        "wavelength",
+        "direction_deg",
+        "ramp",
+        "heading",
+    },
+    "circle": {"kind", "duration", "speed", "radius", "direction_deg", "turn", "ramp", "heading"},
+    "waypoints": {"kind", "points", "heading"},
+    "hold": {"kind", "duration", "heading"},
+}
+#: heading profile kind -> its keys (``[trajectory.segments.heading]``)
+_HEADING_KEYS = {
+    "rate": {"kind", "rate_deg", "ramp"},
     "waypoints": {"kind", "points"},
-    "hold": {"kind", "duration"},
+    "tangent": {"kind", "offset_deg"},
+}
+#: a segment's or heading's argument -> its key in a config file
+_TABLE_KEYS = {
+    "direction": "direction_deg",
+    "left": "turn",
+    "heading.rate": "heading.rate_deg",
+    "heading.offset": "heading.offset_deg",
 }
 
 
@@ -645,13 +853,49 @@ def _segment(t: Table) -> Segment:
     try:
         return _segment_of_table(t)
     except InputError as exc:
-        key = {"direction": "direction_deg", "left": "turn"}.get(exc.argument, exc.argument)
-        raise t.error(key, str(exc).removeprefix(f"{exc.argument}: "), t.data.get(key)) from None
+        key = _TABLE_KEYS.get(exc.argument, exc.argument)
+        value: Any = t.data
+        for part in key.split("."):  # the value at the dotted key, if any
+            value = value.get(part) if isinstance(value, dict) else None
+        raise t.error(key, str(exc).removeprefix(f"{exc.argument}: "), value) from None
+
+
+def _heading_of_table(t: Table) -> Heading | None:
+    """A segment's ``heading`` table as a profile (None if absent); angles in degrees
+    (``rate_deg`` [deg/s], ``offset_deg``, ``points = [[t, heading_deg], ...]``)."""
+    if "heading" not in t:
+        return None
+    h = t.table("heading")
+    kind = h.string("kind", choices=tuple(_HEADING_KEYS))
+    h.reject_unknown(_HEADING_KEYS[kind])
+    if kind == "rate":
+        return YawRate(
+            math.radians(h.number("rate_deg")), h.number("ramp", 0.0, low=0.0, high=MAX_DURATION)
+        )
+    if kind == "tangent":
+        return Tangent(math.radians(h.number("offset_deg", 0.0)))
+    points = h.raw("points")
+    if (
+        not isinstance(points, list)
+        or not 2 <= len(points) <= MAX_HEADING_POINTS
+        or not all(isinstance(p, list) and len(p) == 2 for p in points)
+    ):
+        raise h.error(
+            "points",
+            f"must be a list of 2 to {MAX_HEADING_POINTS} [t, heading_deg] entries",
+            points if not isinstance(points, list) or len(points) < 20 else None,
+        )
+    try:
+        array = np.array(points, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise h.error("points", "must be a list of [t, heading_deg] numbers", points) from None
+    return HeadingWaypoints(tuple(array[:, 0].tolist()), tuple(np.radians(array[:, 1]).tolist()))
 
 
 def _segment_of_table(t: Table) -> Segment:
     kind = t.string("kind", choices=tuple(_KEYS))
     t.reject_unknown(_KEYS[kind])
+    heading = _heading_of_table(t)
     if kind == "waypoints":
         points = t.raw("points")
         if (
@@ -672,15 +916,17 @@ def _segment_of_table(t: Table) -> Segment:
             or np.any(np.diff(array[:, 0]) <= 0)
         ):
             raise t.error("points", "times must start at 0 and increase; values finite", points)
-        return Waypoints(tuple(array[:, 0]), tuple(map(tuple, array[:, 1:] - array[0, 1:])))
+        return Waypoints(
+            tuple(array[:, 0]), tuple(map(tuple, array[:, 1:] - array[0, 1:])), heading
+        )
     duration = t.number("duration", low=0.0, strict_low=True, high=MAX_DURATION)
     if kind == "hold":
-        return Hold(duration)
+        return Hold(duration, heading)
     speed = t.number("speed", low=0.0, high=MAX_SPEED)
     direction = math.radians(t.number("direction_deg", 0.0))
     ramp = t.number("ramp", 0.0, low=0.0, high=duration)
     if kind == "line":
-        return Line(duration, speed, direction, ramp)
+        return Line(duration, speed, direction, ramp, heading)
     if kind == "sine":
         return Sine(
             duration,
@@ -689,8 +935,8 @@ def _segment_of_table(t: Table) -> Segment:
             t.number("wavelength", low=MIN_LENGTH, high=MAX_EXTENT),
             direction,
             ramp,
+            heading,
         )
     left = t.string("turn", Turn.LEFT, choices=tuple(Turn)) == Turn.LEFT
-    return Circle(
-        duration, speed, t.number("radius", low=MIN_LENGTH, high=MAX_EXTENT), direction, left, ramp
-    )
+    radius = t.number("radius", low=MIN_LENGTH, high=MAX_EXTENT)
+    return Circle(duration, speed, radius, direction, left, ramp, heading)
