@@ -24,6 +24,7 @@ TEST_DURATION = {
     "all-low-mu-stop-go": 8.0,
     "ice-strip-accel-turn": 4.0,
     "rotating-translation": 8.0,
+    "yawing-translation": 4.0,
     "paper-4096": 30.0,
     "paper-1024": 6.0,
     "mu-drop-in-turn": 7.0,
