@@ -186,14 +186,15 @@ class HeadingWaypoints:
         a = 6 * p0 + 3 * m0 - 6 * p1 + 3 * m1
         b = -6 * p0 - 4 * m0 + 6 * p1 - 2 * m1
         c = m0
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(all="ignore"):  # tiny intervals: inf (or nan), refused as inf
             vertex = np.where(a != 0.0, np.clip(-b / (2 * a), 0.0, 1.0), 0.0)
-        rate = max(
-            float(np.abs((a * u**2 + b * u + c) / dt).max())
-            for u in (np.zeros_like(dt), np.ones_like(dt), vertex)
-        )
-        start, end = b / dt**2, (2 * a + b) / dt**2
-        return rate, float(max(np.abs(start).max(), np.abs(end).max()))
+            rate = max(
+                float(np.abs((a * u**2 + b * u + c) / dt).max())
+                for u in (np.zeros_like(dt), np.ones_like(dt), vertex)
+            )
+            start, end = b / dt**2, (2 * a + b) / dt**2
+            acceleration = float(max(np.abs(start).max(), np.abs(end).max()))
+        return _inf_unless_finite(rate), _inf_unless_finite(acceleration)
 
     def evaluate(self, tau: float, segment: Timed) -> tuple[float, float, float]:
         times, headings, slopes = self._lists
@@ -217,6 +218,10 @@ class HeadingWaypoints:
             / dt,
             ((12 * u - 6) * p0 + (6 * u - 4) * m0 + (-12 * u + 6) * p1 + (6 * u - 2) * m1) / dt**2,
         )
+
+
+def _inf_unless_finite(value: float) -> float:
+    return value if math.isfinite(value) else math.inf
 
 
 @dataclass(frozen=True)
