@@ -71,10 +71,10 @@ def test_pcv_run_tracks_a_trajectory_with_a_heading_profile(tmp_path):
     )
     assert code == 0
     metrics = json.loads(report.read_text())["modes"]["qp"]
-    assert metrics["max_error_m"] < 0.02 and metrics["mean_error_m"] < 0.005, metrics
+    assert metrics["max_error_m"] < 0.005 and metrics["mean_error_m"] < 0.002, metrics
     assert metrics["fallbacks"] == 0
     record = record_of_recording(read_recording(recording), require_truth=True)
     desired, actual = np.asarray(record.desired), np.asarray(record.actual)
-    assert np.ptp(desired[:, 2]) > math.radians(100)  # it turned: 45 + 75 + 17 deg
+    assert np.ptp(desired[:, 2]) > math.radians(100)  # it turned: 45 + 75 + 34 deg and more
     heading_error = np.abs(np.remainder(desired[:, 2] - actual[:, 2] + np.pi, 2 * np.pi) - np.pi)
-    assert heading_error.max() < math.radians(2.0), math.degrees(heading_error.max())
+    assert heading_error.max() < math.radians(0.5), math.degrees(heading_error.max())
