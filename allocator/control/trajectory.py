@@ -54,11 +54,10 @@ T / 2``, added yaw rate ``|dw|`` and yaw acceleration ``1.5 |dw| / T``, checked)
 The heading itself never steps: a tangent heading must start at the heading before
 it (checked). ``stop_ramp = S`` [s] appends a stop: from the end velocity v and yaw
 rate w to rest over S s with the same smoothstep (peak decelerations ``1.5 |v| / S``
-and ``1.5 |w| / S``, checked), instead of the reference stopping dead at the end. Both default to 0
-(steps and a dead stop, as before); ``pcv drive`` does not carry them over the wire.
-Errors are
-:class:`~allocator.errors.InputError` naming the field (``ConfigError`` naming the
-dotted key from a file).
+and ``1.5 |w| / S``, checked), instead of the reference stopping dead at the end.
+Both default to 0 (steps and a dead stop, as before); ``pcv drive`` does not carry
+them over the wire. Errors are :class:`~allocator.errors.InputError` naming the field
+(``ConfigError`` naming the dotted key from a file).
 """
 
 from __future__ import annotations
