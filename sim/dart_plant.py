@@ -6,7 +6,8 @@ collision wheels of radius r) and a fixed box whose top face is the plane z = 0
 with friction ``ground_mu`` (1 by default). DART takes the smaller friction of
 the two bodies in contact, so setting each wheel's friction every physics step
 from the terrain model sets the contact's friction. Self-collision and
-deactivation (sleeping) are off.
+deactivation (sleeping) are off. With tyre creep (``creep_compliance`` > 0) the
+ground is instead one yielding pad per wheel (:mod:`sim.creep`).
 
 Each control period: the command goes to the :class:`~sim.motor_driver.MotorDriver`;
 then for each physics step the terrain sets the wheels' mu at their contact
@@ -35,6 +36,7 @@ from allocator.model.urdf import vehicle_urdf
 from allocator.model.vehicle import Vehicle
 from allocator.validation import as_integer
 from sim.checks import as_table
+from sim.creep import add_creep_pads, ground_box
 from sim.encoder import Encoder
 from sim.motor_driver import MotorDriver, MotorDriverConfig
 from sim.plant import (
@@ -151,18 +153,23 @@ class DartPlant(Plant):
         skel = dart.utils.DartLoader().parseSkeletonString(vehicle_urdf(vehicle), dart.common.Uri())
         if skel is None:
             raise PlantError("DART could not parse the vehicle's URDF")
-        ground = dart.dynamics.Skeleton("ground")
-        _, ground_body = ground.createWeldJointAndBodyNodePair(None)
-        depth = 1.0
-        shape_node = ground_body.createShapeNode(
-            dart.dynamics.BoxShape([config.ground_size, config.ground_size, depth])
-        )
-        shape_node.setRelativeTranslation([0.0, 0.0, -depth / 2])
-        shape_node.createVisualAspect()
-        shape_node.createCollisionAspect()
-        shape_node.createDynamicsAspect().setFrictionCoeff(config.ground_mu)
         world.addSkeleton(skel)
-        world.addSkeleton(ground)
+        wheels = [skel.getBodyNode(f"wheel_{i}") for i in range(1, N_CASTERS + 1)]
+        if config.creep_compliance > 0.0:  # a pad per wheel that yields to its force
+            add_creep_pads(
+                world,
+                skel,
+                wheels,
+                creep_compliance=config.creep_compliance,
+                physics_dt=config.physics_dt,
+                ground_size=config.ground_size,
+                ground_mu=config.ground_mu,
+            )
+        else:
+            ground = dart.dynamics.Skeleton("ground")
+            _, ground_body = ground.createWeldJointAndBodyNodePair(None)
+            ground_box(ground_body, config.ground_size, config.ground_mu)
+            world.addSkeleton(ground)
 
         # joint order of the project -> DART dof index
         self._dofs = np.array([skel.getJoint(name).getIndexInSkeleton(0) for name in JOINT_NAMES])
@@ -176,7 +183,7 @@ class DartPlant(Plant):
         self._steer_dofs = self._dofs[STEER]
         self._steer_dof_list = self._steer_dofs.tolist()
         self._chassis = skel.getBodyNode("chassis")
-        self._wheels = [skel.getBodyNode(f"wheel_{i}") for i in range(1, N_CASTERS + 1)]
+        self._wheels = wheels
         # [w; v] in W of L's origin and of each wheel centre, DART's very numbers at a
         # third of the cost of BodyNode.getSpatialVelocity (the binding of a Frame
         # method on a BodyNode pays for casting it to its virtual base, ~7 us): for the

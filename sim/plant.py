@@ -107,6 +107,10 @@ class PlantConfig:
         ground_mu: friction coefficient of the ground [-] (terrain values above
             it have no effect).
         ground_size: side of the square ground box [m].
+        creep_compliance: tyre creep c [(m/s)/N], >= 0: each wheel's contact slips at
+            -c times the tangential force it transmits (longitudinal and lateral
+            alike, within the friction bound; :mod:`sim.creep`). 0 (the default): rigid
+            contact, no creep.
     """
 
     physics_dt: float = 1e-3
@@ -117,6 +121,7 @@ class PlantConfig:
     spawn_clearance: float = 0.002
     ground_mu: float = 1.0
     ground_size: float = 200.0
+    creep_compliance: float = 0.0
 
     def __post_init__(self) -> None:
         positive: dict[str, Any] = {"low": 0.0, "strict_low": True}
@@ -129,6 +134,7 @@ class PlantConfig:
             "spawn_clearance": as_number("spawn_clearance", self.spawn_clearance, low=0.0),
             "ground_mu": as_number("ground_mu", self.ground_mu, low=0.0),
             "ground_size": as_number("ground_size", self.ground_size, **positive),
+            "creep_compliance": as_number("creep_compliance", self.creep_compliance, low=0.0),
         }
         for name, value in checked.items():
             object.__setattr__(self, name, value)

@@ -118,6 +118,7 @@ initial_steer = [0.0, 0.1, 0.0, -0.1]
 spawn_clearance = 0.002
 ground_mu = 1.0
 ground_size = 100.0
+creep_compliance = 3.5e-5
 
 [motor_driver]
 current_time_constant = 0.001

@@ -27,6 +27,7 @@ TEST_DURATION = {
     "paper-4096": 30.0,
     "paper-1024": 6.0,
     "mu-drop-in-turn": 7.0,
+    "creep-tyres": 30.0,
 }
 
 
@@ -52,6 +53,15 @@ def test_the_paper_scenarios_differ_from_the_paper_only_in_the_encoders():
         assert scenario["motor_driver"].pop("counts_per_rev") == counts
         del scenario["name"], scenario["vehicle"]
         assert scenario == paper
+
+
+def test_the_creep_scenario_is_the_paper_on_creeping_tyres():
+    paper = tomllib.loads((SCENARIOS.parent / "paper.toml").read_text())
+    scenario = tomllib.loads((SCENARIOS / "creep-tyres.toml").read_text())
+    assert scenario["plant"].pop("creep_compliance") == 3.5e-5  # [(m/s)/N], docs/plant.md
+    for table in (paper, scenario):
+        del table["name"], table["vehicle"]
+    assert scenario == paper
 
 
 @pytest.mark.slow
