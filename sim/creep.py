@@ -14,11 +14,11 @@ therefore builds the same law from bound parts: instead of one fixed ground box,
 box per wheel (``creep_pad_1`` .. ``creep_pad_4``, top face z = 0, friction
 ``ground_mu``), each on a ``TranslationalJoint2D`` (x, y) to the world with viscous
 damping d and mass m, and colliding only with its own wheel. The wheel grips its pad
-as before (rigid contact, Coulomb bound mu N); the pad slides under the force at
-v = F / d after a lag. DART integrates the joint damping implicitly but solves the
-contact with the pad's free inverse mass, so one physics step of dt gives the
-steady compliance 1 / d + dt / m (checked to 3e-4 in tests/sim/test_creep.py): the
-pad's parameters are chosen so that this is c, with a lag of a few physics steps:
+as before (rigid contact, Coulomb bound mu N); the pad yields to the force. DART
+integrates the joint damping implicitly but solves the contact with the pad's free
+inverse mass, so physics steps of dt give the steady compliance 1 / d + dt / m (to
+1e-3 in tests/sim/test_creep.py): the pad's parameters are chosen so that this is c,
+with a lag of a few physics steps:
 
     m = PAD_MASS_STEPS dt / c,    1 / d = c - dt / m = c (1 - 1 / PAD_MASS_STEPS).
 
