@@ -23,9 +23,6 @@ plant`` / ``pcv serve`` ``--cpu``, ``--realtime``). Every session is loopback-on
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import gc
-import logging
 import multiprocessing
 import os
 import platform
@@ -35,27 +32,16 @@ from pathlib import Path
 
 import numpy as np
 
+from bench.realtime_service import (
+    parse_cpus,
+    realtime_experiment,
+    run_plant_realtime,
+    start_allocator,
+    stop_process,
+)
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _allocator(
-    path: str,
-    mode: str,
-    vehicle: str,
-    listen: str,
-    period: float,
-    stop,
-    cpu: int | None = None,
-    realtime: bool = False,
-) -> None:
-    """The allocator node of ``path`` with its control period set to ``period`` [s]."""
-    logging.basicConfig(level=logging.WARNING)
-    from allocator.service.node import serve
-    from allocator.service.node_config import load_node_config
-    from allocator.service.zenoh_config import loopback_config
-
-    config = dataclasses.replace(load_node_config(path, vehicle, mode), period=period)
-    serve(config, loopback_config(listen=[listen]), stop, cpu=cpu, realtime=realtime)
+__all__ = ["main", "parse_cpus", "run"]  # parse_cpus: bench/bench_zenoh.py takes it from here
 
 
 def run(
@@ -70,58 +56,31 @@ def run(
     """One realtime run; the plant's counts plus command ages and tracking error.
     ``cpus``: (plant, allocator) CPUs; the plant's pinning and priority are undone after
     the run."""
-    import zenoh
+    from allocator.service.zenoh_config import endpoint, free_port
 
-    from allocator.service.process_tuning import freeze_gc, tune_process
-    from allocator.service.zenoh_config import endpoint, free_port, loopback_config
-    from sim.experiment import load_experiment
-    from sim.plant_node import PlantNode
-
-    experiment = load_experiment(config)
+    experiment = realtime_experiment(config, duration, period)
     steps = round(duration / period)
-    experiment = dataclasses.replace(
-        experiment,
-        duration=duration,
-        plant_config=dataclasses.replace(experiment.plant_config, control_period=period),
-    )
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
     stop = context.Event()
-    process = context.Process(
-        target=_allocator,
-        name="allocator",
-        args=(config, mode, vehicle, where, period, stop, cpus and cpus[1], realtime),
+    process = start_allocator(
+        context, config, mode, vehicle, where, period, stop, cpus and cpus[1], realtime
     )
-    process.start()
     ages = np.full(steps, -1)
     error = np.full(steps, np.nan)
-    affinity, policy = os.sched_getaffinity(0), os.sched_getscheduler(0)
+
+    def on_step(k: int, command, truth) -> None:
+        if command is not None:
+            ages[k] = k - command.frame_seq  # frame k was current when applied
+        desired = experiment.trajectory.reference((k + 1) * period).pose
+        error[k] = np.hypot(*(desired[:2] - truth.pose[:2]))
+
     try:
-        tune_process(cpus and cpus[0], realtime)
-        with zenoh.open(loopback_config(connect=[where])) as session:
-            node = PlantNode(session, experiment, vehicle)
-            freeze_gc()
-
-            def on_step(k: int, command, truth) -> None:
-                if command is not None:
-                    ages[k] = k - command.frame_seq  # frame k was current when applied
-                desired = experiment.trajectory.reference((k + 1) * period).pose
-                error[k] = np.hypot(*(desired[:2] - truth.pose[:2]))
-
-            try:
-                counts = node.run_realtime(steps, threading.Event(), on_step)
-            finally:
-                node.close()
+        counts, _ = run_plant_realtime(
+            experiment, where, vehicle, threading.Event(), on_step, cpus and cpus[0], realtime
+        )
     finally:
-        os.sched_setaffinity(0, affinity)
-        if os.sched_getscheduler(0) != policy:
-            os.sched_setscheduler(0, policy, os.sched_param(0))
-        gc.unfreeze()
-        stop.set()
-        process.join(10.0)
-        if process.is_alive():
-            process.terminate()
-            process.join(5.0)
+        stop_process(process, stop)
     n = counts["periods"]
     applied = ages[:n][ages[:n] >= 0]
     return {
@@ -131,17 +90,6 @@ def run(
         "mean_error_cm": 100 * float(np.nanmean(error[:n])),
         "max_error_cm": 100 * float(np.nanmax(error[:n])),
     }
-
-
-def parse_cpus(parser: argparse.ArgumentParser, text: str | None) -> tuple[int, int] | None:
-    """``--cpus PLANT,ALLOCATOR`` as two CPU numbers (None if not given)."""
-    if text is None:
-        return None
-    try:
-        plant, allocator = (int(c) for c in text.split(","))
-    except ValueError:
-        parser.error(f"--cpus {text}: two CPU numbers, PLANT,ALLOCATOR (e.g. 0,1)")
-    return plant, allocator
 
 
 def main(argv: list[str] | None = None) -> int:
