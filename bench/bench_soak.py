@@ -75,6 +75,10 @@ TARGET_MISSED = 0.1  #: [%] of the periods
 TICK = 0.1  #: [s] how often the user checks the plant's progress
 REPORT_TIMEOUT = 30.0  #: [s] wait for the plant's report once it was asked to stop
 MB = 1024 * 1024
+#: [s] of plant time: the RSS after the warm-up and at the end are the medians of the samples
+#: in this window after the warm-up and in the last one (a third of the run after the
+#: warm-up if shorter): a backlog under load moves a single sample by up to ~1 %
+RSS_WINDOW = 60.0
 
 
 class Route:
@@ -140,7 +144,7 @@ class Sample:
 
 @dataclasses.dataclass
 class SoakResult:
-    """What one soak measured (module docstring); times in seconds, memory in bytes."""
+    """What one soak measured (module docstring); times in seconds, memory in bytes (MiB in the table)."""
 
     period: float
     duration: float  #: asked, of plant time
@@ -169,20 +173,38 @@ class SoakResult:
     def plant_time(self) -> float:
         return self.periods * self.period
 
-    def warm(self) -> Sample | None:
-        """The first sample at or after the warm-up's end."""
-        return next((s for s in self.samples if s.t >= self.warmup), None)
+    def _after_warmup(self) -> list[Sample]:
+        return [s for s in self.samples if s.t >= self.warmup]
+
+    def rss(self, process: str, where: str) -> tuple[float, float, float] | None:
+        """``process``'s RSS [bytes] ``where`` = ``"warm"`` (the window after the
+        warm-up), ``"end"`` (the last window) or ``"peak"`` (the largest after the
+        warm-up), with the window's first and last sample times [s]; a window's RSS is
+        the median of its samples (:data:`RSS_WINDOW`). None: under 2 samples after the
+        warm-up."""
+        after = self._after_warmup()
+        if len(after) < 2:
+            return None
+        if where == "peak":
+            top = max(after, key=lambda s: getattr(s, process))
+            return float(getattr(top, process)), top.t, top.t
+        window = min(RSS_WINDOW, (after[-1].t - after[0].t) / 3)
+        if where == "warm":
+            chosen = [s for s in after if s.t <= after[0].t + window]
+        else:
+            chosen = [s for s in after if s.t >= after[-1].t - window]
+        median = float(np.median([getattr(s, process) for s in chosen]))
+        return median, chosen[0].t, chosen[-1].t
 
     def growth(self, process: str) -> float | None:
-        """RSS growth [%] of ``process`` from :meth:`warm` to the last sample."""
-        warm = self.warm()
-        if warm is None or warm is self.samples[-1]:
+        """RSS growth [%] of ``process`` from the window after the warm-up to the last."""
+        warm, end = self.rss(process, "warm"), self.rss(process, "end")
+        if warm is None or end is None:
             return None
-        first, last = getattr(warm, process), getattr(self.samples[-1], process)
-        return 100.0 * (last - first) / first
+        return 100.0 * (end[0] - warm[0]) / warm[0]
 
     def trend(self, process: str) -> float | None:
-        """Least-squares RSS slope [MB/h] of ``process`` over the samples after warm-up."""
+        """Least-squares RSS slope [MiB/h] of ``process`` over the samples after warm-up."""
         points = [(s.t, getattr(s, process)) for s in self.samples if s.t >= self.warmup]
         if len(points) < 3:
             return None
@@ -209,7 +231,10 @@ class SoakResult:
     def to_json(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["plant_time"] = self.plant_time
-        out["warm_sample"] = None if self.warm() is None else dataclasses.asdict(self.warm())
+        out["rss"] = {
+            p: {where: self.rss(p, where) for where in ("warm", "end", "peak")}
+            for p in ("plant", "allocator")
+        }
         out["growth_pct"] = {p: self.growth(p) for p in ("plant", "allocator")}
         out["trend_mb_per_h"] = {p: self.trend(p) for p in ("plant", "allocator")}
         out["targets"] = self.targets()
@@ -432,7 +457,7 @@ def soak(
                             say(
                                 f"# t {t:.0f} s: RSS plant / allocator "
                                 + (
-                                    f"{last.plant / MB:.1f} / {last.allocator / MB:.1f} MB"
+                                    f"{last.plant / MB:.1f} / {last.allocator / MB:.1f} MiB"
                                     if last
                                     else "-"
                                 )
@@ -507,22 +532,38 @@ def _share(count: int | None, periods: int) -> str:
     return f"{count} ({100 * count / periods:.3f} %)" if periods else str(count)
 
 
-def _mb(value: int | None) -> str:
-    return "-" if value is None else f"{value / MB:.1f}"
+def _rss(result: SoakResult, process: str) -> str:
+    warm, end, peak = (result.rss(process, where) for where in ("warm", "end", "peak"))
+    if warm is None or end is None or peak is None:
+        return "-"
+    return (
+        f"{warm[0] / MB:.1f} (median, t {warm[1]:.0f}-{warm[2]:.0f} s) / {end[0] / MB:.1f} "
+        f"(t {end[1]:.0f}-{end[2]:.0f} s) / {peak[0] / MB:.1f} (t {peak[1]:.0f} s)"
+    )
 
 
 def _signed(value: float | None, unit: str, digits: int = 2) -> str:
     return "-" if value is None else f"{value:+.{digits}f} {unit}"
 
 
-def _counters(counts: dict[str, int]) -> str:
-    return ", ".join(f"{name}: {n}" for name, n in sorted(counts.items())) or "none"
+def _counter_rows(node: str, counts: dict[str, int]) -> list[tuple[str, str, str, str]]:
+    """A summary row of ``node``'s health counters (rejected inputs, fallbacks, other
+    events), then a row per counter (``"<node>: <kind>: <reason>"``)."""
+    from allocator.service.health import REJECTED_KINDS
+
+    kinds = {name: name.split(":", 1)[0] for name in counts}
+    rejected = sum(n for name, n in counts.items() if kinds[name] in REJECTED_KINDS)
+    fallbacks = sum(n for name, n in counts.items() if kinds[name] == "fallback")
+    other = sum(counts.values()) - rejected - fallbacks
+    summary = f"{rejected} rejected inputs, {fallbacks} fallbacks, {other} other events"
+    rows = [(f"{node} counters", summary, "", "")]
+    return rows + [(f"{node}: {name}", str(n), "", "") for name, n in sorted(counts.items())]
 
 
 def table(result: SoakResult) -> list[str]:
     """The result as a markdown table: ``| quantity | value | target | result |``."""
     verdict = {name: "PASS" if ok else "FAIL" for name, ok in result.targets().items()}
-    n, warm, last = result.periods, result.warm(), result.samples[-1] if result.samples else None
+    n = result.periods
     rows = [
         (
             "duration (plant time)",
@@ -544,18 +585,15 @@ def table(result: SoakResult) -> list[str]:
     for process in ("plant", "allocator"):
         rows += [
             (
-                f"{process} RSS at warm-up end / end [MB]",
-                f"{_mb(warm and getattr(warm, process))} (t {warm.t:.0f} s) / "
-                f"{_mb(last and getattr(last, process))} (t {last.t:.0f} s)"
-                if warm and last
-                else f"- / {_mb(last and getattr(last, process))}",
+                f"{process} RSS after warm-up / at the end / peak [MiB]",
+                _rss(result, process),
                 "",
                 "",
             ),
             (
                 f"{process} RSS growth",
                 f"{_signed(result.growth(process), '%', 3)} (trend "
-                f"{_signed(result.trend(process), 'MB/h')})",
+                f"{_signed(result.trend(process), 'MiB/h')})",
                 f"< {TARGET_RSS_GROWTH:g} %",
                 verdict[f"{process} RSS growth"],
             ),
@@ -574,8 +612,8 @@ def table(result: SoakResult) -> list[str]:
             verdict["legs accepted"],
         ),
         ("allocator frames answered", str(result.allocator_answered or "-"), "", ""),
-        ("plant counters", _counters(result.plant_counts), "", ""),
-        ("allocator counters", _counters(result.allocator_counts), "", ""),
+        *_counter_rows("plant", result.plant_counts),
+        *_counter_rows("allocator", result.allocator_counts),
         (
             "load average start / end",
             f"{result.load_start:.2f} / {result.load_end:.2f}",

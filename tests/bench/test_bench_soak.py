@@ -23,9 +23,9 @@ QUANTITIES = (
     "late",
     "held",
     "missed deadlines",
-    "plant RSS at warm-up end / end [MB]",
+    "plant RSS after warm-up / at the end / peak [MiB]",
     "plant RSS growth",
-    "allocator RSS at warm-up end / end [MB]",
+    "allocator RSS after warm-up / at the end / peak [MiB]",
     "allocator RSS growth",
     "tracking error mean / max [cm]",
     "trajectory legs sent / confirmed",
@@ -76,9 +76,14 @@ def _check_consistent(result, rows):
     assert n == result["on_time"] + result["late"] + result["held"]
     assert f"({n} periods" in rows["duration (plant time)"][0]
     assert rows["on time"][0].startswith(f"{result['on_time']} (")
+    for node in ("plant", "allocator"):  # a row per counter
+        for name, count in result[f"{node}_counts"].items():
+            assert rows[f"{node}: {name}"][0] == str(count)
     assert result["missed_deadlines"] == result["plant_counts"].get("deadline: missed", 0)
     assert 0 < result["allocator_answered"] <= n + 1
-    assert result["samples"] and result["warm_sample"] is not None
+    assert result["samples"]
+    for rss in result["rss"].values():  # medians of windows after the warm-up, the peak
+        assert rss["warm"][0] > 0 and rss["end"][0] > 0 and rss["peak"][0] >= rss["end"][0]
     assert all(s["plant"] > 0 and s["allocator"] > 0 for s in result["samples"])
     assert (
         np.isfinite(result["error_mean_cm"]) and result["error_max_cm"] >= result["error_mean_cm"]
