@@ -74,6 +74,7 @@ TARGET_RSS_GROWTH = 1.0  #: [%] per process, from the warm-up's end to the end
 TARGET_MISSED = 0.1  #: [%] of the periods
 TICK = 0.1  #: [s] how often the user checks the plant's progress
 REPORT_TIMEOUT = 30.0  #: [s] wait for the plant's report once it was asked to stop
+HEALTH_TIMEOUT = 30.0  #: [s] wait for the allocator's health report at the end
 MB = 1024 * 1024
 #: [s] of plant time: the RSS after the warm-up and at the end are the medians of the samples
 #: in this window after the warm-up and in the last one (a third of the run after the
@@ -372,7 +373,8 @@ def soak(
     ``interrupted``, both children are stopped either way."""
     import zenoh
 
-    from allocator.service.waits import ask_health
+    from allocator.errors import NodeNotAnswering
+    from allocator.service.waits import wait_for_node
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from allocator.wire.keys import vehicle_keys
 
@@ -478,14 +480,12 @@ def soak(
                 stop_plant.set()
                 if receiver.poll(REPORT_TIMEOUT):
                     report = receiver.recv()
-                health = None
-                for _ in range(5):  # the node's counters, however loaded the machine
-                    health = ask_health(session, vehicle, timeout=2.0)
-                    if health is not None:
-                        break
-                if health is None:
-                    result.problems.append("the allocator did not answer the health query")
+                try:  # the node's counters, however loaded the machine
+                    health = wait_for_node(session, vehicle, HEALTH_TIMEOUT)
+                except NodeNotAnswering as exc:
+                    result.problems.append(f"allocator health: {exc}")
                 else:
+                    assert health is not None  # no stop event: an answer or the timeout
                     result.allocator_counts = health["counts"]
                     result.allocator_answered = health.get("answered")
         except KeyboardInterrupt:

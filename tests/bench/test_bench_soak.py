@@ -64,8 +64,10 @@ def _table(stdout):
     return rows
 
 
-def _check_consistent(result, rows):
+def _check_consistent(result, stdout):
     """The table's fields are there and its counters add up."""
+    assert not result["problems"], stdout
+    rows = _table(stdout)
     assert set(QUANTITIES) <= set(rows)
     assert set(result["targets"]) >= TARGETS
     for name, ok in result["targets"].items():
@@ -88,7 +90,6 @@ def _check_consistent(result, rows):
     assert (
         np.isfinite(result["error_mean_cm"]) and result["error_max_cm"] >= result["error_mean_cm"]
     )
-    assert not result["problems"]
 
 
 def test_the_route_goes_out_and_back_each_leg_from_where_the_last_ended():
@@ -131,7 +132,7 @@ def test_a_short_soak_ends_with_the_table_and_consistent_counters(tmp_path, caps
     (result,) = json.loads(json_file.read_text())
     assert code == 1  # 6 s is below the duration target
     assert result["targets"]["duration"] is False and not result["interrupted"]
-    _check_consistent(result, _table(capsys.readouterr().out))
+    _check_consistent(result, capsys.readouterr().out)
     assert result["periods"] == 6000
     assert (
         result["legs_sent"] == result["legs_confirmed"] == 2
@@ -163,7 +164,7 @@ def test_sigterm_stops_both_children_and_prints_the_partial_table(tmp_path):
     assert "INTERRUPTED: partial" in stdout
     (result,) = json.loads(json_file.read_text())
     assert result["interrupted"] and not result["targets"]["duration"]
-    _check_consistent(result, _table(stdout))
+    _check_consistent(result, stdout)
     assert result["periods"] < 300_000
     pids = re.search(r"allocator pid (\d+), plant pid (\d+)", stdout).groups()
     for pid in map(int, pids):  # both children ended (and were reaped)
