@@ -25,7 +25,8 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/allocation.cpp
   src/core/period.cpp
   src/core/qp_daqp.cpp
-  src/core/period_bindings.cpp)
+  src/core/period_bindings.cpp
+  src/core/wire_codec.cpp)
 target_include_directories(_core PRIVATE src/core)
 # Results must match numpy to round-off: -O3 (Release) without any fast-math, and no
 # contraction of a*b+c into FMA (which -march=... would otherwise allow).

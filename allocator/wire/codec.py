@@ -46,6 +46,7 @@ import numpy as np
 from google.protobuf.message import DecodeError, Message
 
 from allocator.errors import InputError, MessageError
+from allocator.wire.fast_codec import FAST_DECODE, FAST_ENCODE
 from allocator.wire.fields import (
     _STATUS,
     _bools,
@@ -454,7 +455,12 @@ def to_message(kind: MessageKind | str, value: WireValue) -> Message:
 
 
 def encode(kind: MessageKind | str, value: WireValue) -> bytes:
-    """Serialize a library value (:func:`to_message`) to a payload."""
+    """Serialize a library value (:func:`to_message`) to a payload (an encoder frame or
+    a torque command of the usual kind in one compiled call:
+    :mod:`allocator.wire.fast_codec`, the same bytes)."""
+    fast = FAST_ENCODE.get(cast(MessageKind, kind)) if isinstance(kind, str) else None
+    if fast is not None and (payload := fast(value)) is not None:
+        return payload
     return to_message(kind, value).SerializeToString()
 
 
@@ -494,6 +500,9 @@ def decode(kind: MessageKind | str, payload: bytes) -> WireValue:
             :data:`MAX_PAYLOAD_BYTES`, truncated or garbage bytes, wrong schema version,
             missing fields, wrong sizes, non-finite or out-of-range values.
     """
+    fast = FAST_DECODE.get(cast(MessageKind, kind)) if isinstance(kind, str) else None
+    if fast is not None and (value := fast(payload)) is not None:
+        return value  # a canonical valid payload (allocator.wire.fast_codec): the same value
     codec = _codec(kind)
     if not isinstance(payload, bytes | bytearray | memoryview):
         raise MessageError(f"{kind}: payload must be bytes. Got: {type(payload).__name__}")

@@ -20,3 +20,6 @@ pcv::VehicleParams vehicle_params(nanobind::handle vehicle);
 
 // _core.Allocator, _core.Period and their helpers (period_bindings.cpp).
 void bind_period(nanobind::module_& m);
+
+// The wire fast path: EncoderFrame and TorqueCommand from and to bytes (wire_codec.cpp).
+void bind_wire(nanobind::module_& m);

@@ -235,6 +235,7 @@ NB_MODULE(_core, m) {
       "(tests/compiled/). Kernels write into preallocated float64 arrays.";
 
   bind_period(m);  // the fused period (period_bindings.cpp)
+  bind_wire(m);    // the wire fast path (wire_codec.cpp)
 
   m.def("integrate_pose",
         [](Out pose, In twist, double dt) {
