@@ -35,7 +35,7 @@ def _serve_command(args: argparse.Namespace) -> int:
     zenoh_config = session_config(args)
     stop = threading.Event()
     stop_on_signals(stop)
-    serve(config, zenoh_config, stop, cpu=args.cpu, realtime=args.realtime)
+    serve(config, zenoh_config, stop, cpu=args.cpu, realtime=args.realtime, spin=args.spin)
     return 0
 
 
@@ -90,6 +90,20 @@ def _health_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _spin_seconds(text: str) -> float:
+    """``--spin S``: seconds in [0, 1]; a bad value is a usage error (exit 2, one line)."""
+    import argparse
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds. Got: {text!r}") from None
+    if not math.isfinite(value) or not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 and <= 1 s. Got: {text}")
+    return value
+
+
 def _add_tuning_arguments(p: argparse.ArgumentParser) -> None:
     """``--cpu N`` and ``--realtime`` (:mod:`allocator.service.process_tuning`)."""
     p.add_argument(
@@ -122,6 +136,13 @@ def add_commands(sub: Subparsers) -> None:
     )
     add_zenoh_arguments(p)
     _add_tuning_arguments(p)
+    p.add_argument(
+        "--spin",
+        type=_spin_seconds,
+        metavar="S",
+        help="after answering a frame, poll for the next one this long before blocking "
+        "(default 0.002; 0: block at once; docs/performance.md)",
+    )
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
     p.add_argument(

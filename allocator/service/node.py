@@ -85,6 +85,12 @@ FRAME_INBOX = 256
 FRAME_BUDGET = 16
 #: trajectory updates, mode queries and plant token events waiting (beyond: dropped, counted)
 INPUT_INBOX = 64
+#: [s] after answering, the loop polls its frame inbox this long before it blocks in it
+#: (``pcv serve --spin``; 0: block at once): the next frame of a 1 kHz plant then finds the
+#: loop running, on a core that ran nothing else meanwhile, instead of waking it (a wake-up
+#: costs a scheduler round and cold caches: docs/performance.md, "The message path in
+#: C++ and the spin"). Bounded: with no frames the loop blocks after this long.
+FRAME_SPIN = 0.002
 
 
 class AllocatorNode:
@@ -199,12 +205,15 @@ class AllocatorNode:
 
     # ------------------------------------------------------------ control loop
 
-    def run(self, stop: threading.Event, max_frames: int | None = None) -> None:
+    def run(
+        self, stop: threading.Event, max_frames: int | None = None, spin: float | None = None
+    ) -> None:
         """Serve until ``stop`` is set (or ``max_frames`` frames are answered).
 
-        The loop blocks in the frame inbox; a second thread serves the other inputs
-        (:meth:`_serve_inputs`) and closes the frame inbox when ``stop`` is set (within
-        :data:`POLL_INTERVAL`), which ends the loop's wait."""
+        The loop polls the frame inbox for ``spin`` [s] (default :data:`FRAME_SPIN`), then
+        blocks in it; a second thread serves the other inputs (:meth:`_serve_inputs`) and
+        closes the frame inbox when ``stop`` is set (within :data:`POLL_INTERVAL`), which
+        ends the loop's wait."""
         import zenoh
 
         done = threading.Event()
@@ -212,11 +221,17 @@ class AllocatorNode:
             target=self._serve_inputs, args=(stop, done), name="pcv-node-inputs", daemon=True
         )
         inputs.start()
-        inbox = self._inbox
+        inbox, clock = self._inbox, time.perf_counter
+        spin = FRAME_SPIN if spin is None else spin
         try:
             while not stop.is_set() and (max_frames is None or self.answered < max_frames):
                 try:
-                    samples = [inbox.recv()]
+                    sample = inbox.try_recv()
+                    if sample is None and spin > 0.0:
+                        end = clock() + spin
+                        while (sample := inbox.try_recv()) is None and clock() < end:
+                            pass
+                    samples = [inbox.recv() if sample is None else sample]
                     while len(samples) < FRAME_INBOX and (sample := inbox.try_recv()) is not None:
                         samples.append(sample)
                 except zenoh.ZError:  # the inbox was closed
@@ -498,11 +513,13 @@ def serve(
     *,
     cpu: int | None = None,
     realtime: bool = False,
+    spin: float | None = None,
 ) -> AllocatorNode:
     """Open a session, run the node until ``stop`` is set, then undeclare and close.
 
     ``cpu``, ``realtime``: ``pcv serve --cpu N --realtime``
-    (:func:`~allocator.service.process_tuning.tune_process`, before the session opens).
+    (:func:`~allocator.service.process_tuning.tune_process`, before the session opens);
+    ``spin``: ``--spin S`` (:meth:`AllocatorNode.run`).
     The start-up heap is frozen out of the garbage collector's reach before the loop
     (:func:`~allocator.service.process_tuning.freeze_gc`).
 
@@ -514,7 +531,7 @@ def serve(
         node = AllocatorNode(session, config)
         freeze_gc()
         try:
-            node.run(stop, max_frames)
+            node.run(stop, max_frames, spin)
         finally:
             node.close()
     return node
