@@ -9,8 +9,8 @@
 (a) a bare Zenoh ping-pong between this process and a spawned echo process on a free
     loopback port: a payload of an encoder frame's encoded size, paced at ``--rate``,
     ``--samples`` round trips after a warm-up. Each side receives the way its node
-    does: the echo as the allocator node (its loop blocked in a FIFO channel's
-    ``recv()``), this side as the plant node (callback -> ``queue.Queue`` -> main
+    does: the echo as the allocator node (its loop polling a FIFO channel for
+    ``FRAME_SPIN`` after each answer, then blocked in its ``recv()``), this side as the plant node (callback -> ``queue.Queue`` -> main
     thread); both publish with congestion control BLOCK, express. (a') the same with
     the echo receiving through a callback and a queue, as the allocator node did before
     issue 14 (the baseline of earlier figures).
@@ -70,10 +70,11 @@ def frame_payload_size() -> int:
 
 def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> None:
     """The pong process: echo every ping as the allocator node receives its frames (FIFO
-    channel -> the main thread's ``recv()``; a watcher closes it on ``stop``)."""
+    channel -> the main thread polling it for ``FRAME_SPIN`` after each answer, then its
+    ``recv()``; a watcher closes it on ``stop``)."""
     import zenoh
 
-    from allocator.service.node import FRAME_INBOX
+    from allocator.service.node import FRAME_INBOX, FRAME_SPIN
     from allocator.service.process_tuning import tune_process
 
     tune_process(cpu)
@@ -90,9 +91,15 @@ def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> No
         )
         watcher = threading.Thread(target=lambda: stop.wait() and sub.undeclare(), daemon=True)
         watcher.start()
+        clock = time.perf_counter
         while True:
             try:
-                payload = inbox.recv().payload.to_bytes()
+                sample = inbox.try_recv()
+                if sample is None and FRAME_SPIN > 0.0:
+                    end = clock() + FRAME_SPIN
+                    while (sample := inbox.try_recv()) is None and clock() < end:
+                        pass
+                payload = (inbox.recv() if sample is None else sample).payload.to_bytes()
             except zenoh.ZError:  # closed: stopped
                 break
             pub.put(payload)
