@@ -1,5 +1,5 @@
 // allocator._core's wire fast path: the two per-period messages of each node, EncoderFrame
-// and TorqueCommand (proto/pcv.proto), read and written from their bytes in one call.
+// and TorqueCommand (pcv_proto/pcv.proto), read and written from their bytes in one call.
 //
 // Only the canonical layout is taken: the fields in field-number order, as protobuf writes
 // them, each once, nothing else (no unknown field, no unpacked repeated field, bools 0 or 1,
