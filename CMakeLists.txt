@@ -24,6 +24,7 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE
   src/core/dynamics.cpp
   src/core/allocation.cpp
   src/core/period.cpp
+  src/core/friction.cpp
   src/core/qp_daqp.cpp
   src/core/period_bindings.cpp)
 target_include_directories(_core PRIVATE src/core)

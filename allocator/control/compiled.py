@@ -48,6 +48,7 @@ from allocator.control.modes import ControllerMode
 from allocator.control.period import MAX_JOINT_RATE, PeriodOutput, checked_frame
 from allocator.control.reference import Gains, Reference
 from allocator.estimation.estimator import Estimate, EstimatorConfig
+from allocator.estimation.friction import FrictionEstimate, FrictionEstimator
 from allocator.model.kinematics import N_JOINTS
 from allocator.model.vehicle import Vehicle
 from allocator.validation import MAX_PERIOD, MIN_PERIOD, as_vector
@@ -74,6 +75,7 @@ _core.register_results(
         AllocationStatus.FALLBACK_SOLVER_ERROR,
         AllocationStatus.FALLBACK_OVERRUN,
     ),
+    FrictionEstimate,
 )
 
 #: what a Python solver of ``_core.Allocator`` answers: (kind, iterations, detail), kind
@@ -112,6 +114,32 @@ class CompiledEstimator:
             InputError: naming ``pose``; nothing changes.
         """
         self.core.reset(as_vector("pose", pose, 3))
+
+
+class CompiledFriction:
+    """``_core.FrictionEstimator`` behind the numpy ``FrictionEstimator``'s
+    ``reset``, ``mu`` and ``config``: the same constants and settings, run by the C++ period.
+
+    Attributes:
+        core: the ``_core.FrictionEstimator`` (observer, estimate).
+        reference: the numpy estimator whose constants it took.
+    """
+
+    def __init__(self, vehicle: Vehicle, reference: FrictionEstimator) -> None:
+        self.reference = reference
+        self.config = reference.config
+        self.mu_nominal = reference.mu_nominal
+        self.core = _core.FrictionEstimator(vehicle, reference)
+
+    @property
+    def mu(self) -> NDArray[np.float64]:
+        """(4,) the current estimate mu_i [-] (a copy)."""
+        mu: NDArray[np.float64] = self.core.mu
+        return mu
+
+    def reset(self) -> None:
+        """Forget every period: the estimate back at the nominal mu, the observer at rest."""
+        self.core.reset()
 
 
 class CompiledAllocator:
@@ -297,6 +325,8 @@ class CompiledPeriod:
         estimator: estimator settings (None: defaults).
         friction_compensation: add ``M_f(qdot)`` to the torques as a feedforward.
         pose: initial pose (x, y, psi) in W.
+        friction: the numpy friction estimator whose constants and settings the compiled
+            one takes (None: the defaults').
     """
 
     def __init__(
@@ -305,9 +335,11 @@ class CompiledPeriod:
         estimator: EstimatorConfig | None = None,
         friction_compensation: bool = True,
         pose: ArrayLike = (0.0, 0.0, 0.0),
+        friction: FrictionEstimator | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.friction_compensation = friction_compensation
+        self.friction = CompiledFriction(vehicle, friction or FrictionEstimator(vehicle))
         self.estimator = CompiledEstimator(vehicle, estimator, pose)
 
     def switch(
@@ -326,6 +358,7 @@ class CompiledPeriod:
             self.vehicle, QP_ALLOCATION if mode == QP else PINV_ALLOCATION, solver, allocator
         )
         law = _core.Law(self.vehicle, gains or Gains(), self.friction_compensation)
+        mu_pyramid = self.vehicle.mu if allocator.mu is None else allocator.mu
         period = _core.Period(
             self.estimator.core,
             law,
@@ -335,6 +368,9 @@ class CompiledPeriod:
             MAX_JOINT_RATE,
             MIN_PERIOD,
             MAX_PERIOD,
+            self.friction.core,
+            mode == QP and self.friction.config.use_in_qp,
+            float(mu_pyramid),
         )
         self.allocator, self.mode, self.core = new_allocator, mode, period
         self._step = period.step

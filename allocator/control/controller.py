@@ -31,12 +31,18 @@ from allocator.control.period import checked_frame
 from allocator.control.period import checked_reference as checked_reference  # re-exported
 from allocator.errors import UnknownModeError, shown
 from allocator.estimation.estimator import EstimatorConfig, SlipEstimator
+from allocator.estimation.friction import FrictionConfig, FrictionEstimator, as_friction_config
 from allocator.estimation.odometry import integrate_pose
 from allocator.model.kinematics import STEER
 from allocator.model.vehicle import Vehicle
 
 if TYPE_CHECKING:
-    from allocator.control.compiled import CompiledAllocator, CompiledEstimator, CompiledPeriod
+    from allocator.control.compiled import (
+        CompiledAllocator,
+        CompiledEstimator,
+        CompiledFriction,
+        CompiledPeriod,
+    )
     from allocator.control.settings import ControllerSettings
 
 
@@ -57,6 +63,9 @@ class Controller:
         backend: ``"numpy"`` (the reference) or ``"compiled"`` (the C++ kernels of
             ``allocator._core``, :mod:`allocator.control.compiled`): the same periods
             up to round-off (:mod:`allocator.control.backend`).
+        friction: the per-wheel friction estimate's settings
+            (:mod:`allocator.estimation.friction`): estimated in every mode, used by
+            the qp mode's pyramids if ``use_in_qp``.
 
     Raises:
         InputError: an unknown backend; UnknownModeError, UnknownSolverError: as
@@ -84,6 +93,7 @@ class Controller:
             pose,
             settings.friction_compensation,
             backend=settings.backend if backend is None else backend,
+            friction=settings.friction,
         )
 
     def switch_settings(self, mode: ControllerMode | str, settings: ControllerSettings) -> None:
@@ -102,17 +112,31 @@ class Controller:
         friction_compensation: bool = True,
         *,
         backend: str = DEFAULT_BACKEND,
+        friction: FrictionConfig | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.backend = checked_backend(backend)
+        self.friction_config = as_friction_config(friction)
+        estimator_config = estimator or EstimatorConfig()
+        mu = None if allocator is None else allocator.mu
+        #: the friction estimate; its nominal mu is the qp mode's configured one
+        self.friction: FrictionEstimator | CompiledFriction = FrictionEstimator(
+            vehicle,
+            self.friction_config,
+            mu,
+            (estimator_config.roll_slip_floor, estimator_config.steer_slip_floor),
+        )
         self._compiled: CompiledPeriod | None = None
         self.estimator: SlipEstimator | CompiledEstimator
         self.allocator: Allocator | CompiledAllocator
         if self.backend == COMPILED:  # estimator, law and allocator on allocator._core
             from allocator.control.compiled import CompiledPeriod
 
-            self._compiled = CompiledPeriod(vehicle, estimator, friction_compensation, pose)
+            self._compiled = CompiledPeriod(
+                vehicle, estimator, friction_compensation, pose, self.friction
+            )
             self.estimator = self._compiled.estimator
+            self.friction = self._compiled.friction
         else:
             self.estimator = SlipEstimator(vehicle, estimator, pose)
             self.law = ComputedTorqueLaw(vehicle, gains, friction_compensation)
@@ -153,11 +177,14 @@ class Controller:
         )
         self.allocator, self.mode = new_allocator, mode
         self._uses_slip = mode in (ControllerMode.PINV, ControllerMode.QP)
+        self._friction_in_qp = mode is ControllerMode.QP and self.friction_config.use_in_qp
+        self._mu_pyramid = float(self.vehicle.mu if allocator.mu is None else allocator.mu)
 
     def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Restart from ``pose`` with no memory of earlier periods."""
         self.estimator.reset(pose)
         self.allocator.reset()
+        self.friction.reset()
         self.naive_pose = self.estimator.pose.copy()
 
     def step(self, q: ArrayLike, qdot: ArrayLike, dt: float, reference: Reference) -> PeriodOutput:
@@ -182,6 +209,7 @@ class Controller:
         # the numpy backend's parts (the compiled ones returned above); cast: a no-op
         estimator = cast(SlipEstimator, self.estimator)
         allocator = cast(Allocator, self.allocator)
+        friction_estimator = cast(FrictionEstimator, self.friction)
         steer = q[STEER]
         estimate = estimator.estimate(q, qdot, dt, integrate=True)
         integrate_pose(self.naive_pose, estimate.twist_naive, dt)  # every period: modes may switch
@@ -191,12 +219,25 @@ class Controller:
             twist, pose = estimate.twist, estimate.pose
         control = self.law._compute(reference, pose, twist, steer, qdot)
         slip = estimate.slip if self._uses_slip else self._no_slip
-        allocation = allocator._allocate(
-            control.wrench,
+        friction = friction_estimator.update(
+            qdot,
             steer,
-            slip,
-            self.vehicle.normal_load_static,
             estimate.jacobian,
-            control.feedforward,
+            estimate.twist,
+            estimate.joint_rate_pred,
+            estimate.slip,
+            estimate.subset,
+            dt,
         )
-        return PeriodOutput(allocation.torques, pose, twist, estimate, control, allocation)
+        load = (
+            friction_estimator.pyramid_loads(friction, self._mu_pyramid)
+            if self._friction_in_qp
+            else self.vehicle.normal_load_static
+        )
+        allocation = allocator._allocate(
+            control.wrench, steer, slip, load, estimate.jacobian, control.feedforward
+        )
+        friction_estimator.command(allocation.torques)
+        return PeriodOutput(
+            allocation.torques, pose, twist, estimate, control, allocation, friction
+        )

@@ -13,6 +13,7 @@ from allocator.control.law import ControlOutput
 from allocator.control.reference import Reference
 from allocator.errors import InputError
 from allocator.estimation.estimator import Estimate
+from allocator.estimation.friction import FrictionEstimate
 from allocator.validation import as_bounded_vector, as_period, as_vector
 
 #: [rad/s] largest joint rate :meth:`Controller.step` accepts: far above any wheel or
@@ -68,6 +69,7 @@ class PeriodOutput(NamedTuple):
         estimate: the estimator's full result (subset, slip, ...).
         control: the law's output (body wrench, errors).
         allocation: the allocator's result (status, timing, residual).
+        friction: the per-wheel friction estimate (None from the oracle, which knows mu).
     """
 
     torques: NDArray[np.float64]
@@ -76,3 +78,4 @@ class PeriodOutput(NamedTuple):
     estimate: Estimate
     control: ControlOutput
     allocation: Allocation
+    friction: FrictionEstimate | None = None

@@ -20,6 +20,10 @@
     tracking = 100.0
     friction_faces = 8
 
+    [controller.friction]         # FrictionConfig fields (allocator/estimation/friction.py)
+    use_in_qp = false             # the qp mode's pyramids on the estimated mu_i (1 - margin)
+    margin = 0.2
+
 The same gains and settings serve every mode of a comparison.
 """
 
@@ -36,6 +40,7 @@ from allocator.control.backend import CONTROLLER_BACKENDS, DEFAULT_BACKEND
 from allocator.control.reference import Gains
 from allocator.errors import InputError, PcvError
 from allocator.estimation.estimator import EstimatorConfig
+from allocator.estimation.friction import FrictionConfig
 from allocator.model.vehicle import Vehicle
 
 
@@ -49,6 +54,7 @@ class ControllerSettings:
     solver: str = "daqp"
     friction_compensation: bool = True
     backend: str = DEFAULT_BACKEND
+    friction: FrictionConfig = field(default_factory=FrictionConfig)
 
 
 def _fields_from_table(
@@ -85,7 +91,17 @@ def _build(
 def controller_settings_from_table(table: Table) -> ControllerSettings:
     """Parse a ``[controller]`` table (every key optional)."""
     table.reject_unknown(
-        {"kp", "kd", "solver", "friction_compensation", "estimator", "allocator", "qp", "backend"}
+        {
+            "kp",
+            "kd",
+            "solver",
+            "friction_compensation",
+            "estimator",
+            "allocator",
+            "qp",
+            "backend",
+            "friction",
+        }
     )
     try:
         gains = Gains(**{k: tuple(table.numbers(k, 3)) for k in ("kp", "kd") if k in table})
@@ -111,6 +127,7 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
             "solver_settings", str(exc).removeprefix("solver_settings: "), allocator.solver_settings
         ) from None
     estimator = _build(table.table("estimator", required=False), EstimatorConfig)
+    friction = _build(table.table("friction", required=False), FrictionConfig)
     return ControllerSettings(
         gains,
         estimator,
@@ -118,6 +135,7 @@ def controller_settings_from_table(table: Table) -> ControllerSettings:
         solver,
         table.boolean("friction_compensation", True),
         table.string("backend", DEFAULT_BACKEND, choices=CONTROLLER_BACKENDS),
+        friction,
     )
 
 

@@ -195,6 +195,21 @@ class Vehicle:
         return self._normal_load_static
 
     @property
+    def com_height(self) -> float:
+        """Height of the vehicle's centre of mass above the ground [m], as the URDF
+        places the bodies (:mod:`allocator.model.urdf`): wheel centres at r, steering
+        links' centres ``steer_axis_drop / 2`` above them, the chassis's ``chassis_height
+        / 2`` above the steering joints."""
+        r, drop = self.wheel_radius, self.steer_axis_drop
+        chassis = self.total_mass - 4.0 * (self.wheel_mass + self.steer_link_mass)
+        moment = (
+            chassis * (r + drop + self.chassis_height / 2)
+            + 4.0 * self.steer_link_mass * (r + drop / 2)
+            + 4.0 * self.wheel_mass * r
+        )
+        return moment / self.total_mass
+
+    @property
     def inertias(self) -> Inertias:
         m_c = self.total_mass - 4.0 * (self.wheel_mass + self.steer_link_mass)
         big_r, height = self.platform_radius, self.chassis_height

@@ -363,20 +363,75 @@ class Allocator {
   QpSolver* solver_ = nullptr;
 };
 
+// -- friction estimate --------------------------------------------------------------------
+
+// The constants and settings of allocator.estimation.friction.FrictionEstimator (read from
+// one, so both backends use the same numbers).
+struct FrictionParams {
+  std::array<double, kJoints> inertia{};     // D_j [kg m^2]
+  std::array<double, kJoints> arm{};         // r (rolling), b (steering) [m]
+  std::array<double, kJoints> slip_floor{};  // the estimator's slip-ratio floors [rad/s]
+  std::array<double, kCasters> axis_x{}, axis_y{};  // steering axes in L [m]
+  double total_mass = 0, gravity = 0, com_height = 0;
+  double mu_nominal = 0, mu_floor = 0;
+  double bandwidth = 20, slip_threshold = 0.02, slip_time_constant = 0.05;
+  double hold_time = 1, recovery_time = 2, margin = 0.2;
+  bool use_in_qp = false;
+};
+
+struct FrictionOut {
+  double* mu;        // (4)
+  double* measured;  // (4)
+  double* force;     // (8) (4, 2) longitudinal, lateral
+  double* load;      // (4)
+  bool* slipping;    // (4)
+};
+
+// FrictionEstimator.update of allocator/estimation/friction.py: the momentum observer of
+// the joints' external torques (eq. 8), the normal loads with load transfer, and the
+// per-wheel mu estimate (slip: follow |f| / N; grip: lower bound; else relax to nominal).
+class FrictionEstimator {
+ public:
+  FrictionEstimator(const VehicleParams& v, const FrictionParams& p);
+  void reset();
+  void command(const double* torques);  // the torques (8) applied until the next frame
+  void update(const double* qdot, const double* steer, const double* jac, const double* twist,
+              const double* rate_pred, const double* slip, const bool* subset, double dt,
+              FrictionOut& out);
+  // FrictionEstimator.pyramid_loads: the loads (4) that make a QP built on mu_pyramid N bound
+  // each wheel by mu_i (1 - margin) N_i
+  void pyramid_loads(const double* mu, const double* load, double mu_pyramid, double* out) const;
+  const double* mu() const { return mu_; }
+  const FrictionParams& params() const { return p_; }
+
+ private:
+  VehicleParams v_;
+  FrictionParams p_;
+  double mu_[kCasters], since_[kCasters];
+  bool started_ = false;
+  double momentum0_[kJoints], integral_[kJoints], external_[kJoints], rate_prev_[kJoints],
+      command_[kJoints];
+};
+
 // One Controller.step on the kernels: estimator update, the naive odometry, the law and
 // the allocation, writing into the caller's buffers. The estimator carries over mode
 // switches (it is the caller's); law and allocator are the mode's.
 struct PeriodBuffers {
   EstimateOut estimate;
   LawOut law;
+  FrictionOut friction;
   double* torques;     // (8)
   double* naive_copy;  // (3) the naive mode's pose output (a copy of the naive pose)
 };
 
 class Period {
  public:
-  Period(Estimator* estimator, const Law* law, Allocator* allocator, bool naive, bool uses_slip)
-      : estimator_(estimator), law_(law), allocator_(allocator), naive_(naive), uses_slip_(uses_slip) {}
+  // friction: the friction estimate (carried over mode switches, like the estimator); with
+  // friction_in_qp its mu_i (1 - margin) bound the QP's pyramids, built on mu_pyramid
+  Period(Estimator* estimator, const Law* law, Allocator* allocator, bool naive, bool uses_slip,
+         FrictionEstimator* friction, bool friction_in_qp, double mu_pyramid)
+      : estimator_(estimator), law_(law), allocator_(allocator), naive_(naive), uses_slip_(uses_slip),
+        friction_(friction), friction_in_qp_(friction_in_qp), mu_pyramid_(mu_pyramid) {}
   // q, qdot (8), dt [s], the reference pose, velocity, acceleration (3 each) in W; the naive
   // odometry's pose (3) is advanced in place. Inputs are not checked. stamps (if given):
   // the clock [s] after the estimator, the law and the allocation (bench/bench_controller.py).
@@ -390,6 +445,9 @@ class Period {
   const Law* law_;
   Allocator* allocator_;
   bool naive_, uses_slip_;
+  FrictionEstimator* friction_;
+  bool friction_in_qp_;
+  double mu_pyramid_;
 };
 
 // time.perf_counter's clock (CLOCK_MONOTONIC) [s]

@@ -134,8 +134,16 @@ void Period::step(const double* q, const double* qdot, double dt, const double* 
   law_->compute(ref_pose, ref_velocity, ref_acceleration, pose, twist, steer, qdot, out.law);
   if (stamps) stamps[1] = seconds();
   static const double kNoSlip[kJoints] = {0, 0, 0, 0, 0, 0, 0, 0};
+  friction_->update(qdot, steer, e.jacobian, e.twist, e.joint_rate_pred, e.slip, e.subset, dt, out.friction);
+  const double* load = allocator_->normal_load_static();
+  double pyramid_load[kCasters];
+  if (friction_in_qp_) {
+    friction_->pyramid_loads(out.friction.mu, out.friction.load, mu_pyramid_, pyramid_load);
+    load = pyramid_load;
+  }
   allocator_->allocate(e.jacobian, out.law.wrench, uses_slip_ ? e.slip : kNoSlip, out.law.feedforward,
-                       allocator_->normal_load_static(), out.torques, allocation, stamps != nullptr);
+                       load, out.torques, allocation, stamps != nullptr);
+  friction_->command(out.torques);
   if (stamps) stamps[2] = seconds();
 }
 

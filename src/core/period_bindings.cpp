@@ -32,7 +32,7 @@ constexpr int kStatuses = 6;  // pcv::AllocationCode
 
 // The result types, registered once (never freed: they outlive every period).
 struct Results {
-  nb::object period, estimate, control, allocation;  // the named tuple classes
+  nb::object period, estimate, control, allocation, friction;  // the named tuple classes
   nb::object status[kStatuses];                      // AllocationStatus members, AllocationCode order
   nb::object empty = nb::str(""), non_finite_solution = nb::str("non-finite solution");
 };
@@ -315,10 +315,48 @@ bool daqp_takes(nb::dict settings) {
   return true;
 }
 
+// -- _core.FrictionEstimator --------------------------------------------------------------
+
+struct PyFriction {
+  std::unique_ptr<pcv::FrictionEstimator> core;
+};
+
+// the constants and settings of a numpy FrictionEstimator (allocator/estimation/friction.py)
+void make_friction(PyFriction* self, nb::handle vehicle, nb::handle estimator) {
+  new (self) PyFriction();
+  pcv::FrictionParams p;
+  auto get = [](nb::handle o, const char* name) { return nb::cast<double>(o.attr(name)); };
+  auto vector = [](nb::handle o, const char* name, int k) { return nb::cast<double>(o.attr(name)[k]); };
+  for (int j = 0; j < pcv::kJoints; ++j) {
+    p.inertia[j] = vector(estimator, "inertia", j);
+    p.arm[j] = vector(estimator, "contact_arm", j);
+    p.slip_floor[j] = vector(estimator, "slip_floor", j);
+  }
+  nb::object axis = estimator.attr("axis");
+  for (int i = 0; i < pcv::kCasters; ++i) {
+    p.axis_x[i] = nb::cast<double>(axis[nb::make_tuple(i, 0)]);
+    p.axis_y[i] = nb::cast<double>(axis[nb::make_tuple(i, 1)]);
+  }
+  p.total_mass = get(vehicle, "total_mass");
+  p.gravity = get(vehicle, "gravity");
+  p.com_height = get(vehicle, "com_height");
+  p.mu_nominal = get(estimator, "mu_nominal");
+  p.mu_floor = get(estimator, "mu_floor");
+  nb::object config = estimator.attr("config");
+  p.bandwidth = get(config, "observer_bandwidth");
+  p.slip_threshold = get(config, "slip_threshold");
+  p.slip_time_constant = get(config, "slip_time_constant");
+  p.hold_time = get(config, "hold_time");
+  p.recovery_time = get(config, "recovery_time");
+  p.margin = get(config, "margin");
+  p.use_in_qp = nb::cast<bool>(config.attr("use_in_qp"));
+  self->core = std::make_unique<pcv::FrictionEstimator>(vehicle_params(vehicle), p);
+}
+
 // -- _core.Period --------------------------------------------------------------------------
 
 struct PyPeriod {
-  nb::object keep_estimator, keep_law, keep_allocator;
+  nb::object keep_estimator, keep_law, keep_allocator, keep_friction;
   PyAllocator* allocator;
   std::unique_ptr<pcv::Period> core;
   double max_rate, min_period, max_period;
@@ -370,7 +408,8 @@ struct PyPeriod {
     Ref twist(new_array(3)), twist_naive(new_array(3)), pose(new_array(3)), slip(new_array(8)),
         subset(new_array(8, 0, NPY_BOOL)), predicted(new_array(8)), jacobian(new_array(8, 3)),
         wrench(new_array(3)), feedforward(new_array(8)), acceleration(new_array(3)),
-        pose_error(new_array(3)), torques(new_array(8));
+        pose_error(new_array(3)), torques(new_array(8)), mu(new_array(4)), measured(new_array(4)),
+        force(new_array(4, 2)), load(new_array(4)), slipping(new_array(4, 0, NPY_BOOL));
     const bool naive = core->naive();
     Ref naive_copy(naive ? new_array(3) : (Py_INCREF(pose.p), pose.p));
     pcv::PeriodBuffers out;
@@ -387,6 +426,11 @@ struct PyPeriod {
     out.law.pose_error = pose_error.data();
     out.torques = torques.data();
     out.naive_copy = naive_copy.data();
+    out.friction.mu = mu.data();
+    out.friction.measured = measured.data();
+    out.friction.force = force.data();
+    out.friction.load = load.data();
+    out.friction.slipping = slipping.data<bool>();
     pcv::AllocationResult allocation;
     core->step(q, qdot, dt, ref_pose, ref_velocity, ref_acceleration, naive_pose, out, allocation,
                stamps ? stamps + 2 : nullptr);
@@ -395,7 +439,7 @@ struct PyPeriod {
 
     PyObject* twist_out = naive ? twist_naive.p : twist.p;  // the law's feedback
     Py_INCREF(twist_out);
-    Ref period[6];
+    Ref period[7];
     period[0].p = (Py_INCREF(torques.p), torques.p);
     period[1].p = naive_copy.release();
     period[2].p = twist_out;
@@ -422,6 +466,15 @@ struct PyPeriod {
       period[4].p = named_tuple(res.control, c);
     }
     period[5].p = allocator->allocation(allocation, torques);
+    {
+      Ref f[5];
+      f[0].p = mu.release();
+      f[1].p = measured.release();
+      f[2].p = force.release();
+      f[3].p = load.release();
+      f[4].p = slipping.release();
+      period[6].p = named_tuple(res.friction, f);
+    }
     return nb::steal(named_tuple(res.period, period));
   }
 };
@@ -433,9 +486,10 @@ void bind_period(nb::module_& m) {
 
   m.def(
       "register_results",
-      [](nb::handle period, nb::handle estimate, nb::handle control, nb::handle allocation, nb::tuple statuses) {
+      [](nb::handle period, nb::handle estimate, nb::handle control, nb::handle allocation, nb::tuple statuses,
+         nb::handle friction) {
         if (nb::len(statuses) != kStatuses) throw nb::value_error("statuses: must have 6 members");
-        for (nb::handle t : {period, estimate, control, allocation})
+        for (nb::handle t : {period, estimate, control, allocation, friction})
           if (!PyType_Check(t.ptr()) || !PyType_IsSubtype(reinterpret_cast<PyTypeObject*>(t.ptr()), &PyTuple_Type))
             throw nb::type_error("register_results: the result types must be named tuple classes");
         if (!results) results = new Results();
@@ -443,12 +497,29 @@ void bind_period(nb::module_& m) {
         results->estimate = nb::borrow(estimate);
         results->control = nb::borrow(control);
         results->allocation = nb::borrow(allocation);
+        results->friction = nb::borrow(friction);
         for (int k = 0; k < kStatuses; ++k) results->status[k] = nb::borrow(statuses[k]);
       },
       "period_output"_a, "estimate"_a, "control_output"_a, "allocation"_a, "statuses"_a,
+      "friction_estimate"_a,
       "The result classes the fused period builds (PeriodOutput, Estimate, ControlOutput, "
-      "Allocation) and the AllocationStatus members in the order optimal, ok, saturated, "
-      "fallback_infeasible, fallback_solver_error, fallback_overrun.");
+      "Allocation), the AllocationStatus members in the order optimal, ok, saturated, "
+      "fallback_infeasible, fallback_solver_error, fallback_overrun, and FrictionEstimate.");
+
+  nb::class_<PyFriction>(m, "FrictionEstimator",
+                         "FrictionEstimator.update in C++ (run by _core.Period); holds the observer and the estimate.")
+      .def("__init__", &make_friction, "vehicle"_a, "estimator"_a,
+           "Args: a Vehicle and a numpy FrictionEstimator, whose constants and settings it takes.")
+      .def("reset", [](PyFriction& self) { self.core->reset(); },
+           "Forget every period: the estimate back at the nominal mu, the observer at rest.")
+      .def_prop_ro(
+          "mu",
+          [](const PyFriction& self) {
+            Ref out(new_array(4));
+            std::copy(self.core->mu(), self.core->mu() + 4, out.data());
+            return nb::steal(out.release());
+          },
+          "(4,) the current estimate mu_i [-] (a copy).");
 
   m.def("daqp_takes", &daqp_takes, "settings"_a,
         "True if daqp's C call takes every setting (names of daqp's settings, int or float "
@@ -496,24 +567,28 @@ void bind_period(nb::module_& m) {
       .def(
           "__init__",
           [](PyPeriod* self, nb::handle estimator, nb::handle law, nb::handle allocator, bool naive,
-             bool uses_slip, double max_rate, double min_period, double max_period) {
+             bool uses_slip, double max_rate, double min_period, double max_period, nb::handle friction,
+             bool friction_in_qp, double mu_pyramid) {
             new (self) PyPeriod();
             self->keep_estimator = nb::borrow(estimator);
             self->keep_law = nb::borrow(law);
             self->keep_allocator = nb::borrow(allocator);
+            self->keep_friction = nb::borrow(friction);
             self->allocator = &nb::cast<PyAllocator&>(allocator);
-            self->core = std::make_unique<pcv::Period>(&nb::cast<PyEstimator&>(estimator),
-                                                       &nb::cast<const PyLaw&>(law), self->allocator->core.get(),
-                                                       naive, uses_slip);
+            self->core = std::make_unique<pcv::Period>(
+                &nb::cast<PyEstimator&>(estimator), &nb::cast<const PyLaw&>(law), self->allocator->core.get(),
+                naive, uses_slip, nb::cast<PyFriction&>(friction).core.get(), friction_in_qp, mu_pyramid);
             self->max_rate = max_rate;
             self->min_period = min_period;
             self->max_period = max_period;
           },
           "estimator"_a, "law"_a, "allocator"_a, "naive"_a, "uses_slip"_a, "max_rate"_a, "min_period"_a,
-          "max_period"_a,
+          "max_period"_a, "friction"_a, "friction_in_qp"_a, "mu_pyramid"_a,
           "A _core.Estimator (carried over mode switches), the mode's _core.Law and _core.Allocator; "
           "naive: feed back the naive odometry; uses_slip: the allocator gets the slip ratios; "
-          "the fast path's bounds (|qdot| <= max_rate, dt in [min_period, max_period]).")
+          "the fast path's bounds (|qdot| <= max_rate, dt in [min_period, max_period]); a "
+          "_core.FrictionEstimator (carried over mode switches); friction_in_qp: its estimate "
+          "bounds the QP's pyramids, built on mu_pyramid.")
       .def("step", &PyPeriod::step, "q"_a.none(), "qdot"_a.none(), "dt"_a.none(), "reference"_a.none(),
            "naive_pose"_a.none(),
            "Controller.step(q, qdot, dt, reference) advancing naive_pose (3,) in place: the "
