@@ -239,7 +239,7 @@ class PeriodTimings(_message.Message):
     def __init__(self, compute: _Optional[float] = ..., latency: _Optional[float] = ..., frame_interval: _Optional[float] = ...) -> None: ...
 
 class AllocatorState(_message.Message):
-    __slots__ = ("vehicle", "frame_seq", "frame_stamp", "mode", "solver", "estimated_pose_in_world", "estimated_twist_in_body", "slip", "subset", "consensus", "pose_error_in_world", "tracking_error", "status", "fallback_reason", "iterations", "solve_time", "residual", "timings", "schema_version")
+    __slots__ = ("vehicle", "frame_seq", "frame_stamp", "mode", "solver", "estimated_pose_in_world", "estimated_twist_in_body", "slip", "subset", "consensus", "pose_error_in_world", "tracking_error", "status", "fallback_reason", "iterations", "solve_time", "residual", "timings", "mu_estimate", "schema_version")
     VEHICLE_FIELD_NUMBER: _ClassVar[int]
     FRAME_SEQ_FIELD_NUMBER: _ClassVar[int]
     FRAME_STAMP_FIELD_NUMBER: _ClassVar[int]
@@ -258,6 +258,7 @@ class AllocatorState(_message.Message):
     SOLVE_TIME_FIELD_NUMBER: _ClassVar[int]
     RESIDUAL_FIELD_NUMBER: _ClassVar[int]
     TIMINGS_FIELD_NUMBER: _ClassVar[int]
+    MU_ESTIMATE_FIELD_NUMBER: _ClassVar[int]
     SCHEMA_VERSION_FIELD_NUMBER: _ClassVar[int]
     vehicle: str
     frame_seq: int
@@ -277,8 +278,9 @@ class AllocatorState(_message.Message):
     solve_time: float
     residual: float
     timings: PeriodTimings
+    mu_estimate: _containers.RepeatedScalarFieldContainer[float]
     schema_version: int
-    def __init__(self, vehicle: _Optional[str] = ..., frame_seq: _Optional[int] = ..., frame_stamp: _Optional[float] = ..., mode: _Optional[str] = ..., solver: _Optional[str] = ..., estimated_pose_in_world: _Optional[_Union[Pose2D, _Mapping]] = ..., estimated_twist_in_body: _Optional[_Union[Twist2D, _Mapping]] = ..., slip: _Optional[_Iterable[float]] = ..., subset: _Optional[_Iterable[bool]] = ..., consensus: _Optional[bool] = ..., pose_error_in_world: _Optional[_Union[Pose2D, _Mapping]] = ..., tracking_error: _Optional[float] = ..., status: _Optional[_Union[AllocationStatus, str]] = ..., fallback_reason: _Optional[str] = ..., iterations: _Optional[int] = ..., solve_time: _Optional[float] = ..., residual: _Optional[float] = ..., timings: _Optional[_Union[PeriodTimings, _Mapping]] = ..., schema_version: _Optional[int] = ...) -> None: ...
+    def __init__(self, vehicle: _Optional[str] = ..., frame_seq: _Optional[int] = ..., frame_stamp: _Optional[float] = ..., mode: _Optional[str] = ..., solver: _Optional[str] = ..., estimated_pose_in_world: _Optional[_Union[Pose2D, _Mapping]] = ..., estimated_twist_in_body: _Optional[_Union[Twist2D, _Mapping]] = ..., slip: _Optional[_Iterable[float]] = ..., subset: _Optional[_Iterable[bool]] = ..., consensus: _Optional[bool] = ..., pose_error_in_world: _Optional[_Union[Pose2D, _Mapping]] = ..., tracking_error: _Optional[float] = ..., status: _Optional[_Union[AllocationStatus, str]] = ..., fallback_reason: _Optional[str] = ..., iterations: _Optional[int] = ..., solve_time: _Optional[float] = ..., residual: _Optional[float] = ..., timings: _Optional[_Union[PeriodTimings, _Mapping]] = ..., mu_estimate: _Optional[_Iterable[float]] = ..., schema_version: _Optional[int] = ...) -> None: ...
 
 class ModeRequest(_message.Message):
     __slots__ = ("mode", "solver", "gains", "schema_version")

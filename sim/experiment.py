@@ -214,6 +214,8 @@ def run_mode(
                 ("torques", (8,)),
                 ("solve_time", ()),
                 ("subset", (8,)),
+                ("mu_estimate", (4,)),
+                ("mu_true", (4,)),
             )
         }
         statuses: dict[str, int] = {}
@@ -236,6 +238,8 @@ def run_mode(
             log["torques"][k] = out.torques
             log["solve_time"][k] = out.allocation.solve_time
             log["subset"][k] = out.estimate.subset
+            log["mu_estimate"][k] = np.nan if out.friction is None else out.friction.mu
+            log["mu_true"][k] = truth.mu
             status = out.allocation.status
             statuses[status] = statuses.get(status, 0) + 1
             if on_step is not None:
@@ -258,6 +262,8 @@ def run_mode(
         actual=log["actual"],
         contact_slip=log["contact_slip"],
         step_time=step_time,
+        mu_estimate=None if mode == ORACLE else log["mu_estimate"],
+        mu_true=log["mu_true"],
     )
 
 

@@ -11,8 +11,10 @@ position's error along and across it and the estimate's error across it),
 ``slip.png`` (every wheel's slip ratios) and ``error.png`` (E(t), eq. 26, log scale), and
 with :func:`allocator.plot.figures.write_wheel_slip` ``wheel_slip.png``: per wheel, a time
 strip of its estimated slip and of its true contact slip, and the places on the true
-path where it slipped. The desired pose is the estimated pose plus the pose error (both
-in W) of each state. The slip clip drawn is the attached experiment's
+path where it slipped, and with :func:`allocator.plot.figures.write_mu_estimate` ``mu.png``:
+per wheel, the friction estimate against the true friction. The desired pose is the
+estimated pose plus the pose error (both in W) of each state. The slip clip drawn is the
+attached experiment's
 (``[controller.estimator] slip_max``; the default without attachments). Frames without
 both a state and a truth are left out (:func:`allocator.recording.reader.record_of_recording`);
 a recording without truth (a real vehicle) has no true path and no E(t):
@@ -38,7 +40,7 @@ def plot_recording(path: str | Path, out: str | Path | None = None) -> list[Path
     Raises:
         RecordingError: no frame has both a state and a truth.
     """
-    from allocator.plot.figures import write_figures, write_wheel_slip
+    from allocator.plot.figures import write_figures, write_mu_estimate, write_wheel_slip
 
     path = Path(path)
     out = Path(out) if out is not None else path.with_suffix("")
@@ -46,9 +48,11 @@ def plot_recording(path: str | Path, out: str | Path | None = None) -> list[Path
     record = record_of_recording(recording, require_truth=True)
     title = recording.info.get("experiment") or path.stem
     slip_max = _slip_max(recording)
+    mu = write_mu_estimate(record, out, title)
     return [
         *write_figures([record], out, title, slip_max),
         write_wheel_slip(record, out, title, slip_max),
+        *([] if mu is None else [mu]),
     ]
 
 

@@ -95,7 +95,7 @@ class FrictionConfig:
     margin: float = 0.2
     observer_bandwidth: float = 20.0
     slip_threshold: float = 0.02
-    slip_time_constant: float = 0.05
+    slip_time_constant: float = 0.01
     hold_time: float = 1.0
     recovery_time: float = 2.0
     mu_floor: float = 0.01

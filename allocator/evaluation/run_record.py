@@ -45,6 +45,10 @@ class RunRecord:
         actual: (N, 3) true poses in W; None without truth (a real vehicle, a replay).
         contact_slip: (N, 4) true contact slip speed per wheel [m/s]; None without truth.
         step_time: (N,) wall time of each period's loop body [s] (in-process runs only).
+        mu_estimate: (N, 4) the allocator's friction estimate per wheel [-] (NaN rows: none,
+            e.g. the oracle); None when no period has one.
+        mu_true: (N, 4) the friction coefficient in effect at each wheel [-]; None without
+            truth.
         error: (N,) E(t) of eq. (26) [m], from ``desired`` and ``actual``
             (:func:`~allocator.evaluation.metrics.tracking_error`); None without truth.
     """
@@ -62,6 +66,8 @@ class RunRecord:
     actual: NDArray[np.float64] | None = None
     contact_slip: NDArray[np.float64] | None = None
     step_time: NDArray[np.float64] | None = None
+    mu_estimate: NDArray[np.float64] | None = None
+    mu_true: NDArray[np.float64] | None = None
     error: NDArray[np.float64] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
@@ -125,6 +131,7 @@ def record_of_states(
     contact_slip: NDArray[np.float64] | None = None,
     statuses: dict | None = None,
     wall: float | None = None,
+    mu_true: NDArray[np.float64] | None = None,
 ) -> RunRecord:
     """A record whose estimator and allocation series come from allocator states.
 
@@ -136,6 +143,9 @@ def record_of_states(
         desired: (N, 3) desired poses; default: each state's estimated pose plus its
             pose error (both in W).
         statuses: status -> count; default: counted over the states.
+        mu_true: (N, 4) the true friction per wheel, if known.
+
+    The friction estimate (``mu_estimate``) comes from the states' (None if no state has one).
     """
     nan3, nan8 = np.full(3, np.nan), np.full(8, np.nan)
     estimated = np.array([nan3 if s is None else s.pose for s in states]).reshape(-1, 3)
@@ -145,6 +155,13 @@ def record_of_states(
         ).reshape(-1, 3)
     if statuses is None:
         statuses = dict(Counter(s.status for s in states if s is not None))
+    nan4 = np.full(4, np.nan)
+    estimates = [None if s is None else getattr(s, "mu_estimate", None) for s in states]
+    mu_estimate = (
+        np.array([nan4 if m is None else m for m in estimates]).reshape(-1, 4)
+        if any(m is not None for m in estimates)
+        else None
+    )
     return RunRecord(
         mode,
         np.asarray(time),
@@ -160,4 +177,6 @@ def record_of_states(
         wall,
         actual,
         contact_slip,
+        mu_estimate=mu_estimate,
+        mu_true=mu_true,
     )

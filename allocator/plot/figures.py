@@ -17,6 +17,8 @@ errors differ by millimetres can be told apart and every wheel is shown.
 * ``wheel_slip.png`` (one run): a time strip per wheel of its estimated |slip ratio|
   and of its true contact slip speed, on log colour scales, and the true path with the
   places where each wheel slipped marked.
+* ``mu.png`` (one run): each wheel's friction estimate against the true friction, with
+  the periods in which the wheel truly slipped shaded.
 """
 
 from __future__ import annotations
@@ -446,3 +448,49 @@ def write_wheel_slip(
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=5)
     fig.suptitle(f"{title} ({record.mode}): when and where each wheel slipped")
     return _save(fig, out / "wheel_slip.png")
+
+
+def write_mu_estimate(record: RunRecord, out: Path, title: str) -> Path | None:
+    """``mu.png``: each wheel's friction estimate (docs/estimator.md, "Friction") against
+    the friction in effect (with truth), a panel per wheel on a log scale, with the
+    periods in which the wheel truly slipped (contact slip above
+    :data:`~allocator.evaluation.metrics.SLIPPING_CONTACT_SPEED`) shaded.
+
+    Returns None (no figure) when the record has no estimate (the oracle, an old
+    recording)."""
+    if record.mu_estimate is None:
+        return None
+    out.mkdir(parents=True, exist_ok=True)
+    time = np.asarray(record.time)
+    keep = _decimate(len(time))
+    estimate = np.asarray(record.mu_estimate)
+    fig, axes = plt.subplots(N_CASTERS, 1, figsize=(10, 7.5), sharex=True, layout="constrained")
+    for wheel, ax in enumerate(axes):
+        if record.contact_slip is not None:
+            slipping = record.contact_slip[:, wheel] > SLIPPING_CONTACT_SPEED
+            ax.fill_between(
+                time,
+                0,
+                1,
+                where=slipping,
+                transform=ax.get_xaxis_transform(),
+                color="tab:red",
+                alpha=0.15,
+                linewidth=0,
+                step="mid",
+            )
+        if record.mu_true is not None:
+            ax.plot(time[keep], record.mu_true[keep, wheel], color="black", lw=1.2, label="true")
+        ax.plot(time[keep], estimate[keep, wheel], color="tab:blue", lw=1.0, label="estimate")
+        ax.set_yscale("log")
+        ax.set_ylabel(f"wheel {wheel + 1}\nmu [-]")
+        ax.grid(True, which="both", alpha=0.3)
+    handles = [
+        Line2D([], [], color="black", lw=1.2, label="true mu"),
+        Line2D([], [], color="tab:blue", lw=1.0, label="estimated mu"),
+        Line2D([], [], color="tab:red", alpha=0.3, lw=6, label="wheel truly slipping"),
+    ]
+    axes[0].legend(handles=handles, loc="lower right", fontsize=8, ncol=3)
+    axes[-1].set_xlabel("t [s]")
+    fig.suptitle(f"{title}: {record.mode}, friction estimate per wheel")
+    return _save(fig, out / "mu.png")

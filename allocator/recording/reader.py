@@ -262,10 +262,11 @@ def record_of_recording(recording: Recording, require_truth: bool = False) -> Ru
     rows = [states[k] for k in seqs]
     commands = recording.by_seq("torques")
     nan8 = np.full(8, np.nan)
-    actual = contact_slip = None
+    actual = contact_slip = mu_true = None
     if with_truth:
         actual = np.array([truths[k].pose for k in seqs])
         contact_slip = np.array([contact_slip_speed(truths[k].contact_slip) for k in seqs])
+        mu_true = np.array([truths[k].mu for k in seqs]).reshape(-1, 4)
     return record_of_states(
         recorded_mode(recording) or rows[0].mode,
         np.array([s.frame_stamp for s in rows]),
@@ -273,4 +274,5 @@ def record_of_recording(recording: Recording, require_truth: bool = False) -> Ru
         np.array([commands[k].torques if k in commands else nan8 for k in seqs]),
         actual=actual,
         contact_slip=contact_slip,
+        mu_true=mu_true,
     )

@@ -225,6 +225,8 @@ def _allocator_state_message(value: AllocatorState) -> pb.AllocatorState:
     if value.tracking_error is not None:
         message.tracking_error = value.tracking_error
         _number("tracking_error", message.tracking_error, low=0.0)
+    if value.mu_estimate is not None:
+        message.mu_estimate.extend(_checked_floats("mu_estimate", value.mu_estimate, 4, low=0.0))
     _name("vehicle", message.vehicle)
     _stamp(message, "frame_stamp")
     _mode("mode", message.mode)
@@ -264,6 +266,7 @@ def _allocator_state_value(message: pb.AllocatorState) -> AllocatorState:
         PeriodTimings(
             *(_number(label, getattr(timings, name), low=0.0) for name, label in _TIMING_FIELDS)
         ),
+        _floats("mu_estimate", message.mu_estimate, 4, low=0.0) if message.mu_estimate else None,
     )
 
 

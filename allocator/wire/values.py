@@ -225,6 +225,8 @@ class AllocatorState(NamedTuple):
         tracking_error: E(t) from the true pose [m], None when truth is unknown.
         status, fallback_reason, iterations, solve_time [s], residual: of the allocation.
         timings: :class:`PeriodTimings`.
+        mu_estimate: (4,) estimated friction coefficient per wheel [-], None when the
+            period has none.
     """
 
     vehicle: str
@@ -245,6 +247,7 @@ class AllocatorState(NamedTuple):
     solve_time: float
     residual: float
     timings: PeriodTimings
+    mu_estimate: NDArray[np.float64] | None = None
 
     @classmethod
     def from_period(
@@ -279,6 +282,7 @@ class AllocatorState(NamedTuple):
             allocation.solve_time,
             allocation.residual,
             timings or PeriodTimings(),
+            None if period.friction is None else period.friction.mu,
         )
 
 
