@@ -158,6 +158,10 @@ class PeriodComparison:
         "feedforward": lambda o: o.control.feedforward,
         "acceleration_body": lambda o: o.control.acceleration_body,
         "pose_error": lambda o: o.control.pose_error,
+        "friction.mu": lambda o: o.friction.mu,
+        "friction.measured": lambda o: o.friction.measured,
+        "friction.contact_force": lambda o: o.friction.contact_force,
+        "friction.normal_load": lambda o: o.friction.normal_load,
     }
     SCALARS: ClassVar[dict] = {
         "variance": lambda o: o.estimate.variance,
@@ -173,6 +177,7 @@ class PeriodComparison:
         "backend": lambda o: o.allocation.backend,
         "iterations": lambda o: o.allocation.iterations,
         "detail": lambda o: o.allocation.detail,
+        "friction.slipping": lambda o: o.friction.slipping.tolist(),
     }
 
     def __init__(self):

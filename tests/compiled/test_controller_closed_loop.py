@@ -91,6 +91,30 @@ def test_compiled_controller_reproduces_the_numpy_closed_loop(closed_loop, mode)
     assert slipping[mode] > 100  # wheel 1 slips in this scenario
 
 
+def test_the_friction_estimate_in_the_pyramids_agrees(experiment):
+    """The qp mode with ``[controller.friction] use_in_qp``: the compiled period computes
+    the same friction estimate (and so the same pyramids and torques) on the numpy
+    closed loop's frames, and wheel 1 is counted as slipping in part of them."""
+    _, run_mode = _experiment_api()
+    friction = dataclasses.replace(experiment.settings.friction, use_in_qp=True)
+    with_estimate = dataclasses.replace(
+        experiment, settings=dataclasses.replace(experiment.settings, friction=friction)
+    )
+    compiled = _controller(with_estimate, "qp", "compiled")
+    period = experiment.plant_config.control_period
+    comparison, slipping = PeriodComparison(), [0]
+
+    def on_step(k, frame, out, next_frame, truth):
+        reference = experiment.trajectory.reference(k * period)
+        comparison.add(out, compiled.step(frame.positions, frame.rates, period, reference))
+        slipping[0] += bool(out.friction.slipping[0])
+
+    run_mode(with_estimate, "qp", on_step=on_step)
+    print({k: f"{v:.1e}" for k, v in comparison.worst.items() if k.startswith("friction")})
+    comparison.check(TOL)
+    assert slipping[0] > 50
+
+
 #: (frame, action) of the stream test: switches with other settings, and resets
 def _schedule(experiment):
     settings = experiment.settings

@@ -178,6 +178,7 @@ def _sample_values() -> dict[str, object]:
         42e-6,
         1.5e-9,
         timings,
+        np.array([0.8, 0.05, 0.3, 0.12]),
     )
     return {
         "encoder_frame": EncoderFrame(
@@ -219,6 +220,7 @@ def _sample_values() -> dict[str, object]:
             mode=ControllerMode.PINV,
             status=AllocationStatus.SATURATED,
             iterations=0,
+            mu_estimate=None,
         ),
         "mode_request": ModeRequest(
             ControllerMode.PINV, "osqp", Gains((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
@@ -542,6 +544,11 @@ BAD = [  # sample, edit of its message, the reason that the error must give
         "segments[5].duration: must be finite",
     ),
     ("allocator_state", _pop("slip"), "allocator_state: slip: must have 8 values. Got: 7"),
+    (
+        "allocator_state",
+        _pop("mu_estimate"),
+        "allocator_state: mu_estimate: must have 4 values. Got: 3",
+    ),
     (
         "allocator_state",
         _append("subset", True),
