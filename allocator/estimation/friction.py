@@ -29,9 +29,11 @@ carries the forces' own lag and needs no differentiated twist.
 
 The measurement ``m_i = |f_i| / N_i`` is
 
-* while the wheel slips (a joint of it outside the estimator's subset and its slip
-  magnitude ``hypot(s_roll, s_steer)`` at least ``slip_threshold``): ``mu_i N_i`` by
-  Coulomb's law, and the estimate follows it with time constant ``slip_time_constant``;
+* while the wheel slips (a joint of it outside the estimator's subset, its slip
+  magnitude ``hypot(s_roll, s_steer)`` at least ``slip_threshold``, and its contact
+  dissipating, ``sum_j r_j dqdot_j > 0`` with the excess rates ``dqdot_j`` of the slip
+  ratios): ``mu_i N_i`` by Coulomb's law, and the estimate follows it with time
+  constant ``slip_time_constant``;
 * while it grips: a lower bound, ``mu_i >= m_i``, and the estimate is raised to it;
 * without evidence (no slip for ``hold_time``): the estimate relaxes toward the nominal
   mu with time constant ``recovery_time``.
@@ -47,7 +49,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from allocator.errors import InputError, shown
 from allocator.linalg import solve3
@@ -282,7 +284,7 @@ class FrictionEstimator:
         return estimate.normal_load * scale
 
 
-def as_friction_config(value: ArrayLike | FrictionConfig | None) -> FrictionConfig:
+def as_friction_config(value: object) -> FrictionConfig:
     """``value`` if it is a :class:`FrictionConfig`, the defaults if None.
 
     Raises:
