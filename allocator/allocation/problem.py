@@ -104,7 +104,7 @@ class QpWeights:
         torque_limits: bound ``|tau_j| <= tau_max_j``.
         slip_memory: per-call retention r of each wheel's slip magnitude,
             ``sigma_i <- max(sigma_now, r sigma_i)`` in [0, 1): a wheel that slipped
-            stays unloaded while its slip decays (0.999 ~ 1 s at 1 kHz); 0: none.
+            stays unloaded while its slip decays (0.99 ~ 0.1 s at 1 kHz); 0: none.
         null_space_reference: rho_r, weight of ``||tau - K_1 S||^2`` [1/(N m)^2], the
             pull toward the paper's null-space torques (eq. 24-25; ``K_1`` from the
             allocator's ``null_space_gain``); 0: off.
@@ -115,10 +115,10 @@ class QpWeights:
     slip: float = 20.0
     smoothing: float = 0.01
     friction_faces: int = 8
-    mu_slip: float = 1.0
+    mu_slip: float = 20.0
     torque_limits: bool = True
-    slip_memory: float = 0.999
-    null_space_reference: float = 0.0
+    slip_memory: float = 0.99
+    null_space_reference: float = 0.3
 
     def __post_init__(self) -> None:
         if self.tracking is not None:
@@ -161,7 +161,8 @@ REFERENCE_WEIGHT = 1.0
 
 #: The allocation modes as named parameter sets of the one QP (docs/allocation.md):
 #: ``pinv`` the paper's law (the pinv mode runs its closed form, the fast path),
-#: ``qp`` the default weights, ``qp_reference`` those with the null-space reference on.
+#: ``qp`` the default weights (docs/allocation.md, "Why these defaults"),
+#: ``qp_reference`` those with the null-space reference raised to :data:`REFERENCE_WEIGHT`.
 PARAMETER_SETS = {
     "pinv": PAPER_LAW,
     "qp": QpWeights(),

@@ -213,11 +213,11 @@ struct QpWeightsParams {
   bool hard_equality = false;  // tracking None
   double tracking = 100.0, effort = 1.0, slip = 20.0, smoothing = 0.01;
   int friction_faces = 8;
-  double mu_slip = 1.0;
+  double mu_slip = 20.0;
   bool torque_limits = true;
-  double slip_memory = 0.999;
+  double slip_memory = 0.99;
   double mu = 0.8;
-  double null_space_reference = 0.0;        // rho_r of ||tau - K_1 S||^2
+  double null_space_reference = 0.3;        // rho_r of ||tau - K_1 S||^2
   double gain_roll = 1.0, gain_steer = 0.1;  // K_1 = -diag(k) [N m per unit slip]
 };
 

@@ -147,9 +147,9 @@ def test_paper_law_follows_the_null_space_gain(vehicle, rng):
 
 
 def test_null_space_reference_off_leaves_the_qp_unchanged(vehicle, rng):
-    """The default weight 0 builds the same QP bit for bit (pcv compare stays identical)."""
+    """Weight 0 turns the term off: the same QP bit for bit whatever the null-space gain."""
     off = AllocationQp(vehicle, QpWeights(null_space_reference=0.0), None, (3.0, 1.0))
-    default = AllocationQp(vehicle, QpWeights())
+    default = AllocationQp(vehicle, QpWeights(null_space_reference=0.0))
     for _ in range(20):
         wrench, steer, slip = random_request(rng)
         jac, previous = vehicle.jacobian(steer), rng.normal(size=8)
@@ -189,7 +189,7 @@ def test_null_space_reference_pulls_a_slipping_joint_against_its_slip(vehicle, r
 def test_effort_may_be_zero_only_with_the_reference():
     QpWeights(effort=0.0, null_space_reference=1.0)
     with pytest.raises(InputError, match="effort"):
-        QpWeights(effort=0.0)
+        QpWeights(effort=0.0, null_space_reference=0.0)
     with pytest.raises(InputError, match="null_space_reference"):
         QpWeights(null_space_reference=-1.0)
     with pytest.raises(InputError, match="null_space_reference"):

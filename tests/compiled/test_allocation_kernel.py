@@ -53,7 +53,7 @@ def _instances(vehicle, rng, count, saturated):
 
 WEIGHTS = {
     "default": QpWeights(),
-    "hard-equality": QpWeights(tracking=None),
+    "hard-equality": QpWeights(tracking=None, mu_slip=1.0, slip_memory=0.999),  # former defaults
     "4-faces-no-memory": QpWeights(friction_faces=4, slip_memory=0.0, smoothing=0.0),
     "16-faces-no-limits": QpWeights(friction_faces=16, torque_limits=False, slip=5.0, mu_slip=3.0),
     "no-cones": QpWeights(friction_faces=0, effort=0.5, tracking=10.0),

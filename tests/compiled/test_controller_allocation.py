@@ -111,7 +111,7 @@ def _random_request(rng, scale):  # tests/allocation/test_allocation.py's
     [
         QpWeights(slip_memory=0.0),
         QpWeights(),
-        QpWeights(tracking=None),
+        QpWeights(tracking=None, mu_slip=1.0, slip_memory=0.999),  # the former defaults
         QpWeights(null_space_reference=1.0),
     ],
     ids=["stateless", "default", "hard-equality", "null-space-reference"],
