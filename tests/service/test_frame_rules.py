@@ -251,6 +251,10 @@ def test_regression_a_trajectory_starting_50_m_away_drove_the_vehicle_there(
     before = handler.trajectory
     assert handler.trajectory_update(far) is False and handler.trajectory is before
     counts = handler.health.named_counts()
+    # the one counter that depends on the machine's load: each step's compute is timed on
+    # the wall clock, and a step preempted on a loaded machine is over the 1 ms period;
+    # every other counter is exact (nothing else was counted)
+    counts.pop("deadline: compute over the period", None)
     assert counts == {"trajectory: start too far from the pose estimate": 1}
     assert reason in caplog.text
     near = wire.TrajectoryUpdate.from_trajectory(Trajectory(line, (1.2, -1.5, -0.7)))
