@@ -5,9 +5,12 @@ The plant node runs in this process (real DART, realtime clock) so the test can
 read what its motor drivers do each period; the allocator is a ``pcv serve``
 process. Every session is loopback-only on a free port. The assertions are on
 simulated periods (the drivers' watchdog counts simulated time), not on wall-clock
-timings, so a loaded machine makes the test slower, not flaky; the realtime plant's
-watchdog is set to 0.2 s here (50 ms in the paper's file) so that a stall of either
-process on the shared cores does not trip it after the restart.
+timings, so a loaded machine makes the test slower, not flaky. The realtime plant's
+watchdog is set to 0.2 s here (50 ms in the paper's file) so that a stall of the
+allocator on the shared cores seldom trips it; when one does (the plant keeps the
+wall-clock rate, the stalled allocator sends nothing), the trip is the watchdog doing
+its job, so the test checks the rule period by period (a trip exactly when the
+commands fell silent for the timeout) rather than that no stall happened.
 """
 
 from __future__ import annotations
@@ -128,8 +131,6 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     resumed_at = k_kill + int(np.argmax(applied[k_kill:] >= 0))  # first of the second
     assert resumed_at - killed_at > 3 * silence
 
-    # before the kill: commands, no trip
-    assert not tripped[: killed_at + 1].any()
     # the watchdog trips once the silence exceeds the configured timeout (the driver
     # compares the period's start with the last command's arrival), not later ...
     trip = killed_at + int(np.argmax(tripped[killed_at:]))
@@ -138,6 +139,19 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     # delivered torque decays with the current loop (1 ms) to nothing
     assert trip - killed_at >= silence
     assert tripped[trip:resumed_at].all()
+    # in every period, before the kill and after the restart too: tripped only after a
+    # silence of the timeout, and always after a longer one. A loaded machine can stall
+    # an allocator for the timeout (the plant keeps the wall-clock rate): that trip is
+    # the watchdog doing its job, not a fault of the test; how often the allocator
+    # misses its periods is measured by bench/bench_realtime.py, not asserted here.
+    # (A silence of exactly the timeout trips in that period or the next: the driver
+    # compares float stamps.)
+    periods = np.arange(len(applied))
+    # the period of the last command (the plant's reset arms the watchdog at period 0)
+    last_command = np.maximum.accumulate(np.where(applied >= 0, periods, 0))
+    silent = periods - last_command  # periods since then
+    assert (silent[tripped] >= silence).all(), np.flatnonzero(tripped & (silent < silence))
+    assert tripped[silent >= silence + 2].all(), np.flatnonzero(~tripped & (silent >= silence + 2))
     magnitude = np.abs(torque[trip:resumed_at]).max(axis=1)
     assert (np.diff(magnitude) <= 1e-12).all()
     assert magnitude[30:].max() <= 1e-6
@@ -150,12 +164,13 @@ def test_killed_allocator_trips_the_watchdog_and_a_restarted_one_resumes_control
     assert (seqs <= periods).all()
     assert seqs[seqs > killed_at].min() >= resumed_at - 5 * silence  # the new allocator's
 
-    # the restarted allocator controls: the watchdog clears, and it holds the vehicle
+    # the restarted allocator controls: its first command clears the watchdog (and so
+    # does each one after a stall, by the rule above), and it holds the vehicle
     # where it was when it took over (it cannot know where the vehicle went while it
     # was away): at rest after 3 s, near that point, whatever speed it still had (how
     # long the restart took depends on the machine's load). How many periods get a
     # fresh command also depends on the load: bench/bench_realtime.py measures it.
-    assert not tripped[resumed_at + 2 :].any()
+    assert not tripped[resumed_at]
     speed, position = np.array(plant.speed), np.array(plant.position)
     assert speed[killed_at] > 0.1, speed[killed_at]  # m/s: it was moving
     assert speed[-200:].max() < 0.02, speed[-200:].max()  # m/s
