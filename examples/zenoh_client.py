@@ -21,6 +21,9 @@ parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the node's endpoint")
 parser.add_argument("--vehicle", default="pcv-1", help="its vehicle id (pcv serve --vehicle)")
 parser.add_argument("--states", type=int, default=10, help="how many states to print")
+parser.add_argument(
+    "--timeout", type=float, default=10.0, help="seconds to wait for the mode reply, and each state"
+)
 args = parser.parse_args()
 
 keys = vehicle_keys(args.vehicle)
@@ -37,12 +40,12 @@ with open_session(loopback_config(connect=[args.connect])) as session:
 
     # switch to the QP mode; the reply says what is in effect
     request = wire.encode("mode_request", wire.ModeRequest(mode="qp"))
-    for reply in session.get(keys.mode, timeout=5.0, payload=request):
+    for reply in session.get(keys.mode, timeout=args.timeout, payload=request):
         answer = wire.decode("mode_reply", reply.ok.payload.to_bytes())
         print("accepted" if answer.accepted else answer.reason, answer.mode, answer.solver)
 
     for _ in range(args.states):
-        state = wire.decode("allocator_state", states.get(timeout=10.0))
+        state = wire.decode("allocator_state", states.get(timeout=args.timeout))
         x, y, psi = state.pose
         print(
             f"seq {state.frame_seq}  pose ({x:.3f}, {y:.3f})  mode {state.mode}  "

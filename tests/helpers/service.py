@@ -9,6 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 
 from tests.helpers import PAPER as PAPER_PATH
 from tests.helpers import ROOT
@@ -23,11 +24,13 @@ class PcvProcess:
     and blocks the node in its next log write, which looked like a shutdown hang.
     """
 
+    COMMAND: tuple[str, ...] = ("-m", "allocator.cli")  #: what the Python runs, before ARGS
+
     def __init__(self, *args: str):
         self._log_file = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 (closed by stop)
         self._out_file = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115
         self.process = subprocess.Popen(
-            [sys.executable, "-m", "allocator.cli", *args],
+            [sys.executable, *self.COMMAND, *args],
             cwd=ROOT,
             stderr=self._log_file,
             stdout=self._out_file,
@@ -47,12 +50,20 @@ class PcvProcess:
     def wait_for_log(self, text: str, timeout: float = 60.0) -> None:
         """Until ``text`` is in the log; fails if the process exits or after ``timeout``
         (a bound against hangs, not a timing requirement)."""
+        self._wait_for(self.read_log, text, "logged", timeout)
+
+    def wait_for_output(self, text: str, timeout: float = 60.0) -> None:
+        """Until ``text`` is in stdout (written unbuffered: :class:`PythonProcess`);
+        fails as :meth:`wait_for_log` does."""
+        self._wait_for(self._read_out, text, "printed", timeout)
+
+    def _wait_for(self, read: Callable[[], str], text: str, what: str, timeout: float) -> None:
         deadline = time.monotonic() + timeout
-        while text not in self.read_log():
+        while text not in read():
             if self.process.poll() is not None or time.monotonic() > deadline:
                 raise AssertionError(
-                    f"{text!r} not logged (exit code {self.process.poll()}); "
-                    f"log:\n{self.read_log()[-4000:]}"
+                    f"{text!r} not {what} (exit code {self.process.poll()}); "
+                    f"stdout:\n{self._read_out()[-2000:]}\nlog:\n{self.read_log()[-4000:]}"
                 )
             time.sleep(0.05)
 
@@ -84,6 +95,14 @@ class PcvProcess:
             ) from None
         self.log, self.out = self.read_log(), self._read_out()
         return self.process.returncode
+
+
+class PythonProcess(PcvProcess):
+    """``python -u ARGS...`` (a script, or ``-c CODE``) with its output in files as a
+    ``pcv`` process has it; unbuffered, so :meth:`wait_for_output` sees each line as it
+    is printed."""
+
+    COMMAND = ("-u",)
 
 
 class Node(PcvProcess):
