@@ -52,7 +52,13 @@ from allocator.estimation.odometry import integrate_pose, wrap_angle
 from allocator.linalg import solve3
 from allocator.model.kinematics import N_JOINTS, ROLL, STEER
 from allocator.model.vehicle import Vehicle
-from allocator.validation import as_period, as_positive, as_vector, check_at_most
+from allocator.validation import (
+    as_number,
+    as_period,
+    as_positive,
+    as_vector,
+    check_at_most,
+)
 
 TRIPLES = np.array(list(itertools.combinations(range(N_JOINTS), 3)))  # (56, 3)
 SUBSETS = [s for m in range(N_JOINTS, 3, -1) for s in itertools.combinations(range(N_JOINTS), m)]
@@ -85,6 +91,10 @@ _TIER_PASSED = (N_JOINTS - SUBSET_SIZES).astype(float)
 _TIER_FAILED = np.where(SUBSET_SIZES == 4, 10.0, 100.0)
 # _SELECT[p] = [mask of subset p; all joints], to sum least-squares terms in one matmul
 _SELECT = np.stack([SUBSET_MASKS, np.ones_like(SUBSET_MASKS)], axis=1).astype(float)  # (163, 2, 8)
+# flat indices into a (56, 8 * 3) array: triple m's map dX_m/dy_k goes to joint TRIPLES[m, k]
+_SCATTER = (
+    np.arange(len(TRIPLES))[:, None, None] * 3 * N_JOINTS + 3 * TRIPLES[:, :, None] + np.arange(3)
+).ravel()  # (504,)
 
 
 #: [frames] longest estimator window (10 s at 1 kHz; the paper's is 1, ours 10)
@@ -98,6 +108,7 @@ ESTIMATOR_RANGES = {
     "steer_slip_floor": 1e3,  # [rad/s]
     "slip_max": 1e3,  # [-]
     "spike_gate": 1e9,  # [-]
+    "hold_time": 60.0,  # [s]
     "length_scale": 1e2,  # [m]
     "roll_angle_noise": 1.0,  # [rad]
     "steer_angle_noise": 1.0,  # [rad]
@@ -121,6 +132,10 @@ class EstimatorConfig:
         roll_slip_floor: slip-ratio denominator floor of rolling joints [rad/s].
         steer_slip_floor: same for steering joints [rad/s].
         slip_max: slip ratios are clipped to +-slip_max [-].
+        hold_time: hysteresis [s]: a joint left out of the chosen subset stays out
+            until its windowed rate has agreed with the subset's twist for ``hold_time``
+            (its accumulated angle discrepancy within ``consensus_factor`` of the
+            noise of an angle difference, docs/estimator.md); 0 disables the hold.
         spike_gate: when a joint of the chosen subset has a current rate off the
             subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
             twist is the window's instead (an encoder glitch: the windowed subset
@@ -128,7 +143,7 @@ class EstimatorConfig:
 
     Ranges (issue 14; from a file, in code): every number finite and > 0, at most
     :data:`ESTIMATOR_RANGES` (``window`` at most :data:`MAX_WINDOW` frames: it sizes
-    the estimator's buffers), ``min_volume < 1``.
+    the estimator's buffers), ``min_volume < 1``; ``hold_time`` in [0, 60] s.
     """
 
     length_scale: float | None = None
@@ -142,6 +157,7 @@ class EstimatorConfig:
     steer_slip_floor: float = 0.5
     slip_max: float = 10.0
     spike_gate: float = 8.0
+    hold_time: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -162,6 +178,8 @@ class EstimatorConfig:
         for name in ("length_scale", "roll_angle_noise", "steer_angle_noise"):
             if getattr(self, name) is not None:
                 check_at_most(name, as_positive(name, getattr(self, name)), ESTIMATOR_RANGES[name])
+        hold = as_number("hold_time", self.hold_time, low=0.0)
+        check_at_most("hold_time", hold, ESTIMATOR_RANGES["hold_time"])
         if self.min_volume >= 1.0:
             raise InputError("min_volume", f"must be < 1. Got: {self.min_volume}")
 
@@ -228,6 +246,9 @@ class SlipEstimator:
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
+        # [rad^2] an angle discrepancy's noise: two readings each of the measured and
+        # of the predicted angle
+        self._hold_noise2 = 4.0 * self._angle_noise**2
         self.reset(pose)
 
     def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
@@ -240,6 +261,11 @@ class SlipEstimator:
         self._jacobians: deque[NDArray[np.float64]] = deque(maxlen=self.config.window)
         self._jacobian_sum = np.zeros((N_JOINTS, 3))
         self._span = 0.0  # [s] covered by the window
+        # hysteresis (hold_time): joints held out of the subset, how long each has
+        # agreed [s] and its angle discrepancy accumulated meanwhile [rad]
+        self._held = np.zeros(N_JOINTS, dtype=bool)
+        self._agreed = np.zeros(N_JOINTS)
+        self._drift = np.zeros(N_JOINTS)
 
     def rate_noise(self, span: float) -> NDArray[np.float64]:
         """(8,) std [rad/s] of a joint rate from two position readings ``span`` [s] apart."""
@@ -327,12 +353,22 @@ class SlipEstimator:
         mean = sums[:, 1:4] * inv_count[:, None]
         variance = (sums[:, 4] - (mean * mean).sum(axis=1) * sums[:, 0]) * inv_count
         noise_var = sums[:, 5] * inv_count
+        # the variance (eq. 17) that encoder noise alone gives: E[var_p] = mean_m
+        # tr cov X_m - ||mean_m A_m||_F^2, A_m = dX_m/dy (8 columns), unit noise in y
+        maps = np.zeros(len(TRIPLES) * 3 * N_JOINTS)
+        maps[_SCATTER] = (cof.reshape(-1, 3, 3) * inv_det[:, None, None]).ravel()
+        mean_map = MEMBERSHIP @ maps.reshape(len(TRIPLES), 3 * N_JOINTS)  # (163, 24) sums
+        expected = noise_var - (mean_map * mean_map).sum(axis=1) * (inv_count * inv_count)
         usable = sums[:, 0] >= 2.0
-        passed = usable & (variance <= self._consensus2 * noise_var)
+        passed = usable & (variance <= self._consensus2 * expected)
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
+        # Subsets with a held joint (hysteresis) rank after all others that are usable.
         rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
-        best = int((np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable) + rank).argmin())
+        tier = np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable)
+        if self._held.any():
+            tier = tier + 1e3 * SUBSET_MASKS[:, self._held].any(axis=1)
+        best = int((tier + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive),
         # from the current frame; and on the subset over the window, for the slip
@@ -358,6 +394,8 @@ class SlipEstimator:
         predicted = jac_window @ twist_window
         ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
+        if cfg.hold_time > 0.0:
+            self._hold(subset, rates_window - predicted, dt)
         if integrate:
             integrate_pose(self.pose, twist, dt)
         return Estimate(
@@ -367,11 +405,30 @@ class SlipEstimator:
             slip,
             subset,
             float(variance[best]),
-            float(noise_var[best]),
+            float(expected[best]),
             bool(passed[best]),
             jac @ twist,
             jac,
         )
+
+    def _hold(self, subset: NDArray[np.bool_], excess: NDArray[np.float64], dt: float) -> None:
+        """Hysteresis after the subset choice: a joint newly left out is held; a held
+        one accumulates its excess rate ``excess`` [rad/s] (windowed, against the
+        subset's twist) over ``dt`` [s] into an angle discrepancy; it restarts when
+        that exceeds ``consensus_factor`` times its noise and is released after
+        ``hold_time`` of agreement. Joints in the subset are not held."""
+        held, agreed, drift = self._held, self._agreed, self._drift
+        out = ~subset
+        going = out & held  # held before this frame and still out
+        drift[going] += excess[going] * dt
+        agreed[going] += dt
+        limit = self._hold_noise2 + (self.config.rate_noise_floor * agreed) ** 2
+        broke = going & (drift * drift > self._consensus2 * limit)
+        released = going & ~broke & (agreed >= self.config.hold_time)
+        reset = broke | released | subset | (out & ~held)
+        drift[reset] = 0.0
+        agreed[reset] = 0.0
+        held[:] = out & ~released
 
     def _solve(
         self,

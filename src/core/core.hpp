@@ -70,6 +70,7 @@ struct EstimatorParams {
   std::array<double, kJoints> slip_floor{};   // [rad/s]
   double slip_max = 10.0;
   double spike_gate = 8.0;
+  double hold_time = 0.5;  // [s] hysteresis; 0: none
 };
 
 struct EstimateOut {
@@ -109,6 +110,7 @@ class Estimator {
   bool solve_twist(const double* normal, const double* rhs, const double* rows,
                    const double* rates, double* twist) const;
   void noise(double span, double* noise, double* scale) const;
+  void hold(const std::array<bool, kJoints>& subset, const double* excess, double dt);
 
   Kinematics kin_;
   EstimatorParams params_;
@@ -120,6 +122,9 @@ class Estimator {
   int pos_head_ = 0, n_pos_ = 0, jac_head_ = 0, n_jac_ = 0;
   double jac_sum_[24];
   double span_ = 0.0;
+  // hysteresis: held joints, time each has agreed [s], accumulated discrepancy [rad]
+  bool held_[kJoints] = {};
+  double agreed_[kJoints] = {}, drift_[kJoints] = {};
 };
 
 // -- dynamics and control law ------------------------------------------------------------

@@ -120,6 +120,31 @@ void Estimator::reset(const double* pose) {
   pos_head_ = n_pos_ = jac_head_ = n_jac_ = 0;
   std::fill(jac_sum_, jac_sum_ + 24, 0.0);
   span_ = 0.0;
+  std::fill(held_, held_ + kJoints, false);
+  std::fill(agreed_, agreed_ + kJoints, 0.0);
+  std::fill(drift_, drift_ + kJoints, 0.0);
+}
+
+// SlipEstimator._hold: a joint newly left out is held; a held one accumulates its
+// windowed excess rate into an angle discrepancy, restarts when that exceeds k times
+// its noise and is released after hold_time of agreement.
+void Estimator::hold(const std::array<bool, kJoints>& subset, const double* excess, double dt) {
+  const double floor = params_.rate_noise_floor;
+  for (int j = 0; j < kJoints; ++j) {
+    const bool out = !subset[j];
+    bool released = false, broke = false;
+    if (out && held_[j]) {
+      drift_[j] += excess[j] * dt;
+      agreed_[j] += dt;
+      const double a = params_.angle_noise[j];
+      const double fa = floor * agreed_[j];
+      const double limit = 4.0 * (a * a) + fa * fa;
+      broke = drift_[j] * drift_[j] > consensus2_ * limit;
+      released = !broke && agreed_[j] >= params_.hold_time;
+    }
+    if (broke || released || !out || !held_[j]) drift_[j] = agreed_[j] = 0.0;
+    held_[j] = out && !released;
+  }
 }
 
 void Estimator::set_pose(const double* pose) { std::copy(pose, pose + 3, pose_); }
@@ -206,7 +231,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   for (int j = 0; j < kJoints; ++j) rates[j] = rates_window[j] / noise_w[j];
 
   // -- eq. (15) per triple by cofactors: moments (1, X, |X|^2, tr cov) --
-  double moments[kTriples][6];
+  double moments[kTriples][6], inv_dets[kTriples];
   for (int m = 0; m < kTriples; ++m) {
     const auto& tr = tab.triples[m];
     const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
@@ -226,6 +251,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     const double row_norm2 = (norm2[0] * norm2[1]) * norm2[2];
     const bool valid = det * det >= min_volume2_ * row_norm2;
     const double inv_det = valid ? 1.0 / det : 0.0;
+    inv_dets[m] = inv_det;
     const double y0 = rates[tr[0]], y1 = rates[tr[1]], y2 = rates[tr[2]];
     double* mo = moments[m];
     mo[0] = valid ? 1.0 : 0.0;
@@ -239,25 +265,55 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   }
 
   // -- eq. (16, 17) per subset, consensus choice of M --
-  double variance[kSubsets], noise_var[kSubsets];
+  // per triple, its map A_m = dX_m/dy at its joints: maps[m][k][c] = cof[k][c] / det
+  double maps[kTriples][3][3];
+  for (int m = 0; m < kTriples; ++m) {
+    const auto& tr = tab.triples[m];
+    const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
+    for (int k = 0; k < 3; ++k) {
+      const double* a = r[(k + 1) % 3];
+      const double* b = r[(k + 2) % 3];
+      for (int c = 0; c < 3; ++c) {
+        const int c1 = (c + 1) % 3, c2 = (c + 2) % 3;
+        maps[m][k][c] = (a[c1] * b[c2] - a[c2] * b[c1]) * inv_dets[m];
+      }
+    }
+  }
+  double variance[kSubsets], noise_var[kSubsets], expected[kSubsets];
   bool passed[kSubsets], usable[kSubsets];
   for (int p = 0; p < kSubsets; ++p) {
     double s[6] = {0, 0, 0, 0, 0, 0};
-    for (int t : tab.members[p])
+    double mean_map[kJoints][3] = {};
+    for (int t : tab.members[p]) {
       for (int k = 0; k < 6; ++k) s[k] += moments[t][k];
+      const auto& tr = tab.triples[t];
+      for (int k = 0; k < 3; ++k)
+        for (int c = 0; c < 3; ++c) mean_map[tr[k]][c] += maps[t][k][c];
+    }
     const double inv_count = 1.0 / std::max(s[0], 1.0);
     const double mean0 = s[1] * inv_count, mean1 = s[2] * inv_count, mean2 = s[3] * inv_count;
     variance[p] = (s[4] - ((mean0 * mean0 + mean1 * mean1) + mean2 * mean2) * s[0]) * inv_count;
     noise_var[p] = s[5] * inv_count;
+    double map2 = 0.0;
+    for (int j = 0; j < kJoints; ++j)
+      for (int c = 0; c < 3; ++c) map2 += mean_map[j][c] * mean_map[j][c];
+    expected[p] = noise_var[p] - map2 * (inv_count * inv_count);
     usable[p] = s[0] >= 2.0;
-    passed[p] = usable[p] && (variance[p] <= consensus2_ * noise_var[p]);
+    passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
   }
+  bool any_held = false;
+  for (int j = 0; j < kJoints; ++j) any_held = any_held || held_[j];
   const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
   int best = 0;
   double best_score = 0.0;
   for (int p = 0; p < kSubsets; ++p) {
     const double rank = variance[p] / (std::abs(variance[p]) + rank_offset);
-    const double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    if (any_held) {
+      bool with_held = false;
+      for (int j = 0; j < kJoints; ++j) with_held = with_held || (held_[j] && tab.masks[p][j]);
+      if (with_held) tier += 1e3;
+    }
     const double score = tier + rank;
     if (p == 0 || score < best_score) {  // first minimum, like argmin (NaN never wins)
       best = p;
@@ -319,6 +375,14 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     const double ratio = (rates_window[j] - predicted) / std::max(std::abs(predicted), cfg.slip_floor[j]);
     out.slip[j] = std::min(std::max(ratio, -cfg.slip_max), cfg.slip_max);
   }
+  if (cfg.hold_time > 0.0) {
+    double excess[kJoints];
+    for (int j = 0; j < kJoints; ++j) {
+      const double* c = jac_window + 3 * j;
+      excess[j] = rates_window[j] - ((c[0] * twist_window[0] + c[1] * twist_window[1]) + c[2] * twist_window[2]);
+    }
+    hold(subset, excess, dt);
+  }
   if (integrate) integrate_pose(pose_, twist, dt);
   for (int c = 0; c < 3; ++c) {
     out.twist[c] = twist[c];
@@ -331,7 +395,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     out.joint_rate_pred[j] = (c[0] * twist[0] + c[1] * twist[1]) + c[2] * twist[2];
   }
   out.variance = variance[best];
-  out.noise_variance = noise_var[best];
+  out.noise_variance = expected[best];
   out.consensus = passed[best];
   out.subset_index = best;
 }

@@ -150,6 +150,7 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.rate_noise_floor = number(config, "rate_noise_floor");
   e.slip_max = number(config, "slip_max");
   e.spike_gate = number(config, "spike_gate");
+  e.hold_time = number(config, "hold_time");
   double pose[3];
   pose_of(pose_in, pose);
   new (self) PyEstimator(v, e, pose);

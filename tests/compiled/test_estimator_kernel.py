@@ -18,7 +18,7 @@ from .frames import synthetic_frames
 from .helpers import EstimatorBuffers, EstimatorComparison, paper_vehicle
 
 TOL = 1e-9  # twist, slip, pose, predicted rates
-VARIANCE_TOL = 1e-14  # [(m/s)^2] absolute, variances are ~1e-8..1e-2
+VARIANCE_TOL = 1e-13  # [(m/s)^2] absolute; the hold (hold_time) may choose a failing subset of larger variance
 
 
 @pytest.fixture(scope="module")

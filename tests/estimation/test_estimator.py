@@ -30,7 +30,7 @@ def with_steer(steer):
 @pytest.fixture
 def estimator(vehicle):
     """The paper's per-frame estimator: the synthetic frames here are independent."""
-    return SlipEstimator(vehicle, EstimatorConfig(window=1))
+    return SlipEstimator(vehicle, EstimatorConfig(window=1, hold_time=0.0))  # no hysteresis
 
 
 def test_subset_excludes_slipping_joints(vehicle, estimator, rng):
