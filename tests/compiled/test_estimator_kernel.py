@@ -18,7 +18,7 @@ from .frames import synthetic_frames
 from .helpers import EstimatorBuffers, EstimatorComparison, paper_vehicle
 
 TOL = 1e-9  # twist, slip, pose, predicted rates
-VARIANCE_TOL = 1e-13  # [(m/s)^2] absolute; the hold (hold_time) may choose a failing subset of larger variance
+VARIANCE_TOL = 1e-13  # [(m/s)^2] absolute; a held joint may force a larger-variance subset
 
 
 @pytest.fixture(scope="module")
