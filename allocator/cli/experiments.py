@@ -53,9 +53,16 @@ MODES_LEGEND = (
     "method); qp = subset estimator + slip-weighted QP with friction pyramids (ours); "
     "all with the same computed-torque PD law (eq. 21-22)"
 )
+#: the legend line of the simulation-only oracle (:mod:`sim.oracle`), when it ran
+ORACLE_LEGEND = (
+    "oracle (bound) = the qp mode's law and QP fed the plant's true pose, twist, slip "
+    "and per-wheel mu (simulation only): the bound no encoder-only mode can beat, "
+    "not a product mode"
+)
 WHEELS_LEGEND = (
     "wheel k: the estimator's mean abs slip ratio of roll_k and steer_k [-]; the true "
-    "mean contact slip speed of wheel k [mm/s]"
+    "mean contact slip speed of wheel k [mm/s]; slip excited: the periods in which some "
+    "wheel's true contact slip exceeds 1 cm/s [%]"
 )
 PAPER_NOTE = (
     "paper: the mean E(t) of Liu, Jia and Xi (their plant and terrain, 100 s). Their "
@@ -252,6 +259,7 @@ _COMPARE_COLUMNS = [
     ("max E [cm]", "r"),
     ("final E [cm]", "r"),
     *[(f"wheel {wheel}", "r") for wheel in range(1, 5)],
+    ("slip excited [%]", "r"),
     ("alloc p50 / p99 [us]", "r"),
     ("fallbacks", "r"),
     ("wall [s]", "r"),
@@ -272,6 +280,11 @@ def _wheel_cell(wheel: dict[str, Any]) -> str:
     return f"{wheel['mean_abs_slip_roll']:.3f}, {wheel['mean_abs_slip_steer']:.3f}; {speed}"
 
 
+def _percent(fraction: float | None) -> str:
+    """A fraction [-] as a percentage cell, ``-`` when unknown (no truth)."""
+    return "-" if fraction is None else f"{100 * fraction:.1f}"
+
+
 def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     """The markdown table of ``pcv compare``: the metrics of each run record
     (:meth:`allocator.evaluation.run_record.RunRecord.metrics`), every wheel's slip in
@@ -279,17 +292,20 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
     paper's values as rows labelled ``paper: ...``; then the legend of the wheel
     columns and of the modes (and with ``paper``, how the paper's rows differ from
     ours)."""
+    from sim.oracle import ORACLE, ORACLE_LABEL
+
     rows = []
     for rec in records:
         m = rec.metrics()
         rows.append(
             [
-                rec.mode,
+                ORACLE_LABEL if rec.mode == ORACLE else rec.mode,
                 f"{100 * m['mean_error_m']:.2f}",
                 f"{100 * m['rms_error_m']:.2f}",
                 f"{100 * m['max_error_m']:.2f}",
                 f"{100 * m['final_error_m']:.2f}",
                 *[_wheel_cell(wheel) for wheel in m["wheels"].values()],
+                _percent(m["slip_excited_fraction"]),
                 f"{m['solve_us_p50']:.0f} / {m['solve_us_p99']:.0f}",
                 f"{m['fallbacks']}",
                 f"{m['wall_s']:.1f}",
@@ -297,7 +313,9 @@ def format_table(records: Sequence[RunRecord], paper: bool = False) -> str:
         )
     if paper:
         rows += [[name, f"{value:.2f}"] for name, value in PAPER_MEAN_ERROR_CM.items()]
-    notes = [WHEELS_LEGEND, MODES_LEGEND] + ([PAPER_NOTE] if paper else [])
+    notes = [WHEELS_LEGEND, MODES_LEGEND]
+    notes += [ORACLE_LEGEND] if any(rec.mode == ORACLE for rec in records) else []
+    notes += [PAPER_NOTE] if paper else []
     return markdown_table(_COMPARE_COLUMNS, rows) + "\n\n" + "\n\n".join(notes)
 
 
@@ -370,6 +388,13 @@ def _experiment_command(args: argparse.Namespace) -> int:
             "--record: in-process runs only; record a Zenoh session with "
             "`pcv record` (docs/recording.md)"
         )
+    if "oracle" in modes and (args.record or transport == "zenoh"):
+        from allocator.errors import UnknownModeError
+
+        raise UnknownModeError(
+            "oracle: the bound runs in-process on the plant's truth only, without "
+            "--record or --transport zenoh (it is not a mode of the allocator node)"
+        )
     out, json_file, base = _checked_outputs(args, experiment, modes)
     start = time.perf_counter()
     if transport == "zenoh":
@@ -418,16 +443,17 @@ def add_commands(sub: Subparsers) -> None:
         if name == "compare":
             p.add_argument(
                 "--modes",
-                type=modes_argument("--modes"),
-                help="comma-separated distinct modes of naive, pd, pinv, qp "
-                "(default: the file's modes)",
+                type=modes_argument("--modes", simulation=True),
+                help="comma-separated distinct modes of naive, pd, pinv, qp, and oracle "
+                "(the bound: the qp mode on the plant's truth) (default: the file's modes)",
             )
         else:
             p.add_argument(
                 "--mode",
                 required=True,
-                choices=[str(mode) for mode in CONTROLLER_MODES],
-                help='the controller mode to run (docs/experiments.md, "The modes")',
+                choices=[*(str(mode) for mode in CONTROLLER_MODES), "oracle"],
+                help="the controller mode to run, or oracle, the bound (docs/experiments.md, "
+                '"The modes")',
             )
         p.add_argument(
             "--out",

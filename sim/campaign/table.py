@@ -11,7 +11,8 @@ Columns (:data:`SCHEMA`): the run's identity (``campaign``, ``run_id``, ``scenar
 ``config``, ``seed``, ``mode``, ``duration_s``, ``parameters`` as JSON), its outcome
 (``status`` ``ok`` / ``error`` / ``timeout``, ``error`` one line, ``error_detail`` the
 traceback), every metric of ``pcv compare --json`` (:data:`METRIC_COLUMNS`, None in a
-failed run's row; ``statuses`` and the per-wheel ``wheels`` as JSON), ``worker`` (host:pid) and ``finished_at``.
+failed run's row; ``statuses`` and the per-wheel ``wheels`` as JSON), ``worker``
+(host:pid) and ``finished_at``.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ METRIC_COLUMNS = (
     "mean_contact_slip_mps",
     "statuses",
     "wheels",
+    "slip_excited_fraction",
 )
 #: the metrics stored as JSON text (nested dicts)
 _JSON_COLUMNS = ("statuses", "wheels")
@@ -83,6 +85,7 @@ SCHEMA = pa.schema(
         ("mean_contact_slip_mps", _FLOATS),
         ("statuses", pa.string()),
         ("wheels", pa.string()),
+        ("slip_excited_fraction", pa.float64()),
         ("worker", pa.string()),
         ("finished_at", pa.timestamp("ms", tz="UTC")),
     ]
