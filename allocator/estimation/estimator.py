@@ -28,10 +28,22 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
 * **Window** (our addition). Rates from count differences over one 1 ms period
   carry a quantization noise (0.016 rad/s here) larger than the slow slips that
   make dead reckoning drift. The subset test and the slip ratios therefore use
-  rates from position differences over the last ``window`` frames (with C averaged
-  over the same frames), whose noise is ``window`` times smaller; the twist fed
-  back is still the least squares on the current frame's rates over the chosen
-  subset, so it has no lag. ``window = 1`` is the paper's per-frame estimator.
+  rates from position differences across a window of recent frames (with C averaged
+  over the same frames), whose noise falls as 1 / span; the twist fed back is still
+  the least squares on the current frame's rates over the chosen subset, so it has
+  no lag. By default the window is set in time from the encoder resolution: the
+  shortest span whose windowed rate noise of a rolling joint, in contact speed,
+  is at most ``window_speed_noise`` (1 mm/s), and at least :data:`MIN_WINDOW_TIME`
+  (10 ms: 10 frames at 1 kHz for fine encoders, 35 ms at 4096 and 138 ms at 1024
+  counts/rev). ``window = N`` fixes it to N frames; ``window = 1`` is the paper's
+  per-frame estimator.
+* **Noise model.** A windowed difference of two quantized readings has variance
+  ``2 sigma_a^2`` (``sigma_a`` one count / sqrt(12), or the configured angle noise);
+  the consensus threshold is the variance of the triple estimates that this noise
+  alone gives, accounting for the triples sharing joints (docs/estimator.md, eq. N1-N3).
+* **Hysteresis** (``hold_time``): a joint left out of the subset with a significant
+  excess rate is held out while its accumulated angle discrepancy keeps growing, and
+  released after agreeing for ``hold_time`` (docs/estimator.md).
 
 An update is about 90 vectorized numpy calls over index tables precomputed once
 (56 triples, 163 subsets, a 163x56 membership matrix), no Python loop over them.
@@ -97,8 +109,12 @@ _SCATTER = (
 ).ravel()  # (504,)
 
 
-#: [frames] longest estimator window (10 s at 1 kHz; the paper's is 1, ours 10)
+#: [frames] longest estimator window (10 s at 1 kHz; the paper's is 1)
 MAX_WINDOW = 10_000
+#: [s] shortest window set in time (``window = None``): 10 frames at 1 kHz
+MIN_WINDOW_TIME = 0.01
+#: [s] longest window set in time
+MAX_WINDOW_TIME = 1.0
 #: upper ends of :class:`EstimatorConfig`'s numbers, in their units: far beyond any
 #: sensible value, below the ones that overflow the noise model
 ESTIMATOR_RANGES = {
@@ -109,6 +125,8 @@ ESTIMATOR_RANGES = {
     "slip_max": 1e3,  # [-]
     "spike_gate": 1e9,  # [-]
     "hold_time": 60.0,  # [s]
+    "hold_gate": 1e3,  # [-]
+    "window_speed_noise": 1.0,  # [m/s]
     "length_scale": 1e2,  # [m]
     "roll_angle_noise": 1.0,  # [rad]
     "steer_angle_noise": 1.0,  # [rad]
@@ -124,7 +142,12 @@ class EstimatorConfig:
         min_volume: normalized volume below which a triple is skipped [-], in (0, 1).
         consensus_factor: k of the consensus test ``var <= k^2 noise`` [-].
         window: frames over which the subset is chosen and the slip measured [-];
-            1 is the paper's per-frame estimator (see module doc).
+            1 is the paper's per-frame estimator; None (default): set in time from
+            the encoder resolution (``window_speed_noise``, module doc).
+        window_speed_noise: with ``window = None``, the windowed rate noise of a
+            rolling joint in contact speed that sets the window's span [m/s]:
+            ``T = sqrt(2) r sigma_roll / window_speed_noise`` within
+            [:data:`MIN_WINDOW_TIME`, :data:`MAX_WINDOW_TIME`].
         roll_angle_noise: std of a rolling joint's position reading [rad]; None ->
             the quantization of ``counts_per_rev`` (one count / sqrt(12)).
         steer_angle_noise: same for steering joints [rad].
@@ -136,6 +159,9 @@ class EstimatorConfig:
             until its windowed rate has agreed with the subset's twist for ``hold_time``
             (its accumulated angle discrepancy within ``consensus_factor`` of the
             noise of an angle difference, docs/estimator.md); 0 disables the hold.
+        hold_gate: a joint left out of the subset is held (``hold_time``) when its
+            windowed excess rate exceeds ``hold_gate`` rate-noise stds [-]: a slip,
+            not a noise-level exclusion.
         spike_gate: when a joint of the chosen subset has a current rate off the
             subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
             twist is the window's instead (an encoder glitch: the windowed subset
@@ -143,13 +169,15 @@ class EstimatorConfig:
 
     Ranges (issue 14; from a file, in code): every number finite and > 0, at most
     :data:`ESTIMATOR_RANGES` (``window`` at most :data:`MAX_WINDOW` frames: it sizes
-    the estimator's buffers), ``min_volume < 1``; ``hold_time`` in [0, 60] s.
+    the estimator's buffers; None or an integer), ``min_volume < 1``; ``hold_time``
+    in [0, 60] s.
     """
 
     length_scale: float | None = None
     min_volume: float = 0.05
-    consensus_factor: float = 3.0
-    window: int = 10
+    consensus_factor: float = 2.2
+    window: int | None = None
+    window_speed_noise: float = 1e-3
     roll_angle_noise: float | None = None
     steer_angle_noise: float | None = None
     rate_noise_floor: float = 1e-3
@@ -158,6 +186,7 @@ class EstimatorConfig:
     slip_max: float = 10.0
     spike_gate: float = 8.0
     hold_time: float = 0.5
+    hold_gate: float = 4.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -168,13 +197,16 @@ class EstimatorConfig:
             "steer_slip_floor",
             "slip_max",
             "spike_gate",
+            "window_speed_noise",
+            "hold_gate",
         ):
             value = as_positive(name, getattr(self, name))
             if name in ESTIMATOR_RANGES:
                 check_at_most(name, value, ESTIMATOR_RANGES[name])
-        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
-            raise InputError("window", f"must be an integer >= 1. Got: {shown(self.window)}")
-        check_at_most("window", self.window, MAX_WINDOW)
+        if self.window is not None:
+            if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
+                raise InputError("window", f"must be an integer >= 1. Got: {shown(self.window)}")
+            check_at_most("window", self.window, MAX_WINDOW)
         for name in ("length_scale", "roll_angle_noise", "steer_angle_noise"):
             if getattr(self, name) is not None:
                 check_at_most(name, as_positive(name, getattr(self, name)), ESTIMATOR_RANGES[name])
@@ -243,22 +275,28 @@ class SlipEstimator:
         self._angle_noise = np.empty(N_JOINTS)
         self._angle_noise[ROLL] = self.config.roll_angle_noise or quantization
         self._angle_noise[STEER] = self.config.steer_angle_noise or quantization
+        #: [s] the window's span when set in time (``window = None``), else None
+        self.window_time: float | None = None
+        if self.config.window is None:
+            span = np.sqrt(2.0) * vehicle.wheel_radius * float(self._angle_noise[ROLL][0])
+            span /= self.config.window_speed_noise
+            self.window_time = min(max(span, MIN_WINDOW_TIME), MAX_WINDOW_TIME)
+        self._window_time = self.window_time or 0.0
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
         # [rad^2] an angle discrepancy's noise: two readings each of the measured and
         # of the predicted angle
         self._hold_noise2 = 4.0 * self._angle_noise**2
+        self._hold_gate2 = self.config.hold_gate**2
         self.reset(pose)
 
     def reset(self, pose: ArrayLike = (0.0, 0.0, 0.0)) -> None:
         """Restart at ``pose`` (x, y, psi) [m, m, rad] in W, forgetting past frames."""
         self.pose = as_vector("pose", pose, 3).copy()
-        # (q, dt) per frame
-        self._positions: deque[tuple[NDArray[np.float64], float]] = deque(
-            maxlen=self.config.window + 1
-        )
-        self._jacobians: deque[NDArray[np.float64]] = deque(maxlen=self.config.window)
+        # (q, dt) per frame, and C of the frames that end the window's intervals
+        self._positions: deque[tuple[NDArray[np.float64], float]] = deque()
+        self._jacobians: deque[NDArray[np.float64]] = deque()
         self._jacobian_sum = np.zeros((N_JOINTS, 3))
         self._span = 0.0  # [s] covered by the window
         # hysteresis (hold_time): joints held out of the subset, how long each has
@@ -286,20 +324,34 @@ class SlipEstimator:
         self, q: NDArray[np.float64], jac: NDArray[np.float64], qdot: NDArray[np.float64], dt: float
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
         """C averaged over the window, rates from the position difference across it,
-        and its span [s]; the current frame's own values when the window is 1 or empty."""
+        and its span [s]; the current frame's own values when the window is 1 or empty.
+
+        The window holds ``window`` intervals, or (``window = None``) the fewest recent
+        ones spanning at least :attr:`window_time` (at most :data:`MAX_WINDOW`); C is
+        averaged over the frames that end them (over the last ``window`` frames held
+        until the first interval has left)."""
         positions, jacobians = self._positions, self._jacobians
-        if self.config.window == 1:
+        window = self.config.window
+        if window == 1:
             return jac, qdot, dt
-        if len(jacobians) == jacobians.maxlen:
-            self._jacobian_sum -= jacobians[0]
+        limit = MAX_WINDOW if window is None else window
+        if len(jacobians) == limit:
+            self._jacobian_sum -= jacobians.popleft()
         jacobians.append(jac)
         self._jacobian_sum += jac
-        if len(positions) == positions.maxlen:
-            self._span -= positions[1][1]  # the interval that leaves the window
         positions.append((q.copy(), dt))  # the caller may reuse its buffer
         if len(positions) < 2:
             return jac, qdot, dt
         self._span += dt
+        while len(positions) > limit + 1 or (
+            window is None
+            and len(positions) > 2
+            and self._span - positions[1][1] >= self._window_time
+        ):
+            positions.popleft()
+            self._span -= positions[0][1]  # the interval that left the window
+            while len(jacobians) > len(positions) - 1:
+                self._jacobian_sum -= jacobians.popleft()
         span = round(self._span, 12)  # a stable key for the noise cache despite round-off
         change = wrap_angle(q - positions[0][0])  # < pi per window: rates < pi / span
         return self._jacobian_sum / len(jacobians), change / span, span
@@ -363,11 +415,12 @@ class SlipEstimator:
         passed = usable & (variance <= self._consensus2 * expected)
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
-        # Subsets with a held joint (hysteresis) rank after all others that are usable.
+        # Hysteresis: a subset with a held joint ranks after every passing subset
+        # without one (and a failing one after the failing ones without).
         rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
         tier = np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable)
         if self._held.any():
-            tier = tier + 1e3 * SUBSET_MASKS[:, self._held].any(axis=1)
+            tier = tier + np.where(passed, 5.0, 1.0) * SUBSET_MASKS[:, self._held].any(axis=1)
         best = int((tier + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive),
@@ -395,7 +448,7 @@ class SlipEstimator:
         ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
         if cfg.hold_time > 0.0:
-            self._hold(subset, rates_window - predicted, dt)
+            self._hold(subset, rates_window - predicted, noise, dt)
         if integrate:
             integrate_pose(self.pose, twist, dt)
         return Estimate(
@@ -411,12 +464,20 @@ class SlipEstimator:
             jac,
         )
 
-    def _hold(self, subset: NDArray[np.bool_], excess: NDArray[np.float64], dt: float) -> None:
-        """Hysteresis after the subset choice: a joint newly left out is held; a held
-        one accumulates its excess rate ``excess`` [rad/s] (windowed, against the
-        subset's twist) over ``dt`` [s] into an angle discrepancy; it restarts when
-        that exceeds ``consensus_factor`` times its noise and is released after
-        ``hold_time`` of agreement. Joints in the subset are not held."""
+    def _hold(
+        self,
+        subset: NDArray[np.bool_],
+        excess: NDArray[np.float64],
+        noise: NDArray[np.float64],
+        dt: float,
+    ) -> None:
+        """Hysteresis after the subset choice (docs/estimator.md, eq. N4). A joint left
+        out with a windowed excess rate ``excess`` [rad/s] (against the subset's twist)
+        beyond ``hold_gate`` times its rate noise ``noise`` [rad/s] is held; a
+        held joint accumulates its excess over ``dt`` [s] into an angle discrepancy and
+        restarts its agreement when that exceeds ``consensus_factor`` times the
+        discrepancy's noise; it is released after ``hold_time`` of agreement, or when
+        the subset takes it back (no passing subset without it)."""
         held, agreed, drift = self._held, self._agreed, self._drift
         out = ~subset
         going = out & held  # held before this frame and still out
@@ -425,10 +486,10 @@ class SlipEstimator:
         limit = self._hold_noise2 + (self.config.rate_noise_floor * agreed) ** 2
         broke = going & (drift * drift > self._consensus2 * limit)
         released = going & ~broke & (agreed >= self.config.hold_time)
-        reset = broke | released | subset | (out & ~held)
-        drift[reset] = 0.0
-        agreed[reset] = 0.0
-        held[:] = out & ~released
+        starts = out & ~held & (excess * excess > self._hold_gate2 * noise * noise)
+        drift[broke | released | subset | starts] = 0.0
+        agreed[broke | released | subset | starts] = 0.0
+        held[:] = (going & ~released) | starts
 
     def _solve(
         self,

@@ -60,17 +60,22 @@ void integrate_pose(double* pose, const double* twist, double dt);
 
 // -- estimator ---------------------------------------------------------------------------
 
+//! [frames] longest window (EstimatorConfig's MAX_WINDOW)
+constexpr int kMaxWindow = 10000;
+
 struct EstimatorParams {
   double length_scale = 0;     // L [m] (resolved: never 0)
   double min_volume = 0.05;
   double consensus_factor = 3.0;
-  int window = 10;
+  int window = 10;          // frames; 0: set in time (window_time)
+  double window_time = 0;   // [s] with window = 0: the fewest frames spanning it
   std::array<double, kJoints> angle_noise{};  // [rad] (resolved per joint)
   double rate_noise_floor = 1e-3;
   std::array<double, kJoints> slip_floor{};   // [rad/s]
   double slip_max = 10.0;
   double spike_gate = 8.0;
   double hold_time = 0.5;  // [s] hysteresis; 0: none
+  double hold_gate = 4.0;  // [-] rate-noise stds of excess that start a hold
 };
 
 struct EstimateOut {
@@ -99,7 +104,7 @@ class Estimator {
 
   const double* pose() const { return pose_; }
   void set_pose(const double* pose);
-  int frames() const { return n_pos_; }  // positions held in the window
+  int frames() const { return pos_.n; }  // positions held in the window
   double span() const { return span_; }  // [s] the window's unrounded span
   const EstimatorParams& params() const { return params_; }
 
@@ -110,16 +115,25 @@ class Estimator {
   bool solve_twist(const double* normal, const double* rhs, const double* rows,
                    const double* rates, double* twist) const;
   void noise(double span, double* noise, double* scale) const;
-  void hold(const std::array<bool, kJoints>& subset, const double* excess, double dt);
+  void hold(const std::array<bool, kJoints>& subset, const double* excess, const double* noise,
+            double dt);
 
   Kinematics kin_;
   EstimatorParams params_;
   double to_scaled_[3];
   double min_volume2_, consensus2_;
   double pose_[3];
-  // window: ring buffers of (q, dt) (window + 1) and C (window)
-  std::vector<double> pos_q_, pos_dt_, jac_ring_;
-  int pos_head_ = 0, n_pos_ = 0, jac_head_ = 0, n_jac_ = 0;
+  // window: rings of (q, dt) (window + 1) and C (window); set in time, they grow
+  // (doubling, up to kMaxWindow + 1) and then stay allocated
+  struct Ring {
+    std::vector<double> data;
+    int width = 0, head = 0, n = 0, capacity = 0;
+    void init(int row_width, int rows);
+    double* push();  // the new last row (the ring grows if full)
+    void pop() { head = (head + 1) % capacity; --n; }
+    double* at(int i) { return &data[static_cast<size_t>((head + i) % capacity) * width]; }
+  };
+  Ring pos_, jacs_;  // rows: q (8) and dt; C (24)
   double jac_sum_[24];
   double span_ = 0.0;
   // hysteresis: held joints, time each has agreed [s], accumulated discrepancy [rad]

@@ -102,22 +102,25 @@ const std::array<std::array<int, 3>, kTriples>& Estimator::triples() { return ta
 
 Estimator::Estimator(const VehicleParams& vehicle, const EstimatorParams& params, const double* pose)
     : kin_(vehicle), params_(params) {
-  if (params.window < 1) throw std::invalid_argument("window: must be an integer >= 1");
+  if (params.window < 0 || params.window > kMaxWindow)
+    throw std::invalid_argument("window: must be an integer in [0, 10000]");
   to_scaled_[0] = 1.0;
   to_scaled_[1] = 1.0;
   to_scaled_[2] = params.length_scale;
   min_volume2_ = params.min_volume * params.min_volume;
   consensus2_ = params.consensus_factor * params.consensus_factor;
-  pos_q_.assign(static_cast<size_t>(params.window + 1) * kJoints, 0.0);
-  pos_dt_.assign(static_cast<size_t>(params.window + 1), 0.0);
-  jac_ring_.assign(static_cast<size_t>(params.window) * 24, 0.0);
+  if (params.window == 0 && !(params.window_time > 0.0))
+    throw std::invalid_argument("window_time: must be > 0 when window is 0");
+  const int rows = params.window > 0 ? params.window : 64;  // set in time: grows
+  pos_.init(kJoints + 1, rows + 2);  // a frame window never grows
+  jacs_.init(24, rows);
   tables();
   reset(pose);
 }
 
 void Estimator::reset(const double* pose) {
   set_pose(pose);
-  pos_head_ = n_pos_ = jac_head_ = n_jac_ = 0;
+  pos_.head = pos_.n = jacs_.head = jacs_.n = 0;
   std::fill(jac_sum_, jac_sum_ + 24, 0.0);
   span_ = 0.0;
   std::fill(held_, held_ + kJoints, false);
@@ -125,15 +128,19 @@ void Estimator::reset(const double* pose) {
   std::fill(drift_, drift_ + kJoints, 0.0);
 }
 
-// SlipEstimator._hold: a joint newly left out is held; a held one accumulates its
-// windowed excess rate into an angle discrepancy, restarts when that exceeds k times
-// its noise and is released after hold_time of agreement.
-void Estimator::hold(const std::array<bool, kJoints>& subset, const double* excess, double dt) {
+// SlipEstimator._hold: a joint left out with a windowed excess rate beyond hold_gate
+// times its rate noise is held; a held one accumulates its excess into an angle discrepancy,
+// restarts its agreement when that exceeds k times the discrepancy's noise and is
+// released after hold_time of agreement (or when the subset takes it back).
+void Estimator::hold(const std::array<bool, kJoints>& subset, const double* excess,
+                     const double* noise, double dt) {
   const double floor = params_.rate_noise_floor;
+  const double gate2 = params_.hold_gate * params_.hold_gate;
   for (int j = 0; j < kJoints; ++j) {
     const bool out = !subset[j];
+    const bool going = out && held_[j];
     bool released = false, broke = false;
-    if (out && held_[j]) {
+    if (going) {
       drift_[j] += excess[j] * dt;
       agreed_[j] += dt;
       const double a = params_.angle_noise[j];
@@ -142,12 +149,32 @@ void Estimator::hold(const std::array<bool, kJoints>& subset, const double* exce
       broke = drift_[j] * drift_[j] > consensus2_ * limit;
       released = !broke && agreed_[j] >= params_.hold_time;
     }
-    if (broke || released || !out || !held_[j]) drift_[j] = agreed_[j] = 0.0;
-    held_[j] = out && !released;
+    const bool starts = out && !held_[j] && excess[j] * excess[j] > gate2 * noise[j] * noise[j];
+    if (broke || released || !out || starts) drift_[j] = agreed_[j] = 0.0;
+    held_[j] = (going && !released) || starts;
   }
 }
 
 void Estimator::set_pose(const double* pose) { std::copy(pose, pose + 3, pose_); }
+
+void Estimator::Ring::init(int row_width, int rows) {
+  width = row_width;
+  capacity = rows;
+  head = n = 0;
+  data.assign(static_cast<size_t>(rows) * width, 0.0);
+}
+
+double* Estimator::Ring::push() {
+  if (n == capacity) {  // grow: copy the rows in order to a twice larger buffer
+    std::vector<double> grown(static_cast<size_t>(2 * capacity) * width);
+    for (int i = 0; i < n; ++i) std::copy(at(i), at(i) + width, &grown[static_cast<size_t>(i) * width]);
+    data.swap(grown);
+    capacity *= 2;
+    head = 0;
+  }
+  ++n;
+  return at(n - 1);
+}
 
 void Estimator::noise(double span, double* noise, double* scale) const {
   const double floor2 = params_.rate_noise_floor * params_.rate_noise_floor;
@@ -193,30 +220,35 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   const double* jac_window = jac;
   const double* rates_window = qdot;
   double span = dt;
-  if (cfg.window > 1) {
-    const int wj = cfg.window, wp = cfg.window + 1;
-    if (n_jac_ == wj) {  // the oldest C leaves the sum
-      const double* oldest = &jac_ring_[static_cast<size_t>(jac_head_) * 24];
+  if (cfg.window != 1) {
+    const int limit = cfg.window > 0 ? cfg.window : kMaxWindow;
+    if (jacs_.n == limit) {  // the oldest C leaves the sum
+      const double* oldest = jacs_.at(0);
       for (int k = 0; k < 24; ++k) jac_sum_[k] -= oldest[k];
+      jacs_.pop();
     }
-    {
-      const int slot = n_jac_ == wj ? jac_head_ : (jac_head_ + n_jac_) % wj;
-      std::copy(jac, jac + 24, &jac_ring_[static_cast<size_t>(slot) * 24]);
-      if (n_jac_ == wj) jac_head_ = (jac_head_ + 1) % wj; else ++n_jac_;
-    }
+    std::copy(jac, jac + 24, jacs_.push());
     for (int k = 0; k < 24; ++k) jac_sum_[k] += jac[k];
-    if (n_pos_ == wp) span_ -= pos_dt_[(pos_head_ + 1) % wp];  // the interval that leaves
     {
-      const int slot = n_pos_ == wp ? pos_head_ : (pos_head_ + n_pos_) % wp;
-      std::copy(q, q + kJoints, &pos_q_[static_cast<size_t>(slot) * kJoints]);
-      pos_dt_[slot] = dt;
-      if (n_pos_ == wp) pos_head_ = (pos_head_ + 1) % wp; else ++n_pos_;
+      double* row = pos_.push();
+      std::copy(q, q + kJoints, row);
+      row[kJoints] = dt;
     }
-    if (n_pos_ >= 2) {
+    if (pos_.n >= 2) {
       span_ += dt;
-      span = py_round12(span_);
-      const double* first = &pos_q_[static_cast<size_t>(pos_head_) * kJoints];
-      const double count = static_cast<double>(n_jac_);
+      while (pos_.n > limit + 1 ||
+             (cfg.window == 0 && pos_.n > 2 && span_ - pos_.at(1)[kJoints] >= cfg.window_time)) {
+        pos_.pop();
+        span_ -= pos_.at(0)[kJoints];  // the interval that left the window
+        while (jacs_.n > pos_.n - 1) {
+          const double* oldest = jacs_.at(0);
+          for (int k = 0; k < 24; ++k) jac_sum_[k] -= oldest[k];
+          jacs_.pop();
+        }
+      }
+        span = py_round12(span_);
+      const double* first = pos_.at(0);
+      const double count = static_cast<double>(jacs_.n);
       for (int k = 0; k < 24; ++k) jac_window_buf[k] = jac_sum_[k] / count;
       for (int j = 0; j < kJoints; ++j) rates_window_buf[j] = wrap_angle(q[j] - first[j]) / span;
       jac_window = jac_window_buf;
@@ -309,10 +341,10 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   for (int p = 0; p < kSubsets; ++p) {
     const double rank = variance[p] / (std::abs(variance[p]) + rank_offset);
     double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
-    if (any_held) {
+    if (any_held) {  // hysteresis: after the subsets without a held joint
       bool with_held = false;
       for (int j = 0; j < kJoints; ++j) with_held = with_held || (held_[j] && tab.masks[p][j]);
-      if (with_held) tier += 1e3;
+      if (with_held) tier += passed[p] ? 5.0 : 1.0;
     }
     const double score = tier + rank;
     if (p == 0 || score < best_score) {  // first minimum, like argmin (NaN never wins)
@@ -381,7 +413,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
       const double* c = jac_window + 3 * j;
       excess[j] = rates_window[j] - ((c[0] * twist_window[0] + c[1] * twist_window[1]) + c[2] * twist_window[2]);
     }
-    hold(subset, excess, dt);
+    hold(subset, excess, noise_w, dt);
   }
   if (integrate) integrate_pose(pose_, twist, dt);
   for (int c = 0; c < 3; ++c) {

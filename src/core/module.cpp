@@ -130,6 +130,9 @@ nb::object new_array(std::initializer_list<size_t> shape, const double* values) 
                   nb::rv_policy::move);
 }
 
+// EstimatorConfig's MIN_WINDOW_TIME and MAX_WINDOW_TIME [s]
+constexpr double kMinWindowTime = 0.01, kMaxWindowTime = 1.0;
+
 void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in, nb::handle pose_in) {
   const pcv::VehicleParams v = vehicle_params(vehicle);
   nb::object config = default_of(config_in, "EstimatorConfig");
@@ -137,9 +140,17 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.length_scale = or_else(config, "length_scale", v.caster_distance);
   e.min_volume = number(config, "min_volume");
   e.consensus_factor = number(config, "consensus_factor");
-  e.window = nb::cast<int>(config.attr("window"));
   const double quantization = 2.0 * 3.141592653589793 / v.counts_per_rev / std::sqrt(12.0);
   const double roll_noise = or_else(config, "roll_angle_noise", quantization);
+  nb::object window = config.attr("window");
+  if (window.is_none()) {  // SlipEstimator.window_time: set in time from the resolution
+    e.window = 0;
+    double span = std::sqrt(2.0) * v.wheel_radius * roll_noise;
+    span /= number(config, "window_speed_noise");
+    e.window_time = std::min(std::max(span, kMinWindowTime), kMaxWindowTime);
+  } else {
+    e.window = nb::cast<int>(window);
+  }
   const double steer_noise = or_else(config, "steer_angle_noise", quantization);
   const double roll_floor = number(config, "roll_slip_floor");
   const double steer_floor = number(config, "steer_slip_floor");
@@ -151,6 +162,7 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.slip_max = number(config, "slip_max");
   e.spike_gate = number(config, "spike_gate");
   e.hold_time = number(config, "hold_time");
+  e.hold_gate = number(config, "hold_gate");
   double pose[3];
   pose_of(pose_in, pose);
   new (self) PyEstimator(v, e, pose);
@@ -329,7 +341,20 @@ NB_MODULE(_core, m) {
           "The integrated pose (x, y, psi) (a copy).")
       .def_prop_ro("frames", &PyEstimator::frames, "Frames held in the window.")
       .def_prop_ro("span", &PyEstimator::span, "Time covered by the window [s] (unrounded).")
-      .def_prop_ro("window", [](const PyEstimator& self) { return self.params().window; })
+      .def_prop_ro(
+          "window",
+          [](const PyEstimator& self) -> nb::object {
+            const int window = self.params().window;
+            return window > 0 ? nb::cast(window) : nb::none();
+          },
+          "Frames of the window, None if it is set in time (window_time).")
+      .def_prop_ro(
+          "window_time",
+          [](const PyEstimator& self) -> nb::object {
+            const auto& p = self.params();
+            return p.window > 0 ? nb::none() : nb::cast(p.window_time);
+          },
+          "The window's span when set in time [s], else None.")
       .def_static(
           "subset_masks",
           []() {

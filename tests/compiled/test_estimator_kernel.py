@@ -168,3 +168,28 @@ def test_frames_exercise_the_spike_gate(vehicle, frames):
         np.testing.assert_array_equal(a.subset, b.subset)
         tripped += not np.array_equal(a.twist, b.twist)
     assert tripped >= 10, tripped
+
+
+@pytest.mark.parametrize("counts_per_rev", [4096, 1024])
+def test_window_set_in_time_on_coarse_encoders(vehicle, counts_per_rev):
+    """The default window, set in time from the resolution (35 ms at 4096, 138 ms at 1024
+    counts/rev; irregular periods change its frame count): both backends agree, and hold
+    the same span."""
+    import dataclasses
+
+    coarse = dataclasses.replace(vehicle, counts_per_rev=counts_per_rev)
+    q, qdot, dt = synthetic_frames(coarse, 6000, seed=counts_per_rev)
+    config = EstimatorConfig()
+    cmp = _compare(coarse, config, q, qdot, dt)
+    _assert_agree(cmp)
+    numpy_est, compiled = SlipEstimator(coarse, config), _core.Estimator(coarse, config)
+    assert compiled.window is None
+    assert compiled.window_time == numpy_est.window_time
+    assert numpy_est.window_time == pytest.approx(0.0345 * 4096 / counts_per_rev, rel=0.01)
+    out = EstimatorBuffers()
+    for k in range(400):
+        numpy_est.estimate(q[k], qdot[k], float(dt[k]), integrate=True)
+        out.run(compiled, q[k], qdot[k], float(dt[k]))
+    assert compiled.frames == len(numpy_est._positions)
+    assert compiled.span == pytest.approx(numpy_est._span, abs=1e-12)
+    assert compiled.span >= numpy_est.window_time

@@ -149,13 +149,16 @@ def encoder_sequence(vehicle, twist, steer, extra_rate, frames, counts_per_rev):
 def test_window_detects_a_slip_below_one_count_per_frame(vehicle):
     """roll_1 slips by 0.02 rad/s (1.1 mm/s at the contact; half a count per
     frame): invisible frame by frame, found over a 10-frame window. Pure translation
-    with the casters aligned, so the steering angles stay constant."""
+    with the casters aligned, so the steering angles stay constant. The per-frame
+    estimator runs without hysteresis: with it, an occasional detection holds the
+    joint out for good (its angle discrepancy keeps growing), which is the point of
+    the hold but not of this test."""
     twist = np.array([0.2, 0.05, 0.0])
     steer = np.full(4, np.arctan2(twist[1], twist[0]))
     extra = np.zeros(8)
     extra[0] = 0.02
     positions, rates = encoder_sequence(vehicle, twist, steer, extra, 200, vehicle.counts_per_rev)
-    per_frame = SlipEstimator(vehicle, EstimatorConfig(window=1))
+    per_frame = SlipEstimator(vehicle, EstimatorConfig(window=1, hold_time=0.0))
     windowed = SlipEstimator(vehicle, EstimatorConfig(window=10))
     kept = {"per_frame": 0, "windowed": 0}
     for k, (q, qdot) in enumerate(zip(positions, rates, strict=False)):
@@ -201,3 +204,33 @@ def test_a_one_frame_rate_spike_is_not_integrated_into_the_pose(vehicle, rng, jo
     moved = np.linalg.norm(naive[:2] - clean_naive[:2])
     assert moved > 1e-5  # m: the glitch is large enough to show in the naive odometry
     assert np.linalg.norm(pose[:2] - clean[:2]) < 0.05 * moved
+
+
+def test_a_wheel_that_slipped_stays_out_until_it_has_agreed_for_hold_time(vehicle):
+    """Hysteresis (docs/estimator.md, eq. N4): roll_1 slips by 0.5 rad/s (2.75 cm/s at
+    the contact) for 0.3 s, then rolls true. Without the hold it is back in the subset
+    as soon as the window no longer holds the slip; with ``hold_time`` = 0.5 s it stays
+    out until 0.5 s after that, then comes back."""
+    twist = np.array([0.2, 0.05, 0.0])
+    steer = np.full(4, np.arctan2(twist[1], twist[0]))
+    resolution = 2 * np.pi / vehicle.counts_per_rev
+    rates = np.tile(vehicle.jacobian(steer) @ twist, (1500, 1))
+    rates[100:400, 0] += 0.5
+    angles = with_steer(steer) + np.cumsum(rates * DT, axis=0)
+    positions = np.round(angles / resolution) * resolution
+    measured = np.diff(np.vstack([with_steer(steer), positions]), axis=0) / DT
+
+    def kept(hold_time):
+        estimator = SlipEstimator(vehicle, EstimatorConfig(hold_time=hold_time))
+        return np.array(
+            [
+                estimator.update(q, qdot, DT).subset[0]
+                for q, qdot in zip(positions, measured, strict=True)
+            ]
+        )
+
+    free, held = kept(0.0), kept(0.5)
+    assert not free[120:400].any() and not held[120:400].any()  # out while it slips
+    assert free[420:].all()  # back once the window is past the slip
+    assert not held[420:850].any()  # held for hold_time after that
+    assert held[1000:].all()  # and released
