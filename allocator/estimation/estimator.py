@@ -111,6 +111,10 @@ _SCATTER = (
 
 #: [frames] longest estimator window (10 s at 1 kHz; the paper's is 1)
 MAX_WINDOW = 10_000
+#: most joints the hysteresis holds out at once (one wheel); with more held, the
+#: slips are spread over the wheels and a hold would lock the estimate onto wheels
+#: that slide together (docs/estimator.md, eq. N4): the consensus test alone decides
+MAX_HELD = 2
 #: [s] shortest window set in time (``window = None``): 10 frames at 1 kHz
 MIN_WINDOW_TIME = 0.01
 #: [s] longest window set in time
@@ -416,10 +420,11 @@ class SlipEstimator:
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
         # Hysteresis: a subset with a held joint ranks after every passing subset
-        # without one (and a failing one after the failing ones without).
+        # without one (and a failing one after the failing ones without); only while
+        # at most MAX_HELD joints are held (one wheel: spread slips are left to the test).
         rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
         tier = np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable)
-        if self._held.any():
+        if 0 < self._held.sum() <= MAX_HELD:
             tier = tier + np.where(passed, 5.0, 1.0) * SUBSET_MASKS[:, self._held].any(axis=1)
         best = int((tier + rank).argmin())
         subset = SUBSET_MASKS[best]

@@ -62,6 +62,8 @@ void integrate_pose(double* pose, const double* twist, double dt);
 
 //! [frames] longest window (EstimatorConfig's MAX_WINDOW)
 constexpr int kMaxWindow = 10000;
+//! most joints the hysteresis holds out at once (EstimatorConfig's MAX_HELD)
+constexpr int kMaxHeld = 2;
 
 struct EstimatorParams {
   double length_scale = 0;     // L [m] (resolved: never 0)

@@ -333,8 +333,9 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     usable[p] = s[0] >= 2.0;
     passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
   }
-  bool any_held = false;
-  for (int j = 0; j < kJoints; ++j) any_held = any_held || held_[j];
+  int n_held = 0;  // the hold applies while at most kMaxHeld joints are held
+  for (int j = 0; j < kJoints; ++j) n_held += held_[j] ? 1 : 0;
+  const bool any_held = n_held > 0 && n_held <= kMaxHeld;
   const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
   int best = 0;
   double best_score = 0.0;
