@@ -103,6 +103,10 @@ _TIER_PASSED = (N_JOINTS - SUBSET_SIZES).astype(float)
 _TIER_FAILED = np.where(SUBSET_SIZES == 4, 10.0, 100.0)
 # _SELECT[p] = [mask of subset p; all joints], to sum least-squares terms in one matmul
 _SELECT = np.stack([SUBSET_MASKS, np.ones_like(SUBSET_MASKS)], axis=1).astype(float)  # (163, 2, 8)
+# _SUBSET_OF_BITS[sum_j 2^j mask_j] = the index of that subset (-1 for M < 4)
+_BITS = 1 << np.arange(N_JOINTS)
+_SUBSET_OF_BITS = np.full(1 << N_JOINTS, -1)
+_SUBSET_OF_BITS[SUBSET_MASKS @ _BITS] = np.arange(len(SUBSETS))
 # flat indices into a (56, 8 * 3) array: triple m's map dX_m/dy_k goes to joint TRIPLES[m, k]
 _SCATTER = (
     np.arange(len(TRIPLES))[:, None, None] * 3 * N_JOINTS + 3 * TRIPLES[:, :, None] + np.arange(3)
@@ -161,8 +165,8 @@ class EstimatorConfig:
         slip_max: slip ratios are clipped to +-slip_max [-].
         hold_time: hysteresis [s]: a joint left out of the chosen subset stays out
             until its windowed rate has agreed with the subset's twist for ``hold_time``
-            (its accumulated angle discrepancy within ``consensus_factor`` of the
-            noise of an angle difference, docs/estimator.md); 0 disables the hold.
+            (its accumulated angle discrepancy within ``hold_gate`` times the noise
+            of an angle difference, docs/estimator.md); 0 disables the hold.
         hold_gate: a joint left out of the subset is held (``hold_time``) when its
             windowed excess rate exceeds ``hold_gate`` rate-noise stds [-]: a slip,
             not a noise-level exclusion.
@@ -421,10 +425,12 @@ class SlipEstimator:
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
         # Hysteresis: a subset with a held joint ranks after every passing subset
         # without one (and a failing one after the failing ones without); only while
-        # at most MAX_HELD joints are held (one wheel: spread slips are left to the test).
+        # at most MAX_HELD joints are held and all the others pass the test together
+        # (else the slips are spread over the wheels and the test alone decides).
         rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
         tier = np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable)
-        if 0 < self._held.sum() <= MAX_HELD:
+        held = self._held
+        if 0 < held.sum() <= MAX_HELD and passed[_SUBSET_OF_BITS[int(_BITS @ ~held)]]:
             tier = tier + np.where(passed, 5.0, 1.0) * SUBSET_MASKS[:, self._held].any(axis=1)
         best = int((tier + rank).argmin())
         subset = SUBSET_MASKS[best]
@@ -453,7 +459,7 @@ class SlipEstimator:
         ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
         if cfg.hold_time > 0.0:
-            self._hold(subset, rates_window - predicted, noise, dt)
+            self._hold(subset, rates_window - predicted, noise, dt, bool(passed[best]))
         if integrate:
             integrate_pose(self.pose, twist, dt)
         return Estimate(
@@ -475,23 +481,25 @@ class SlipEstimator:
         excess: NDArray[np.float64],
         noise: NDArray[np.float64],
         dt: float,
+        consensus: bool,
     ) -> None:
         """Hysteresis after the subset choice (docs/estimator.md, eq. N4). A joint left
-        out with a windowed excess rate ``excess`` [rad/s] (against the subset's twist)
-        beyond ``hold_gate`` times its rate noise ``noise`` [rad/s] is held; a
-        held joint accumulates its excess over ``dt`` [s] into an angle discrepancy and
-        restarts its agreement when that exceeds ``consensus_factor`` times the
-        discrepancy's noise; it is released after ``hold_time`` of agreement, or when
-        the subset takes it back (no passing subset without it)."""
+        out of a subset that passed the test (``consensus``) with a windowed excess rate
+        ``excess`` [rad/s] (against the subset's twist) beyond ``hold_gate`` times its
+        rate noise ``noise`` [rad/s] is held; a held joint accumulates its excess over
+        ``dt`` [s] into an angle discrepancy and restarts its agreement when that
+        exceeds ``hold_gate`` times the discrepancy's noise; it is released after
+        ``hold_time`` of agreement, or when the subset takes it back."""
         held, agreed, drift = self._held, self._agreed, self._drift
         out = ~subset
         going = out & held  # held before this frame and still out
         drift[going] += excess[going] * dt
         agreed[going] += dt
         limit = self._hold_noise2 + (self.config.rate_noise_floor * agreed) ** 2
-        broke = going & (drift * drift > self._consensus2 * limit)
+        broke = going & (drift * drift > self._hold_gate2 * limit)
         released = going & ~broke & (agreed >= self.config.hold_time)
         starts = out & ~held & (excess * excess > self._hold_gate2 * noise * noise)
+        starts &= consensus  # against a subset that passed: a failed one may slip itself
         drift[broke | released | subset | starts] = 0.0
         agreed[broke | released | subset | starts] = 0.0
         held[:] = (going & ~released) | starts

@@ -118,7 +118,7 @@ class Estimator {
                    const double* rates, double* twist) const;
   void noise(double span, double* noise, double* scale) const;
   void hold(const std::array<bool, kJoints>& subset, const double* excess, const double* noise,
-            double dt);
+            double dt, bool consensus);
 
   Kinematics kin_;
   EstimatorParams params_;

@@ -20,6 +20,7 @@ struct Tables {
   std::array<int, kSubsets> sizes{};
   std::array<std::vector<int>, kSubsets> members;  // triples inside each subset
   std::array<double, kSubsets> tier_passed{}, tier_failed{};
+  std::array<int, 1 << kJoints> subset_of_bits{};  // subset index by joint bits (-1: M < 4)
 
   Tables() {
     int m = 0;
@@ -44,6 +45,12 @@ struct Tables {
       }
     }
     if (p != kSubsets) throw std::logic_error("subset table");
+    subset_of_bits.fill(-1);
+    for (int s = 0; s < kSubsets; ++s) {
+      int bits = 0;
+      for (int j = 0; j < kJoints; ++j) bits |= masks[s][j] ? 1 << j : 0;
+      subset_of_bits[bits] = s;
+    }
     for (int s = 0; s < kSubsets; ++s) {
       for (int t = 0; t < kTriples; ++t) {
         const auto& tr = triples[t];
@@ -128,12 +135,13 @@ void Estimator::reset(const double* pose) {
   std::fill(drift_, drift_ + kJoints, 0.0);
 }
 
-// SlipEstimator._hold: a joint left out with a windowed excess rate beyond hold_gate
-// times its rate noise is held; a held one accumulates its excess into an angle discrepancy,
-// restarts its agreement when that exceeds k times the discrepancy's noise and is
-// released after hold_time of agreement (or when the subset takes it back).
+// SlipEstimator._hold: a joint left out of a passing subset with a windowed excess rate
+// beyond hold_gate times its rate noise is held; a held one accumulates its excess into
+// an angle discrepancy, restarts its agreement when that exceeds hold_gate times the
+// discrepancy's noise and is released after hold_time of agreement (or when the subset
+// takes it back).
 void Estimator::hold(const std::array<bool, kJoints>& subset, const double* excess,
-                     const double* noise, double dt) {
+                     const double* noise, double dt, bool consensus) {
   const double floor = params_.rate_noise_floor;
   const double gate2 = params_.hold_gate * params_.hold_gate;
   for (int j = 0; j < kJoints; ++j) {
@@ -146,10 +154,11 @@ void Estimator::hold(const std::array<bool, kJoints>& subset, const double* exce
       const double a = params_.angle_noise[j];
       const double fa = floor * agreed_[j];
       const double limit = 4.0 * (a * a) + fa * fa;
-      broke = drift_[j] * drift_[j] > consensus2_ * limit;
+      broke = drift_[j] * drift_[j] > gate2 * limit;
       released = !broke && agreed_[j] >= params_.hold_time;
     }
-    const bool starts = out && !held_[j] && excess[j] * excess[j] > gate2 * noise[j] * noise[j];
+    const bool starts =
+        consensus && out && !held_[j] && excess[j] * excess[j] > gate2 * noise[j] * noise[j];
     if (broke || released || !out || starts) drift_[j] = agreed_[j] = 0.0;
     held_[j] = (going && !released) || starts;
   }
@@ -333,9 +342,13 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     usable[p] = s[0] >= 2.0;
     passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
   }
-  int n_held = 0;  // the hold applies while at most kMaxHeld joints are held
-  for (int j = 0; j < kJoints; ++j) n_held += held_[j] ? 1 : 0;
-  const bool any_held = n_held > 0 && n_held <= kMaxHeld;
+  // the hold applies while at most kMaxHeld joints are held and the others pass together
+  int n_held = 0, rest_bits = 0;
+  for (int j = 0; j < kJoints; ++j) {
+    n_held += held_[j] ? 1 : 0;
+    rest_bits |= held_[j] ? 0 : 1 << j;
+  }
+  const bool any_held = n_held > 0 && n_held <= kMaxHeld && passed[tab.subset_of_bits[rest_bits]];
   const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
   int best = 0;
   double best_score = 0.0;
@@ -414,7 +427,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
       const double* c = jac_window + 3 * j;
       excess[j] = rates_window[j] - ((c[0] * twist_window[0] + c[1] * twist_window[1]) + c[2] * twist_window[2]);
     }
-    hold(subset, excess, noise_w, dt);
+    hold(subset, excess, noise_w, dt, passed[best]);
   }
   if (integrate) integrate_pose(pose_, twist, dt);
   for (int c = 0; c < 3; ++c) {
