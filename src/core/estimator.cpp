@@ -20,6 +20,7 @@ struct Tables {
   std::array<int, kSubsets> sizes{};
   std::array<std::vector<int>, kSubsets> members;  // triples inside each subset
   std::array<double, kSubsets> tier_passed{}, tier_failed{};
+  std::array<int, 1 << kJoints> subset_of_bits{};  // subset index by joint bits (-1: M < 4)
 
   Tables() {
     int m = 0;
@@ -44,6 +45,12 @@ struct Tables {
       }
     }
     if (p != kSubsets) throw std::logic_error("subset table");
+    subset_of_bits.fill(-1);
+    for (int s = 0; s < kSubsets; ++s) {
+      int bits = 0;
+      for (int j = 0; j < kJoints; ++j) bits |= masks[s][j] ? 1 << j : 0;
+      subset_of_bits[bits] = s;
+    }
     for (int s = 0; s < kSubsets; ++s) {
       for (int t = 0; t < kTriples; ++t) {
         const auto& tr = triples[t];
@@ -102,27 +109,81 @@ const std::array<std::array<int, 3>, kTriples>& Estimator::triples() { return ta
 
 Estimator::Estimator(const VehicleParams& vehicle, const EstimatorParams& params, const double* pose)
     : kin_(vehicle), params_(params) {
-  if (params.window < 1) throw std::invalid_argument("window: must be an integer >= 1");
+  if (params.window < 0 || params.window > kMaxWindow)
+    throw std::invalid_argument("window: must be an integer in [0, 10000]");
   to_scaled_[0] = 1.0;
   to_scaled_[1] = 1.0;
   to_scaled_[2] = params.length_scale;
   min_volume2_ = params.min_volume * params.min_volume;
   consensus2_ = params.consensus_factor * params.consensus_factor;
-  pos_q_.assign(static_cast<size_t>(params.window + 1) * kJoints, 0.0);
-  pos_dt_.assign(static_cast<size_t>(params.window + 1), 0.0);
-  jac_ring_.assign(static_cast<size_t>(params.window) * 24, 0.0);
+  if (params.window == 0 && !(params.window_time > 0.0))
+    throw std::invalid_argument("window_time: must be > 0 when window is 0");
+  const int rows = params.window > 0 ? params.window : 64;  // set in time: grows
+  pos_.init(kJoints + 1, rows + 2);  // a frame window never grows
+  jacs_.init(24, rows);
   tables();
   reset(pose);
 }
 
 void Estimator::reset(const double* pose) {
   set_pose(pose);
-  pos_head_ = n_pos_ = jac_head_ = n_jac_ = 0;
+  pos_.head = pos_.n = jacs_.head = jacs_.n = 0;
   std::fill(jac_sum_, jac_sum_ + 24, 0.0);
   span_ = 0.0;
+  std::fill(held_, held_ + kJoints, false);
+  std::fill(agreed_, agreed_ + kJoints, 0.0);
+  std::fill(drift_, drift_ + kJoints, 0.0);
+}
+
+// SlipEstimator._hold: a joint left out of a passing subset with a windowed excess rate
+// beyond hold_gate times its rate noise is held; a held one accumulates its excess into
+// an angle discrepancy, restarts its agreement when that exceeds hold_gate times the
+// discrepancy's noise and is released after hold_time of agreement (or when the subset
+// takes it back).
+void Estimator::hold(const std::array<bool, kJoints>& subset, const double* excess,
+                     const double* noise, double dt, bool consensus) {
+  const double floor = params_.rate_noise_floor;
+  const double gate2 = params_.hold_gate * params_.hold_gate;
+  for (int j = 0; j < kJoints; ++j) {
+    const bool out = !subset[j];
+    const bool going = out && held_[j];
+    bool released = false, broke = false;
+    if (going) {
+      drift_[j] += excess[j] * dt;
+      agreed_[j] += dt;
+      const double a = params_.angle_noise[j];
+      const double fa = floor * agreed_[j];
+      const double limit = 4.0 * (a * a) + fa * fa;
+      broke = drift_[j] * drift_[j] > gate2 * limit;
+      released = !broke && agreed_[j] >= params_.hold_time;
+    }
+    const bool starts =
+        consensus && out && !held_[j] && excess[j] * excess[j] > gate2 * noise[j] * noise[j];
+    if (broke || released || !out || starts) drift_[j] = agreed_[j] = 0.0;
+    held_[j] = (going && !released) || starts;
+  }
 }
 
 void Estimator::set_pose(const double* pose) { std::copy(pose, pose + 3, pose_); }
+
+void Estimator::Ring::init(int row_width, int rows) {
+  width = row_width;
+  capacity = rows;
+  head = n = 0;
+  data.assign(static_cast<size_t>(rows) * width, 0.0);
+}
+
+double* Estimator::Ring::push() {
+  if (n == capacity) {  // grow: copy the rows in order to a twice larger buffer
+    std::vector<double> grown(static_cast<size_t>(2 * capacity) * width);
+    for (int i = 0; i < n; ++i) std::copy(at(i), at(i) + width, &grown[static_cast<size_t>(i) * width]);
+    data.swap(grown);
+    capacity *= 2;
+    head = 0;
+  }
+  ++n;
+  return at(n - 1);
+}
 
 void Estimator::noise(double span, double* noise, double* scale) const {
   const double floor2 = params_.rate_noise_floor * params_.rate_noise_floor;
@@ -168,30 +229,35 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   const double* jac_window = jac;
   const double* rates_window = qdot;
   double span = dt;
-  if (cfg.window > 1) {
-    const int wj = cfg.window, wp = cfg.window + 1;
-    if (n_jac_ == wj) {  // the oldest C leaves the sum
-      const double* oldest = &jac_ring_[static_cast<size_t>(jac_head_) * 24];
+  if (cfg.window != 1) {
+    const int limit = cfg.window > 0 ? cfg.window : kMaxWindow;
+    if (jacs_.n == limit) {  // the oldest C leaves the sum
+      const double* oldest = jacs_.at(0);
       for (int k = 0; k < 24; ++k) jac_sum_[k] -= oldest[k];
+      jacs_.pop();
     }
-    {
-      const int slot = n_jac_ == wj ? jac_head_ : (jac_head_ + n_jac_) % wj;
-      std::copy(jac, jac + 24, &jac_ring_[static_cast<size_t>(slot) * 24]);
-      if (n_jac_ == wj) jac_head_ = (jac_head_ + 1) % wj; else ++n_jac_;
-    }
+    std::copy(jac, jac + 24, jacs_.push());
     for (int k = 0; k < 24; ++k) jac_sum_[k] += jac[k];
-    if (n_pos_ == wp) span_ -= pos_dt_[(pos_head_ + 1) % wp];  // the interval that leaves
     {
-      const int slot = n_pos_ == wp ? pos_head_ : (pos_head_ + n_pos_) % wp;
-      std::copy(q, q + kJoints, &pos_q_[static_cast<size_t>(slot) * kJoints]);
-      pos_dt_[slot] = dt;
-      if (n_pos_ == wp) pos_head_ = (pos_head_ + 1) % wp; else ++n_pos_;
+      double* row = pos_.push();
+      std::copy(q, q + kJoints, row);
+      row[kJoints] = dt;
     }
-    if (n_pos_ >= 2) {
+    if (pos_.n >= 2) {
       span_ += dt;
-      span = py_round12(span_);
-      const double* first = &pos_q_[static_cast<size_t>(pos_head_) * kJoints];
-      const double count = static_cast<double>(n_jac_);
+      while (pos_.n > limit + 1 ||
+             (cfg.window == 0 && pos_.n > 2 && span_ - pos_.at(1)[kJoints] >= cfg.window_time)) {
+        pos_.pop();
+        span_ -= pos_.at(0)[kJoints];  // the interval that left the window
+        while (jacs_.n > pos_.n - 1) {
+          const double* oldest = jacs_.at(0);
+          for (int k = 0; k < 24; ++k) jac_sum_[k] -= oldest[k];
+          jacs_.pop();
+        }
+      }
+        span = py_round12(span_);
+      const double* first = pos_.at(0);
+      const double count = static_cast<double>(jacs_.n);
       for (int k = 0; k < 24; ++k) jac_window_buf[k] = jac_sum_[k] / count;
       for (int j = 0; j < kJoints; ++j) rates_window_buf[j] = wrap_angle(q[j] - first[j]) / span;
       jac_window = jac_window_buf;
@@ -206,7 +272,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   for (int j = 0; j < kJoints; ++j) rates[j] = rates_window[j] / noise_w[j];
 
   // -- eq. (15) per triple by cofactors: moments (1, X, |X|^2, tr cov) --
-  double moments[kTriples][6];
+  double moments[kTriples][6], inv_dets[kTriples];
   for (int m = 0; m < kTriples; ++m) {
     const auto& tr = tab.triples[m];
     const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
@@ -226,6 +292,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     const double row_norm2 = (norm2[0] * norm2[1]) * norm2[2];
     const bool valid = det * det >= min_volume2_ * row_norm2;
     const double inv_det = valid ? 1.0 / det : 0.0;
+    inv_dets[m] = inv_det;
     const double y0 = rates[tr[0]], y1 = rates[tr[1]], y2 = rates[tr[2]];
     double* mo = moments[m];
     mo[0] = valid ? 1.0 : 0.0;
@@ -239,25 +306,60 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   }
 
   // -- eq. (16, 17) per subset, consensus choice of M --
-  double variance[kSubsets], noise_var[kSubsets];
+  // per triple, its map A_m = dX_m/dy at its joints: maps[m][k][c] = cof[k][c] / det
+  double maps[kTriples][3][3];
+  for (int m = 0; m < kTriples; ++m) {
+    const auto& tr = tab.triples[m];
+    const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
+    for (int k = 0; k < 3; ++k) {
+      const double* a = r[(k + 1) % 3];
+      const double* b = r[(k + 2) % 3];
+      for (int c = 0; c < 3; ++c) {
+        const int c1 = (c + 1) % 3, c2 = (c + 2) % 3;
+        maps[m][k][c] = (a[c1] * b[c2] - a[c2] * b[c1]) * inv_dets[m];
+      }
+    }
+  }
+  double variance[kSubsets], noise_var[kSubsets], expected[kSubsets];
   bool passed[kSubsets], usable[kSubsets];
   for (int p = 0; p < kSubsets; ++p) {
     double s[6] = {0, 0, 0, 0, 0, 0};
-    for (int t : tab.members[p])
+    double mean_map[kJoints][3] = {};
+    for (int t : tab.members[p]) {
       for (int k = 0; k < 6; ++k) s[k] += moments[t][k];
+      const auto& tr = tab.triples[t];
+      for (int k = 0; k < 3; ++k)
+        for (int c = 0; c < 3; ++c) mean_map[tr[k]][c] += maps[t][k][c];
+    }
     const double inv_count = 1.0 / std::max(s[0], 1.0);
     const double mean0 = s[1] * inv_count, mean1 = s[2] * inv_count, mean2 = s[3] * inv_count;
     variance[p] = (s[4] - ((mean0 * mean0 + mean1 * mean1) + mean2 * mean2) * s[0]) * inv_count;
     noise_var[p] = s[5] * inv_count;
+    double map2 = 0.0;
+    for (int j = 0; j < kJoints; ++j)
+      for (int c = 0; c < 3; ++c) map2 += mean_map[j][c] * mean_map[j][c];
+    expected[p] = noise_var[p] - map2 * (inv_count * inv_count);
     usable[p] = s[0] >= 2.0;
-    passed[p] = usable[p] && (variance[p] <= consensus2_ * noise_var[p]);
+    passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
   }
+  // the hold applies while at most kMaxHeld joints are held and the others pass together
+  int n_held = 0, rest_bits = 0;
+  for (int j = 0; j < kJoints; ++j) {
+    n_held += held_[j] ? 1 : 0;
+    rest_bits |= held_[j] ? 0 : 1 << j;
+  }
+  const bool any_held = n_held > 0 && n_held <= kMaxHeld && passed[tab.subset_of_bits[rest_bits]];
   const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
   int best = 0;
   double best_score = 0.0;
   for (int p = 0; p < kSubsets; ++p) {
     const double rank = variance[p] / (std::abs(variance[p]) + rank_offset);
-    const double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    if (any_held) {  // hysteresis: after the subsets without a held joint
+      bool with_held = false;
+      for (int j = 0; j < kJoints; ++j) with_held = with_held || (held_[j] && tab.masks[p][j]);
+      if (with_held) tier += passed[p] ? 5.0 : 1.0;
+    }
     const double score = tier + rank;
     if (p == 0 || score < best_score) {  // first minimum, like argmin (NaN never wins)
       best = p;
@@ -319,6 +421,14 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     const double ratio = (rates_window[j] - predicted) / std::max(std::abs(predicted), cfg.slip_floor[j]);
     out.slip[j] = std::min(std::max(ratio, -cfg.slip_max), cfg.slip_max);
   }
+  if (cfg.hold_time > 0.0) {
+    double excess[kJoints];
+    for (int j = 0; j < kJoints; ++j) {
+      const double* c = jac_window + 3 * j;
+      excess[j] = rates_window[j] - ((c[0] * twist_window[0] + c[1] * twist_window[1]) + c[2] * twist_window[2]);
+    }
+    hold(subset, excess, noise_w, dt, passed[best]);
+  }
   if (integrate) integrate_pose(pose_, twist, dt);
   for (int c = 0; c < 3; ++c) {
     out.twist[c] = twist[c];
@@ -331,7 +441,7 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     out.joint_rate_pred[j] = (c[0] * twist[0] + c[1] * twist[1]) + c[2] * twist[2];
   }
   out.variance = variance[best];
-  out.noise_variance = noise_var[best];
+  out.noise_variance = expected[best];
   out.consensus = passed[best];
   out.subset_index = best;
 }
