@@ -385,6 +385,21 @@ class DartPlant(Plant):
         )
         return self._frame
 
+    def _truth_of(self, array: np.ndarray) -> PlantTruth:
+        """The truth of both backends' packed (42,) array: pose, twist, contact slip (4, 2),
+        mu, contact points (4, 2), joint positions and rates; the fields are views."""
+        pairs = array.reshape(-1, 2)
+        return PlantTruth(
+            self._step_index * self._physics_dt,
+            array[0:3],
+            array[3:6],
+            pairs[3:7],
+            array[14:18],
+            pairs[9:13],
+            array[26:34],
+            array[34:42],
+        )
+
     def _truth_compiled(self) -> PlantTruth:
         wheel = self._wheel_velocity
         array = np.empty(42)
@@ -399,17 +414,7 @@ class DartPlant(Plant):
             self._mu,
             array,
         )
-        pairs = array.reshape(-1, 2)
-        return PlantTruth(
-            self._step_index * self._physics_dt,
-            array[0:3],
-            array[3:6],
-            pairs[3:7],
-            array[14:18],
-            pairs[9:13],
-            array[26:34],
-            array[34:42],
-        )
+        return self._truth_of(array)
 
     def reset(self, seed: int = 0) -> EncoderFrame:
         """Build a fresh world, spawn the vehicle, settle it with zero torques for
@@ -495,17 +500,7 @@ class DartPlant(Plant):
         rates = self._velocities()
         values += self._joint_values(rates)
         array = np.array(values)  # one array; the fields are views of it
-        pairs = array.reshape(-1, 2)
-        return PlantTruth(
-            self._step_index * self._physics_dt,
-            array[0:3],
-            array[3:6],
-            pairs[3:7],
-            array[14:18],
-            pairs[9:13],
-            array[26:34],
-            array[34:42],
-        )
+        return self._truth_of(array)
 
     @property
     def time(self) -> float:
