@@ -119,6 +119,8 @@ MAX_WINDOW = 10_000
 #: slips are spread over the wheels and a hold would lock the estimate onto wheels
 #: that slide together (docs/estimator.md, eq. N4): the consensus test alone decides
 MAX_HELD = 2
+#: default ``hold_time`` in spans of a window set in time [-]
+HOLD_WINDOWS = 4.0
 #: [s] shortest window set in time (``window = None``): 10 frames at 1 kHz
 MIN_WINDOW_TIME = 0.01
 #: [s] longest window set in time
@@ -166,7 +168,10 @@ class EstimatorConfig:
         hold_time: hysteresis [s]: a joint left out of the chosen subset stays out
             until its windowed rate has agreed with the subset's twist for ``hold_time``
             (its accumulated angle discrepancy within ``hold_gate`` times the noise
-            of an angle difference, docs/estimator.md); 0 disables the hold.
+            of an angle difference, docs/estimator.md); 0 disables the hold. None
+            (default): :data:`HOLD_WINDOWS` spans of a window set in time (40 ms on
+            fine encoders, 0.14 s at 4096, 0.55 s at 1024 counts/rev), none with a
+            window of ``window`` frames (the paper's per-frame estimator included).
         hold_gate: a joint left out of the subset is held (``hold_time``) when its
             windowed excess rate exceeds ``hold_gate`` rate-noise stds [-]: a slip,
             not a noise-level exclusion.
@@ -193,7 +198,7 @@ class EstimatorConfig:
     steer_slip_floor: float = 0.5
     slip_max: float = 10.0
     spike_gate: float = 8.0
-    hold_time: float = 0.5
+    hold_time: float | None = None
     hold_gate: float = 4.0
 
     def __post_init__(self) -> None:
@@ -218,8 +223,9 @@ class EstimatorConfig:
         for name in ("length_scale", "roll_angle_noise", "steer_angle_noise"):
             if getattr(self, name) is not None:
                 check_at_most(name, as_positive(name, getattr(self, name)), ESTIMATOR_RANGES[name])
-        hold = as_number("hold_time", self.hold_time, low=0.0)
-        check_at_most("hold_time", hold, ESTIMATOR_RANGES["hold_time"])
+        if self.hold_time is not None:
+            hold = as_number("hold_time", self.hold_time, low=0.0)
+            check_at_most("hold_time", hold, ESTIMATOR_RANGES["hold_time"])
         if self.min_volume >= 1.0:
             raise InputError("min_volume", f"must be < 1. Got: {self.min_volume}")
 
@@ -290,6 +296,9 @@ class SlipEstimator:
             span /= self.config.window_speed_noise
             self.window_time = min(max(span, MIN_WINDOW_TIME), MAX_WINDOW_TIME)
         self._window_time = self.window_time or 0.0
+        #: [s] the hysteresis' agreeing time (``hold_time``, or its default)
+        hold_time = self.config.hold_time
+        self.hold_time = HOLD_WINDOWS * self._window_time if hold_time is None else hold_time
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
@@ -458,7 +467,7 @@ class SlipEstimator:
         predicted = jac_window @ twist_window
         ratio = (rates_window - predicted) / np.maximum(np.abs(predicted), self._slip_floor)
         slip = np.minimum(np.maximum(ratio, -cfg.slip_max), cfg.slip_max)
-        if cfg.hold_time > 0.0:
+        if self.hold_time > 0.0:
             self._hold(subset, rates_window - predicted, noise, dt, bool(passed[best]))
         if integrate:
             integrate_pose(self.pose, twist, dt)
@@ -497,7 +506,7 @@ class SlipEstimator:
         agreed[going] += dt
         limit = self._hold_noise2 + (self.config.rate_noise_floor * agreed) ** 2
         broke = going & (drift * drift > self._hold_gate2 * limit)
-        released = going & ~broke & (agreed >= self.config.hold_time)
+        released = going & ~broke & (agreed >= self.hold_time)
         starts = out & ~held & (excess * excess > self._hold_gate2 * noise * noise)
         starts &= consensus  # against a subset that passed: a failed one may slip itself
         drift[broke | released | subset | starts] = 0.0

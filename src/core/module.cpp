@@ -132,6 +132,8 @@ nb::object new_array(std::initializer_list<size_t> shape, const double* values) 
 
 // EstimatorConfig's MIN_WINDOW_TIME and MAX_WINDOW_TIME [s]
 constexpr double kMinWindowTime = 0.01, kMaxWindowTime = 1.0;
+// EstimatorConfig's HOLD_WINDOWS: the default hold_time in spans of a window set in time
+constexpr double kHoldWindows = 4.0;
 
 void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in, nb::handle pose_in) {
   const pcv::VehicleParams v = vehicle_params(vehicle);
@@ -161,7 +163,9 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.rate_noise_floor = number(config, "rate_noise_floor");
   e.slip_max = number(config, "slip_max");
   e.spike_gate = number(config, "spike_gate");
-  e.hold_time = number(config, "hold_time");
+  nb::object hold = config.attr("hold_time");  // None: SlipEstimator.hold_time's default
+  e.hold_time = hold.is_none() ? (e.window == 0 ? kHoldWindows * e.window_time : 0.0)
+                               : nb::cast<double>(hold);
   e.hold_gate = number(config, "hold_gate");
   double pose[3];
   pose_of(pose_in, pose);
