@@ -169,9 +169,9 @@ class EstimatorConfig:
             until its windowed rate has agreed with the subset's twist for ``hold_time``
             (its accumulated angle discrepancy within ``hold_gate`` times the noise
             of an angle difference, docs/estimator.md); 0 disables the hold. None
-            (default): :data:`HOLD_WINDOWS` spans of a window set in time (40 ms on
-            fine encoders, 0.14 s at 4096, 0.55 s at 1024 counts/rev), none with a
-            window of ``window`` frames (the paper's per-frame estimator included).
+            (default): :data:`HOLD_WINDOWS` spans of a window set in time longer
+            than :data:`MIN_WINDOW_TIME` (coarse encoders: 0.14 s at 4096, 0.55 s at
+            1024 counts/rev), else none (fine encoders, a window of ``window`` frames).
         hold_gate: a joint left out of the subset is held (``hold_time``) when its
             windowed excess rate exceeds ``hold_gate`` rate-noise stds [-]: a slip,
             not a noise-level exclusion.
@@ -298,7 +298,10 @@ class SlipEstimator:
         self._window_time = self.window_time or 0.0
         #: [s] the hysteresis' agreeing time (``hold_time``, or its default)
         hold_time = self.config.hold_time
-        self.hold_time = HOLD_WINDOWS * self._window_time if hold_time is None else hold_time
+        if hold_time is None:  # a hold where the window had to be lengthened (coarse)
+            coarse = self._window_time > MIN_WINDOW_TIME
+            hold_time = HOLD_WINDOWS * self._window_time if coarse else 0.0
+        self.hold_time: float = hold_time
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2

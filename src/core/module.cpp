@@ -164,7 +164,8 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.slip_max = number(config, "slip_max");
   e.spike_gate = number(config, "spike_gate");
   nb::object hold = config.attr("hold_time");  // None: SlipEstimator.hold_time's default
-  e.hold_time = hold.is_none() ? (e.window == 0 ? kHoldWindows * e.window_time : 0.0)
+  const bool coarse = e.window == 0 && e.window_time > kMinWindowTime;  // lengthened window
+  e.hold_time = hold.is_none() ? (coarse ? kHoldWindows * e.window_time : 0.0)
                                : nb::cast<double>(hold);
   e.hold_gate = number(config, "hold_gate");
   double pose[3];
