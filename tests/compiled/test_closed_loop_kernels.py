@@ -159,7 +159,7 @@ def test_compiled_chain_reproduces_the_numpy_period(experiment, mode):
         est, e = chain.est, out.estimate
         if not np.array_equal(est.subset, e.subset):
             mismatched.append(k)
-        slipping[0] += bool(np.abs(e.slip).max() > 0.2)
+        slipping[0] += bool(np.abs(e.slip).max() > 0.05)
         for key, mine, theirs in (
             ("twist", est.twist, e.twist),
             ("twist_naive", est.twist_naive, e.twist_naive),

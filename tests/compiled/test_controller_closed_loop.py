@@ -74,7 +74,7 @@ def closed_loop(experiment):
             mine = compiled.step(frame.positions, frame.rates, period, reference)
             comparison.add(out, mine)
             frames.append((frame.positions.copy(), frame.rates.copy(), reference))
-            runs["slipping"][mode] += bool(np.abs(out.estimate.slip).max() > 0.2)
+            runs["slipping"][mode] += bool(np.abs(out.estimate.slip).max() > 0.05)
 
         run_mode(experiment, mode, on_step=on_step)
         runs[mode] = comparison, frames
