@@ -78,19 +78,21 @@ class Directed(Timed, Protocol):
         ...
 
 
-def smoothstep_rate(tau: float, rate: float, ramp: float) -> tuple[float, float, float]:
-    """Angle, rate and acceleration at ``tau`` of a rate ramped in with the smoothstep
-    ``rate (3 u^2 - 2 u^3)``, ``u = tau / ramp`` (the segment speed ramps' profile)."""
+def smoothstep_ramp(tau: float, value: float, ramp: float) -> tuple[float, float, float]:
+    """A quantity ramped in with the smoothstep ``value (3 u^2 - 2 u^3)``, ``u = tau /
+    ramp``, then held: its integral, value and derivative at local time ``tau`` [s]
+    (a segment's distance, speed [m/s] and acceleration; a yaw rate's angle, rate and
+    acceleration). ``ramp`` = 0: the value from ``tau`` = 0."""
     if ramp > 0.0 and tau < ramp:
         u = tau / ramp
         return (
-            rate * ramp * (u**3 - 0.5 * u**4),
-            rate * (3 * u**2 - 2 * u**3),
-            rate / ramp * (6 * u - 6 * u**2),
+            value * ramp * (u**3 - 0.5 * u**4),
+            value * (3 * u**2 - 2 * u**3),
+            value / ramp * (6 * u - 6 * u**2),
         )
     if ramp > 0.0:
-        return rate * (0.5 * ramp + (tau - ramp)), rate, 0.0
-    return rate * tau, rate, 0.0
+        return value * (0.5 * ramp + (tau - ramp)), value, 0.0
+    return value * tau, value, 0.0
 
 
 @dataclass(frozen=True)
@@ -120,7 +122,7 @@ class YawRate:
         return abs(self.rate), (1.5 * abs(self.rate) / self.ramp if self.ramp > 0.0 else 0.0)
 
     def evaluate(self, tau: float, segment: Timed) -> tuple[float, float, float]:
-        return smoothstep_rate(tau, self.rate, self.ramp)
+        return smoothstep_ramp(tau, self.rate, self.ramp)
 
 
 @dataclass(frozen=True)

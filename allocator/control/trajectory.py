@@ -83,6 +83,7 @@ from allocator.control.heading import (
     YawRate,
     check_heading,
     check_yaw_peaks,
+    smoothstep_ramp,
     wrap,
 )
 from allocator.control.reference import Reference
@@ -97,21 +98,6 @@ MAX_EXTENT = 1e4  # [m] largest amplitude, radius or wavelength
 MAX_SEGMENTS = 10_000  # per trajectory (appends included)
 MAX_WAYPOINTS = 10_000  # per waypoints segment
 _SLACK = 1e-9  # relative round-off allowed at a limit
-
-
-def _progress(tau: float, speed: float, ramp: float) -> tuple[float, float, float]:
-    """Distance, speed and acceleration along a path at local time ``tau`` with a
-    smoothstep speed ramp ``speed (3 u^2 - 2 u^3)``, ``u = tau / ramp``."""
-    if ramp > 0.0 and tau < ramp:
-        u = tau / ramp
-        return (
-            speed * ramp * (u**3 - 0.5 * u**4),
-            speed * (3 * u**2 - 2 * u**3),
-            speed / ramp * (6 * u - 6 * u**2),
-        )
-    if ramp > 0.0:
-        return speed * (0.5 * ramp + (tau - ramp)), speed, 0.0
-    return speed * tau, speed, 0.0
 
 
 def _ramp_acceleration(speed: float, ramp: float) -> float:
@@ -178,7 +164,7 @@ class Line:
         return self.speed, _ramp_acceleration(self.speed, self.ramp)
 
     def evaluate(self, tau: float) -> tuple:
-        s, v, a = _progress(tau, self.speed, self.ramp)
+        s, v, a = smoothstep_ramp(tau, self.speed, self.ramp)
         c, d = math.cos(self.direction), math.sin(self.direction)
         return s * c, s * d, v * c, v * d, a * c, a * d
 
@@ -225,7 +211,7 @@ class Sine:
         -g k sin / (1 + g^2 cos^2)`` and ``theta'' = -g k^2 cos (1 + 2 g^2 - g^2 cos^2) /
         (1 + g^2 cos^2)^2`` along s, so rate ``theta' v`` and acceleration ``theta'' v^2
         + theta' a``."""
-        s, v, a = _progress(tau, self.speed, self.ramp)
+        s, v, a = smoothstep_ramp(tau, self.speed, self.ramp)
         k, g = self._k(), self._slope()
         cos, sin = math.cos(k * s), math.sin(k * s)
         q = 1.0 + g * g * cos * cos
@@ -269,7 +255,7 @@ class Sine:
         )
 
     def evaluate(self, tau: float) -> tuple:
-        s, v, a = _progress(tau, self.speed, self.ramp)
+        s, v, a = smoothstep_ramp(tau, self.speed, self.ramp)
         k = 2.0 * math.pi / self.wavelength
         sin, cos = math.sin(k * s), math.cos(k * s)
         lateral = self.amplitude * sin  # offset along the normal
@@ -323,7 +309,7 @@ class Circle:
     def travel_direction(self, tau: float) -> tuple[float, float, float]:
         """Direction of travel [rad] in W, its rate ``+-v / radius`` [rad/s] and
         acceleration ``+-a / radius`` [rad/s^2]."""
-        s, v, a = _progress(tau, self.speed, self.ramp)
+        s, v, a = smoothstep_ramp(tau, self.speed, self.ramp)
         turn = 1.0 if self.left else -1.0
         return (
             self.direction + turn * s / self.radius,
@@ -346,7 +332,7 @@ class Circle:
         )
 
     def evaluate(self, tau: float) -> tuple:
-        s, v, a = _progress(tau, self.speed, self.ramp)
+        s, v, a = smoothstep_ramp(tau, self.speed, self.ramp)
         turn = 1.0 if self.left else -1.0
         radius = self.radius
         heading = self.direction + turn * s / radius  # direction of motion
