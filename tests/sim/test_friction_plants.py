@@ -171,10 +171,9 @@ def plant_figures(plant: str) -> tuple[dict, float, float, int]:
 #: one-wheel plant (3.0 s against 0.01 s before): the friction estimate's thresholds are not
 #: yet tuned to the new estimator, so the 2 s figure is missed on every plant here
 SLOW_PAIR = ("uniform-0.1", "uniform-0.3", "step-0.8-to-0.05", "wheel-1-at-0.05")
-#: and the grip measurement reaches 1.26 mu on wheel 3 of the step plant during the hard
-#: starts (the lateral force from the steering torque carries the caster's own inertia
-#: terms); with the merged estimator uniform-0.3 stays within 1.25 (1.30 before)
-HIGH_GRIP = ("step-0.8-to-0.05",)
+#: and none for the grip bound: with the estimator's coarse-encoder hold merged it stays
+#: within 1.25 mu on every plant (the step plant's worst wheel: 1.26 before, 1.20 now)
+HIGH_GRIP: tuple[str, ...] = ()
 
 
 def _known(plant: str, misses: tuple[str, ...]) -> Any:
