@@ -115,7 +115,7 @@ class QpWeights:
     slip: float = 20.0
     smoothing: float = 0.01
     friction_faces: int = 8
-    mu_slip: float = 20.0
+    mu_slip: float = 1.0
     torque_limits: bool = True
     slip_memory: float = 0.99
     null_space_reference: float = 0.3

@@ -21,8 +21,8 @@
     friction_faces = 8
 
     [controller.friction]         # FrictionConfig fields (allocator/estimation/friction.py)
-    use_in_qp = false             # the qp mode's pyramids on the estimated mu_i (1 - margin)
-    margin = 0.2
+    use_in_qp = true              # the qp mode's pyramids on the estimated mu_i (1 - margin)
+    margin = 0.0
 
 The same gains and settings serve every mode of a comparison.
 """

@@ -93,13 +93,13 @@ class FrictionConfig:
     Ranges: every number finite, the times and K > 0, at most :data:`FRICTION_RANGES`.
     """
 
-    use_in_qp: bool = False
-    margin: float = 0.2
+    use_in_qp: bool = True
+    margin: float = 0.0
     observer_bandwidth: float = 20.0
     slip_threshold: float = 0.02
     slip_time_constant: float = 0.01
-    hold_time: float = 1.0
-    recovery_time: float = 2.0
+    hold_time: float = 0.5
+    recovery_time: float = 0.5
     mu_floor: float = 0.01
 
     def __post_init__(self) -> None:

@@ -234,7 +234,7 @@ struct QpWeightsParams {
   bool hard_equality = false;  // tracking None
   double tracking = 100.0, effort = 1.0, slip = 20.0, smoothing = 0.01;
   int friction_faces = 8;
-  double mu_slip = 20.0;
+  double mu_slip = 1.0;
   bool torque_limits = true;
   double slip_memory = 0.99;
   double mu = 0.8;
@@ -396,8 +396,8 @@ struct FrictionParams {
   double total_mass = 0, gravity = 0, com_height = 0;
   double mu_nominal = 0, mu_floor = 0;
   double bandwidth = 20, slip_threshold = 0.02, slip_time_constant = 0.05;
-  double hold_time = 1, recovery_time = 2, margin = 0.2;
-  bool use_in_qp = false;
+  double hold_time = 0.5, recovery_time = 0.5, margin = 0.0;
+  bool use_in_qp = true;
 };
 
 struct FrictionOut {
