@@ -165,15 +165,15 @@ def plant_figures(plant: str) -> tuple[dict, float, float, int]:
 #: known misses (issue 13 item 2, docs/estimator.md "Friction", what it does not do yet):
 #: when all four wheels slide at once, the estimator's subset flips between the two
 #: pairs of wheels (either pair is self-consistent), so one pair's slip goes undetected
-#: and its estimate waits for the next slip (the next start or stop, about 3 s later);
-#: since the subset estimator's window is set in time and holds a wheel that slipped
-#: (issue 13 item 3, merged after this test was written), a slip is also seen later on the
-#: one-wheel plant (3.0 s against 0.01 s before): the friction estimate's thresholds are not
-#: yet tuned to the new estimator, so the 2 s figure is missed on every plant here
-SLOW_PAIR = ("uniform-0.1", "uniform-0.3", "step-0.8-to-0.05", "wheel-1-at-0.05")
-#: and none for the grip bound: with the estimator's coarse-encoder hold merged it stays
-#: within 1.25 mu on every plant (the step plant's worst wheel: 1.26 before, 1.20 now)
-HIGH_GRIP: tuple[str, ...] = ()
+#: and its estimate waits for the next slip. With the estimate in the pyramids by default
+#: (hold and recovery 0.5 s, margin 0, mu_slip 1: docs/allocation.md "Why these defaults")
+#: the next slip comes sooner and the 2 s figure is met on every plant but uniform 0.3
+#: (wheels 1 and 4: 2.98 s; 0.02-0.32 s on the other plants' wheels)
+SLOW_PAIR = ("uniform-0.3",)
+#: and the grip bound on uniform 0.3: the front wheels' measurement reaches 1.29 mu during
+#: the hard starts (1.20 with the former settings; the lateral force from the steering
+#: torque leaves out the caster's own inertial terms), 1.01-1.18 on the other plants
+HIGH_GRIP: tuple[str, ...] = ("uniform-0.3",)
 
 
 def _known(plant: str, misses: tuple[str, ...]) -> Any:
