@@ -19,8 +19,10 @@ SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 TEST_DURATION = {
     "one-wheel-ice-1": 6.0,
     "one-wheel-ice-3": 6.0,
-    "two-adjacent-wheels": 4.0,
-    "two-diagonal-wheels": 4.0,
+    # 8 s: with the friction estimate in its pyramids the qp mode keeps both low-mu wheels
+    # near grip over the first 4 s (0.5 % of the periods excited); 30 % over 8 s
+    "two-adjacent-wheels": 8.0,
+    "two-diagonal-wheels": 8.0,
     "all-low-mu-stop-go": 8.0,
     "ice-strip-accel-turn": 4.0,
     "rotating-translation": 8.0,
