@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdint>
 #include <stdexcept>
 
 #include "core.hpp"
@@ -21,6 +22,15 @@ struct Tables {
   std::array<std::vector<int>, kSubsets> members;  // triples inside each subset
   std::array<double, kSubsets> tier_passed{}, tier_failed{};
   std::array<int, 1 << kJoints> subset_of_bits{};  // subset index by joint bits (-1: M < 4)
+  // The subset loop's gathers, fixed by the subset table (not by the frame): all
+  // subsets' members one after the other (subset p's from member_start[p], ascending),
+  // and per subset, per joint of it (ascending), the rows 3 m + k of the triples' maps
+  // that sum to that joint's mean map (k its place in triple m, ascending m): a subset
+  // of size M has C(M - 1, 2) of them per joint, laid out [joint][triple].
+  std::array<std::uint8_t, 1736> member_list{};  // sum over subsets of C(M, 3)
+  std::array<std::uint8_t, 5208> map_rows{};     // sum over subsets of M C(M - 1, 2)
+  std::array<int, kSubsets + 1> member_start{}, map_start{};
+  std::array<int, kSubsets> per_joint{};  // C(M - 1, 2)
 
   Tables() {
     int m = 0;
@@ -59,6 +69,29 @@ struct Tables {
       tier_passed[s] = static_cast<double>(kJoints - sizes[s]);
       tier_failed[s] = sizes[s] == 4 ? 10.0 : 100.0;
     }
+    int n_members = 0, n_rows = 0;
+    for (int s = 0; s < kSubsets; ++s) {
+      member_start[s] = n_members;
+      map_start[s] = n_rows;
+      for (int t : members[s]) member_list.at(n_members++) = static_cast<std::uint8_t>(t);
+      per_joint[s] = (sizes[s] - 1) * (sizes[s] - 2) / 2;
+      for (int j = 0; j < kJoints; ++j) {
+        if (!masks[s][j]) continue;
+        int found = 0;
+        for (int t : members[s])
+          for (int k = 0; k < 3; ++k)
+            if (triples[t][k] == j) {
+              map_rows.at(n_rows++) = static_cast<std::uint8_t>(3 * t + k);
+              ++found;
+            }
+        if (found != per_joint[s]) throw std::logic_error("subset map table");
+      }
+    }
+    member_start[kSubsets] = n_members;
+    map_start[kSubsets] = n_rows;
+    if (n_members != static_cast<int>(member_list.size()) ||
+        n_rows != static_cast<int>(map_rows.size()))
+      throw std::logic_error("subset gather tables");
   }
 };
 
@@ -272,7 +305,18 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   for (int j = 0; j < kJoints; ++j) rates[j] = rates_window[j] / noise_w[j];
 
   // -- eq. (15) per triple by cofactors: moments (1, X, |X|^2, tr cov) --
-  double moments[kTriples][6], inv_dets[kTriples];
+  // and per triple its map A_m = dX_m/dy at its joints: maps[3 m + k] = cof[k] / det,
+  // (x, y) and (z, 0) as pairs (two-lane vectors: elementwise the same IEEE operations
+  // as the scalar code, in the same order)
+  typedef double Pair __attribute__((vector_size(16)));
+  struct Moments {
+    Pair m[3];  // (1, X_x), (X_y, X_z), (|X|^2, tr cov)
+  };
+  struct Map {
+    Pair xy, z0;
+  };
+  Moments moments[kTriples];
+  Map maps[3 * kTriples];
   for (int m = 0; m < kTriples; ++m) {
     const auto& tr = tab.triples[m];
     const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
@@ -292,9 +336,8 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     const double row_norm2 = (norm2[0] * norm2[1]) * norm2[2];
     const bool valid = det * det >= min_volume2_ * row_norm2;
     const double inv_det = valid ? 1.0 / det : 0.0;
-    inv_dets[m] = inv_det;
     const double y0 = rates[tr[0]], y1 = rates[tr[1]], y2 = rates[tr[2]];
-    double* mo = moments[m];
+    double mo[6];
     mo[0] = valid ? 1.0 : 0.0;
     for (int c = 0; c < 3; ++c)
       mo[1 + c] = ((y0 * cof[0][c] + y1 * cof[1][c]) + y2 * cof[2][c]) * inv_det;
@@ -303,41 +346,63 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     for (int k = 0; k < 3; ++k)
       for (int c = 0; c < 3; ++c) cof2 += cof[k][c] * cof[k][c];
     mo[5] = cof2 * (inv_det * inv_det);
+    for (int k = 0; k < 3; ++k) moments[m].m[k] = Pair{mo[2 * k], mo[2 * k + 1]};
+    for (int k = 0; k < 3; ++k) {
+      Map& map = maps[3 * m + k];
+      map.xy = Pair{cof[k][0] * inv_det, cof[k][1] * inv_det};
+      map.z0 = Pair{cof[k][2] * inv_det, 0.0};
+    }
   }
 
   // -- eq. (16, 17) per subset, consensus choice of M --
-  // per triple, its map A_m = dX_m/dy at its joints: maps[m][k][c] = cof[k][c] / det
-  double maps[kTriples][3][3];
-  for (int m = 0; m < kTriples; ++m) {
-    const auto& tr = tab.triples[m];
-    const double* r[3] = {rows + 3 * tr[0], rows + 3 * tr[1], rows + 3 * tr[2]};
-    for (int k = 0; k < 3; ++k) {
-      const double* a = r[(k + 1) % 3];
-      const double* b = r[(k + 2) % 3];
-      for (int c = 0; c < 3; ++c) {
-        const int c1 = (c + 1) % 3, c2 = (c + 2) % 3;
-        maps[m][k][c] = (a[c1] * b[c2] - a[c2] * b[c1]) * inv_dets[m];
-      }
-    }
-  }
   double variance[kSubsets], noise_var[kSubsets], expected[kSubsets];
   bool passed[kSubsets], usable[kSubsets];
   for (int p = 0; p < kSubsets; ++p) {
-    double s[6] = {0, 0, 0, 0, 0, 0};
-    double mean_map[kJoints][3] = {};
-    for (int t : tab.members[p]) {
-      for (int k = 0; k < 6; ++k) s[k] += moments[t][k];
-      const auto& tr = tab.triples[t];
-      for (int k = 0; k < 3; ++k)
-        for (int c = 0; c < 3; ++c) mean_map[tr[k]][c] += maps[t][k][c];
+    Pair sum[3] = {};
+    for (int i = tab.member_start[p]; i < tab.member_start[p + 1]; ++i) {
+      const Moments& mo = moments[tab.member_list[i]];
+      for (int k = 0; k < 3; ++k) sum[k] += mo.m[k];
     }
+    const double s[6] = {sum[0][0], sum[0][1], sum[1][0], sum[1][1], sum[2][0], sum[2][1]};
     const double inv_count = 1.0 / std::max(s[0], 1.0);
     const double mean0 = s[1] * inv_count, mean1 = s[2] * inv_count, mean2 = s[3] * inv_count;
     variance[p] = (s[4] - ((mean0 * mean0 + mean1 * mean1) + mean2 * mean2) * s[0]) * inv_count;
     noise_var[p] = s[5] * inv_count;
+    // |mean map|^2 over the subset's joints in joint order (a joint outside adds 0)
     double map2 = 0.0;
-    for (int j = 0; j < kJoints; ++j)
-      for (int c = 0; c < 3; ++c) map2 += mean_map[j][c] * mean_map[j][c];
+    const int n = tab.per_joint[p];
+    const int end = tab.map_start[p + 1];
+    int i = tab.map_start[p];
+    for (; i + n < end; i += 2 * n) {  // two joints at a time: independent sums
+      const std::uint8_t* row_a = &tab.map_rows[i];
+      const std::uint8_t* row_b = row_a + n;
+      Pair xy_a = {}, z0_a = {}, xy_b = {}, z0_b = {};
+      for (int t = 0; t < n; ++t) {
+        const Map& a = maps[row_a[t]];
+        const Map& b = maps[row_b[t]];
+        xy_a += a.xy;
+        z0_a += a.z0;
+        xy_b += b.xy;
+        z0_b += b.z0;
+      }
+      map2 += xy_a[0] * xy_a[0];
+      map2 += xy_a[1] * xy_a[1];
+      map2 += z0_a[0] * z0_a[0];
+      map2 += xy_b[0] * xy_b[0];
+      map2 += xy_b[1] * xy_b[1];
+      map2 += z0_b[0] * z0_b[0];
+    }
+    if (i < end) {  // an odd subset size: the last joint
+      Pair xy = {}, z0 = {};
+      for (int t = i; t < end; ++t) {
+        const Map& map = maps[tab.map_rows[t]];
+        xy += map.xy;
+        z0 += map.z0;
+      }
+      map2 += xy[0] * xy[0];
+      map2 += xy[1] * xy[1];
+      map2 += z0[0] * z0[0];
+    }
     expected[p] = noise_var[p] - map2 * (inv_count * inv_count);
     usable[p] = s[0] >= 2.0;
     passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
