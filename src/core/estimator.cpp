@@ -14,6 +14,9 @@ namespace pcv {
 namespace {
 
 constexpr double kPi = 3.141592653589793;
+// subsets whose consensus thresholds the choice evaluates one at a time before it
+// evaluates all that are still open (a bound on the scans of the choice)
+constexpr int kLazyRounds = 8;
 
 struct Tables {
   std::array<std::array<int, 3>, kTriples> triples{};
@@ -31,6 +34,9 @@ struct Tables {
   std::array<std::uint8_t, 5208> map_rows{};     // sum over subsets of M C(M - 1, 2)
   std::array<int, kSubsets + 1> member_start{}, map_start{};
   std::array<int, kSubsets> per_joint{};  // C(M - 1, 2)
+  std::array<int, kSubsets> joint_bits{};  // bit j: joint j in the subset
+  // 1 / max(count, 1) by the count of valid triples (an integer: a sum of ones)
+  std::array<double, kTriples + 1> inv_count{};
 
   Tables() {
     int m = 0;
@@ -60,7 +66,9 @@ struct Tables {
       int bits = 0;
       for (int j = 0; j < kJoints; ++j) bits |= masks[s][j] ? 1 << j : 0;
       subset_of_bits[bits] = s;
+      joint_bits[s] = bits;
     }
+    for (int k = 0; k <= kTriples; ++k) inv_count[k] = 1.0 / std::max(static_cast<double>(k), 1.0);
     for (int s = 0; s < kSubsets; ++s) {
       for (int t = 0; t < kTriples; ++t) {
         const auto& tr = triples[t];
@@ -98,6 +106,71 @@ struct Tables {
 const Tables& tables() {
   static const Tables t;
   return t;
+}
+
+// Two-lane vectors (SSE2's, or what the target has): elementwise the same IEEE
+// operations as scalar code, in the same order (no reassociation).
+typedef double Pair __attribute__((vector_size(16)));
+struct Moments {
+  Pair m[3];  // a triple's (1, X_x), (X_y, X_z), (|X|^2, tr cov)
+};
+struct Map {
+  Pair xy, z0;  // a row k of a triple's map A_m: (x, y), (z, 0)
+};
+
+// Per subset: s, the sums of its triples' moments (1, X, |X|^2, tr cov) in member
+// order. Fixed gathers (the tables), no branches on the data.
+void subset_moments(const Tables& tab, const Moments* moments, double (*s)[6]) {
+  for (int p = 0; p < kSubsets; ++p) {
+    Pair sum[3] = {};
+    for (int i = tab.member_start[p]; i < tab.member_start[p + 1]; ++i) {
+      const Moments& mo = moments[tab.member_list[i]];
+      for (int k = 0; k < 3; ++k) sum[k] += mo.m[k];
+    }
+    for (int k = 0; k < 3; ++k) {
+      s[p][2 * k] = sum[k][0];
+      s[p][2 * k + 1] = sum[k][1];
+    }
+  }
+}
+
+// Subset p's squared sums of its triples' maps (maps[3 m + k]: row k of A_m, in
+// member order) per joint, summed over its joints in joint order (a
+// joint outside the subset would add 0).
+double subset_map2(const Tables& tab, const Map* maps, int p) {
+  const int n = tab.per_joint[p], end = tab.map_start[p + 1];
+  double total = 0.0;
+  int i = tab.map_start[p];
+  for (; i + n < end; i += 2 * n) {  // two joints at a time: independent sums
+    const std::uint8_t* row_a = &tab.map_rows[i];
+    const std::uint8_t* row_b = row_a + n;
+    Pair a_xy = {}, a_z0 = {}, b_xy = {}, b_z0 = {};
+    for (int t = 0; t < n; ++t) {
+      const Map& a = maps[row_a[t]];
+      const Map& b = maps[row_b[t]];
+      a_xy += a.xy;
+      a_z0 += a.z0;
+      b_xy += b.xy;
+      b_z0 += b.z0;
+    }
+    total += a_xy[0] * a_xy[0];
+    total += a_xy[1] * a_xy[1];
+    total += a_z0[0] * a_z0[0];
+    total += b_xy[0] * b_xy[0];
+    total += b_xy[1] * b_xy[1];
+    total += b_z0[0] * b_z0[0];
+  }
+  if (i < end) {  // an odd subset size: the last joint
+    Pair a_xy = {}, a_z0 = {};
+    for (int t = i; t < end; ++t) {
+      a_xy += maps[tab.map_rows[t]].xy;
+      a_z0 += maps[tab.map_rows[t]].z0;
+    }
+    total += a_xy[0] * a_xy[0];
+    total += a_xy[1] * a_xy[1];
+    total += a_z0[0] * a_z0[0];
+  }
+  return total;
 }
 
 // numpy's wrap_angle: pi - mod(pi - a, 2 pi), mod with the sign of the divisor
@@ -308,13 +381,6 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   // and per triple its map A_m = dX_m/dy at its joints: maps[3 m + k] = cof[k] / det,
   // (x, y) and (z, 0) as pairs (two-lane vectors: elementwise the same IEEE operations
   // as the scalar code, in the same order)
-  typedef double Pair __attribute__((vector_size(16)));
-  struct Moments {
-    Pair m[3];  // (1, X_x), (X_y, X_z), (|X|^2, tr cov)
-  };
-  struct Map {
-    Pair xy, z0;
-  };
   Moments moments[kTriples];
   Map maps[3 * kTriples];
   for (int m = 0; m < kTriples; ++m) {
@@ -348,89 +414,106 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     mo[5] = cof2 * (inv_det * inv_det);
     for (int k = 0; k < 3; ++k) moments[m].m[k] = Pair{mo[2 * k], mo[2 * k + 1]};
     for (int k = 0; k < 3; ++k) {
-      Map& map = maps[3 * m + k];
-      map.xy = Pair{cof[k][0] * inv_det, cof[k][1] * inv_det};
-      map.z0 = Pair{cof[k][2] * inv_det, 0.0};
+      maps[3 * m + k].xy = Pair{cof[k][0] * inv_det, cof[k][1] * inv_det};
+      maps[3 * m + k].z0 = Pair{cof[k][2] * inv_det, 0.0};
     }
   }
 
   // -- eq. (16, 17) per subset, consensus choice of M --
-  double variance[kSubsets], noise_var[kSubsets], expected[kSubsets];
-  bool passed[kSubsets], usable[kSubsets];
+  // The variances of all subsets, but their noise-only expected variances (the
+  // consensus threshold, eq. N2-N3 of docs/estimator.md: per joint sums of the triples'
+  // maps, 3x the work of the variances) only where the choice needs them. A subset
+  // fails for sure if its variance exceeds k^2 times the threshold's first term; its
+  // score (tier + rank) is the lower of two values while it is not known whether it
+  // passes. The first minimum of the scores (np.argmin) is the subset of the lowest
+  // possible score (first index) once that score is known: evaluated in that order, a
+  // frame needs 1-3 thresholds where computing all took 163 (the same arithmetic: the
+  // same choice, bit for bit).
+  double sums[kSubsets][6];
+  subset_moments(tab, moments, sums);
+  double variance[kSubsets], noise_var[kSubsets], expected[kSubsets], inv_count[kSubsets];
+  bool passed[kSubsets], usable[kSubsets], known[kSubsets], evaluated[kSubsets];
+  const bool bound_fails = consensus2_ >= 0.0 && consensus2_ < HUGE_VAL;  // k^2 x monotone
   for (int p = 0; p < kSubsets; ++p) {
-    Pair sum[3] = {};
-    for (int i = tab.member_start[p]; i < tab.member_start[p + 1]; ++i) {
-      const Moments& mo = moments[tab.member_list[i]];
-      for (int k = 0; k < 3; ++k) sum[k] += mo.m[k];
-    }
-    const double s[6] = {sum[0][0], sum[0][1], sum[1][0], sum[1][1], sum[2][0], sum[2][1]};
-    const double inv_count = 1.0 / std::max(s[0], 1.0);
-    const double mean0 = s[1] * inv_count, mean1 = s[2] * inv_count, mean2 = s[3] * inv_count;
-    variance[p] = (s[4] - ((mean0 * mean0 + mean1 * mean1) + mean2 * mean2) * s[0]) * inv_count;
-    noise_var[p] = s[5] * inv_count;
-    // |mean map|^2 over the subset's joints in joint order (a joint outside adds 0)
-    double map2 = 0.0;
-    const int n = tab.per_joint[p];
-    const int end = tab.map_start[p + 1];
-    int i = tab.map_start[p];
-    for (; i + n < end; i += 2 * n) {  // two joints at a time: independent sums
-      const std::uint8_t* row_a = &tab.map_rows[i];
-      const std::uint8_t* row_b = row_a + n;
-      Pair xy_a = {}, z0_a = {}, xy_b = {}, z0_b = {};
-      for (int t = 0; t < n; ++t) {
-        const Map& a = maps[row_a[t]];
-        const Map& b = maps[row_b[t]];
-        xy_a += a.xy;
-        z0_a += a.z0;
-        xy_b += b.xy;
-        z0_b += b.z0;
-      }
-      map2 += xy_a[0] * xy_a[0];
-      map2 += xy_a[1] * xy_a[1];
-      map2 += z0_a[0] * z0_a[0];
-      map2 += xy_b[0] * xy_b[0];
-      map2 += xy_b[1] * xy_b[1];
-      map2 += z0_b[0] * z0_b[0];
-    }
-    if (i < end) {  // an odd subset size: the last joint
-      Pair xy = {}, z0 = {};
-      for (int t = i; t < end; ++t) {
-        const Map& map = maps[tab.map_rows[t]];
-        xy += map.xy;
-        z0 += map.z0;
-      }
-      map2 += xy[0] * xy[0];
-      map2 += xy[1] * xy[1];
-      map2 += z0[0] * z0[0];
-    }
-    expected[p] = noise_var[p] - map2 * (inv_count * inv_count);
+    const double* s = sums[p];
+    inv_count[p] = tab.inv_count[static_cast<int>(s[0])];  // s[0] in [0, 56]
+    const double ic = inv_count[p];
+    const double mean0 = s[1] * ic, mean1 = s[2] * ic, mean2 = s[3] * ic;
+    variance[p] = (s[4] - ((mean0 * mean0 + mean1 * mean1) + mean2 * mean2) * s[0]) * ic;
+    noise_var[p] = s[5] * ic;
     usable[p] = s[0] >= 2.0;
-    passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
+    passed[p] = evaluated[p] = false;
+    // an unusable subset fails whatever its threshold, and so does one whose variance
+    // exceeds k^2 times the noise-only variance without the map term (expected <=
+    // noise_var: the map term is >= 0, and rounding is monotone)
+    known[p] = !usable[p] || (bound_fails && variance[p] > consensus2_ * noise_var[p]);
   }
+  auto evaluate = [&](int p) {  // expected[p], passed[p]
+    const double map2 = subset_map2(tab, maps, p);
+    expected[p] = noise_var[p] - map2 * (inv_count[p] * inv_count[p]);
+    passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
+    known[p] = evaluated[p] = true;
+  };
   // the hold applies while at most kMaxHeld joints are held and the others pass together
-  int n_held = 0, rest_bits = 0;
+  int n_held = 0, held_bits = 0;
   for (int j = 0; j < kJoints; ++j) {
     n_held += held_[j] ? 1 : 0;
-    rest_bits |= held_[j] ? 0 : 1 << j;
+    held_bits |= held_[j] ? 1 << j : 0;
   }
-  const bool any_held = n_held > 0 && n_held <= kMaxHeld && passed[tab.subset_of_bits[rest_bits]];
+  bool any_held = false;
+  if (n_held > 0 && n_held <= kMaxHeld) {
+    const int rest = tab.subset_of_bits[((1 << kJoints) - 1) & ~held_bits];
+    if (!known[rest]) evaluate(rest);
+    any_held = passed[rest];
+  }
   const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
-  int best = 0;
-  double best_score = 0.0;
+  // score[p] if it passes / fails (the tier is finite: NaN only by the rank, either way)
+  auto score_of = [&](int p, bool pass, double rank) {
+    double tier = pass ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    if (any_held && (tab.joint_bits[p] & held_bits) != 0)  // hysteresis: after the subsets
+      tier += pass ? 5.0 : 1.0;                            // without a held joint
+    return tier + rank;
+  };
+  double lowest[kSubsets], rank_of[kSubsets];  // the lowest score possible (exact if known)
+  bool candidate[kSubsets];
   for (int p = 0; p < kSubsets; ++p) {
     const double rank = variance[p] / (std::abs(variance[p]) + rank_offset);
-    double tier = passed[p] ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
-    if (any_held) {  // hysteresis: after the subsets without a held joint
-      bool with_held = false;
-      for (int j = 0; j < kJoints; ++j) with_held = with_held || (held_[j] && tab.masks[p][j]);
-      if (with_held) tier += passed[p] ? 5.0 : 1.0;
-    }
-    const double score = tier + rank;
-    if (p == 0 || score < best_score) {  // first minimum, like argmin (NaN never wins)
-      best = p;
-      best_score = score;
+    rank_of[p] = rank;
+    candidate[p] = !std::isnan(rank);
+    const double fails = score_of(p, false, rank);
+    if (known[p]) {
+      lowest[p] = passed[p] ? score_of(p, true, rank) : fails;
+    } else {
+      const double passes = score_of(p, true, rank);
+      lowest[p] = passes < fails ? passes : fails;
     }
   }
+  int best = 0;  // np.argmin: the first minimum; a NaN at [0] stays, elsewhere never wins
+  if (candidate[0]) {
+    for (int round = 0;; ++round) {
+      if (round == kLazyRounds)  // many near their thresholds: all of them, then one scan
+        for (int p = 0; p < kSubsets; ++p)
+          if (candidate[p] && !known[p]) {
+            evaluate(p);
+            lowest[p] = score_of(p, passed[p], rank_of[p]);
+          }
+      int c = 0;
+      double c_lowest = lowest[0];
+      for (int p = 1; p < kSubsets; ++p)
+        if (candidate[p] && lowest[p] < c_lowest) {
+          c = p;
+          c_lowest = lowest[p];
+        }
+      // every other subset scores at least its lowest: (score, index) above c's
+      if (known[c]) {
+        best = c;
+        break;
+      }
+      evaluate(c);
+      lowest[c] = score_of(c, passed[c], rank_of[c]);
+    }
+  }
+  if (!evaluated[best]) evaluate(best);  // its expected variance is reported
   const auto& subset = tab.masks[best];
 
   // -- eq. (18): least squares on the subset and on all joints, current frame --
