@@ -10,10 +10,12 @@
     loopback port: a payload of an encoder frame's encoded size, paced at ``--rate``,
     ``--samples`` round trips after a warm-up. Each side receives the way its node
     does: the echo as the allocator node (its loop polling a FIFO channel for
-    ``FRAME_SPIN`` after each answer, then blocked in its ``recv()``), this side as the plant node (callback -> ``queue.Queue`` -> main
-    thread); both publish with congestion control BLOCK, express. (a') the same with
-    the echo receiving through a callback and a queue, as the allocator node did before
-    issue 14 (the baseline of earlier figures).
+    ``FRAME_SPIN`` after each answer, then blocked in its ``recv()``), this side as the
+    plant node (a FIFO channel polled for ``COMMAND_SPIN`` after each ping, then in
+    sleeps of ``COMMAND_SLICE``: ``pcv_sim.plant_node.next_sample``); both publish with
+    congestion control BLOCK, express. (a') the same with this side receiving through a
+    callback and a ``queue.Queue``, as the plant node did before (the baseline of the
+    earlier figures).
 (b) the lockstep step over Zenoh: an allocator node (``pcv serve``'s code) in a spawned
     process, the plant node (``pcv plant --clock lockstep``'s code) here, ``--duration``
     simulated seconds of ``--mode``; one sample per period, from one frame published to
@@ -98,7 +100,7 @@ def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> No
                 if sample is None and FRAME_SPIN > 0.0:
                     end = clock() + FRAME_SPIN
                     while (sample := inbox.try_recv()) is None and clock() < end:
-                        pass
+                        os.sched_yield()  # as the node does
                 payload = (inbox.recv() if sample is None else sample).payload.to_bytes()
             except zenoh.ZError:  # closed: stopped
                 break
@@ -107,7 +109,7 @@ def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> No
         pub.undeclare()
 
 
-def _echo_callback(session, stop) -> None:
+def _echo_callback(session, stop) -> None:  # (a') of earlier runs; kept for A/B runs
     import zenoh
 
     inbox: queue.Queue = queue.Queue()
@@ -126,14 +128,21 @@ def _echo_callback(session, stop) -> None:
 
 
 def ping_pong(
-    samples: int, rate: float, size: int, channel: bool = True, cpu: int | None = None
+    samples: int,
+    rate: float,
+    size: int,
+    channel: bool = True,
+    cpu: int | None = None,
+    ping_channel: bool = True,
 ) -> np.ndarray:
     """Round-trip times [s] of ``samples`` paced pings to a spawned echo process
     (``channel``: the echo receives as the allocator node does; else through a callback
-    and a queue, as both nodes did before issue 14)."""
+    and a queue, as both nodes did before issue 14; ``ping_channel``: this side receives
+    as the plant node does, else through a callback and a queue, as it did before)."""
     import zenoh
 
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
+    from pcv_sim.plant_node import COMMAND_INBOX, COMMAND_SPIN, next_sample
 
     context = multiprocessing.get_context("spawn")
     where = endpoint(free_port())
@@ -146,7 +155,30 @@ def ping_pong(
     period = 1.0 / rate
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
-            sub = session.declare_subscriber(PONG, lambda s: inbox.put(s.payload.to_bytes()))
+            if ping_channel:
+                sub = session.declare_subscriber(PONG, zenoh.handlers.FifoChannel(COMMAND_INBOX))
+                channel_inbox = sub.handler
+
+                def receive(timeout: float) -> None:
+                    now = time.monotonic()
+                    sample = next_sample(channel_inbox, now + timeout, now + COMMAND_SPIN)
+                    if sample is None:
+                        raise queue.Empty
+                    sample.payload.to_bytes()
+
+                def drain() -> None:
+                    while channel_inbox.try_recv() is not None:
+                        pass
+            else:
+                sub = session.declare_subscriber(PONG, lambda s: inbox.put(s.payload.to_bytes()))
+
+                def receive(timeout: float) -> None:
+                    inbox.get(timeout=timeout)
+
+                def drain() -> None:
+                    while not inbox.empty():
+                        inbox.get_nowait()
+
             pub = session.declare_publisher(
                 PING, congestion_control=zenoh.CongestionControl.BLOCK, express=True
             )
@@ -156,19 +188,18 @@ def ping_pong(
                     raise RuntimeError("the echo process did not answer within 30 s")
                 pub.put(payload)
                 try:
-                    inbox.get(timeout=0.2)
+                    receive(0.2)
                     break
                 except queue.Empty:
                     continue
-            while not inbox.empty():
-                inbox.get_nowait()
+            drain()
             next_send = time.perf_counter()
             for i in range(-WARMUP, samples):
                 while (left := next_send - time.perf_counter()) > 0:
                     time.sleep(left)
                 start = time.perf_counter()
                 pub.put(payload)
-                inbox.get(timeout=10.0)
+                receive(10.0)
                 if i >= 0:
                     rtts[i] = time.perf_counter() - start
                 next_send = max(next_send + period, time.perf_counter())
@@ -301,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         tune_process(None if cpus is None else cpus[0])
         rtt = ping_pong(args.samples, args.rate, size, cpu=other)
-        rtt_callback = ping_pong(args.samples, args.rate, size, channel=False, cpu=other)
+        rtt_callback = ping_pong(args.samples, args.rate, size, cpu=other, ping_channel=False)
         run = lockstep_zenoh(args.config, args.mode, args.duration, cpu=other)
     finally:
         os.sched_setaffinity(0, affinity)
@@ -331,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| quantity | median [us] | p99 [us] | mean [us] |")
     print("|---|---:|---:|---:|")
     row("(a) Zenoh ping-pong round trip", rtt)
-    row("(a') the same, the echo receiving through a callback and a queue", rtt_callback)
+    row("(a') the same, the ping side receiving through a callback and a queue", rtt_callback)
     row(f"(b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s)", zen)
     row(f"(c) same step in process ({1 / inproc.mean():.0f} steps/s)", inproc)
     row("(b1) plant: frame published -> the command answering it decoded", run["round_trip"])

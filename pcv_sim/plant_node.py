@@ -4,7 +4,7 @@
 
     pcv plant CONFIG [--vehicle ID] [--clock lockstep|realtime] [--duration S]
                      [--listen tcp/127.0.0.1:PORT] [--connect tcp/127.0.0.1:PORT]
-                     [--cpu N] [--realtime]
+                     [--cpu N] [--realtime] [--spin S]
 
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node publishes ``encoders``
 (:class:`~allocator.wire.codec.EncoderFrame`) and ``truth``
@@ -25,6 +25,12 @@ the frame just published arrives (the next frame then waits, encoded, for its
 boundary), the last one held by the drivers when none arrived (their watchdog acts on
 silence); :meth:`PlantNode.run_realtime` counts on-time commands and missed deadlines.
 
+Commands wait in a bounded inbox (:data:`COMMAND_INBOX`, a Zenoh FIFO channel), which
+the node's loop reads itself: a wait polls it for the node's spin (:data:`COMMAND_SPIN`,
+``pcv plant --spin S``), then sleeps in slices of :data:`COMMAND_SLICE` between two polls,
+so a command that comes within the spin finds the loop running on a warm core instead of
+waking it (as the allocator node waits for its frames: ``pcv serve --spin``).
+
 ``pcv plant --cpu N`` pins the node to CPU N and ``--realtime`` asks for SCHED_FIFO
 (:mod:`allocator.service.process_tuning`; docs/performance.md, "Realtime over Zenoh").
 """
@@ -34,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import json
 import logging
+import os
 import queue
 import threading
 import time
@@ -73,6 +80,17 @@ POLL_INTERVAL = 0.1  # [s]
 #: [s] the last part of a wait for a period boundary spent spinning on the clock (a sleep
 #: overshoots by ~60-100 us)
 SPIN = 150e-6
+#: commands the inbox holds (a Zenoh FIFO channel; when it is full, Zenoh waits before
+#: delivering more); also the most commands a realtime period reads past its boundary
+COMMAND_INBOX = 256
+#: [s] a wait for a command polls the inbox this long before it sleeps between polls
+#: (``pcv plant --spin``; 0: sleep at once): the answer to a frame, ~0.3-0.5 ms after it,
+#: then finds the loop running (docs/performance.md, "The plant's command wait").
+#: Bounded: a longer wait sleeps in :data:`COMMAND_SLICE` slices.
+COMMAND_SPIN = 0.002
+#: [s] after the spin, a wait sleeps this long between two polls of the inbox (the
+#: channel has no timed receive; a sleep of 100 us returns after ~150 us)
+COMMAND_SLICE = 100e-6
 
 
 class PlantNode:
@@ -91,10 +109,12 @@ class PlantNode:
         experiment: Experiment,
         vehicle_id: str = DEFAULT_VEHICLE,
         record_state: bool = False,
+        spin: float = COMMAND_SPIN,
     ) -> None:
         import zenoh
 
         self.session, self.experiment, self.vehicle_id = session, experiment, vehicle_id
+        self.spin = spin  # [s] (:data:`COMMAND_SPIN`)
         self.keys = vehicle_keys(vehicle_id)
         self.plant = experiment.build_plant()
         self.period = self.plant.config.control_period
@@ -102,16 +122,14 @@ class PlantNode:
         self.frames = 0
         self.frame_sent = 0.0
         self._tripped = False
-        self._commands: queue.Queue = (
-            queue.Queue()
-        )  # not SimpleQueue: see allocator/service/node.py
-        self._states: queue.Queue = queue.Queue()
+        self._states: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
         block = zenoh.CongestionControl.BLOCK
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
         declare = self._declarations.enter_context
-        declare(
-            session.declare_subscriber(self.keys.torques, lambda sample: self._commands.put(sample))
+        self._command_subscriber = declare(
+            session.declare_subscriber(self.keys.torques, zenoh.handlers.FifoChannel(COMMAND_INBOX))
         )
+        self._commands = self._command_subscriber.handler  # the inbox, read by the loop
         if record_state:
             declare(
                 session.declare_subscriber(self.keys.state, lambda sample: self._states.put(sample))
@@ -193,15 +211,16 @@ class PlantNode:
     def _command_for(
         self, seq: int, stop: threading.Event, timeout: float
     ) -> wire.TorqueCommand | None:
-        """The command answering frame ``seq`` (others are rejected); None if stopped."""
-        deadline = time.monotonic() + timeout
+        """The command answering frame ``seq`` (others are rejected); None if stopped.
+        The inbox is polled for :attr:`spin`, then in slices (:func:`next_sample`)."""
+        now = time.monotonic()
+        deadline, spin_end = now + timeout, now + self.spin
         while not stop.is_set():
-            left = deadline - time.monotonic()
-            if left <= 0:
+            now = time.monotonic()
+            if now >= deadline:
                 break
-            try:
-                sample = self._commands.get(timeout=min(left, POLL_INTERVAL))
-            except queue.Empty:
+            sample = next_sample(self._commands, min(deadline, now + POLL_INTERVAL), spin_end)
+            if sample is None:
                 continue
             command = self._accept(sample)
             if command is None:
@@ -308,20 +327,18 @@ class PlantNode:
         """The newest command answering a frame in ``applied + 1 .. seq`` received by
         ``deadline`` (monotonic [s]), returned as soon as the one answering ``seq``
         arrives; the others are rejected. Past the deadline, the commands already
-        waiting are still read (no more). None if there is none."""
+        waiting are still read (no more, and at most :data:`COMMAND_INBOX`). None if
+        there is none. The inbox is polled for :attr:`spin`, then in slices
+        (:func:`next_sample`)."""
         command = None
-        queued = self._commands.qsize()  # read even when late, but no more than these
-        while True:  # then wait for more until the deadline
-            left = deadline - time.monotonic()
-            if left <= 0 and queued <= 0:
+        spin_end = time.monotonic() + self.spin
+        late_reads = COMMAND_INBOX
+        while late_reads > 0:  # past the deadline: what is waiting, one poll each
+            sample = next_sample(self._commands, deadline, spin_end)
+            if sample is None:
                 break
-            queued -= 1
-            try:
-                sample = (
-                    self._commands.get(timeout=left) if left > 0 else self._commands.get_nowait()
-                )
-            except queue.Empty:
-                break
+            if time.monotonic() >= deadline:
+                late_reads -= 1
             candidate = self._accept(sample)
             if candidate is None:
                 continue
@@ -399,23 +416,52 @@ def run_plant(
     *,
     cpu: int | None = None,
     realtime: bool = False,
+    spin: float | None = None,
 ) -> int:
     """``pcv plant``: open a session, run ``steps`` periods (default: the experiment's
     duration) on ``clock`` (``lockstep`` or ``realtime``), close. ``cpu``, ``realtime``:
     ``--cpu N --realtime`` (:func:`~allocator.service.process_tuning.tune_process`,
     before the session opens); the start-up heap is frozen out of the garbage
-    collector's reach before the loop. Returns the number of frames published."""
+    collector's reach before the loop. ``spin``: ``--spin S``, the command wait's poll
+    [s] (default :data:`COMMAND_SPIN`). Returns the number of frames published."""
     stop = stop or threading.Event()
     steps = steps if steps is not None else _steps(experiment)
     tune_process(cpu, realtime)
     with open_session(zenoh_config) as session:
-        node = PlantNode(session, experiment, vehicle_id)
+        node = PlantNode(
+            session, experiment, vehicle_id, spin=COMMAND_SPIN if spin is None else spin
+        )
         freeze_gc()
         try:
             (node.run_realtime if clock == "realtime" else node.run_lockstep)(steps, stop)
         finally:
             node.close()
     return node.frames
+
+
+def next_sample(inbox: Any, until: float, spin_end: float) -> Any:
+    """The next sample of ``inbox`` (a Zenoh FIFO channel's handler), waiting for it until
+    ``until`` (monotonic [s]): polled until ``spin_end``, yielding the CPU between two polls
+    (``sched_yield``: a runnable Zenoh thread on this CPU, the one bringing the sample,
+    runs at once instead of after the spinning thread's time slice), then with sleeps of
+    :data:`COMMAND_SLICE` between two polls (the channel's ``recv()`` has no timeout). None
+    if none came by ``until``; one poll if that is already past."""
+    clock = time.monotonic
+    if (sample := inbox.try_recv()) is not None:
+        return sample
+    now = clock()
+    spin_until = min(spin_end, until)
+    while now < spin_until:
+        os.sched_yield()
+        if (sample := inbox.try_recv()) is not None:
+            return sample
+        now = clock()
+    while now < until:
+        time.sleep(min(COMMAND_SLICE, until - now))
+        if (sample := inbox.try_recv()) is not None:
+            return sample
+        now = clock()
+    return None
 
 
 def _wait_until(deadline: float) -> None:

@@ -60,6 +60,7 @@ def _plant_command(args: argparse.Namespace) -> int:
         clock=args.clock,
         cpu=args.cpu,
         realtime=args.realtime,
+        spin=args.spin,
     )
     log.info("plant %s: %d frame(s) published", args.vehicle, frames)
     return 0
@@ -158,6 +159,13 @@ def add_commands(sub: Subparsers) -> None:
     p.add_argument("--duration", type=duration_seconds, help="override the simulated time [s]")
     add_zenoh_arguments(p)
     _add_tuning_arguments(p)
+    p.add_argument(
+        "--spin",
+        type=_spin_seconds,
+        metavar="S",
+        help="wait for a command by polling this long before sleeping between polls "
+        "(default 0.002; 0: sleep at once; docs/performance.md)",
+    )
     p.set_defaults(handler=_plant_command)
     p = sub.add_parser(
         "drive",

@@ -47,6 +47,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
+import os
 import queue
 import signal
 import threading
@@ -89,7 +90,10 @@ INPUT_INBOX = 64
 #: (``pcv serve --spin``; 0: block at once): the next frame of a 1 kHz plant then finds the
 #: loop running, on a core that ran nothing else meanwhile, instead of waking it (a wake-up
 #: costs a scheduler round and cold caches: docs/performance.md, "The message path in
-#: C++ and the spin"). Bounded: with no frames the loop blocks after this long.
+#: C++ and the spin"). Bounded: with no frames the loop blocks after this long. Between
+#: two polls the loop yields the CPU (``sched_yield``): a Zenoh thread of this process on
+#: the same CPU, the one bringing the frame, then runs at once instead of after the loop's
+#: time slice (docs/performance.md, "The plant's command wait and the yield").
 FRAME_SPIN = 0.002
 
 
@@ -230,7 +234,7 @@ class AllocatorNode:
                     if sample is None and spin > 0.0:
                         end = clock() + spin
                         while (sample := inbox.try_recv()) is None and clock() < end:
-                            pass
+                            os.sched_yield()  # a Zenoh thread on this CPU runs at once
                     samples = [inbox.recv() if sample is None else sample]
                     while len(samples) < FRAME_INBOX and (sample := inbox.try_recv()) is not None:
                         samples.append(sample)

@@ -1,15 +1,19 @@
-"""The plant node's collection of the allocator's states (pcv_sim/plant_node.py), without a
-network: the states a lockstep run recorded are read off its queue."""
+"""The plant node's waits without a network (pcv_sim/plant_node.py): the states a lockstep run
+recorded read off their queue, the commands off a stand-in for the command inbox."""
 
+import collections
 import logging
 import queue
 import threading
 import time
 import types
 
+import pytest
+
 from allocator import wire
+from allocator.errors import NodeNotAnswering
 from allocator.service.health import Health
-from pcv_sim.plant_node import PlantNode
+from pcv_sim.plant_node import COMMAND_INBOX, COMMAND_SPIN, PlantNode, next_sample
 from tests.wire.test_messages import SAMPLES
 
 
@@ -49,20 +53,34 @@ def test_states_stop_waiting_when_none_arrive_for_the_timeout():
     assert sorted(got) == [0]  # frames 1 and 2 never came: the caller reports them missing
 
 
+class _Inbox:
+    """A stand-in for the Zenoh FIFO channel's handler: ``try_recv`` only."""
+
+    def __init__(self, samples: list) -> None:
+        self.samples = collections.deque(samples)
+
+    def try_recv(self) -> object:
+        return self.samples.popleft() if self.samples else None
+
+
 def _node_with_commands(frame_seqs: list[int]) -> PlantNode:
-    """A PlantNode whose command queue holds commands answering ``frame_seqs``."""
+    """A PlantNode whose command inbox holds commands answering ``frame_seqs``."""
     node = PlantNode.__new__(PlantNode)
     command = SAMPLES["torque_command"]
     node.vehicle_id = command.vehicle
     node.health = Health("plant", node.vehicle_id, logging.getLogger("pcv.plant"))
-    node._commands = queue.Queue()
-    for seq in frame_seqs:
-        payload = wire.encode("torque_command", command._replace(frame_seq=seq))
-        node._commands.put(
+    node.spin = COMMAND_SPIN
+    payloads = [
+        wire.encode("torque_command", command._replace(frame_seq=seq)) for seq in frame_seqs
+    ]
+    node._commands = _Inbox(
+        [
             types.SimpleNamespace(
                 payload=types.SimpleNamespace(to_bytes=lambda payload=payload: payload)
             )
-        )
+            for payload in payloads
+        ]
+    )
     return node
 
 
@@ -73,7 +91,7 @@ def test_realtime_takes_the_answer_to_the_current_frame_without_waiting_for_the_
     node = _node_with_commands([4, 5, 2])
     command = node._newest_command(5, 3, time.monotonic() + 60.0)
     assert command is not None and command.frame_seq == 5
-    assert node._commands.qsize() == 1  # the stale one, read next period
+    assert len(node._commands.samples) == 1  # the stale one, read next period
     assert node.health.named_counts() == {}
 
 
@@ -81,5 +99,65 @@ def test_realtime_keeps_the_newest_command_and_rejects_stale_ones_up_to_the_boun
     node = _node_with_commands([4, 2, 3])
     command = node._newest_command(5, 1, time.monotonic() - 1.0)  # late: queued ones only
     assert command is not None and command.frame_seq == 4
-    assert node._commands.qsize() == 0
+    assert len(node._commands.samples) == 0
     assert node.health.named_counts() == {"torques: stale or future frame_seq": 2}  # 2, 3
+
+
+class _SlowInbox:
+    """An inbox whose one sample shows up at the ``polls``-th poll."""
+
+    def __init__(self, sample: object, polls: int) -> None:
+        self.sample, self.polls, self.calls = sample, polls, 0
+
+    def try_recv(self) -> object:
+        self.calls += 1
+        return self.sample if self.calls == self.polls else None
+
+
+def test_a_wait_after_its_spin_polls_in_slices_until_the_sample_comes():
+    """The FIFO channel has no timed receive: past the spin, the wait sleeps between
+    polls, and still returns the sample when it comes."""
+    inbox = _SlowInbox("sample", polls=5)
+    now = time.monotonic()
+    assert next_sample(inbox, now + 60.0, spin_end=now) == "sample"
+    assert inbox.calls == 5
+
+
+def test_a_wait_ends_at_its_deadline_when_nothing_comes():
+    inbox = _SlowInbox("sample", polls=0)  # never
+    now = time.monotonic()
+    assert next_sample(inbox, now + 0.01, spin_end=now + 0.005) is None
+    assert time.monotonic() >= now + 0.01
+    assert next_sample(inbox, now - 1.0, spin_end=now + 60.0) is None  # past: one poll
+    assert inbox.calls >= 3
+
+
+def test_lockstep_rejects_commands_answering_another_frame_and_times_out():
+    node = _node_with_commands([3, 4])
+    with pytest.raises(NodeNotAnswering, match="no command answering frame 5 within 0.05 s"):
+        node._command_for(5, threading.Event(), 0.05)
+    assert node.health.named_counts() == {"torques: answers another frame": 2}
+
+
+def test_lockstep_returns_the_answer_and_leaves_the_rest_queued():
+    node = _node_with_commands([5, 6])
+    command = node._command_for(5, threading.Event(), 60.0)
+    assert command is not None and command.frame_seq == 5
+    assert len(node._commands.samples) == 1
+
+
+def test_lockstep_wait_returns_none_once_stopped():
+    node = _node_with_commands([])
+    stop = threading.Event()
+    stop.set()
+    assert node._command_for(5, stop, 60.0) is None
+
+
+def test_a_late_period_reads_at_most_one_inbox_of_commands():
+    """Past the boundary the period reads what is waiting, bounded by the inbox's size
+    even if commands kept coming (here: a stream of stale ones)."""
+    node = _node_with_commands([])
+    stale = _node_with_commands([2])._commands.samples[0]
+    node._commands = types.SimpleNamespace(try_recv=lambda: stale)  # never empty
+    assert node._newest_command(5, 3, time.monotonic() - 1.0) is None
+    assert node.health.named_counts() == {"torques: stale or future frame_seq": COMMAND_INBOX}
