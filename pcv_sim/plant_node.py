@@ -37,11 +37,11 @@ waking it (as the allocator node waits for its frames: ``pcv serve --spin``).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import json
 import logging
 import os
-import queue
 import threading
 import time
 from collections.abc import Callable
@@ -91,6 +91,9 @@ COMMAND_SPIN = 0.002
 #: [s] after the spin, a wait sleeps this long between two polls of the inbox (the
 #: channel has no timed receive; a sleep of 100 us returns after ~150 us)
 COMMAND_SLICE = 100e-6
+#: allocator states the inbox of ``record_state`` holds; the loops drain it once a period,
+#: after publishing a frame (off the critical path), so it holds the states of a few periods
+STATE_INBOX = 4096
 
 
 class PlantNode:
@@ -122,7 +125,8 @@ class PlantNode:
         self.frames = 0
         self.frame_sent = 0.0
         self._tripped = False
-        self._states: queue.Queue = queue.Queue()  # not SimpleQueue: see allocator/service/node.py
+        self._states: Any = None  # the states' inbox (``record_state``), drained by the loop
+        self._states_taken: collections.deque = collections.deque()  # drained, for :meth:`states`
         block = zenoh.CongestionControl.BLOCK
         self._declarations = contextlib.ExitStack()  # undeclared in reverse order by close()
         declare = self._declarations.enter_context
@@ -130,10 +134,10 @@ class PlantNode:
             session.declare_subscriber(self.keys.torques, zenoh.handlers.FifoChannel(COMMAND_INBOX))
         )
         self._commands = self._command_subscriber.handler  # the inbox, read by the loop
-        if record_state:
-            declare(
-                session.declare_subscriber(self.keys.state, lambda sample: self._states.put(sample))
-            )
+        if record_state:  # a channel, not a callback: no Python thread taking the GIL per state
+            self._states = declare(
+                session.declare_subscriber(self.keys.state, zenoh.handlers.FifoChannel(STATE_INBOX))
+            ).handler
         self._encoders = declare(
             session.declare_publisher(self.keys.encoders, congestion_control=block, express=True)
         )
@@ -250,6 +254,7 @@ class PlantNode:
         log.info("plant %s: lockstep, %d period(s) of %g s", self.vehicle_id, steps, self.period)
         start = time.perf_counter()
         for k in range(steps):
+            self._drain_states()
             command = self._command_for(frame.seq, stop, COMMAND_TIMEOUT)
             if command is None:
                 log.info("plant %s: stopped after %d period(s)", self.vehicle_id, k)
@@ -302,6 +307,7 @@ class PlantNode:
         for k in range(steps):
             if stop.is_set():
                 break
+            self._drain_states()
             command = self._newest_command(frame.seq, applied, deadline)
             if command is None:
                 counts["held"] += 1
@@ -354,6 +360,13 @@ class PlantNode:
                 )
         return command
 
+    def _drain_states(self) -> None:
+        """Move the states waiting in their inbox (``record_state``) to the list
+        :meth:`states` reads (a few microseconds; nothing without ``record_state``)."""
+        if self._states is not None:
+            while (sample := self._states.try_recv()) is not None:
+                self._states_taken.append(sample)
+
     def _accept(self, sample: zenoh.Sample) -> wire.TorqueCommand | None:
         """The decoded command if it is for this vehicle; else rejected (None)."""
         try:
@@ -375,11 +388,16 @@ class PlantNode:
         states: dict[int, wire.AllocatorState] = {}
         wanted = 0  # distinct seqs in 0 .. count - 1 received
         deadline = time.monotonic() + timeout
+        taken = self._states_taken
         while not stop.is_set() and wanted < count and time.monotonic() < deadline:
-            try:
-                sample = self._states.get(timeout=POLL_INTERVAL)
-            except queue.Empty:
-                continue
+            sample = taken.popleft() if taken else None
+            if sample is None:
+                if self._states is None:  # no ``record_state``: nothing more will come
+                    break
+                now = time.monotonic()
+                sample = next_sample(self._states, min(deadline, now + POLL_INTERVAL), now)
+                if sample is None:
+                    continue
             try:
                 state = wire.decode(MessageKind.ALLOCATOR_STATE, sample.payload.to_bytes())
             except MessageError as exc:

@@ -3,7 +3,6 @@ recorded read off their queue, the commands off a stand-in for the command inbox
 
 import collections
 import logging
-import queue
 import threading
 import time
 import types
@@ -17,18 +16,30 @@ from pcv_sim.plant_node import COMMAND_INBOX, COMMAND_SPIN, PlantNode, next_samp
 from tests.wire.test_messages import SAMPLES
 
 
+class _Inbox:
+    """A stand-in for the Zenoh FIFO channel's handler: ``try_recv`` only."""
+
+    def __init__(self, samples: list) -> None:
+        self.samples = collections.deque(samples)
+
+    def try_recv(self) -> object:
+        return self.samples.popleft() if self.samples else None
+
+
 def _node_with_states(states: list[bytes]) -> PlantNode:
-    """A PlantNode whose state queue holds ``states`` (the rest of the node unused)."""
+    """A PlantNode that received ``states``, half of them drained by its loop (the rest of
+    the node unused)."""
     node = PlantNode.__new__(PlantNode)
     node.vehicle_id = SAMPLES["allocator_state"].vehicle
     node.health = Health("plant", node.vehicle_id, logging.getLogger("pcv.plant"))
-    node._states = queue.Queue()
-    for payload in states:
-        node._states.put(
-            types.SimpleNamespace(
-                payload=types.SimpleNamespace(to_bytes=lambda payload=payload: payload)
-            )
+    samples = [
+        types.SimpleNamespace(
+            payload=types.SimpleNamespace(to_bytes=lambda payload=payload: payload)
         )
+        for payload in states
+    ]
+    node._states = _Inbox(samples[len(samples) // 2 :])  # the rest not drained by the loop yet
+    node._states_taken = collections.deque(samples[: len(samples) // 2])
     return node
 
 
@@ -51,16 +62,6 @@ def test_states_stop_waiting_when_none_arrive_for_the_timeout():
     )
     got = node.states(3, threading.Event(), timeout=0.3)
     assert sorted(got) == [0]  # frames 1 and 2 never came: the caller reports them missing
-
-
-class _Inbox:
-    """A stand-in for the Zenoh FIFO channel's handler: ``try_recv`` only."""
-
-    def __init__(self, samples: list) -> None:
-        self.samples = collections.deque(samples)
-
-    def try_recv(self) -> object:
-        return self.samples.popleft() if self.samples else None
 
 
 def _node_with_commands(frame_seqs: list[int]) -> PlantNode:
