@@ -282,7 +282,8 @@ class PlantNode:
         boundary the node takes the newest command answering a frame not older than the
         last applied one; as soon as the command answering frame k itself arrives (none
         can be newer), it applies it and steps the plant, encodes frame k + 1 and holds
-        it until the boundary (a sleep, then a short spin: :data:`SPIN`). With no such
+        it until the boundary (a sleep, then a spin of :data:`SPIN` or :attr:`spin`, whichever
+        is longer: at 1 kHz the whole wait is spun by default). With no such
         command by the boundary, it steps on what it has (the drivers hold the last
         command and their watchdog acts on silence) and publishes at once. The plant's
         step and the frame's encoding are thus off the allocator's budget when it answers
@@ -316,7 +317,7 @@ class PlantNode:
                 counts["on_time" if applied == frame.seq else "late"] += 1
             frame = self.plant.step(None if command is None else command.torques)
             payload = self._frame_payload(frame)
-            _wait_until(deadline)
+            _wait_until(deadline, self.spin)
             truth = self._publish(frame, payload)
             counts["periods"] += 1
             if on_step is not None:
@@ -482,13 +483,16 @@ def next_sample(inbox: Any, until: float, spin_end: float) -> Any:
     return None
 
 
-def _wait_until(deadline: float) -> None:
-    """Return at ``deadline`` (monotonic [s]): sleep to :data:`SPIN` before it, then spin."""
-    left = deadline - time.monotonic() - SPIN
+def _wait_until(deadline: float, spin: float = 0.0) -> None:
+    """Return at ``deadline`` (monotonic [s]): sleep to ``max(SPIN, spin)`` [s] before it
+    (:data:`SPIN`), then spin, yielding the CPU between two looks at the clock (a wait
+    shorter than the node's spin is spun whole: the period's next frame goes out, and the
+    next step runs, on a warm core instead of after a cold wake-up)."""
+    left = deadline - time.monotonic() - max(SPIN, spin)
     if left > 0:
         time.sleep(left)
     while time.monotonic() < deadline:
-        pass
+        os.sched_yield()
 
 
 def _steps(experiment: Experiment) -> int:
