@@ -269,3 +269,16 @@ def test_serve_and_plant_take_cpu_and_realtime():
     assert (args.cpu, args.realtime) == (1, True)
     args = parser.parse_args(["plant", "paper"])
     assert (args.cpu, args.realtime) == (None, False)
+
+
+def test_serve_and_plant_take_a_spin_in_seconds(capsys):
+    from allocator.cli.main import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["plant", "paper", "--spin", "0.001"]).spin == 0.001
+    assert parser.parse_args(["plant", "paper"]).spin is None  # the node's default
+    assert parser.parse_args(["serve", "paper", "--spin", "0"]).spin == 0.0
+    with pytest.raises(SystemExit) as exit_info:
+        parser.parse_args(["plant", "paper", "--spin", "2"])
+    assert exit_info.value.code == 2
+    assert "argument --spin: must be >= 0 and <= 1 s. Got: 2" in capsys.readouterr().err
