@@ -85,7 +85,8 @@ SPIN = 150e-6
 COMMAND_INBOX = 256
 #: [s] a wait for a command polls the inbox this long before it sleeps between polls
 #: (``pcv plant --spin``; 0: sleep at once): the answer to a frame, ~0.3-0.5 ms after it,
-#: then finds the loop running (docs/performance.md, "The plant's command wait").
+#: then finds the loop running (docs/performance.md, "The plant's command wait and the
+#: yield").
 #: Bounded: a longer wait sleeps in :data:`COMMAND_SLICE` slices.
 COMMAND_SPIN = 0.002
 #: [s] after the spin, a wait sleeps this long between two polls of the inbox (the
