@@ -9,10 +9,12 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from allocator.bundled_configs import configs_folder, resolve_config
 from pcv_sim.experiment import load_experiment, run_mode
+from pcv_sim.terrain import terrain_from_dict
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 #: scenario -> simulated time [s] of the test run (its first seconds)
@@ -44,6 +46,25 @@ def test_a_scenario_loads_validates_and_is_addressable_by_name(name):
     folder = configs_folder()
     assert folder is not None
     assert Path(resolve_config(f"scenarios/{name}")) == folder / "scenarios" / f"{name}.toml"
+
+
+@pytest.mark.parametrize("name", sorted(TEST_DURATION))
+def test_a_scenario_depends_on_its_seed(name):
+    # every scenario's ground is drawn from the seed (a floor's texture at least), so its
+    # seeds are different runs and a campaign's interval over them means something
+    experiment = load_experiment(SCENARIOS / f"{name}.toml")
+    assert experiment.terrain is not None
+    terrain = terrain_from_dict(experiment.terrain)
+    contact_xy = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
+    times = np.arange(0.0, 20.0, 0.25)
+
+    def ground(seed):
+        terrain.reset(seed)
+        return np.array([terrain.mu(t, contact_xy) for t in times])
+
+    first = ground(0)
+    assert np.all(np.isfinite(first)) and not np.array_equal(first, ground(1))
+    np.testing.assert_array_equal(first, ground(0))  # and the same seed, the same ground
 
 
 def test_the_paper_scenarios_differ_from_the_paper_only_in_the_encoders():
