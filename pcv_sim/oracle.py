@@ -16,6 +16,16 @@ encoder frame the controller is given:
   (the static share scaled), which makes them ``mu_i N_i``: the allocator is used
   unchanged and never sees the plant.
 
+The QP is the qp mode's (the experiment's ``[controller.qp]`` and ``[controller.allocator]``)
+but for ``mu_slip`` = :data:`ORACLE_MU_SLIP` = 1. The qp mode's ``mu_slip`` (20) shrinks a
+slipping wheel's pyramid to ``mu / (1 + 20 sigma)`` because its mu is unknown; on the
+true mu that shrink counts the low friction twice and the cones close (the oracle lost
+rotating-translation by 118-128 cm). Measured on the suite (docs/experiments.md, "The
+oracle"), ``mu_slip`` 1 was the best or within 0.5 cm of the best of 20, 0 and 1
+(and of 0 with a 10 % margin on mu_i) on every scenario: with 0 the pyramids allow a
+sliding wheel its whole kinetic mu_i N_i and it keeps sliding (ice-strip-accel-turn 1.6
+against 0.6 cm); a mild shrink, half the pyramid at sigma = 1, gives it its grip back.
+
 No encoder-only method has better information, so the oracle's error is the bound
 each scenario's results are read against, never a product mode: ``pcv serve`` and
 the wire do not accept it (docs/experiments.md, "The oracle").
@@ -23,6 +33,7 @@ the wire do not accept it (docs/experiments.md, "The oracle").
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -44,6 +55,9 @@ ORACLE = "oracle"
 SIM_MODES = (*(str(mode) for mode in CONTROLLER_MODES), ORACLE)
 #: the oracle's row in every table (``pcv compare``'s, a campaign report's): the bound
 ORACLE_LABEL = "oracle (bound)"
+#: the oracle's ``mu_slip``, the one qp weight it replaces (module doc): its pyramids carry
+#: the true mu_i, so the qp mode's shrink with slip, a stand-in for the unknown mu, is cut
+ORACLE_MU_SLIP = 1.0
 
 
 class OracleController:
@@ -58,6 +72,7 @@ class OracleController:
             estimator floors, friction compensation), as the qp mode's.
         truth: returns the plant's truth at the frame being controlled
             (``plant.truth``).
+        mu_slip: replaces the qp mode's ``mu_slip`` [-] (None: :data:`ORACLE_MU_SLIP`).
     """
 
     def __init__(
@@ -65,12 +80,17 @@ class OracleController:
         vehicle: Vehicle,
         settings: ControllerSettings,
         truth: Callable[[], PlantTruth],
+        mu_slip: float | None = None,
     ) -> None:
         self.vehicle = vehicle
         self.mode = ORACLE
         self._truth = truth
         self.law = ComputedTorqueLaw(vehicle, settings.gains, settings.friction_compensation)
-        self.allocator = Allocator(vehicle, AllocationMode.QP, settings.solver, settings.allocator)
+        weights = dataclasses.replace(
+            settings.allocator.weights, mu_slip=ORACLE_MU_SLIP if mu_slip is None else mu_slip
+        )
+        config = dataclasses.replace(settings.allocator, weights=weights)
+        self.allocator = Allocator(vehicle, AllocationMode.QP, settings.solver, config)
         assert self.allocator.qp is not None  # the qp mode builds its problem
         self._mu_nominal = float(self.allocator.qp.mu)
         estimator = settings.estimator

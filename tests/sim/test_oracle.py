@@ -4,6 +4,7 @@ pose it feeds back is the truth, and its pyramids carry the true per-wheel mu.""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -51,9 +52,27 @@ def test_the_oracle_feeds_the_true_mu_into_the_pyramids(monkeypatch):
     experiment = load_experiment(SCENARIO).with_duration(0.01)
     run_mode(experiment, ORACLE)
     static = experiment.vehicle.normal_load_static
-    mu = experiment.vehicle.mu
-    # wheel 1 is on ice (mu 0.02), the others on 0.8
-    np.testing.assert_allclose(loads[-1], static * np.array([0.02, 0.8, 0.8, 0.8]) / mu)
+    true_mu = loads[-1] / static * experiment.vehicle.mu
+    # wheel 1 is on ice (mu 0.015-0.025), the others on the floor (0.7-0.9)
+    assert 0.015 <= true_mu[0] <= 0.025
+    assert np.all((true_mu[1:] >= 0.7) & (true_mu[1:] <= 0.9))
+    log = run_mode(experiment, ORACLE).mu_true
+    assert log is not None
+    np.testing.assert_allclose(true_mu, log[-2])  # the truth of the frame controlled
+
+
+def test_the_oracle_runs_the_qp_modes_qp_with_a_mild_shrink_of_the_true_mu():
+    from pcv_sim.oracle import ORACLE_MU_SLIP, OracleController
+
+    experiment = load_experiment(SCENARIO)
+    oracle = OracleController(experiment.vehicle, experiment.settings, lambda: None)
+    assert oracle.allocator.qp is not None
+    weights = experiment.settings.allocator.weights
+    # the true mu is not shrunk again as the qp mode's unknown mu is (mu_slip 20): 1 only
+    assert ORACLE_MU_SLIP == 1.0
+    assert oracle.allocator.qp.weights == dataclasses.replace(weights, mu_slip=1.0)
+    # the rest of the qp mode's settings are the oracle's
+    assert oracle.allocator.config.null_space_gain == experiment.settings.allocator.null_space_gain
 
 
 def test_an_experiment_may_list_the_oracle_and_the_default_stays_the_four():
