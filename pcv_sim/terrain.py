@@ -16,6 +16,9 @@ Models:
   in ``[mu_low, mu_high]`` that changes on the scale of ``correlation_time``.
 - :class:`ScriptedFriction`: mu of wheel k becomes v at time t.
 - :class:`MinFriction`: the pointwise minimum of several models.
+- :class:`MaxFriction`: the pointwise maximum of several models: a random wheel's
+  signal kept to where or when another model is 0 (e.g. seeded ice on a patch of
+  mu 0 over a base of ``inf``), ``inf`` elsewhere.
 
 Build one from a parsed TOML ``[terrain]`` table with :func:`terrain_from_dict`.
 Random models are deterministic functions of (their ``seed``, the seed passed to
@@ -388,6 +391,24 @@ class MinFriction(_ValuesModel):
         return mu
 
 
+class MaxFriction(MinFriction):
+    """The pointwise maximum of several models: ``max(random_wheel, window)``, the window
+    0 where or when the signal applies and ``inf`` elsewhere, confines a seeded signal to
+    a patch or a time span (in a :class:`MinFriction` with the rest of the ground).
+
+    Args:
+        models: at least one :class:`FrictionModel`.
+    """
+
+    def values(self, time: float, contact_xy: list | None) -> list[float]:
+        mu = self.models[0].values(time, contact_xy)
+        for model in self.models[1:]:
+            other = model.values(time, contact_xy)
+            # np.maximum's result, NaN included
+            mu = [a if a >= b or a != a else b for a, b in zip(mu, other, strict=False)]
+        return mu
+
+
 # -- configuration ------------------------------------------------------------------
 
 
@@ -433,6 +454,7 @@ _MODELS: dict[str, tuple[type[FrictionModel], dict[str, Callable[[Table], Any]]]
     "random_wheel": (RandomWheelFriction, {}),
     "scripted": (ScriptedFriction, {"events": _event_from_table}),
     "min": (MinFriction, {"models": _model_from_table}),
+    "max": (MaxFriction, {"models": _model_from_table}),
 }
 MODEL_NAMES = tuple(_MODELS)
 
@@ -449,6 +471,7 @@ def terrain_from_dict(data: Mapping | Table, prefix: str = "terrain.") -> Fricti
         model = "random_wheel"   wheel, mu_low, mu_high, correlation_time, seed = 0
         model = "scripted"       initial_mu = inf, [[events]] with time, wheel, mu
         model = "min"            [[models]], each a terrain table
+        model = "max"            [[models]], each a terrain table
 
     Raises:
         ConfigError: naming the dotted key (e.g. ``terrain.models[1].mu_low``) and the value.

@@ -9,6 +9,7 @@ from allocator.errors import ConfigError, InputError
 from pcv_sim.terrain import (
     CirclePatch,
     FrictionEvent,
+    MaxFriction,
     MinFriction,
     PatchFriction,
     RandomWheelFriction,
@@ -98,6 +99,48 @@ def test_min_composes_models():
     model = MinFriction([UniformFriction(0.8), ScriptedFriction([FrictionEvent(1.0, 4, 0.1)])])
     np.testing.assert_array_equal(model.mu(0.0, ORIGIN), [0.8] * 4)
     np.testing.assert_array_equal(model.mu(1.5, ORIGIN), [0.8, 0.8, 0.8, 0.1])
+
+
+def test_max_confines_a_random_signal_to_a_window():
+    # wheel 2's seeded signal from t = 1 s to 2 s, no opinion (inf) before and after
+    window = ScriptedFriction([FrictionEvent(1.0, 2, 0.0), FrictionEvent(2.0, 2, math.inf)])
+    signal = RandomWheelFriction(2, 0.03, 0.05, 0.5, seed=3)
+    model = MaxFriction([signal, window])
+    np.testing.assert_array_equal(model.mu(0.5, ORIGIN), [math.inf] * 4)
+    inside = model.mu(1.5, ORIGIN)
+    assert inside[1] == signal.value(1.5) and 0.03 <= inside[1] <= 0.05
+    np.testing.assert_array_equal(np.delete(inside, 1), [math.inf] * 3)
+    np.testing.assert_array_equal(model.mu(2.5, ORIGIN), [math.inf] * 4)
+    ground = terrain_from_dict(
+        {
+            "model": "min",
+            "models": [
+                {"model": "uniform", "mu": 0.8},
+                {
+                    "model": "max",
+                    "models": [
+                        {
+                            "model": "random_wheel",
+                            "wheel": 2,
+                            "mu_low": 0.03,
+                            "mu_high": 0.05,
+                            "correlation_time": 0.5,
+                            "seed": 3,
+                        },
+                        {
+                            "model": "scripted",
+                            "events": [
+                                {"time": 1.0, "wheel": 2, "mu": 0.0},
+                                {"time": 2.0, "wheel": 2, "mu": math.inf},
+                            ],
+                        },
+                    ],
+                },
+            ],
+        }
+    )
+    np.testing.assert_array_equal(ground.mu(1.5, ORIGIN), [0.8, inside[1], 0.8, 0.8])
+    np.testing.assert_array_equal(ground.mu(2.5, ORIGIN), [0.8] * 4)
 
 
 def test_from_dict_builds_the_paper_terrain():
