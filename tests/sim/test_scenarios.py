@@ -50,20 +50,23 @@ def test_a_scenario_loads_validates_and_is_addressable_by_name(name):
 
 @pytest.mark.parametrize("name", sorted(TEST_DURATION))
 def test_a_scenario_depends_on_its_seed(name):
-    # every scenario's ground is drawn from the seed (a floor's texture at least), so its
-    # seeds are different runs and a campaign's interval over them means something
+    # every scenario's ground is drawn from the seed, the slippery part (mu < 0.3: the ice,
+    # the drop, the low floor, where the wheels slip) too, so its seeds are different
+    # runs and a campaign's interval over them means something
     experiment = load_experiment(SCENARIOS / f"{name}.toml")
     assert experiment.terrain is not None
     terrain = terrain_from_dict(experiment.terrain)
-    contact_xy = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
-    times = np.arange(0.0, 20.0, 0.25)
+    corners = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
+    times = np.arange(0.0, 20.0, 0.05)  # the contacts sweep x from 0 to 2 m (the strip)
 
     def ground(seed):
         terrain.reset(seed)
-        return np.array([terrain.mu(t, contact_xy) for t in times])
+        return np.array([terrain.mu(t, corners + np.array([t / 10.0, 0.0])) for t in times])
 
-    first = ground(0)
-    assert np.all(np.isfinite(first)) and not np.array_equal(first, ground(1))
+    first, second = ground(0), ground(1)
+    slippery = first < 0.3
+    assert np.all(np.isfinite(first)) and slippery.any()
+    assert not np.array_equal(first[slippery], second[slippery])
     np.testing.assert_array_equal(first, ground(0))  # and the same seed, the same ground
 
 
