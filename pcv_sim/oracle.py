@@ -21,10 +21,11 @@ but for ``mu_slip`` = :data:`ORACLE_MU_SLIP` = 1. The qp mode's ``mu_slip`` (20)
 slipping wheel's pyramid to ``mu / (1 + 20 sigma)`` because its mu is unknown; on the
 true mu that shrink counts the low friction twice and the cones close (the oracle lost
 rotating-translation by 118-128 cm). Measured on the suite (docs/experiments.md, "The
-oracle"), ``mu_slip`` 1 was the best or within 0.5 cm of the best of 20, 0 and 1
-(and of 0 with a 10 % margin on mu_i) on every scenario: with 0 the pyramids allow a
-sliding wheel its whole kinetic mu_i N_i and it keeps sliding (ice-strip-accel-turn 1.6
-against 0.6 cm); a mild shrink, half the pyramid at sigma = 1, gives it its grip back.
+oracle"), ``mu_slip`` 1 had the smallest geometric mean of 20, 0 and 1 and lost no
+scenario (at most 0.52 cm or 1.7x from the best of the three): with 0 the pyramids
+allow a sliding wheel its whole kinetic mu_i N_i and it keeps sliding
+(ice-strip-accel-turn 1.76 against 0.54 cm); a mild shrink, half the pyramid at
+sigma = 1, gives it its grip back.
 
 No encoder-only method has better information, so the oracle's error is the bound
 each scenario's results are read against, never a product mode: ``pcv serve`` and
