@@ -9,10 +9,12 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from allocator.bundled_configs import configs_folder, resolve_config
 from pcv_sim.experiment import load_experiment, run_mode
+from pcv_sim.terrain import terrain_from_dict
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "configs" / "scenarios"
 #: scenario -> simulated time [s] of the test run (its first seconds)
@@ -46,6 +48,28 @@ def test_a_scenario_loads_validates_and_is_addressable_by_name(name):
     folder = configs_folder()
     assert folder is not None
     assert Path(resolve_config(f"scenarios/{name}")) == folder / "scenarios" / f"{name}.toml"
+
+
+@pytest.mark.parametrize("name", sorted(TEST_DURATION))
+def test_a_scenario_depends_on_its_seed(name):
+    # every scenario's ground is drawn from the seed, the slippery part (mu < 0.3: the ice,
+    # the drop, the low floor, where the wheels slip) too, so its seeds are different
+    # runs and a campaign's interval over them means something
+    experiment = load_experiment(SCENARIOS / f"{name}.toml")
+    assert experiment.terrain is not None
+    terrain = terrain_from_dict(experiment.terrain)
+    corners = np.array([[0.3, 0.3], [-0.3, 0.3], [-0.3, -0.3], [0.3, -0.3]])
+    times = np.arange(0.0, 20.0, 0.05)  # the contacts sweep x from 0 to 2 m (the strip)
+
+    def ground(seed):
+        terrain.reset(seed)
+        return np.array([terrain.mu(t, corners + np.array([t / 10.0, 0.0])) for t in times])
+
+    first, second = ground(0), ground(1)
+    slippery = first < 0.3
+    assert np.all(np.isfinite(first)) and slippery.any()
+    assert not np.array_equal(first[slippery], second[slippery])
+    np.testing.assert_array_equal(first, ground(0))  # and the same seed, the same ground
 
 
 def test_the_paper_scenarios_differ_from_the_paper_only_in_the_encoders():
