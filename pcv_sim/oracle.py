@@ -17,13 +17,14 @@ encoder frame the controller is given:
   unchanged and never sees the plant.
 
 The QP is the qp mode's (the experiment's ``[controller.qp]`` and ``[controller.allocator]``)
-but for ``mu_slip`` = :data:`ORACLE_MU_SLIP` = 1. The qp mode's ``mu_slip`` (20) shrinks a
-slipping wheel's pyramid to ``mu / (1 + 20 sigma)`` because its mu is unknown; on the
-true mu that shrink counts the low friction twice and the cones close (the oracle lost
-rotating-translation by 118-128 cm). Measured on the suite (docs/experiments.md, "The
-oracle"), ``mu_slip`` 1 had the smallest geometric mean of 20, 0 and 1 and lost no
-scenario (at most 0.52 cm or 1.7x from the best of the three): with 0 the pyramids
-allow a sliding wheel its whole kinetic mu_i N_i and it keeps sliding
+but for ``mu_slip`` = :data:`ORACLE_MU_SLIP` = 1 (since issue 13's tuning also the qp
+mode's default, which there acts on the online friction estimate). The former qp default
+``mu_slip`` = 20 shrank a slipping wheel's pyramid to ``mu / (1 + 20 sigma)`` because its
+mu was unknown; on the true mu that shrink counts the low friction twice and the cones
+close (the oracle lost rotating-translation by 118-128 cm). Measured on the suite
+(docs/experiments.md, "The oracle"), ``mu_slip`` 1 had the smallest geometric mean of
+20, 0 and 1 and lost no scenario (at most 0.52 cm or 1.7x from the best of the three):
+with 0 the pyramids allow a sliding wheel its whole kinetic mu_i N_i and it keeps sliding
 (ice-strip-accel-turn 1.76 against 0.54 cm); a mild shrink, half the pyramid at
 sigma = 1, gives it its grip back.
 
