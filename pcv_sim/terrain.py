@@ -362,8 +362,8 @@ class ScriptedFriction(_ValuesModel):
         return mu
 
 
-class MinFriction(_ValuesModel):
-    """The pointwise minimum of several models (e.g. patches, then a slippery wheel).
+class _CompositeFriction(_ValuesModel):
+    """Several models combined wheel by wheel with :meth:`combine` (Min, Max).
 
     Args:
         models: at least one :class:`FrictionModel`.
@@ -382,16 +382,34 @@ class MinFriction(_ValuesModel):
         for model in self.models:
             model.reset(seed)
 
+    @staticmethod
+    @abstractmethod
+    def combine(a: float, b: float) -> float:
+        """One wheel's mu from two models' (NaN propagates, as in numpy)."""
+
     def values(self, time: float, contact_xy: list | None) -> list[float]:
         mu = self.models[0].values(time, contact_xy)
+        combine = self.combine
         for model in self.models[1:]:
             other = model.values(time, contact_xy)
-            # np.minimum's result, NaN included (a model of the user's may return one)
-            mu = [a if a <= b or a != a else b for a, b in zip(mu, other, strict=False)]
+            mu = [combine(a, b) for a, b in zip(mu, other, strict=False)]
         return mu
 
 
-class MaxFriction(MinFriction):
+class MinFriction(_CompositeFriction):
+    """The pointwise minimum of several models (e.g. patches, then a slippery wheel).
+
+    Args:
+        models: at least one :class:`FrictionModel`.
+    """
+
+    @staticmethod
+    def combine(a: float, b: float) -> float:
+        # np.minimum's result, NaN included (a model of the user's may return one)
+        return a if a <= b or a != a else b
+
+
+class MaxFriction(_CompositeFriction):
     """The pointwise maximum of several models: ``max(random_wheel, window)``, the window
     0 where or when the signal applies and ``inf`` elsewhere, confines a seeded signal to
     a patch or a time span (in a :class:`MinFriction` with the rest of the ground).
@@ -400,13 +418,10 @@ class MaxFriction(MinFriction):
         models: at least one :class:`FrictionModel`.
     """
 
-    def values(self, time: float, contact_xy: list | None) -> list[float]:
-        mu = self.models[0].values(time, contact_xy)
-        for model in self.models[1:]:
-            other = model.values(time, contact_xy)
-            # np.maximum's result, NaN included
-            mu = [a if a >= b or a != a else b for a, b in zip(mu, other, strict=False)]
-        return mu
+    @staticmethod
+    def combine(a: float, b: float) -> float:
+        # np.maximum's result, NaN included
+        return a if a >= b or a != a else b
 
 
 # -- configuration ------------------------------------------------------------------
