@@ -280,10 +280,11 @@ def _allocator(
     stop: Any,
     cpu: int | None = None,
     realtime: bool = False,
+    spin: float | None = None,
 ) -> None:
     """The allocator process: :func:`bench.realtime_service.allocator_node`."""
     _stop_with_parent(stop)
-    allocator_node(path, mode, vehicle, listen, period, stop, cpu, realtime)
+    allocator_node(path, mode, vehicle, listen, period, stop, cpu, realtime, spin)
 
 
 def _plant(

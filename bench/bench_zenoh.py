@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import math
 import multiprocessing
 import os
 import platform
@@ -72,12 +73,14 @@ def frame_payload_size() -> int:
 
 def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> None:
     """The pong process: echo every ping as the allocator node receives its frames (FIFO
-    channel -> the main thread polling it for ``FRAME_SPIN`` after each answer, then its
-    ``recv()``; a watcher closes it on ``stop``)."""
+    channel -> the main thread polling it for ``FRAME_SPIN`` after each answer with the
+    node's :class:`~allocator.service.spin.Spin`, then its ``recv()``; a watcher closes it
+    on ``stop``)."""
     import zenoh
 
     from allocator.service.node import FRAME_INBOX, FRAME_SPIN
     from allocator.service.process_tuning import tune_process
+    from allocator.service.spin import Spin
 
     tune_process(cpu)
     from allocator.service.zenoh_config import loopback_config
@@ -93,14 +96,12 @@ def _echo(listen: str, stop, channel: bool = True, cpu: int | None = None) -> No
         )
         watcher = threading.Thread(target=lambda: stop.wait() and sub.undeclare(), daemon=True)
         watcher.start()
-        clock = time.perf_counter
+        spin = Spin(FRAME_SPIN)
         while True:
             try:
                 sample = inbox.try_recv()
-                if sample is None and FRAME_SPIN > 0.0:
-                    end = clock() + FRAME_SPIN
-                    while (sample := inbox.try_recv()) is None and clock() < end:
-                        os.sched_yield()  # as the node does
+                if sample is None:
+                    sample = spin.poll(inbox.try_recv, math.inf)  # as the node does
                 payload = (inbox.recv() if sample is None else sample).payload.to_bytes()
             except zenoh.ZError:  # closed: stopped
                 break
@@ -141,6 +142,7 @@ def ping_pong(
     as the plant node does, else through a callback and a queue, as it did before)."""
     import zenoh
 
+    from allocator.service.spin import Spin
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
     from pcv_sim.plant_node import COMMAND_INBOX, COMMAND_SPIN, next_sample
 
@@ -158,10 +160,11 @@ def ping_pong(
             if ping_channel:
                 sub = session.declare_subscriber(PONG, zenoh.handlers.FifoChannel(COMMAND_INBOX))
                 channel_inbox = sub.handler
+                spin = Spin(COMMAND_SPIN)
 
                 def receive(timeout: float) -> None:
                     now = time.monotonic()
-                    sample = next_sample(channel_inbox, now + timeout, now + COMMAND_SPIN)
+                    sample = next_sample(channel_inbox, now + timeout, spin, now + COMMAND_SPIN)
                     if sample is None:
                         raise queue.Empty
                     sample.payload.to_bytes()

@@ -48,16 +48,18 @@ def allocator_node(
     stop: Any,
     cpu: int | None = None,
     realtime: bool = False,
+    spin: float | None = None,
 ) -> None:
     """The allocator node of ``path`` with its control period set to ``period`` [s],
-    listening on ``listen``, until ``stop`` (an event) is set (a process target)."""
+    listening on ``listen``, until ``stop`` (an event) is set (a process target); ``spin``:
+    ``pcv serve --spin`` (None: the node's default)."""
     logging.basicConfig(level=logging.WARNING)
     from allocator.service.node import serve
     from allocator.service.node_config import load_node_config
     from allocator.service.zenoh_config import loopback_config
 
     config = dataclasses.replace(load_node_config(path, vehicle, mode), period=period)
-    serve(config, loopback_config(listen=[listen]), stop, cpu=cpu, realtime=realtime)
+    serve(config, loopback_config(listen=[listen]), stop, cpu=cpu, realtime=realtime, spin=spin)
 
 
 def start_allocator(
@@ -71,13 +73,14 @@ def start_allocator(
     cpu: int | None = None,
     realtime: bool = False,
     target: Any = allocator_node,
+    spin: float | None = None,
 ) -> multiprocessing.context.SpawnProcess:
     """:func:`allocator_node` (or ``target``, with the same arguments) started in a
     process of ``context``."""
     process = context.Process(
         target=target,
         name="allocator",
-        args=(config, mode, vehicle, listen, period, stop, cpu, realtime),
+        args=(config, mode, vehicle, listen, period, stop, cpu, realtime, spin),
     )
     process.start()
     return process
@@ -106,32 +109,37 @@ def run_plant_realtime(
     on_step: RealtimeStep | None = None,
     cpu: int | None = None,
     realtime: bool = False,
+    spin: float | None = None,
 ) -> tuple[dict[str, int], dict[str, int]]:
     """The plant node of ``experiment`` on the realtime clock, connected to ``connect``,
     for the experiment's duration (fewer periods if ``stop``, an event, is set):
     :meth:`pcv_sim.plant_node.PlantNode.run_realtime`. ``cpu``, ``realtime``: this process
     pinned and asking for SCHED_FIFO, both undone after the run (and the frozen heap
-    unfrozen).
+    unfrozen); ``spin``: ``pcv plant --spin`` (None: the node's default).
 
     Returns:
         the run's counts (``periods``, ``on_time``, ``late``, ``held``,
-        ``missed_deadlines``) and the plant's health counters by name.
+        ``missed_deadlines``, and ``spin_backoffs``: how often the plant's spin found its
+        CPU contended) and the plant's health counters by name.
     """
     import zenoh
 
     from allocator.service.process_tuning import freeze_gc, tune_process
     from allocator.service.zenoh_config import loopback_config
-    from pcv_sim.plant_node import PlantNode
+    from pcv_sim.plant_node import COMMAND_SPIN, PlantNode
 
     steps = round(experiment.duration / experiment.plant_config.control_period)
     affinity, policy = os.sched_getaffinity(0), os.sched_getscheduler(0)
     try:
         tune_process(cpu, realtime)
         with zenoh.open(loopback_config(connect=[connect])) as session:
-            node = PlantNode(session, experiment, vehicle)
+            node = PlantNode(
+                session, experiment, vehicle, spin=COMMAND_SPIN if spin is None else spin
+            )
             freeze_gc()
             try:
                 counts = node.run_realtime(steps, stop, on_step)
+                counts["spin_backoffs"] = node.spin.backoffs
             finally:
                 node.close()
     finally:

@@ -29,7 +29,9 @@ Commands wait in a bounded inbox (:data:`COMMAND_INBOX`, a Zenoh FIFO channel), 
 the node's loop reads itself: a wait polls it for the node's spin (:data:`COMMAND_SPIN`,
 ``pcv plant --spin S``), then sleeps in slices of :data:`COMMAND_SLICE` between two polls,
 so a command that comes within the spin finds the loop running on a warm core instead of
-waking it (as the allocator node waits for its frames: ``pcv serve --spin``).
+waking it (as the allocator node waits for its frames: ``pcv serve --spin``). While
+another process contends for the node's CPU the spin backs off and the waits sleep at
+once (:class:`allocator.service.spin.Spin`).
 
 ``pcv plant --cpu N`` pins the node to CPU N and ``--realtime`` asks for SCHED_FIFO
 (:mod:`allocator.service.process_tuning`; docs/performance.md, "Realtime over Zenoh").
@@ -41,6 +43,7 @@ import collections
 import contextlib
 import json
 import logging
+import math
 import os
 import threading
 import time
@@ -56,6 +59,7 @@ from allocator.evaluation.run_record import RunRecord, record_of_states
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import DEFAULT_VEHICLE
 from allocator.service.process_tuning import freeze_gc, tune_process
+from allocator.service.spin import Spin
 from allocator.service.waits import wait_for_node
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
@@ -118,7 +122,7 @@ class PlantNode:
         import zenoh
 
         self.session, self.experiment, self.vehicle_id = session, experiment, vehicle_id
-        self.spin = spin  # [s] (:data:`COMMAND_SPIN`)
+        self.spin = Spin(spin)  # the command wait's (:data:`COMMAND_SPIN`)
         self.keys = vehicle_keys(vehicle_id)
         self.plant = experiment.build_plant()
         self.period = self.plant.config.control_period
@@ -219,12 +223,13 @@ class PlantNode:
         """The command answering frame ``seq`` (others are rejected); None if stopped.
         The inbox is polled for :attr:`spin`, then in slices (:func:`next_sample`)."""
         now = time.monotonic()
-        deadline, spin_end = now + timeout, now + self.spin
+        deadline, spin_end = now + timeout, now + self.spin.budget
         while not stop.is_set():
             now = time.monotonic()
             if now >= deadline:
                 break
-            sample = next_sample(self._commands, min(deadline, now + POLL_INTERVAL), spin_end)
+            until = min(deadline, now + POLL_INTERVAL)
+            sample = next_sample(self._commands, until, self.spin, spin_end)
             if sample is None:
                 continue
             command = self._accept(sample)
@@ -283,8 +288,9 @@ class PlantNode:
         boundary the node takes the newest command answering a frame not older than the
         last applied one; as soon as the command answering frame k itself arrives (none
         can be newer), it applies it and steps the plant, encodes frame k + 1 and holds
-        it until the boundary (a sleep, then a spin of :data:`SPIN` or :attr:`spin`, whichever
-        is longer: at 1 kHz the whole wait is spun by default). With no such
+        it until the boundary (a sleep, then a spin of :data:`SPIN` or the :attr:`spin`'s
+        allowance, whichever is longer: at 1 kHz the whole wait is spun by default, while
+        the CPU is not contended). With no such
         command by the boundary, it steps on what it has (the drivers hold the last
         command and their watchdog acts on silence) and publishes at once. The plant's
         step and the frame's encoding are thus off the allocator's budget when it answers
@@ -318,7 +324,7 @@ class PlantNode:
                 counts["on_time" if applied == frame.seq else "late"] += 1
             frame = self.plant.step(None if command is None else command.torques)
             payload = self._frame_payload(frame)
-            _wait_until(deadline, self.spin)
+            _wait_until(deadline, self.spin.allowance())
             truth = self._publish(frame, payload)
             counts["periods"] += 1
             if on_step is not None:
@@ -339,10 +345,10 @@ class PlantNode:
         there is none. The inbox is polled for :attr:`spin`, then in slices
         (:func:`next_sample`)."""
         command = None
-        spin_end = time.monotonic() + self.spin
+        spin_end = time.monotonic() + self.spin.budget
         late_reads = COMMAND_INBOX
         while late_reads > 0:  # past the deadline: what is waiting, one poll each
-            sample = next_sample(self._commands, deadline, spin_end)
+            sample = next_sample(self._commands, deadline, self.spin, spin_end)
             if sample is None:
                 break
             if time.monotonic() >= deadline:
@@ -397,7 +403,7 @@ class PlantNode:
                 if self._states is None:  # no ``record_state``: nothing more will come
                     break
                 now = time.monotonic()
-                sample = next_sample(self._states, min(deadline, now + POLL_INTERVAL), now)
+                sample = next_sample(self._states, min(deadline, now + POLL_INTERVAL))
                 if sample is None:
                     continue
             try:
@@ -459,23 +465,23 @@ def run_plant(
     return node.frames
 
 
-def next_sample(inbox: Any, until: float, spin_end: float) -> Any:
+def next_sample(
+    inbox: Any, until: float, spin: Spin | None = None, spin_end: float = math.inf
+) -> Any:
     """The next sample of ``inbox`` (a Zenoh FIFO channel's handler), waiting for it until
-    ``until`` (monotonic [s]): polled until ``spin_end``, yielding the CPU between two polls
-    (``sched_yield``: a runnable Zenoh thread on this CPU, the one bringing the sample,
-    runs at once instead of after the spinning thread's time slice), then with sleeps of
-    :data:`COMMAND_SLICE` between two polls (the channel's ``recv()`` has no timeout). None
-    if none came by ``until``; one poll if that is already past."""
-    clock = time.monotonic
+    ``until`` (monotonic [s]): polled by ``spin`` (:meth:`Spin.poll
+    <allocator.service.spin.Spin.poll>`: for its allowance, not past ``spin_end``,
+    yielding the CPU between two polls), then with sleeps of :data:`COMMAND_SLICE`
+    between two polls (the channel's ``recv()`` has no timeout). None if none came by
+    ``until``; one poll if that is already past."""
     if (sample := inbox.try_recv()) is not None:
         return sample
-    now = clock()
-    spin_until = min(spin_end, until)
-    while now < spin_until:
-        os.sched_yield()
-        if (sample := inbox.try_recv()) is not None:
+    if spin is not None:
+        sample = spin.poll(inbox.try_recv, min(spin_end, until))
+        if sample is not None:
             return sample
-        now = clock()
+    clock = time.monotonic
+    now = clock()
     while now < until:
         time.sleep(min(COMMAND_SLICE, until - now))
         if (sample := inbox.try_recv()) is not None:

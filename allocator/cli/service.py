@@ -142,7 +142,8 @@ def add_commands(sub: Subparsers) -> None:
         type=_spin_seconds,
         metavar="S",
         help="after answering a frame, poll for the next one this long before blocking "
-        "(default 0.002; 0: block at once; docs/performance.md)",
+        "(default 0.002; backs off while another process contends for the CPU; 0: block "
+        "at once; docs/performance.md)",
     )
     p.set_defaults(handler=_serve_command)
     p = sub.add_parser("plant", help="the DART plant node over Zenoh (docs/service.md)")
@@ -164,7 +165,8 @@ def add_commands(sub: Subparsers) -> None:
         type=_spin_seconds,
         metavar="S",
         help="wait for a command by polling this long before sleeping between polls "
-        "(default 0.002; 0: sleep at once; docs/performance.md)",
+        "(default 0.002; backs off while another process contends for the CPU; 0: sleep "
+        "at once; docs/performance.md)",
     )
     p.set_defaults(handler=_plant_command)
     p = sub.add_parser(

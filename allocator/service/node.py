@@ -47,7 +47,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
-import os
+import math
 import queue
 import signal
 import threading
@@ -66,6 +66,7 @@ from allocator.service.frame_rules import FrameHandler
 from allocator.service.health import CounterKind, Health
 from allocator.service.node_config import NodeConfig
 from allocator.service.process_tuning import freeze_gc, tune_process
+from allocator.service.spin import Spin
 from allocator.service.zenoh_config import open_session
 from allocator.wire import MessageKind
 from allocator.wire.codec import MAX_PAYLOAD_BYTES
@@ -91,9 +92,9 @@ INPUT_INBOX = 64
 #: loop running, on a core that ran nothing else meanwhile, instead of waking it (a wake-up
 #: costs a scheduler round and cold caches: docs/performance.md, "The message path in
 #: C++ and the spin"). Bounded: with no frames the loop blocks after this long. Between
-#: two polls the loop yields the CPU (``sched_yield``): a Zenoh thread of this process on
-#: the same CPU, the one bringing the frame, then runs at once instead of after the loop's
-#: time slice (docs/performance.md, "The plant's command wait and the yield").
+#: two polls the loop yields the CPU (:class:`~allocator.service.spin.Spin`: a Zenoh thread
+#: of this process, the one bringing the frame, then runs at once), and while another
+#: process contends for the CPU the loop blocks at once instead (the spin backs off).
 FRAME_SPIN = 0.002
 
 
@@ -109,6 +110,7 @@ class AllocatorNode:
         handler: the decisions (mode, settings, controller, trajectory, last seq).
         health: counters: rejections by ``"<what>: <reason>"`` (``"encoders:
             duplicate seq"``, ...), fallbacks by status, deadlines, restarts.
+        spin: the loop's wait for frames (:meth:`run`), with its ``backoffs``.
     """
 
     def __init__(self, session: zenoh.Session, config: NodeConfig) -> None:
@@ -117,6 +119,7 @@ class AllocatorNode:
         self.config = config
         self.keys = vehicle_keys(config.vehicle_id)
         self.answered = 0
+        self.spin = Spin(FRAME_SPIN)
         self.health = Health("allocator", config.vehicle_id, log)
         self.handler = FrameHandler(config, self.health)
         self._last_receipt: float | None = None
@@ -214,8 +217,9 @@ class AllocatorNode:
     ) -> None:
         """Serve until ``stop`` is set (or ``max_frames`` frames are answered).
 
-        The loop polls the frame inbox for ``spin`` [s] (default :data:`FRAME_SPIN`), then
-        blocks in it; a second thread serves the other inputs (:meth:`_serve_inputs`) and
+        The loop polls the frame inbox for ``spin`` [s] (default :data:`FRAME_SPIN`; not
+        while its CPU is contended: :attr:`spin`, a :class:`~allocator.service.spin.Spin`),
+        then blocks in it; a second thread serves the other inputs (:meth:`_serve_inputs`) and
         closes the frame inbox when ``stop`` is set (within :data:`POLL_INTERVAL`), which
         ends the loop's wait."""
         import zenoh
@@ -225,16 +229,14 @@ class AllocatorNode:
             target=self._serve_inputs, args=(stop, done), name="pcv-node-inputs", daemon=True
         )
         inputs.start()
-        inbox, clock = self._inbox, time.perf_counter
-        spin = FRAME_SPIN if spin is None else spin
+        inbox = self._inbox
+        self.spin = waiting = Spin(FRAME_SPIN if spin is None else spin)
         try:
             while not stop.is_set() and (max_frames is None or self.answered < max_frames):
                 try:
                     sample = inbox.try_recv()
-                    if sample is None and spin > 0.0:
-                        end = clock() + spin
-                        while (sample := inbox.try_recv()) is None and clock() < end:
-                            os.sched_yield()  # a Zenoh thread on this CPU runs at once
+                    if sample is None:
+                        sample = waiting.poll(inbox.try_recv, math.inf)
                     samples = [inbox.recv() if sample is None else sample]
                     while len(samples) < FRAME_INBOX and (sample := inbox.try_recv()) is not None:
                         samples.append(sample)

@@ -12,6 +12,7 @@ import pytest
 from allocator import wire
 from allocator.errors import NodeNotAnswering
 from allocator.service.health import Health
+from allocator.service.spin import Spin
 from pcv_sim.plant_node import COMMAND_INBOX, COMMAND_SPIN, PlantNode, next_sample
 from tests.wire.test_messages import SAMPLES
 
@@ -70,7 +71,7 @@ def _node_with_commands(frame_seqs: list[int]) -> PlantNode:
     command = SAMPLES["torque_command"]
     node.vehicle_id = command.vehicle
     node.health = Health("plant", node.vehicle_id, logging.getLogger("pcv.plant"))
-    node.spin = COMMAND_SPIN
+    node.spin = Spin(COMMAND_SPIN)
     payloads = [
         wire.encode("torque_command", command._replace(frame_seq=seq)) for seq in frame_seqs
     ]
