@@ -13,9 +13,11 @@ uncontended spin there are microseconds (a poll, a yield that returns at once or
 this process's Zenoh thread for a few tens of microseconds); a gap of more than
 :data:`PREEMPTED` means another process had the CPU. The spin then stops and the
 node's waits block for a back-off of :data:`MIN_BACKOFF`, doubled each time the spin
-is found contended again soon after a back-off ends, up to :data:`MAX_BACKOFF`. Each
-try costs at most one preempted time slice, so beside a CPU-bound process the node
-blocks nearly all the time; on an idle core the spin never backs off.
+is found contended again within :data:`MAX_BACKOFF` of a back-off's end, up to
+:data:`MAX_BACKOFF`. Each try costs at most one preempted time slice, so beside a
+CPU-bound process the node blocks nearly all the time; on an idle core the spin
+rarely backs off (0-7 times a minute, each for 0.1 s: docs/performance.md, "The spin
+that backs off").
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ PREEMPTED = 300e-6
 #: [s] the first back-off after the spin is found contended
 MIN_BACKOFF = 0.1
 #: [s] the longest back-off (also the longest a node keeps blocking after the
-#: contention has ended)
+#: contention has ended), and how long a back-off is remembered: a contention found
+#: within this of the last back-off's end doubles it
 MAX_BACKOFF = 10.0
 
 
@@ -84,9 +87,9 @@ class Spin:
 
     def contended(self, now: float) -> None:
         """Back off: the spin found another process on its CPU at ``now`` [s]. The
-        back-off doubles if this comes within one back-off of the last one's end, else
-        starts again from :data:`MIN_BACKOFF`."""
-        soon = now - self._resume < self._backoff
+        back-off doubles if this comes within :data:`MAX_BACKOFF` of the last one's end,
+        else starts again from :data:`MIN_BACKOFF`."""
+        soon = now - self._resume < MAX_BACKOFF
         self._backoff = min(2.0 * self._backoff, MAX_BACKOFF) if soon else MIN_BACKOFF
         self._resume = now + self._backoff
         self.backoffs += 1
