@@ -21,7 +21,9 @@
     simulated seconds of ``--mode``; one sample per period, from one frame published to
     the next (wait for the command, plant step, truth, publish): steps - 1 samples.
     The allocator's split rows (b2, b3) are its states' timings: (b2) from the frame taken
-    out of its inbox to the command published.
+    out of its inbox to the command published. The plant records the allocator's
+    states, as ``pcv compare --transport zenoh`` does; (b') the same with nobody
+    subscribing to them (as on a vehicle: the allocator then builds no state).
 (c) the same controller + plant loop in this process (as ``pcv_sim.experiment.run_mode``):
     ``Controller.step``, ``plant.step``, ``plant.truth`` per period.
 
@@ -218,7 +220,12 @@ def ping_pong(
 
 
 def lockstep_zenoh(
-    config: str, mode: str, duration: float, vehicle: str = "bench-1", cpu: int | None = None
+    config: str,
+    mode: str,
+    duration: float,
+    vehicle: str = "bench-1",
+    cpu: int | None = None,
+    record_state: bool = True,
 ):
     """A lockstep run over Zenoh (allocator spawned, plant here), per period [s]:
     ``period`` from one published frame to the next; the allocator's ``latency`` from
@@ -226,7 +233,9 @@ def lockstep_zenoh(
     controller step (from the states' timings); the plant's ``round_trip`` from a frame
     published to the command answering it dequeued (decoded), its ``decode`` of that
     command, ``step`` (drivers and DART), ``frame_out`` (the next frame encoded and
-    published) and ``truth_out`` (the truth read, encoded and published after it)."""
+    published) and ``truth_out`` (the truth read, encoded and published after it).
+    ``record_state`` False: nobody subscribes to the allocator's state (as on a vehicle;
+    ``pcv compare --transport zenoh`` records it), and only ``period`` is measured."""
     import zenoh
 
     from allocator.service.zenoh_config import endpoint, free_port, loopback_config
@@ -251,7 +260,7 @@ def lockstep_zenoh(
     decode, step_start, step_end, next_sent = (np.empty(steps) for _ in range(4))
     try:
         with zenoh.open(loopback_config(connect=[where])) as session:
-            node = PlantNode(session, experiment, vehicle, record_state=True)
+            node = PlantNode(session, experiment, vehicle, record_state=record_state)
             wait, accept, plant_step = node._command_for, node._accept, node.plant.step
             last_decode = [0.0]
 
@@ -283,7 +292,7 @@ def lockstep_zenoh(
 
             try:
                 node.run_lockstep(steps, threading.Event(), on_step)
-                states = node.states(steps, threading.Event())
+                states = node.states(steps, threading.Event()) if record_state else {}
             finally:
                 node.close()
     finally:
@@ -292,6 +301,8 @@ def lockstep_zenoh(
         if allocator.is_alive():
             allocator.terminate()
             allocator.join(5.0)
+    if not record_state:
+        return {"period": np.diff(marks)}
     timings = [states[k].timings for k in range(1, steps) if k in states]
     return {
         "period": np.diff(marks),
@@ -337,6 +348,7 @@ def main(argv: list[str] | None = None) -> int:
         rtt = ping_pong(args.samples, args.rate, size, cpu=other)
         rtt_callback = ping_pong(args.samples, args.rate, size, cpu=other, ping_channel=False)
         run = lockstep_zenoh(args.config, args.mode, args.duration, cpu=other)
+        bare = lockstep_zenoh(args.config, args.mode, args.duration, cpu=other, record_state=False)
     finally:
         os.sched_setaffinity(0, affinity)
     inproc = lockstep_inproc(args.config, args.mode, args.duration)
@@ -367,6 +379,11 @@ def main(argv: list[str] | None = None) -> int:
     row("(a) Zenoh ping-pong round trip", rtt)
     row("(a') the same, the ping side receiving through a callback and a queue", rtt_callback)
     row(f"(b) lockstep step over Zenoh ({1 / zen.mean():.0f} steps/s)", zen)
+    row(
+        f"(b') the same, nobody subscribing to the allocator's state ({1 / bare['period'].mean():.0f}"
+        " steps/s)",
+        bare["period"],
+    )
     row(f"(c) same step in process ({1 / inproc.mean():.0f} steps/s)", inproc)
     row("(b1) plant: frame published -> the command answering it decoded", run["round_trip"])
     row("(b2) allocator: frame taken from its inbox -> command published", run["latency"])
@@ -384,6 +401,12 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"| overhead / (a') median | {overhead_median / us(rtt_callback, 50):.2f} | | "
         f"{overhead_mean / (1e6 * rtt_callback.mean()):.2f} |"
+    )
+    bare_median = us(bare["period"], 50) - us(inproc, 50)
+    bare_mean = 1e6 * (bare["period"].mean() - inproc.mean())
+    print(
+        f"| overhead (b') - (c) / ping-pong median, no state stream | {bare_median / ping:.2f} | | "
+        f"{bare_mean / ping:.2f} |"
     )
     return 0
 

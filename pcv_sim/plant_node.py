@@ -193,6 +193,7 @@ class PlantNode:
         encoded only when someone subscribes to it); returns the truth."""
         self._encoders.put(self._frame_payload(frame) if payload is None else payload)
         self.frame_sent = time.perf_counter()
+        self.spin.yield_cpu()  # the frame goes out before the truth is computed
         truth = self.plant.truth()
         # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
         if self._truth.matching_status.matching:  # type: ignore[attr-defined]

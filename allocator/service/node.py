@@ -394,6 +394,7 @@ class AllocatorNode:
             )
         )
         latency = time.perf_counter() - received
+        self.spin.yield_cpu()  # the command goes out before the state is built
         self.answered += 1
         interval = 0.0 if self._last_receipt is None else received - self._last_receipt
         self._last_receipt = received

@@ -85,6 +85,15 @@ class Spin:
             last = now
         return None
 
+    def yield_cpu(self) -> None:
+        """Yield the CPU once, unless backing off or never spinning (budget 0): after a
+        put, a Zenoh thread of this process on the same CPU sends the message now
+        instead of after the caller's next work (docs/performance.md, "The yield after a
+        put"). While backing off the CPU is contended, and a yield would hand it to the
+        other process for a time slice."""
+        if self.budget > 0.0 and self._clock() >= self._resume:
+            os.sched_yield()
+
     def contended(self, now: float) -> None:
         """Back off: the spin found another process on its CPU at ``now`` [s]. The
         back-off doubles if this comes within :data:`MAX_BACKOFF` of the last one's end,

@@ -104,3 +104,17 @@ def test_contention_long_after_the_last_back_off_starts_from_the_shortest():
 def test_a_bad_budget_is_refused(budget: float):
     with pytest.raises(ValueError, match="spin"):
         Spin(budget)
+
+
+def test_the_yield_after_a_put_is_off_while_backing_off_and_without_a_spin(monkeypatch):
+    yields = []
+    monkeypatch.setattr("allocator.service.spin.os.sched_yield", lambda: yields.append(1))
+    clock = Clock()
+    spin = Spin(2e-3, clock)
+    spin.yield_cpu()
+    assert yields == [1]
+    spin.contended(clock.now)
+    spin.yield_cpu()  # backing off: the CPU is another process's too
+    assert yields == [1]
+    Spin(0.0, Clock()).yield_cpu()  # --spin 0: the node never yields
+    assert yields == [1]
