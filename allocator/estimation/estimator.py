@@ -43,7 +43,10 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
   alone gives, accounting for the triples sharing joints (docs/estimator.md, eq. N1-N3).
 * **Hysteresis** (``hold_time``): a joint left out of the subset with a significant
   excess rate is held out while its accumulated angle discrepancy keeps growing, and
-  released after agreeing for ``hold_time`` (docs/estimator.md).
+  released after agreeing for ``hold_time`` (docs/estimator.md). A wheel held again
+  soon after its release is held ``hold_growth`` times longer, up to ``hold_cap``
+  times ``hold_time``; each clean stretch as long as its hold shortens it again
+  (docs/estimator.md, eq. N6).
 
 An update is about 90 vectorized numpy calls over index tables precomputed once
 (56 triples, 163 subsets, a 163x56 membership matrix), no Python loop over them.
@@ -121,6 +124,9 @@ MAX_WINDOW = 10_000
 MAX_HELD = 2
 #: default ``hold_time`` in spans of a window set in time [-]
 HOLD_WINDOWS = 4.0
+#: [-] upper ends of ``hold_growth`` and ``hold_cap``
+MAX_HOLD_GROWTH = 16.0
+MAX_HOLD_CAP = 1e3
 #: [s] shortest window set in time (``window = None``): 10 frames at 1 kHz
 MIN_WINDOW_TIME = 0.01
 #: [s] longest window set in time
@@ -136,6 +142,8 @@ ESTIMATOR_RANGES = {
     "spike_gate": 1e9,  # [-]
     "hold_time": 60.0,  # [s]
     "hold_gate": 1e3,  # [-]
+    "hold_growth": MAX_HOLD_GROWTH,  # [-]
+    "hold_cap": MAX_HOLD_CAP,  # [-]
     "window_speed_noise": 1.0,  # [m/s]
     "length_scale": 1e2,  # [m]
     "roll_angle_noise": 1.0,  # [rad]
@@ -175,6 +183,13 @@ class EstimatorConfig:
         hold_gate: a joint left out of the subset is held (``hold_time``) when its
             windowed excess rate exceeds ``hold_gate`` rate-noise stds [-]: a slip,
             not a noise-level exclusion.
+        hold_growth: a wheel whose joint is held again within its current hold
+            length of the wheel's last release is held ``hold_growth`` times longer
+            than before [-] (docs/estimator.md, eq. N6: per wheel, while at most
+            :data:`MAX_HELD` joints are held); each clean stretch of the current hold
+            length divides it again. 1 disables the growth (every hold lasts
+            ``hold_time``).
+        hold_cap: the longest hold, in multiples of ``hold_time`` [-].
         spike_gate: when a joint of the chosen subset has a current rate off the
             subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
             twist is the window's instead (an encoder glitch: the windowed subset
@@ -183,7 +198,7 @@ class EstimatorConfig:
     Ranges (issue 14; from a file, in code): every number finite and > 0, at most
     :data:`ESTIMATOR_RANGES` (``window`` at most :data:`MAX_WINDOW` frames: it sizes
     the estimator's buffers; None or an integer), ``min_volume < 1``; ``hold_time``
-    in [0, 60] s.
+    in [0, 60] s; ``hold_growth`` in [1, 16], ``hold_cap`` in [1, 1000].
     """
 
     length_scale: float | None = None
@@ -200,6 +215,8 @@ class EstimatorConfig:
     spike_gate: float = 8.0
     hold_time: float | None = None
     hold_gate: float = 4.0
+    hold_growth: float = 1.0
+    hold_cap: float = 16.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -226,6 +243,9 @@ class EstimatorConfig:
         if self.hold_time is not None:
             hold = as_number("hold_time", self.hold_time, low=0.0)
             check_at_most("hold_time", hold, ESTIMATOR_RANGES["hold_time"])
+        for name in ("hold_growth", "hold_cap"):
+            value = as_number(name, getattr(self, name), low=1.0)
+            check_at_most(name, value, ESTIMATOR_RANGES[name])
         if self.min_volume >= 1.0:
             raise InputError("min_volume", f"must be < 1. Got: {self.min_volume}")
 
@@ -302,6 +322,7 @@ class SlipEstimator:
             coarse = self._window_time > MIN_WINDOW_TIME
             hold_time = HOLD_WINDOWS * self._window_time if coarse else 0.0
         self.hold_time: float = hold_time
+        self._growth = self.hold_time > 0.0 and self.config.hold_growth != 1.0
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
@@ -324,6 +345,15 @@ class SlipEstimator:
         self._held = np.zeros(N_JOINTS, dtype=bool)
         self._agreed = np.zeros(N_JOINTS)
         self._drift = np.zeros(N_JOINTS)
+        # growth of the hold (hold_growth): per wheel, its hold in multiples of
+        # hold_time and the time since its last release or shortening [s] (inf: none)
+        self._hold_factor = np.ones(N_JOINTS // 2)
+        self._clean = np.full(N_JOINTS // 2, np.inf)
+
+    @property
+    def hold_factors(self) -> NDArray[np.float64]:
+        """(4,) each wheel's current hold in multiples of :attr:`hold_time` [-] (eq. N6)."""
+        return self._hold_factor.copy()
 
     def rate_noise(self, span: float) -> NDArray[np.float64]:
         """(8,) std [rad/s] of a joint rate from two position readings ``span`` [s] apart."""
@@ -501,7 +531,8 @@ class SlipEstimator:
         rate noise ``noise`` [rad/s] is held; a held joint accumulates its excess over
         ``dt`` [s] into an angle discrepancy and restarts its agreement when that
         exceeds ``hold_gate`` times the discrepancy's noise; it is released after
-        ``hold_time`` of agreement, or when the subset takes it back."""
+        ``hold_time`` of agreement (times its wheel's hold factor, :meth:`_grow`), or
+        when the subset takes it back."""
         held, agreed, drift = self._held, self._agreed, self._drift
         out = ~subset
         going = out & held  # held before this frame and still out
@@ -509,12 +540,40 @@ class SlipEstimator:
         agreed[going] += dt
         limit = self._hold_noise2 + (self.config.rate_noise_floor * agreed) ** 2
         broke = going & (drift * drift > self._hold_gate2 * limit)
-        released = going & ~broke & (agreed >= self.hold_time)
+        if self._growth:  # each joint's hold: hold_time times its wheel's factor
+            hold_time = np.repeat(self.hold_time * self._hold_factor, 2)
+            released = going & ~broke & (agreed >= hold_time)
+        else:
+            released = going & ~broke & (agreed >= self.hold_time)
         starts = out & ~held & (excess * excess > self._hold_gate2 * noise * noise)
         starts &= consensus  # against a subset that passed: a failed one may slip itself
         drift[broke | released | subset | starts] = 0.0
         agreed[broke | released | subset | starts] = 0.0
+        before = np.any(held.reshape(-1, 2), axis=1)  # (4,) wheels held before this frame
         held[:] = (going & ~released) | starts
+        if self._growth:
+            self._grow(before, dt)
+
+    def _grow(self, before: NDArray[np.bool_], dt: float) -> None:
+        """The hold's growth per wheel (docs/estimator.md, eq. N6), after this frame's
+        holds: ``before`` (4,) the wheels with a held joint before the frame. A wheel
+        held again while its time since the last release is shorter than its hold
+        (``hold_factor * hold_time``) has its factor multiplied by ``hold_growth`` (at
+        most ``hold_cap``), if at most :data:`MAX_HELD` joints are held; a released
+        wheel's clock restarts; each stretch of a hold's length without a hold divides
+        the factor by ``hold_growth`` (at least 1)."""
+        cfg, factor, clean = self.config, self._hold_factor, self._clean
+        now = np.any(self._held.reshape(-1, 2), axis=1)
+        length = self.hold_time * factor  # (4,) [s] each wheel's current hold
+        again = now & ~before & (clean < length)
+        if again.any() and self._held.sum() <= MAX_HELD:
+            factor[again] = np.minimum(factor[again] * cfg.hold_growth, cfg.hold_cap)
+        clean[before & ~now] = 0.0  # released: the clock restarts
+        free = ~before & ~now
+        clean[free] += dt
+        shorter = free & (clean >= length) & (factor > 1.0)
+        factor[shorter] = np.maximum(factor[shorter] / cfg.hold_growth, 1.0)
+        clean[shorter] = 0.0
 
     def _solve(
         self,

@@ -78,6 +78,8 @@ struct EstimatorParams {
   double spike_gate = 8.0;
   double hold_time = 0.5;  // [s] hysteresis; 0: none
   double hold_gate = 4.0;  // [-] rate-noise stds of excess that start a hold
+  double hold_growth = 1.0;  // [-] a wheel held again soon: its hold times this; 1: none
+  double hold_cap = 16.0;    // [-] the longest hold in multiples of hold_time
 };
 
 struct EstimateOut {
@@ -109,6 +111,7 @@ class Estimator {
   int frames() const { return pos_.n; }  // positions held in the window
   double span() const { return span_; }  // [s] the window's unrounded span
   const EstimatorParams& params() const { return params_; }
+  const double* hold_factors() const { return factor_; }  // (4) per wheel [-]
 
   static const std::array<std::array<bool, kJoints>, kSubsets>& subset_masks();
   static const std::array<std::array<int, 3>, kTriples>& triples();
@@ -141,6 +144,9 @@ class Estimator {
   // hysteresis: held joints, time each has agreed [s], accumulated discrepancy [rad]
   bool held_[kJoints] = {};
   double agreed_[kJoints] = {}, drift_[kJoints] = {};
+  // the hold's growth per wheel: its hold in multiples of hold_time, the time since its
+  // last release or shortening [s] (inf: none)
+  double factor_[kCasters] = {}, clean_[kCasters] = {};
 };
 
 // -- dynamics and control law ------------------------------------------------------------

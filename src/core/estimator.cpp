@@ -239,17 +239,25 @@ void Estimator::reset(const double* pose) {
   std::fill(held_, held_ + kJoints, false);
   std::fill(agreed_, agreed_ + kJoints, 0.0);
   std::fill(drift_, drift_ + kJoints, 0.0);
+  std::fill(factor_, factor_ + kCasters, 1.0);
+  std::fill(clean_, clean_ + kCasters, HUGE_VAL);
 }
 
 // SlipEstimator._hold: a joint left out of a passing subset with a windowed excess rate
 // beyond hold_gate times its rate noise is held; a held one accumulates its excess into
 // an angle discrepancy, restarts its agreement when that exceeds hold_gate times the
-// discrepancy's noise and is released after hold_time of agreement (or when the subset
-// takes it back).
+// discrepancy's noise and is released after hold_time (times its wheel's factor) of
+// agreement (or when the subset takes it back). Then SlipEstimator._grow: a wheel held
+// again sooner after its release than its hold lasts has its factor multiplied by
+// hold_growth (at most hold_cap) while at most kMaxHeld joints are held; each stretch
+// of a hold's length without a hold divides it by hold_growth (at least 1).
 void Estimator::hold(const std::array<bool, kJoints>& subset, const double* excess,
                      const double* noise, double dt, bool consensus) {
   const double floor = params_.rate_noise_floor;
   const double gate2 = params_.hold_gate * params_.hold_gate;
+  const bool growth = params_.hold_growth != 1.0;
+  bool before[kCasters];
+  for (int i = 0; i < kCasters; ++i) before[i] = held_[2 * i] || held_[2 * i + 1];
   for (int j = 0; j < kJoints; ++j) {
     const bool out = !subset[j];
     const bool going = out && held_[j];
@@ -261,12 +269,32 @@ void Estimator::hold(const std::array<bool, kJoints>& subset, const double* exce
       const double fa = floor * agreed_[j];
       const double limit = 4.0 * (a * a) + fa * fa;
       broke = drift_[j] * drift_[j] > gate2 * limit;
-      released = !broke && agreed_[j] >= params_.hold_time;
+      const double hold_time = growth ? params_.hold_time * factor_[j / 2] : params_.hold_time;
+      released = !broke && agreed_[j] >= hold_time;
     }
     const bool starts =
         consensus && out && !held_[j] && excess[j] * excess[j] > gate2 * noise[j] * noise[j];
     if (broke || released || !out || starts) drift_[j] = agreed_[j] = 0.0;
     held_[j] = (going && !released) || starts;
+  }
+  if (!growth) return;
+  int n_held = 0;
+  for (int j = 0; j < kJoints; ++j) n_held += held_[j] ? 1 : 0;
+  for (int i = 0; i < kCasters; ++i) {
+    const bool now = held_[2 * i] || held_[2 * i + 1];
+    const double length = params_.hold_time * factor_[i];  // [s] the wheel's current hold
+    if (now && !before[i]) {
+      if (clean_[i] < length && n_held <= kMaxHeld)
+        factor_[i] = std::min(factor_[i] * params_.hold_growth, params_.hold_cap);
+    } else if (!now && before[i]) {
+      clean_[i] = 0.0;  // released: the clock restarts
+    } else if (!now) {
+      clean_[i] += dt;
+      if (clean_[i] >= length && factor_[i] > 1.0) {
+        factor_[i] = std::max(factor_[i] / params_.hold_growth, 1.0);
+        clean_[i] = 0.0;
+      }
+    }
   }
 }
 

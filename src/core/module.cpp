@@ -168,6 +168,8 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.hold_time = hold.is_none() ? (coarse ? kHoldWindows * e.window_time : 0.0)
                                : nb::cast<double>(hold);
   e.hold_gate = number(config, "hold_gate");
+  e.hold_growth = number(config, "hold_growth");
+  e.hold_cap = number(config, "hold_cap");
   double pose[3];
   pose_of(pose_in, pose);
   new (self) PyEstimator(v, e, pose);
@@ -347,6 +349,10 @@ NB_MODULE(_core, m) {
           "The integrated pose (x, y, psi) (a copy).")
       .def_prop_ro("frames", &PyEstimator::frames, "Frames held in the window.")
       .def_prop_ro("span", &PyEstimator::span, "Time covered by the window [s] (unrounded).")
+      .def_prop_ro(
+          "hold_factors",
+          [](const PyEstimator& self) { return new_array({pcv::kCasters}, self.hold_factors()); },
+          "Each wheel's current hold in multiples of hold_time (4,) (a copy).")
       .def_prop_ro(
           "window",
           [](const PyEstimator& self) -> nb::object {

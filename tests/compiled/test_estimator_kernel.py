@@ -193,3 +193,38 @@ def test_window_set_in_time_on_coarse_encoders(vehicle, counts_per_rev):
     assert compiled.frames == len(numpy_est._positions)
     assert compiled.span == pytest.approx(numpy_est._span, abs=1e-12)
     assert compiled.span >= numpy_est.window_time
+
+
+@pytest.mark.parametrize(
+    ("counts_per_rev", "config"),
+    [
+        (1024, EstimatorConfig(hold_growth=2.0, hold_cap=8.0)),
+        (4096, EstimatorConfig(hold_growth=2.0, hold_cap=8.0)),
+        (None, EstimatorConfig(hold_time=0.05, hold_growth=3.0, hold_cap=20.0)),
+    ],
+    ids=["1024", "4096", "fine-hold-50ms"],
+)
+def test_hold_growth(vehicle, counts_per_rev, config):
+    """The hold's growth (docs/estimator.md, eq. N6) in both backends: on synthetic
+    frames with slips, stops, glitches and irregular periods, the same subsets, twists
+    and slips as above, and every frame the same hold factor per wheel, bit for bit.
+    The frames make the holds grow to the cap, and (but at 1024 counts/rev, where some
+    joint of every wheel is held again within 4.4 s all along) shrink again."""
+    import dataclasses
+
+    coarse = vehicle
+    if counts_per_rev is not None:
+        coarse = dataclasses.replace(vehicle, counts_per_rev=counts_per_rev)
+    q, qdot, dt = synthetic_frames(coarse, 12_000, seed=23)
+    cmp = EstimatorComparison(SlipEstimator(coarse, config), _core.Estimator(coarse, config))
+    factors = np.empty((len(dt), 4))
+    for k in range(len(dt)):
+        cmp.step(q[k], qdot[k], float(dt[k]))
+        factors[k] = cmp.numpy.hold_factors
+        np.testing.assert_array_equal(cmp.compiled.hold_factors, factors[k], err_msg=f"frame {k}")
+    _assert_agree(cmp)
+    assert factors.max() == config.hold_cap
+    change = np.diff(factors, axis=0)
+    assert (change > 0).sum() >= 10
+    if counts_per_rev != 1024:
+        assert (change < 0).sum() >= 4

@@ -234,3 +234,87 @@ def test_a_wheel_that_slipped_stays_out_until_it_has_agreed_for_hold_time(vehicl
     assert free[420:].all()  # back once the window is past the slip
     assert not held[420:850].any()  # held for hold_time after that
     assert held[1000:].all()  # and released
+
+
+def _reslipping_wheel(vehicle, episodes, frames):
+    """Quantized frames of a steady drive in which roll_1 slips by 0.5 rad/s (2.75 cm/s
+    at the contact) during each of ``episodes`` (frame ranges)."""
+    twist = np.array([0.2, 0.05, 0.0])
+    steer = np.full(4, np.arctan2(twist[1], twist[0]))
+    resolution = 2 * np.pi / vehicle.counts_per_rev
+    rates = np.tile(vehicle.jacobian(steer) @ twist, (frames, 1))
+    for start, end in episodes:
+        rates[start:end, 0] += 0.5
+    angles = with_steer(steer) + np.cumsum(rates * DT, axis=0)
+    positions = np.round(angles / resolution) * resolution
+    measured = np.diff(np.vstack([with_steer(steer), positions]), axis=0) / DT
+    return positions, measured
+
+
+def _kept_and_factors(vehicle, config, positions, measured):
+    """Per frame: whether roll_1 is in the subset, and wheel 1's hold factor."""
+    estimator = SlipEstimator(vehicle, config)
+    kept, factor = [], []
+    for q, qdot in zip(positions, measured, strict=True):
+        kept.append(estimator.update(q, qdot, DT).subset[0])
+        factor.append(estimator.hold_factors[0])
+    return np.array(kept), np.array(factor)
+
+
+def test_a_wheel_held_again_soon_is_held_longer(vehicle):
+    """The hold's growth (docs/estimator.md, eq. N6), hold_time 0.5 s: roll_1 slips at
+    0.1-0.4 s (held until ~0.91 s), again at 1.1-1.2 s, 0.19 s after its release, and
+    at 3.9-4.0 s, after a long clean stretch. Without growth each hold lasts 0.5 s;
+    with ``hold_growth = 2`` the second lasts 1 s (factor 2) and, the factor having
+    decayed over the 1.7 s clean stretch, the third 0.5 s again; ``hold_cap = 1.5``
+    limits the second to 0.75 s."""
+    positions, measured = _reslipping_wheel(vehicle, [(100, 400), (1100, 1200), (3900, 4000)], 4700)
+
+    def run(**growth):
+        return _kept_and_factors(
+            vehicle, EstimatorConfig(hold_time=0.5, **growth), positions, measured
+        )
+
+    plain, plain_factor = run()
+    assert not plain[420:850].any() and plain[1000:1100].all()  # the first hold: 0.5 s
+    assert not plain[1120:1650].any() and plain[1800:3900].all()  # the second: 0.5 s
+    assert (plain_factor == 1.0).all()
+
+    grown, factor = run(hold_growth=2.0)
+    assert not grown[420:850].any() and grown[1000:1100].all()  # the first: as before
+    assert factor[1050] == 1.0 and factor[1150] == 2.0  # held again 0.19 s after release
+    assert not grown[1120:2150].any() and grown[2300:3900].all()  # the second: 1 s
+    assert factor[3000] == 2.0 and factor[3500] == 1.0  # 1 s clean: back to 1
+    assert factor[3950] == 1.0  # 1.7 s after the release: not soon, no growth
+    assert not grown[3920:4450].any() and grown[4600:].all()  # the third: 0.5 s again
+
+    capped, capped_factor = run(hold_growth=2.0, hold_cap=1.5)
+    assert capped_factor.max() == 1.5
+    assert not capped[1120:1900].any() and capped[2050:3900].all()  # the second: 0.75 s
+
+
+def test_the_hold_growth_stops_at_the_cap(vehicle):
+    """``hold_time`` 0.1 s, ``hold_growth = 2``, ``hold_cap = 4``: roll_1 slips for 50 ms
+    each time 40 ms after its release. The factor climbs 1, 2, 4 and stays at 4 (an
+    8 x hold would last until 1.96 s): the fourth hold lasts 0.4 s and the wheel is
+    back before the fifth slip; after the last release the factor decays to 1."""
+    episodes = [(100, 150), (300, 350), (600, 650), (1100, 1150), (1600, 1650)]
+    positions, measured = _reslipping_wheel(vehicle, episodes, 3000)
+    config = EstimatorConfig(hold_time=0.1, hold_growth=2.0, hold_cap=4.0)
+    kept, factor = _kept_and_factors(vehicle, config, positions, measured)
+    assert factor.max() == 4.0
+    assert factor[320] == 2.0 and factor[620] == 4.0 and factor[1120] == 4.0
+    assert not kept[660:1040].any() and kept[1080:1100].all()  # the third hold: 0.4 s
+    assert not kept[1160:1540].any() and kept[1580:1600].all()  # the fourth: 0.4 s too
+    assert kept[2100:].all() and factor[-1] == 1.0
+
+
+def test_no_growth_without_a_hold(vehicle):
+    """``hold_growth`` changes nothing where there is no hold (``hold_time = 0``)."""
+    positions, measured = _reslipping_wheel(vehicle, [(100, 400), (600, 700)], 1200)
+    free, factor = _kept_and_factors(
+        vehicle, EstimatorConfig(hold_time=0.0, hold_growth=4.0), positions, measured
+    )
+    plain, _ = _kept_and_factors(vehicle, EstimatorConfig(hold_time=0.0), positions, measured)
+    np.testing.assert_array_equal(free, plain)
+    assert (factor == 1.0).all()

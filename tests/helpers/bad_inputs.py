@@ -235,6 +235,7 @@ case(K, "speed nan", lambda: Line(1.0, NAN))
 case(K, "start_pose inf", lambda: Trajectory([Hold(1.0)], (0.0, INF, 0.0)))
 case(K, "mu inf vehicle", vehicle_with(mu=INF), names="mu")
 case(K, "total_mass nan", vehicle_with(total_mass=NAN))
+case(K, "hold_growth nan", lambda: EstimatorConfig(hold_growth=NAN))
 
 # ---------------------------------------------------------------- out of range
 K = "out of range"
@@ -265,6 +266,10 @@ case(K, "window 0", lambda: EstimatorConfig(window=0))
 case(K, "hold_time -1", lambda: EstimatorConfig(hold_time=-1.0))
 case(K, "hold_time 1e3", lambda: EstimatorConfig(hold_time=1e3))
 case(K, "hold_gate 0", lambda: EstimatorConfig(hold_gate=0.0))
+case(K, "hold_growth 0.5", lambda: EstimatorConfig(hold_growth=0.5))
+case(K, "hold_growth 100", lambda: EstimatorConfig(hold_growth=100.0))
+case(K, "hold_cap 0.5", lambda: EstimatorConfig(hold_cap=0.5))
+case(K, "hold_cap 1e4", lambda: EstimatorConfig(hold_cap=1e4))
 case(K, "window_speed_noise 0", lambda: EstimatorConfig(window_speed_noise=0.0))
 case(K, "min_volume 1", lambda: EstimatorConfig(min_volume=1.0))
 case(K, "roll_torque_max -20 N m", vehicle_with(roll_torque_max=-20.0))
