@@ -217,7 +217,7 @@ class Controller:
             twist, pose = estimate.twist_naive, self.naive_pose.copy()
         else:
             twist, pose = estimate.twist, estimate.pose
-        control = self.law._compute(reference, pose, twist, steer, qdot)
+        control = self.law._compute(reference, pose, twist, steer, estimator.feedforward_rates)
         slip = estimate.slip if self._uses_slip else self._no_slip
         friction = friction_estimator.update(
             qdot,

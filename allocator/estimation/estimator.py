@@ -190,6 +190,13 @@ class EstimatorConfig:
             length divides it again. 1 disables the growth (every hold lasts
             ``hold_time``).
         hold_cap: the longest hold, in multiples of ``hold_time`` [-].
+        smooth_rates: the joint rates the controller's drive-train friction
+            feedforward ``M_f(qdot)`` is fed (:attr:`SlipEstimator.feedforward_rates`):
+            the window's position differences (True) or the frame's rates (False).
+            None (default): the window's where the window set in time was lengthened
+            beyond :data:`MIN_WINDOW_TIME` (coarse encoders, whose per-frame count
+            differences make ``tanh(qdot / coulomb_smoothing)`` a train of full
+            Coulomb torques; docs/estimator.md, eq. N7), else the frame's.
         spike_gate: when a joint of the chosen subset has a current rate off the
             subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
             twist is the window's instead (an encoder glitch: the windowed subset
@@ -217,6 +224,7 @@ class EstimatorConfig:
     hold_gate: float = 4.0
     hold_growth: float = 1.0
     hold_cap: float = 16.0
+    smooth_rates: bool | None = None
 
     def __post_init__(self) -> None:
         for name in (
@@ -248,6 +256,10 @@ class EstimatorConfig:
             check_at_most(name, value, ESTIMATOR_RANGES[name])
         if self.min_volume >= 1.0:
             raise InputError("min_volume", f"must be < 1. Got: {self.min_volume}")
+        if self.smooth_rates is not None and not isinstance(self.smooth_rates, bool):
+            raise InputError(
+                "smooth_rates", f"must be true, false or unset. Got: {shown(self.smooth_rates)}"
+            )
 
 
 class Estimate(NamedTuple):
@@ -323,6 +335,15 @@ class SlipEstimator:
             hold_time = HOLD_WINDOWS * self._window_time if coarse else 0.0
         self.hold_time: float = hold_time
         self._growth = self.hold_time > 0.0 and self.config.hold_growth != 1.0
+        #: whether :attr:`feedforward_rates` are the window's (``smooth_rates``, resolved)
+        self.smooth_rates: bool = (
+            self._window_time > MIN_WINDOW_TIME
+            if self.config.smooth_rates is None
+            else self.config.smooth_rates
+        )
+        #: (8,) the joint rates of the last update for the friction feedforward [rad/s]:
+        #: the window's position differences if :attr:`smooth_rates`, else the frame's
+        self.feedforward_rates = np.zeros(N_JOINTS)
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
@@ -427,6 +448,7 @@ class SlipEstimator:
         cfg = self.config
         jac = self.vehicle.kinematics.jacobian(q[STEER])  # (8, 3)
         jac_window, rates_window, span = self._windowed(q, jac, qdot, dt)
+        self.feedforward_rates = (rates_window if self.smooth_rates else qdot).copy()
         noise, scale = self._noise(span)
         rows = jac_window * scale  # noise-weighted rows in z
         rates = rates_window / noise  # noise-weighted rates

@@ -80,6 +80,7 @@ struct EstimatorParams {
   double hold_gate = 4.0;  // [-] rate-noise stds of excess that start a hold
   double hold_growth = 1.0;  // [-] a wheel held again soon: its hold times this; 1: none
   double hold_cap = 16.0;    // [-] the longest hold in multiples of hold_time
+  bool smooth_rates = false;  // the friction feedforward on the window's rates (resolved)
 };
 
 struct EstimateOut {
@@ -112,6 +113,9 @@ class Estimator {
   double span() const { return span_; }  // [s] the window's unrounded span
   const EstimatorParams& params() const { return params_; }
   const double* hold_factors() const { return factor_; }  // (4) per wheel [-]
+  // (8) the last frame's joint rates for the friction feedforward [rad/s]: the window's
+  // if params().smooth_rates, else the frame's (SlipEstimator.feedforward_rates)
+  const double* feedforward_rates() const { return feedforward_rates_; }
 
   static const std::array<std::array<bool, kJoints>, kSubsets>& subset_masks();
   static const std::array<std::array<int, 3>, kTriples>& triples();
@@ -147,6 +151,7 @@ class Estimator {
   // the hold's growth per wheel: its hold in multiples of hold_time, the time since its
   // last release or shortening [s] (inf: none)
   double factor_[kCasters] = {}, clean_[kCasters] = {};
+  double feedforward_rates_[kJoints] = {};
 };
 
 // -- dynamics and control law ------------------------------------------------------------

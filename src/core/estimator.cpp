@@ -241,6 +241,7 @@ void Estimator::reset(const double* pose) {
   std::fill(drift_, drift_ + kJoints, 0.0);
   std::fill(factor_, factor_ + kCasters, 1.0);
   std::fill(clean_, clean_ + kCasters, HUGE_VAL);
+  std::fill(feedforward_rates_, feedforward_rates_ + kJoints, 0.0);
 }
 
 // SlipEstimator._hold: a joint left out of a passing subset with a windowed excess rate
@@ -397,6 +398,11 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
       jac_window = jac_window_buf;
       rates_window = rates_window_buf;
     }
+  }
+
+  {
+    const double* rates = cfg.smooth_rates ? rates_window : qdot;
+    std::copy(rates, rates + kJoints, feedforward_rates_);
   }
 
   // -- noise-weighted rows and rates over the window --

@@ -170,6 +170,8 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.hold_gate = number(config, "hold_gate");
   e.hold_growth = number(config, "hold_growth");
   e.hold_cap = number(config, "hold_cap");
+  nb::object smooth = config.attr("smooth_rates");  // None: SlipEstimator.smooth_rates
+  e.smooth_rates = smooth.is_none() ? coarse : nb::cast<bool>(smooth);
   double pose[3];
   pose_of(pose_in, pose);
   new (self) PyEstimator(v, e, pose);
@@ -353,6 +355,13 @@ NB_MODULE(_core, m) {
           "hold_factors",
           [](const PyEstimator& self) { return new_array({pcv::kCasters}, self.hold_factors()); },
           "Each wheel's current hold in multiples of hold_time (4,) (a copy).")
+      .def_prop_ro(
+          "feedforward_rates",
+          [](const PyEstimator& self) { return new_array({pcv::kJoints}, self.feedforward_rates()); },
+          "The last frame's joint rates for the friction feedforward (8,) [rad/s] (a copy): the "
+          "window's if smooth_rates, else the frame's.")
+      .def_prop_ro("smooth_rates", [](const PyEstimator& self) { return self.params().smooth_rates; },
+                   "Whether feedforward_rates are the window's (EstimatorConfig.smooth_rates, resolved).")
       .def_prop_ro(
           "window",
           [](const PyEstimator& self) -> nb::object {

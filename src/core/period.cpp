@@ -131,7 +131,8 @@ void Period::step(const double* q, const double* qdot, double dt, const double* 
     pose = out.naive_copy;
   }
   const double steer[kCasters] = {q[1], q[3], q[5], q[7]};
-  law_->compute(ref_pose, ref_velocity, ref_acceleration, pose, twist, steer, qdot, out.law);
+  law_->compute(ref_pose, ref_velocity, ref_acceleration, pose, twist, steer,
+                estimator_->feedforward_rates(), out.law);
   if (stamps) stamps[1] = seconds();
   static const double kNoSlip[kJoints] = {0, 0, 0, 0, 0, 0, 0, 0};
   friction_->update(qdot, steer, e.jacobian, e.twist, e.joint_rate_pred, e.slip, e.subset, dt, out.friction);

@@ -184,3 +184,40 @@ def test_switches_and_resets_mid_stream_agree(closed_loop, experiment):
     assert modes_seen == set(MODES)
     assert pose_gap <= TOL
     comparison.check(TOL)
+
+
+@pytest.mark.parametrize("mode", ["pinv", "qp"])
+def test_coarse_encoders_feed_the_window_rates_to_the_friction_feedforward(mode):
+    """paper-4096 (coarse encoders: the window is set to 35 ms, ``smooth_rates`` resolves
+    to the window's rates, docs/estimator.md eq. N7), 3 s of the numpy closed loop: the
+    compiled controller stepped on the same frames gives the same periods (feedforward,
+    torques, ... within 1e-9), and its feedforward is not the one of the frame's rates."""
+    load_experiment, run_mode = _experiment_api()
+    loaded = load_experiment(ROOT / "configs" / "scenarios" / "paper-4096.toml")
+    experiment = dataclasses.replace(
+        loaded,
+        duration=3.0,
+        settings=dataclasses.replace(loaded.settings, backend="numpy"),
+    )
+    frame_rates = dataclasses.replace(
+        experiment,
+        settings=dataclasses.replace(
+            experiment.settings,
+            estimator=dataclasses.replace(experiment.settings.estimator, smooth_rates=False),
+        ),
+    )
+    compiled = _controller(experiment, mode, "compiled")
+    unsmoothed = _controller(frame_rates, mode, "compiled")
+    assert compiled.estimator.core.smooth_rates and not unsmoothed.estimator.core.smooth_rates
+    period = experiment.plant_config.control_period
+    comparison, differs = PeriodComparison(), [0]
+
+    def on_step(k, frame, out, next_frame, truth):
+        reference = experiment.trajectory.reference(k * period)
+        comparison.add(out, compiled.step(frame.positions, frame.rates, period, reference))
+        other = unsmoothed.step(frame.positions, frame.rates, period, reference)
+        differs[0] += bool(np.abs(other.control.feedforward - out.control.feedforward).max() > 1e-3)
+
+    run_mode(experiment, mode, on_step=on_step)
+    comparison.check(TOL)
+    assert differs[0] > 300, differs[0]

@@ -228,3 +228,35 @@ def test_hold_growth(vehicle, counts_per_rev, config):
     assert (change > 0).sum() >= 10
     if counts_per_rev != 1024:
         assert (change < 0).sum() >= 4
+
+
+@pytest.mark.parametrize(
+    ("counts_per_rev", "config"),
+    [
+        (1024, EstimatorConfig()),
+        (4096, EstimatorConfig()),
+        (None, EstimatorConfig(smooth_rates=True)),
+    ],
+    ids=["1024", "4096", "fine-smooth"],
+)
+def test_feedforward_rates(vehicle, counts_per_rev, config):
+    """The rates for the friction feedforward (``smooth_rates``, docs/estimator.md eq. N7):
+    the window's on coarse encoders (and where set), the same in both backends."""
+    import dataclasses
+
+    coarse = vehicle
+    if counts_per_rev is not None:
+        coarse = dataclasses.replace(vehicle, counts_per_rev=counts_per_rev)
+    q, qdot, dt = synthetic_frames(coarse, 3000, seed=29)
+    cmp = EstimatorComparison(SlipEstimator(coarse, config), _core.Estimator(coarse, config))
+    assert cmp.numpy.smooth_rates and cmp.compiled.smooth_rates
+    worst = 0.0
+    for k in range(len(dt)):
+        cmp.step(q[k], qdot[k], float(dt[k]))
+        worst = max(
+            worst, float(np.abs(cmp.compiled.feedforward_rates - cmp.numpy.feedforward_rates).max())
+        )
+        if k > 100:
+            assert not np.array_equal(cmp.numpy.feedforward_rates, qdot[k])
+    _assert_agree(cmp)
+    assert worst <= 1e-12, worst

@@ -318,3 +318,49 @@ def test_no_growth_without_a_hold(vehicle):
     plain, _ = _kept_and_factors(vehicle, EstimatorConfig(hold_time=0.0), positions, measured)
     np.testing.assert_array_equal(free, plain)
     assert (factor == 1.0).all()
+
+
+def test_the_friction_feedforward_rates_are_the_window_s_on_coarse_encoders(vehicle):
+    """``smooth_rates`` (docs/estimator.md, eq. N7): unset, the feedforward rates are the
+    window's position differences where the window was lengthened (1024 counts/rev: a
+    steering joint turning at 0.05 rad/s reads 0 in most frames and a count, 6.1 rad/s,
+    in some; over the window it reads about 0.05), the frame's on the vehicle's fine
+    encoders and with a window of frames; set, as set."""
+    import dataclasses
+
+    coarse = dataclasses.replace(vehicle, counts_per_rev=1024)
+    resolution = 2 * np.pi / coarse.counts_per_rev
+    steer = np.full(4, 0.3) + 0.05 * DT * np.arange(1, 1001)[:, None]  # 0.05 rad/s
+    angles = np.zeros((1000, 8))
+    angles[:, 1::2] = steer
+    positions = np.round(angles / resolution) * resolution
+    measured = np.diff(np.vstack([with_steer(np.full(4, 0.3)), positions]), axis=0) / DT
+
+    def rates(vehicle, config):
+        estimator = SlipEstimator(vehicle, config)
+        out = []
+        for q, qdot in zip(positions, measured, strict=True):
+            estimator.update(q, qdot, DT)
+            out.append(estimator.feedforward_rates)
+        return estimator.smooth_rates, np.array(out)
+
+    smooth, window = rates(coarse, EstimatorConfig())
+    assert smooth
+    # the window's: within a count per window (0.045 rad/s) of the true rate, and the
+    # friction they give within 10 % of the true one on average
+    assert np.abs(window[400:, 1::2] - 0.05).max() < 0.046
+    true = coarse.friction_torque(np.full(8, 0.05))[1]
+    by_window = np.mean([coarse.friction_torque(r)[1::2] for r in window[400:]])
+    assert abs(by_window - true) < 0.1 * true
+    # the frame's: mostly 0 and a count (6.1 rad/s) now and then: a quarter of it
+    assert (measured[400:, 1::2] == 0.0).mean() > 0.9 and measured[400:, 1::2].max() > 6.0
+    by_frame = np.mean([coarse.friction_torque(r)[1::2] for r in measured[400:]])
+    assert by_frame < 0.25 * true
+    frame_smooth, frame = rates(coarse, EstimatorConfig(smooth_rates=False))
+    assert not frame_smooth
+    np.testing.assert_array_equal(frame, measured)
+    assert not rates(vehicle, EstimatorConfig())[0]  # fine encoders: the frame's
+    assert not rates(coarse, EstimatorConfig(window=50))[0]
+    assert rates(vehicle, EstimatorConfig(smooth_rates=True))[0]
+    with pytest.raises(InputError, match="smooth_rates"):
+        EstimatorConfig(smooth_rates=1)

@@ -311,6 +311,7 @@ case(K, "segments too many", lambda: Trajectory([Hold(1.0)] * (MAX_SEGMENTS + 1)
 # ---------------------------------------------------------------- wrong type
 K = "wrong type"
 case(K, "wrench 'abc'", allocate(wrench="abc"))
+case(K, "smooth_rates 1", lambda: EstimatorConfig(smooth_rates=1))
 case(K, "steer None", allocate(steer=None))
 case(K, "slip dict", allocate(slip={"a": 1}))
 case(K, "dt '1e-3'", step(dt="1e-3"))
