@@ -47,6 +47,9 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
   soon after its release is held ``hold_growth`` times longer, up to ``hold_cap``
   times ``hold_time``; each clean stretch as long as its hold shortens it again
   (docs/estimator.md, eq. N6).
+* **Rates for the friction feedforward** (``smooth_rates``): where the window was
+  lengthened (coarse encoders) the controller's ``M_f(qdot)`` is fed the window's
+  position differences, not the frame's count differences (docs/estimator.md, eq. N7).
 
 An update is about 90 vectorized numpy calls over index tables precomputed once
 (56 triples, 163 subsets, a 163x56 membership matrix), no Python loop over them.
