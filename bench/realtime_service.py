@@ -126,16 +126,14 @@ def run_plant_realtime(
 
     from allocator.service.process_tuning import freeze_gc, tune_process
     from allocator.service.zenoh_config import loopback_config
-    from pcv_sim.plant_node import COMMAND_SPIN, PlantNode
+    from pcv_sim.plant_node import PlantNode
 
     steps = round(experiment.duration / experiment.plant_config.control_period)
     affinity, policy = os.sched_getaffinity(0), os.sched_getscheduler(0)
     try:
         tune_process(cpu, realtime)
         with zenoh.open(loopback_config(connect=[connect])) as session:
-            node = PlantNode(
-                session, experiment, vehicle, spin=COMMAND_SPIN if spin is None else spin
-            )
+            node = PlantNode(session, experiment, vehicle, spin=spin)
             freeze_gc()
             try:
                 counts = node.run_realtime(steps, stop, on_step)

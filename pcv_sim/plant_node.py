@@ -117,12 +117,12 @@ class PlantNode:
         experiment: Experiment,
         vehicle_id: str = DEFAULT_VEHICLE,
         record_state: bool = False,
-        spin: float = COMMAND_SPIN,
+        spin: float | None = None,
     ) -> None:
         import zenoh
 
         self.session, self.experiment, self.vehicle_id = session, experiment, vehicle_id
-        self.spin = Spin(spin)  # the command wait's (:data:`COMMAND_SPIN`)
+        self.spin = Spin(COMMAND_SPIN if spin is None else spin)  # None: :data:`COMMAND_SPIN`
         self.keys = vehicle_keys(vehicle_id)
         self.plant = experiment.build_plant()
         self.period = self.plant.config.control_period
@@ -455,9 +455,7 @@ def run_plant(
     steps = steps if steps is not None else _steps(experiment)
     tune_process(cpu, realtime)
     with open_session(zenoh_config) as session:
-        node = PlantNode(
-            session, experiment, vehicle_id, spin=COMMAND_SPIN if spin is None else spin
-        )
+        node = PlantNode(session, experiment, vehicle_id, spin=spin)
         freeze_gc()
         try:
             (node.run_realtime if clock == "realtime" else node.run_lockstep)(steps, stop)
