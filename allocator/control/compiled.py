@@ -115,6 +115,11 @@ class CompiledEstimator:
         """
         self.core.reset(as_vector("pose", pose, 3))
 
+    def distrust(self, wheels: ArrayLike) -> None:
+        """:meth:`SlipEstimator.distrust`: from the next frame the joints of ``wheels`` (4,)
+        bool rank as held ones (docs/estimator.md, eq. N8)."""
+        self.core.distrust(np.ascontiguousarray(wheels, dtype=bool).reshape(4))
+
 
 class CompiledFriction:
     """``_core.FrictionEstimator`` behind the numpy ``FrictionEstimator``'s

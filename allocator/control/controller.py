@@ -238,6 +238,7 @@ class Controller:
             control.wrench, steer, slip, load, estimate.jacobian, control.feedforward
         )
         friction_estimator.command(allocation.torques)
+        estimator.distrust(friction.distrusted)  # eq. N8: from the next frame
         return PeriodOutput(
             allocation.torques, pose, twist, estimate, control, allocation, friction
         )

@@ -47,6 +47,9 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
   soon after its release is held ``hold_growth`` times longer, up to ``hold_cap``
   times ``hold_time``; each clean stretch as long as its hold shortens it again
   (docs/estimator.md, eq. N6).
+* **Distrust** (:meth:`SlipEstimator.distrust`): the caller may name a wheel whose
+  joints rank as held ones whatever the hysteresis says; the controller names the
+  wheel its friction estimate finds far below the others (docs/estimator.md, eq. N8).
 * **Rates for the friction feedforward** (``smooth_rates``): where the window was
   lengthened (coarse encoders) the controller's ``M_f(qdot)`` is fed the window's
   position differences, not the frame's count differences (docs/estimator.md, eq. N7).
@@ -373,6 +376,15 @@ class SlipEstimator:
         # hold_time and the time since its last release or shortening [s] (inf: none)
         self._hold_factor = np.ones(N_JOINTS // 2)
         self._clean = np.full(N_JOINTS // 2, np.inf)
+        # joints of the wheels the caller distrusts (distrust): ranked as held ones
+        self._distrusted = np.zeros(N_JOINTS, dtype=bool)
+
+    def distrust(self, wheels: NDArray[np.bool_]) -> None:
+        """From the next frame, rank subsets with a joint of ``wheels`` (4,) bool (caster
+        order) after those without, as for a held joint (docs/estimator.md, eq. N8),
+        until the next call: the controller's friction estimate singles out a wheel on
+        ice (:meth:`~allocator.estimation.friction.FrictionEstimator.distrusted`)."""
+        self._distrusted = np.repeat(np.asarray(wheels, dtype=bool), 2)
 
     @property
     def hold_factors(self) -> NDArray[np.float64]:
@@ -490,15 +502,15 @@ class SlipEstimator:
         passed = usable & (variance <= self._consensus2 * expected)
         # Largest M that passes, then least variance (eq. 16); if none passes, the
         # least-variance usable subset of M = 4. rank in [0, 1) orders by variance.
-        # Hysteresis: a subset with a held joint ranks after every passing subset
-        # without one (and a failing one after the failing ones without); only while
+        # Hysteresis: a subset with a held (or distrusted) joint ranks after every passing
+        # subset without one (and a failing one after the failing ones without); only while
         # at most MAX_HELD joints are held and all the others pass the test together
         # (else the slips are spread over the wheels and the test alone decides).
         rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
         tier = np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable)
-        held = self._held
+        held = self._held | self._distrusted
         if 0 < held.sum() <= MAX_HELD and passed[_SUBSET_OF_BITS[int(_BITS @ ~held)]]:
-            tier = tier + np.where(passed, 5.0, 1.0) * SUBSET_MASKS[:, self._held].any(axis=1)
+            tier = tier + np.where(passed, 5.0, 1.0) * SUBSET_MASKS[:, held].any(axis=1)
         best = int((tier + rank).argmin())
         subset = SUBSET_MASKS[best]
         # eq. (18): weighted least squares on the subset, and on all 8 joints (naive),

@@ -40,6 +40,14 @@ The measurement ``m_i = |f_i| / N_i`` is
 
 The estimate stays within ``[mu_floor, mu_nominal]``: the configured mu is its upper
 end. The qp mode's pyramids use ``mu_i (1 - margin)`` when ``use_in_qp`` is set.
+
+**Distrust** (``distrust_below``; docs/estimator.md, eq. N8): a wheel whose estimate is
+below ``distrust_below`` times the nominal mu while every other wheel's is at least
+``distrust_others`` times it is *distrusted*: the controller tells the slip estimator,
+whose subset choice then ranks subsets with that wheel's joints after those without
+(as for a held joint) from the next frame. A wheel on ice slips in small repeated
+bursts that the consensus test admits one at a time; its friction estimate remembers
+them.
 """
 
 from __future__ import annotations
@@ -65,6 +73,8 @@ FRICTION_RANGES = {
     "hold_time": 1e3,  # [s]
     "recovery_time": 1e3,  # [s]
     "mu_floor": 1.0,  # [-]
+    "distrust_below": 1.0,  # [-]
+    "distrust_others": 1.0,  # [-]
 }
 #: [-] smallest normal load of a wheel, as a fraction of its static share: load transfer
 #: beyond it would lift the wheel, which this model does not describe
@@ -89,8 +99,14 @@ class FrictionConfig:
             relax [s].
         recovery_time: time constant of the relaxation toward the nominal mu [s].
         mu_floor: smallest estimate [-], in (0, 1].
+        distrust_below: a wheel whose estimate is below this fraction of the nominal
+            mu is distrusted (module doc) [-]; 0 disables the distrust.
+        distrust_others: ... while every other wheel's estimate is at least this
+            fraction of the nominal mu [-] (one wheel stands out; with several wheels
+            low the slips are spread and the consensus test alone decides).
 
-    Ranges: every number finite, the times and K > 0, at most :data:`FRICTION_RANGES`.
+    Ranges: every number finite, the times and K > 0, ``distrust_below`` in [0, 1],
+    ``distrust_others`` in (0, 1], at most :data:`FRICTION_RANGES`.
     """
 
     use_in_qp: bool = True
@@ -101,6 +117,8 @@ class FrictionConfig:
     hold_time: float = 0.5
     recovery_time: float = 0.5
     mu_floor: float = 0.01
+    distrust_below: float = 0.0
+    distrust_others: float = 0.5
 
     def __post_init__(self) -> None:
         as_flag("use_in_qp", self.use_in_qp)
@@ -108,7 +126,7 @@ class FrictionConfig:
         if margin >= 1.0:
             raise InputError("margin", f"must be < 1. Got: {shown(self.margin)}")
         for name, high in FRICTION_RANGES.items():
-            check = as_nonnegative if name == "hold_time" else as_positive
+            check = as_nonnegative if name in ("hold_time", "distrust_below") else as_positive
             check_at_most(name, check(name, getattr(self, name)), high)
 
 
@@ -123,6 +141,8 @@ class FrictionEstimate(NamedTuple):
             caster's heading frame [N] (eq. 8), as the ground takes it from the wheel.
         normal_load: (4,) estimated normal load N_i [N].
         slipping: (4,) bool, the wheel counted as slipping this period.
+        distrusted: (4,) bool, the wheel distrusted from the next frame (at most one;
+            ``distrust_below``).
     """
 
     mu: NDArray[np.float64]
@@ -130,6 +150,7 @@ class FrictionEstimate(NamedTuple):
     contact_force: NDArray[np.float64]
     normal_load: NDArray[np.float64]
     slipping: NDArray[np.bool_]
+    distrusted: NDArray[np.bool_]
 
 
 def joint_inertias(vehicle: Vehicle) -> NDArray[np.float64]:
@@ -257,7 +278,20 @@ class FrictionEstimator:
         mu = np.where(slipping, mu + follow * (measured - mu), recovering)
         self.mu = np.minimum(np.maximum(mu, self.mu_floor), self.mu_nominal)
         self._since_slip = since
-        return FrictionEstimate(self.mu.copy(), measured, force, load, slipping)
+        return FrictionEstimate(
+            self.mu.copy(), measured, force, load, slipping, self.distrusted(self.mu)
+        )
+
+    def distrusted(self, mu: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(4,) bool: the wheel the estimates ``mu`` (4,) [-] single out (eq. N8): below
+        ``distrust_below`` times the nominal mu, every other one at least
+        ``distrust_others`` times it; none if no wheel does."""
+        cfg, nominal = self.config, self.mu_nominal
+        low = mu < cfg.distrust_below * nominal
+        high = mu >= cfg.distrust_others * nominal
+        if low.sum() == 1 and high[~low].all():
+            return low
+        return np.zeros(N_CASTERS, dtype=bool)
 
     def normal_loads(
         self, steer: NDArray[np.float64], accel: NDArray[np.float64]

@@ -113,6 +113,8 @@ class Estimator {
   double span() const { return span_; }  // [s] the window's unrounded span
   const EstimatorParams& params() const { return params_; }
   const double* hold_factors() const { return factor_; }  // (4) per wheel [-]
+  // SlipEstimator.distrust: from the next frame the joints of wheels (4) rank as held ones
+  void distrust(const bool* wheels);
   // (8) the last frame's joint rates for the friction feedforward [rad/s]: the window's
   // if params().smooth_rates, else the frame's (SlipEstimator.feedforward_rates)
   const double* feedforward_rates() const { return feedforward_rates_; }
@@ -147,6 +149,7 @@ class Estimator {
   double span_ = 0.0;
   // hysteresis: held joints, time each has agreed [s], accumulated discrepancy [rad]
   bool held_[kJoints] = {};
+  bool distrusted_[kJoints] = {};  // joints of the wheels the caller distrusts
   double agreed_[kJoints] = {}, drift_[kJoints] = {};
   // the hold's growth per wheel: its hold in multiples of hold_time, the time since its
   // last release or shortening [s] (inf: none)
@@ -408,6 +411,7 @@ struct FrictionParams {
   double mu_nominal = 0, mu_floor = 0;
   double bandwidth = 20, slip_threshold = 0.02, slip_time_constant = 0.05;
   double hold_time = 0.5, recovery_time = 0.5, margin = 0.0;
+  double distrust_below = 0.0, distrust_others = 0.5;  // [-] of mu_nominal (eq. N8)
   bool use_in_qp = true;
 };
 
@@ -417,6 +421,7 @@ struct FrictionOut {
   double* force;     // (8) (4, 2) longitudinal, lateral
   double* load;      // (4)
   bool* slipping;    // (4)
+  bool* distrusted;  // (4) the wheel distrusted from the next frame (at most one)
 };
 
 // FrictionEstimator.update of allocator/estimation/friction.py: the momentum observer of

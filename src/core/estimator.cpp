@@ -237,11 +237,16 @@ void Estimator::reset(const double* pose) {
   std::fill(jac_sum_, jac_sum_ + 24, 0.0);
   span_ = 0.0;
   std::fill(held_, held_ + kJoints, false);
+  std::fill(distrusted_, distrusted_ + kJoints, false);
   std::fill(agreed_, agreed_ + kJoints, 0.0);
   std::fill(drift_, drift_ + kJoints, 0.0);
   std::fill(factor_, factor_ + kCasters, 1.0);
   std::fill(clean_, clean_ + kCasters, HUGE_VAL);
   std::fill(feedforward_rates_, feedforward_rates_ + kJoints, 0.0);
+}
+
+void Estimator::distrust(const bool* wheels) {
+  for (int j = 0; j < kJoints; ++j) distrusted_[j] = wheels[j / 2];
 }
 
 // SlipEstimator._hold: a joint left out of a passing subset with a windowed excess rate
@@ -488,11 +493,13 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
     passed[p] = usable[p] && (variance[p] <= consensus2_ * expected[p]);
     known[p] = evaluated[p] = true;
   };
-  // the hold applies while at most kMaxHeld joints are held and the others pass together
+  // the hold applies while at most kMaxHeld joints are held (or distrusted) and the
+  // others pass together
   int n_held = 0, held_bits = 0;
   for (int j = 0; j < kJoints; ++j) {
-    n_held += held_[j] ? 1 : 0;
-    held_bits |= held_[j] ? 1 << j : 0;
+    const bool h = held_[j] || distrusted_[j];
+    n_held += h ? 1 : 0;
+    held_bits |= h ? 1 << j : 0;
   }
   bool any_held = false;
   if (n_held > 0 && n_held <= kMaxHeld) {

@@ -103,6 +103,19 @@ void FrictionEstimator::update(const double* qdot, const double* steer, const do
     out.mu[i] = mu_[i];
     out.slipping[i] = slipping;
   }
+  // FrictionEstimator.distrusted (eq. N8): the one wheel below distrust_below of the
+  // nominal mu while every other is at least distrust_others of it
+  int low = -1, n_low = 0;
+  bool others_high = true;
+  for (int i = 0; i < kCasters; ++i) {
+    if (mu_[i] < p_.distrust_below * p_.mu_nominal) {
+      low = i;
+      ++n_low;
+    } else if (!(mu_[i] >= p_.distrust_others * p_.mu_nominal)) {
+      others_high = false;
+    }
+  }
+  for (int i = 0; i < kCasters; ++i) out.distrusted[i] = n_low == 1 && others_high && i == low;
 }
 
 void FrictionEstimator::pyramid_loads(const double* mu, const double* load, double mu_pyramid,

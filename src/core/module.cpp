@@ -341,6 +341,13 @@ NB_MODULE(_core, m) {
              self.reset(p);
            },
            "pose"_a = nb::none(), "Restart at pose, forgetting past frames.")
+      .def(
+          "distrust",
+          [](PyEstimator& self, Arr<bool> wheels) {
+            self.distrust(data<bool>(wheels, "wheels", {pcv::kCasters}));
+          },
+          "wheels"_a.noconvert(),
+          "From the next frame the joints of wheels (4,) bool rank as held ones (eq. N8).")
       .def_prop_rw(
           "pose", [](const PyEstimator& self) { return new_array({3}, self.pose()); },
           [](PyEstimator& self, nb::handle pose) {

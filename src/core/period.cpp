@@ -145,6 +145,7 @@ void Period::step(const double* q, const double* qdot, double dt, const double* 
   allocator_->allocate(e.jacobian, out.law.wrench, uses_slip_ ? e.slip : kNoSlip, out.law.feedforward,
                        load, out.torques, allocation, stamps != nullptr);
   friction_->command(out.torques);
+  estimator_->distrust(out.friction.distrusted);  // eq. N8: from the next frame
   if (stamps) stamps[2] = seconds();
 }
 

@@ -349,6 +349,8 @@ void make_friction(PyFriction* self, nb::handle vehicle, nb::handle estimator) {
   p.hold_time = get(config, "hold_time");
   p.recovery_time = get(config, "recovery_time");
   p.margin = get(config, "margin");
+  p.distrust_below = get(config, "distrust_below");
+  p.distrust_others = get(config, "distrust_others");
   p.use_in_qp = nb::cast<bool>(config.attr("use_in_qp"));
   self->core = std::make_unique<pcv::FrictionEstimator>(vehicle_params(vehicle), p);
 }
@@ -409,7 +411,8 @@ struct PyPeriod {
         subset(new_array(8, 0, NPY_BOOL)), predicted(new_array(8)), jacobian(new_array(8, 3)),
         wrench(new_array(3)), feedforward(new_array(8)), acceleration(new_array(3)),
         pose_error(new_array(3)), torques(new_array(8)), mu(new_array(4)), measured(new_array(4)),
-        force(new_array(4, 2)), load(new_array(4)), slipping(new_array(4, 0, NPY_BOOL));
+        force(new_array(4, 2)), load(new_array(4)), slipping(new_array(4, 0, NPY_BOOL)),
+        distrusted(new_array(4, 0, NPY_BOOL));
     const bool naive = core->naive();
     Ref naive_copy(naive ? new_array(3) : (Py_INCREF(pose.p), pose.p));
     pcv::PeriodBuffers out;
@@ -431,6 +434,7 @@ struct PyPeriod {
     out.friction.force = force.data();
     out.friction.load = load.data();
     out.friction.slipping = slipping.data<bool>();
+    out.friction.distrusted = distrusted.data<bool>();
     pcv::AllocationResult allocation;
     core->step(q, qdot, dt, ref_pose, ref_velocity, ref_acceleration, naive_pose, out, allocation,
                stamps ? stamps + 2 : nullptr);
@@ -467,12 +471,13 @@ struct PyPeriod {
     }
     period[5].p = allocator->allocation(allocation, torques);
     {
-      Ref f[5];
+      Ref f[6];
       f[0].p = mu.release();
       f[1].p = measured.release();
       f[2].p = force.release();
       f[3].p = load.release();
       f[4].p = slipping.release();
+      f[5].p = distrusted.release();
       period[6].p = named_tuple(res.friction, f);
     }
     return nb::steal(named_tuple(res.period, period));

@@ -178,6 +178,7 @@ class PeriodComparison:
         "iterations": lambda o: o.allocation.iterations,
         "detail": lambda o: o.allocation.detail,
         "friction.slipping": lambda o: o.friction.slipping.tolist(),
+        "friction.distrusted": lambda o: o.friction.distrusted.tolist(),
     }
 
     def __init__(self):

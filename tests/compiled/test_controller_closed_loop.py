@@ -115,6 +115,41 @@ def test_the_friction_estimate_in_the_pyramids_agrees(experiment):
     assert slipping[0] > 50
 
 
+@pytest.mark.parametrize("mode", ["pinv", "qp"])
+def test_the_distrust_of_a_wheel_agrees(experiment, mode):
+    """``[controller.friction] distrust_below`` (eq. N8): on the numpy closed loop's
+    frames the compiled period distrusts the same wheel in the same periods and so
+    chooses the same subsets; wheel 1 (on ice) is distrusted in part of the run and
+    then out of the estimator's subset (but where the other wheels do not agree among
+    themselves, as for a held wheel), and no other wheel ever is distrusted."""
+    _, run_mode = _experiment_api()
+    friction = dataclasses.replace(experiment.settings.friction, distrust_below=0.25)
+    distrusting = dataclasses.replace(
+        experiment, settings=dataclasses.replace(experiment.settings, friction=friction)
+    )
+    compiled = _controller(distrusting, mode, "compiled")
+    period = experiment.plant_config.control_period
+    comparison = PeriodComparison()
+    distrusted = np.zeros(4, dtype=int)
+    wheel_1_used = [0]
+    previous = [np.zeros(4, dtype=bool)]
+
+    def on_step(k, frame, out, next_frame, truth):
+        reference = experiment.trajectory.reference(k * period)
+        comparison.add(out, compiled.step(frame.positions, frame.rates, period, reference))
+        distrusted[:] += out.friction.distrusted
+        # distrusted in the last period: this frame's subset leaves wheel 1 out
+        wheel_1_used[0] += bool(previous[0][0] and out.estimate.subset[:2].any())
+        previous[0] = out.friction.distrusted.copy()
+
+    run_mode(distrusting, mode, on_step=on_step)
+    comparison.check(TOL)
+    print(mode, distrusted, wheel_1_used)
+    assert distrusted[0] > FRAMES_PER_MODE // 10
+    assert distrusted[1:].sum() == 0
+    assert wheel_1_used[0] <= distrusted[0] // 100
+
+
 #: (frame, action) of the stream test: switches with other settings, and resets
 def _schedule(experiment):
     settings = experiment.settings

@@ -260,3 +260,33 @@ def test_feedforward_rates(vehicle, counts_per_rev, config):
             assert not np.array_equal(cmp.numpy.feedforward_rates, qdot[k])
     _assert_agree(cmp)
     assert worst <= 1e-12, worst
+
+
+@pytest.mark.parametrize("config", [EstimatorConfig(), EstimatorConfig(hold_time=0.05)])
+def test_a_distrusted_wheel(vehicle, frames, config):
+    """``distrust`` (eq. N8) in both backends: every 500 frames another wheel (or none)
+    is distrusted; the same subsets and twists, and the distrusted wheel's joints are
+    out of the subset far more often than an estimator without the distrust leaves
+    them out (not always: most of these frames have a slipping joint elsewhere, and
+    then the others do not pass together)."""
+    q, qdot, dt = frames
+    cmp = EstimatorComparison(SlipEstimator(vehicle, config), _core.Estimator(vehicle, config))
+    trusting = SlipEstimator(vehicle, config)
+    out_of_subset, out_anyway, frames_distrusted = 0, 0, 0
+    for k in range(8000):
+        if k % 500 == 0:
+            wheels = np.zeros(4, dtype=bool)
+            if (k // 500) % 5 < 4:
+                wheels[(k // 500) % 5] = True
+            cmp.numpy.distrust(wheels)
+            cmp.compiled.distrust(wheels)
+        cmp.step(q[k], qdot[k], float(dt[k]))
+        subset = trusting.estimate(q[k], qdot[k], float(dt[k]), integrate=True).subset
+        if wheels.any():
+            joints = np.repeat(wheels, 2)
+            frames_distrusted += 1
+            out_of_subset += not cmp.out.subset[joints].any()
+            out_anyway += not subset[joints].any()
+    _assert_agree(cmp)
+    assert frames_distrusted == 6500  # 13 of the 16 stretches
+    assert out_of_subset >= 5 * out_anyway, (out_of_subset, out_anyway)

@@ -236,6 +236,33 @@ def test_a_wheel_that_slipped_stays_out_until_it_has_agreed_for_hold_time(vehicl
     assert held[1000:].all()  # and released
 
 
+def test_a_distrusted_wheel_is_out_while_the_other_wheels_agree(vehicle):
+    """``distrust`` (eq. N8) on a steady drive with fine encoders: the distrusted wheel's
+    joints leave the subset from the next frame and come back when the distrust ends;
+    while roll_3 slips as well, the other six joints do not pass together, so the
+    consensus test alone decides (wheel 1 back in, roll_3 out)."""
+    twist = np.array([0.2, 0.05, 0.0])
+    steer = np.full(4, np.arctan2(twist[1], twist[0]))  # trailing: steady steering
+    rates = np.tile(vehicle.jacobian(steer) @ twist, (600, 1))
+    rates[400:, 4] += 2.0  # roll_3 spins up
+    angles = with_steer(steer) + np.cumsum(rates * DT, axis=0)
+    estimator = SlipEstimator(vehicle, EstimatorConfig())
+    wheel_1 = np.array([True, False, False, False])
+    subsets = []
+    for k, (q, qdot) in enumerate(zip(angles, rates, strict=True)):
+        if k in (100, 300):
+            estimator.distrust(wheel_1 if k == 100 else np.zeros(4, dtype=bool))
+        if k == 350:
+            estimator.distrust(wheel_1)
+        subsets.append(estimator.update(q, qdot, DT).subset)
+    subsets = np.array(subsets)
+    assert subsets[50:100].all()  # no slip: all 8 joints
+    assert not subsets[100:300, :2].any() and subsets[100:300, 2:].all()
+    assert subsets[300:350].all()  # trusted again
+    assert not subsets[350:400, :2].any()
+    assert subsets[420:, :2].all() and not subsets[420:, 4].any()
+
+
 def _reslipping_wheel(vehicle, episodes, frames):
     """Quantized frames of a steady drive in which roll_1 slips by 0.5 rad/s (2.75 cm/s
     at the contact) during each of ``episodes`` (frame ranges)."""

@@ -156,6 +156,10 @@ def test_the_pyramid_loads_scale_the_bound_to_the_estimate(vehicle):
         ("recovery_time", math.inf),
         ("mu_floor", 2.0),
         ("use_in_qp", "yes"),
+        ("distrust_below", -0.1),
+        ("distrust_below", 1.5),
+        ("distrust_others", 0.0),
+        ("distrust_others", 1.5),
     ],
 )
 def test_bad_settings_name_the_key(key, value):
@@ -164,6 +168,38 @@ def test_bad_settings_name_the_key(key, value):
     table = Table({"friction": {key: value}}, "exp.toml", "controller.")
     with pytest.raises(Exception, match=f"controller.friction.{key}"):
         controller_settings_from_table(table)
+
+
+@pytest.mark.parametrize(
+    ("mu", "expected"),
+    [
+        ([0.1, 0.8, 0.6, 0.4], [True, False, False, False]),  # one wheel stands out
+        ([0.8, 0.8, 0.19, 0.8], [False, False, True, False]),
+        ([0.1, 0.3, 0.8, 0.8], [False] * 4),  # another wheel low too: spread
+        ([0.1, 0.1, 0.8, 0.8], [False] * 4),  # two wheels on ice
+        ([0.2, 0.8, 0.8, 0.8], [False] * 4),  # at the threshold: not below it
+        ([0.8, 0.8, 0.8, 0.8], [False] * 4),
+    ],
+)
+def test_the_wheel_whose_estimate_stands_out_low_is_distrusted(vehicle, mu, expected):
+    """eq. N8 with ``distrust_below`` 0.25 and ``distrust_others`` 0.5 of mu 0.8."""
+    config = FrictionConfig(distrust_below=0.25, distrust_others=0.5)
+    estimator = FrictionEstimator(vehicle, config, mu_nominal=0.8)
+    assert estimator.distrusted(np.array(mu)).tolist() == expected
+    off = FrictionEstimator(vehicle, FrictionConfig(), mu_nominal=0.8)  # the default: off
+    assert not off.distrusted(np.array(mu)).any()
+
+
+def test_the_estimate_names_the_distrusted_wheel(vehicle):
+    """After wheel 3 slipped on mu 0.05 the update's ``distrusted`` names it (and only
+    with the distrust on)."""
+    for below, expected in ((0.25, [False, False, True, False]), (0.0, [False] * 4)):
+        estimator = FrictionEstimator(vehicle, FrictionConfig(distrust_below=below))
+        load = vehicle.normal_load_static[2]
+        for _ in range(200):
+            estimate = _update(estimator, vehicle, 0.05 * load, slipping_wheel=2)
+        assert estimate.mu[2] < 0.25 * estimator.mu_nominal
+        assert estimate.distrusted.tolist() == expected
 
 
 def test_the_controller_table_sets_it():

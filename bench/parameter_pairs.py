@@ -1,0 +1,81 @@
+"""One setting against another in a campaign table, seed by seed, per scenario and mode.
+
+::
+
+    python -m bench.parameter_pairs docs/results/suite-distrust \\
+        --axis controller.friction.distrust_below --base 0 --value 0.25
+
+For a campaign whose grid has the axis (``pcv campaign report`` pairs modes within one
+setting; this pairs settings within one mode): per scenario and mode, the mean tracking
+error E [cm] at ``--base`` and at ``--value`` over the seeds with 95 % intervals, the
+paired difference (value − base) with its interval, the seeds on which ``--value`` is
+lower, and the geometric mean of the ratios; then, per mode, the geometric mean of the
+ratios over the scenarios (docs/results.md quotes it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections import defaultdict
+
+from pcv_sim.campaign.stats import mean_interval
+from pcv_sim.campaign.table import read_rows
+
+
+def _cm(interval) -> str:
+    return f"{100 * interval.mean:.3g} ({100 * interval.low:.3g}-{100 * interval.high:.3g})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("table", help="a campaign's results folder, its runs/ or a .parquet file")
+    parser.add_argument("--axis", required=True, help="the parameter, e.g. controller.x.y")
+    parser.add_argument("--base", type=float, required=True, help="the setting compared with")
+    parser.add_argument("--value", type=float, required=True, help="the setting compared")
+    args = parser.parse_args(argv)
+    try:
+        rows = read_rows(args.table)
+    except (OSError, ValueError) as exc:
+        parser.exit(1, f"parameter_pairs: {args.table}: {exc}\n")
+    # (scenario, mode) -> seed -> {setting: E [m]}
+    errors: dict[tuple[str, str], dict[int, dict[float, float]]] = defaultdict(
+        lambda: defaultdict(dict)
+    )
+    for row in rows:
+        setting = json.loads(row["parameters"] or "{}").get(args.axis)
+        if row["status"] != "ok" or setting not in (args.base, args.value):
+            continue
+        errors[row["scenario"], row["mode"]][row["seed"]][float(setting)] = row["mean_error_m"]
+    if not errors:
+        parser.exit(1, f"parameter_pairs: no finished run with {args.axis} = {args.base} or "
+                    f"{args.value} in {args.table}\n")
+    print(f"# {args.axis}: {args.value:g} against {args.base:g}; mean E [cm] (95 % interval)")
+    print(f"| scenario | mode | {args.base:g} | {args.value:g} | paired | lower on | geo |")
+    print("|---|---|---|---|---|---:|---:|")
+    per_mode: dict[str, list[float]] = defaultdict(list)
+    for (scenario, mode), seeds in sorted(errors.items()):
+        both = [s for s in seeds.values() if len(s) == 2]
+        if not both:
+            continue
+        base = mean_interval(s[args.base] for s in both)
+        value = mean_interval(s[args.value] for s in both)
+        diff = mean_interval(s[args.value] - s[args.base] for s in both)
+        lower = sum(s[args.value] < s[args.base] for s in both)
+        geo = math.exp(sum(math.log(s[args.value] / s[args.base]) for s in both) / len(both))
+        per_mode[mode].append(geo)
+        print(
+            f"| {scenario} | {mode} | {_cm(base)} | {_cm(value)} | "
+            f"{100 * diff.mean:+.3g} ({100 * diff.low:+.3g} … {100 * diff.high:+.3g}) | "
+            f"{lower}/{len(both)} | {geo:.2f} |"
+        )
+    for mode, ratios in sorted(per_mode.items()):
+        geo = math.exp(sum(math.log(r) for r in ratios) / len(ratios))
+        print(f"# {mode}: geometric mean of the ratios over {len(ratios)} scenarios {geo:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
