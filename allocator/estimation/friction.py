@@ -100,7 +100,8 @@ class FrictionConfig:
         recovery_time: time constant of the relaxation toward the nominal mu [s].
         mu_floor: smallest estimate [-], in (0, 1].
         distrust_below: a wheel whose estimate is below this fraction of the nominal
-            mu is distrusted (module doc) [-]; 0 disables the distrust.
+            mu is distrusted (module doc) [-]; 0 disables the distrust. Default 0.25
+            (docs/results.md, "The distrust of a wheel").
         distrust_others: ... while every other wheel's estimate is at least this
             fraction of the nominal mu [-] (one wheel stands out; with several wheels
             low the slips are spread and the consensus test alone decides).
@@ -117,7 +118,7 @@ class FrictionConfig:
     hold_time: float = 0.5
     recovery_time: float = 0.5
     mu_floor: float = 0.01
-    distrust_below: float = 0.0
+    distrust_below: float = 0.25
     distrust_others: float = 0.5
 
     def __post_init__(self) -> None:

@@ -186,7 +186,9 @@ def test_the_wheel_whose_estimate_stands_out_low_is_distrusted(vehicle, mu, expe
     config = FrictionConfig(distrust_below=0.25, distrust_others=0.5)
     estimator = FrictionEstimator(vehicle, config, mu_nominal=0.8)
     assert estimator.distrusted(np.array(mu)).tolist() == expected
-    off = FrictionEstimator(vehicle, FrictionConfig(), mu_nominal=0.8)  # the default: off
+    default = FrictionEstimator(vehicle, FrictionConfig(), mu_nominal=0.8)
+    assert default.distrusted(np.array(mu)).tolist() == expected
+    off = FrictionEstimator(vehicle, FrictionConfig(distrust_below=0.0), mu_nominal=0.8)
     assert not off.distrusted(np.array(mu)).any()
 
 
