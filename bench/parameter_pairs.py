@@ -50,8 +50,11 @@ def main(argv: list[str] | None = None) -> int:
             continue
         errors[row["scenario"], row["mode"]][row["seed"]][float(setting)] = row["mean_error_m"]
     if not errors:
-        parser.exit(1, f"parameter_pairs: no finished run with {args.axis} = {args.base} or "
-                    f"{args.value} in {args.table}\n")
+        parser.exit(
+            1,
+            f"parameter_pairs: no finished run with {args.axis} = {args.base} or "
+            f"{args.value} in {args.table}\n",
+        )
     print(f"# {args.axis}: {args.value:g} against {args.base:g}; mean E [cm] (95 % interval)")
     print(f"| scenario | mode | {args.base:g} | {args.value:g} | paired | lower on | geo |")
     print("|---|---|---|---|---|---:|---:|")

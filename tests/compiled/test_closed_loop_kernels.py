@@ -132,11 +132,14 @@ def _integrate_pose(pose, twist, dt):
 def experiment():
     load_experiment, _ = _experiment_api()
     loaded = load_experiment(ROOT / "configs" / "paper.toml")
-    # run_mode's Controller is the numpy reference (the default backend is the compiled one)
+    # run_mode's Controller is the numpy reference (the default backend is the compiled one);
+    # the chain has no friction estimate, so none of its wheels is distrusted (eq. N8: the
+    # fused period's test, test_controller_closed_loop.py, covers the distrust)
+    friction = dataclasses.replace(loaded.settings.friction, distrust_below=0.0)
     return dataclasses.replace(
         loaded,
         duration=FRAMES_PER_MODE * loaded.plant_config.control_period,
-        settings=dataclasses.replace(loaded.settings, backend="numpy"),
+        settings=dataclasses.replace(loaded.settings, backend="numpy", friction=friction),
     )
 
 
