@@ -101,7 +101,7 @@ class FrictionConfig:
         mu_floor: smallest estimate [-], in (0, 1].
         distrust_below: a wheel whose estimate is below this fraction of the nominal
             mu is distrusted (module doc) [-]; 0 disables the distrust. Default 0.25
-            (docs/results.md, "The distrust of a wheel").
+            (measured in docs/estimator.md, eq. N8).
         distrust_others: ... while every other wheel's estimate is at least this
             fraction of the nominal mu [-] (one wheel stands out; with several wheels
             low the slips are spread and the consensus test alone decides).
