@@ -407,18 +407,19 @@ class PlantNode:
                 sample = next_sample(self._states, min(deadline, now + POLL_INTERVAL))
                 if sample is None:
                     continue
-            try:
-                state = wire.decode(MessageKind.ALLOCATOR_STATE, sample.payload.to_bytes())
-            except MessageError as exc:
-                self.health.count(CounterKind.STATE, "bad message", exc)
-                continue
-            if state.vehicle != self.vehicle_id:
-                self.health.count(CounterKind.STATE, "another vehicle", state.vehicle)
-                continue
-            if 0 <= state.frame_seq < count and state.frame_seq not in states:
-                wanted += 1
-                deadline = time.monotonic() + timeout
-            states[state.frame_seq] = state
+            for payload in _batch_fields(sample.payload.to_bytes()):  # PROTOTYPE
+                try:
+                    state = wire.decode(MessageKind.ALLOCATOR_STATE, payload)
+                except MessageError as exc:
+                    self.health.count(CounterKind.STATE, "bad message", exc)
+                    continue
+                if state.vehicle != self.vehicle_id:
+                    self.health.count(CounterKind.STATE, "another vehicle", state.vehicle)
+                    continue
+                if 0 <= state.frame_seq < count and state.frame_seq not in states:
+                    wanted += 1
+                    deadline = time.monotonic() + timeout
+                states[state.frame_seq] = state
         return states
 
     def close(self) -> None:
@@ -431,6 +432,24 @@ class PlantNode:
             self.frames,
             self.health.summary(),
         )
+
+
+def _batch_fields(payload: bytes) -> list[bytes]:
+    """PROTOTYPE: the field-1 payloads of a batch message (no checks)."""
+    out, i, n = [], 0, len(payload)
+    while i < n:
+        i += 1  # the tag 0x0a
+        size = shift = 0
+        while True:
+            byte = payload[i]
+            i += 1
+            size |= (byte & 0x7F) << shift
+            shift += 7
+            if byte < 0x80:
+                break
+        out.append(payload[i : i + size])
+        i += size
+    return out
 
 
 def run_plant(

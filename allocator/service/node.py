@@ -96,6 +96,19 @@ INPUT_INBOX = 64
 #: of this process, the one bringing the frame, then runs at once), and while another
 #: process contends for the CPU the loop blocks at once instead (the spin backs off).
 FRAME_SPIN = 0.002
+#: PROTOTYPE: states per message on the state key (a partial batch is flushed when the
+#: loop is about to block, on a mode switch and on stop)
+STATE_BATCH = 10
+
+
+def _state_field(payload: bytes) -> bytes:
+    """``payload`` as field 1 (length-delimited) of a batch message."""
+    size, head = len(payload), bytearray(b"\x0a")
+    while size >= 0x80:
+        head.append((size & 0x7F) | 0x80)
+        size >>= 7
+    head.append(size)
+    return bytes(head) + payload
 
 
 class AllocatorNode:
@@ -159,6 +172,7 @@ class AllocatorNode:
             session.declare_publisher(self.keys.torques, congestion_control=block, express=True)
         )
         self._state = declare(session.declare_publisher(self.keys.state, congestion_control=block))
+        self._batch: list[bytes] = []  # encoded states not yet sent (PROTOTYPE)
         declare(session.liveliness().declare_token(self.keys.alive_allocator))
         log.info(
             "allocator node %s: mode %s, solver %s, period %g s",
@@ -237,6 +251,9 @@ class AllocatorNode:
                     sample = inbox.try_recv()
                     if sample is None:
                         sample = waiting.poll(inbox.try_recv, math.inf)
+                    if sample is None and self._batch:
+                        with self._lock:
+                            self._flush_states()
                     samples = [inbox.recv() if sample is None else sample]
                     while len(samples) < FRAME_INBOX and (sample := inbox.try_recv()) is not None:
                         samples.append(sample)
@@ -246,6 +263,14 @@ class AllocatorNode:
         finally:
             done.set()
             inputs.join()
+            with self._lock:
+                self._flush_states()
+
+    def _flush_states(self) -> None:
+        """Send the states not yet sent as one batch (PROTOTYPE; the caller holds the lock)."""
+        if self._batch:
+            self._state.put(b"".join(map(_state_field, self._batch)))
+            self._batch.clear()
 
     def _serve_inputs(self, stop: threading.Event, done: threading.Event) -> None:
         """Trajectory updates, mode queries and the plant's token, in arrival order, until
@@ -401,7 +426,7 @@ class AllocatorNode:
         # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
         if not self._state.matching_status.matching:  # type: ignore[attr-defined]
             return  # nobody subscribes to the state: nothing to encode (it would go nowhere)
-        self._state.put(
+        self._batch.append(
             wire.encode(
                 MessageKind.ALLOCATOR_STATE,
                 wire.AllocatorState.from_period(
@@ -415,6 +440,8 @@ class AllocatorNode:
                 ),
             )
         )
+        if len(self._batch) >= STATE_BATCH:
+            self._flush_states()
 
     # ------------------------------------------------------------ the other inputs
     # On the inputs' thread (health: on Zenoh's callback thread); what changes the
@@ -467,6 +494,7 @@ class AllocatorNode:
             return
         try:
             with self._lock:
+                self._flush_states()  # the states of the old mode first
                 self.handler.switch(request)
         except PcvError as exc:
             self.health.count(CounterKind.MODE, "request refused", exc)
