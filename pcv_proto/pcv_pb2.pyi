@@ -316,6 +316,14 @@ class AllocatorState(_message.Message):
     schema_version: int
     def __init__(self, vehicle: _Optional[str] = ..., frame_seq: _Optional[int] = ..., frame_stamp: _Optional[float] = ..., mode: _Optional[str] = ..., solver: _Optional[str] = ..., estimated_pose_in_world: _Optional[_Union[Pose2D, _Mapping]] = ..., estimated_twist_in_body: _Optional[_Union[Twist2D, _Mapping]] = ..., slip: _Optional[_Iterable[float]] = ..., subset: _Optional[_Iterable[bool]] = ..., consensus: _Optional[bool] = ..., pose_error_in_world: _Optional[_Union[Pose2D, _Mapping]] = ..., tracking_error: _Optional[float] = ..., status: _Optional[_Union[AllocationStatus, str]] = ..., fallback_reason: _Optional[str] = ..., iterations: _Optional[int] = ..., solve_time: _Optional[float] = ..., residual: _Optional[float] = ..., timings: _Optional[_Union[PeriodTimings, _Mapping]] = ..., mu_estimate: _Optional[_Iterable[float]] = ..., schema_version: _Optional[int] = ...) -> None: ...
 
+class AllocatorStates(_message.Message):
+    __slots__ = ("states", "schema_version")
+    STATES_FIELD_NUMBER: _ClassVar[int]
+    SCHEMA_VERSION_FIELD_NUMBER: _ClassVar[int]
+    states: _containers.RepeatedCompositeFieldContainer[AllocatorState]
+    schema_version: int
+    def __init__(self, states: _Optional[_Iterable[_Union[AllocatorState, _Mapping]]] = ..., schema_version: _Optional[int] = ...) -> None: ...
+
 class ModeRequest(_message.Message):
     __slots__ = ("mode", "solver", "gains", "schema_version")
     MODE_FIELD_NUMBER: _ClassVar[int]

@@ -7,16 +7,18 @@
 This package imports protobuf, numpy and the allocator core; never Zenoh.
 """
 
-from allocator.wire.codec import KINDS, decode, encode, from_message, to_message
+from allocator.wire.codec import KINDS, decode, encode, from_message, join_states, to_message
 from allocator.wire.keys import VehicleKeys, vehicle_keys
 from allocator.wire.kinds import MessageKind
 from allocator.wire.values import (
     MAX_STAMP,
+    MAX_STATES,
     NAME_PATTERN,
     SCHEMA_VERSION,
     SUPPORTED_VERSIONS,
     TRAJECTORY_ACTIONS,
     AllocatorState,
+    AllocatorStates,
     DriverFlags,
     EncoderFrame,
     GroundTruth,
@@ -31,11 +33,13 @@ from allocator.wire.values import (
 __all__ = [
     "KINDS",
     "MAX_STAMP",
+    "MAX_STATES",
     "NAME_PATTERN",
     "SCHEMA_VERSION",
     "SUPPORTED_VERSIONS",
     "TRAJECTORY_ACTIONS",
     "AllocatorState",
+    "AllocatorStates",
     "DriverFlags",
     "EncoderFrame",
     "GroundTruth",
@@ -50,6 +54,7 @@ __all__ = [
     "decode",
     "encode",
     "from_message",
+    "join_states",
     "to_message",
     "vehicle_keys",
 ]

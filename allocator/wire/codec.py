@@ -16,7 +16,8 @@ kind                value                  message
 ``ground_truth``    :class:`GroundTruth`   ``pcv.v1.GroundTruth`` (plant -> evaluator)
 ``torque_command``  :class:`TorqueCommand` ``pcv.v1.TorqueCommand`` (allocator -> plant)
 ``trajectory``      :class:`TrajectoryUpdate` ``pcv.v1.Trajectory`` (client -> allocator)
-``allocator_state`` :class:`AllocatorState` ``pcv.v1.AllocatorState`` (allocator -> clients)
+``allocator_state`` :class:`AllocatorState` ``pcv.v1.AllocatorState`` (one period; recordings)
+``allocator_states`` :class:`AllocatorStates` ``pcv.v1.AllocatorStates`` (allocator -> clients)
 ``mode_request``    :class:`ModeRequest`   ``pcv.v1.ModeRequest`` (client -> allocator)
 ``mode_reply``      :class:`ModeReply`     ``pcv.v1.ModeReply`` (allocator -> client)
 =================== ====================== ==========================================
@@ -54,6 +55,7 @@ from allocator.wire.fields import (
     _checked_floats,
     _checked_pose,
     _checked_twist,
+    _fail,
     _floats,
     _gains,
     _gains_message,
@@ -70,9 +72,11 @@ from allocator.wire.fields import (
 from allocator.wire.kinds import MessageKind
 from allocator.wire.trajectory_codec import _trajectory_message, _trajectory_value
 from allocator.wire.values import (
+    MAX_STATES,
     SCHEMA_VERSION,
     SUPPORTED_VERSIONS,
     AllocatorState,
+    AllocatorStates,
     DriverFlags,
     EncoderFrame,
     GroundTruth,
@@ -271,6 +275,100 @@ def _allocator_state_value(message: pb.AllocatorState) -> AllocatorState:
     )
 
 
+def _version_error(version: int) -> str:
+    """Why a ``schema_version`` not in :data:`SUPPORTED_VERSIONS` is rejected."""
+    if version == 0:
+        return "missing (a payload cut short, or another message)"
+    return (
+        f"unsupported version {version}; this reader knows "
+        f"{', '.join(map(str, SUPPORTED_VERSIONS))}"
+    )
+
+
+def _state_count(count: int) -> None:
+    if count == 0:
+        raise _fail("states", "missing")
+    if count > MAX_STATES:
+        raise _fail("states", f"must have at most {MAX_STATES} states. Got: {count}")
+
+
+def _allocator_states_message(value: AllocatorStates) -> pb.AllocatorStates:
+    states = tuple(value.states)
+    _state_count(len(states))
+    message = pb.AllocatorStates()
+    vehicle = None
+    for i, state in enumerate(states):
+        try:
+            item = _allocator_state_message(state)
+        except (MessageError, InputError) as exc:
+            raise MessageError(f"states[{i}].{exc}") from None
+        if vehicle is None:
+            vehicle = item.vehicle
+        elif item.vehicle != vehicle:
+            raise _fail(
+                f"states[{i}].vehicle", f"must be {vehicle!r}, the batch's. Got: {item.vehicle!r}"
+            )
+        item.schema_version = SCHEMA_VERSION
+        message.states.append(item)
+    return message
+
+
+def _allocator_states_value(message: pb.AllocatorStates) -> AllocatorStates:
+    items = message.states
+    _state_count(len(items))
+    states: list[AllocatorState] = []
+    for i, item in enumerate(items):
+        if item.schema_version not in SUPPORTED_VERSIONS:
+            raise _fail(f"states[{i}].schema_version", _version_error(item.schema_version))
+        try:
+            state = _allocator_state_value(item)
+        except (MessageError, InputError) as exc:
+            raise MessageError(f"states[{i}].{exc}") from None
+        if i and state.vehicle != states[0].vehicle:
+            raise _fail(
+                f"states[{i}].vehicle",
+                f"must be {states[0].vehicle!r}, the batch's. Got: {state.vehicle!r}",
+            )
+        states.append(state)
+    return AllocatorStates(tuple(states))
+
+
+#: the tag of ``AllocatorStates.states`` (field 1, length-delimited) and the payload's
+#: last field, ``schema_version`` (field 100, varint) = :data:`SCHEMA_VERSION`
+_STATES_TAG, _STATES_VERSION = b"\x0a", b"\xa0\x06" + bytes([SCHEMA_VERSION])
+
+
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while value >= 0x80:
+        out.append((value & 0x7F) | 0x80)
+        value >>= 7
+    out.append(value)
+    return bytes(out)
+
+
+def join_states(payloads: list[bytes]) -> bytes:
+    """The ``allocator_states`` payload of states already encoded (each an
+    ``encode("allocator_state", ...)`` payload, in order): the bytes
+    ``encode("allocator_states", AllocatorStates(states))`` writes, without building
+    the messages again (the allocator node encodes each period's state as it answers,
+    and sends them together; tests/wire/test_state_batch.py holds the two equal). The
+    states are trusted to be of one vehicle (the writer's own).
+
+    Raises:
+        MessageError: no payload, or more than :data:`MAX_STATES`.
+    """
+    try:
+        _state_count(len(payloads))
+    except MessageError as exc:
+        raise MessageError(f"{MessageKind.ALLOCATOR_STATES}: {exc}") from None
+    parts: list[bytes] = []
+    for payload in payloads:
+        parts += (_STATES_TAG, _varint(len(payload)), payload)
+    parts.append(_STATES_VERSION)
+    return b"".join(parts)
+
+
 # ---------------------------------------------------------------- mode request and reply
 
 
@@ -328,6 +426,7 @@ WireValue: TypeAlias = (
     | TorqueCommand
     | TrajectoryUpdate
     | AllocatorState
+    | AllocatorStates
     | ModeRequest
     | ModeReply
 )
@@ -346,6 +445,9 @@ _CODECS: dict[MessageKind, _Codec] = {
     MessageKind.ALLOCATOR_STATE: _Codec(
         pb.AllocatorState, _allocator_state_message, _allocator_state_value, checks_written=True
     ),
+    MessageKind.ALLOCATOR_STATES: _Codec(
+        pb.AllocatorStates, _allocator_states_message, _allocator_states_value, checks_written=True
+    ),
     MessageKind.MODE_REQUEST: _Codec(pb.ModeRequest, _mode_request_message, _mode_request_value),
     MessageKind.MODE_REPLY: _Codec(pb.ModeReply, _mode_reply_message, _mode_reply_value),
 }
@@ -362,6 +464,7 @@ MAX_PAYLOAD_BYTES: dict[MessageKind, int] = {
     MessageKind.TORQUE_COMMAND: 64 * 1024,
     MessageKind.TRAJECTORY: 16 * 1024 * 1024,
     MessageKind.ALLOCATOR_STATE: 64 * 1024,
+    MessageKind.ALLOCATOR_STATES: 4 * 1024 * 1024,  # up to MAX_STATES states
     MessageKind.MODE_REQUEST: 64 * 1024,
     MessageKind.MODE_REPLY: 64 * 1024,
 }
@@ -398,6 +501,10 @@ def from_message(
 ) -> AllocatorState: ...
 @overload
 def from_message(
+    kind: Literal[MessageKind.ALLOCATOR_STATES, "allocator_states"], message: Message
+) -> AllocatorStates: ...
+@overload
+def from_message(
     kind: Literal[MessageKind.MODE_REQUEST, "mode_request"], message: Message
 ) -> ModeRequest: ...
 @overload
@@ -419,13 +526,7 @@ def from_message(kind: MessageKind | str, message: Message) -> WireValue:
         )
     version: int = getattr(message, "schema_version", 0)  # every pcv.v1 message has one
     if version not in SUPPORTED_VERSIONS:
-        reason = (
-            "missing (a payload cut short, or another message)"
-            if version == 0
-            else f"unsupported version {version}; this reader knows "
-            f"{', '.join(map(str, SUPPORTED_VERSIONS))}"
-        )
-        raise MessageError(f"{kind}: schema_version: {reason}")
+        raise MessageError(f"{kind}: schema_version: {_version_error(version)}")
     try:
         return codec.from_message(message)
     except MessageError as exc:
@@ -487,6 +588,10 @@ def decode(
 def decode(
     kind: Literal[MessageKind.ALLOCATOR_STATE, "allocator_state"], payload: bytes
 ) -> AllocatorState: ...
+@overload
+def decode(
+    kind: Literal[MessageKind.ALLOCATOR_STATES, "allocator_states"], payload: bytes
+) -> AllocatorStates: ...
 @overload
 def decode(
     kind: Literal[MessageKind.MODE_REQUEST, "mode_request"], payload: bytes

@@ -14,6 +14,8 @@ class MessageKind(StrEnum):
     GROUND_TRUTH = "ground_truth"  #: ``pcv.v1.GroundTruth``, plant -> evaluator
     TORQUE_COMMAND = "torque_command"  #: ``pcv.v1.TorqueCommand``, allocator -> plant
     TRAJECTORY = "trajectory"  #: ``pcv.v1.Trajectory``, client -> allocator
-    ALLOCATOR_STATE = "allocator_state"  #: ``pcv.v1.AllocatorState``, allocator -> clients
+    ALLOCATOR_STATE = "allocator_state"  #: ``pcv.v1.AllocatorState``, one period's (recordings)
+    #: ``pcv.v1.AllocatorStates``, allocator -> clients: the states of consecutive periods
+    ALLOCATOR_STATES = "allocator_states"
     MODE_REQUEST = "mode_request"  #: ``pcv.v1.ModeRequest``, client -> allocator
     MODE_REPLY = "mode_reply"  #: ``pcv.v1.ModeReply``, allocator -> client

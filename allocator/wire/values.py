@@ -25,11 +25,13 @@ if TYPE_CHECKING:
 
 __all__ = [
     "MAX_STAMP",
+    "MAX_STATES",
     "NAME_PATTERN",
     "SCHEMA_VERSION",
     "SUPPORTED_VERSIONS",
     "TRAJECTORY_ACTIONS",
     "AllocatorState",
+    "AllocatorStates",
     "DriverFlags",
     "EncoderFrame",
     "GroundTruth",
@@ -45,6 +47,8 @@ SCHEMA_VERSION = 1  #: version written by :func:`encode`
 SUPPORTED_VERSIONS = (1,)  #: versions :func:`decode` accepts
 #: [s] largest stamp accepted (about 317 years: Unix time fits, and in ns a uint64)
 MAX_STAMP = 1e10
+#: the most states of one :class:`AllocatorStates` (a reader rejects more)
+MAX_STATES = 1000
 
 
 class TrajectoryAction(StrEnum):
@@ -214,7 +218,7 @@ class PeriodTimings(NamedTuple):
 
 
 class AllocatorState(NamedTuple):
-    """The allocator's view of one period (``pcv/<vehicle>/state``).
+    """The allocator's view of one period (sent in an :class:`AllocatorStates`).
 
     Attributes:
         vehicle, frame_seq, frame_stamp: as in :class:`TorqueCommand`.
@@ -284,6 +288,18 @@ class AllocatorState(NamedTuple):
             timings or PeriodTimings(),
             None if period.friction is None else period.friction.mu,
         )
+
+
+class AllocatorStates(NamedTuple):
+    """The allocator's states of consecutive answered frames, oldest first, all of one
+    vehicle (``pcv/<vehicle>/state``: one message per ``[service] state_batch``
+    answered frames, docs/messages.md).
+
+    Attributes:
+        states: 1 .. :data:`MAX_STATES` :class:`AllocatorState` values.
+    """
+
+    states: tuple[AllocatorState, ...]
 
 
 class ModeRequest(NamedTuple):

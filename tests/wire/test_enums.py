@@ -46,6 +46,7 @@ SERIALIZED = {
         "torque_command",
         "trajectory",
         "allocator_state",
+        "allocator_states",
         "mode_request",
         "mode_reply",
     ),

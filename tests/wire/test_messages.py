@@ -24,6 +24,7 @@ from allocator.control.trajectory import Circle, Hold, Line, Sine, Waypoints, tr
 from allocator.errors import InputError, MessageError, PcvError
 from allocator.wire import (
     AllocatorState,
+    AllocatorStates,
     DriverFlags,
     EncoderFrame,
     GroundTruth,
@@ -181,6 +182,13 @@ def _sample_values() -> dict[str, object]:
         timings,
         np.array([0.8, 0.05, 0.3, 0.12]),
     )
+    without_truth = state._replace(
+        tracking_error=None,
+        mode=ControllerMode.PINV,
+        status=AllocationStatus.SATURATED,
+        iterations=0,
+        mu_estimate=None,
+    )
     return {
         "encoder_frame": EncoderFrame(
             "pcv-1",
@@ -216,13 +224,11 @@ def _sample_values() -> dict[str, object]:
         ),
         "trajectory_append": TrajectoryUpdate(TrajectoryAction.APPEND, segments[:2]),
         "allocator_state": state,
-        "allocator_state_without_truth": state._replace(
-            tracking_error=None,
-            mode=ControllerMode.PINV,
-            status=AllocationStatus.SATURATED,
-            iterations=0,
-            mu_estimate=None,
+        "allocator_state_without_truth": without_truth,
+        "allocator_states": AllocatorStates(
+            (state, without_truth._replace(frame_seq=4322, frame_stamp=4.322))
         ),
+        "allocator_states_of_one": AllocatorStates((state,)),
         "mode_request": ModeRequest(
             ControllerMode.PINV, "osqp", Gains((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
         ),
@@ -237,7 +243,8 @@ SAMPLES = _sample_values()
 
 
 def _kind(sample: str) -> str:
-    return next(kind for kind in wire.KINDS if sample.startswith(kind))
+    """The kind of a sample's name: the longest kind it starts with."""
+    return max((kind for kind in wire.KINDS if sample.startswith(kind)), key=len)
 
 
 def assert_same(actual, expected, where="value"):
@@ -251,6 +258,10 @@ def assert_same(actual, expected, where="value"):
         assert type(actual) is type(expected), where
         for name in expected._fields:
             assert_same(getattr(actual, name), getattr(expected, name), f"{where}.{name}")
+    elif isinstance(expected, tuple) and expected and all(hasattr(e, "_fields") for e in expected):
+        assert type(actual) is tuple and len(actual) == len(expected), where  # e.g. states
+        for i, (a, e) in enumerate(zip(actual, expected, strict=True)):
+            assert_same(a, e, f"{where}[{i}]")
     else:
         assert actual == expected, where
         assert type(actual) is type(expected) or isinstance(expected, float), where
@@ -565,6 +576,37 @@ BAD = [  # sample, edit of its message, the reason that the error must give
     ("allocator_state", _set("solve_time", -1.0), "allocator_state: solve_time: must be >= 0.0"),
     ("allocator_state", _clear("estimated_twist_in_body"), "estimated_twist_in_body: missing"),
     ("allocator_state", _set("solver", ""), "allocator_state: solver: missing"),
+    ("allocator_states", lambda m: m.ClearField("states"), "allocator_states: states: missing"),
+    (
+        "allocator_states",
+        lambda m: m.states[1].slip.pop(),
+        "allocator_states: states[1].slip: must have 8 values. Got: 7",
+    ),
+    (
+        "allocator_states",
+        lambda m: m.states[1].ClearField("timings"),
+        "allocator_states: states[1].timings: missing",
+    ),
+    (
+        "allocator_states",
+        lambda m: setattr(m.states[1], "vehicle", "pcv-2"),
+        "allocator_states: states[1].vehicle: must be 'pcv-1', the batch's. Got: 'pcv-2'",
+    ),
+    (
+        "allocator_states",
+        lambda m: m.states[0].ClearField("schema_version"),
+        "allocator_states: states[0].schema_version: missing",
+    ),
+    (
+        "allocator_states",
+        lambda m: setattr(m.states[1], "schema_version", 2),
+        "allocator_states: states[1].schema_version: unsupported version 2; this reader knows 1",
+    ),
+    (
+        "allocator_states",
+        lambda m: [m.states.add().CopyFrom(m.states[0]) for _ in range(999)],
+        "allocator_states: states: must have at most 1000 states. Got: 1001",
+    ),
     (
         "mode_request",
         lambda m: m.gains.kp.__setitem__(0, -1.0),
