@@ -20,7 +20,12 @@ from allocator.wire.keys import vehicle_keys
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--connect", default="tcp/127.0.0.1:7447", help="the node's endpoint")
 parser.add_argument("--vehicle", default="pcv-1", help="its vehicle id (pcv serve --vehicle)")
-parser.add_argument("--states", type=int, default=10, help="how many states to print")
+parser.add_argument(
+    "--states",
+    type=int,
+    default=10,
+    help="how many state messages to print (the newest state of each)",
+)
 parser.add_argument(
     "--timeout", type=float, default=10.0, help="seconds to wait for the mode reply, and each state"
 )
@@ -45,7 +50,8 @@ with open_session(loopback_config(connect=[args.connect])) as session:
         print("accepted" if answer.accepted else answer.reason, answer.mode, answer.solver)
 
     for _ in range(args.states):
-        state = wire.decode("allocator_state", states.get(timeout=args.timeout))
+        # a message holds the states of [service] state_batch periods, oldest first
+        state = wire.decode("allocator_states", states.get(timeout=args.timeout)).states[-1]
         x, y, psi = state.pose
         print(
             f"seq {state.frame_seq}  pose ({x:.3f}, {y:.3f})  mode {state.mode}  "

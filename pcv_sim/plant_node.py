@@ -96,7 +96,8 @@ COMMAND_SPIN = 0.002
 #: [s] after the spin, a wait sleeps this long between two polls of the inbox (the
 #: channel has no timed receive; a sleep of 100 us returns after ~150 us)
 COMMAND_SLICE = 100e-6
-#: allocator states the inbox of ``record_state`` holds; the loops drain it once a period,
+#: allocator state messages (``AllocatorStates``, a batch each) the inbox of ``record_state``
+#: holds; the loops drain it once a period,
 #: after publishing a frame (off the critical path), so it holds the states of a few periods
 STATE_INBOX = 4096
 
@@ -407,15 +408,16 @@ class PlantNode:
                 sample = next_sample(self._states, min(deadline, now + POLL_INTERVAL))
                 if sample is None:
                     continue
-            for payload in _batch_fields(sample.payload.to_bytes()):  # PROTOTYPE
-                try:
-                    state = wire.decode(MessageKind.ALLOCATOR_STATE, payload)
-                except MessageError as exc:
-                    self.health.count(CounterKind.STATE, "bad message", exc)
-                    continue
-                if state.vehicle != self.vehicle_id:
-                    self.health.count(CounterKind.STATE, "another vehicle", state.vehicle)
-                    continue
+            try:
+                batch = wire.decode(MessageKind.ALLOCATOR_STATES, sample.payload.to_bytes())
+            except MessageError as exc:
+                self.health.count(CounterKind.STATE, "bad message", exc)
+                continue
+            vehicle = batch.states[0].vehicle  # one vehicle per batch (the reader's rule)
+            if vehicle != self.vehicle_id:
+                self.health.count(CounterKind.STATE, "another vehicle", vehicle)
+                continue
+            for state in batch.states:
                 if 0 <= state.frame_seq < count and state.frame_seq not in states:
                     wanted += 1
                     deadline = time.monotonic() + timeout
@@ -432,24 +434,6 @@ class PlantNode:
             self.frames,
             self.health.summary(),
         )
-
-
-def _batch_fields(payload: bytes) -> list[bytes]:
-    """PROTOTYPE: the field-1 payloads of a batch message (no checks)."""
-    out, i, n = [], 0, len(payload)
-    while i < n:
-        i += 1  # the tag 0x0a
-        size = shift = 0
-        while True:
-            byte = payload[i]
-            i += 1
-            size |= (byte & 0x7F) << shift
-            shift += 7
-            if byte < 0x80:
-                break
-        out.append(payload[i : i + size])
-        i += size
-    return out
 
 
 def run_plant(

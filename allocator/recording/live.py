@@ -109,6 +109,18 @@ class ZenohRecorder:
         if kind is None:
             self.skipped[f"{suffix}: not a recorded key"] += 1
             return
+        if kind == MessageKind.ALLOCATOR_STATE:
+            # the key carries AllocatorStates (several periods); the recording one
+            # AllocatorState record per period, as an in-process recording
+            states = pb.AllocatorStates.FromString(payload).states
+            if not states:
+                self.skipped[f"{suffix}: no state (or not an AllocatorStates)"] += 1
+            for state in states:
+                self._write_message(suffix, kind, state.SerializeToString(), received)
+            return
+        self._write_message(suffix, kind, payload, received)
+
+    def _write_message(self, suffix: str, kind: str, payload: bytes, received: int) -> None:
         if kind == MessageKind.TRAJECTORY:
             stamp, seq = self._last_stamp, 0
         else:

@@ -138,15 +138,17 @@ def replay_to_node(
 
 
 def _states(states: queue.Queue, seqs: set, timeout: float = 2.0) -> dict:
-    """The node's states by frame seq, waiting up to ``timeout`` for those of ``seqs``."""
+    """The node's states by frame seq (its ``AllocatorStates`` unpacked), waiting up to
+    ``timeout`` for those of ``seqs``."""
     found: dict[int, wire.AllocatorState] = {}
     deadline = time.monotonic() + timeout
     while not seqs <= found.keys() and (left := deadline - time.monotonic()) > 0:
         try:
-            state = wire.decode(MessageKind.ALLOCATOR_STATE, states.get(timeout=left))
+            batch = wire.decode(MessageKind.ALLOCATOR_STATES, states.get(timeout=left))
         except queue.Empty:
             break
         except MessageError:
             continue
-        found[state.frame_seq] = state
+        for state in batch.states:
+            found[state.frame_seq] = state
     return found

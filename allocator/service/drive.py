@@ -243,8 +243,8 @@ class DriveClient:
                 return
             if kind == "state":
                 try:
-                    state = wire.decode(MessageKind.ALLOCATOR_STATE, payload)
-                    self._newest_stamp = state.frame_stamp
+                    batch = wire.decode(MessageKind.ALLOCATOR_STATES, payload)
+                    self._newest_stamp = batch.states[-1].frame_stamp
                 except MessageError:
                     pass
 
@@ -297,7 +297,7 @@ class DriveClient:
 
     def _handle(self, kind: str, payload: bytes) -> None:
         try:
-            message = MessageKind.ALLOCATOR_STATE if kind == "state" else MessageKind.GROUND_TRUTH
+            message = MessageKind.ALLOCATOR_STATES if kind == "state" else MessageKind.GROUND_TRUTH
             value = wire.decode(message, payload)
         except MessageError as exc:
             self.summary.rejected[kind] = self.summary.rejected.get(kind, 0) + 1
@@ -306,7 +306,8 @@ class DriveClient:
         if kind == "truth":
             self._pair(value.seq, truth=np.asarray(value.pose[:2], dtype=float))
         else:
-            self._on_state(value)
+            for state in value.states:  # a batch of consecutive periods, oldest first
+                self._on_state(state)
 
     def _on_state(self, state: wire.AllocatorState) -> None:
         s = self.summary

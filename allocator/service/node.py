@@ -8,7 +8,10 @@
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node subscribes to
 ``encoders`` (:class:`~allocator.wire.codec.EncoderFrame`) and ``trajectory``
 (:class:`~allocator.wire.codec.TrajectoryUpdate`), answers each frame with a
-``torques`` command carrying the frame's seq and stamp, publishes ``state``, serves
+``torques`` command carrying the frame's seq and stamp, publishes the frames' states on
+``state`` (:class:`~allocator.wire.values.AllocatorStates`, ``[service] state_batch`` per
+message; fewer when no frame was answered for :data:`STATE_PAUSE`, before a mode switch
+and when the node stops: every answered frame's state is sent, in order), serves
 the queryables ``mode`` (mode, solver and gain changes, in effect from the next
 period) and ``health`` (:mod:`allocator.service.health`), and declares the liveliness token
 ``alive/allocator``.
@@ -96,19 +99,10 @@ INPUT_INBOX = 64
 #: of this process, the one bringing the frame, then runs at once), and while another
 #: process contends for the CPU the loop blocks at once instead (the spin backs off).
 FRAME_SPIN = 0.002
-#: PROTOTYPE: states per message on the state key (a partial batch is flushed when the
-#: loop is about to block, on a mode switch and on stop)
-STATE_BATCH = 10
-
-
-def _state_field(payload: bytes) -> bytes:
-    """``payload`` as field 1 (length-delimited) of a batch message."""
-    size, head = len(payload), bytearray(b"\x0a")
-    while size >= 0x80:
-        head.append((size & 0x7F) | 0x80)
-        size >>= 7
-    head.append(size)
-    return bytes(head) + payload
+#: [s] the states not yet sent go out in a partial batch once no frame was answered for
+#: this long (checked by the inputs' thread, at least every :data:`POLL_INTERVAL`): a
+#: paused or stopped plant's last states arrive within about 0.1 s
+STATE_PAUSE = 0.02
 
 
 class AllocatorNode:
@@ -172,7 +166,11 @@ class AllocatorNode:
             session.declare_publisher(self.keys.torques, congestion_control=block, express=True)
         )
         self._state = declare(session.declare_publisher(self.keys.state, congestion_control=block))
-        self._batch: list[bytes] = []  # encoded states not yet sent (PROTOTYPE)
+        # the encoded states not yet sent (``[service] state_batch`` per message) and when
+        # the newest was added (perf_counter [s]); the loop's and the inputs' thread's
+        self._batch: list[bytes] = []
+        self._batch_size = config.state_batch
+        self._batch_added = 0.0
         declare(session.liveliness().declare_token(self.keys.alive_allocator))
         log.info(
             "allocator node %s: mode %s, solver %s, period %g s",
@@ -251,9 +249,6 @@ class AllocatorNode:
                     sample = inbox.try_recv()
                     if sample is None:
                         sample = waiting.poll(inbox.try_recv, math.inf)
-                    if sample is None and self._batch:
-                        with self._lock:
-                            self._flush_states()
                     samples = [inbox.recv() if sample is None else sample]
                     while len(samples) < FRAME_INBOX and (sample := inbox.try_recv()) is not None:
                         samples.append(sample)
@@ -267,10 +262,19 @@ class AllocatorNode:
                 self._flush_states()
 
     def _flush_states(self) -> None:
-        """Send the states not yet sent as one batch (PROTOTYPE; the caller holds the lock)."""
+        """Send the states not yet sent, in one ``AllocatorStates`` (the caller holds
+        the lock; nothing if there are none)."""
         if self._batch:
-            self._state.put(b"".join(map(_state_field, self._batch)))
+            self._state.put(wire.join_states(self._batch))
             self._batch.clear()
+
+    def _flush_paused(self) -> None:
+        """On the inputs' thread: send a partial batch if no frame was answered for
+        :data:`STATE_PAUSE` (the plant paused or stopped)."""
+        if self._batch and time.perf_counter() - self._batch_added >= STATE_PAUSE:
+            with self._lock:
+                if self._batch and time.perf_counter() - self._batch_added >= STATE_PAUSE:
+                    self._flush_states()
 
     def _serve_inputs(self, stop: threading.Event, done: threading.Event) -> None:
         """Trajectory updates, mode queries and the plant's token, in arrival order, until
@@ -284,6 +288,7 @@ class AllocatorNode:
             if stop.is_set():
                 self._close_inbox()
                 return
+            self._flush_paused()
             try:
                 kind, item = self._inputs.get(timeout=POLL_INTERVAL)
             except queue.Empty:
@@ -440,7 +445,8 @@ class AllocatorNode:
                 ),
             )
         )
-        if len(self._batch) >= STATE_BATCH:
+        self._batch_added = time.perf_counter()
+        if len(self._batch) >= self._batch_size:
             self._flush_states()
 
     # ------------------------------------------------------------ the other inputs
@@ -494,7 +500,7 @@ class AllocatorNode:
             return
         try:
             with self._lock:
-                self._flush_states()  # the states of the old mode first
+                self._flush_states()  # the old settings' states out before the reply
                 self.handler.switch(request)
         except PcvError as exc:
             self.health.count(CounterKind.MODE, "request refused", exc)
@@ -519,8 +525,13 @@ class AllocatorNode:
 
     def close(self) -> None:
         """Undeclare the token, publishers, subscribers and queryables (idempotent); the
-        frame inbox first (a full inbox holds Zenoh's receiving thread)."""
+        frame inbox first (a full inbox holds Zenoh's receiving thread); the states not
+        yet sent go out before."""
+        import zenoh
+
         self._close_inbox()
+        with self._lock, contextlib.suppress(zenoh.ZError):
+            self._flush_states()
         self._declarations.close()
         log.info(
             "allocator node %s stopped: %d frame(s) answered; counts: %s",

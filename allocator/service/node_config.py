@@ -17,6 +17,7 @@ from allocator.control.trajectory import Trajectory, trajectory_from_table
 from allocator.errors import UnknownModeError, shown
 from allocator.model.vehicle import Vehicle, vehicle_of_experiment
 from allocator.wire.keys import vehicle_keys
+from allocator.wire.values import MAX_STATES
 
 DEFAULT_VEHICLE = "pcv-1"
 DEFAULT_CONTROL_PERIOD = 1e-3  # [s], the plant's default ``[plant] control_period``
@@ -28,6 +29,11 @@ DEFAULT_MAX_START_DISTANCE = 2.0
 DEFAULT_MAX_START_HEADING_DEG = 45.0
 #: [m] and [deg]: the largest values the two keys take (a bound is a bound)
 MAX_START_DISTANCE, MAX_START_HEADING_DEG = 100.0, 180.0
+#: default ``[service] state_batch``: answered frames per ``AllocatorStates`` message on
+#: ``pcv/<vehicle>/state`` (1 .. ``wire.MAX_STATES``; 1: one message per frame). At 1 kHz a
+#: state waits at most 10 ms; a third message per period on the two nodes' CPUs cost the
+#: lockstep step ~40 us (docs/performance.md, "The state stream in batches")
+DEFAULT_STATE_BATCH = 10
 
 
 @dataclass(frozen=True)
@@ -47,6 +53,8 @@ class NodeConfig:
         max_start_distance: [m] a replacing trajectory whose start is farther than
             this from the pose estimate is rejected (``[service]``, issue 14).
         max_start_heading: [rad] the same for its start heading.
+        state_batch: answered frames per ``AllocatorStates`` message (``[service]``;
+            :class:`~allocator.service.node.AllocatorNode`: when a partial one is sent).
     """
 
     vehicle_id: str
@@ -58,6 +66,7 @@ class NodeConfig:
     start_pose: tuple = (0.0, 0.0, 0.0)
     max_start_distance: float = DEFAULT_MAX_START_DISTANCE
     max_start_heading: float = math.radians(DEFAULT_MAX_START_HEADING_DEG)
+    state_batch: int = DEFAULT_STATE_BATCH
 
 
 def load_node_config(
@@ -70,7 +79,8 @@ def load_node_config(
     ``encoder_noise_std``) to match the estimator's angle noise as
     ``pcv_sim.experiment`` does, and ``[service]``: ``max_start_distance`` [m] in
     (0, :data:`MAX_START_DISTANCE`] and ``max_start_heading_deg`` in (0,
-    :data:`MAX_START_HEADING_DEG`]. ``mode`` defaults to the file's first mode.
+    :data:`MAX_START_HEADING_DEG`], ``state_batch`` in [1, ``wire.MAX_STATES``]. ``mode``
+    defaults to the file's first mode.
 
     Raises:
         ConfigError: naming the file, the key and the value.
@@ -100,7 +110,7 @@ def load_node_config(
     vehicle_keys(vehicle_id)  # checks the id
     start = tuple(trajectory.start_pose) if trajectory is not None else (0.0, 0.0, 0.0)
     service = root.table("service", required=False)
-    service.reject_unknown({"max_start_distance", "max_start_heading_deg"})
+    service.reject_unknown({"max_start_distance", "max_start_heading_deg", "state_batch"})
     distance = service.number(
         "max_start_distance",
         DEFAULT_MAX_START_DISTANCE,
@@ -115,6 +125,9 @@ def load_node_config(
         strict_low=True,
         high=MAX_START_HEADING_DEG,
     )
+    state_batch = service.integer("state_batch", DEFAULT_STATE_BATCH, low=1)
+    if state_batch > MAX_STATES:
+        raise service.error("state_batch", f"must be at most {MAX_STATES}", state_batch)
     return NodeConfig(
         vehicle_id,
         vehicle,
@@ -125,4 +138,5 @@ def load_node_config(
         start,
         distance,
         math.radians(heading),
+        state_batch,
     )

@@ -90,12 +90,13 @@ class Party:
                 self.keys.torques,
                 lambda s: self.torques.put(wire.decode("torque_command", s.payload.to_bytes())),
             ),
-            self.session.declare_subscriber(
-                self.keys.state,
-                lambda s: self.states.put(wire.decode("allocator_state", s.payload.to_bytes())),
-            ),
+            self.session.declare_subscriber(self.keys.state, self._on_states),
         ]
         self._publishers: dict[str, object] = {}
+
+    def _on_states(self, sample) -> None:  # an AllocatorStates: the states of a few periods
+        for state in wire.decode("allocator_states", sample.payload.to_bytes()).states:
+            self.states.put(state)
 
     @property
     def linked(self) -> bool:

@@ -314,6 +314,8 @@ def test_pcv_record_on_a_live_zenoh_session_records_a_replayable_run(tmp_path):
     assert counts["foxglove/estimated_pose"] == counts["foxglove/truth_pose"] == 301
     frames = recording.values("encoders")
     assert [f.seq for f in frames] == list(range(301))
+    # one record per state, in order, whatever the node's state_batch (its messages hold 10)
+    assert [s.frame_seq for s in recording.values("state")] == list(range(301))
     for suffix in ("encoders", "torques", "truth"):
         times = [m.log_time for m in recording.topic(suffix)]
         assert times == sorted(times) and times[-1] == round(frames[-1].stamp * 1e9)

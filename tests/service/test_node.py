@@ -311,7 +311,8 @@ def test_mode_change_takes_effect_on_the_next_period_and_shows_in_the_state():
         current = c.mode("veh-a", wire.ModeRequest())
         assert current.accepted and current.mode == "pinv" and current.solver == "daqp"
         c.send("veh-a", frame("veh-a", 0))
-        _, state = c.next(c.states, "allocator_state")
+        _, batch = c.next(c.states, "allocator_states")  # a partial batch: no frame follows
+        (state,) = batch.states
         assert state.frame_seq == 0 and state.mode == "pinv"
         c.next(c.torques, "torque_command")
 
@@ -325,6 +326,7 @@ def test_mode_change_takes_effect_on_the_next_period_and_shows_in_the_state():
         assert tuple(reply.gains.kp) == (9.0, 9.0, 1.0)
         c.send("veh-a", frame("veh-a", 1))
         _, command = c.next(c.torques, "torque_command")
-        _, state = c.next(c.states, "allocator_state")
+        _, batch = c.next(c.states, "allocator_states")
+        (state,) = batch.states
         assert command.frame_seq == 1 and command.mode == "qp"
         assert state.frame_seq == 1 and state.mode == "qp" and state.solver == "daqp"

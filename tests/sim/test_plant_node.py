@@ -50,17 +50,40 @@ def test_a_long_runs_backlog_of_states_is_collected_whole():
     fixed deadline for the whole backlog. 50,000 queued states (50 s at 1 kHz) in order,
     with a deadline that only has to cover the gap between two states."""
     count = 50_000
-    state = SAMPLES["allocator_state"]
-    payloads = [wire.encode("allocator_state", state._replace(frame_seq=k)) for k in range(count)]
-    node = _node_with_states(payloads)
+    node = _node_with_states(_batches(range(count), 10))
     got = node.states(count, threading.Event(), timeout=5.0)
     assert sorted(got) == list(range(count))
 
 
-def test_states_stop_waiting_when_none_arrive_for_the_timeout():
-    node = _node_with_states(
-        [wire.encode("allocator_state", SAMPLES["allocator_state"]._replace(frame_seq=0))]
+def _batches(seqs, size: int) -> list[bytes]:
+    """``AllocatorStates`` payloads of the states of ``seqs``, ``size`` per message (the
+    last one partial), as the allocator node sends them."""
+    state, seqs = SAMPLES["allocator_state"], list(seqs)
+    payloads = [wire.encode("allocator_state", state._replace(frame_seq=k)) for k in seqs]
+    return [wire.join_states(payloads[i : i + size]) for i in range(0, len(payloads), size)]
+
+
+@pytest.mark.parametrize("size", [1, 3, 10])
+def test_every_state_of_every_batch_is_recorded_by_its_frame(size):
+    node = _node_with_states(_batches(range(25), size))  # 25: a partial last batch but size 1
+    got = node.states(25, threading.Event(), timeout=5.0)
+    assert list(got) == list(range(25))  # in order
+    assert all(state.frame_seq == seq for seq, state in got.items())
+
+
+def test_a_malformed_or_foreign_batch_is_counted_and_the_others_recorded():
+    good = _batches(range(4), 2)
+    foreign = wire.join_states(
+        [wire.encode("allocator_state", SAMPLES["allocator_state"]._replace(vehicle="pcv-2"))]
     )
+    node = _node_with_states([good[0], good[1][:-3], foreign, b"", *_batches([2, 3], 2)])
+    got = node.states(4, threading.Event(), timeout=5.0)
+    assert sorted(got) == [0, 1, 2, 3]
+    assert node.health.rejected() == {"state: bad message": 2, "state: another vehicle": 1}
+
+
+def test_states_stop_waiting_when_none_arrive_for_the_timeout():
+    node = _node_with_states(_batches([0], 10))
     got = node.states(3, threading.Event(), timeout=0.3)
     assert sorted(got) == [0]  # frames 1 and 2 never came: the caller reports them missing
 
