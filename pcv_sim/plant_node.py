@@ -96,7 +96,8 @@ COMMAND_SPIN = 0.002
 #: [s] after the spin, a wait sleeps this long between two polls of the inbox (the
 #: channel has no timed receive; a sleep of 100 us returns after ~150 us)
 COMMAND_SLICE = 100e-6
-#: allocator states the inbox of ``record_state`` holds; the loops drain it once a period,
+#: allocator state messages (``AllocatorStates``, a batch each) the inbox of ``record_state``
+#: holds; the loops drain it once a period,
 #: after publishing a frame (off the critical path), so it holds the states of a few periods
 STATE_INBOX = 4096
 
@@ -408,17 +409,19 @@ class PlantNode:
                 if sample is None:
                     continue
             try:
-                state = wire.decode(MessageKind.ALLOCATOR_STATE, sample.payload.to_bytes())
+                batch = wire.decode(MessageKind.ALLOCATOR_STATES, sample.payload.to_bytes())
             except MessageError as exc:
                 self.health.count(CounterKind.STATE, "bad message", exc)
                 continue
-            if state.vehicle != self.vehicle_id:
-                self.health.count(CounterKind.STATE, "another vehicle", state.vehicle)
+            vehicle = batch.states[0].vehicle  # one vehicle per batch (the reader's rule)
+            if vehicle != self.vehicle_id:
+                self.health.count(CounterKind.STATE, "another vehicle", vehicle)
                 continue
-            if 0 <= state.frame_seq < count and state.frame_seq not in states:
-                wanted += 1
-                deadline = time.monotonic() + timeout
-            states[state.frame_seq] = state
+            for state in batch.states:
+                if 0 <= state.frame_seq < count and state.frame_seq not in states:
+                    wanted += 1
+                    deadline = time.monotonic() + timeout
+                states[state.frame_seq] = state
         return states
 
     def close(self) -> None:

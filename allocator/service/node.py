@@ -8,7 +8,10 @@
 Under ``pcv/<vehicle>/`` (:mod:`allocator.wire.keys`) the node subscribes to
 ``encoders`` (:class:`~allocator.wire.codec.EncoderFrame`) and ``trajectory``
 (:class:`~allocator.wire.codec.TrajectoryUpdate`), answers each frame with a
-``torques`` command carrying the frame's seq and stamp, publishes ``state``, serves
+``torques`` command carrying the frame's seq and stamp, publishes the frames' states on
+``state`` (:class:`~allocator.wire.values.AllocatorStates`, ``[service] state_batch`` per
+message; fewer when no frame was answered for :data:`STATE_PAUSE`, before a mode switch
+and when the node stops: every answered frame's state is sent, in order), serves
 the queryables ``mode`` (mode, solver and gain changes, in effect from the next
 period) and ``health`` (:mod:`allocator.service.health`), and declares the liveliness token
 ``alive/allocator``.
@@ -96,6 +99,10 @@ INPUT_INBOX = 64
 #: of this process, the one bringing the frame, then runs at once), and while another
 #: process contends for the CPU the loop blocks at once instead (the spin backs off).
 FRAME_SPIN = 0.002
+#: [s] the states not yet sent go out in a partial batch once no frame was answered for
+#: this long (checked by the inputs' thread, at least every :data:`POLL_INTERVAL`): a
+#: paused or stopped plant's last states arrive within about 0.1 s
+STATE_PAUSE = 0.02
 
 
 class AllocatorNode:
@@ -159,6 +166,11 @@ class AllocatorNode:
             session.declare_publisher(self.keys.torques, congestion_control=block, express=True)
         )
         self._state = declare(session.declare_publisher(self.keys.state, congestion_control=block))
+        # the encoded states not yet sent (``[service] state_batch`` per message) and when
+        # the newest was added (perf_counter [s]); the loop's and the inputs' thread's
+        self._batch: list[bytes] = []
+        self._batch_size = config.state_batch
+        self._batch_added = 0.0
         declare(session.liveliness().declare_token(self.keys.alive_allocator))
         log.info(
             "allocator node %s: mode %s, solver %s, period %g s",
@@ -246,6 +258,23 @@ class AllocatorNode:
         finally:
             done.set()
             inputs.join()
+            with self._lock:
+                self._flush_states()
+
+    def _flush_states(self) -> None:
+        """Send the states not yet sent, in one ``AllocatorStates`` (the caller holds
+        the lock; nothing if there are none)."""
+        if self._batch:
+            self._state.put(wire.join_states(self._batch))
+            self._batch.clear()
+
+    def _flush_paused(self) -> None:
+        """On the inputs' thread: send a partial batch if no frame was answered for
+        :data:`STATE_PAUSE` (the plant paused or stopped)."""
+        if self._batch and time.perf_counter() - self._batch_added >= STATE_PAUSE:
+            with self._lock:
+                if self._batch and time.perf_counter() - self._batch_added >= STATE_PAUSE:
+                    self._flush_states()
 
     def _serve_inputs(self, stop: threading.Event, done: threading.Event) -> None:
         """Trajectory updates, mode queries and the plant's token, in arrival order, until
@@ -259,6 +288,7 @@ class AllocatorNode:
             if stop.is_set():
                 self._close_inbox()
                 return
+            self._flush_paused()
             try:
                 kind, item = self._inputs.get(timeout=POLL_INTERVAL)
             except queue.Empty:
@@ -401,7 +431,7 @@ class AllocatorNode:
         # zenoh's stub types matching_status as bool; it is a MatchingStatus (.matching)
         if not self._state.matching_status.matching:  # type: ignore[attr-defined]
             return  # nobody subscribes to the state: nothing to encode (it would go nowhere)
-        self._state.put(
+        self._batch.append(
             wire.encode(
                 MessageKind.ALLOCATOR_STATE,
                 wire.AllocatorState.from_period(
@@ -415,6 +445,9 @@ class AllocatorNode:
                 ),
             )
         )
+        self._batch_added = time.perf_counter()
+        if len(self._batch) >= self._batch_size:
+            self._flush_states()
 
     # ------------------------------------------------------------ the other inputs
     # On the inputs' thread (health: on Zenoh's callback thread); what changes the
@@ -467,6 +500,7 @@ class AllocatorNode:
             return
         try:
             with self._lock:
+                self._flush_states()  # the old settings' states out before the reply
                 self.handler.switch(request)
         except PcvError as exc:
             self.health.count(CounterKind.MODE, "request refused", exc)
@@ -491,8 +525,13 @@ class AllocatorNode:
 
     def close(self) -> None:
         """Undeclare the token, publishers, subscribers and queryables (idempotent); the
-        frame inbox first (a full inbox holds Zenoh's receiving thread)."""
+        frame inbox first (a full inbox holds Zenoh's receiving thread); the states not
+        yet sent go out before."""
+        import zenoh
+
         self._close_inbox()
+        with self._lock, contextlib.suppress(zenoh.ZError):
+            self._flush_states()
         self._declarations.close()
         log.info(
             "allocator node %s stopped: %d frame(s) answered; counts: %s",
