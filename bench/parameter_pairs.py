@@ -29,34 +29,47 @@ def _cm(interval) -> str:
     return f"{100 * interval.mean:.3g} ({100 * interval.low:.3g}-{100 * interval.high:.3g})"
 
 
+def _setting(text: str) -> float | str:
+    """A setting as the table's parameters hold it: a number, else the text."""
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def _shown(setting: float | str) -> str:
+    return f"{setting:g}" if isinstance(setting, float) else setting
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("table", help="a campaign's results folder, its runs/ or a .parquet file")
     parser.add_argument("--axis", required=True, help="the parameter, e.g. controller.x.y")
-    parser.add_argument("--base", type=float, required=True, help="the setting compared with")
-    parser.add_argument("--value", type=float, required=True, help="the setting compared")
+    parser.add_argument("--base", type=_setting, required=True, help="the setting compared with")
+    parser.add_argument("--value", type=_setting, required=True, help="the setting compared")
     args = parser.parse_args(argv)
     try:
         rows = read_rows(args.table)
     except (OSError, ValueError) as exc:
         parser.exit(1, f"parameter_pairs: {args.table}: {exc}\n")
     # (scenario, mode) -> seed -> {setting: E [m]}
-    errors: dict[tuple[str, str], dict[int, dict[float, float]]] = defaultdict(
+    errors: dict[tuple[str, str], dict[int, dict[float | str, float]]] = defaultdict(
         lambda: defaultdict(dict)
     )
     for row in rows:
         setting = json.loads(row["parameters"] or "{}").get(args.axis)
         if row["status"] != "ok" or setting not in (args.base, args.value):
             continue
-        errors[row["scenario"], row["mode"]][row["seed"]][float(setting)] = row["mean_error_m"]
+        errors[row["scenario"], row["mode"]][row["seed"]][setting] = row["mean_error_m"]
     if not errors:
         parser.exit(
             1,
             f"parameter_pairs: no finished run with {args.axis} = {args.base} or "
             f"{args.value} in {args.table}\n",
         )
-    print(f"# {args.axis}: {args.value:g} against {args.base:g}; mean E [cm] (95 % interval)")
-    print(f"| scenario | mode | {args.base:g} | {args.value:g} | paired | lower on | geo |")
+    base_name, value_name = _shown(args.base), _shown(args.value)
+    print(f"# {args.axis}: {value_name} against {base_name}; mean E [cm] (95 % interval)")
+    print(f"| scenario | mode | {base_name} | {value_name} | paired | lower on | geo |")
     print("|---|---|---|---|---|---:|---:|")
     per_mode: dict[str, list[float]] = defaultdict(list)
     for (scenario, mode), seeds in sorted(errors.items()):

@@ -4,7 +4,7 @@
 
     python -m bench.slip_onset configs/scenarios/paper-4096.toml --seed 3 --mode qp
                                [--start 7.5] [--end 9.5] [--step 0.25]
-                               [--distrust-below 0.25]
+                               [--distrust-below 0.25] [--subset-order joints]
 
 Runs one mode up to ``--end`` simulated seconds (compiled backend) and prints, per
 ``--step`` from ``--start``: the estimated minus the true heading at the step's end
@@ -32,6 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--end", type=float, default=9.5, help="[s]")
     parser.add_argument("--step", type=float, default=0.25, help="[s]")
     parser.add_argument("--distrust-below", type=float, default=None, help="default: the file's")
+    parser.add_argument("--subset-order", choices=("joints", "wheels"), default=None)
     args = parser.parse_args(argv)
     if not 0.0 <= args.start < args.end or args.step <= 0.0:
         parser.error("need 0 <= --start < --end and --step > 0")
@@ -43,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.distrust_below is not None:
         friction = dataclasses.replace(settings.friction, distrust_below=args.distrust_below)
         settings = dataclasses.replace(settings, friction=friction)
+    if args.subset_order is not None:
+        estimator = dataclasses.replace(settings.estimator, subset_order=args.subset_order)
+        settings = dataclasses.replace(settings, estimator=estimator)
     seed = experiment.seed if args.seed is None else args.seed
     experiment = dataclasses.replace(experiment, seed=seed, duration=args.end, settings=settings)
     rows = []

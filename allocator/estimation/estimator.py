@@ -18,7 +18,10 @@ field of :class:`EstimatorConfig`; docs/estimator.md has the reasoning):
   triple variance is explained by encoder noise, ``var_p <= k^2 noise_p``, where
   ``noise_p`` is the mean propagated noise variance of that subset's triples;
   within that M, the subset of least variance (eq. 16). If no subset passes, the
-  least-variance subset of M = 4 is used and ``consensus`` is False.
+  least-variance subset of M = 4 is used and ``consensus`` is False. With
+  ``subset_order = "wheels"`` the passing subsets rank by the number of wheels with a
+  joint left out instead of by M (a creeping wheel then goes out whole rather than one
+  gripping joint with a biased yaw rate; docs/estimator.md, eq. N9).
 * **Slip-ratio guard.** ``s_j = (qdot_meas - qdot_pred) / max(|qdot_pred|, floor_j)``,
   clipped to ``[-slip_max, slip_max]``: the paper's eq. (23) where the predicted
   rate is large, a scaled rate error where it is near zero (steering joints). The
@@ -109,6 +112,10 @@ def _cofactor_gathers() -> NDArray[np.float64]:
 _TRIPLE_GATHER = np.vstack([_cofactor_gathers(), (3 * TRIPLES[:, :, None] + np.arange(3)).ravel()])
 # subset choice: passing subsets rank by decreasing M, failing ones after them (M = 4 first)
 _TIER_PASSED = (N_JOINTS - SUBSET_SIZES).astype(float)
+# subset_order = "wheels": passing subsets rank by the wheels with a joint left out instead
+_TIER_WHEELS = (~SUBSET_MASKS).reshape(-1, N_JOINTS // 2, 2).any(axis=2).sum(axis=1).astype(float)
+#: values of :attr:`EstimatorConfig.subset_order`
+SUBSET_ORDERS = ("joints", "wheels")
 _TIER_FAILED = np.where(SUBSET_SIZES == 4, 10.0, 100.0)
 # _SELECT[p] = [mask of subset p; all joints], to sum least-squares terms in one matmul
 _SELECT = np.stack([SUBSET_MASKS, np.ones_like(SUBSET_MASKS)], axis=1).astype(float)  # (163, 2, 8)
@@ -203,6 +210,11 @@ class EstimatorConfig:
             beyond :data:`MIN_WINDOW_TIME` (coarse encoders, whose per-frame count
             differences make ``tanh(qdot / coulomb_smoothing)`` a train of full
             Coulomb torques; docs/estimator.md, eq. N7), else the frame's.
+        subset_order: the first key of the choice among the subsets that pass the
+            consensus test: ``"joints"`` (default), the most joints (eq. 16's largest M);
+            ``"wheels"``, the fewest wheels with a joint left out (a whole wheel out
+            ranks with one of its joints out), then, as for either, the least variance
+            (docs/estimator.md, eq. N9).
         spike_gate: when a joint of the chosen subset has a current rate off the
             subset's twist by more than ``spike_gate`` rate-noise stds, the frame's
             twist is the window's instead (an encoder glitch: the windowed subset
@@ -231,6 +243,7 @@ class EstimatorConfig:
     hold_growth: float = 1.0
     hold_cap: float = 16.0
     smooth_rates: bool | None = None
+    subset_order: str = "joints"
 
     def __post_init__(self) -> None:
         for name in (
@@ -265,6 +278,11 @@ class EstimatorConfig:
         if self.smooth_rates is not None and not isinstance(self.smooth_rates, bool):
             raise InputError(
                 "smooth_rates", f"must be true, false or unset. Got: {shown(self.smooth_rates)}"
+            )
+        if self.subset_order not in SUBSET_ORDERS:
+            raise InputError(
+                "subset_order",
+                f"must be one of {', '.join(SUBSET_ORDERS)}. Got: {shown(self.subset_order)}",
             )
 
 
@@ -353,6 +371,8 @@ class SlipEstimator:
         self._noise_cache: dict[float, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self._min_volume2 = self.config.min_volume**2
         self._consensus2 = self.config.consensus_factor**2
+        # the passing subsets' first key (subset_order): joints left out, or wheels touched
+        self._tier_passed = _TIER_WHEELS if self.config.subset_order == "wheels" else _TIER_PASSED
         # [rad^2] an angle discrepancy's noise: two readings each of the measured and
         # of the predicted angle
         self._hold_noise2 = 4.0 * self._angle_noise**2
@@ -507,7 +527,7 @@ class SlipEstimator:
         # at most MAX_HELD joints are held and all the others pass the test together
         # (else the slips are spread over the wheels and the test alone decides).
         rank = variance / (np.abs(variance) + (float(noise_var[0]) + 1e-300))  # [0] is all 8
-        tier = np.where(passed, _TIER_PASSED, _TIER_FAILED + 1e4 * ~usable)
+        tier = np.where(passed, self._tier_passed, _TIER_FAILED + 1e4 * ~usable)
         held = self._held | self._distrusted
         if 0 < held.sum() <= MAX_HELD and passed[_SUBSET_OF_BITS[int(_BITS @ ~held)]]:
             tier = tier + np.where(passed, 5.0, 1.0) * SUBSET_MASKS[:, held].any(axis=1)

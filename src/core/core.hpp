@@ -81,6 +81,7 @@ struct EstimatorParams {
   double hold_growth = 1.0;  // [-] a wheel held again soon: its hold times this; 1: none
   double hold_cap = 16.0;    // [-] the longest hold in multiples of hold_time
   bool smooth_rates = false;  // the friction feedforward on the window's rates (resolved)
+  bool wheel_order = false;   // subset_order "wheels": passing subsets by wheels touched
 };
 
 struct EstimateOut {

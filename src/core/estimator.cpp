@@ -24,6 +24,7 @@ struct Tables {
   std::array<int, kSubsets> sizes{};
   std::array<std::vector<int>, kSubsets> members;  // triples inside each subset
   std::array<double, kSubsets> tier_passed{}, tier_failed{};
+  std::array<double, kSubsets> tier_wheels{};  // wheels with a joint left out (subset_order)
   std::array<int, 1 << kJoints> subset_of_bits{};  // subset index by joint bits (-1: M < 4)
   // The subset loop's gathers, fixed by the subset table (not by the frame): all
   // subsets' members one after the other (subset p's from member_start[p], ascending),
@@ -75,6 +76,7 @@ struct Tables {
         if (masks[s][tr[0]] && masks[s][tr[1]] && masks[s][tr[2]]) members[s].push_back(t);
       }
       tier_passed[s] = static_cast<double>(kJoints - sizes[s]);
+      for (int i = 0; i < kCasters; ++i) tier_wheels[s] += (masks[s][2 * i] && masks[s][2 * i + 1]) ? 0.0 : 1.0;
       tier_failed[s] = sizes[s] == 4 ? 10.0 : 100.0;
     }
     int n_members = 0, n_rows = 0;
@@ -510,7 +512,8 @@ void Estimator::estimate(const double* q, const double* qdot, double dt, bool in
   const double rank_offset = noise_var[0] + 1e-300;  // [0] is all 8 joints
   // score[p] if it passes / fails (the tier is finite: NaN only by the rank, either way)
   auto score_of = [&](int p, bool pass, double rank) {
-    double tier = pass ? tab.tier_passed[p] : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
+    const double passing = params_.wheel_order ? tab.tier_wheels[p] : tab.tier_passed[p];
+    double tier = pass ? passing : tab.tier_failed[p] + (usable[p] ? 0.0 : 1e4);
     if (any_held && (tab.joint_bits[p] & held_bits) != 0)  // hysteresis: after the subsets
       tier += pass ? 5.0 : 1.0;                            // without a held joint
     return tier + rank;

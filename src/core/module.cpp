@@ -172,6 +172,7 @@ void make_estimator(PyEstimator* self, nb::handle vehicle, nb::handle config_in,
   e.hold_cap = number(config, "hold_cap");
   nb::object smooth = config.attr("smooth_rates");  // None: SlipEstimator.smooth_rates
   e.smooth_rates = smooth.is_none() ? coarse : nb::cast<bool>(smooth);
+  e.wheel_order = config.attr("subset_order").equal(nb::str("wheels"));
   double pose[3];
   pose_of(pose_in, pose);
   new (self) PyEstimator(v, e, pose);

@@ -88,8 +88,10 @@ def test_per_frame_estimator_window_1(vehicle, frames):
             rate_noise_floor=1e-2,
             spike_gate=1e6,
         ),
+        EstimatorConfig(subset_order="wheels"),
+        EstimatorConfig(subset_order="wheels", hold_time=0.05),
     ],
-    ids=["window3-tight", "window25-noisy"],
+    ids=["window3-tight", "window25-noisy", "wheel-order", "wheel-order-hold"],
 )
 def test_other_settings(vehicle, frames, config):
     q, qdot, dt = frames

@@ -391,3 +391,25 @@ def test_the_friction_feedforward_rates_are_the_window_s_on_coarse_encoders(vehi
     assert rates(vehicle, EstimatorConfig(smooth_rates=True))[0]
     with pytest.raises(InputError, match="smooth_rates"):
         EstimatorConfig(smooth_rates=1)
+
+
+def test_subset_order_ranks_a_whole_wheel_with_one_of_its_joints(vehicle):
+    """``subset_order`` (docs/estimator.md, eq. N9) on a steady drive where roll_1 and
+    steer_1 both read a small excess (wheel 1 creeping): the two orders may choose
+    differently, but with "wheels" no subset leaving out a joint of another wheel is
+    chosen while leaving out wheel 1 passes; a bad value names the key."""
+    twist = np.array([0.2, 0.05, 0.0])
+    steer = np.full(4, np.arctan2(twist[1], twist[0]))
+    rates = np.tile(vehicle.jacobian(steer) @ twist, (300, 1))
+    rates[100:, 0] += 0.3  # [rad/s] roll_1
+    rates[100:, 1] += 0.05  # [rad/s] steer_1
+    angles = with_steer(steer) + np.cumsum(rates * DT, axis=0)
+    estimator = SlipEstimator(vehicle, EstimatorConfig(subset_order="wheels"))
+    subsets = np.array(
+        [estimator.update(q, qdot, DT).subset for q, qdot in zip(angles, rates, strict=True)]
+    )
+    assert subsets[50:100].all()
+    assert subsets[150:, 2:].all()  # the other wheels' joints stay in
+    assert not subsets[150:, :2].all(axis=1).any()  # wheel 1 not whole in
+    with pytest.raises(InputError, match="subset_order"):
+        EstimatorConfig(subset_order="most")
