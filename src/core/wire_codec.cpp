@@ -1,5 +1,6 @@
 // allocator._core's wire fast path: the two per-period messages of each node, EncoderFrame
-// and TorqueCommand (pcv_proto/pcv.proto), read and written from their bytes in one call.
+// and TorqueCommand (pcv_proto/pcv.proto), read and written from their bytes in one call,
+// and the writer of the allocator's per-period AllocatorState (the node's state stream).
 //
 // Only the canonical layout is taken: the fields in field-number order, as protobuf writes
 // them, each once, nothing else (no unknown field, no unpacked repeated field, bools 0 or 1,
@@ -9,7 +10,10 @@
 // accepts, rejects and words its errors for every payload, this path only answers the
 // canonical valid ones faster, with the same values (tests/wire/test_fast_codec.py holds
 // both byte for byte). The writers likewise take exactly the library's value types with numpy
-// float64 / bool arrays of the right shape and valid values, and decline the rest.
+// float64 / bool arrays of the right shape and valid values, and decline the rest; where they
+// write, they write protobuf's bytes: the fields in field-number order, a proto3 scalar or
+// string left out when it is zero or empty (+0.0 only: -0.0 is written, as protobuf does),
+// a field with presence (`optional`, a message) written whenever it is set.
 #include <nanobind/nanobind.h>
 
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
@@ -37,9 +41,13 @@ constexpr uint8_t kTag1Len = 0x0a, kTag2Varint = 0x10, kTag3Double = 0x19, kTag4
                   kTag5Len = 0x2a, kTag6Len = 0x32, kTag6Varint = 0x30, kTag7Len = 0x3a;
 constexpr uint8_t kVersionTag[2] = {0xa0, 0x06};  // field 100, varint
 constexpr size_t kFlagsLength = 3 * (2 + kJoints);  // DriverFlags: 3 packed bool fields of 8
+constexpr size_t kWheels = 4;
+constexpr Py_ssize_t kStateItems = 19;  // AllocatorState's fields
+constexpr Py_ssize_t kMaxReason = 256;  // [bytes] a longer fallback reason: protobuf's writer
 
 struct Wire {
   nb::object encoder_frame, driver_flags, torque_command;  // the value classes
+  nb::object allocator_state, period_timings;
   nb::object mode[kModes];                                 // ControllerMode members
   std::string mode_name[kModes];
   nb::object status[kStatuses];  // AllocationStatus members, by proto number - 1
@@ -242,7 +250,7 @@ nb::object decode_torque_command(nb::handle payload) {
 // -- writing ------------------------------------------------------------------------------
 
 struct Writer {
-  uint8_t buffer[512];
+  uint8_t buffer[1024];  // the largest state: 493 bytes and a reason of kMaxReason (3 + 256)
   size_t n = 0;
 
   void byte(uint8_t b) { buffer[n++] = b; }
@@ -265,6 +273,14 @@ struct Writer {
   void version(uint64_t v) {
     raw(kVersionTag, 2);
     varint(v);
+  }
+  // a proto3 double field (a tag of `tag_size` bytes): left out when +0.0, as protobuf does
+  void implicit_double(const uint8_t* tag, size_t tag_size, double d) {
+    uint64_t bits;
+    std::memcpy(&bits, &d, 8);
+    if (bits == 0) return;
+    raw(tag, tag_size);
+    raw(&d, 8);
   }
   nb::object bytes() const {
     PyObject* b = PyBytes_FromStringAndSize(reinterpret_cast<const char*>(buffer), static_cast<Py_ssize_t>(n));
@@ -397,6 +413,172 @@ nb::object encode_torque_command(nb::handle value) {
   return out.bytes();
 }
 
+// the (3,) finite float64 array of a Pose2D or Twist2D; nullptr otherwise
+const double* finite_triple(PyObject* o) {
+  if (Py_TYPE(o) != &PyArray_Type) return nullptr;
+  auto* a = reinterpret_cast<PyArrayObject*>(o);
+  if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1 ||
+      PyArray_DIM(a, 0) != 3)
+    return nullptr;
+  const auto* d = static_cast<const double*>(PyArray_DATA(a));
+  return all_finite(d, 3) ? d : nullptr;
+}
+
+// the (4,) finite float64 array of a per-wheel field, each >= 0; nullptr otherwise
+const double* wheel_values(PyObject* o) {
+  if (Py_TYPE(o) != &PyArray_Type) return nullptr;
+  auto* a = reinterpret_cast<PyArrayObject*>(o);
+  if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1 ||
+      PyArray_DIM(a, 0) != static_cast<npy_intp>(kWheels))
+    return nullptr;
+  const auto* d = static_cast<const double*>(PyArray_DATA(a));
+  for (size_t k = 0; k < kWheels; ++k)
+    if (!(std::isfinite(d[k]) && d[k] >= 0.0)) return nullptr;
+  return d;
+}
+
+// a float (or float subclass) that is finite and >= 0
+bool nonnegative_of(PyObject* o, double& value) {
+  if (!PyFloat_Check(o)) return false;
+  value = PyFloat_AS_DOUBLE(o);
+  return std::isfinite(value) && value >= 0.0;
+}
+
+// an exact int in int32's range
+bool int32_of(PyObject* o, int64_t& value) {
+  if (!PyLong_CheckExact(o)) return false;
+  int overflow = 0;
+  const long long v = PyLong_AsLongLongAndOverflow(o, &overflow);
+  if (overflow || (v == -1 && PyErr_Occurred())) {
+    PyErr_Clear();
+    return false;
+  }
+  if (v < INT32_MIN || v > INT32_MAX) return false;
+  value = v;
+  return true;
+}
+
+int member_index(const std::string* names, int count, const char* s, Py_ssize_t size) {
+  int k = 0;
+  while (k < count && names[k].compare(0, std::string::npos, s, static_cast<size_t>(size)) != 0) ++k;
+  return k;
+}
+
+// a Pose2D (x, y, psi) or Twist2D (vx, vy, wz) field: fields 1..3, each left out at +0.0
+void triple(Writer& out, uint8_t tag, const double* d) {
+  static const uint8_t tags[3] = {0x09, 0x11, 0x19};
+  out.byte(tag);
+  const size_t length_at = out.n;
+  out.byte(0);
+  for (int k = 0; k < 3; ++k) out.implicit_double(&tags[k], 1, d[k]);
+  out.buffer[length_at] = static_cast<uint8_t>(out.n - length_at - 1);  // <= 27
+}
+
+nb::object encode_allocator_state(nb::handle value) {
+  const Wire& w = registered();
+  PyObject* v = value.ptr();
+  if (Py_TYPE(v) != reinterpret_cast<PyTypeObject*>(w.allocator_state.ptr()) ||
+      PyTuple_GET_SIZE(v) != kStateItems)
+    return nb::none();
+  PyObject* timings = PyTuple_GET_ITEM(v, 17);
+  if (Py_TYPE(timings) != reinterpret_cast<PyTypeObject*>(w.period_timings.ptr()) ||
+      PyTuple_GET_SIZE(timings) != 3)
+    return nb::none();
+  Py_ssize_t vehicle_size, mode_size, solver_size, status_size, reason_size = 0;
+  const char* vehicle = name_of(PyTuple_GET_ITEM(v, 0), vehicle_size);
+  const char* mode = name_of(PyTuple_GET_ITEM(v, 3), mode_size);
+  const char* solver = name_of(PyTuple_GET_ITEM(v, 4), solver_size);
+  const char* status = name_of(PyTuple_GET_ITEM(v, 12), status_size);
+  if (!vehicle || !mode || !solver || !status) return nb::none();
+  const int m = member_index(w.mode_name, kModes, mode, mode_size);
+  const int s = member_index(w.status_name, kStatuses, status, status_size);
+  if (m == kModes || s == kStatuses) return nb::none();
+  uint64_t seq;
+  double stamp, solve_time, residual, tracking_error = 0.0, timing[3];
+  int64_t iterations;
+  if (!seq_of(PyTuple_GET_ITEM(v, 1), seq) || !stamp_of(PyTuple_GET_ITEM(v, 2), w.max_stamp, stamp) ||
+      !int32_of(PyTuple_GET_ITEM(v, 14), iterations) || !nonnegative_of(PyTuple_GET_ITEM(v, 15), solve_time) ||
+      !nonnegative_of(PyTuple_GET_ITEM(v, 16), residual))
+    return nb::none();
+  for (int k = 0; k < 3; ++k)
+    if (!nonnegative_of(PyTuple_GET_ITEM(timings, k), timing[k])) return nb::none();
+  const double* pose = finite_triple(PyTuple_GET_ITEM(v, 5));
+  const double* twist = finite_triple(PyTuple_GET_ITEM(v, 6));
+  const double* slip = finite_doubles(PyTuple_GET_ITEM(v, 7));
+  PyArrayObject* subset_array = array_of(PyTuple_GET_ITEM(v, 8), NPY_BOOL);
+  const double* pose_error = finite_triple(PyTuple_GET_ITEM(v, 10));
+  PyObject* consensus = PyTuple_GET_ITEM(v, 9);
+  if (!pose || !twist || !slip || !subset_array || !pose_error || (consensus != Py_True && consensus != Py_False))
+    return nb::none();
+  PyObject* tracking = PyTuple_GET_ITEM(v, 11);
+  const bool has_tracking = tracking != Py_None;
+  if (has_tracking && !nonnegative_of(tracking, tracking_error)) return nb::none();
+  PyObject* mu = PyTuple_GET_ITEM(v, 18);
+  const double* mu_estimate = nullptr;
+  if (mu != Py_None && !(mu_estimate = wheel_values(mu))) return nb::none();
+  PyObject* reason_object = PyTuple_GET_ITEM(v, 13);
+  if (!PyUnicode_Check(reason_object)) return nb::none();
+  const char* reason = PyUnicode_AsUTF8AndSize(reason_object, &reason_size);
+  if (!reason) {  // not encodable as UTF-8 (a lone surrogate): protobuf's writer words it
+    PyErr_Clear();
+    return nb::none();
+  }
+  if (reason_size > kMaxReason) return nb::none();
+
+  Writer out;
+  out.string(kTag1Len, vehicle, static_cast<size_t>(vehicle_size));
+  out.byte(kTag2Varint);
+  out.varint(seq);
+  out.byte(kTag3Double);
+  out.raw(&stamp, 8);
+  out.string(kTag4Len, mode, static_cast<size_t>(mode_size));
+  out.string(kTag5Len, solver, static_cast<size_t>(solver_size));
+  triple(out, 0x32, pose);
+  triple(out, 0x3a, twist);
+  packed_doubles(out, 0x42, slip);
+  const auto* subset = static_cast<const uint8_t*>(PyArray_DATA(subset_array));
+  out.byte(0x4a);
+  out.byte(kJoints);
+  for (size_t j = 0; j < kJoints; ++j) out.byte(subset[j] != 0);
+  if (consensus == Py_True) {
+    out.byte(0x50);
+    out.byte(1);
+  }
+  triple(out, 0x5a, pose_error);
+  if (has_tracking) {  // optional: written when set, 0.0 included
+    out.byte(0x61);
+    out.raw(&tracking_error, 8);
+  }
+  out.byte(0x68);
+  out.varint(static_cast<uint64_t>(s + 1));
+  if (reason_size > 0) {
+    out.byte(0x72);
+    out.varint(static_cast<uint64_t>(reason_size));
+    out.raw(reason, static_cast<size_t>(reason_size));
+  }
+  if (iterations != 0) {  // an int32: a negative one as its 64-bit two's complement, 10 bytes
+    out.byte(0x78);
+    out.varint(static_cast<uint64_t>(iterations));
+  }
+  static const uint8_t kTag16[2] = {0x81, 0x01}, kTag17[2] = {0x89, 0x01}, kTag18[2] = {0x92, 0x01},
+                       kTag19[2] = {0x9a, 0x01};
+  out.implicit_double(kTag16, 2, solve_time);
+  out.implicit_double(kTag17, 2, residual);
+  out.raw(kTag18, 2);
+  const size_t length_at = out.n;
+  out.byte(0);
+  static const uint8_t tags[3] = {0x09, 0x11, 0x19};
+  for (int k = 0; k < 3; ++k) out.implicit_double(&tags[k], 1, timing[k]);
+  out.buffer[length_at] = static_cast<uint8_t>(out.n - length_at - 1);
+  if (mu_estimate) {
+    out.raw(kTag19, 2);
+    out.byte(kWheels * sizeof(double));
+    out.raw(mu_estimate, kWheels * sizeof(double));
+  }
+  out.version(w.version);
+  return out.bytes();
+}
+
 std::string text_of(nb::handle o, const char* what) {
   if (!PyUnicode_Check(o.ptr())) throw nb::type_error((std::string(what) + ": must be str members").c_str());
   return nb::cast<std::string>(nb::str(o));
@@ -409,17 +591,19 @@ void bind_wire(nb::module_& m) {
 
   m.def(
       "register_wire",
-      [](nb::handle encoder_frame, nb::handle driver_flags, nb::handle torque_command, nb::tuple modes,
-         nb::tuple statuses, uint64_t version, double max_stamp) {
+      [](nb::handle encoder_frame, nb::handle driver_flags, nb::handle torque_command, nb::handle allocator_state,
+         nb::handle period_timings, nb::tuple modes, nb::tuple statuses, uint64_t version, double max_stamp) {
         if (nb::len(modes) != kModes) throw nb::value_error("modes: must have 4 members");
         if (nb::len(statuses) != kStatuses) throw nb::value_error("statuses: must have 6 members");
-        for (nb::handle t : {encoder_frame, driver_flags, torque_command})
+        for (nb::handle t : {encoder_frame, driver_flags, torque_command, allocator_state, period_timings})
           if (!PyType_Check(t.ptr()) || !PyType_IsSubtype(reinterpret_cast<PyTypeObject*>(t.ptr()), &PyTuple_Type))
             throw nb::type_error("register_wire: the value types must be named tuple classes");
         auto* w = wire ? wire : new Wire();
         w->encoder_frame = nb::borrow(encoder_frame);
         w->driver_flags = nb::borrow(driver_flags);
         w->torque_command = nb::borrow(torque_command);
+        w->allocator_state = nb::borrow(allocator_state);
+        w->period_timings = nb::borrow(period_timings);
         for (int k = 0; k < kModes; ++k) {
           w->mode[k] = nb::borrow(modes[k]);
           w->mode_name[k] = text_of(modes[k], "modes");
@@ -432,9 +616,10 @@ void bind_wire(nb::module_& m) {
         w->max_stamp = max_stamp;
         wire = w;
       },
-      "encoder_frame"_a, "driver_flags"_a, "torque_command"_a, "modes"_a, "statuses"_a, "version"_a,
-      "max_stamp"_a,
-      "The value classes the wire fast path reads and writes (EncoderFrame, DriverFlags, TorqueCommand), "
+      "encoder_frame"_a, "driver_flags"_a, "torque_command"_a, "allocator_state"_a, "period_timings"_a, "modes"_a,
+      "statuses"_a, "version"_a, "max_stamp"_a,
+      "The value classes the wire fast path reads and writes (EncoderFrame, DriverFlags, TorqueCommand, "
+      "AllocatorState, PeriodTimings), "
       "the ControllerMode members, the AllocationStatus members by proto number (1..6), the schema "
       "version and MAX_STAMP [s].");
   m.def("decode_encoder_frame", &decode_encoder_frame, "payload"_a,
@@ -449,4 +634,8 @@ void bind_wire(nb::module_& m) {
   m.def("encode_torque_command", &encode_torque_command, "value"_a,
         "The payload of a valid TorqueCommand (float64 (8,) torques, no fallback reason), byte for "
         "byte protobuf's; None for any other value.");
+  m.def("encode_allocator_state", &encode_allocator_state, "value"_a,
+        "The payload of a valid AllocatorState (float64 (3,) pose, twist and pose error, (8,) slip, bool "
+        "(8,) subset, a bool consensus, (4,) mu estimate or None, a fallback reason of at most 256 UTF-8 "
+        "bytes), byte for byte protobuf's; None for any other value.");
 }
