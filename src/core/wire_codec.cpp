@@ -622,19 +622,19 @@ void bind_wire(nb::module_& m) {
       "AllocatorState, PeriodTimings), "
       "the ControllerMode members, the AllocationStatus members by proto number (1..6), the schema "
       "version and MAX_STAMP [s].");
-  m.def("decode_encoder_frame", &decode_encoder_frame, "payload"_a,
+  m.def("decode_encoder_frame", &decode_encoder_frame, "payload"_a.none(),
         "The EncoderFrame of a canonical valid payload (bytes); None for any other (protobuf's reader "
         "then decides).");
-  m.def("decode_torque_command", &decode_torque_command, "payload"_a,
+  m.def("decode_torque_command", &decode_torque_command, "payload"_a.none(),
         "The TorqueCommand of a canonical valid payload without a fallback reason; None for any "
         "other.");
-  m.def("encode_encoder_frame", &encode_encoder_frame, "value"_a,
+  m.def("encode_encoder_frame", &encode_encoder_frame, "value"_a.none(),
         "The payload of a valid EncoderFrame of numpy float64 / bool (8,) arrays, byte for byte "
         "protobuf's; None for any other value.");
-  m.def("encode_torque_command", &encode_torque_command, "value"_a,
+  m.def("encode_torque_command", &encode_torque_command, "value"_a.none(),
         "The payload of a valid TorqueCommand (float64 (8,) torques, no fallback reason), byte for "
         "byte protobuf's; None for any other value.");
-  m.def("encode_allocator_state", &encode_allocator_state, "value"_a,
+  m.def("encode_allocator_state", &encode_allocator_state, "value"_a.none(),
         "The payload of a valid AllocatorState (float64 (3,) pose, twist and pose error, (8,) slip, bool "
         "(8,) subset, a bool consensus, (4,) mu estimate or None, a fallback reason of at most 256 UTF-8 "
         "bytes), byte for byte protobuf's; None for any other value.");

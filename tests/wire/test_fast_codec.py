@@ -287,3 +287,19 @@ def test_writer_on_bad_commands_declines_or_agrees(index):
         return
     assert fast is None or fast == want
     assert encode(COMMAND, value) == want
+
+
+@pytest.mark.parametrize("kind", [FRAME, COMMAND, MessageKind.ALLOCATOR_STATE])
+def test_none_is_declined_and_refused_with_a_message_error(kind):
+    """Regression: the compiled functions refused None with nanobind's TypeError, so
+    ``encode(kind, None)`` and ``decode(kind, None)`` raised it instead of the
+    MessageError of protobuf's path."""
+    from allocator.wire.fast_codec import FAST_DECODE, FAST_ENCODE
+
+    assert FAST_ENCODE[kind](None) is None
+    with pytest.raises(MessageError, match=rf"^{kind}: cannot encode NoneType"):
+        encode(kind, None)  # type: ignore[arg-type]
+    if kind in FAST_DECODE:
+        assert FAST_DECODE[kind](None) is None
+        with pytest.raises(MessageError, match=rf"^{kind}: payload must be bytes. Got: NoneType"):
+            decode(kind, None)  # type: ignore[arg-type]
