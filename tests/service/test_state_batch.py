@@ -19,6 +19,7 @@ from allocator.service import node as node_module
 from allocator.service.node import AllocatorNode
 from allocator.service.node_config import DEFAULT_STATE_BATCH, load_node_config
 from allocator.service.zenoh_config import endpoint, free_port, loopback_config
+from allocator.wire.fast_codec import FAST_ENCODE
 from tests.helpers import ROOT
 
 pytestmark = [pytest.mark.zenoh]
@@ -96,6 +97,36 @@ def test_states_go_out_in_batches_and_a_pause_sends_the_rest(session, monkeypatc
         node._flush_paused()
         assert batches.next() == [6]
         assert not node._batch
+    finally:
+        node.close()
+
+
+def test_the_node_writes_each_state_with_the_compiled_writer(session, monkeypatch):
+    """Every answered frame's state is one the compiled writer takes (not protobuf's
+    slower one, allocator/wire/fast_codec.py), and the batch is those bytes."""
+    kind = wire.MessageKind.ALLOCATOR_STATE
+    compiled = FAST_ENCODE[kind]
+    written: list[bytes | None] = []
+
+    def counted(value):
+        written.append(compiled(value))
+        return written[-1]
+
+    monkeypatch.setitem(FAST_ENCODE, kind, counted)
+    node = make_node(session, 4)
+    try:
+        batches = Batches(node, session)
+        for seq in range(4):
+            node._on_samples([Sample(frame(seq))])
+        payload = batches.inbox.get(timeout=TIMEOUT)
+        assert len(written) == 4 and None not in written
+        assert payload == wire.join_states(written)
+        assert [s.frame_seq for s in wire.decode("allocator_states", payload).states] == [
+            0,
+            1,
+            2,
+            3,
+        ]
     finally:
         node.close()
 
