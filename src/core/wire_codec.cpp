@@ -297,20 +297,22 @@ const char* name_of(PyObject* o, Py_ssize_t& size) {
   return is_name(s, static_cast<size_t>(size)) ? s : nullptr;
 }
 
-PyArrayObject* array_of(PyObject* o, int type) {  // exactly ndarray, (8,), C-contiguous, native
+// exactly ndarray, (size,), C-contiguous, native byte order
+PyArrayObject* array_of(PyObject* o, int type, size_t size = kJoints) {
   if (Py_TYPE(o) != &PyArray_Type) return nullptr;
   auto* a = reinterpret_cast<PyArrayObject*>(o);
   if (PyArray_TYPE(a) != type || !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1 ||
-      PyArray_DIM(a, 0) != static_cast<npy_intp>(kJoints))
+      PyArray_DIM(a, 0) != static_cast<npy_intp>(size))
     return nullptr;
   return a;
 }
 
-const double* finite_doubles(PyObject* o) {
-  PyArrayObject* a = array_of(o, NPY_DOUBLE);
+// the (size,) finite float64 array's values; nullptr for any other object
+const double* finite_doubles(PyObject* o, size_t size = kJoints) {
+  PyArrayObject* a = array_of(o, NPY_DOUBLE, size);
   if (!a) return nullptr;
   const auto* d = static_cast<const double*>(PyArray_DATA(a));
-  return all_finite(d, kJoints) ? d : nullptr;
+  return all_finite(d, size) ? d : nullptr;
 }
 
 bool seq_of(PyObject* o, uint64_t& seq) {
@@ -413,27 +415,11 @@ nb::object encode_torque_command(nb::handle value) {
   return out.bytes();
 }
 
-// the (3,) finite float64 array of a Pose2D or Twist2D; nullptr otherwise
-const double* finite_triple(PyObject* o) {
-  if (Py_TYPE(o) != &PyArray_Type) return nullptr;
-  auto* a = reinterpret_cast<PyArrayObject*>(o);
-  if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1 ||
-      PyArray_DIM(a, 0) != 3)
-    return nullptr;
-  const auto* d = static_cast<const double*>(PyArray_DATA(a));
-  return all_finite(d, 3) ? d : nullptr;
-}
-
 // the (4,) finite float64 array of a per-wheel field, each >= 0; nullptr otherwise
 const double* wheel_values(PyObject* o) {
-  if (Py_TYPE(o) != &PyArray_Type) return nullptr;
-  auto* a = reinterpret_cast<PyArrayObject*>(o);
-  if (PyArray_TYPE(a) != NPY_DOUBLE || !PyArray_ISCARRAY_RO(a) || !PyArray_ISNOTSWAPPED(a) || PyArray_NDIM(a) != 1 ||
-      PyArray_DIM(a, 0) != static_cast<npy_intp>(kWheels))
-    return nullptr;
-  const auto* d = static_cast<const double*>(PyArray_DATA(a));
-  for (size_t k = 0; k < kWheels; ++k)
-    if (!(std::isfinite(d[k]) && d[k] >= 0.0)) return nullptr;
+  const double* d = finite_doubles(o, kWheels);
+  for (size_t k = 0; d && k < kWheels; ++k)
+    if (!(d[k] >= 0.0)) return nullptr;
   return d;
 }
 
@@ -464,10 +450,11 @@ int member_index(const std::string* names, int count, const char* s, Py_ssize_t 
   return k;
 }
 
-// a Pose2D (x, y, psi) or Twist2D (vx, vy, wz) field: fields 1..3, each left out at +0.0
-void triple(Writer& out, uint8_t tag, const double* d) {
+// a message of three doubles, fields 1..3, each left out at +0.0: a Pose2D (x, y, psi), a
+// Twist2D (vx, vy, wz) or the PeriodTimings (compute, latency, frame_interval)
+void three_doubles(Writer& out, const uint8_t* tag, size_t tag_size, const double* d) {
   static const uint8_t tags[3] = {0x09, 0x11, 0x19};
-  out.byte(tag);
+  out.raw(tag, tag_size);
   const size_t length_at = out.n;
   out.byte(0);
   for (int k = 0; k < 3; ++k) out.implicit_double(&tags[k], 1, d[k]);
@@ -502,11 +489,11 @@ nb::object encode_allocator_state(nb::handle value) {
     return nb::none();
   for (int k = 0; k < 3; ++k)
     if (!nonnegative_of(PyTuple_GET_ITEM(timings, k), timing[k])) return nb::none();
-  const double* pose = finite_triple(PyTuple_GET_ITEM(v, 5));
-  const double* twist = finite_triple(PyTuple_GET_ITEM(v, 6));
+  const double* pose = finite_doubles(PyTuple_GET_ITEM(v, 5), 3);
+  const double* twist = finite_doubles(PyTuple_GET_ITEM(v, 6), 3);
   const double* slip = finite_doubles(PyTuple_GET_ITEM(v, 7));
   PyArrayObject* subset_array = array_of(PyTuple_GET_ITEM(v, 8), NPY_BOOL);
-  const double* pose_error = finite_triple(PyTuple_GET_ITEM(v, 10));
+  const double* pose_error = finite_doubles(PyTuple_GET_ITEM(v, 10), 3);
   PyObject* consensus = PyTuple_GET_ITEM(v, 9);
   if (!pose || !twist || !slip || !subset_array || !pose_error || (consensus != Py_True && consensus != Py_False))
     return nb::none();
@@ -525,53 +512,49 @@ nb::object encode_allocator_state(nb::handle value) {
   }
   if (reason_size > kMaxReason) return nb::none();
 
+  // tags: fields 1..15 one byte, 16..19 two (field 16 = 0x81 0x01: (16 << 3 | 1) as a varint)
+  static const uint8_t kPose = 0x32, kTwist = 0x3a, kPoseError = 0x5a, kSolveTime[2] = {0x81, 0x01},
+                       kResidual[2] = {0x89, 0x01}, kTimings[2] = {0x92, 0x01}, kMu[2] = {0x9a, 0x01};
   Writer out;
-  out.string(kTag1Len, vehicle, static_cast<size_t>(vehicle_size));
-  out.byte(kTag2Varint);
+  out.string(kTag1Len, vehicle, static_cast<size_t>(vehicle_size));  // 1 vehicle
+  out.byte(kTag2Varint);  // 2 frame_seq (optional)
   out.varint(seq);
-  out.byte(kTag3Double);
+  out.byte(kTag3Double);  // 3 frame_stamp (optional)
   out.raw(&stamp, 8);
-  out.string(kTag4Len, mode, static_cast<size_t>(mode_size));
-  out.string(kTag5Len, solver, static_cast<size_t>(solver_size));
-  triple(out, 0x32, pose);
-  triple(out, 0x3a, twist);
-  packed_doubles(out, 0x42, slip);
+  out.string(kTag4Len, mode, static_cast<size_t>(mode_size));  // 4 mode
+  out.string(kTag5Len, solver, static_cast<size_t>(solver_size));  // 5 solver
+  three_doubles(out, &kPose, 1, pose);  // 6 estimated_pose_in_world
+  three_doubles(out, &kTwist, 1, twist);  // 7 estimated_twist_in_body
+  packed_doubles(out, 0x42, slip);  // 8 slip, packed
   const auto* subset = static_cast<const uint8_t*>(PyArray_DATA(subset_array));
-  out.byte(0x4a);
+  out.byte(0x4a);  // 9 subset, packed
   out.byte(kJoints);
   for (size_t j = 0; j < kJoints; ++j) out.byte(subset[j] != 0);
-  if (consensus == Py_True) {
+  if (consensus == Py_True) {  // 10 consensus, left out when false
     out.byte(0x50);
     out.byte(1);
   }
-  triple(out, 0x5a, pose_error);
-  if (has_tracking) {  // optional: written when set, 0.0 included
+  three_doubles(out, &kPoseError, 1, pose_error);  // 11 pose_error_in_world
+  if (has_tracking) {  // 12 tracking_error (optional): 0.0 written too
     out.byte(0x61);
     out.raw(&tracking_error, 8);
   }
-  out.byte(0x68);
+  out.byte(0x68);  // 13 status
   out.varint(static_cast<uint64_t>(s + 1));
-  if (reason_size > 0) {
+  if (reason_size > 0) {  // 14 fallback_reason
     out.byte(0x72);
     out.varint(static_cast<uint64_t>(reason_size));
     out.raw(reason, static_cast<size_t>(reason_size));
   }
-  if (iterations != 0) {  // an int32: a negative one as its 64-bit two's complement, 10 bytes
+  if (iterations != 0) {  // 15 iterations, an int32: a negative one sign-extended, 10 bytes
     out.byte(0x78);
     out.varint(static_cast<uint64_t>(iterations));
   }
-  static const uint8_t kTag16[2] = {0x81, 0x01}, kTag17[2] = {0x89, 0x01}, kTag18[2] = {0x92, 0x01},
-                       kTag19[2] = {0x9a, 0x01};
-  out.implicit_double(kTag16, 2, solve_time);
-  out.implicit_double(kTag17, 2, residual);
-  out.raw(kTag18, 2);
-  const size_t length_at = out.n;
-  out.byte(0);
-  static const uint8_t tags[3] = {0x09, 0x11, 0x19};
-  for (int k = 0; k < 3; ++k) out.implicit_double(&tags[k], 1, timing[k]);
-  out.buffer[length_at] = static_cast<uint8_t>(out.n - length_at - 1);
-  if (mu_estimate) {
-    out.raw(kTag19, 2);
+  out.implicit_double(kSolveTime, 2, solve_time);  // 16 solve_time
+  out.implicit_double(kResidual, 2, residual);  // 17 residual
+  three_doubles(out, kTimings, 2, timing);  // 18 timings
+  if (mu_estimate) {  // 19 mu_estimate, packed, when not None
+    out.raw(kMu, 2);
     out.byte(kWheels * sizeof(double));
     out.raw(mu_estimate, kWheels * sizeof(double));
   }
