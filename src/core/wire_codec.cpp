@@ -8,8 +8,8 @@
 // the schema version the reader knows. For anything else the functions return None and the
 // caller takes the protobuf codec of allocator/wire/codec.py, which stays the reference: it
 // accepts, rejects and words its errors for every payload, this path only answers the
-// canonical valid ones faster, with the same values (tests/wire/test_fast_codec.py holds
-// both byte for byte). The writers likewise take exactly the library's value types with numpy
+// canonical valid ones faster, with the same values (tests/wire/test_fast_codec.py and
+// test_fast_state.py hold both byte for byte). The writers likewise take exactly the library's value types with numpy
 // float64 / bool arrays of the right shape and valid values, and decline the rest; where they
 // write, they write protobuf's bytes: the fields in field-number order, a proto3 scalar or
 // string left out when it is zero or empty (+0.0 only: -0.0 is written, as protobuf does),
