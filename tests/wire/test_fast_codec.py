@@ -40,6 +40,23 @@ def reference_encode(kind: MessageKind, value: object) -> bytes:
     return to_message(kind, value).SerializeToString()  # type: ignore[arg-type]
 
 
+def check_declines_or_agrees(kind: MessageKind, writer, value: object) -> None:
+    """A value protobuf's writer refuses is declined by the compiled ``writer`` and
+    ``encode`` raises protobuf's MessageError, same text; one it takes is declined or
+    written the same, and ``encode`` gives protobuf's bytes."""
+    fast = writer(value)
+    try:
+        want = reference_encode(kind, value)
+    except MessageError as exc:
+        assert fast is None
+        with pytest.raises(MessageError) as raised:
+            encode(kind, value)
+        assert str(raised.value) == str(exc)
+        return
+    assert fast is None or fast == want
+    assert encode(kind, value) == want
+
+
 def same(a: object, b: object) -> bool:
     """Equal values of equal types, floats and arrays bit for bit (and dtype, shape)."""
     if type(a) is not type(b):
@@ -239,18 +256,7 @@ def bad_frames() -> list[EncoderFrame]:
 
 @pytest.mark.parametrize("index", range(len(bad_frames())))
 def test_writer_on_bad_frames_declines_or_agrees(index):
-    value = bad_frames()[index]
-    fast = _core.encode_encoder_frame(value)
-    try:
-        want = reference_encode(FRAME, value)
-    except MessageError as exc:
-        assert fast is None
-        with pytest.raises(MessageError) as raised:
-            encode(FRAME, value)
-        assert str(raised.value) == str(exc)
-        return
-    assert fast is None or fast == want
-    assert encode(FRAME, value) == want
+    check_declines_or_agrees(FRAME, _core.encode_encoder_frame, bad_frames()[index])
 
 
 def bad_commands() -> list[TorqueCommand]:
@@ -275,18 +281,7 @@ def bad_commands() -> list[TorqueCommand]:
 
 @pytest.mark.parametrize("index", range(len(bad_commands())))
 def test_writer_on_bad_commands_declines_or_agrees(index):
-    value = bad_commands()[index]
-    fast = _core.encode_torque_command(value)
-    try:
-        want = reference_encode(COMMAND, value)
-    except MessageError as exc:
-        assert fast is None
-        with pytest.raises(MessageError) as raised:
-            encode(COMMAND, value)
-        assert str(raised.value) == str(exc)
-        return
-    assert fast is None or fast == want
-    assert encode(COMMAND, value) == want
+    check_declines_or_agrees(COMMAND, _core.encode_torque_command, bad_commands()[index])
 
 
 @pytest.mark.parametrize("kind", [FRAME, COMMAND, MessageKind.ALLOCATOR_STATE])

@@ -28,6 +28,7 @@ from tests.wire.test_fast_codec import (
     SEQS,
     SPECIAL,
     STAMPS,
+    check_declines_or_agrees,
     random_name,
     reference_decode,
     reference_encode,
@@ -290,18 +291,7 @@ def bad_states() -> list[AllocatorState]:
 def test_writer_on_bad_states_declines_or_agrees(index):
     """A state protobuf's writer refuses is declined, and ``encode`` raises its
     MessageError, same text; one it takes is declined or written the same."""
-    value = bad_states()[index]
-    fast = _core.encode_allocator_state(value)
-    try:
-        want = reference_encode(STATE, value)
-    except MessageError as exc:
-        assert fast is None
-        with pytest.raises(MessageError) as raised:
-            encode(STATE, value)
-        assert str(raised.value) == str(exc)
-        return
-    assert fast is None or fast == want
-    assert encode(STATE, value) == want
+    check_declines_or_agrees(STATE, _core.encode_allocator_state, bad_states()[index])
 
 
 def test_bad_states_mostly_raise():
