@@ -17,16 +17,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import statistics
 import sys
 from collections import defaultdict
 
+from bench.suite_summary import cm_interval
 from pcv_sim.campaign.stats import mean_interval
 from pcv_sim.campaign.table import read_rows
-
-
-def _cm(interval) -> str:
-    return f"{100 * interval.mean:.3g} ({100 * interval.low:.3g}-{100 * interval.high:.3g})"
 
 
 def _setting(text: str) -> float | str:
@@ -80,15 +77,15 @@ def main(argv: list[str] | None = None) -> int:
         value = mean_interval(s[args.value] for s in both)
         diff = mean_interval(s[args.value] - s[args.base] for s in both)
         lower = sum(s[args.value] < s[args.base] for s in both)
-        geo = math.exp(sum(math.log(s[args.value] / s[args.base]) for s in both) / len(both))
+        geo = statistics.geometric_mean(s[args.value] / s[args.base] for s in both)
         per_mode[mode].append(geo)
         print(
-            f"| {scenario} | {mode} | {_cm(base)} | {_cm(value)} | "
+            f"| {scenario} | {mode} | {cm_interval(base)} | {cm_interval(value)} | "
             f"{100 * diff.mean:+.3g} ({100 * diff.low:+.3g} … {100 * diff.high:+.3g}) | "
             f"{lower}/{len(both)} | {geo:.2f} |"
         )
     for mode, ratios in sorted(per_mode.items()):
-        geo = math.exp(sum(math.log(r) for r in ratios) / len(ratios))
+        geo = statistics.geometric_mean(ratios)
         print(f"# {mode}: geometric mean of the ratios over {len(ratios)} scenarios {geo:.3f}")
     return 0
 

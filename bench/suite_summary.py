@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import statistics
 import sys
 
 from pcv_sim.campaign.stats import paired_differences, summarize
@@ -24,7 +25,8 @@ from pcv_sim.oracle import ORACLE
 OTHERS = ("naive", "pd", "pinv")  # the modes qp is compared with (the oracle is a bound)
 
 
-def _cm(interval) -> str:
+def cm_interval(interval) -> str:
+    """``mean (low-high)`` of an interval in metres, shown in centimetres."""
     return f"{100 * interval.mean:.3g} ({100 * interval.low:.3g}-{100 * interval.high:.3g})"
 
 
@@ -52,13 +54,13 @@ def main(argv: list[str] | None = None) -> int:
         verdict = " (qp better)" if d.high < 0 else " (pinv better)" if d.low > 0 else ""
         ratios.append(qp.mean / pinv.mean)
         print(
-            f"| {scenario} | {_cm(pinv)} | {_cm(qp)} | {100 * oracle.mean:.3g} | {best} "
+            f"| {scenario} | {cm_interval(pinv)} | {cm_interval(qp)} | {100 * oracle.mean:.3g} | {best} "
             f"{100 * means[scenario, best].mean:.3g} | {qp.mean / pinv.mean:.2g} | "
             f"{100 * d.low:+.3g} … {100 * d.high:+.3g}{verdict} | "
             f"{qp.mean / min(qp.mean, means[scenario, best].mean):.2f} | "
             f"{qp.mean / oracle.mean:.1f} |"
         )
-    geomean = math.exp(sum(math.log(r) for r in ratios) / len(ratios))
+    geomean = statistics.geometric_mean(ratios)
     finished = [r for r in rows if r["status"] == "ok"]
     nan = sum(not math.isfinite(r["mean_error_m"]) for r in finished)
     print(
