@@ -597,11 +597,9 @@ class SlipEstimator:
         agreed[going] += dt
         limit = self._hold_noise2 + (self.config.rate_noise_floor * agreed) ** 2
         broke = going & (drift * drift > self._hold_gate2 * limit)
-        if self._growth:  # each joint's hold: hold_time times its wheel's factor
-            hold_time = np.repeat(self.hold_time * self._hold_factor, 2)
-            released = going & ~broke & (agreed >= hold_time)
-        else:
-            released = going & ~broke & (agreed >= self.hold_time)
+        # each joint's hold: hold_time times its wheel's factor (1 without growth)
+        hold_time = np.repeat(self.hold_time * self._hold_factor, 2)
+        released = going & ~broke & (agreed >= hold_time)
         starts = out & ~held & (excess * excess > self._hold_gate2 * noise * noise)
         starts &= consensus  # against a subset that passed: a failed one may slip itself
         drift[broke | released | subset | starts] = 0.0
