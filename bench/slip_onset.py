@@ -11,7 +11,9 @@ Runs one mode up to ``--end`` simulated seconds (compiled backend) and prints, p
 [deg], per wheel the fraction of periods whose true contact slip exceeds 1 cm/s, per
 joint the fraction of periods it was left out of the estimator's subset, the friction
 estimate at the step's end and the fraction of periods each wheel was distrusted
-(docs/estimator.md, eq. N8). docs/estimator.md quotes it for paper-4096 seed 3.
+(docs/estimator.md, eq. N8), the tracking error E at the step's end [cm] and the mean
+estimated minus true body speed (vx, vy) over the step [mm/s]. docs/estimator.md quotes
+it for paper-4096 seed 3.
 """
 
 from __future__ import annotations
@@ -60,17 +62,19 @@ def main(argv: list[str] | None = None) -> int:
                 ~out.estimate.subset,
                 out.friction.mu,
                 out.friction.distrusted,
+                out.twist[:2] - truth.twist[:2],
             ]
         )
 
-    run_mode(experiment, args.mode, on_step=on_step)
+    error = np.asarray(run_mode(experiment, args.mode, on_step=on_step).error)
     log = np.array(rows)
     period = experiment.plant_config.control_period
     print(f"# {args.config}, seed {seed}, {args.mode}")
     print(
-        "| t [s] | heading error [deg] | slipping (wheels 1-4) | left out (joints 1-8) | mu | distrusted |"
+        "| t [s] | heading error [deg] | slipping (wheels 1-4) | left out (joints 1-8) | mu "
+        "| distrusted | E [cm] | speed error [mm/s] |"
     )
-    print("|---:|---:|---|---|---|---|")
+    print("|---:|---:|---|---|---|---|---:|---|")
     for t in np.arange(args.start, args.end - 1e-9, args.step):
         span = slice(round(t / period), min(round((t + args.step) / period), len(log)))
         if span.start >= span.stop:
@@ -79,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"| {t:.2f} | {np.degrees(last[0]):+.3f} | {part[:, 1:5].mean(0).round(2)} | "
             f"{part[:, 5:13].mean(0).round(1)} | {last[13:17].round(2)} | "
-            f"{part[:, 17:21].mean(0).round(1)} |"
+            f"{part[:, 17:21].mean(0).round(1)} | {100 * error[span.stop - 1]:.2f} | "
+            f"{(1e3 * part[:, 21:23].mean(0)).round(3)} |"
         )
     return 0
 

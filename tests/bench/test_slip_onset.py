@@ -19,7 +19,7 @@ def test_a_row_per_step_with_every_wheel_and_joint(capsys):
     for row in rows:
         cells = row.strip("| ").split(" | ")
         assert abs(float(cells[1])) < 1.0  # [deg] no heading error yet at the start
-        assert [len(cell.strip("[]").split()) for cell in cells[2:]] == [4, 8, 4, 4]
+        assert [len(cell.strip("[]").split()) for cell in cells[2:]] == [4, 8, 4, 4, 1, 2]
 
 
 def test_an_empty_span_is_a_usage_error(capsys):
